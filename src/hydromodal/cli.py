@@ -1,0 +1,398 @@
+"""Command line: ``hydromodal model | limits | simulate | config``.
+
+Units at this edge are the thesis's: mm, Hz, mm/s, %.  Every command that produces
+numbers has ``--json`` (one object on stdout).  Bad input ends with a one-line message
+on stderr and exit status 2, before anything runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydromodal.config import RigConfig, load_config
+from hydromodal.errors import HydromodalError, InputError
+
+EXIT_USAGE = 2
+
+
+# ---- argument types ----------------------------------------------------------------
+def _number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            allow_inf: bool = False):
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{text!r} must be a finite number")
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise argparse.ArgumentTypeError(f"{text} must be {'>' if lo_open else '>='} {lo:g}")
+        if hi is not None and v > hi and not (allow_inf and math.isinf(v)):
+            raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+        return v
+
+    return conv
+
+
+def _gain_list(text: str) -> list[float]:
+    conv = _number(0.0, 1000.0, lo_open=True)
+    vals = [conv(p) for p in text.split(",") if p.strip()]
+    if not vals:
+        raise argparse.ArgumentTypeError("give at least one gain")
+    return vals
+
+
+# ---- output helpers ------------------------------------------------------------------
+def _clean(obj: Any) -> Any:
+    """JSON-safe copy: numpy to Python, non-finite floats to null."""
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _emit(obj: dict[str, Any], as_json: bool, text: str) -> None:
+    if as_json:
+        print(json.dumps(_clean(obj), indent=2))
+    else:
+        print(text)
+
+
+def _fmt(v: Any, spec: str = ".4g") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return format(v, spec)
+
+
+def _config(args: argparse.Namespace) -> RigConfig:
+    cfg = load_config(getattr(args, "config", None))
+    if getattr(args, "load_mass", None) is not None:
+        cfg = cfg.with_load_mass(args.load_mass)
+    return cfg
+
+
+def _check_plot_path(path: str | None) -> None:
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(f"--plot {path}: give a .png, .pdf or .svg file name")
+    if not p.parent.exists():
+        raise InputError(f"--plot {path}: folder {p.parent} does not exist")
+
+
+# ---- commands ------------------------------------------------------------------------
+def cmd_model(args: argparse.Namespace) -> int:
+    from hydromodal.plant import linear
+
+    _check_plot_path(args.plot)
+    cfg = _config(args)
+    ps = linear.pole_summary(cfg)
+    two_pi = 2 * math.pi
+    out = {
+        "load_mass_kg": cfg.load.mass_kg,
+        "omega_h_hz": ps.omega_h / two_pi,
+        "zeta_h": ps.delta_h,
+        "omega_h1_hz": ps.omega_h1 / two_pi,
+        "omega_h2_hz": ps.omega_h2 / two_pi,
+        "omega_sv_hz": cfg.servovalve.natural_frequency_hz,
+        "omega_sv1_hz": ps.omega_sv1 / two_pi,
+        "omega_sv2_hz": ps.omega_sv2 / two_pi,
+        "zeta_sv": cfg.servovalve.damping_ratio,
+        "poles_rad_s": [[float(p.real), float(p.imag)] for p in ps.poles],
+        "td_limit_sv_s": ps.td_limit_sv,
+        "td_limit_h1_s": ps.td_limit_h1,
+        "stability": ps.stability,
+        "velocity_gain_m_s_a": linear.velocity_gain(cfg),
+        "kw_v_m": cfg.kw_v_m,
+        "ksa_a_v": cfg.ksa_a_v,
+        "ksv_m3_s_a": cfg.ksv_m3_s_a,
+    }
+    text = "\n".join(
+        [
+            f"servo-hydraulic model, load mass {cfg.load.mass_kg:g} kg "
+            f"(M = {cfg.load.mass_kg + cfg.actuator.piston_mass_kg:g} kg)",
+            f"  omega_h   {out['omega_h_hz']:10.2f} Hz   zeta_h {ps.delta_h:.3f}",
+            f"  omega_h1  {out['omega_h1_hz']:10.2f} Hz   omega_h2 {out['omega_h2_hz']:.2f} Hz",
+            f"  omega_sv  {out['omega_sv_hz']:10.2f} Hz   zeta_sv {cfg.servovalve.damping_ratio:g}",
+            f"  Td limits 1/omega_sv = {ps.td_limit_sv:.5f} s, 1/omega_h1 = {ps.td_limit_h1:.5f} s",
+            "  poles [rad/s]: " + ", ".join(f"{p.real:.1f}{p.imag:+.1f}j" for p in ps.poles),
+            f"  stability: {ps.stability} (§1.3.6)",
+        ]
+    )
+    if args.plot:
+        from hydromodal.plots import plot_model
+
+        plot_model(cfg, args.plot)
+        text += f"\n  plot: {args.plot}"
+        out["plot"] = args.plot
+    _emit(out, args.json, text)
+    return 0
+
+
+def cmd_limits(args: argparse.Namespace) -> int:
+    from hydromodal.analysis.envelope import envelope, parse_range
+
+    cfg = load_config(args.config)
+    stroke = cfg.actuator.stroke_m if args.stroke_mm is None else args.stroke_mm * 1e-3
+    freqs = parse_range(args.freqs)
+    rows = envelope(freqs, args.max_accel, stroke)
+    out = {
+        "max_accel_m_s2": args.max_accel,
+        "stroke_mm": stroke * 1e3,
+        "rows": [r.to_json() for r in rows],
+    }
+    lines = [f"envelope: a_max {args.max_accel:g} m/s^2, stroke {stroke * 1e3:g} mm "
+             f"(amplitude <= {stroke * 500:g} mm)",
+             f"{'f [Hz]':>8} {'A [mm]':>9} {'Sp [mm/s]':>10} {'Spc [mm/s]':>11}  limit"]
+    for r in rows:
+        j = r.to_json()
+        lines.append(f"{j['frequency_hz']:8.2f} {j['amplitude_mm']:9.2f} {j['sp_mm_s']:10.2f} "
+                     f"{j['spc_mm_s']:11.2f}  {j['limited_by']}")
+    _emit(out, args.json, "\n".join(lines))
+    return 0
+
+
+def _sim_config(args: argparse.Namespace) -> RigConfig:
+    from hydromodal.sim import with_gains
+
+    cfg = _config(args)
+    return with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from hydromodal.analysis.harmonics import harmonic_errors
+    from hydromodal.analysis.step import step_metrics
+    from hydromodal.control.params import Signal
+    from hydromodal.sim import simulate
+
+    _check_plot_path(args.plot)
+    if args.out is not None and not Path(args.out).parent.exists():
+        raise InputError(f"--out {args.out}: folder does not exist")
+    cfg = _sim_config(args)
+    offset = args.offset * 1e-3
+    if args.kind == "step":
+        sig = Signal("step", args.amplitude * 1e-3, offset_m=offset)
+    else:
+        sig = Signal("sine", args.amplitude * 1e-3, args.frequency, offset_m=offset)
+    res = simulate(cfg, sig, args.duration, args.model)
+    fs = cfg.controller.rate_hz
+    out: dict[str, Any] = {
+        "kind": args.kind,
+        "model": args.model,
+        "amplitude_mm": args.amplitude,
+        "kp": cfg.controller.kp,
+        "ti_s": cfg.controller.ti_s,
+        "td_s": cfg.controller.td_s,
+        "load_mass_kg": cfg.load.mass_kg,
+        "duration_s": float(res.time[-1] + 1.0 / fs),
+        "samples": int(res.time.size),
+        "plant_substeps": res.meta["plant_substeps"],
+        "sim_wall_s": res.sim_wall_s,
+        "real_time_factor": float((res.time[-1] + 1.0 / fs) / max(res.sim_wall_s, 1e-12)),
+        "peak_position_mm": float(np.max(np.abs(res.position)) * 1e3),
+        "peak_velocity_mm_s": float(np.max(np.abs(res.velocity)) * 1e3),
+        "peak_acceleration_m_s2": float(np.max(np.abs(res.acceleration))),
+        "peak_valve_current_ma": float(np.max(np.abs(res.valve_current)) * 1e3),
+        "peak_load_pressure_mpa": float(np.max(np.abs(res.load_pressure)) * 1e-6),
+    }
+    if args.kind == "step":
+        m = step_metrics(res.time, res.position - offset, sig.amplitude_m)
+        out.update(m.to_json())
+        text = (
+            f"step {args.amplitude:g} mm, Kp {cfg.controller.kp:g}, {args.model}, "
+            f"{cfg.load.mass_kg:g} kg\n"
+            f"  rise time {_fmt(m.rise_time_s)} s, Sr {_fmt(m.response_speed_m_s * 1e3)} mm/s, "
+            f"overshoot {_fmt(m.overshoot_pct, '.3f')} %\n"
+            f"  settling {_fmt(m.settling_time_s)} s, steady-state error "
+            f"{_fmt(m.steady_state_error_pct, '.4f')} %, decay ratio {_fmt(m.decay_ratio)}"
+        )
+    else:
+        half = slice(res.time.size // 2, None)
+        he = harmonic_errors(res.reference[half], res.position[half], fs, args.frequency)
+        out.update(
+            {
+                "frequency_hz": args.frequency,
+                "main_harmonic_error_pct": he.main_harmonic_error_pct,
+                "static_error_pct": he.static_error_pct,
+                "thd_pct": he.thd_pct,
+                "phase_lag_deg": he.phase_lag_deg,
+                "achieved_amplitude_mm": he.response.fundamental * 1e3,
+                "periods_analysed": he.response.periods,
+                "harmonics": [
+                    {**h, "amplitude_mm": h.pop("amplitude") * 1e3}
+                    for h in he.response.significant(0.02)
+                ],
+            }
+        )
+        text = (
+            f"sine {args.frequency:g} Hz, {args.amplitude:g} mm, Kp {cfg.controller.kp:g}, "
+            f"{args.model}, {cfg.load.mass_kg:g} kg\n"
+            f"  achieved {he.response.fundamental * 1e3:.4f} mm, main-harmonic error "
+            f"{he.main_harmonic_error_pct:.4f} %, static error {he.static_error_pct:.4f} %\n"
+            f"  THD {he.thd_pct:.4f} %, phase lag {he.phase_lag_deg:.2f} deg "
+            f"({he.response.periods} periods analysed)"
+        )
+    text += (f"\n  simulated {out['duration_s']:g} s in {res.sim_wall_s * 1e3:.1f} ms "
+             f"({out['real_time_factor']:.0f}x real time)")
+    if args.out:
+        res.to_csv(args.out)
+        out["csv"] = args.out
+        text += f"\n  series: {args.out}"
+    if args.plot:
+        from hydromodal.plots import plot_run
+
+        plot_run(res, args.plot)
+        out["plot"] = args.plot
+        text += f"\n  plot: {args.plot}"
+    out["config"] = cfg.to_json_dict()
+    _emit(out, args.json, text)
+    return 0
+
+
+def cmd_gains(args: argparse.Namespace) -> int:
+    """Step responses at several Kp, linear and non-linear (Figs. 2.12-2.19)."""
+    from hydromodal.analysis.step import step_metrics
+    from hydromodal.control.params import Signal
+    from hydromodal.sim import simulate, with_gains
+
+    _check_plot_path(args.plot)
+    base = _config(args)
+    sig = Signal("step", args.amplitude * 1e-3)
+    runs = []
+    for model in ("nonlinear", "linear"):
+        for kp in args.kp:
+            cfg = with_gains(base, kp=kp)
+            res = simulate(cfg, sig, args.duration, model)
+            m = step_metrics(res.time, res.position, sig.amplitude_m)
+            runs.append({"model": model, "kp": kp, **m.to_json(), "_res": res})
+    lines = [f"step {args.amplitude:g} mm, load {base.load.mass_kg:g} kg",
+             f"{'model':>10} {'Kp':>7} {'tr [s]':>9} {'Sr [mm/s]':>10} {'OS [%]':>8}"]
+    for r in runs:
+        lines.append(f"{r['model']:>10} {r['kp']:7.3g} {_fmt(r['rise_time_s']):>9} "
+                     f"{_fmt(r['response_speed_mm_s']):>10} {_fmt(r['overshoot_pct'], '.3f'):>8}")
+    if args.plot:
+        from hydromodal.plots import plot_gains
+
+        plot_gains([(r["model"], r["kp"], r["_res"]) for r in runs], args.amplitude, args.plot)
+        lines.append(f"plot: {args.plot}")
+    out = {"amplitude_mm": args.amplitude, "load_mass_kg": base.load.mass_kg,
+           "runs": [{k: v for k, v in r.items() if k != "_res"} for r in runs]}
+    if args.plot:
+        out["plot"] = args.plot
+    _emit(out, args.json, "\n".join(lines))
+    return 0
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    if args.json:
+        print(json.dumps(cfg.to_json_dict(), indent=2))
+    else:
+        print(cfg.to_toml(), end="")
+    return 0
+
+
+# ---- parser --------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``hydromodal`` command."""
+    p = argparse.ArgumentParser(
+        prog="hydromodal",
+        description="Servo-hydraulic exciter for modal analysis: model, simulate, analyse.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    mass = _number(0.0, 1e5)
+
+    m = sub.add_parser("model", help="poles, natural frequencies, Td limits (Tables 2.4, 2.5)")
+    m.add_argument("--load-mass", type=mass, metavar="KG")
+    m.add_argument("--config", metavar="F")
+    m.add_argument("--json", action="store_true")
+    m.add_argument("--plot", metavar="F.png")
+    m.set_defaults(func=cmd_model)
+
+    lim = sub.add_parser("limits", help="sine envelope: amplitude, Sp, Spc (Table 2.3)")
+    lim.add_argument("--max-accel", type=_number(0, 1e4, lo_open=True), default=5.0,
+                     metavar="M_S2")
+    lim.add_argument("--stroke-mm", type=_number(0, 2000, lo_open=True), metavar="MM",
+                     help="total stroke (default from the configuration)")
+    lim.add_argument("--freqs", default="2:10:0.5", metavar="START:STOP:STEP")
+    lim.add_argument("--config", metavar="F")
+    lim.add_argument("--json", action="store_true")
+    lim.set_defaults(func=cmd_limits)
+
+    s = sub.add_parser("simulate", help="closed-loop simulation on the digital twin")
+    ssub = s.add_subparsers(dest="kind", required=True)
+
+    def common(sp: argparse.ArgumentParser, gains_list: bool = False) -> None:
+        if gains_list:
+            sp.add_argument("--kp", type=_gain_list, required=True, metavar="K1,K2,...")
+        else:
+            sp.add_argument("--kp", type=_number(0, 1000), metavar="KP")
+            sp.add_argument("--ti", type=_number(0, lo_open=True, allow_inf=True), metavar="S",
+                            help="integral time (inf = none)")
+            sp.add_argument("--td", type=_number(0, 10), metavar="S")
+            sp.add_argument("--model", choices=("linear", "nonlinear"), default="nonlinear")
+            sp.add_argument("--offset", type=_number(-1000, 1000), default=0.0, metavar="MM")
+            sp.add_argument("--out", metavar="F.csv")
+        sp.add_argument("--load-mass", type=mass, metavar="KG")
+        sp.add_argument("--duration", type=_number(0, 3600, lo_open=True), metavar="S")
+        sp.add_argument("--config", metavar="F")
+        sp.add_argument("--json", action="store_true")
+        sp.add_argument("--plot", metavar="F.png")
+
+    st = ssub.add_parser("step", help="step response and its metrics (§2.3.3)")
+    st.add_argument("--amplitude", type=_number(0, 1000, lo_open=True), required=True,
+                    metavar="MM")
+    common(st)
+    st.set_defaults(func=cmd_simulate)
+    sn = ssub.add_parser("sine", help="sine response and its harmonic errors (eq. 2.21-2.22)")
+    sn.add_argument("--frequency", type=_number(0, 1000, lo_open=True), required=True,
+                    metavar="HZ")
+    sn.add_argument("--amplitude", type=_number(0, 1000, lo_open=True), required=True,
+                    metavar="MM")
+    common(sn)
+    sn.set_defaults(func=cmd_simulate)
+    g = ssub.add_parser("gains", help="step responses at several Kp, linear vs non-linear")
+    g.add_argument("--amplitude", type=_number(0, 1000, lo_open=True), required=True,
+                   metavar="MM")
+    common(g, gains_list=True)
+    g.set_defaults(func=cmd_gains)
+
+    c = sub.add_parser("config", help="print the (validated) configuration as TOML")
+    c.add_argument("--config", metavar="F")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_config)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hydromodal`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except HydromodalError as exc:
+        print(f"hydromodal: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("hydromodal: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

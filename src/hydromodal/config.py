@@ -1,0 +1,351 @@
+"""Rig configuration: one validated record, TOML in and out, SI units inside.
+
+Every field carries its unit in its name (``_m``, ``_pa``, ``_hz`` ...).  The defaults
+are the parameters of thesis Appendix A-I and the rig of §2.4.1 / chapter 3; values
+the thesis does not give are marked ``not in thesis`` below and explained in
+``docs/model-notes.md``.
+
+Invalid input is refused with :class:`ConfigError`, whose message names the file,
+the section and field and the limit that was broken.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from hydromodal.errors import ConfigError
+
+
+@dataclass
+class Actuator:
+    """Double-acting, double-rod cylinder (MTS 242.25 class), eq. 1.6-1.16."""
+
+    area_1_m2: float = 5.9e-4
+    area_2_m2: float = 5.9e-4
+    chamber_volume_m3: float = 5.9e-5
+    piston_mass_kg: float = 9.0
+    #: Total travel.  The thesis's "103 mm maximum stroke" (Fig. 2.11) is read as the
+    #: largest displacement from the centred position (eq. 1.6), so the total travel is
+    #: 206 mm and the 90 mm-amplitude sines of Table 4.2 fit (docs/model-notes.md).
+    stroke_m: float = 0.206
+    double_rod: bool = True
+
+
+@dataclass
+class Load:
+    """Attached load as mass-spring-damper (eq. 1.14)."""
+
+    mass_kg: float = 0.0
+    stiffness_n_m: float = 0.0
+    damping_n_s_m: float = 0.0
+
+
+@dataclass
+class Hydraulics:
+    """Oil supply and leakage (eq. 1.1-1.13, §3.1.5)."""
+
+    supply_pressure_pa: float = 20.7e6
+    supply_pressure_min_pa: float = 20.0e6
+    supply_pressure_max_pa: float = 31.0e6
+    return_pressure_pa: float = 0.0
+    bulk_modulus_pa: float = 1.8e9
+    external_leakage_m5_n_s: float = 2.11e-11
+    internal_leakage_m5_n_s: float = 2.11e-11
+
+
+@dataclass
+class Servovalve:
+    """Two-stage flapper-nozzle servovalve (MTS 252.25 class), eq. 1.17-1.20."""
+
+    rated_flow_m3_s: float = 9.0e-4
+    rated_pressure_pa: float = 6.89e6
+    saturation_current_a: float = 0.05
+    natural_frequency_hz: float = 70.0
+    #: not in thesis: Table 2.4 shows a complex pair of magnitude 70 Hz; 0.7 is the
+    #: usual second-order fit of a two-stage valve's catalogue Bode plot (eq. 1.17).
+    damping_ratio: float = 0.7
+
+
+@dataclass
+class Transducer:
+    """LVDT and its conditioner (LDM-1000, ±5 V over the stroke, eq. 2.10)."""
+
+    output_min_v: float = -5.0
+    output_max_v: float = 5.0
+    filter_cutoff_hz: float = 100.0
+    #: not in thesis: order of the 100 Hz low-pass Butterworth (1 or 2).
+    filter_order: int = 2
+
+
+@dataclass
+class Amplifier:
+    """Servo amplifier AX 178 (±10 V in, ±50 mA out, eq. 2.11)."""
+
+    input_min_v: float = -10.0
+    input_max_v: float = 10.0
+    output_min_a: float = -0.05
+    output_max_a: float = 0.05
+
+
+@dataclass
+class Daq:
+    """Analog I/O ranges (C-RIO 9263 AO, 9205 AI)."""
+
+    ao_min_v: float = -10.0
+    ao_max_v: float = 10.0
+    ai_min_v: float = -10.0
+    ai_max_v: float = 10.0
+
+
+@dataclass
+class Controller:
+    """PID of eq. 2.2 and its execution rate."""
+
+    rate_hz: float = 5000.0
+    kp: float = 1.0
+    ti_s: float = math.inf
+    td_s: float = 0.0
+    #: not in thesis: derivative filter, time constant Td/N (Astrom & Hagglund, N = 10).
+    derivative_filter_n: float = 10.0
+    #: "error" (eq. 2.2 literally) or "measurement" (no derivative kick on steps).
+    derivative_on: str = "error"
+    #: not in thesis: RK4 sub-steps of the plant per controller tick in simulation;
+    #: 0 = automatic (smallest count with h * max|pole| <= 1.5, inside RK4's stability).
+    plant_substeps: int = 0
+
+
+@dataclass
+class RigConfig:
+    """The whole rig: every parameter in SI units."""
+
+    actuator: Actuator = field(default_factory=Actuator)
+    load: Load = field(default_factory=Load)
+    hydraulics: Hydraulics = field(default_factory=Hydraulics)
+    servovalve: Servovalve = field(default_factory=Servovalve)
+    transducer: Transducer = field(default_factory=Transducer)
+    amplifier: Amplifier = field(default_factory=Amplifier)
+    daq: Daq = field(default_factory=Daq)
+    controller: Controller = field(default_factory=Controller)
+
+    # ---- derived quantities (thesis notation) -------------------------------------
+    @property
+    def stroke_min_m(self) -> float:
+        """Lower end stop, eq. 2.13 (actuator centred at 0, eq. 1.6)."""
+        return -0.5 * self.actuator.stroke_m
+
+    @property
+    def stroke_max_m(self) -> float:
+        """Upper end stop, eq. 2.13."""
+        return 0.5 * self.actuator.stroke_m
+
+    @property
+    def kw_v_m(self) -> float:
+        """Transducer sensitivity K_w, eq. 2.10."""
+        t = self.transducer
+        return (t.output_max_v - t.output_min_v) / (self.stroke_max_m - self.stroke_min_m)
+
+    @property
+    def ksa_a_v(self) -> float:
+        """Servo amplifier gain K_sa, eq. 2.11."""
+        a = self.amplifier
+        return (a.output_max_a - a.output_min_a) / (a.input_max_v - a.input_min_v)
+
+    @property
+    def ksv_m3_s_a(self) -> float:
+        """Servovalve gain K_SV = Q_r / I_sat, eq. 1.18."""
+        return self.servovalve.rated_flow_m3_s / self.servovalve.saturation_current_a
+
+    def with_load_mass(self, mass_kg: float) -> RigConfig:
+        """Copy with another attached load mass (validated)."""
+        new = dataclasses.replace(self, load=dataclasses.replace(self.load, mass_kg=mass_kg))
+        new.validate()
+        return new
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict (TOML/JSON ready; infinities kept as float)."""
+        return {f.name: dataclasses.asdict(getattr(self, f.name)) for f in fields(self)}
+
+    def to_json_dict(self) -> dict[str, dict[str, Any]]:
+        """As :meth:`to_dict` with infinities written as the string ``"inf"``."""
+        out = self.to_dict()
+        for sec in out.values():
+            for k, v in sec.items():
+                if isinstance(v, float) and math.isinf(v):
+                    sec[k] = "inf" if v > 0 else "-inf"
+        return out
+
+    def to_toml(self) -> str:
+        """TOML text that :func:`load_config` reads back to an equal configuration."""
+        return tomli_w.dumps(self.to_dict())
+
+    def save(self, path: str | Path) -> None:
+        """Write the configuration as TOML."""
+        Path(path).write_text(self.to_toml())
+
+    # ---- validation ---------------------------------------------------------------
+    def validate(self, source: str = "configuration") -> None:
+        """Check every field; raise :class:`ConfigError` naming field and limit."""
+        for sec in fields(self):
+            obj = getattr(self, sec.name)
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                where = f"{source}: [{sec.name}] {f.name}"
+                if isinstance(v, bool) or isinstance(v, str):
+                    continue
+                if not isinstance(v, int | float):
+                    raise ConfigError(f"{where} = {v!r} is not a number")
+                if math.isnan(v):
+                    raise ConfigError(f"{where} is NaN")
+                if math.isinf(v) and (sec.name, f.name) != ("controller", "ti_s"):
+                    raise ConfigError(f"{where} is infinite")
+
+        def need(cond: bool, sec: str, name: str, limit: str) -> None:
+            if not cond:
+                val = getattr(getattr(self, sec), name)
+                raise ConfigError(f"{source}: [{sec}] {name} = {val!r} breaks the limit {limit}")
+
+        a, ld, h, sv = self.actuator, self.load, self.hydraulics, self.servovalve
+        t, amp, d, c = self.transducer, self.amplifier, self.daq, self.controller
+        for name in ("area_1_m2", "area_2_m2", "chamber_volume_m3", "stroke_m"):
+            need(getattr(a, name) > 0, "actuator", name, "> 0")
+        need(a.piston_mass_kg > 0, "actuator", "piston_mass_kg", "> 0")
+        need(a.stroke_m <= 2.0, "actuator", "stroke_m", "<= 2.0 m")
+        for name in ("mass_kg", "stiffness_n_m", "damping_n_s_m"):
+            need(getattr(ld, name) >= 0, "load", name, ">= 0")
+        need(ld.mass_kg <= 1.0e5, "load", "mass_kg", "<= 100000 kg")
+        need(h.supply_pressure_min_pa > 0, "hydraulics", "supply_pressure_min_pa", "> 0")
+        need(
+            h.supply_pressure_max_pa > h.supply_pressure_min_pa,
+            "hydraulics",
+            "supply_pressure_max_pa",
+            f"> supply_pressure_min_pa = {h.supply_pressure_min_pa:g} Pa",
+        )
+        need(
+            h.supply_pressure_min_pa <= h.supply_pressure_pa <= h.supply_pressure_max_pa,
+            "hydraulics",
+            "supply_pressure_pa",
+            f"[{h.supply_pressure_min_pa:g}, {h.supply_pressure_max_pa:g}] Pa (§3.1.5: 20-31 MPa)",
+        )
+        need(
+            0 <= h.return_pressure_pa < h.supply_pressure_pa,
+            "hydraulics",
+            "return_pressure_pa",
+            "[0, supply_pressure_pa)",
+        )
+        need(h.bulk_modulus_pa > 0, "hydraulics", "bulk_modulus_pa", "> 0")
+        for name in ("external_leakage_m5_n_s", "internal_leakage_m5_n_s"):
+            need(getattr(h, name) >= 0, "hydraulics", name, ">= 0")
+        for name in ("rated_flow_m3_s", "rated_pressure_pa", "saturation_current_a"):
+            need(getattr(sv, name) > 0, "servovalve", name, "> 0")
+        need(sv.natural_frequency_hz > 0, "servovalve", "natural_frequency_hz", "> 0")
+        need(0 < sv.damping_ratio <= 5, "servovalve", "damping_ratio", "(0, 5]")
+        need(
+            t.output_max_v > t.output_min_v, "transducer", "output_max_v", "> output_min_v"
+        )
+        need(t.filter_order in (1, 2), "transducer", "filter_order", "1 or 2")
+        need(
+            0 < t.filter_cutoff_hz < 0.45 * c.rate_hz,
+            "transducer",
+            "filter_cutoff_hz",
+            f"(0, {0.45 * c.rate_hz:g}) Hz (below Nyquist of controller.rate_hz)",
+        )
+        need(amp.input_max_v > amp.input_min_v, "amplifier", "input_max_v", "> input_min_v")
+        need(amp.output_max_a > amp.output_min_a, "amplifier", "output_max_a", "> output_min_a")
+        need(
+            abs(amp.output_max_a) <= sv.saturation_current_a * 1.5
+            and abs(amp.output_min_a) <= sv.saturation_current_a * 1.5,
+            "amplifier",
+            "output_max_a",
+            f"|I| <= 1.5 x servovalve.saturation_current_a = {1.5 * sv.saturation_current_a:g} A",
+        )
+        need(d.ao_max_v > d.ao_min_v, "daq", "ao_max_v", "> ao_min_v")
+        need(d.ai_max_v > d.ai_min_v, "daq", "ai_max_v", "> ai_min_v")
+        need(
+            d.ai_min_v <= t.output_min_v and t.output_max_v <= d.ai_max_v,
+            "transducer",
+            "output_max_v",
+            f"inside the AI range [{d.ai_min_v:g}, {d.ai_max_v:g}] V",
+        )
+        need(100.0 <= c.rate_hz <= 100_000.0, "controller", "rate_hz", "[100, 100000] Hz")
+        need(0 <= c.kp <= 1000, "controller", "kp", "[0, 1000]")
+        need(c.ti_s > 0, "controller", "ti_s", "> 0 (inf for no integral action)")
+        need(0 <= c.td_s <= 10, "controller", "td_s", "[0, 10] s")
+        need(1 <= c.derivative_filter_n <= 1000, "controller", "derivative_filter_n", "[1, 1000]")
+        need(
+            c.derivative_on in ("error", "measurement"),
+            "controller",
+            "derivative_on",
+            "'error' or 'measurement'",
+        )
+        need(0 <= c.plant_substeps <= 100, "controller", "plant_substeps", "[0, 100]")
+
+
+def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
+    cfg = RigConfig()
+    known = {f.name: f for f in fields(RigConfig)}
+    for sec_name, sec_val in data.items():
+        if sec_name not in known:
+            raise ConfigError(
+                f"{source}: unknown section [{sec_name}] (known: {', '.join(known)})"
+            )
+        if not isinstance(sec_val, dict):
+            raise ConfigError(f"{source}: [{sec_name}] must be a table")
+        obj = getattr(cfg, sec_name)
+        sec_fields = {f.name: f for f in fields(obj)}
+        for key, val in sec_val.items():
+            if key not in sec_fields:
+                raise ConfigError(
+                    f"{source}: unknown key [{sec_name}] {key} "
+                    f"(known: {', '.join(sec_fields)})"
+                )
+            default = getattr(obj, key)
+            where = f"{source}: [{sec_name}] {key}"
+            if isinstance(default, bool):
+                if not isinstance(val, bool):
+                    raise ConfigError(f"{where} = {val!r} must be true or false")
+            elif isinstance(default, str):
+                if not isinstance(val, str):
+                    raise ConfigError(f"{where} = {val!r} must be a string")
+            elif isinstance(default, int):
+                if isinstance(val, bool) or not isinstance(val, int | float) or val != int(val):
+                    raise ConfigError(f"{where} = {val!r} must be an integer")
+                val = int(val)
+            else:
+                if isinstance(val, str) and val.strip().lower() in ("inf", "+inf", "infinity"):
+                    val = math.inf
+                if isinstance(val, bool) or not isinstance(val, int | float):
+                    raise ConfigError(f"{where} = {val!r} must be a number")
+                val = float(val)
+            setattr(obj, key, val)
+    cfg.validate(source)
+    return cfg
+
+
+def config_from_dict(data: dict[str, Any], source: str = "configuration") -> RigConfig:
+    """Build and validate a configuration from a nested mapping (unknown keys refused)."""
+    return _from_mapping(data, source)
+
+
+def load_config(path: str | Path | None) -> RigConfig:
+    """Read and validate a TOML rig configuration; ``None`` gives the defaults."""
+    if path is None:
+        cfg = RigConfig()
+        cfg.validate("default configuration")
+        return cfg
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read configuration ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return _from_mapping(data, str(p))

@@ -1,0 +1,192 @@
+"""Compiled time-domain plant: linear (eq. 1.27-1.31) and non-linear (eq. 1.52-1.56).
+
+The two models differ only in the valve flow law, so one right-hand side serves both:
+
+* linear: ``Q_L = Q_NL - C°_H Pl`` with the linearised slope of eq. 1.24 inside C°_H;
+* non-linear: ``Q_L = Q_NL sqrt((Ps - sgn(Q_NL) Pl) / Ps) - C°_1 Pl`` — the square-root
+  law of eq. 1.20/1.54 applied per flow direction, leakage C°_1 only (the linearised
+  slope in C°_H is what the square root replaces; docs/model-notes.md).
+
+Saturations of eq. 2.13-2.15 (end stops, ``|Pl| <= Ps``, ``|I| <= Isat``) are applied
+by :func:`plant_step`.  Parameters live in a flat float array (indices ``P_*``) so that
+the functions compile with numba and run allocation-free.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hydromodal.config import RigConfig
+from hydromodal.plant.linear import coefficients
+
+# ---- parameter layout ------------------------------------------------------------
+P_M = 0  # M° [kg]
+P_CL = 1  # load damping [N s/m]
+P_KL = 2  # load stiffness [N/m]
+P_AH1 = 3
+P_AH2 = 4
+P_B2V0 = 5  # 2 beta / V0
+P_C1 = 6
+P_CH = 7
+P_C2 = 8
+P_PS = 9  # supply minus return pressure [Pa]
+P_KSV = 10
+P_WSV = 11  # rad/s
+P_DSV = 12
+P_ISAT = 13
+P_XMIN = 14
+P_XMAX = 15
+P_NONLIN = 16  # 1.0 non-linear flow law, 0.0 linear
+P_OIL = 17  # 1.0 manifold open (oil supplied), 0.0 closed
+N_PLANT_PARAMS = 18
+
+# ---- state layout (eq. 1.25 state vector) ----------------------------------------
+Z_V, Z_X, Z_PL, Z_DQ, Z_Q = 0, 1, 2, 3, 4
+N_PLANT_STATES = 5
+
+MODELS = ("linear", "nonlinear")
+
+
+def substeps(cfg: RigConfig, rho_h_max: float = 1.5) -> int:
+    """RK4 sub-steps per controller tick: the configured count, or the automatic one.
+
+    Automatic: the smallest ``n`` with ``(dt / n) * max|pole| <= rho_h_max`` where the
+    poles are those of the linear model (the fastest is the upper hydraulic pole).
+    RK4's stability interval on the negative real axis is 2.785, so 1.5 keeps a margin;
+    ``tests/test_sim.py`` checks the accuracy against ``solve_ivp``.
+    """
+    n = cfg.controller.plant_substeps
+    if n > 0:
+        return n
+    from hydromodal.plant.linear import pole_summary
+
+    rho = float(np.max(np.abs(pole_summary(cfg).poles)))
+    dt = 1.0 / cfg.controller.rate_hz
+    return max(1, math.ceil(dt * rho / rho_h_max))
+
+
+def plant_params(cfg: RigConfig, model: str = "nonlinear") -> np.ndarray:
+    """Flat parameter array for the compiled plant."""
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, not {model!r}")
+    k = coefficients(cfg)
+    p = np.zeros(N_PLANT_PARAMS)
+    p[P_M] = k.m_total
+    p[P_CL] = cfg.load.damping_n_s_m
+    p[P_KL] = cfg.load.stiffness_n_m
+    p[P_AH1] = k.a_h1
+    p[P_AH2] = k.a_h2
+    p[P_B2V0] = k.beta2_v0
+    p[P_C1] = k.c_1
+    p[P_CH] = k.c_h
+    p[P_C2] = k.c_2
+    p[P_PS] = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
+    p[P_KSV] = k.k_sv
+    p[P_WSV] = k.omega_sv
+    p[P_DSV] = k.delta_sv
+    p[P_ISAT] = cfg.servovalve.saturation_current_a
+    p[P_XMIN] = cfg.stroke_min_m
+    p[P_XMAX] = cfg.stroke_max_m
+    p[P_NONLIN] = 1.0 if model == "nonlinear" else 0.0
+    p[P_OIL] = 1.0
+    return p
+
+
+@njit(cache=True, inline="always")
+def _rhs(v, x, pl, dq, q, current, p):
+    ps = p[P_PS]
+    acc = (-p[P_CL] * v - p[P_KL] * x + pl * p[P_AH1] + ps * p[P_AH2]) / p[P_M]
+    if p[P_NONLIN] > 0.5:
+        if ps > 0.0:
+            sgn = 1.0 if q >= 0.0 else -1.0
+            arg = (ps - sgn * pl) / ps
+            if arg < 0.0:
+                arg = 0.0
+            flow = q * math.sqrt(arg)
+        else:
+            flow = 0.0
+        leak = p[P_C1] * pl
+    else:
+        flow = q
+        leak = p[P_CH] * pl
+    flow *= p[P_OIL]
+    dpl = p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+    w = p[P_WSV]
+    ddq = -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * current
+    return acc, v, dpl, ddq, dq
+
+
+@njit(cache=True)
+def rhs(z, current, p, dz):
+    """Right-hand side ``dz = f(z, I)`` (eq. 1.27-1.31 or 1.52-1.56) into ``dz``."""
+    a, b, c, d, e = _rhs(z[0], z[1], z[2], z[3], z[4], current, p)
+    dz[0] = a
+    dz[1] = b
+    dz[2] = c
+    dz[3] = d
+    dz[4] = e
+
+
+@njit(cache=True)
+def clamp_current(current, p):
+    """Torque-motor saturation ``|I| <= Isat`` (eq. 2.15)."""
+    isat = p[P_ISAT]
+    if current > isat:
+        return isat
+    if current < -isat:
+        return -isat
+    return current
+
+
+@njit(cache=True)
+def plant_step(z, p, current, dt, nsub):
+    """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
+
+    After every sub-step the saturations of eq. 2.13-2.14 are applied: at an end stop
+    the piston stops (inelastic contact) and ``|Pl| <= Ps``.
+    """
+    i = clamp_current(current, p)
+    h = dt / nsub
+    v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
+    ps = p[P_PS]
+    for _ in range(nsub):
+        k1 = _rhs(v, x, pl, dq, q, i, p)
+        k2 = _rhs(v + 0.5 * h * k1[0], x + 0.5 * h * k1[1], pl + 0.5 * h * k1[2],
+                  dq + 0.5 * h * k1[3], q + 0.5 * h * k1[4], i, p)
+        k3 = _rhs(v + 0.5 * h * k2[0], x + 0.5 * h * k2[1], pl + 0.5 * h * k2[2],
+                  dq + 0.5 * h * k2[3], q + 0.5 * h * k2[4], i, p)
+        k4 = _rhs(v + h * k3[0], x + h * k3[1], pl + h * k3[2], dq + h * k3[3],
+                  q + h * k3[4], i, p)
+        s = h / 6.0
+        v += s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        x += s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        pl += s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        dq += s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        q += s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        if x > p[P_XMAX]:
+            x = p[P_XMAX]
+            if v > 0.0:
+                v = 0.0
+        elif x < p[P_XMIN]:
+            x = p[P_XMIN]
+            if v < 0.0:
+                v = 0.0
+        if pl > ps:
+            pl = ps
+        elif pl < -ps:
+            pl = -ps
+    z[0] = v
+    z[1] = x
+    z[2] = pl
+    z[3] = dq
+    z[4] = q
+
+
+@njit(cache=True)
+def acceleration(z, p, current):
+    """Piston acceleration at state ``z`` (eq. 1.27 / 1.52)."""
+    a, _, _, _, _ = _rhs(z[0], z[1], z[2], z[3], z[4], clamp_current(current, p), p)
+    return a
