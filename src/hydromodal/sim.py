@@ -101,7 +101,9 @@ class SimResult:
         """Write every series as CSV with a unit row in the header names."""
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow([f"{n}_{u.replace('/', '_per_').replace('^', '')}" for n, u in zip(FIELDS, UNITS, strict=True)])
+            names = [f"{n}_{u.replace('/', '_per_').replace('^', '')}"
+                     for n, u in zip(FIELDS, UNITS, strict=True)]
+            w.writerow(names)
             w.writerows(self.data.T.tolist())
 
 

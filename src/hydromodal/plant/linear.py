@@ -130,7 +130,9 @@ def g12_eq_1_41(cfg: RigConfig) -> ct.TransferFunction:
     wh, dh = omega_h(cfg), delta_h(cfg)
     ws, ds = k.omega_sv, k.delta_sv
     num = [k.k_sv / k.a_h1]
-    den = np.polymul([1.0, 0.0], np.polymul([1 / wh**2, 2 * dh / wh, 1.0], [1 / ws**2, 2 * ds / ws, 1.0]))
+    hyd = [1 / wh**2, 2 * dh / wh, 1.0]
+    valve = [1 / ws**2, 2 * ds / ws, 1.0]
+    den = np.polymul([1.0, 0.0], np.polymul(hyd, valve))
     return ct.tf(num, den, name="G12_eq1.41")
 
 
