@@ -26,7 +26,6 @@ from hydromodal.plant.compiled import (
     Z_PL,
     Z_V,
     Z_X,
-    acceleration,
     clamp_current,
     plant_params,
     plant_step,
@@ -76,9 +75,8 @@ def run_block(cs, cp, z, pp, n_ticks, nsub, out, start):
         out[O_I, j] = i
         out[O_PL, j] = z[Z_PL]
         out[O_V, j] = z[Z_V]
-        out[O_A, j] = acceleration(z, pp, i)
         out[O_X, j] = z[Z_X]
-        plant_step(z, pp, i, dt, nsub)
+        out[O_A, j] = plant_step(z, pp, i, dt, nsub)
 
 
 @dataclass

@@ -23,7 +23,7 @@ class Harmonics:
     frequency_hz: float
     static: float  #: H(0)
     amplitudes: np.ndarray  #: H(n f0), n = 1..N (index 0 is the fundamental)
-    phases_rad: np.ndarray  #: phase of each harmonic (sine reference)
+    phases_rad: np.ndarray  #: phase of each harmonic, ``a sin(n w t + phi)``, t from record start
     periods: int  #: whole periods analysed
     samples: int
 
@@ -67,7 +67,7 @@ def harmonics(x: np.ndarray, fs: float, f0: float, n_harmonics: int = 10) -> Har
     n_harmonics = max(1, min(n_harmonics, int(0.5 * fs / f0) - 1))
     win = whole_periods_window(x.size, fs, f0)
     seg = x[win]
-    t = np.arange(seg.size) / fs
+    t = (win.start + np.arange(seg.size)) / fs  # phases refer to the record's start
     cols = [np.ones_like(t)]
     for n in range(1, n_harmonics + 1):
         w = 2 * math.pi * n * f0 * t

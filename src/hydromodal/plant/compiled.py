@@ -146,14 +146,18 @@ def plant_step(z, p, current, dt, nsub):
     """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
 
     After every sub-step the saturations of eq. 2.13-2.14 are applied: at an end stop
-    the piston stops (inelastic contact) and ``|Pl| <= Ps``.
+    the piston stops (inelastic contact) and ``|Pl| <= Ps``.  Returns the acceleration
+    at the start of the step (the first RK4 stage, eq. 1.27 / 1.52).
     """
     i = clamp_current(current, p)
     h = dt / nsub
     v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
     ps = p[P_PS]
-    for _ in range(nsub):
+    acc0 = 0.0
+    for n in range(nsub):
         k1 = _rhs(v, x, pl, dq, q, i, p)
+        if n == 0:
+            acc0 = k1[0]
         k2 = _rhs(v + 0.5 * h * k1[0], x + 0.5 * h * k1[1], pl + 0.5 * h * k1[2],
                   dq + 0.5 * h * k1[3], q + 0.5 * h * k1[4], i, p)
         k3 = _rhs(v + 0.5 * h * k2[0], x + 0.5 * h * k2[1], pl + 0.5 * h * k2[2],
@@ -183,6 +187,7 @@ def plant_step(z, p, current, dt, nsub):
     z[2] = pl
     z[3] = dq
     z[4] = q
+    return acc0
 
 
 @njit(cache=True)

@@ -133,7 +133,7 @@ def g12_eq_1_41(cfg: RigConfig) -> ct.TransferFunction:
     hyd = [1 / wh**2, 2 * dh / wh, 1.0]
     valve = [1 / ws**2, 2 * ds / ws, 1.0]
     den = np.polymul([1.0, 0.0], np.polymul(hyd, valve))
-    return ct.tf(num, den, name="G12_eq1.41")
+    return ct.tf(num, den, name="G12_eq1_41")
 
 
 def omega_h(cfg: RigConfig) -> float:

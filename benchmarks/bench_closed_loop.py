@@ -1,0 +1,87 @@
+"""Closed-loop simulator speed: compiled block loop vs scipy ``solve_ivp`` (LSODA).
+
+Case (issue 2): 10 s non-linear closed-loop sine, 2 Hz, 31.66 mm, P-only Kp = 1, 0 kg,
+controller at 5 kHz.  The peer runs the same controller tick (compiled) and integrates the
+same plant right-hand side between ticks with LSODA at tolerances chosen to give the same
+accuracy as ours against a DOP853 reference at rtol 1e-12.  Prints figures; asserts
+nothing.
+
+Run: ``.venv/bin/python benchmarks/bench_closed_loop.py [--peer-seconds S]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from hydromodal.config import RigConfig
+from hydromodal.control.acquisition import position_to_volts
+from hydromodal.control.params import Signal, controller_params, controller_state
+from hydromodal.control.tick import amplifier, tick
+from hydromodal.plant.compiled import clamp_current, plant_params, rhs
+from hydromodal.sim import simulate, with_gains
+
+
+def peer(cfg: RigConfig, sig: Signal, duration: float, method: str, rtol: float,
+         atol: float) -> tuple[np.ndarray, float]:
+    """Same loop, plant by solve_ivp between ticks."""
+    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, "nonlinear"), controller_state()
+    dt = 1.0 / cfg.controller.rate_hz
+    n = int(round(duration * cfg.controller.rate_hz))
+    z, xs, dz = np.zeros(5), np.empty(n), np.zeros(5)
+
+    def f(_t, y, i):
+        rhs(y, i, pp, dz)
+        return dz.copy()
+
+    t0 = time.perf_counter()
+    for k in range(n):
+        xs[k] = z[1]
+        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp)), cp), pp)
+        z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
+    return xs, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--peer-seconds", type=float, default=2.0,
+                    help="simulated seconds for the (slow) peer runs; the ratio is per second")
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+
+    cfg = with_gains(RigConfig(), kp=1.0)
+    sig = Signal("sine", 0.03166, 2.0)
+    duration = 10.0
+    simulate(cfg, sig, 0.01)  # compile / load cache
+    walls = [simulate(cfg, sig, duration, "nonlinear").sim_wall_s for _ in range(args.repeat)]
+    ours = min(walls)
+    print(f"machine: {os.cpu_count()} cores; hydromodal block loop, one core")
+    print(f"case: 10 s non-linear closed-loop sine 2 Hz 31.66 mm, Kp 1, 0 kg, 5 kHz "
+          f"({int(duration * 5000)} ticks)")
+    print(f"hydromodal: best {ours * 1e3:.2f} ms, median {np.median(walls) * 1e3:.2f} ms "
+          f"-> {duration / ours:.0f}x real time (best), "
+          f"{duration / np.median(walls):.0f}x (median)")
+
+    # Accuracy of both against a tight DOP853 reference on the peer window.
+    T = args.peer_seconds
+    ref, _ = peer(cfg, sig, T, "DOP853", 1e-12, 1e-16)
+    res = simulate(cfg, sig, T, "nonlinear")
+    err_ours = float(np.max(np.abs(res.position - ref)))
+    print(f"accuracy vs DOP853 (rtol 1e-12) over {T:g} s: hydromodal max |dx| = "
+          f"{err_ours * 1e9:.3f} nm")
+    for rtol, atol in ((1e-6, 1e-9), (1e-8, 1e-11), (1e-10, 1e-13)):
+        xs, wall = peer(cfg, sig, T, "LSODA", rtol, atol)
+        err = float(np.max(np.abs(xs - ref)))
+        per_s_peer = wall / T
+        per_s_ours = ours / duration
+        print(f"LSODA rtol {rtol:g} atol {atol:g}: {wall:.2f} s for {T:g} s simulated "
+              f"({T / wall:.2f}x real time), max |dx| = {err * 1e9:.3f} nm; "
+              f"hydromodal is {per_s_peer / per_s_ours:.0f}x faster")
+
+
+if __name__ == "__main__":
+    main()

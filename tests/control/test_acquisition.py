@@ -1,0 +1,51 @@
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
+from hydromodal.control.acquisition import (
+    clamp_conditioner,
+    lowpass,
+    position_to_volts,
+    volts_to_position,
+)
+from hydromodal.control.params import controller_params, controller_state
+
+
+def test_volts_and_metres_are_inverse_eq_2_10():
+    cp = controller_params(RigConfig())
+    for x in (-0.103, -0.01, 0.0, 0.05, 0.103):
+        assert volts_to_position(position_to_volts(x, cp), cp) == pytest.approx(x, abs=1e-15)
+    assert position_to_volts(0.103, cp) == pytest.approx(5.0)
+    assert position_to_volts(-0.103, cp) == pytest.approx(-5.0)
+
+
+def test_conditioner_clamp():
+    cp = controller_params(RigConfig())
+    assert clamp_conditioner(7.0, cp) == 5.0
+    assert clamp_conditioner(-9.0, cp) == -5.0
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_lowpass_dc_gain_and_minus_3db_at_cutoff(order):
+    cfg = RigConfig()
+    cfg.transducer.filter_order = order
+    cp = controller_params(cfg)
+    fs = cfg.controller.rate_hz
+    for f, expect in ((1.0, 1.0), (100.0, 1 / math.sqrt(2))):
+        cs = controller_state()
+        t = np.arange(int(fs * 2)) / fs
+        x = np.sin(2 * math.pi * f * t)
+        y = np.array([lowpass(v, cs, cp, k == 0) for k, v in enumerate(x)])
+        tail = y[len(y) // 2 :]
+        assert np.max(np.abs(tail)) == pytest.approx(expect, rel=2e-3)
+
+
+def test_lowpass_starts_at_rest_on_first_sample():
+    cp = controller_params(RigConfig())
+    cs = controller_state()
+    assert lowpass(2.5, cs, cp, True) == pytest.approx(2.5)
+    assert lowpass(2.5, cs, cp, False) == pytest.approx(2.5)
+    assert cs[L.S_FY1] == pytest.approx(2.5)

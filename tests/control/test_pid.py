@@ -1,0 +1,70 @@
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
+from hydromodal.control.params import controller_params, controller_state
+from hydromodal.control.pid import pid_update
+
+
+def _cp(kp=2.0, ti=math.inf, td=0.0, on="error"):
+    cfg = RigConfig()
+    cfg.controller.kp, cfg.controller.ti_s, cfg.controller.td_s = kp, ti, td
+    cfg.controller.derivative_on = on
+    return controller_params(cfg)
+
+
+def test_proportional_only_is_kp_times_error():
+    cp, cs = _cp(kp=3.0), controller_state()
+    assert pid_update(cs, cp, 0.5, 0.0, True) == pytest.approx(1.5)
+    assert pid_update(cs, cp, -0.25, 0.0, False) == pytest.approx(-0.75)
+
+
+def test_integral_accumulates_kp_over_ti():
+    cp, cs = _cp(kp=2.0, ti=0.1), controller_state()
+    dt = cp[L.C_DT]
+    n = 1000
+    for k in range(n):
+        u = pid_update(cs, cp, 0.01, 0.0, k == 0)
+    # u = Kp e + Kp/Ti * e * (n - 1) dt  (integral updated after the output)
+    assert u == pytest.approx(2.0 * 0.01 * (1 + (n - 1) * dt / 0.1), rel=1e-9)
+
+
+def test_filtered_derivative_of_a_ramp_converges_to_kp_td_slope():
+    cp, cs = _cp(kp=2.0, td=0.003), controller_state()
+    dt = cp[L.C_DT]
+    rate = 5.0  # V/s
+    for k in range(2000):
+        u = pid_update(cs, cp, rate * k * dt, 0.0, k == 0)
+    e = rate * 1999 * dt
+    assert u == pytest.approx(2.0 * (e + 0.003 * rate), rel=1e-6)
+
+
+def test_derivative_on_measurement_has_no_kick_on_setpoint_step():
+    cp, cs = _cp(kp=1.0, td=0.01, on="measurement"), controller_state()
+    pid_update(cs, cp, 0.0, 0.0, True)
+    u = pid_update(cs, cp, 1.0, 0.0, False)  # reference stepped, measurement still
+    assert u == pytest.approx(1.0)
+    cp, cs = _cp(kp=1.0, td=0.01, on="error"), controller_state()
+    pid_update(cs, cp, 0.0, 0.0, True)
+    assert pid_update(cs, cp, 1.0, 0.0, False) > 1.0 + 5.0
+
+
+def test_output_clamped_to_ao_range_and_integral_does_not_wind_up():
+    cp, cs = _cp(kp=1.0, ti=0.01), controller_state()
+    for k in range(20000):  # 4 s of a large error
+        u = pid_update(cs, cp, 50.0, 0.0, k == 0)
+    assert u == cp[L.C_AO_MAX]
+    assert cs[L.S_I] <= cp[L.C_AO_MAX]
+    # error reverses: the output leaves saturation within a few ticks, not seconds
+    for _ in range(50):
+        u = pid_update(cs, cp, -1.0, 0.0, False)
+    assert u < cp[L.C_AO_MAX]
+
+
+def test_first_tick_has_no_derivative_kick():
+    cp, cs = _cp(kp=1.0, td=0.01), controller_state()
+    assert pid_update(cs, cp, 0.3, 0.0, True) == pytest.approx(0.3)
+    assert np.isfinite(cs[L.S_D])

@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+
+from hydromodal.config import RigConfig
+from hydromodal.plant.compiled import (
+    P_ISAT,
+    P_OIL,
+    P_PS,
+    P_XMAX,
+    clamp_current,
+    plant_params,
+    plant_step,
+    rhs,
+    substeps,
+)
+
+
+def _dpl(model, pl, q, v=0.0):
+    p = plant_params(RigConfig(), model)
+    z = np.array([v, 0.0, pl, 0.0, q])
+    dz = np.zeros(5)
+    rhs(z, 0.0, p, dz)
+    return dz[2], p
+
+
+def test_flow_laws_agree_at_zero_load_pressure():
+    a, _ = _dpl("linear", 0.0, 1e-4)
+    b, _ = _dpl("nonlinear", 0.0, 1e-4)
+    assert a == pytest.approx(b, rel=1e-12)
+
+
+def test_nonlinear_flow_law_per_direction_eq_1_20():
+    ps = plant_params(RigConfig())[P_PS]
+    pl = 0.5 * ps
+    k = plant_params(RigConfig())
+    b2v0, c1 = k[5], k[6]
+    # flow into the loaded chamber: reduced by sqrt((Ps - Pl)/Ps)
+    d_pos, _ = _dpl("nonlinear", pl, 1e-4)
+    assert d_pos / b2v0 + c1 * pl == pytest.approx(1e-4 * np.sqrt(0.5), rel=1e-12)
+    # reversed flow against the same pressure: enlarged by sqrt((Ps + Pl)/Ps)
+    d_neg, _ = _dpl("nonlinear", pl, -1e-4)
+    assert d_neg / b2v0 + c1 * pl == pytest.approx(-1e-4 * np.sqrt(1.5), rel=1e-12)
+
+
+def test_linear_flow_law_uses_c_h_slope_eq_1_24():
+    cfg = RigConfig()
+    k = plant_params(cfg, "linear")
+    pl = 1e6
+    d, _ = _dpl("linear", pl, 0.0)
+    assert d == pytest.approx(-k[5] * k[7] * pl)
+
+
+def test_manifold_closed_stops_valve_flow():
+    p = plant_params(RigConfig())
+    p[P_OIL] = 0.0
+    z = np.array([0.0, 0.0, 0.0, 0.0, 1e-4])
+    dz = np.zeros(5)
+    rhs(z, 0.05, p, dz)
+    assert dz[2] == 0.0
+
+
+def test_current_saturation_eq_2_15():
+    p = plant_params(RigConfig())
+    assert clamp_current(1.0, p) == p[P_ISAT]
+    assert clamp_current(-1.0, p) == -p[P_ISAT]
+    assert clamp_current(0.01, p) == 0.01
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_end_stops_eq_2_13_and_pressure_bound_eq_2_14(model):
+    p = plant_params(RigConfig(), model)
+    z = np.zeros(5)
+    xs = []
+    for _ in range(5000):  # 1 s at full current, open loop: runs into the stop
+        plant_step(z, p, 1.0, 2e-4, 1)
+        xs.append(z[1])
+        assert abs(z[2]) <= p[P_PS]
+    assert max(xs) <= p[P_XMAX]
+    assert z[1] == p[P_XMAX]
+    assert z[0] == 0.0
+
+
+def test_automatic_substeps_keep_rk4_stable():
+    cfg = RigConfig()
+    n = substeps(cfg)
+    from hydromodal.plant.linear import pole_summary
+
+    rho = np.max(np.abs(pole_summary(cfg).poles))
+    assert rho / cfg.controller.rate_hz / n <= 1.5
+    assert n >= 1

@@ -1,0 +1,134 @@
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hydromodal.analysis.harmonics import harmonic_errors
+from hydromodal.analysis.step import step_metrics
+from hydromodal.config import RigConfig
+from hydromodal.control.acquisition import position_to_volts
+from hydromodal.control.params import Signal, controller_params, controller_state
+from hydromodal.control.tick import amplifier, tick
+from hydromodal.errors import InputError
+from hydromodal.plant.compiled import clamp_current, plant_params, rhs
+from hydromodal.sim import FIELDS, simulate, with_gains
+
+
+def reference_solution(cfg, sig, model, duration):
+    """The same sampled-data loop with the plant solved by DOP853 at tight tolerances."""
+    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, model), controller_state()
+    dt = 1.0 / cfg.controller.rate_hz
+    n = int(round(duration * cfg.controller.rate_hz))
+    z, xs, dz = np.zeros(5), np.empty(n), np.zeros(5)
+
+    def f(_t, y, i):
+        rhs(y, i, pp, dz)
+        return dz.copy()
+
+    for k in range(n):
+        xs[k] = z[1]
+        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp)), cp), pp)
+        z = solve_ivp(f, (0, dt), z, method="DOP853", rtol=1e-12, atol=1e-16, args=(i,)).y[:, -1]
+    return xs
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+@pytest.mark.parametrize("mass", [0.0, 450.0])
+def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
+    cfg = with_gains(RigConfig().with_load_mass(mass), kp=8.0)
+    sig = Signal("step", 0.010)
+    res = simulate(cfg, sig, 0.15, model)
+    ref = reference_solution(cfg, sig, model, 0.15)
+    assert np.max(np.abs(res.position - ref)) < 1e-6
+    assert abs(res.position[-1]) > 0.009  # the step was actually made
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_table_4_1_shape_p_only(model):
+    """P-only: rise time independent of amplitude, Sr proportional, OS < 1 %, ess = 0."""
+    cfg = with_gains(RigConfig(), kp=1.0)
+    metrics = []
+    for a_mm in (5, 10, 20, 50):
+        res = simulate(cfg, Signal("step", a_mm * 1e-3), 2.5, model)
+        metrics.append((a_mm, step_metrics(res.time, res.position, a_mm * 1e-3)))
+    tr0 = metrics[0][1].rise_time_s
+    sr0 = metrics[0][1].response_speed_m_s
+    for a_mm, m in metrics:
+        assert m.rise_time_s == pytest.approx(tr0, rel=0.01)
+        assert m.response_speed_m_s == pytest.approx(sr0 * a_mm / 5, rel=0.01)
+        assert m.overshoot_pct < 1.0
+        assert abs(m.steady_state_error_pct) < 0.01
+
+
+def _discrete_closed_loop(cfg):
+    """python-control model of the same sampled loop: ZOH plant, biquad in the feedback."""
+    import control as ct
+
+    from hydromodal.control.acquisition import lowpass_coefficients
+    from hydromodal.plant.linear import transfer_functions
+
+    dt = 1.0 / cfg.controller.rate_hz
+    gd = ct.c2d(transfer_functions(cfg)["G12"], dt, "zoh")
+    c = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
+                             cfg.transducer.filter_order)
+    fd = ct.tf(c[:3], [1.0, c[3], c[4]], dt)
+    k = cfg.controller.kp * cfg.kw_v_m * cfg.ksa_a_v
+    return ct.feedback(k * gd, fd)
+
+
+@pytest.mark.parametrize(("mass", "kp"), [(0.0, 2.0), (0.0, 8.0), (450.0, 1.0)])
+def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
+    import control as ct
+
+    cfg = with_gains(RigConfig().with_load_mass(mass), kp=kp)
+    res = simulate(cfg, Signal("step", 0.005), 1.0, "linear")
+    _, y = ct.step_response(_discrete_closed_loop(cfg) * 0.005, res.time)
+    assert np.max(np.abs(y - res.position)) < 1e-4 * 0.005
+
+
+def test_sine_gain_and_phase_match_closed_loop_frequency_response():
+    import control as ct
+
+    cfg = with_gains(RigConfig().with_load_mass(450.0), kp=4.0)
+    res = simulate(cfg, Signal("sine", 0.01, 2.0), 8.0, "linear")
+    half = slice(res.time.size // 2, None)
+    e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 2.0)
+    h = complex(np.squeeze(ct.frequency_response(_discrete_closed_loop(cfg),
+                                                 [2 * math.pi * 2.0]).complex))
+    assert e.response.fundamental / e.reference.fundamental == pytest.approx(abs(h), rel=1e-4)
+    assert e.phase_lag_deg == pytest.approx(-math.degrees(np.angle(h)), abs=0.05)
+    assert e.main_harmonic_error_pct < -5  # 450 kg amplifies at 2 Hz (cf. Table 2.6 signs)
+    assert np.max(np.abs(res.position)) < cfg.stroke_max_m
+
+
+def test_linear_and_nonlinear_close_when_load_pressure_is_small():
+    """At 0 kg the two flow laws differ only by the linearised slope 3 Qr / (2 Ps0) on a
+    small Pl; the responses agree within 2 % of the amplitude."""
+    cfg = with_gains(RigConfig(), kp=4.0)
+    a = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "linear")
+    b = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "nonlinear")
+    assert np.max(np.abs(a.position - b.position)) < 0.02 * 0.005
+    assert np.max(np.abs(a.position - b.position)) > 0  # the models do differ
+
+
+def test_result_series_and_csv(tmp_path):
+    res = simulate(RigConfig(), Signal("step", 0.001), 0.05)
+    assert res.data.shape == (len(FIELDS), 250)
+    assert res.time[1] - res.time[0] == pytest.approx(2e-4)
+    np.testing.assert_allclose(res.error, res.reference - res.feedback)
+    p = tmp_path / "run.csv"
+    res.to_csv(p)
+    lines = p.read_text().splitlines()
+    assert lines[0].startswith("time_s,reference_m,feedback_m")
+    assert len(lines) == 251
+    assert res.sim_wall_s > 0
+
+
+def test_bad_arguments_refused():
+    with pytest.raises(InputError):
+        simulate(RigConfig(), Signal("step", 0.001), -1.0)
+    with pytest.raises(InputError):
+        simulate(RigConfig(), Signal("step", 0.001), 1.0, "quadratic")
+    with pytest.raises(InputError):
+        simulate(RigConfig(), Signal("step", 0.5), 1.0)
