@@ -41,7 +41,8 @@ def peer(cfg: RigConfig, sig: Signal, duration: float, method: str, rtol: float,
     t0 = time.perf_counter()
     for k in range(n):
         xs[k] = z[1]
-        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp)), cp), pp)
+        u = tick(cs, cp, position_to_volts(z[1], cp), pp[9], dt)
+        i = clamp_current(amplifier(u, cp), pp)
         z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
     return xs, time.perf_counter() - t0
 
@@ -53,7 +54,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
 
-    cfg = with_gains(RigConfig(), kp=1.0)
+    cfg = with_gains(RigConfig(), kp=1.0, td=0.0)
     sig = Signal("sine", 0.03166, 2.0)
     duration = 10.0
     simulate(cfg, sig, 0.01)  # compile / load cache

@@ -28,7 +28,8 @@ def reference_solution(cfg, sig, model, duration):
 
     for k in range(n):
         xs[k] = z[1]
-        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp)), cp), pp)
+        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp), 20.7e6, dt), cp),
+                          pp)
         z = solve_ivp(f, (0, dt), z, method="DOP853", rtol=1e-12, atol=1e-16, args=(i,)).y[:, -1]
     return xs
 
@@ -36,7 +37,7 @@ def reference_solution(cfg, sig, model, duration):
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 @pytest.mark.parametrize("mass", [0.0, 450.0])
 def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
-    cfg = with_gains(RigConfig().with_load_mass(mass), kp=8.0)
+    cfg = with_gains(RigConfig().with_load_mass(mass), kp=8.0, td=0.0)
     sig = Signal("step", 0.010)
     res = simulate(cfg, sig, 0.15, model)
     ref = reference_solution(cfg, sig, model, 0.15)
@@ -47,7 +48,7 @@ def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_table_4_1_shape_p_only(model):
     """P-only: rise time independent of amplitude, Sr proportional, OS < 1 %, ess = 0."""
-    cfg = with_gains(RigConfig(), kp=1.0)
+    cfg = with_gains(RigConfig(), kp=1.0, td=0.0)
     metrics = []
     for a_mm in (5, 10, 20, 50):
         res = simulate(cfg, Signal("step", a_mm * 1e-3), 2.5, model)
@@ -81,7 +82,7 @@ def _discrete_closed_loop(cfg):
 def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
     import control as ct
 
-    cfg = with_gains(RigConfig().with_load_mass(mass), kp=kp)
+    cfg = with_gains(RigConfig().with_load_mass(mass), kp=kp, td=0.0)
     res = simulate(cfg, Signal("step", 0.005), 1.0, "linear")
     _, y = ct.step_response(_discrete_closed_loop(cfg) * 0.005, res.time)
     assert np.max(np.abs(y - res.position)) < 1e-4 * 0.005
@@ -90,7 +91,7 @@ def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
 def test_sine_gain_and_phase_match_closed_loop_frequency_response():
     import control as ct
 
-    cfg = with_gains(RigConfig().with_load_mass(450.0), kp=4.0)
+    cfg = with_gains(RigConfig().with_load_mass(450.0), kp=4.0, td=0.0)
     res = simulate(cfg, Signal("sine", 0.01, 2.0), 8.0, "linear")
     half = slice(res.time.size // 2, None)
     e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 2.0)
@@ -105,7 +106,7 @@ def test_sine_gain_and_phase_match_closed_loop_frequency_response():
 def test_linear_and_nonlinear_close_when_load_pressure_is_small():
     """At 0 kg the two flow laws differ only by the linearised slope 3 Qr / (2 Ps0) on a
     small Pl; the responses agree within 2 % of the amplitude."""
-    cfg = with_gains(RigConfig(), kp=4.0)
+    cfg = with_gains(RigConfig(), kp=4.0, td=0.0)
     a = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "linear")
     b = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "nonlinear")
     assert np.max(np.abs(a.position - b.position)) < 0.02 * 0.005

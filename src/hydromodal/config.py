@@ -22,6 +22,9 @@ import tomli_w
 
 from hydromodal.errors import ConfigError
 
+#: length of the compiled acceleration-estimate ring buffer (control.layout.RING_LEN)
+N_ACC_RING = 64
+
 
 @dataclass
 class Actuator:
@@ -109,9 +112,13 @@ class Controller:
     """PID of eq. 2.2 and its execution rate."""
 
     rate_hz: float = 5000.0
-    kp: float = 1.0
+    #: default gains (restored on entering CONTROL).  Not the thesis's Kp values: with
+    #: the physical K_w and K_sa our Kp is ~7x the thesis's (docs/model-notes.md §7).
+    #: Kp 20 / Td 2 ms keeps every Table 2.3 row within 3 % at 0 kg before compensation;
+    #: the 450 kg preset (``--config 450kg``) uses Kp 6 / Td 50 ms.
+    kp: float = 20.0
     ti_s: float = math.inf
-    td_s: float = 0.0
+    td_s: float = 0.002
     #: not in thesis: derivative filter, time constant Td/N (Astrom & Hagglund, N = 10).
     derivative_filter_n: float = 10.0
     #: "error" (eq. 2.2 literally) or "measurement" (no derivative kick on steps).
@@ -119,6 +126,71 @@ class Controller:
     #: not in thesis: RK4 sub-steps of the plant per controller tick in simulation;
     #: 0 = automatic (smallest count with h * max|pole| <= 1.5, inside RK4's stability).
     plant_substeps: int = 0
+
+
+@dataclass
+class Limits:
+    """Test limits (Appendix A-VI.3: maximum stroke and acceleration; §2.3.4)."""
+
+    #: maximum acceleration of the structure/load [m/s^2] (§2.3.4: 5 m/s^2)
+    max_acceleration_m_s2: float = 5.0
+    #: highest test frequency accepted in a plan [Hz] (thesis band 0-10 Hz, rig to 15 Hz)
+    max_frequency_hz: float = 20.0
+    #: soft stroke limits sit this far inside the end stops [m]
+    soft_limit_margin_m: float = 0.005
+    #: the reference is clamped this far inside the soft limits [m]
+    reference_margin_m: float = 0.002
+
+
+@dataclass
+class Safety:
+    """Trip thresholds of the safety supervisor (docs/safety.md)."""
+
+    following_error_abs_m: float = 0.005
+    following_error_rel: float = 1.0
+    following_error_time_s: float = 0.02
+    #: trip at this factor times limits.max_acceleration_m_s2
+    acceleration_trip_factor: float = 1.25
+    acceleration_lag_s: float = 0.005
+    valve_saturation_time_s: float = 0.25
+    pressure_debounce_s: float = 0.01
+    overrun_limit_s: float = 0.02
+    heartbeat_timeout_s: float = 0.5
+    lvdt_stuck_time_s: float = 0.005
+    lvdt_stuck_current_a: float = 0.0025
+    lvdt_rail_margin_v: float = 0.05
+
+
+@dataclass
+class Generator:
+    """Signal generator behaviour (fades, ramps, bumpless gain changes)."""
+
+    fade_cycles: float = 2.0
+    offset_rate_m_s: float = 0.01
+    gain_transition_s: float = 0.05
+
+
+@dataclass
+class Compensator:
+    """Amplitude compensator (eq. 2.23)."""
+
+    ratio_min: float = 0.9
+    ratio_max: float = 1.1
+    cycles_per_update: int = 2
+    settle_cycles: int = 2
+    steady_tolerance: float = 0.002
+    converge_tolerance: float = 1.0e-4
+
+
+@dataclass
+class SimulatedRig:
+    """The embedded digital twin's hardware properties."""
+
+    #: 3/2 solenoid manifold valve: relay (~10 ms) plus valve (~30 ms) response
+    manifold_delay_s: float = 0.04
+    #: LVDT noise (rms) [V]; 0 for a noise-free twin
+    lvdt_noise_v: float = 0.0
+    seed: int = 1
 
 
 @dataclass
@@ -133,6 +205,11 @@ class RigConfig:
     amplifier: Amplifier = field(default_factory=Amplifier)
     daq: Daq = field(default_factory=Daq)
     controller: Controller = field(default_factory=Controller)
+    limits: Limits = field(default_factory=Limits)
+    safety: Safety = field(default_factory=Safety)
+    generator: Generator = field(default_factory=Generator)
+    compensator: Compensator = field(default_factory=Compensator)
+    simulated_rig: SimulatedRig = field(default_factory=SimulatedRig)
 
     # ---- derived quantities (thesis notation) -------------------------------------
     @property
@@ -161,6 +238,28 @@ class RigConfig:
     def ksv_m3_s_a(self) -> float:
         """Servovalve gain K_SV = Q_r / I_sat, eq. 1.18."""
         return self.servovalve.rated_flow_m3_s / self.servovalve.saturation_current_a
+
+    @property
+    def soft_min_m(self) -> float:
+        """Lower soft stroke limit (trip)."""
+        return self.stroke_min_m + self.limits.soft_limit_margin_m
+
+    @property
+    def soft_max_m(self) -> float:
+        """Upper soft stroke limit (trip)."""
+        return self.stroke_max_m - self.limits.soft_limit_margin_m
+
+    @property
+    def usable_half_stroke_m(self) -> float:
+        """Largest |offset| + amplitude the generator will command."""
+        return self.soft_max_m - self.limits.reference_margin_m
+
+    @property
+    def critical_speed_m_s(self) -> float:
+        """Rig's piston speed at the maximum-power load point Pl = 2 Ps / 3 (eq. 1.20, 1.54):
+        ``Qr / (A_H1 sqrt(3))``."""
+        a_h1 = 0.5 * (self.actuator.area_1_m2 + self.actuator.area_2_m2)
+        return self.servovalve.rated_flow_m3_s / (a_h1 * math.sqrt(3.0))
 
     def with_load_mass(self, mass_kg: float) -> RigConfig:
         """Copy with another attached load mass (validated)."""
@@ -285,6 +384,36 @@ class RigConfig:
             "'error' or 'measurement'",
         )
         need(0 <= c.plant_substeps <= 100, "controller", "plant_substeps", "[0, 100]")
+        lim, sf, g, cm = self.limits, self.safety, self.generator, self.compensator
+        need(0 < lim.max_acceleration_m_s2 <= 1000, "limits", "max_acceleration_m_s2",
+             "(0, 1000] m/s^2")
+        need(0 < lim.max_frequency_hz <= 0.25 * c.rate_hz, "limits", "max_frequency_hz",
+             f"(0, {0.25 * c.rate_hz:g}] Hz")
+        need(0 <= lim.soft_limit_margin_m < 0.25 * a.stroke_m, "limits", "soft_limit_margin_m",
+             f"[0, {0.25 * a.stroke_m:g}) m")
+        need(0 <= lim.reference_margin_m < 0.25 * a.stroke_m, "limits", "reference_margin_m",
+             f"[0, {0.25 * a.stroke_m:g}) m")
+        for name in ("following_error_abs_m", "following_error_time_s", "valve_saturation_time_s",
+                     "pressure_debounce_s", "overrun_limit_s", "heartbeat_timeout_s",
+                     "lvdt_stuck_time_s", "lvdt_stuck_current_a", "lvdt_rail_margin_v"):
+            need(getattr(sf, name) > 0, "safety", name, "> 0")
+        need(sf.following_error_rel >= 0, "safety", "following_error_rel", ">= 0")
+        need(sf.acceleration_trip_factor >= 1, "safety", "acceleration_trip_factor", ">= 1")
+        lag_max = (N_ACC_RING // 2 - 1) / c.rate_hz
+        need(1.0 / c.rate_hz <= sf.acceleration_lag_s <= lag_max, "safety",
+             "acceleration_lag_s", f"[{1.0 / c.rate_hz:g}, {lag_max:g}] s")
+        need(0 <= g.fade_cycles <= 100, "generator", "fade_cycles", "[0, 100]")
+        need(g.offset_rate_m_s > 0, "generator", "offset_rate_m_s", "> 0")
+        need(0 <= g.gain_transition_s <= 10, "generator", "gain_transition_s", "[0, 10] s")
+        need(0 < cm.ratio_min <= 1, "compensator", "ratio_min", "(0, 1]")
+        need(1 <= cm.ratio_max <= 10, "compensator", "ratio_max", "[1, 10]")
+        need(1 <= cm.cycles_per_update <= 100, "compensator", "cycles_per_update", "[1, 100]")
+        need(0 <= cm.settle_cycles <= 100, "compensator", "settle_cycles", "[0, 100]")
+        need(0 < cm.steady_tolerance < 1, "compensator", "steady_tolerance", "(0, 1)")
+        need(0 < cm.converge_tolerance < 0.1, "compensator", "converge_tolerance", "(0, 0.1)")
+        sr = self.simulated_rig
+        need(0 <= sr.manifold_delay_s <= 1, "simulated_rig", "manifold_delay_s", "[0, 1] s")
+        need(0 <= sr.lvdt_noise_v <= 1, "simulated_rig", "lvdt_noise_v", "[0, 1] V")
 
 
 def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
@@ -333,8 +462,25 @@ def config_from_dict(data: dict[str, Any], source: str = "configuration") -> Rig
     return _from_mapping(data, source)
 
 
+PRESETS = {"default": None, "0kg": None, "450kg": "rig-450kg.toml"}
+
+
+def preset_path(name: str) -> Path | None:
+    """File of a shipped preset (``default``/``0kg`` are the built-in defaults)."""
+    from importlib.resources import files
+
+    fname = PRESETS[name]
+    return None if fname is None else Path(str(files("hydromodal") / "data" / fname))
+
+
 def load_config(path: str | Path | None) -> RigConfig:
-    """Read and validate a TOML rig configuration; ``None`` gives the defaults."""
+    """Read and validate a TOML rig configuration.
+
+    ``None`` gives the defaults; a preset name (``default``, ``0kg``, ``450kg``) a
+    configuration shipped with the package.
+    """
+    if isinstance(path, str) and path in PRESETS:
+        path = preset_path(path)
     if path is None:
         cfg = RigConfig()
         cfg.validate("default configuration")

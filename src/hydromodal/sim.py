@@ -23,6 +23,7 @@ from hydromodal.errors import InputError
 from hydromodal.plant.compiled import (
     MODELS,
     N_PLANT_STATES,
+    P_PS,
     Z_PL,
     Z_V,
     Z_X,
@@ -59,13 +60,16 @@ def run_block(cs, cp, z, pp, n_ticks, nsub, out, start):
 
     Order per tick (DESIGN.md): read LVDT -> tick -> amplifier -> plant over one period.
     The columns hold the values at the tick instant; the command applies until the next.
+    This is the pure-simulation loop (no supervisor, no faults): the rig's block loop in
+    ``hydromodal.rig.simulated`` adds those around the same tick.
     """
     dt = cp[C_DT]
+    ps = pp[P_PS]
     for k in range(n_ticks):
         j = start + k
         t = cs[S_T]
         lv = position_to_volts(z[Z_X], cp)
-        u = tick(cs, cp, lv)
+        u = tick(cs, cp, lv, ps, dt)
         i = clamp_current(amplifier(u, cp), pp)
         out[O_T, j] = t
         out[O_REF, j] = cs[S_REF]
@@ -149,6 +153,7 @@ def simulate(
     _warm_up(cp, pp, nsub)
     cs = controller_state()
     z = np.zeros(N_PLANT_STATES)
+    z[Z_X] = sig.offset_m  # start at rest on the offset
     t0 = time.perf_counter()
     run_block(cs, cp, z, pp, n, nsub, out, 0)
     wall = time.perf_counter() - t0

@@ -5,36 +5,95 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.control import layout as L
-from hydromodal.control.generator import reference
+from hydromodal.control.generator import generate, reset_generator, smoothstep5
 from hydromodal.control.params import Signal, controller_params, controller_state
 from hydromodal.errors import InputError
 
+FS = 5000.0
 
-def _run(cp, n, cs=None):
-    cs = controller_state() if cs is None else cs
+
+def _run(cp, n, cs=None, amp=None):
+    if cs is None:
+        cs = controller_state()
+        reset_generator(cs, cp[L.C_GEN_OFFSET])  # as the tick does on entering CONTROL
     out = []
     for _ in range(n):
-        out.append(reference(cs, cp))
+        a = cp[L.C_GEN_AMP] if amp is None else amp
+        out.append(generate(cs, cp, a)[0])
         cs[L.S_T] += cp[L.C_DT]
     return np.array(out), cs
 
 
-def test_sine_amplitude_offset_frequency():
+def _runtime(sig, **gen):
     cfg = RigConfig()
-    cp = controller_params(cfg, Signal("sine", 0.01, 2.0, offset_m=0.002))
+    for k, v in gen.items():
+        setattr(cfg.generator, k, v)
+    cp = controller_params(cfg, sig, runtime=True)
+    cp[L.C_GEN_RUN] = 1.0
+    return cp
+
+
+def test_smoothstep_ends():
+    assert smoothstep5(0.0) == 0.0 and smoothstep5(1.0) == 1.0
+    assert smoothstep5(0.5) == pytest.approx(0.5)
+
+
+def test_abrupt_sine_amplitude_offset_frequency():
+    cp = controller_params(RigConfig(), Signal("sine", 0.01, 2.0, offset_m=0.002))
     r, _ = _run(cp, 5000)
-    t = np.arange(5000) / 5000.0
+    t = np.arange(5000) / FS
     np.testing.assert_allclose(r, 0.002 + 0.01 * np.sin(2 * math.pi * 2 * t), atol=1e-12)
 
 
+def test_fade_in_and_out_are_smooth_and_whole_cycles():
+    f, a = 4.0, 0.01
+    cp = _runtime(Signal("sine", a, f), fade_cycles=2.0)
+    cs = controller_state()
+    r1, cs = _run(cp, int(FS * 2.1), cs)
+    cp[L.C_GEN_RUN] = 0.0
+    r2, cs = _run(cp, int(FS * 1.0), cs)
+    r = np.concatenate([r1, r2])
+    v = np.diff(r) * FS
+    acc = np.diff(v) * FS
+    full_acc = a * (2 * math.pi * f) ** 2
+    # no step in reference, velocity or acceleration at start and stop
+    assert abs(r[0]) < 1e-12 and abs(v[0]) < 1e-6 and abs(acc[0]) < 0.01 * full_acc
+    assert np.max(np.abs(np.diff(acc))) < 0.01 * full_acc
+    # full amplitude after the fade, zero after the stop, which lasted whole cycles
+    assert np.max(np.abs(r1[-int(FS / f):])) == pytest.approx(a, rel=1e-4)
+    assert cs[L.S_RUNNING] == 0.0
+    nz = np.nonzero(np.abs(r) > 0)[0]
+    run_s = (nz[-1] + 1) / FS
+    assert run_s * f == pytest.approx(round(run_s * f), abs=0.01)
+
+
+def test_amplitude_change_ramps_over_one_cycle():
+    f = 5.0
+    cp = _runtime(Signal("sine", 0.01, f), fade_cycles=0.0)
+    r1, cs = _run(cp, int(FS), None, 0.01)
+    r2, cs = _run(cp, int(FS), cs, 0.011)
+    v = np.diff(np.concatenate([r1, r2])) * FS
+    assert np.max(np.abs(np.diff(v))) * FS < 1.2 * 0.011 * (2 * math.pi * f) ** 2
+    assert np.max(np.abs(r2[-1000:])) == pytest.approx(0.011, rel=1e-3)
+
+
+def test_offset_change_is_ramped():
+    cp = _runtime(Signal("hold", offset_m=0.0))
+    cs = controller_state()
+    reset_generator(cs, 0.0)
+    cp[L.C_GEN_OFFSET] = 0.01  # 10 mm at 10 mm/s: one second
+    r, _ = _run(cp, int(FS * 1.5), cs)
+    assert r[int(FS * 0.5)] == pytest.approx(0.005, rel=1e-3)
+    assert r[-1] == pytest.approx(0.01)
+    assert np.max(np.diff(r)) * FS < 0.01 * 1.9  # peak speed of a quintic: 1.875 x mean
+
+
 def test_frequency_change_keeps_phase_continuous():
-    cfg = RigConfig()
-    cp = controller_params(cfg, Signal("sine", 0.01, 2.0))
+    cp = controller_params(RigConfig(), Signal("sine", 0.01, 2.0))
     r1, cs = _run(cp, 1234)
     cp[L.C_GEN_FREQ] = 5.0
     r2, _ = _run(cp, 10, cs)
-    jump = abs(r2[0] - r1[-1])
-    assert jump < 0.01 * 2 * math.pi * 5.0 / 5000 * 1.01  # at most one tick of slope
+    assert abs(r2[0] - r1[-1]) < 0.01 * 2 * math.pi * 5.0 / FS * 1.01
 
 
 def test_step_at_its_start_time():
@@ -44,13 +103,21 @@ def test_step_at_its_start_time():
     assert np.all(r[50:] == 0.005)
 
 
+def test_reference_never_leaves_usable_stroke():
+    cfg = RigConfig()
+    cp = controller_params(cfg, Signal("sine", 0.05, 2.0))
+    r, _ = _run(cp, 5000, None, 0.2)  # a bypassed 200 mm amplitude
+    assert np.max(np.abs(r)) == pytest.approx(cfg.usable_half_stroke_m)
+
+
 @pytest.mark.parametrize(
     "sig",
     [
-        Signal("sine", 0.1, 1.0, offset_m=0.01),  # 110 mm > 103 mm
+        Signal("sine", 0.1, 1.0, offset_m=0.01),
         Signal("step", 0.2),
         Signal("sine", 0.0, 1.0),
         Signal("sine", 0.01, 0.0),
+        Signal("sine", 0.01, 25.0),
         Signal("sine", 0.01, float("nan")),
         Signal("ramp", 0.01),
     ],

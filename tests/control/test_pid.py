@@ -5,8 +5,8 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.control import layout as L
-from hydromodal.control.params import controller_params, controller_state
-from hydromodal.control.pid import pid_update
+from hydromodal.control.params import controller_params
+from hydromodal.control.pid import follow_gains, pid_update
 
 
 def _cp(kp=2.0, ti=math.inf, td=0.0, on="error"):
@@ -16,14 +16,29 @@ def _cp(kp=2.0, ti=math.inf, td=0.0, on="error"):
     return controller_params(cfg)
 
 
+def controller_state():
+    from hydromodal.control.params import controller_state as fresh
+
+    cs = fresh()
+    cs[L.S_TI] = math.inf
+    return cs
+
+
+def _active(cp, cs):
+    follow_gains(cs, cp, True)
+    return cs
+
+
 def test_proportional_only_is_kp_times_error():
-    cp, cs = _cp(kp=3.0), controller_state()
+    cp = _cp(kp=3.0)
+    cs = _active(cp, controller_state())
     assert pid_update(cs, cp, 0.5, 0.0, True) == pytest.approx(1.5)
     assert pid_update(cs, cp, -0.25, 0.0, False) == pytest.approx(-0.75)
 
 
 def test_integral_accumulates_kp_over_ti():
-    cp, cs = _cp(kp=2.0, ti=0.1), controller_state()
+    cp = _cp(kp=2.0, ti=0.1)
+    cs = _active(cp, controller_state())
     dt = cp[L.C_DT]
     n = 1000
     for k in range(n):
@@ -33,7 +48,8 @@ def test_integral_accumulates_kp_over_ti():
 
 
 def test_filtered_derivative_of_a_ramp_converges_to_kp_td_slope():
-    cp, cs = _cp(kp=2.0, td=0.003), controller_state()
+    cp = _cp(kp=2.0, td=0.003)
+    cs = _active(cp, controller_state())
     dt = cp[L.C_DT]
     rate = 5.0  # V/s
     for k in range(2000):
@@ -43,17 +59,20 @@ def test_filtered_derivative_of_a_ramp_converges_to_kp_td_slope():
 
 
 def test_derivative_on_measurement_has_no_kick_on_setpoint_step():
-    cp, cs = _cp(kp=1.0, td=0.01, on="measurement"), controller_state()
+    cp = _cp(kp=1.0, td=0.01, on="measurement")
+    cs = _active(cp, controller_state())
     pid_update(cs, cp, 0.0, 0.0, True)
     u = pid_update(cs, cp, 1.0, 0.0, False)  # reference stepped, measurement still
     assert u == pytest.approx(1.0)
-    cp, cs = _cp(kp=1.0, td=0.01, on="error"), controller_state()
+    cp = _cp(kp=1.0, td=0.01, on="error")
+    cs = _active(cp, controller_state())
     pid_update(cs, cp, 0.0, 0.0, True)
     assert pid_update(cs, cp, 1.0, 0.0, False) > 1.0 + 5.0
 
 
 def test_output_clamped_to_ao_range_and_integral_does_not_wind_up():
-    cp, cs = _cp(kp=1.0, ti=0.01), controller_state()
+    cp = _cp(kp=1.0, ti=0.01)
+    cs = _active(cp, controller_state())
     for k in range(20000):  # 4 s of a large error
         u = pid_update(cs, cp, 50.0, 0.0, k == 0)
     assert u == cp[L.C_AO_MAX]
@@ -65,6 +84,40 @@ def test_output_clamped_to_ao_range_and_integral_does_not_wind_up():
 
 
 def test_first_tick_has_no_derivative_kick():
-    cp, cs = _cp(kp=1.0, td=0.01), controller_state()
+    cp = _cp(kp=1.0, td=0.01)
+    cs = _active(cp, controller_state())
     assert pid_update(cs, cp, 0.3, 0.0, True) == pytest.approx(0.3)
     assert np.isfinite(cs[L.S_D])
+
+
+def test_gain_change_is_bumpless():
+    cfg = RigConfig()
+    cfg.controller.kp = 2.0
+    cfg.generator.gain_transition_s = 0.05
+    cp = controller_params(cfg, runtime=True)
+    cs = _active(cp, controller_state())
+    u0 = pid_update(cs, cp, 0.5, 0.0, True)
+    cp[L.C_KP] = 8.0
+    us = []
+    for _ in range(5000):
+        follow_gains(cs, cp, False)
+        us.append(pid_update(cs, cp, 0.5, 0.0, False))
+    steps = np.diff(np.concatenate([[u0], us]))
+    assert np.max(np.abs(steps)) < 0.05 * (4.0 - 1.0)  # no jump: at most 5 % per tick
+    assert us[-1] == pytest.approx(4.0, rel=1e-6)
+
+
+def test_integral_bleeds_out_when_ti_set_to_inf():
+    cfg = RigConfig()
+    cfg.controller.ti_s = 0.1
+    cp = controller_params(cfg, runtime=True)
+    cs = _active(cp, controller_state())
+    for k in range(500):
+        pid_update(cs, cp, 0.1, 0.0, k == 0)
+    assert cs[L.S_I] > 0
+    cp[L.C_TI] = math.inf
+    for _ in range(5000):
+        follow_gains(cs, cp, False)
+        pid_update(cs, cp, 0.0, 0.0, False)
+    assert math.isinf(cs[L.S_TI])
+    assert abs(cs[L.S_I]) < 1e-6

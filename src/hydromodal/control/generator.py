@@ -1,7 +1,15 @@
 """Signal generator: hold, step and sine references in metres (§2.3.1, Fig. A-V.1).
 
-The sine keeps its own phase accumulator so that a frequency change never steps the
-reference.
+* Sine: ``r = offset + s5(p) * A_act * sin(phi)`` with its own phase accumulator, so a
+  frequency change never steps the reference.  It starts at phase 0 and fades in over
+  ``C_FADE_CYCLES`` whole cycles; a stop waits for the next cycle boundary and fades out
+  over as many cycles.  The envelope ``s5`` is the quintic smoothstep, so reference,
+  velocity and acceleration are continuous at start and stop.
+* Amplitude changes (the user's or the compensator's R_c) ramp over one cycle, offset
+  changes at ``C_OFFSET_RATE`` (at least 0.1 s), both with the same smoothstep.
+* Step: offset + amplitude from ``C_GEN_T0`` on while the signal runs (a step is a step).
+* The reference is clamped to ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the
+  stroke.
 """
 
 from __future__ import annotations
@@ -12,34 +20,163 @@ from numba import njit
 
 from hydromodal.control.layout import (
     C_DT,
-    C_GEN_AMP,
+    C_FADE_CYCLES,
     C_GEN_FREQ,
     C_GEN_KIND,
     C_GEN_OFFSET,
+    C_GEN_RUN,
     C_GEN_T0,
+    C_OFFSET_RATE,
+    C_REF_MAX,
+    C_REF_MIN,
     GEN_SINE,
     GEN_STEP,
+    S_AMP,
+    S_AMP_FROM,
+    S_AMP_TAU,
+    S_AMP_TO,
+    S_CYCLES,
+    S_ENV,
+    S_FADE,
+    S_OFF,
+    S_OFF_DUR,
+    S_OFF_FROM,
+    S_OFF_TAU,
+    S_OFF_TO,
     S_PHASE,
+    S_RUNNING,
     S_T,
 )
 
 TWO_PI = 2.0 * math.pi
+FADE_PENDING_OUT = -2.0
+
+
+@njit(cache=True, inline="always")
+def smoothstep5(t):
+    """Quintic smoothstep: 0 -> 1 with zero slope and curvature at both ends."""
+    if t <= 0.0:
+        return 0.0
+    if t >= 1.0:
+        return 1.0
+    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
 @njit(cache=True)
-def reference(cs, cp):
-    """Reference position [m] at the current controller time; advances the phase."""
+def reset_generator(cs, offset):
+    """Stop the generator and hold ``offset`` (used on entering CONTROL: bumpless)."""
+    cs[S_RUNNING] = 0.0
+    cs[S_ENV] = 0.0
+    cs[S_FADE] = 0.0
+    cs[S_PHASE] = 0.0
+    cs[S_CYCLES] = 0.0
+    cs[S_OFF] = offset
+    cs[S_OFF_FROM] = offset
+    cs[S_OFF_TO] = offset
+    cs[S_OFF_TAU] = 1.0
+    cs[S_OFF_DUR] = 0.0
+
+
+@njit(cache=True)
+def _offset(cs, cp):
+    dt = cp[C_DT]
+    target = cp[C_GEN_OFFSET]
+    if target != cs[S_OFF_TO]:
+        cs[S_OFF_FROM] = cs[S_OFF]
+        cs[S_OFF_TO] = target
+        cs[S_OFF_TAU] = 0.0
+        rate = cp[C_OFFSET_RATE]
+        dur = abs(target - cs[S_OFF]) / rate if rate > 0.0 else 0.0
+        cs[S_OFF_DUR] = dur if dur > 0.1 else 0.1
+    if cs[S_OFF_TAU] < 1.0 and cs[S_OFF_DUR] > 0.0:
+        cs[S_OFF_TAU] += dt / cs[S_OFF_DUR]
+        cs[S_OFF] = cs[S_OFF_FROM] + (cs[S_OFF_TO] - cs[S_OFF_FROM]) * smoothstep5(cs[S_OFF_TAU])
+    else:
+        cs[S_OFF] = cs[S_OFF_TO]
+    return cs[S_OFF]
+
+
+@njit(cache=True)
+def generate(cs, cp, amplitude):
+    """Reference [m] for this tick; ``amplitude`` is the target times R_c (if applied).
+
+    Returns ``(ref, phase, wrapped, steady)``: the sine phase used for this sample,
+    whether a cycle ended with it, and whether the sine ran at full envelope with no
+    ramp in progress (what the compensator may average).
+    """
+    dt = cp[C_DT]
     kind = cp[C_GEN_KIND]
-    off = cp[C_GEN_OFFSET]
+    run = cp[C_GEN_RUN] > 0.5
+    off = _offset(cs, cp)
+    ref = off
+    phase = 0.0
+    wrapped = False
+    steady = False
     if kind == GEN_SINE:
-        r = off + cp[C_GEN_AMP] * math.sin(cs[S_PHASE])
-        ph = cs[S_PHASE] + TWO_PI * cp[C_GEN_FREQ] * cp[C_DT]
-        if ph > TWO_PI:
-            ph -= TWO_PI
-        cs[S_PHASE] = ph
-        return r
-    if kind == GEN_STEP:
-        if cs[S_T] >= cp[C_GEN_T0] - 0.5 * cp[C_DT]:
-            return off + cp[C_GEN_AMP]
-        return off
-    return off
+        f = cp[C_GEN_FREQ]
+        nf = cp[C_FADE_CYCLES]
+        if run and cs[S_RUNNING] < 0.5:
+            cs[S_RUNNING] = 1.0
+            cs[S_PHASE] = 0.0
+            cs[S_CYCLES] = 0.0
+            cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
+            cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+            cs[S_AMP] = amplitude
+            cs[S_AMP_FROM] = amplitude
+            cs[S_AMP_TO] = amplitude
+            cs[S_AMP_TAU] = 1.0
+        if cs[S_RUNNING] > 0.5:
+            if not run and cs[S_FADE] >= 0.0:
+                cs[S_FADE] = FADE_PENDING_OUT
+            if amplitude != cs[S_AMP_TO]:
+                cs[S_AMP_FROM] = cs[S_AMP]
+                cs[S_AMP_TO] = amplitude
+                cs[S_AMP_TAU] = 0.0
+            if cs[S_AMP_TAU] < 1.0:
+                cs[S_AMP_TAU] += f * dt
+                cs[S_AMP] = cs[S_AMP_FROM] + (cs[S_AMP_TO] - cs[S_AMP_FROM]) * smoothstep5(
+                    cs[S_AMP_TAU]
+                )
+            else:
+                cs[S_AMP] = cs[S_AMP_TO]
+            phase = cs[S_PHASE]
+            env = smoothstep5(cs[S_ENV])
+            ref = off + env * cs[S_AMP] * math.sin(phase)
+            steady = cs[S_FADE] == 0.0 and cs[S_ENV] >= 1.0 and cs[S_AMP_TAU] >= 1.0 and (
+                cs[S_OFF_TAU] >= 1.0
+            )
+            # advance
+            step = f * dt / nf if nf > 0.0 else 1.0
+            if cs[S_FADE] == 1.0:
+                cs[S_ENV] += step
+                if cs[S_ENV] >= 1.0:
+                    cs[S_ENV] = 1.0
+                    cs[S_FADE] = 0.0
+            elif cs[S_FADE] == -1.0:
+                cs[S_ENV] -= step
+            ph = phase + TWO_PI * f * dt
+            if ph >= TWO_PI:
+                ph -= TWO_PI
+                wrapped = True
+                if steady:
+                    cs[S_CYCLES] += 1.0
+                if cs[S_FADE] == FADE_PENDING_OUT:
+                    cs[S_FADE] = -1.0 if nf > 0.0 else 0.0
+                    if nf <= 0.0:
+                        cs[S_ENV] = 0.0
+            cs[S_PHASE] = ph
+            if cs[S_FADE] == -1.0 and cs[S_ENV] <= 0.0 or (
+                nf <= 0.0 and not run and cs[S_ENV] <= 0.0
+            ):
+                cs[S_ENV] = 0.0
+                cs[S_FADE] = 0.0
+                cs[S_RUNNING] = 0.0
+    elif kind == GEN_STEP:
+        cs[S_RUNNING] = 1.0 if run else 0.0
+        if run and cs[S_T] >= cp[C_GEN_T0] - 0.5 * dt:
+            ref = off + amplitude
+    if ref > cp[C_REF_MAX]:
+        ref = cp[C_REF_MAX]
+    elif ref < cp[C_REF_MIN]:
+        ref = cp[C_REF_MIN]
+    return ref, phase, wrapped, steady

@@ -31,37 +31,63 @@ class Signal:
             v = getattr(self, name)
             if not math.isfinite(v):
                 raise InputError(f"signal {name} = {v!r} must be finite")
-        half = 0.5 * cfg.actuator.stroke_m
+        half = cfg.usable_half_stroke_m
         if self.kind == "sine":
             if self.amplitude_m <= 0:
                 raise InputError("sine amplitude must be > 0 mm")
-            nyq = 0.25 * cfg.controller.rate_hz
-            if not 0 < self.frequency_hz <= nyq:
+            fmax = cfg.limits.max_frequency_hz
+            if not 0 < self.frequency_hz <= fmax:
                 raise InputError(
-                    f"sine frequency {self.frequency_hz:g} Hz outside (0, {nyq:g}] Hz "
-                    "(a quarter of controller.rate_hz)"
+                    f"sine frequency {self.frequency_hz:g} Hz outside (0, {fmax:g}] Hz "
+                    "(limits.max_frequency_hz)"
                 )
             peak = abs(self.offset_m) + self.amplitude_m
         else:
             peak = max(abs(self.offset_m), abs(self.offset_m + self.amplitude_m))
-        if peak > half:
+        if peak > half + 1e-12:
             raise InputError(
-                f"reference reaches {peak * 1e3:.2f} mm from centre, beyond the stroke "
-                f"limit ±{half * 1e3:.2f} mm (actuator.stroke_m / 2)"
+                f"reference reaches {peak * 1e3:.2f} mm from centre, beyond the usable "
+                f"stroke ±{half * 1e3:.2f} mm (stroke/2 minus the soft-limit and reference "
+                "margins)"
             )
         if self.start_s < 0:
             raise InputError("step start time must be >= 0 s")
 
 
-_KIND = {"hold": L.GEN_HOLD, "step": L.GEN_STEP, "sine": L.GEN_SINE}
+KIND_CODE = {"hold": L.GEN_HOLD, "step": L.GEN_STEP, "sine": L.GEN_SINE}
 
 
-def controller_params(cfg: RigConfig, sig: Signal | None = None) -> np.ndarray:
-    """Flat parameter array ``cp`` for the compiled tick."""
+def set_signal(cp: np.ndarray, sig: Signal) -> None:
+    """Write generator settings into ``cp``."""
+    cp[L.C_GEN_KIND] = KIND_CODE[sig.kind]
+    cp[L.C_GEN_AMP] = sig.amplitude_m
+    cp[L.C_GEN_FREQ] = sig.frequency_hz
+    cp[L.C_GEN_OFFSET] = sig.offset_m
+    cp[L.C_GEN_T0] = sig.start_s
+
+
+def set_gains(cp: np.ndarray, kp: float, ti: float, td: float) -> None:
+    """Write target PID gains into ``cp`` (the tick moves to them bumplessly)."""
+    cp[L.C_KP] = kp
+    cp[L.C_TI] = ti
+    cp[L.C_TD] = td
+
+
+def controller_params(cfg: RigConfig, sig: Signal | None = None,
+                      runtime: bool = False) -> np.ndarray:
+    """Flat parameter array ``cp`` for the compiled tick.
+
+    ``runtime=False`` (pure simulation, as the thesis's §2.3 runs): CONTROL with valve
+    and manifold on, the signal running from t = 0 with no fade, immediate gains, safety
+    checks off.  ``runtime=True``: power-on state of Appendix A-VI — CONFIGURE, valve off,
+    manifold off, compensator off, signal stopped, safety on.
+    """
     sig = sig or Signal()
     c, t, amp, d = cfg.controller, cfg.transducer, cfg.amplifier, cfg.daq
+    lim, sf, g, cm = cfg.limits, cfg.safety, cfg.generator, cfg.compensator
+    rate = c.rate_hz
     cp = np.zeros(L.N_CTRL_PARAMS)
-    cp[L.C_DT] = 1.0 / c.rate_hz
+    cp[L.C_DT] = 1.0 / rate
     cp[L.C_KW] = cfg.kw_v_m
     cp[L.C_XMIN] = cfg.stroke_min_m
     cp[L.C_XMAX] = cfg.stroke_max_m
@@ -73,17 +99,46 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None) -> np.ndarray:
     cp[L.C_AMP_IN_MIN] = amp.input_min_v
     cp[L.C_AMP_OUT_MIN] = amp.output_min_a
     cp[L.C_AMP_OUT_MAX] = amp.output_max_a
-    cp[L.C_KP] = c.kp
-    cp[L.C_TI] = c.ti_s
-    cp[L.C_TD] = c.td_s
+    set_gains(cp, c.kp, c.ti_s, c.td_s)
     cp[L.C_N] = c.derivative_filter_n
     cp[L.C_D_ON_MEAS] = 1.0 if c.derivative_on == "measurement" else 0.0
-    cp[L.C_FB0 : L.C_FA2 + 1] = lowpass_coefficients(t.filter_cutoff_hz, c.rate_hz, t.filter_order)
-    cp[L.C_GEN_KIND] = _KIND[sig.kind]
-    cp[L.C_GEN_AMP] = sig.amplitude_m
-    cp[L.C_GEN_FREQ] = sig.frequency_hz
-    cp[L.C_GEN_OFFSET] = sig.offset_m
-    cp[L.C_GEN_T0] = sig.start_s
+    cp[L.C_FB0 : L.C_FA2 + 1] = lowpass_coefficients(t.filter_cutoff_hz, rate, t.filter_order)
+    set_signal(cp, sig)
+    cp[L.C_OFFSET_RATE] = g.offset_rate_m_s
+    cp[L.C_REF_MIN] = -cfg.usable_half_stroke_m
+    cp[L.C_REF_MAX] = cfg.usable_half_stroke_m
+    cp[L.C_COMP_MIN] = cm.ratio_min
+    cp[L.C_COMP_MAX] = cm.ratio_max
+    cp[L.C_COMP_CYCLES] = cm.cycles_per_update
+    cp[L.C_COMP_SETTLE] = cm.settle_cycles
+    cp[L.C_COMP_STEADY_TOL] = cm.steady_tolerance
+    cp[L.C_COMP_CONV_TOL] = cm.converge_tolerance
+    cp[L.C_SOFT_MIN] = cfg.soft_min_m
+    cp[L.C_SOFT_MAX] = cfg.soft_max_m
+    cp[L.C_FE_ABS] = sf.following_error_abs_m
+    cp[L.C_FE_REL] = sf.following_error_rel
+    cp[L.C_FE_TICKS] = max(1, round(sf.following_error_time_s * rate))
+    cp[L.C_ACC_MAX] = sf.acceleration_trip_factor * lim.max_acceleration_m_s2
+    cp[L.C_ACC_LAG] = max(1, round(sf.acceleration_lag_s * rate))
+    cp[L.C_SAT_TICKS] = max(1, round(sf.valve_saturation_time_s * rate))
+    cp[L.C_PS_MIN] = cfg.hydraulics.supply_pressure_min_pa
+    cp[L.C_PS_MAX] = cfg.hydraulics.supply_pressure_max_pa
+    cp[L.C_PS_TICKS] = max(1, round(sf.pressure_debounce_s * rate))
+    cp[L.C_OVERRUN_S] = sf.overrun_limit_s
+    cp[L.C_HB_TICKS] = max(1, round(sf.heartbeat_timeout_s * rate))
+    cp[L.C_STUCK_TICKS] = max(2, round(sf.lvdt_stuck_time_s * rate))
+    cp[L.C_STUCK_I] = sf.lvdt_stuck_current_a
+    cp[L.C_RAIL_MARGIN] = sf.lvdt_rail_margin_v
+    cp[L.C_ISAT] = cfg.servovalve.saturation_current_a
+    if runtime:
+        cp[L.C_FADE_CYCLES] = g.fade_cycles
+        cp[L.C_GAIN_TAU] = g.gain_transition_s
+        cp[L.C_SAFETY_ON] = 1.0
+    else:
+        cp[L.C_MODE] = 1.0
+        cp[L.C_VALVE_ON] = 1.0
+        cp[L.C_MANIFOLD_ON] = 1.0
+        cp[L.C_GEN_RUN] = 1.0
     return cp
 
 

@@ -1,10 +1,20 @@
-"""The one loop body (DESIGN.md): acquisition -> generator -> PID -> output.
+"""The one loop body (DESIGN.md): acquisition -> safety -> generator -> compensator ->
+PID -> output.
 
-:func:`tick` is compiled once and used by the simulator's block loop and, through the
-rig interface, by the real-time runner: one implementation of the controller.
+:func:`tick` is compiled once and used by the simulator's block loop, by the simulated
+rig's block loop and, sample by sample, by the real-time runner that talks to
+hardware: one implementation of the controller.
+
+States (Appendix A-VI): CONFIGURE (no command, manifold closed, the reference tracks the
+feedback) and CONTROL.  Entering CONTROL is bumpless: the generator starts holding the
+measured position and ramps to the commanded offset; the PID starts from rest with the
+target gains.  A trip latches, zeroes the command and closes the manifold in the same
+tick, and forces CONFIGURE until it is reset.
 """
 
 from __future__ import annotations
+
+import math
 
 from numba import njit
 
@@ -14,43 +24,44 @@ from hydromodal.control.acquisition import (
     position_to_volts,
     volts_to_position,
 )
-from hydromodal.control.generator import reference
+from hydromodal.control.compensator import compensate, reset_compensator
+from hydromodal.control.generator import generate, reset_generator
 from hydromodal.control.layout import (
     C_AMP_IN_MIN,
     C_AMP_OUT_MAX,
     C_AMP_OUT_MIN,
+    C_COMP_ON,
     C_DT,
+    C_ESTOP,
+    C_GEN_AMP,
+    C_GEN_KIND,
     C_KSA,
+    C_MANIFOLD_ON,
+    C_MODE,
+    C_RESET_SEQ,
+    C_SAFETY_ON,
+    C_VALVE_ON,
+    GEN_SINE,
+    S_DX_PREV,
     S_ERR,
     S_FB,
     S_INIT,
+    S_LAST_RAW_V,
+    S_MANIFOLD,
+    S_MODE,
     S_RAW,
+    S_RC,
     S_REF,
+    S_RESET_SEEN,
     S_T,
+    S_TRIP,
+    S_TRIP_T,
+    S_TRIP_V1,
+    S_TRIP_V2,
     S_U,
 )
-from hydromodal.control.pid import pid_update
-
-
-@njit(cache=True)
-def tick(cs, cp, lvdt_v):
-    """One controller cycle on an LVDT reading [V]; returns the command [V]."""
-    first = cs[S_INIT] < 0.5
-    v = clamp_conditioner(lvdt_v, cp)
-    fb_v = lowpass(v, cs, cp, first)
-    ref = reference(cs, cp)
-    ref_v = position_to_volts(ref, cp)
-    e_v = ref_v - fb_v
-    u = pid_update(cs, cp, e_v, fb_v, first)
-    fb = volts_to_position(fb_v, cp)
-    cs[S_RAW] = volts_to_position(v, cp)
-    cs[S_REF] = ref
-    cs[S_FB] = fb
-    cs[S_ERR] = ref - fb
-    cs[S_U] = u
-    cs[S_INIT] = 1.0
-    cs[S_T] += cp[C_DT]
-    return u
+from hydromodal.control.pid import follow_gains, pid_update, reset_pid
+from hydromodal.control.safety import check, reset_monitors
 
 
 @njit(cache=True)
@@ -62,3 +73,101 @@ def amplifier(u, cp):
     if i < cp[C_AMP_OUT_MIN]:
         return cp[C_AMP_OUT_MIN]
     return i
+
+
+@njit(cache=True)
+def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
+    """One controller cycle.
+
+    Parameters
+    ----------
+    cs, cp
+        Controller state and parameters (``hydromodal.control.layout``).
+    lvdt_v
+        Conditioner output [V] (NaN when the acquisition failed).
+    supply_pa
+        Supply pressure at the manifold [Pa].
+    cycle_s
+        Measured time since the previous cycle [s] (the loop-timing indicator).
+
+    Returns
+    -------
+    float
+        Command to the servo amplifier [V]; the manifold output is ``cs[S_MANIFOLD]``.
+    """
+    first = cs[S_INIT] < 0.5
+    if first:
+        reset_compensator(cs, cp)
+        cs[S_LAST_RAW_V] = math.nan
+    # ---- acquisition ------------------------------------------------------------
+    good = not math.isnan(lvdt_v)
+    if good:
+        v = clamp_conditioner(lvdt_v, cp)
+    else:
+        v = position_to_volts(cs[S_RAW], cp)  # hold the last good reading
+    fb_v = lowpass(v, cs, cp, first)
+    fb = volts_to_position(fb_v, cp)
+    raw_x = volts_to_position(v, cp)
+    # ---- state machine ------------------------------------------------------------
+    if cp[C_RESET_SEQ] != cs[S_RESET_SEEN]:
+        cs[S_RESET_SEEN] = cp[C_RESET_SEQ]
+        if cp[C_ESTOP] < 0.5:
+            cs[S_TRIP] = 0.0
+    want_control = cp[C_MODE] > 0.5 and cs[S_TRIP] == 0.0
+    if want_control and cs[S_MODE] < 0.5:
+        cs[S_MODE] = 1.0
+        reset_generator(cs, fb)
+        reset_compensator(cs, cp)
+        reset_pid(cs)
+        cs[S_DX_PREV] = 0.0
+        follow_gains(cs, cp, True)
+        reset_monitors(cs)
+        first = True
+    elif not want_control:
+        cs[S_MODE] = 0.0
+    control = cs[S_MODE] > 0.5
+    # ---- generator and compensator --------------------------------------------------
+    if control:
+        amp = cp[C_GEN_AMP]
+        if cp[C_GEN_KIND] == GEN_SINE and cp[C_COMP_ON] > 0.5:
+            amp *= cs[S_RC]
+        ref, phase, wrapped, steady = generate(cs, cp, amp)
+        if cp[C_GEN_KIND] == GEN_SINE:
+            compensate(cs, cp, raw_x, phase, wrapped, steady)
+    else:
+        ref = fb
+        reset_generator(cs, fb)
+    # ---- PID ------------------------------------------------------------------------
+    follow_gains(cs, cp, first)
+    e_v = position_to_volts(ref, cp) - fb_v
+    if control and cp[C_VALVE_ON] > 0.5:
+        u = pid_update(cs, cp, e_v, fb_v, first)
+    else:
+        u = 0.0
+        reset_pid(cs)
+        cs[S_DX_PREV] = -fb_v
+    # ---- safety -----------------------------------------------------------------------
+    if cp[C_SAFETY_ON] > 0.5 and cs[S_TRIP] == 0.0:
+        current = amplifier(u, cp)
+        code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
+                             control)
+        if code != 0:
+            cs[S_TRIP] = code
+            cs[S_TRIP_T] = cs[S_T]
+            cs[S_TRIP_V1] = v1
+            cs[S_TRIP_V2] = v2
+    if cs[S_TRIP] != 0.0:
+        u = 0.0
+        cs[S_MODE] = 0.0
+        reset_pid(cs)
+    cs[S_MANIFOLD] = 1.0 if (cs[S_MODE] > 0.5 and cp[C_MANIFOLD_ON] > 0.5) else 0.0
+    # ---- outputs ------------------------------------------------------------------------
+    if good:
+        cs[S_RAW] = raw_x
+    cs[S_REF] = ref
+    cs[S_FB] = fb
+    cs[S_ERR] = ref - fb
+    cs[S_U] = u
+    cs[S_INIT] = 1.0
+    cs[S_T] += cp[C_DT]
+    return u
