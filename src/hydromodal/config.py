@@ -152,11 +152,14 @@ class Safety:
     #: trip at this factor times limits.max_acceleration_m_s2
     acceleration_trip_factor: float = 1.25
     acceleration_lag_s: float = 0.005
+    #: the estimate must stay beyond the trip level this long (a glitch is not motion)
+    acceleration_time_s: float = 0.002
     valve_saturation_time_s: float = 0.25
     pressure_debounce_s: float = 0.01
     overrun_limit_s: float = 0.02
     heartbeat_timeout_s: float = 0.5
-    lvdt_stuck_time_s: float = 0.005
+    #: identical readings this long while the valve is open (|I| above the next value)
+    lvdt_stuck_time_s: float = 0.001
     lvdt_stuck_current_a: float = 0.0025
     lvdt_rail_margin_v: float = 0.05
 
@@ -394,6 +397,7 @@ class RigConfig:
         need(0 <= lim.reference_margin_m < 0.25 * a.stroke_m, "limits", "reference_margin_m",
              f"[0, {0.25 * a.stroke_m:g}) m")
         for name in ("following_error_abs_m", "following_error_time_s", "valve_saturation_time_s",
+                     "acceleration_time_s",
                      "pressure_debounce_s", "overrun_limit_s", "heartbeat_timeout_s",
                      "lvdt_stuck_time_s", "lvdt_stuck_current_a", "lvdt_rail_margin_v"):
             need(getattr(sf, name) > 0, "safety", name, "> 0")

@@ -88,7 +88,8 @@ def _fit_cycle(cs):
     det = n * (sss * scc - ssc * ssc) - ss * (ss * scc - ssc * sc) + sc * (ss * ssc - sss * sc)
     if det == 0.0:
         return math.nan, math.nan
-    dd = sy * (sss * scc - ssc * ssc) - ss * (sys_ * scc - ssc * syc) + sc * (sys_ * ssc - sss * syc)
+    dd = (sy * (sss * scc - ssc * ssc) - ss * (sys_ * scc - ssc * syc)
+          + sc * (sys_ * ssc - sss * syc))
     da = n * (sys_ * scc - ssc * syc) - sy * (ss * scc - ssc * sc) + sc * (ss * syc - sys_ * sc)
     db = n * (sss * syc - sys_ * ssc) - ss * (ss * syc - sys_ * sc) + sy * (ss * ssc - sss * sc)
     return dd / det, math.hypot(da / det, db / det)

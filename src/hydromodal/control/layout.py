@@ -74,7 +74,8 @@ C_STUCK_TICKS = 61  # identical LVDT readings that count as stuck ...
 C_STUCK_I = 62  # ... while |I| exceeds this [A]
 C_RAIL_MARGIN = 63  # [V] reading within this of a rail is a lost signal
 C_ISAT = 64  # servovalve saturation current [A]
-N_CTRL_PARAMS = 65
+C_ACC_TICKS = 65  # debounce of the acceleration trip
+N_CTRL_PARAMS = 66
 
 GEN_HOLD, GEN_STEP, GEN_SINE = 0.0, 1.0, 2.0
 
@@ -175,6 +176,7 @@ S_LAST_RAW_V = 65
 S_RAIL_CNT = 66
 S_ACC_EST = 67  # acceleration estimate [m/s^2]
 S_RING_POS = 68
-S_RING = 69  # ring buffer of raw positions for the acceleration estimate
+S_ACC_CNT = 69
+S_RING = 70  # ring buffer of raw positions for the acceleration estimate
 RING_LEN = 64
 N_CTRL_STATES = S_RING + RING_LEN

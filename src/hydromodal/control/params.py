@@ -120,6 +120,7 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None,
     cp[L.C_FE_TICKS] = max(1, round(sf.following_error_time_s * rate))
     cp[L.C_ACC_MAX] = sf.acceleration_trip_factor * lim.max_acceleration_m_s2
     cp[L.C_ACC_LAG] = max(1, round(sf.acceleration_lag_s * rate))
+    cp[L.C_ACC_TICKS] = max(1, round(sf.acceleration_time_s * rate))
     cp[L.C_SAT_TICKS] = max(1, round(sf.valve_saturation_time_s * rate))
     cp[L.C_PS_MIN] = cfg.hydraulics.supply_pressure_min_pa
     cp[L.C_PS_MAX] = cfg.hydraulics.supply_pressure_max_pa

@@ -6,11 +6,12 @@ CONFIGURE in the same tick.  Checks (all configurable, docs/safety.md):
 
 ====================  ============================================================
 E-stop                button pressed (UI, CLI, hardware input)
-LVDT NaN / range      reading is NaN, or within ``C_RAIL_MARGIN`` of a rail for 2 ticks
+LVDT NaN / range      reading is NaN, or within ``C_RAIL_MARGIN`` of a rail
 LVDT stuck            identical readings for ``C_STUCK_TICKS`` while ``|I| > C_STUCK_I``
 stroke                raw LVDT position outside the soft limits
 following error       ``|ref - fb| > abs + rel * A`` for ``C_FE_TICKS``
-acceleration          second difference of the raw position over ``C_ACC_LAG`` ticks
+acceleration          second difference of the raw position over ``C_ACC_LAG`` ticks,
+                      beyond ``C_ACC_MAX`` for ``C_ACC_TICKS``
 valve saturation      ``|I| >= 0.98 Isat`` or command at the AO rail for ``C_SAT_TICKS``
 supply pressure       outside ``[C_PS_MIN, C_PS_MAX]`` for ``C_PS_TICKS``
 overrun               a cycle longer than ``C_OVERRUN_S``
@@ -27,6 +28,7 @@ from numba import njit
 from hydromodal.control.layout import (
     C_ACC_LAG,
     C_ACC_MAX,
+    C_ACC_TICKS,
     C_AO_MAX,
     C_AO_MIN,
     C_DT,
@@ -50,6 +52,7 @@ from hydromodal.control.layout import (
     C_STUCK_I,
     C_STUCK_TICKS,
     RING_LEN,
+    S_ACC_CNT,
     S_ACC_EST,
     S_AMP,
     S_FE_CNT,
@@ -88,6 +91,7 @@ def reset_monitors(cs):
     cs[S_RAIL_CNT] = 0.0
     cs[S_RING_POS] = 0.0
     cs[S_ACC_EST] = 0.0
+    cs[S_ACC_CNT] = 0.0
 
 
 @njit(cache=True)
@@ -139,8 +143,8 @@ def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active):
         cs[S_HB_CNT] += 1.0
     if not active:
         return TRIP_NONE, 0.0, 0.0
-    if cs[S_RAIL_CNT] >= 2.0:
-        return TRIP_LVDT_RANGE, raw_v, cp[C_LV_MAX]
+    if cs[S_RAIL_CNT] >= 1.0:
+        return TRIP_LVDT_RANGE, raw_v, cp[C_LV_MAX] if raw_v > 0 else cp[C_LV_MIN]
     if raw_x > cp[C_SOFT_MAX] or raw_x < cp[C_SOFT_MIN]:
         return TRIP_STROKE, raw_x, cp[C_SOFT_MAX] if raw_x > 0 else cp[C_SOFT_MIN]
     if cs[S_STUCK_CNT] >= cp[C_STUCK_TICKS]:
@@ -156,7 +160,11 @@ def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active):
     else:
         cs[S_PS_CNT] = 0.0
     if abs(acc) > cp[C_ACC_MAX]:
-        return TRIP_ACCEL, acc, cp[C_ACC_MAX]
+        cs[S_ACC_CNT] += 1.0
+        if cs[S_ACC_CNT] >= cp[C_ACC_TICKS]:
+            return TRIP_ACCEL, acc, cp[C_ACC_MAX]
+    else:
+        cs[S_ACC_CNT] = 0.0
     limit = cp[C_FE_ABS] + cp[C_FE_REL] * abs(cs[S_AMP])
     if abs(ref - fb) > limit:
         cs[S_FE_CNT] += 1.0

@@ -41,7 +41,8 @@ P_XMIN = 14
 P_XMAX = 15
 P_NONLIN = 16  # 1.0 non-linear flow law, 0.0 linear
 P_OIL = 17  # 1.0 manifold open (oil supplied), 0.0 closed
-N_PLANT_PARAMS = 18
+P_STUCK = 18  # 1.0 servovalve spool stuck (fault): Q_NL frozen
+N_PLANT_PARAMS = 19
 
 # ---- state layout (eq. 1.25 state vector) ----------------------------------------
 Z_V, Z_X, Z_PL, Z_DQ, Z_Q = 0, 1, 2, 3, 4
@@ -114,6 +115,8 @@ def _rhs(v, x, pl, dq, q, current, p):
         leak = p[P_CH] * pl
     flow *= p[P_OIL]
     dpl = p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+    if p[P_STUCK] > 0.5:
+        return acc, v, dpl, 0.0, 0.0
     w = p[P_WSV]
     ddq = -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * current
     return acc, v, dpl, ddq, dq

@@ -1,0 +1,496 @@
+"""The slow side: state machine of Appendix A-VI, validated commands, events, pacing.
+
+:class:`Controller` owns the controller's parameter/state arrays and a rig.  Between
+blocks of ticks (10 ms by default) it applies the operator's commands to ``cp`` (a
+settings snapshot the tick reads), beats the heartbeat, reads the trip latch and
+records events.  The ticks themselves run in compiled code: in one call per block on
+the simulated rig, or one call per sample around the rig's ``read``/``write``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
+from hydromodal.control.params import Signal, controller_params, controller_state, set_gains
+from hydromodal.control.params import set_signal as _write_signal
+from hydromodal.control.tick import tick
+from hydromodal.errors import InputError
+from hydromodal.rig.base import N_RECORD, R_CMD, R_I, R_MAN, R_MODE, R_PS, R_RC, R_TIME, Rig
+from hydromodal.rig.base import R_FB as _R_FB
+from hydromodal.rig.base import R_RAW as _R_RAW
+from hydromodal.rig.base import R_REF as _R_REF
+from hydromodal.rig.base import R_TRIP as _R_TRIP
+from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig
+
+CONTROLLER_FAULTS = ("gain-jump", "heartbeat")
+FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *CONTROLLER_FAULTS)))
+
+
+@dataclass
+class Event:
+    """Something that happened: a trip, a state change, an operator command."""
+
+    time_s: float
+    kind: str
+    message: str
+    value1: float = math.nan
+    value2: float = math.nan
+    trip: bool = False
+
+    def to_json(self) -> dict:
+        """JSON-ready dict (NaN as null)."""
+        d = {"time_s": self.time_s, "kind": self.kind, "message": self.message,
+             "trip": self.trip}
+        for k in ("value1", "value2"):
+            v = getattr(self, k)
+            d[k] = None if not math.isfinite(v) else v
+        return d
+
+
+@dataclass
+class LoopTiming:
+    """Loop-timing indicators (the thesis's "FPGA time" and "cycle time")."""
+
+    blocks: int = 0
+    ticks: int = 0
+    block_wall_s: list[float] = field(default_factory=list)
+    overruns: int = 0  #: paced blocks that ended after their deadline
+    max_lateness_s: float = 0.0
+
+    def summary(self) -> dict:
+        """Mean/p99 wall time per tick and block, overruns."""
+        w = np.asarray(self.block_wall_s[-10000:])
+        per_tick = float(np.sum(w) / max(self.ticks, 1)) if w.size else math.nan
+        return {
+            "blocks": self.blocks,
+            "ticks": self.ticks,
+            "mean_tick_us": per_tick * 1e6,
+            "p99_block_ms": float(np.percentile(w, 99) * 1e3) if w.size else None,
+            "overruns": self.overruns,
+            "max_lateness_ms": self.max_lateness_s * 1e3,
+        }
+
+
+def parse_fault(text: str) -> tuple[str, float, float | None]:
+    """``KIND@TIME_S`` or ``KIND@TIME_S=VALUE`` -> ``(kind, time, value)``."""
+    try:
+        kind, rest = text.split("@", 1)
+        value = None
+        if "=" in rest:
+            rest, v = rest.split("=", 1)
+            value = float(v)
+        t = float(rest)
+    except ValueError:
+        raise InputError(f"--fault {text!r}: use KIND@TIME_S (e.g. estop@2.5)") from None
+    if kind not in FAULT_KINDS:
+        raise InputError(f"--fault {text!r}: unknown kind {kind!r} "
+                         f"(known: {', '.join(FAULT_KINDS)})")
+    if not (math.isfinite(t) and t >= 0):
+        raise InputError(f"--fault {text!r}: time must be >= 0 s")
+    if value is not None and not math.isfinite(value):
+        raise InputError(f"--fault {text!r}: value must be finite")
+    return kind, t, value
+
+
+class Controller:
+    """Supervisor of one rig.
+
+    Parameters
+    ----------
+    cfg
+        Validated configuration; its controller gains are the defaults restored on
+        entering CONTROL (§2.4.2).
+    rig
+        A :class:`~hydromodal.rig.base.Rig`; the simulated rig by default.
+    faults
+        Fault specifications ``(kind, time_s[, value])`` (:data:`FAULT_KINDS`).
+    realtime
+        Pace the blocks to the wall clock (interactive use).
+    block_s
+        Slow-side period.
+    on_block
+        Called with each recorded block (``RECORD_FIELDS`` rows), e.g. a recorder.
+    """
+
+    def __init__(self, cfg: RigConfig, rig: Rig | None = None, faults=(),
+                 realtime: bool = False, block_s: float = 0.01,
+                 on_block: Callable[[np.ndarray], None] | None = None,
+                 model: str = "nonlinear", per_sample: bool = False) -> None:
+        self.cfg = cfg
+        rig_faults, self._ctl_faults = [], []
+        for f in faults:
+            (self._ctl_faults if f[0] in CONTROLLER_FAULTS else rig_faults).append(f)
+        self.rig = rig if rig is not None else SimulatedRig(cfg, model, rig_faults)
+        if rig is not None and rig_faults:
+            if not isinstance(rig, SimulatedRig):
+                raise InputError("rig faults can only be injected into the simulated rig")
+            for f in rig_faults:
+                rig.inject(*f)
+        self.cp = controller_params(cfg, runtime=True)
+        self.cs = controller_state()
+        if hasattr(self.rig, "bind"):
+            self.rig.bind(self.cp)
+        self.realtime = realtime
+        self.per_sample = per_sample
+        self.block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
+        self.dt = 1.0 / cfg.controller.rate_hz
+        self.events: list[Event] = []
+        self.timing = LoopTiming()
+        self.on_block = on_block
+        self._listeners: list[Callable[[np.ndarray], None]] = []
+        self._capture: list[np.ndarray] | None = None
+        self._heartbeat_alive = True
+        self._last_trip = 0.0
+        self._t_wall0: float | None = None
+        self._sim_t0 = 0.0
+        self.compensator_on = False
+        self.analysis = "free"
+        self.last_block: np.ndarray | None = None
+
+    # ---- state ---------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Controller time [s]."""
+        return float(self.cs[L.S_T])
+
+    @property
+    def mode(self) -> str:
+        """``"CONTROL"`` or ``"CONFIGURE"`` (the active state)."""
+        return "CONTROL" if self.cs[L.S_MODE] > 0.5 else "CONFIGURE"
+
+    @property
+    def tripped(self) -> str | None:
+        """Name of the latched trip, or ``None``."""
+        code = int(self.cs[L.S_TRIP])
+        return L.TRIP_NAMES.get(code) if code else None
+
+    @property
+    def manifold_on(self) -> bool:
+        """Manifold output of the controller."""
+        return bool(self.cs[L.S_MANIFOLD] > 0.5)
+
+    @property
+    def valve_on(self) -> bool:
+        """Servovalve switch."""
+        return bool(self.cp[L.C_VALVE_ON] > 0.5)
+
+    @property
+    def running(self) -> bool:
+        """A signal is being generated (including its fade-out)."""
+        return bool(self.cs[L.S_RUNNING] > 0.5)
+
+    def status(self) -> dict:
+        """Everything an operator panel shows (SI units)."""
+        cs, cp = self.cs, self.cp
+        return {
+            "time_s": self.time_s,
+            "mode": self.mode,
+            "requested_mode": "CONTROL" if cp[L.C_MODE] > 0.5 else "CONFIGURE",
+            "trip": self.tripped,
+            "valve_on": self.valve_on,
+            "manifold_on": self.manifold_on,
+            "compensator_on": self.compensator_on,
+            "analysis": self.analysis,
+            "running": self.running,
+            "reference_m": float(cs[L.S_REF]),
+            "feedback_m": float(cs[L.S_FB]),
+            "error_m": float(cs[L.S_ERR]),
+            "command_v": float(cs[L.S_U]),
+            "compensation_ratio": float(cs[L.S_RC]),
+            "compensator_converged": bool(cs[L.S_COMP_CONVERGED] > 0.5),
+            "compensator_error": float(cs[L.S_COMP_ERR]),
+            "cycles": int(cs[L.S_CYCLES]),
+            "kp": float(cp[L.C_KP]),
+            "ti_s": float(cp[L.C_TI]),
+            "td_s": float(cp[L.C_TD]),
+            "signal": {
+                "kind": {0: "hold", 1: "step", 2: "sine"}[int(cp[L.C_GEN_KIND])],
+                "amplitude_m": float(cp[L.C_GEN_AMP]),
+                "frequency_hz": float(cp[L.C_GEN_FREQ]),
+                "offset_m": float(cp[L.C_GEN_OFFSET]),
+            },
+            "timing": self.timing.summary(),
+        }
+
+    def _event(self, kind: str, message: str, v1: float = math.nan, v2: float = math.nan,
+               trip: bool = False, t: float | None = None) -> Event:
+        ev = Event(self.time_s if t is None else t, kind, message, v1, v2, trip)
+        self.events.append(ev)
+        return ev
+
+    # ---- operator commands (validated; nothing changes when refused) -----------------------
+    def enter_control(self) -> None:
+        """CONFIGURE -> CONTROL; restores the default PID gains (§2.4.2)."""
+        if self.tripped:
+            raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE first")
+        c = self.cfg.controller
+        set_gains(self.cp, c.kp, c.ti_s, c.td_s)
+        self.cp[L.C_MODE] = 1.0
+        self._event("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
+                    f"Td {c.td_s:g} s)")
+
+    def enter_configure(self) -> None:
+        """CONTROL -> CONFIGURE: command to zero, manifold closed."""
+        self.cp[L.C_MODE] = 0.0
+        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp[L.C_VALVE_ON] = 0.0
+        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self._event("state", "CONFIGURE requested")
+
+    def _require_control(self, what: str) -> None:
+        if self.cp[L.C_MODE] < 0.5:
+            raise InputError(f"{what} needs the CONTROL state")
+
+    def set_valve(self, on: bool) -> None:
+        """Servovalve switch (Fig. A-VI.4 item 1): OFF sends 0 V."""
+        if on:
+            self._require_control("servovalve ON")
+        self.cp[L.C_VALVE_ON] = 1.0 if on else 0.0
+        self._event("valve", "servovalve ON" if on else "servovalve OFF")
+
+    def set_manifold(self, on: bool) -> None:
+        """Manifold switch (Fig. A-VI.4 item 2)."""
+        if on:
+            self._require_control("manifold ON")
+        self.cp[L.C_MANIFOLD_ON] = 1.0 if on else 0.0
+        self._event("manifold", "manifold ON" if on else "manifold OFF")
+
+    def set_compensator(self, on: bool) -> None:
+        """Amplitude compensator switch (item 3)."""
+        self.cp[L.C_COMP_ON] = 1.0 if on else 0.0
+        self.compensator_on = on
+        self._event("compensator", "compensator ON" if on else "compensator OFF")
+
+    def reset_compensator(self) -> None:
+        """R_c back to 1 (a new mode)."""
+        self.cp[L.C_COMP_RESET_SEQ] += 1.0
+
+    def estop(self, source: str = "operator") -> None:
+        """Emergency stop: latched trip in the next tick (command 0 V, manifold off)."""
+        self.cp[L.C_ESTOP] = 1.0
+        self._event("estop", f"emergency stop pressed ({source})")
+
+    def reset(self) -> None:
+        """Release the E-stop and clear a latched trip (only in CONFIGURE)."""
+        self.cp[L.C_ESTOP] = 0.0
+        self.cp[L.C_MODE] = 0.0
+        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp[L.C_VALVE_ON] = 0.0
+        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self.cp[L.C_RESET_SEQ] += 1.0
+        self._event("reset", "trip reset, E-stop released")
+
+    def validate_gains(self, kp: float, ti: float, td: float) -> None:
+        """Refuse gains outside the configuration's limits (named)."""
+        for name, v, lo, hi, inf_ok in (("Kp", kp, 0.0, 1000.0, False),
+                                        ("Ti", ti, 1e-4, math.inf, True),
+                                        ("Td", td, 0.0, 10.0, False)):
+            if not isinstance(v, int | float) or math.isnan(v):
+                raise InputError(f"{name} = {v!r} is not a number")
+            if math.isinf(v) and not inf_ok:
+                raise InputError(f"{name} must be finite")
+            if not (lo <= v <= hi):
+                raise InputError(f"{name} = {v:g} outside [{lo:g}, {hi:g}]")
+
+    def set_gains(self, kp: float, ti: float, td: float) -> None:
+        """New PID gains; applied bumplessly while moving."""
+        self.validate_gains(kp, ti, td)
+        set_gains(self.cp, kp, ti, td)
+        self._event("gains", f"gains Kp {kp:g}, Ti {ti:g} s, Td {td:g} s")
+
+    def set_signal(self, sig: Signal) -> None:
+        """Generator settings; the kind may change only while no signal runs."""
+        sig.validate(self.cfg)
+        kind = {0: "hold", 1: "step", 2: "sine"}[int(self.cp[L.C_GEN_KIND])]
+        if self.running and sig.kind != kind:
+            raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
+        start = self.cp[L.C_GEN_T0]
+        _write_signal(self.cp, sig)
+        self.cp[L.C_GEN_T0] = start
+        self._event("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
+                    f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
+
+    def start_signal(self) -> None:
+        """Start the generator (sine fades in; a step is applied now)."""
+        self._require_control("starting a signal")
+        self.cp[L.C_GEN_T0] = self.time_s
+        self.cp[L.C_GEN_RUN] = 1.0
+        self._event("signal", "signal started")
+
+    def stop_signal(self) -> None:
+        """Stop the generator (a sine fades out over whole cycles)."""
+        self.cp[L.C_GEN_RUN] = 0.0
+        self._event("signal", "signal stop requested")
+
+    def start_motion(self) -> None:
+        """CONTROL, servovalve ON, manifold ON — the usual start sequence."""
+        self.enter_control()
+        self.set_valve(True)
+        self.set_manifold(True)
+
+    def shutdown(self) -> None:
+        """Stop the signal, wait for it to end, go to CONFIGURE, leave the rig safe."""
+        if self.running and not self.tripped:
+            self.stop_signal()
+            self.run_until(lambda c: not c.running, timeout_s=60.0)
+        self.enter_configure()
+        self.advance(0.1)
+        self.rig.safe_state() if not isinstance(self.rig, SimulatedRig) else None
+
+    # ---- running --------------------------------------------------------------------------
+    def add_listener(self, fn: Callable[[np.ndarray], None]) -> None:
+        """Also call ``fn(block)`` for every block (UI streams)."""
+        self._listeners.append(fn)
+
+    def start_capture(self) -> None:
+        """Keep the blocks from now on in memory (a dwell's data)."""
+        self._capture = []
+
+    def stop_capture(self) -> np.ndarray:
+        """The captured samples (``RECORD_FIELDS`` rows)."""
+        blocks, self._capture = self._capture or [], None
+        return np.concatenate(blocks, axis=1) if blocks else np.empty((N_RECORD, 0))
+
+    def _apply_controller_faults(self) -> None:
+        t = self.time_s
+        for f in list(self._ctl_faults):
+            kind, when = f[0], f[1]
+            if t + 1e-12 < when:
+                continue
+            self._ctl_faults.remove(f)
+            if kind == "gain-jump":
+                kp = f[2] if len(f) > 2 and f[2] is not None else 400.0
+                self.cp[L.C_KP] = kp  # bypasses validation: an unstable gain typed in
+                self._event("fault", f"injected gain-jump: Kp {kp:g}")
+            elif kind == "heartbeat":
+                self._heartbeat_alive = False
+                self._event("fault", "injected heartbeat loss: supervisor stalls")
+
+    def _one_block(self) -> np.ndarray:
+        self._apply_controller_faults()
+        if self._heartbeat_alive:
+            self.cp[L.C_HEARTBEAT] += 1.0
+        n = self.block_ticks
+        w0 = time.perf_counter()
+        block = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n)
+        if block is None:
+            block = self._per_sample(n)
+        wall = time.perf_counter() - w0
+        tm = self.timing
+        tm.blocks += 1
+        tm.ticks += n
+        tm.block_wall_s.append(wall)
+        if len(tm.block_wall_s) > 20000:
+            del tm.block_wall_s[:10000]
+        self._check_trip()
+        self.last_block = block
+        if self._capture is not None:
+            self._capture.append(block)
+        if self.on_block is not None:
+            self.on_block(block)
+        for fn in self._listeners:
+            fn(block)
+        return block
+
+    def _per_sample(self, n: int) -> np.ndarray:
+        out = np.full((N_RECORD, n), math.nan)
+        cs, cp, rig = self.cs, self.cp, self.rig
+        for j in range(n):
+            m = rig.read()
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s)
+            rig.write(u, cs[L.S_MANIFOLD] > 0.5)
+            out[R_TIME, j] = m.time_s
+            out[_R_REF, j] = cs[L.S_REF]
+            out[_R_FB, j] = cs[L.S_FB]
+            out[_R_RAW, j] = cs[L.S_RAW]
+            out[4, j] = cs[L.S_ERR]
+            out[R_CMD, j] = u
+            out[R_I, j] = m.valve_current_a
+            out[R_PS, j] = m.supply_pa
+            out[R_MAN, j] = float(m.manifold_on)
+            out[R_MODE, j] = cs[L.S_MODE]
+            out[_R_TRIP, j] = cs[L.S_TRIP]
+            out[R_RC, j] = cs[L.S_RC]
+        return out
+
+    def _check_trip(self) -> None:
+        code = self.cs[L.S_TRIP]
+        if code != 0.0 and self._last_trip == 0.0:
+            name = L.TRIP_NAMES.get(int(code), f"trip-{int(code)}")
+            v1, v2 = float(self.cs[L.S_TRIP_V1]), float(self.cs[L.S_TRIP_V2])
+            self._event(name, _trip_message(name, v1, v2), v1, v2, trip=True,
+                        t=float(self.cs[L.S_TRIP_T]))
+            self.cp[L.C_MODE] = 0.0
+            self.cp[L.C_GEN_RUN] = 0.0
+            self.cp[L.C_VALVE_ON] = 0.0
+            self.cp[L.C_MANIFOLD_ON] = 0.0
+        self._last_trip = code
+
+    def advance(self, seconds: float) -> None:
+        """Run the loop for ``seconds`` of controller time (paced if realtime)."""
+        n_blocks = max(1, math.ceil(seconds / (self.block_ticks * self.dt) - 1e-9))
+        for _ in range(n_blocks):
+            self._paced(self._one_block)
+
+    def _paced(self, fn: Callable[[], object]) -> None:
+        if not self.realtime:
+            fn()
+            return
+        if self._t_wall0 is None:
+            self._t_wall0 = time.perf_counter()
+            self._sim_t0 = self.time_s
+        fn()
+        due = self._t_wall0 + (self.time_s - self._sim_t0)
+        now = time.perf_counter()
+        if now < due:
+            time.sleep(due - now)
+        else:
+            late = now - due
+            if late > self.block_ticks * self.dt:
+                self.timing.overruns += 1
+            self.timing.max_lateness_s = max(self.timing.max_lateness_s, late)
+
+    def run_until(self, predicate: Callable[[Controller], bool], timeout_s: float) -> bool:
+        """Advance block by block until ``predicate(self)`` or the timeout; True if met."""
+        t_end = self.time_s + timeout_s
+        while self.time_s < t_end - 1e-12:
+            if predicate(self):
+                return True
+            if self.tripped and not predicate(self):
+                # a trip ends any wait except one that waits for the trip
+                return False
+            self._paced(self._one_block)
+        return predicate(self)
+
+
+def _trip_message(name: str, v1: float, v2: float) -> str:
+    if name == "stroke":
+        return f"position {v1 * 1e3:.2f} mm beyond the soft limit {v2 * 1e3:.2f} mm"
+    if name == "following-error":
+        return f"following error {v1 * 1e3:.2f} mm beyond {v2 * 1e3:.2f} mm"
+    if name == "acceleration":
+        return f"acceleration {v1:.2f} m/s^2 beyond {v2:.2f} m/s^2"
+    if name == "supply-pressure":
+        return f"supply pressure {v1 * 1e-6:.2f} MPa outside the range (limit {v2 * 1e-6:.2f})"
+    if name == "lvdt-range":
+        return f"LVDT reading {v1:.3f} V at the conditioner rail ({v2:g} V): signal lost"
+    if name == "lvdt-nan":
+        return "LVDT reading is not a number: acquisition lost"
+    if name == "lvdt-stuck":
+        return f"LVDT reading frozen at {v1:.4f} V while the valve current is {v2 * 1e3:.2f} mA"
+    if name == "valve-saturation":
+        return f"valve current {v1 * 1e3:.1f} mA saturated (Isat {v2 * 1e3:.0f} mA) too long"
+    if name == "overrun":
+        return f"loop cycle {v1 * 1e3:.1f} ms beyond {v2 * 1e3:.1f} ms"
+    if name == "heartbeat":
+        return f"no supervisor heartbeat for {v1:.3f} s (limit {v2:.3f} s)"
+    if name == "estop":
+        return "emergency stop"
+    return name
