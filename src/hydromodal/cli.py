@@ -373,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     common(g, gains_list=True)
     g.set_defaults(func=cmd_gains)
 
+    from hydromodal import cli_runtime
+
+    cli_runtime.add_parsers(sub, _number, mass)
+
     c = sub.add_parser("config", help="print the (validated) configuration as TOML")
     c.add_argument("--config", metavar="F")
     c.add_argument("--json", action="store_true")
@@ -385,6 +389,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if not hasattr(args, "func"):
+            from hydromodal import cli_runtime
+
+            return int(cli_runtime.run(args, lambda obj, text: _emit(obj, args.json, text)))
         return int(args.func(args))
     except HydromodalError as exc:
         print(f"hydromodal: error: {exc}", file=sys.stderr)

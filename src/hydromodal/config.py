@@ -134,6 +134,9 @@ class Limits:
 
     #: maximum acceleration of the structure/load [m/s^2] (§2.3.4: 5 m/s^2)
     max_acceleration_m_s2: float = 5.0
+    #: relative allowance on the acceleration rule of a plan: Table 2.3's amplitudes are
+    #: printed to 0.01 mm, so its 10 Hz row (1.27 mm for 1.2665 mm) reaches 5.014 m/s^2
+    acceleration_tolerance: float = 5.0e-3
     #: highest test frequency accepted in a plan [Hz] (thesis band 0-10 Hz, rig to 15 Hz)
     max_frequency_hz: float = 20.0
     #: soft stroke limits sit this far inside the end stops [m]
@@ -186,6 +189,19 @@ class Compensator:
 
 
 @dataclass
+class Sequencer:
+    """Modal-analysis sequencing (per mode: fade in, settle, compensate, dwell, fade out)."""
+
+    settle_cycles: int = 2
+    settle_min_s: float = 0.5
+    dwell_cycles: int = 10
+    dwell_min_s: float = 2.0
+    compensate_timeout_s: float = 60.0
+    #: recording goes on this long after a trip, so the stop itself is on file
+    post_trip_record_s: float = 1.0
+
+
+@dataclass
 class SimulatedRig:
     """The embedded digital twin's hardware properties."""
 
@@ -212,6 +228,7 @@ class RigConfig:
     safety: Safety = field(default_factory=Safety)
     generator: Generator = field(default_factory=Generator)
     compensator: Compensator = field(default_factory=Compensator)
+    sequencer: Sequencer = field(default_factory=Sequencer)
     simulated_rig: SimulatedRig = field(default_factory=SimulatedRig)
 
     # ---- derived quantities (thesis notation) -------------------------------------
@@ -390,6 +407,8 @@ class RigConfig:
         lim, sf, g, cm = self.limits, self.safety, self.generator, self.compensator
         need(0 < lim.max_acceleration_m_s2 <= 1000, "limits", "max_acceleration_m_s2",
              "(0, 1000] m/s^2")
+        need(0 <= lim.acceleration_tolerance <= 0.05, "limits", "acceleration_tolerance",
+             "[0, 0.05]")
         need(0 < lim.max_frequency_hz <= 0.25 * c.rate_hz, "limits", "max_frequency_hz",
              f"(0, {0.25 * c.rate_hz:g}] Hz")
         need(0 <= lim.soft_limit_margin_m < 0.25 * a.stroke_m, "limits", "soft_limit_margin_m",
@@ -415,6 +434,14 @@ class RigConfig:
         need(0 <= cm.settle_cycles <= 100, "compensator", "settle_cycles", "[0, 100]")
         need(0 < cm.steady_tolerance < 1, "compensator", "steady_tolerance", "(0, 1)")
         need(0 < cm.converge_tolerance < 0.1, "compensator", "converge_tolerance", "(0, 0.1)")
+        sq = self.sequencer
+        need(0 <= sq.settle_cycles <= 1000, "sequencer", "settle_cycles", "[0, 1000]")
+        need(1 <= sq.dwell_cycles <= 10000, "sequencer", "dwell_cycles", "[1, 10000]")
+        for name in ("settle_min_s", "dwell_min_s"):
+            need(0 <= getattr(sq, name) <= 3600, "sequencer", name, "[0, 3600] s")
+        need(1 <= sq.compensate_timeout_s <= 3600, "sequencer", "compensate_timeout_s",
+             "[1, 3600] s")
+        need(1 <= sq.post_trip_record_s <= 60, "sequencer", "post_trip_record_s", "[1, 60] s")
         sr = self.simulated_rig
         need(0 <= sr.manifold_delay_s <= 1, "simulated_rig", "manifold_delay_s", "[0, 1] s")
         need(0 <= sr.lvdt_noise_v <= 1, "simulated_rig", "lvdt_noise_v", "[0, 1] V")

@@ -97,7 +97,7 @@ RIG_FAULTS = ("estop", "pressure-drop", "valve-stuck", "overrun", *LVDT_MODES)
 
 @njit(cache=True)
 def _seed(seed):
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 (numba keeps its own legacy-API generator)
 
 
 @njit(cache=True)
@@ -115,7 +115,7 @@ def rig_read(z, pp, rs, rp, cp):
     pp[P_PS] = ps
     lv = position_to_volts(z[Z_X], cp)
     if rp[F_NOISE_V] > 0.0:
-        lv += rp[F_NOISE_V] * np.random.standard_normal()
+        lv += rp[F_NOISE_V] * np.random.standard_normal()  # noqa: NPY002
     if t >= rp[F_LVDT_T] - 0.5 * dt:
         mode = rp[F_LVDT_MODE]
         if mode == 1.0:

@@ -1,0 +1,201 @@
+"""Modal analysis, automatic (Appendix A-VI): one sine dwell per row of the plan.
+
+Per mode: fade in over whole cycles, settle, compensate the amplitude until converged
+(or a timeout, reported), dwell and record a whole number of cycles, fade out, next.
+The per-mode result is computed from the dwell's raw LVDT feedback by the harmonic
+analysis of ``hydromodal.analysis.harmonics`` (eq. 2.21-2.22).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from hydromodal.analysis.harmonics import harmonics
+from hydromodal.control import layout as L
+from hydromodal.control.params import Signal
+from hydromodal.rig.base import R_RAW, R_X
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.plan import Mode, Plan
+
+
+@dataclass
+class ModeResult:
+    """Outcome of one mode (SI inside; :meth:`to_json` in thesis units)."""
+
+    index: int
+    frequency_hz: float
+    amplitude_m: float  #: target
+    status: str  #: ok | timeout | tripped | not-run
+    achieved_amplitude_m: float = math.nan
+    main_harmonic_error_pct: float = math.nan
+    static_error_pct: float = math.nan
+    thd_pct: float = math.nan
+    compensation_ratio: float = math.nan
+    compensator_updates: int = 0
+    duration_s: float = math.nan
+    start_s: float = math.nan
+    dwell_start_s: float = math.nan
+    dwell_end_s: float = math.nan
+    end_s: float = math.nan
+    dwell_cycles: int = 0
+    #: on the simulated rig: the same error on the true piston position
+    true_main_harmonic_error_pct: float = math.nan
+
+    def to_json(self) -> dict:
+        """Thesis units, NaN as null."""
+        d = asdict(self)
+        out = {
+            "mode": d["index"],
+            "frequency_hz": d["frequency_hz"],
+            "amplitude_mm": d["amplitude_m"] * 1e3,
+            "achieved_amplitude_mm": d["achieved_amplitude_m"] * 1e3,
+            "main_harmonic_error_pct": d["main_harmonic_error_pct"],
+            "static_error_pct": d["static_error_pct"],
+            "thd_pct": d["thd_pct"],
+            "compensation_ratio": d["compensation_ratio"],
+            "compensator_updates": d["compensator_updates"],
+            "duration_s": d["duration_s"],
+            "dwell_cycles": d["dwell_cycles"],
+            "status": d["status"],
+            "true_main_harmonic_error_pct": d["true_main_harmonic_error_pct"],
+        }
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in out.items()}
+
+    def recorder_row(self) -> dict:
+        """Row of the recording's ``/modes`` table."""
+        return {"index": self.index, "frequency_hz": self.frequency_hz,
+                "amplitude_m": self.amplitude_m, "start_s": self.start_s,
+                "dwell_start_s": self.dwell_start_s, "dwell_end_s": self.dwell_end_s,
+                "end_s": self.end_s, "achieved_amplitude_m": self.achieved_amplitude_m,
+                "main_harmonic_error_pct": self.main_harmonic_error_pct,
+                "static_error_pct": self.static_error_pct, "thd_pct": self.thd_pct,
+                "compensation_ratio": self.compensation_ratio, "status": self.status}
+
+
+class Sequencer:
+    """Runs a plan on a :class:`Controller` (which must be in CONTROL with motion on).
+
+    Parameters
+    ----------
+    ctl
+        The controller.
+    compensate
+        Use the amplitude compensator (the thesis's modal analysis does).
+    progress
+        Called with ``(mode_index, n_modes, phase, info)`` at each phase change.
+    on_mode
+        Called with each finished :class:`ModeResult`.
+    schedule
+        Optional ``frequency_hz -> (kp, ti_s, td_s)`` applied bumplessly per mode.
+    """
+
+    def __init__(self, ctl: Controller, compensate: bool = True,
+                 progress: Callable[[int, int, str, dict], None] | None = None,
+                 on_mode: Callable[[ModeResult], None] | None = None,
+                 schedule: Callable[[float], tuple[float, float, float]] | None = None) -> None:
+        self.ctl = ctl
+        self.compensate = compensate
+        self.progress = progress or (lambda *a: None)
+        self.on_mode = on_mode
+        self.schedule = schedule
+        self.current: int = 0
+        self.n_modes: int = 0
+        self.results: list[ModeResult] = []
+        self.abort_requested = False
+
+    def abort(self) -> None:
+        """Finish the current mode early and run no further mode."""
+        self.abort_requested = True
+
+    def run(self, plan: Plan) -> list[ModeResult]:
+        """Run every mode; stop at the first trip (remaining modes: ``not-run``)."""
+        ctl = self.ctl
+        self.n_modes = len(plan.modes)
+        ctl.analysis = "modal"
+        ctl.set_compensator(self.compensate)
+        for mode in plan.modes:
+            self.current = mode.index
+            if ctl.tripped or self.abort_requested:
+                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                                        "not-run"))
+                continue
+            self._finish(self._run_mode(mode))
+        ctl.analysis = "free"
+        return self.results
+
+    def _finish(self, r: ModeResult) -> None:
+        self.results.append(r)
+        if self.on_mode is not None:
+            self.on_mode(r)
+        self.progress(r.index, self.n_modes, "done", r.to_json())
+
+    def _run_mode(self, mode: Mode) -> ModeResult:
+        ctl, sq = self.ctl, self.ctl.cfg.sequencer
+        f, a = mode.frequency_hz, mode.amplitude_m
+        res = ModeResult(mode.index, f, a, "ok", start_s=ctl.time_s)
+        info = {"frequency_hz": f, "amplitude_mm": a * 1e3}
+        if self.schedule is not None:
+            kp, ti, td = self.schedule(f)
+            ctl.set_gains(kp, ti, td)
+        ctl.set_signal(Signal("sine", a, f))
+        ctl.reset_compensator()
+        self.progress(mode.index, self.n_modes, "fade-in", info)
+        ctl.start_signal()
+        fade_s = ctl.cp[L.C_FADE_CYCLES] / f
+        ctl.run_until(lambda c: c.cs[L.S_FADE] == 0.0 and c.cs[L.S_ENV] >= 1.0,
+                      timeout_s=fade_s + 1.0)
+        self.progress(mode.index, self.n_modes, "settle", info)
+        ctl.advance(max(sq.settle_cycles / f, sq.settle_min_s))
+        if self.compensate and not ctl.tripped:
+            self.progress(mode.index, self.n_modes, "compensate", info)
+            ok = ctl.run_until(
+                lambda c: c.cs[L.S_COMP_CONVERGED] > 0.5 or self.abort_requested,
+                timeout_s=sq.compensate_timeout_s)
+            if not ok and not ctl.tripped:
+                res.status = "timeout"
+                ctl._event("compensator", f"mode {mode.index}: compensator did not converge "
+                           f"in {sq.compensate_timeout_s:g} s (R_c {ctl.cs[L.S_RC]:.4f}, "
+                           f"error {ctl.cs[L.S_COMP_ERR] * 100:.4f} %)")
+        if not ctl.tripped:
+            cycles = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
+            self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
+            res.dwell_start_s = ctl.time_s
+            ctl.start_capture()
+            ctl.advance(cycles / f + 2 * ctl.block_ticks * ctl.dt)
+            data = ctl.stop_capture()
+            res.dwell_end_s = ctl.time_s
+            if not ctl.tripped:
+                self._analyse(res, data, mode, cycles)
+        res.compensation_ratio = float(ctl.cs[L.S_RC])
+        res.compensator_updates = int(ctl.cs[L.S_COMP_UPDATES])
+        if ctl.tripped:
+            res.status = "tripped"
+            ctl.advance(sq.post_trip_record_s)
+        else:
+            self.progress(mode.index, self.n_modes, "fade-out", info)
+            ctl.stop_signal()
+            ctl.run_until(lambda c: not c.running, timeout_s=ctl.cp[L.C_FADE_CYCLES] / f + 2.0)
+        res.end_s = ctl.time_s
+        res.duration_s = res.end_s - res.start_s
+        return res
+
+    def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
+        fs = self.ctl.cfg.controller.rate_hz
+        n = int(round(cycles * fs / mode.frequency_hz))
+        raw = data[R_RAW][-n:] if data.shape[1] >= n else data[R_RAW]
+        h = harmonics(raw, fs, mode.frequency_hz)
+        a = mode.amplitude_m
+        res.achieved_amplitude_m = h.fundamental
+        res.main_harmonic_error_pct = (a - h.fundamental) / a * 100.0
+        res.static_error_pct = (0.0 - h.static) / a * 100.0
+        res.thd_pct = h.thd_pct
+        res.dwell_cycles = h.periods
+        x = data[R_X][-n:]
+        if np.all(np.isfinite(x)):
+            ht = harmonics(x, fs, mode.frequency_hz)
+            res.true_main_harmonic_error_pct = (a - ht.fundamental) / a * 100.0
