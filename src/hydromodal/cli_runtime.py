@@ -162,10 +162,12 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
              f"{'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}  status"]
     for r in results:
         j = r.to_json()
+        cells = (_f(j["achieved_amplitude_mm"]), _f(j["main_harmonic_error_pct"], ".5f"),
+                 _f(j["static_error_pct"], ".5f"), _f(j["thd_pct"], ".3f"),
+                 _f(j["compensation_ratio"]), _f(j["duration_s"], ".1f"))
         lines.append(f"{j['mode']:4d} {j['frequency_hz']:7.2f} {j['amplitude_mm']:8.3f} "
-                     f"{_f(j['achieved_amplitude_mm']):>10} {_f(j['main_harmonic_error_pct'], '.5f'):>11} "
-                     f"{_f(j['static_error_pct'], '.5f'):>10} {_f(j['thd_pct'], '.3f'):>8} "
-                     f"{_f(j['compensation_ratio']):>7} {_f(j['duration_s'], '.1f'):>6}  {j['status']}")
+                     f"{cells[0]:>10} {cells[1]:>11} {cells[2]:>10} {cells[3]:>8} "
+                     f"{cells[4]:>7} {cells[5]:>6}  {j['status']}")
     for e in trips:
         lines.append(f"TRIP {e.kind} at {e.time_s:.4f} s: {e.message}")
     if args.out:
@@ -232,8 +234,9 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         else:
             m = step_metrics(data[R_TIME], data[R_RAW] - sig.offset_m, sig.amplitude_m)
             out.update(m.to_json())
-            text += (f"\n  rise time {_f(m.rise_time_s)} s, Sr {_f(m.response_speed_m_s * 1e3, '.1f')}"
-                     f" mm/s, overshoot {_f(m.overshoot_pct, '.3f')} %")
+            sr = _f(m.response_speed_m_s * 1e3, ".1f")
+            text += (f"\n  rise time {_f(m.rise_time_s)} s, Sr {sr} mm/s, "
+                     f"overshoot {_f(m.overshoot_pct, '.3f')} %")
     for e in trips:
         text += f"\nTRIP {e.kind} at {e.time_s:.4f} s: {e.message}"
     if args.out:

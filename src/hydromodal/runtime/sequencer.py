@@ -186,7 +186,7 @@ class Sequencer:
 
     def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
         fs = self.ctl.cfg.controller.rate_hz
-        n = int(round(cycles * fs / mode.frequency_hz))
+        n = math.ceil(cycles * fs / mode.frequency_hz)
         raw = data[R_RAW][-n:] if data.shape[1] >= n else data[R_RAW]
         h = harmonics(raw, fs, mode.frequency_hz)
         a = mode.amplitude_m

@@ -1,0 +1,139 @@
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
+from hydromodal.control.params import Signal
+from hydromodal.errors import InputError
+from hydromodal.rig.base import RECORD_FIELDS
+from hydromodal.runtime.controller import Controller, parse_fault
+
+F = {name: k for k, name in enumerate(RECORD_FIELDS)}
+
+
+def _ctl(**kw):
+    blocks = []
+    ctl = Controller(RigConfig(), on_block=blocks.append, **kw)
+    return ctl, blocks
+
+
+def test_power_on_state():
+    ctl, blocks = _ctl()
+    ctl.advance(0.1)
+    assert ctl.mode == "CONFIGURE"
+    assert not ctl.valve_on and not ctl.manifold_on and not ctl.compensator_on
+    d = np.concatenate(blocks, axis=1)
+    assert np.all(d[F["command"]] == 0.0) and np.all(d[F["manifold"]] == 0.0)
+
+
+def test_switches_need_control():
+    ctl, _ = _ctl()
+    with pytest.raises(InputError, match="CONTROL"):
+        ctl.set_valve(True)
+    with pytest.raises(InputError, match="CONTROL"):
+        ctl.set_manifold(True)
+    with pytest.raises(InputError, match="CONTROL"):
+        ctl.start_signal()
+
+
+def test_entering_control_restores_default_gains_and_is_bumpless():
+    cfg = RigConfig()
+    ctl, blocks = _ctl()
+    ctl.rig.z[1] = 0.02  # the piston rests 20 mm off centre at power-on
+    ctl.advance(0.1)
+    ctl.cp[L.C_KP] = 3.0  # leftover gain from an earlier session
+    ctl.start_motion()
+    ctl.advance(3.5)
+    assert ctl.cp[L.C_KP] == cfg.controller.kp
+    d = np.concatenate(blocks, axis=1)
+    on = d[F["mode"]] > 0.5
+    # the reference starts at the measured position: no jump of reference or command ...
+    k = int(np.argmax(on))
+    assert d[F["reference"]][k] == pytest.approx(0.02, abs=1e-4)
+    assert abs(d[F["command"]][k]) < 1e-3
+    assert np.max(np.abs(np.diff(d[F["command"]][on]))) < 5e-3
+    # ... then ramps at generator.offset_rate_m_s to the commanded offset (0)
+    assert np.max(np.abs(np.diff(d[F["reference"]]))) * 5000 < 1.9 * cfg.generator.offset_rate_m_s
+    assert abs(d[F["position"]][-1]) < 1e-5
+
+
+def test_gain_change_while_moving_is_bumpless():
+    ctl, blocks = _ctl()
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.2)
+    ctl.set_signal(Signal("sine", 0.01, 2.0))
+    ctl.start_signal()
+    ctl.advance(2.0)
+    blocks.clear()
+    ctl.set_gains(40.0, math.inf, 0.002)
+    ctl.advance(0.5)
+    u = np.concatenate(blocks, axis=1)[F["command"]]
+    # a jump of Kp 20 -> 40 on a ~mm error would step the command by volts; it is smooth
+    assert np.max(np.abs(np.diff(u))) < 0.05
+
+
+def test_bad_gains_refused_and_nothing_changes():
+    ctl, _ = _ctl()
+    before = ctl.cp.copy()
+    for kp, ti, td in ((-1, math.inf, 0), (2000, math.inf, 0), (float("nan"), 1, 0),
+                       (1, 0, 0), (1, math.inf, -0.1), (1, math.inf, math.inf)):
+        with pytest.raises(InputError):
+            ctl.set_gains(kp, ti, td)
+    np.testing.assert_array_equal(ctl.cp, before)
+
+
+def test_signal_validation_and_kind_change_while_running():
+    ctl, _ = _ctl()
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.1)
+    with pytest.raises(InputError, match="stroke"):
+        ctl.set_signal(Signal("sine", 0.2, 1.0))
+    ctl.set_signal(Signal("sine", 0.005, 2.0))
+    ctl.start_signal()
+    ctl.advance(0.5)
+    with pytest.raises(InputError, match="stop the sine"):
+        ctl.set_signal(Signal("step", 0.005))
+    ctl.stop_signal()
+    assert ctl.run_until(lambda c: not c.running, 5.0)
+    ctl.set_signal(Signal("step", 0.005))
+
+
+def test_fault_spec_parsing():
+    assert parse_fault("estop@2.5") == ("estop", 2.5, None)
+    assert parse_fault("pressure-drop@1=15e6") == ("pressure-drop", 1.0, 15e6)
+    for bad in ("estop", "nope@1", "estop@-1", "estop@x", "overrun@1=nan"):
+        with pytest.raises(InputError):
+            parse_fault(bad)
+
+
+def test_status_and_timing():
+    ctl, _ = _ctl()
+    ctl.advance(0.2)
+    st = ctl.status()
+    assert st["mode"] == "CONFIGURE" and st["trip"] is None
+    assert st["timing"]["ticks"] == 1000
+    assert st["timing"]["mean_tick_us"] > 0
+
+
+def test_per_sample_path_matches_block_path():
+    """The hardware-like path (read -> tick -> write per sample) equals the compiled one."""
+    res = []
+    for per_sample in (False, True):
+        ctl, blocks = _ctl(per_sample=per_sample)
+        ctl.advance(0.1)
+        ctl.start_motion()
+        ctl.advance(0.1)
+        ctl.set_signal(Signal("sine", 0.005, 5.0))
+        ctl.start_signal()
+        ctl.advance(0.5)
+        res.append(np.concatenate(blocks, axis=1))
+    a, b = res
+    for name in ("reference", "feedback", "feedback_raw", "error", "command", "mode"):
+        np.testing.assert_allclose(a[F[name]], b[F[name]], rtol=0, atol=1e-12)
+    # read-backs (shunt current, manifold relay) arrive with the next sample
+    for name in ("valve_current", "manifold"):
+        np.testing.assert_allclose(a[F[name]][:-1], b[F[name]][1:], rtol=0, atol=1e-12)

@@ -1,0 +1,68 @@
+import pytest
+
+from hydromodal.config import load_config
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.plan import default_plan_path, load_plan, parse_plan
+from hydromodal.runtime.sequencer import Sequencer
+
+
+def _run(cfg, plan, compensate=True):
+    ctl = Controller(cfg)
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    phases = []
+    res = Sequencer(ctl, compensate, progress=lambda i, n, ph, info: phases.append((i, ph))).run(
+        plan)
+    return ctl, res, phases
+
+
+@pytest.mark.parametrize("preset", ["default", "450kg"])
+def test_default_plan_every_mode_within_0_05_pct(preset):
+    cfg = load_config(preset)
+    plan = load_plan(default_plan_path(), cfg)
+    ctl, res, phases = _run(cfg, plan)
+    assert ctl.tripped is None
+    assert len(res) == 17
+    for r in res:
+        assert r.status == "ok", r
+        assert abs(r.main_harmonic_error_pct) <= 0.05, r
+        assert abs(r.true_main_harmonic_error_pct) <= 0.05, r
+        assert 0.9 <= r.compensation_ratio <= 1.1
+        assert r.dwell_cycles >= 10
+        assert r.duration_s > 0
+    assert [p for p in phases if p[0] == 1] == [
+        (1, "fade-in"), (1, "settle"), (1, "compensate"), (1, "dwell"), (1, "fade-out"),
+        (1, "done")]
+
+
+def test_without_compensator_errors_are_the_plain_pid_ones():
+    cfg = load_config("default")
+    plan = parse_plan("10 1.27\n", cfg)
+    _, res, _ = _run(cfg, plan, compensate=False)
+    assert res[0].compensation_ratio == 1.0
+    assert abs(res[0].main_harmonic_error_pct) > 0.5  # the P-D loop alone at 10 Hz
+
+
+def test_timeout_reported_when_compensator_range_too_small():
+    cfg = load_config("default")
+    cfg.compensator.ratio_min = 0.999
+    cfg.compensator.ratio_max = 1.001
+    cfg.sequencer.compensate_timeout_s = 3.0
+    plan = parse_plan("10 1.27\n", cfg)
+    ctl, res, _ = _run(cfg, plan)
+    assert res[0].status == "timeout"
+    assert any("did not converge" in e.message for e in ctl.events)
+
+
+def test_trip_stops_the_plan_and_marks_remaining_modes():
+    cfg = load_config("default")
+    plan = parse_plan("2 10\n3 5\n4 2\n", cfg)
+    ctl = Controller(cfg, faults=[("estop", 4.0)])
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    res = Sequencer(ctl).run(plan)
+    assert [r.status for r in res] == ["tripped", "not-run", "not-run"]
+    # recording went on for at least 1 s after the trip
+    assert ctl.time_s - 4.0 >= cfg.sequencer.post_trip_record_s
