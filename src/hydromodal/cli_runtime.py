@@ -273,6 +273,8 @@ def add_parsers(sub, number, mass) -> None:
                        help=f"inject a fault ({', '.join(FAULT_KINDS)})")
         p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
         p.add_argument("--model", choices=("linear", "nonlinear"), default="nonlinear")
+        p.add_argument("--max-accel", type=number(0, 1000, lo_open=True), metavar="M_S2",
+                       help="override limits.max_acceleration_m_s2 (trip at x1.25)")
         p.add_argument("--json", action="store_true")
 
     pl = sub.add_parser("plan", help="modal-analysis plans (*.txt, Appendix A-VI)")
@@ -281,6 +283,7 @@ def add_parsers(sub, number, mass) -> None:
     pc.add_argument("plan", nargs="?", metavar="PLAN.txt", help="default: the Table 2.3 plan")
     pc.add_argument("--config", metavar="F")
     pc.add_argument("--load-mass", type=mass, metavar="KG")
+    pc.add_argument("--max-accel", type=number(0, 1000, lo_open=True), metavar="M_S2")
     pc.add_argument("--json", action="store_true")
     pc.set_defaults(rt=cmd_plan_check)
 
@@ -330,6 +333,12 @@ def run(args: argparse.Namespace, emit) -> int:
     cfg = load_config(getattr(args, "config", None))
     if getattr(args, "load_mass", None) is not None:
         cfg = cfg.with_load_mass(args.load_mass)
+    if getattr(args, "max_accel", None) is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, limits=dataclasses.replace(
+            cfg.limits, max_acceleration_m_s2=args.max_accel))
+        cfg.validate("--max-accel")
     if any(getattr(args, k, None) is not None for k in ("kp", "ti", "td")):
         cfg = with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
     return args.rt(args, cfg, emit)

@@ -61,8 +61,29 @@ class LoopTiming:
     blocks: int = 0
     ticks: int = 0
     block_wall_s: list[float] = field(default_factory=list)
-    overruns: int = 0  #: paced blocks that ended after their deadline
+    overruns: int = 0  #: paced blocks/samples that started more than a period late
     max_lateness_s: float = 0.0
+    #: measured sample periods of the sample-paced loop [s] (most recent 2e6)
+    periods: np.ndarray = field(default_factory=lambda: np.empty(2_000_000))
+    n_periods: int = 0
+
+    def add_period(self, p: float) -> None:
+        """Record one measured sample period."""
+        self.periods[self.n_periods % self.periods.size] = p
+        self.n_periods += 1
+
+    def period_stats(self, nominal_s: float) -> dict:
+        """Statistics of the measured sample periods (the thesis's cycle-time indicator)."""
+        n = min(self.n_periods, self.periods.size)
+        if n == 0:
+            return {}
+        p = self.periods[:n]
+        q = np.percentile(p, [50, 99, 99.9])
+        return {"samples": int(n), "mean_us": float(np.mean(p) * 1e6),
+                "std_us": float(np.std(p) * 1e6), "p50_us": float(q[0] * 1e6),
+                "p99_us": float(q[1] * 1e6), "p999_us": float(q[2] * 1e6),
+                "max_us": float(np.max(p) * 1e6),
+                "p99_jitter_us": float(np.percentile(np.abs(p - nominal_s), 99) * 1e6)}
 
     def summary(self) -> dict:
         """Mean/p99 wall time per tick and block, overruns."""
@@ -149,6 +170,8 @@ class Controller:
         self._heartbeat_alive = True
         self._last_trip = 0.0
         self._t_wall0: float | None = None
+        self._deadline: float | None = None
+        self._last_start = 0.0
         self._sim_t0 = 0.0
         self.compensator_on = False
         self.analysis = "free"
@@ -400,11 +423,37 @@ class Controller:
         return block
 
     def _per_sample(self, n: int) -> np.ndarray:
+        """read -> tick -> write once per sample (the hardware path); paced if realtime.
+
+        Pacing busy-waits on ``perf_counter`` deadlines one period apart; the measured
+        period is what the tick receives as its cycle time (and trips on if too long).
+        """
         out = np.full((N_RECORD, n), math.nan)
-        cs, cp, rig = self.cs, self.cp, self.rig
+        cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
+        clock = time.perf_counter
         for j in range(n):
+            period = dt
+            if self.realtime:
+                if self._deadline is None:
+                    self._deadline = clock()
+                    self._last_start = self._deadline - dt
+                while True:
+                    now = clock()
+                    if now >= self._deadline:
+                        break
+                period = now - self._last_start
+                self._last_start = now
+                late = now - self._deadline
+                if late > dt:
+                    tm.overruns += 1
+                    if late > 1.0:  # resynchronise after a long stall
+                        self._deadline = now
+                if late > tm.max_lateness_s:
+                    tm.max_lateness_s = late
+                self._deadline += dt
+                tm.add_period(period)
             m = rig.read()
-            u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s)
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period))
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
             out[R_TIME, j] = m.time_s
             out[_R_REF, j] = cs[L.S_REF]
@@ -440,8 +489,8 @@ class Controller:
             self._paced(self._one_block)
 
     def _paced(self, fn: Callable[[], object]) -> None:
-        if not self.realtime:
-            fn()
+        if not self.realtime or self.per_sample:
+            fn()  # unpaced, or paced sample by sample inside the block
             return
         if self._t_wall0 is None:
             self._t_wall0 = time.perf_counter()
