@@ -14,10 +14,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job on the simulated rig: validate the Table 2.3 plan, run it as an automatic
+# modal test (0 kg and 450 kg), record to HDF5 and export CSV.
 demo: $(STAMP)
-	$(HM) model
-	$(HM) simulate step --amplitude 10 --kp 8 --plot demo-step.png
-	$(HM) simulate sine --frequency 2 --amplitude 31.66 --kp 8 --plot demo-sine.png
+	$(HM) plan check
+	$(HM) modal run --out demo-run.h5
+	$(HM) modal run --config 450kg --out demo-run-450kg.h5 --quiet
+	$(HM) export demo-run.h5 --csv
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
@@ -27,6 +30,7 @@ test: $(STAMP) lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_closed_loop.py
+	$(PY) benchmarks/bench_paced_loop.py --seconds 60
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info
