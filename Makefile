@@ -30,6 +30,7 @@ test: $(STAMP) lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_closed_loop.py
+	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_paced_loop.py --seconds 60
 
 clean:

@@ -150,7 +150,8 @@ class Safety:
     """Trip thresholds of the safety supervisor (docs/safety.md)."""
 
     following_error_abs_m: float = 0.005
-    following_error_rel: float = 1.0
+    #: 2 x amplitude allows any phase lag (the thesis allows phase delay, §2.3.3)
+    following_error_rel: float = 2.0
     following_error_time_s: float = 0.02
     #: trip at this factor times limits.max_acceleration_m_s2
     acceleration_trip_factor: float = 1.25

@@ -73,7 +73,9 @@ def harmonics(x: np.ndarray, fs: float, f0: float, n_harmonics: int = 10) -> Har
         w = 2 * math.pi * n * f0 * t
         cols += [np.sin(w), np.cos(w)]
     a = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(a, seg, rcond=None)
+    # Normal equations: over whole periods the regressors are nearly orthogonal, so this is
+    # well conditioned and an order of magnitude faster than an SVD-based lstsq.
+    coef = np.linalg.solve(a.T @ a, a.T @ seg)
     s, c = coef[1::2], coef[2::2]
     return Harmonics(
         frequency_hz=f0,

@@ -1,0 +1,118 @@
+import json
+import math
+
+import pytest
+
+from hydromodal.cli import main
+from hydromodal.config import RigConfig
+from hydromodal.schedule import Schedule, load_schedule
+from hydromodal.tuning import tune_condition
+
+CFG0 = RigConfig()
+CFG450 = RigConfig().with_load_mass(450.0)
+
+
+@pytest.fixture(scope="module")
+def row_0kg_2hz():
+    return tune_condition(CFG0, "nonlinear", 2.0, 0.03166)
+
+
+@pytest.fixture(scope="module")
+def row_450kg_6hz():
+    return tune_condition(CFG450, "nonlinear", 6.0, 0.00352)
+
+
+def test_k_spc_gives_critical_speed_within_2_pct(row_0kg_2hz):
+    r = row_0kg_2hz
+    assert r["sr_at_k_spc_mm_s"] == pytest.approx(r["spc_mm_s"], rel=0.02)
+    assert r["k_sp"] < r["k_spc"]
+    assert r["sr_at_k_sp_mm_s"] == pytest.approx(r["sp_mm_s"], rel=0.02)
+
+
+def test_ultimate_gain_agrees_with_linear_gain_margin(row_0kg_2hz):
+    r = row_0kg_2hz
+    assert r["k_u"] == pytest.approx(r["k_u_linear"], rel=0.15)
+    assert 0.01 < r["t_u_s"] < 0.1
+    zn = r["ziegler_nichols"]
+    assert zn["p"]["kp"] == pytest.approx(0.5 * r["k_u"])
+    assert zn["pid"]["td_s"] == pytest.approx(0.125 * r["t_u_s"])
+
+
+def test_k_os_above_k_spc_is_reported_not_used(row_0kg_2hz):
+    r = row_0kg_2hz
+    assert r["k_os"] is None and r["k_os_unrestricted"] > r["k_spc"]
+    assert any("above K_spc" in n for n in r["notes"])
+
+
+def test_k_sine_no_worse_than_reference_gain_and_compensated(row_0kg_2hz, row_450kg_6hz):
+    for r in (row_0kg_2hz, row_450kg_6hz):
+        assert abs(r["main_harmonic_error_pct"]) <= abs(
+            r["reference_gain"]["main_harmonic_error_pct"]) + 1e-9
+        assert abs(r["main_harmonic_error_compensated_pct"]) <= 0.05
+
+
+def test_missing_gain_is_reported_with_reason(row_450kg_6hz):
+    r = row_450kg_6hz
+    assert r["k_spc"] is None and r["sr_at_k_spc_mm_s"] is None
+    note = next(n for n in r["notes"] if n.startswith("K_spc"))
+    assert "never reaches" in note and "largest Sr found" in note
+
+
+def test_k_cd_is_the_largest_gain_without_overshoot(row_450kg_6hz):
+    r = row_450kg_6hz
+    assert r["overshoot_at_k_cd_pct"] <= 0.1 + 1e-9
+    assert r["k_cd"] < r["k_os"]
+    assert r["overshoot_at_k_os_pct"] == pytest.approx(10.0, abs=0.05)
+
+
+def test_pd_cases_follow_table_2_5(row_450kg_6hz):
+    from hydromodal.plant.linear import pole_summary
+
+    ps = pole_summary(CFG450)
+    cases = {p["case"]: p for p in row_450kg_6hz["pd"]}
+    c1 = next(v for k, v in cases.items() if k.startswith("case 1"))
+    assert c1["td_s"] > ps.td_limit_h1
+    c2 = next(v for k, v in cases.items() if k.startswith("case 2"))
+    assert ps.td_limit_sv < c2["td_s"] < ps.td_limit_h1
+
+
+def test_schedule_round_trip_and_interpolation(tmp_path):
+    s = Schedule([{"frequency_hz": 2.0, "kp": 4.0, "ti_s": math.inf, "td_s": 0.0},
+                  {"frequency_hz": 4.0, "kp": 8.0, "ti_s": 1.0, "td_s": 0.01}])
+    p = tmp_path / "s.toml"
+    s.save(p)
+    back = load_schedule(p, CFG0)
+    assert back(3.0) == pytest.approx((6.0, 2.0, 0.005))
+    assert back(1.0)[0] == 4.0 and back(9.0)[0] == 8.0
+    p.write_text("[[point]]\nfrequency_hz = 2\nkp = -1\n")
+    from hydromodal.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="point 1: kp"):
+        load_schedule(p, CFG0)
+
+
+def test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it(capsys, tmp_path):
+    out = tmp_path / "tune"
+    code = main(["tune", "--load-mass", "450", "--freqs", "6,9", "--out", str(out), "--json",
+                 "--quiet", "--workers", "1"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["wall_s"] > 0 and len(d["conditions"]) == 2
+    keys = {"frequency_hz", "amplitude_mm", "sp_mm_s", "k_u", "t_u_s", "k_spc", "k_sp", "k_os",
+            "k_cd", "k_sine", "sr_at_k_spc_mm_s", "main_harmonic_error_pct",
+            "static_error_pct", "main_harmonic_error_compensated_pct", "notes"}
+    assert keys <= set(d["conditions"][0])
+    for name in ("450kg-nonlinear-gains.md", "450kg-nonlinear-errors_k_sine.csv",
+                 "speed-profiles-450kg.png", "errors-vs-frequency.png"):
+        assert (out / name).stat().st_size > 100
+    sched = out / "schedule-450kg-nonlinear.toml"
+    assert sched.exists()
+    plan = tmp_path / "plan.txt"
+    plan.write_text("6 3.52\n9 1.56\n")
+    code = main(["modal", "run", str(plan), "--config", "450kg", "--schedule", str(sched),
+                 "--json", "--quiet"])
+    res = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert all(m["status"] == "ok" and abs(m["main_harmonic_error_pct"]) <= 0.05
+               for m in res["modes"])
+    gains = [e["message"] for e in res["events"] if e["kind"] == "gains"]
+    assert len(gains) == 2  # one scheduled gain set per mode
