@@ -6,7 +6,8 @@ PY := $(VENV)/bin/python
 HM := $(VENV)/bin/hydromodal
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean chromium screenshots
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,10 +24,18 @@ demo: $(STAMP)
 	$(HM) export demo-run.h5 --csv
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks scripts
 
-test: $(STAMP) lint
+# Debian's Chromium drives the front-panel tests (Playwright uses it; no browser download)
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq chromium; }
+
+test: $(STAMP) lint chromium
 	$(PY) -m pytest -q
+
+screenshots: $(STAMP) chromium
+	$(PY) scripts/panel_screenshots.py docs
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_closed_loop.py

@@ -371,6 +371,28 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    """The web front panel on the simulated rig (or the configured rig)."""
+    from hydromodal.ui.panel import Panel, new_token
+    from hydromodal.ui.server import is_loopback, serve
+
+    cfg = _config(args)
+    token = None if is_loopback(args.host) else new_token()
+    runs = Path(args.runs_dir)
+    if runs.exists() and not runs.is_dir():
+        raise InputError(f"--runs-dir {runs}: not a folder")
+    panel = Panel(cfg, runs_dir=runs)
+    url = f"http://{args.host}:{args.port}/" + (f"?token={token}" if token else "")
+    print(f"hydromodal front panel on {url}", flush=True)
+    if token:
+        print(f"access token (required for every request): {token}", flush=True)
+    try:
+        serve(args.host, args.port, panel, token)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
 def cmd_config(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.json:
@@ -463,6 +485,14 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--quiet", action="store_true")
     tu.add_argument("--json", action="store_true")
     tu.set_defaults(func=cmd_tune)
+
+    sv = sub.add_parser("serve", help="web front panel (Appendix A-VI) on the simulated rig")
+    sv.add_argument("--host", default="127.0.0.1")
+    sv.add_argument("--port", type=int, default=8080)
+    sv.add_argument("--config", metavar="F")
+    sv.add_argument("--load-mass", type=mass, metavar="KG")
+    sv.add_argument("--runs-dir", default="runs", metavar="DIR", help="where recordings go")
+    sv.set_defaults(func=cmd_serve)
 
     c = sub.add_parser("config", help="print the (validated) configuration as TOML")
     c.add_argument("--config", metavar="F")

@@ -166,6 +166,7 @@ class Controller:
         self.timing = LoopTiming()
         self.on_block = on_block
         self._listeners: list[Callable[[np.ndarray], None]] = []
+        self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
         self._heartbeat_alive = True
         self._last_trip = 0.0
@@ -372,6 +373,10 @@ class Controller:
         """Also call ``fn(block)`` for every block (UI streams)."""
         self._listeners.append(fn)
 
+    def add_before_block(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` before every block (a UI applies its queued commands there)."""
+        self._before.append(fn)
+
     def start_capture(self) -> None:
         """Keep the blocks from now on in memory (a dwell's data)."""
         self._capture = []
@@ -397,6 +402,8 @@ class Controller:
                 self._event("fault", "injected heartbeat loss: supervisor stalls")
 
     def _one_block(self) -> np.ndarray:
+        for fn in self._before:
+            fn()
         self._apply_controller_faults()
         if self._heartbeat_alive:
             self.cp[L.C_HEARTBEAT] += 1.0

@@ -1,0 +1,493 @@
+"""The front panel's model: one controller driven by a loop thread, commands from clients.
+
+The loop thread owns the :class:`~hydromodal.runtime.controller.Controller` and advances
+it block by block, paced to the wall clock.  Clients never touch it directly: a command
+is a closure queued to the loop, run between two blocks (``Controller.add_before_block``),
+and its result or refusal handed back through a future.  The loop never waits for a
+client; the E-stop is additionally written straight into the settings array so that it
+acts in the next tick even if the queue were slow.
+
+Streaming: every block is decimated to the stream rate (≤ 1000 Hz) into a bounded ring
+(the thesis's FIFO, 10 000 elements); WebSocket senders drain it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import queue
+import secrets
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydromodal.config import RigConfig, config_from_dict
+from hydromodal.control import layout as L
+from hydromodal.control.params import Signal
+from hydromodal.errors import HydromodalError, InputError
+from hydromodal.rig.base import R_CMD, R_ERR, R_FB, R_I, R_REF, R_TIME
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.plan import Plan, PlanError, parse_plan
+from hydromodal.runtime.recorder import Recorder
+from hydromodal.runtime.sequencer import Sequencer
+
+FIFO_SIZE = 10_000
+MAX_STREAM_HZ = 1000.0
+G = 9.80665
+
+
+class Panel:
+    """State shared by every client of one rig."""
+
+    def __init__(self, cfg: RigConfig, runs_dir: str | Path = "runs", realtime: bool = True,
+                 controller: Controller | None = None) -> None:
+        self.cfg = cfg
+        self.runs_dir = Path(runs_dir)
+        self.ctl = controller or Controller(cfg, realtime=realtime)
+        self._attach(self.ctl)
+        self._cmds: queue.Queue = queue.Queue()
+        self.fifo: deque = deque(maxlen=FIFO_SIZE)
+        self.seq = 0
+        self.fifo_overflows = 0
+        self.stream_hz = 200.0
+        self._decim_phase = 0
+        self.plan: Plan | None = None
+        self.plan_name = ""
+        self.sequencer: Sequencer | None = None
+        self.results: list[dict] = []
+        self.modal_progress: dict = {}
+        self._modal_requested = False
+        self.recorder: Recorder | None = None
+        self.recording_name = ""
+        self.controlling: str | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
+        self.last_block_wall = time.time()
+        self.stream_times: deque = deque(maxlen=200)
+
+    def _attach(self, ctl: Controller) -> None:
+        ctl.add_before_block(self._apply_pending)
+        ctl.add_listener(self._on_block)
+
+    # ---- loop thread -------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the loop thread."""
+        self._thread.start()
+
+    def close(self) -> None:
+        """Leave the rig safe and stop the loop."""
+        try:
+            self.call(lambda: self._safe_stop(), timeout=5.0)
+        except Exception:  # noqa: BLE001 - shutting down regardless
+            pass
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        if self.recorder is not None:
+            self.recorder.add_events(self.ctl.events)
+            self.recorder.close()
+            self.recorder = None
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            if self._modal_requested:
+                self._modal_requested = False
+                self._run_modal()
+            else:
+                self.ctl.advance(self.ctl.block_ticks * self.ctl.dt)
+
+    def _apply_pending(self) -> None:
+        while True:
+            try:
+                fn, fut = self._cmds.get_nowait()
+            except queue.Empty:
+                return
+            if fut.set_running_or_notify_cancel():
+                try:
+                    fut.set_result(fn())
+                except Exception as exc:  # noqa: BLE001 - handed back to the client
+                    fut.set_exception(exc)
+
+    def call(self, fn, timeout: float = 2.0) -> Any:
+        """Run ``fn`` in the loop thread between two blocks; return its result."""
+        if threading.current_thread() is self._thread or not self._thread.is_alive():
+            return fn()
+        fut: Future = Future()
+        self._cmds.put((fn, fut))
+        return fut.result(timeout=timeout)
+
+    def _on_block(self, block: np.ndarray) -> None:
+        self.last_block_wall = time.time()
+        step = max(1, round(self.cfg.controller.rate_hz / self.stream_hz))
+        idx = np.arange((-self._decim_phase) % step, block.shape[1], step)
+        self._decim_phase = (self._decim_phase + block.shape[1]) % step
+        if idx.size:
+            rows = block[[R_TIME, R_REF, R_FB, R_ERR, R_CMD, R_I]][:, idx].T
+            wall = self.last_block_wall
+            for r in rows.tolist():
+                self.seq += 1
+                self.fifo.append((self.seq, wall, *r))
+
+    def since(self, last_seq: int, max_n: int = 5000) -> tuple[list, int, int, bool]:
+        """Samples after ``last_seq`` for one client: ``(rows, new_last, remaining, lost)``.
+
+        Each row is ``[wall, t, ref, fb, err, u, i]``.  ``remaining`` is what is still
+        queued for this client after this batch; ``lost`` is true when the client fell so
+        far behind that the FIFO overwrote samples it had not received (overflow).
+        """
+        fifo = list(self.fifo)
+        if not fifo:
+            return [], last_seq, 0, False
+        first = fifo[0][0]
+        lost = last_seq < first - 1 and last_seq > 0
+        start = max(0, last_seq - first + 1)
+        batch = fifo[start:start + max_n]
+        new_last = batch[-1][0] if batch else last_seq
+        remaining = fifo[-1][0] - new_last
+        if lost:
+            self.fifo_overflows += 1
+        self.stream_times.append(time.time())
+        return [list(r[1:]) for r in batch], new_last, remaining, lost
+
+    # ---- modal analysis ------------------------------------------------------------------
+    def _run_modal(self) -> None:
+        plan = self.plan
+        if plan is None:
+            return
+        self.results = []
+
+        def progress(i, n, phase, info):
+            self.modal_progress = {"mode": i, "n_modes": n, "phase": phase,
+                                   "frequency_hz": info.get("frequency_hz"),
+                                   "amplitude_mm": info.get("amplitude_mm")}
+
+        def on_mode(r):
+            self.results.append(r.to_json())
+            if self.recorder is not None:
+                self.recorder.add_mode(r.recorder_row())
+
+        self.sequencer = Sequencer(self.ctl, compensate=True, progress=progress, on_mode=on_mode)
+        try:
+            self.sequencer.run(plan)
+        except HydromodalError as exc:
+            self.ctl._event("modal", f"modal analysis stopped: {exc}")
+        finally:
+            self.sequencer = None
+            self.modal_progress = {**self.modal_progress, "phase": "finished"}
+
+    # ---- commands (called from client threads) ---------------------------------------------
+    def take_control(self, client: str) -> None:
+        """Become the controlling client (one at a time)."""
+        if self.controlling not in (None, client):
+            raise InputError("another client has control: this panel is read-only")
+        self.controlling = client
+
+    def release(self, client: str) -> None:
+        """Give control up."""
+        if self.controlling == client:
+            self.controlling = None
+
+    def require(self, client: str) -> None:
+        """Refuse commands from a client that does not have control."""
+        if self.controlling != client:
+            raise InputError("read-only: take control first (another client may have it)"
+                             if self.controlling else "take control first")
+
+    def estop(self, client: str) -> None:
+        """Any client may press the E-stop; it acts in the next tick."""
+        self.ctl.cp[L.C_ESTOP] = 1.0
+        self.call(lambda: self.ctl.estop(f"panel {client[:8]}"))
+        if self.sequencer is not None:
+            self.sequencer.abort()
+
+    def client_gone(self, client: str) -> None:
+        """The controlling client disappeared: ramp out to rest, hold, release control."""
+        if self.controlling != client:
+            return
+        self.controlling = None
+        try:
+            self.call(self._ramp_out)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def _ramp_out(self) -> None:
+        if self.sequencer is not None:
+            self.sequencer.abort()
+        if self.ctl.running:
+            self.ctl.stop_signal()
+        self.ctl._event("panel", "controlling client lost: signal faded out, holding position")
+
+    def _safe_stop(self) -> None:
+        if self.sequencer is not None:
+            self.sequencer.abort()
+        if self.ctl.running:
+            self.ctl.stop_signal()
+
+    def command(self, client: str, msg: dict) -> dict:
+        """Validate and apply one message from a client; raise InputError if refused."""
+        cmd = msg.get("cmd")
+        if cmd == "estop":
+            self.estop(client)
+            return {}
+        if cmd == "take_control":
+            self.take_control(client)
+            return {}
+        if cmd == "release_control":
+            self.release(client)
+            return {}
+        self.require(client)
+        ctl = self.ctl
+        if cmd == "mode":
+            value = _choice(msg, "value", ("control", "configure"))
+            self.call(ctl.enter_control if value == "control" else ctl.enter_configure)
+        elif cmd == "reset":
+            self.call(ctl.reset)
+        elif cmd in ("valve", "manifold", "compensator"):
+            on = _bool(msg, "on")
+            fn = {"valve": ctl.set_valve, "manifold": ctl.set_manifold,
+                  "compensator": ctl.set_compensator}[cmd]
+            self.call(lambda: fn(on))
+        elif cmd == "analysis":
+            value = _choice(msg, "value", ("free", "modal"))
+            if self.sequencer is not None:
+                raise InputError("a modal analysis is running: abort it first")
+            if value == "modal" and self.plan is None:
+                raise InputError("load a modal-analysis file in the Configure tab first")
+
+            def set_analysis():
+                if ctl.running:
+                    raise InputError("stop the signal before switching analysis")
+                ctl.analysis = value
+            self.call(set_analysis)
+        elif cmd == "signal":
+            if self.sequencer is not None or ctl.analysis == "modal":
+                raise InputError("modal analysis: the signal comes from the plan")
+            kind = _choice(msg, "kind", ("sine", "step"))
+            amp = _num(msg, "amplitude_mm", -1000, 1000) * 1e-3
+            off = _num(msg, "offset_mm", -1000, 1000, default=0.0) * 1e-3
+            freq = _num(msg, "frequency_hz", 0, 1000, default=0.0) if kind == "sine" else 0.0
+            sig = Signal(kind, amp, freq, off)
+            sig.validate(self.cfg)
+            self.call(lambda: ctl.set_signal(sig))
+        elif cmd == "start":
+            if ctl.analysis == "modal":
+                raise InputError("modal analysis: use modal_start")
+            self.call(ctl.start_signal)
+        elif cmd == "stop":
+            self.call(ctl.stop_signal)
+        elif cmd == "gains":
+            kp = _num(msg, "kp", 0, 1000)
+            ti = _num(msg, "ti_s", 1e-4, math.inf, allow_inf=True)
+            td = _num(msg, "td_s", 0, 10)
+            self.call(lambda: ctl.set_gains(kp, ti, td))
+        elif cmd == "stream_rate":
+            hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
+            self.stream_hz = hz
+        elif cmd == "config":
+            self._configure(msg.get("values") or {})
+        elif cmd == "plan":
+            return self._load_plan(str(msg.get("name") or "plan.txt"), str(msg.get("text", "")))
+        elif cmd == "modal_start":
+            self._modal_start()
+        elif cmd == "modal_abort":
+            if self.sequencer is not None:
+                self.sequencer.abort()
+                self.call(ctl.stop_signal)
+        elif cmd == "record_start":
+            return self._record_start(str(msg.get("name") or ""))
+        elif cmd == "record_stop":
+            return self._record_stop()
+        else:
+            raise InputError(f"unknown command {cmd!r}")
+        return {}
+
+    def _configure(self, values: dict) -> None:
+        """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
+        if self.ctl.cp[L.C_MODE] > 0.5 or self.ctl.mode == "CONTROL":
+            raise InputError("configuration can only change in the CONFIGURE state")
+        fields = {
+            "ao_min_v": ("daq", "ao_min_v", 1.0), "ao_max_v": ("daq", "ao_max_v", 1.0),
+            "ai_min_v": ("daq", "ai_min_v", 1.0), "ai_max_v": ("daq", "ai_max_v", 1.0),
+            "lvdt_min_v": ("transducer", "output_min_v", 1.0),
+            "lvdt_max_v": ("transducer", "output_max_v", 1.0),
+            "stroke_mm": ("actuator", "stroke_m", 1e-3),
+            "max_accel_g": ("limits", "max_acceleration_m_s2", G),
+        }
+        data = self.cfg.to_dict()
+        for key, val in values.items():
+            if key not in fields:
+                raise InputError(f"unknown configuration field {key!r}")
+            sec, name, scale = fields[key]
+            v = _num({key: val}, key, -1e6, 1e6)
+            data[sec][name] = v * scale
+        new = config_from_dict(data, "configure tab")
+
+        def apply():
+            old = self.ctl
+            ctl = Controller(new, rig=old.rig, realtime=old.realtime)
+            ctl.events = old.events
+            if hasattr(old.rig, "pp"):
+                from hydromodal.plant.compiled import plant_params
+
+                z = old.rig.z.copy()
+                old.rig.pp[:] = plant_params(new, old.rig.model)
+                old.rig.z[:] = z
+            self._attach(ctl)
+            ctl._event("config", "configuration changed: " + ", ".join(
+                f"{k} = {v}" for k, v in values.items()))
+            self.ctl = ctl
+            self.cfg = new
+        self.call(apply)
+        # the old controller's hooks ran the command; the loop now advances the new one
+
+    def _load_plan(self, name: str, text: str) -> dict:
+        try:
+            plan = parse_plan(text, self.cfg, name)
+        except PlanError as exc:
+            raise PanelPlanError(exc) from None
+        self.plan = plan
+        self.plan_name = name
+        self.ctl._event("plan", f"modal-analysis file {name}: {len(plan.modes)} modes")
+        return {"modes": [m.to_json() for m in plan.modes]}
+
+    def _modal_start(self) -> None:
+        ctl = self.ctl
+        if self.plan is None:
+            raise InputError("load a modal-analysis file first")
+        if ctl.analysis != "modal":
+            raise InputError("select Modal analysis first")
+        if self.sequencer is not None or self._modal_requested:
+            raise InputError("a modal analysis is already running")
+        if ctl.mode != "CONTROL" or not ctl.valve_on or not ctl.manifold_on:
+            raise InputError("modal analysis needs CONTROL with servovalve and manifold ON")
+        if ctl.running:
+            raise InputError("stop the running signal first")
+        self._modal_requested = True
+
+    def _record_start(self, name: str) -> dict:
+        if self.recorder is not None:
+            raise InputError(f"already recording to {self.recording_name}")
+        safe = "".join(ch for ch in name if ch.isalnum() or ch in "-_.") or time.strftime(
+            "run-%Y%m%d-%H%M%S")
+        if not safe.endswith(".h5"):
+            safe += ".h5"
+        self.runs_dir.mkdir(parents=True, exist_ok=True)
+        path = self.runs_dir / safe
+        plan_text = self.plan.text if self.plan else ""
+
+        def start():
+            rec = Recorder(path, self.cfg, plan_text, meta={"command": "serve"})
+            self.ctl.on_block = rec.append
+            self.recorder = rec
+            self.recording_name = safe
+            self.ctl._event("record", f"recording to {safe}")
+        self.call(start)
+        return {"file": safe}
+
+    def _record_stop(self) -> dict:
+        if self.recorder is None:
+            raise InputError("not recording")
+
+        def stop():
+            rec, self.recorder = self.recorder, None
+            self.ctl.on_block = None
+            self.ctl._event("record", f"recording {self.recording_name} stopped")
+            rec.add_events(self.ctl.events)
+            rec.close()
+        self.call(stop)
+        return {"file": self.recording_name}
+
+    # ---- status -------------------------------------------------------------------------
+    def status(self) -> dict:
+        """Everything the panel shows, in SI units plus a few display values."""
+        ctl = self.ctl
+        st = ctl.status()
+        t = ctl.timing
+        periods = list(self.stream_times)
+        stream_ms = float(np.mean(np.diff(periods)) * 1e3) if len(periods) > 2 else None
+        st.update({
+            "modal_led": self.sequencer is not None,
+            "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
+            else None,
+            "modal_progress": self.modal_progress,
+            "results": self.results,
+            "recording": self.recording_name if self.recorder is not None else None,
+            "controlling": self.controlling is not None,
+            "fifo_remaining": 0,
+            "fifo_size": FIFO_SIZE,
+            "fifo_overflows": self.fifo_overflows,
+            "stream_hz": self.stream_hz,
+            "stream_cycle_ms": stream_ms,
+            "loop_cycle_us": st["timing"]["mean_tick_us"],
+            "block_overruns": t.overruns,
+            "critical_speed_mm_s": self.cfg.critical_speed_m_s * 1e3,
+            "config": {
+                "ao_min_v": self.cfg.daq.ao_min_v, "ao_max_v": self.cfg.daq.ao_max_v,
+                "ai_min_v": self.cfg.daq.ai_min_v, "ai_max_v": self.cfg.daq.ai_max_v,
+                "lvdt_min_v": self.cfg.transducer.output_min_v,
+                "lvdt_max_v": self.cfg.transducer.output_max_v,
+                "stroke_mm": self.cfg.actuator.stroke_m * 1e3,
+                "max_accel_g": self.cfg.limits.max_acceleration_m_s2 / G,
+                "kw_v_mm": self.cfg.kw_v_m * 1e-3,
+                "max_frequency_hz": self.cfg.limits.max_frequency_hz,
+                "usable_half_stroke_mm": self.cfg.usable_half_stroke_m * 1e3,
+                "default_gains": dataclasses.asdict(self.cfg.controller),
+            },
+        })
+        return st
+
+    def events_since(self, cursor: int) -> tuple[list[dict], int]:
+        """Events after ``cursor`` (a client's own position in the log)."""
+        evs = self.ctl.events[cursor:]
+        return [e.to_json() for e in evs], cursor + len(evs)
+
+
+class PanelPlanError(InputError):
+    """A refused plan, with its problems by line."""
+
+    def __init__(self, exc: PlanError) -> None:
+        super().__init__(str(exc))
+        self.problems = [{"line": p.line, "message": p.message} for p in exc.problems]
+
+
+def new_token() -> str:
+    """Access token for non-loopback binds."""
+    return secrets.token_urlsafe(18)
+
+
+def _num(msg: dict, key: str, lo: float, hi: float, default: float | None = None,
+         allow_inf: bool = False) -> float:
+    if key not in msg or msg[key] in (None, ""):
+        if default is not None:
+            return default
+        raise InputError(f"{key}: a value is required")
+    raw = msg[key]
+    if isinstance(raw, str) and raw.strip().lower() in ("inf", "infinity", "∞"):
+        raw = math.inf
+    try:
+        v = float(raw)
+    except (TypeError, ValueError):
+        raise InputError(f"{key}: {raw!r} is not a number") from None
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise InputError(f"{key}: {raw!r} must be a finite number")
+    if not (lo <= v <= hi):
+        raise InputError(f"{key}: {v:g} outside [{lo:g}, {hi:g}]")
+    return v
+
+
+def _bool(msg: dict, key: str) -> bool:
+    v = msg.get(key)
+    if not isinstance(v, bool):
+        raise InputError(f"{key}: true or false required")
+    return v
+
+
+def _choice(msg: dict, key: str, options: tuple[str, ...]) -> str:
+    v = msg.get(key)
+    if v not in options:
+        raise InputError(f"{key}: one of {', '.join(options)} required, not {v!r}")
+    return v

@@ -1,0 +1,86 @@
+import pytest
+from fastapi.testclient import TestClient
+
+from hydromodal.config import RigConfig
+from hydromodal.ui.panel import Panel
+from hydromodal.ui.server import create_app, is_loopback
+
+
+@pytest.fixture
+def panel(tmp_path):
+    p = Panel(RigConfig(), runs_dir=tmp_path / "runs")
+    p.start()
+    yield p
+    p.close()
+
+
+def test_loopback_detection():
+    assert is_loopback("127.0.0.1") and is_loopback("127.4.5.6") and is_loopback("::1")
+    assert is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
+
+
+def test_token_required_on_every_request(panel):
+    app = create_app(panel, token="s3cret")
+    c = TestClient(app)
+    assert c.get("/").status_code == 403
+    assert c.get("/api/status").status_code == 403
+    r = c.post("/api/command", json={"cmd": "estop"}, headers={"X-Client": "a"})
+    assert r.status_code == 403 and panel.ctl.cp[36] == 0.0  # nothing pressed
+    assert TestClient(app).get("/api/status?token=s3cret").status_code == 200
+    assert TestClient(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
+    from starlette.websockets import WebSocketDisconnect
+
+    with pytest.raises(WebSocketDisconnect):
+        with TestClient(app).websocket_connect("/ws?client=x") as ws:
+            ws.receive_text()
+
+
+def test_messages_validated(panel):
+    c = TestClient(create_app(panel))
+    h = {"X-Client": "me"}
+    assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
+    for msg, needle in (
+        ({"cmd": "gains", "kp": 1, "ti_s": 0, "td_s": 0}, "ti_s"),
+        ({"cmd": "signal", "kind": "sine", "amplitude_mm": 500, "frequency_hz": 1}, "stroke"),
+        ({"cmd": "signal", "kind": "sine", "amplitude_mm": 5, "frequency_hz": "x"}, "number"),
+        ({"cmd": "stream_rate", "hz": 5000}, "outside [1, 1000]"),
+        ({"cmd": "valve", "on": True}, "CONTROL"),
+        ({"cmd": "config", "values": {"stroke_mm": -5}}, "stroke_m"),
+        ({"cmd": "config", "values": {"bogus": 1}}, "unknown configuration field"),
+        ({"cmd": "nope"}, "unknown command"),
+        ({"cmd": "modal_start"}, "modal-analysis file"),
+    ):
+        r = c.post("/api/command", json=msg, headers=h)
+        assert r.status_code == 422 and needle in r.json()["error"], (msg, r.json())
+    assert c.post("/api/command", content=b"not json", headers=h).status_code == 400
+
+
+def test_modal_run_from_the_panel_fills_results(panel):
+    import time
+
+    c = TestClient(create_app(panel))
+    h = {"X-Client": "me"}
+
+    def cmd(**m):
+        r = c.post("/api/command", json=m, headers=h)
+        assert r.json()["ok"], r.json()
+        return r.json()
+
+    cmd(cmd="take_control")
+    cmd(cmd="plan", name="p.txt", text="8 1.5\n")
+    cmd(cmd="mode", value="control")
+    cmd(cmd="valve", on=True)
+    cmd(cmd="manifold", on=True)
+    cmd(cmd="analysis", value="modal")
+    cmd(cmd="record_start", name="panel-run")
+    cmd(cmd="modal_start")
+    t0 = time.monotonic()
+    while not panel.results and time.monotonic() - t0 < 60:
+        time.sleep(0.2)
+    assert panel.results[0]["status"] == "ok"
+    assert abs(panel.results[0]["main_harmonic_error_pct"]) < 0.05
+    r = cmd(cmd="record_stop")
+    dl = c.get(f"/api/recordings/{r['file']}")
+    assert dl.status_code == 200 and dl.content[:8] == b"\x89HDF\r\n\x1a\n"
+    assert c.get("/api/recordings/..%2Fetc").status_code == 404
