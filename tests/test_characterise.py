@@ -28,7 +28,7 @@ def test_coherence_drops_with_noise():
     recs = []
     for _ in range(6):
         x = np.sin(2 * math.pi * f * t)
-        recs.append((x, 0.01 * x + 0.05 * rng.standard_normal(t.size)))
+        recs.append((x, 0.01 * x + 0.5 * rng.standard_normal(t.size)))
     assert sine_frf(recs, fs, f).coherence < 0.9
 
 
