@@ -40,6 +40,7 @@ screenshots: $(STAMP) chromium
 bench: $(STAMP)
 	$(PY) benchmarks/bench_closed_loop.py
 	$(PY) benchmarks/bench_tune.py
+	$(PY) benchmarks/bench_ema.py
 	$(PY) benchmarks/bench_paced_loop.py --seconds 60
 
 clean:

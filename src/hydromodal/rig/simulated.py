@@ -134,15 +134,22 @@ def rig_read(z, pp, rs, rp, cp):
 
 
 @njit(cache=True)
-def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
-    """Apply command and manifold, integrate the plant over one period; returns accel."""
+def manifold_update(rs, rp, manifold_cmd, dt):
+    """The manifold valve follows its command after ``F_MAN_DELAY``; returns its state."""
     t = rs[RS_T]
     if manifold_cmd != rs[RS_MAN_CMD]:
         rs[RS_MAN_CMD] = manifold_cmd
         rs[RS_MAN_T] = t
     if rs[RS_MAN] != rs[RS_MAN_CMD] and t - rs[RS_MAN_T] >= rp[F_MAN_DELAY] - 0.5 * dt:
         rs[RS_MAN] = rs[RS_MAN_CMD]
-    pp[P_OIL] = rs[RS_MAN]
+    return rs[RS_MAN]
+
+
+@njit(cache=True)
+def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
+    """Apply command and manifold, integrate the plant over one period; returns accel."""
+    t = rs[RS_T]
+    pp[P_OIL] = manifold_update(rs, rp, manifold_cmd, dt)
     i = clamp_current(amplifier(u, cp), pp)
     rs[RS_LAST_U] = u
     rs[RS_LAST_I] = i

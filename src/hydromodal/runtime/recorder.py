@@ -60,7 +60,8 @@ class Recorder:
     """
 
     def __init__(self, path: str | Path, cfg: RigConfig, plan_text: str = "",
-                 flush_s: float = 1.0, meta: dict | None = None) -> None:
+                 flush_s: float = 1.0, meta: dict | None = None,
+                 extra_fields: tuple[str, ...] = ()) -> None:
         self.path = Path(path)
         if not self.path.parent.exists():
             raise InputError(f"--out {path}: folder {self.path.parent} does not exist")
@@ -81,6 +82,10 @@ class Recorder:
                                  chunks=(CHUNK,))
             d.attrs["unit"] = unit
             self.ds[name] = d
+        self.extra = tuple(extra_fields)
+        for name in self.extra:
+            self.ds[name] = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype="f8",
+                                             chunks=(CHUNK,))
         self.events = f.create_dataset("events", shape=(0,), maxshape=(None,),
                                        dtype=EVENT_DTYPE, chunks=(64,))
         self.modes = f.create_dataset("modes", shape=(0,), maxshape=(None,),
@@ -95,7 +100,9 @@ class Recorder:
         m = block.shape[1]
         if m == 0:
             return
-        for k, name in enumerate(RECORD_FIELDS):
+        names = RECORD_FIELDS + self.extra if block.shape[0] > len(RECORD_FIELDS) else \
+            RECORD_FIELDS
+        for k, name in enumerate(names):
             d = self.ds[name]
             d.resize((self.n + m,))
             d[self.n:] = block[k]

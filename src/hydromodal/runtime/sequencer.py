@@ -92,17 +92,21 @@ class Sequencer:
         Called with each finished :class:`ModeResult`.
     schedule
         Optional ``frequency_hz -> (kp, ti_s, td_s)`` applied bumplessly per mode.
+    on_dwell
+        Called with ``(mode, samples)`` of each dwell (all rows the rig records).
     """
 
     def __init__(self, ctl: Controller, compensate: bool = True,
                  progress: Callable[[int, int, str, dict], None] | None = None,
                  on_mode: Callable[[ModeResult], None] | None = None,
-                 schedule: Callable[[float], tuple[float, float, float]] | None = None) -> None:
+                 schedule: Callable[[float], tuple[float, float, float]] | None = None,
+                 on_dwell: Callable[[Mode, np.ndarray], None] | None = None) -> None:
         self.ctl = ctl
         self.compensate = compensate
         self.progress = progress or (lambda *a: None)
         self.on_mode = on_mode
         self.schedule = schedule
+        self.on_dwell = on_dwell
         self.current: int = 0
         self.n_modes: int = 0
         self.results: list[ModeResult] = []
@@ -171,6 +175,8 @@ class Sequencer:
             res.dwell_end_s = ctl.time_s
             if not ctl.tripped:
                 self._analyse(res, data, mode, cycles)
+                if self.on_dwell is not None:
+                    self.on_dwell(mode, data)
         res.compensation_ratio = float(ctl.cs[L.S_RC])
         res.compensator_updates = int(ctl.cs[L.S_COMP_UPDATES])
         if ctl.tripped:

@@ -1,0 +1,233 @@
+"""The exciter on a structure: a reaction-mass (inertial) exciter coupled to a modal model.
+
+The cylinder is fixed to the structure at the mount point; the piston moves the load
+mass M (piston + reaction mass).  With x the piston position *relative to the cylinder*
+(what the LVDT measures), y_s the mount point's absolute displacement and q_r the modal
+coordinates (docs/model-notes.md §18):
+
+    F_a = Pl A_H1 + Ps A_H2 - C_l x' - K_l x        force on the moving mass
+    m_r (q_r'' + 2 zeta_r w_r q_r' + w_r^2 q_r) = -phi_r(mount) F_a     reaction on the bridge
+    y_s'' = sum_r phi_r(mount) q_r''
+    M (x'' + y_s'') = F_a                           the moving mass (absolute acceleration)
+
+and the chamber flow of eq. 1.29/1.54 uses the relative velocity x'.  The load cell
+reports -F_a, the force the exciter applies to the structure; the
+accelerometers measure sum_r phi_r(k) q_r'' plus white noise of the given density.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hydromodal.config import RigConfig
+from hydromodal.control.layout import S_ERR, S_FB, S_MANIFOLD, S_MODE, S_RAW, S_RC, S_REF
+from hydromodal.control.layout import S_TRIP as _S_TRIP
+from hydromodal.control.tick import amplifier, tick
+from hydromodal.plant.compiled import (
+    P_AH1,
+    P_AH2,
+    P_B2V0,
+    P_C1,
+    P_C2,
+    P_CH,
+    P_CL,
+    P_DSV,
+    P_KL,
+    P_KSV,
+    P_M,
+    P_NONLIN,
+    P_OIL,
+    P_PS,
+    P_STUCK,
+    P_WSV,
+    P_XMAX,
+    P_XMIN,
+    clamp_current,
+)
+from hydromodal.rig.base import (
+    N_RECORD,
+    R_A,
+    R_CMD,
+    R_ERR,
+    R_FB,
+    R_I,
+    R_MAN,
+    R_MODE,
+    R_PL,
+    R_PS,
+    R_RAW,
+    R_RC,
+    R_REF,
+    R_TIME,
+    R_TRIP,
+    R_V,
+    R_X,
+)
+from hydromodal.rig.simulated import (
+    RS_LAST_I,
+    RS_LAST_U,
+    RS_T,
+    SimulatedRig,
+    manifold_update,
+    rig_read,
+)
+from hydromodal.structure import Structure
+
+
+@njit(cache=True)
+def coupled_rhs(z, i, p, modal, dz):
+    """Right-hand side of the coupled state ``[v, x, Pl, dQ, Q, q_1, q_1', ...]``."""
+    v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
+    ps = p[P_PS]
+    fa = pl * p[P_AH1] + ps * p[P_AH2] - p[P_CL] * v - p[P_KL] * x
+    ys_acc = 0.0
+    nr = modal.shape[0]
+    for r in range(nr):
+        w, zeta, m, phi = modal[r, 0], modal[r, 1], modal[r, 2], modal[r, 3]
+        qr, qd = z[5 + 2 * r], z[6 + 2 * r]
+        qdd = -phi * fa / m - 2.0 * zeta * w * qd - w * w * qr
+        dz[5 + 2 * r] = qd
+        dz[6 + 2 * r] = qdd
+        ys_acc += phi * qdd
+    dz[0] = fa / p[P_M] - ys_acc
+    dz[1] = v
+    if p[P_NONLIN] > 0.5:
+        if ps > 0.0:
+            sgn = 1.0 if q >= 0.0 else -1.0
+            arg = (ps - sgn * pl) / ps
+            flow = q * math.sqrt(arg if arg > 0.0 else 0.0)
+        else:
+            flow = 0.0
+        leak = p[P_C1] * pl
+    else:
+        flow = q
+        leak = p[P_CH] * pl
+    flow *= p[P_OIL]
+    dz[2] = p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+    if p[P_STUCK] > 0.5:
+        dz[3] = 0.0
+        dz[4] = 0.0
+    else:
+        ww = p[P_WSV]
+        dz[3] = -2.0 * p[P_DSV] * ww * dq - ww * ww * q + ww * ww * p[P_KSV] * i
+        dz[4] = dq
+
+
+@njit(cache=True)
+def coupled_step(z, p, modal, current, dt, nsub, work):
+    """RK4 over one tick (``work``: (6, n) scratch); saturations as in ``plant_step``."""
+    i = clamp_current(current, p)
+    h = dt / nsub
+    n = z.size
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    for _ in range(nsub):
+        coupled_rhs(z, i, p, modal, k1)
+        for j in range(n):
+            tmp[j] = z[j] + 0.5 * h * k1[j]
+        coupled_rhs(tmp, i, p, modal, k2)
+        for j in range(n):
+            tmp[j] = z[j] + 0.5 * h * k2[j]
+        coupled_rhs(tmp, i, p, modal, k3)
+        for j in range(n):
+            tmp[j] = z[j] + h * k3[j]
+        coupled_rhs(tmp, i, p, modal, k4)
+        for j in range(n):
+            z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        if z[1] > p[P_XMAX]:
+            z[1] = p[P_XMAX]
+            if z[0] > 0.0:
+                z[0] = 0.0
+        elif z[1] < p[P_XMIN]:
+            z[1] = p[P_XMIN]
+            if z[0] < 0.0:
+                z[0] = 0.0
+        ps = p[P_PS]
+        if z[2] > ps:
+            z[2] = ps
+        elif z[2] < -ps:
+            z[2] = -ps
+
+
+@njit(cache=True)
+def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, work, out):
+    """``n`` ticks of read -> tick -> write on the coupled twin.
+
+    ``out`` rows: the ``RECORD_FIELDS`` then the load-cell force [N] and one acceleration
+    per sensor [m/s^2] (with white noise of standard deviation ``noise[k]``).
+    """
+    dt = cp[0]
+    nr = modal.shape[0]
+    ns = shapes.shape[0]
+    dz = work[5]
+    for j in range(n):
+        t = rs[RS_T]
+        x, v, pl = z[1], z[0], z[2]
+        lv, ps, cycle = rig_read(z, pp, rs, rp, cp)
+        u = tick(cs, cp, lv, ps, cycle)
+        man = manifold_update(rs, rp, cs[S_MANIFOLD], dt)
+        pp[P_OIL] = man
+        i = clamp_current(amplifier(u, cp), pp)
+        rs[RS_LAST_U] = u
+        rs[RS_LAST_I] = i
+        # accelerations at the tick instant (with this tick's current applied)
+        coupled_rhs(z, i, pp, modal, dz)
+        fa = pl * pp[P_AH1] + ps * pp[P_AH2] - pp[P_CL] * v - pp[P_KL] * x
+        out[R_TIME, j] = t
+        out[R_REF, j] = cs[S_REF]
+        out[R_FB, j] = cs[S_FB]
+        out[R_RAW, j] = cs[S_RAW]
+        out[R_ERR, j] = cs[S_ERR]
+        out[R_CMD, j] = u
+        out[R_I, j] = i
+        out[R_PS, j] = ps
+        out[R_MAN, j] = man
+        out[R_MODE, j] = cs[S_MODE]
+        out[R_TRIP, j] = cs[_S_TRIP]
+        out[R_RC, j] = cs[S_RC]
+        out[R_X, j] = x
+        out[R_V, j] = v
+        out[R_A, j] = dz[0]
+        out[R_PL, j] = pl
+        out[N_RECORD, j] = -fa  # load cell: the force into the structure
+        for k in range(ns):
+            a = 0.0
+            for r in range(nr):
+                a += shapes[k, r] * dz[6 + 2 * r]
+            if noise[k] > 0.0:
+                a += noise[k] * np.random.standard_normal()  # noqa: NPY002
+            out[N_RECORD + 1 + k, j] = a
+        coupled_step(z, pp, modal, i, dt, nsub, work)
+        rs[RS_T] = t + dt
+
+
+class StructureRig(SimulatedRig):
+    """The simulated rig mounted on a structure (reaction-mass exciter)."""
+
+    def __init__(self, cfg: RigConfig, structure: Structure, model: str = "nonlinear",
+                 faults: list[tuple] | None = None) -> None:
+        super().__init__(cfg, model, faults)
+        self.structure = structure
+        self.modal = structure.modal_array()
+        self.shapes = structure.shape_matrix()
+        fs = cfg.controller.rate_hz
+        self.noise = np.array([s.noise_density * math.sqrt(fs / 2.0) for s in structure.sensors])
+        nr = len(structure.modes)
+        z = np.zeros(5 + 2 * nr)
+        self.z = z
+        self.work = np.zeros((6, z.size))
+        # the structure's fastest mode must be resolved by the tick as well
+        wmax = float(np.max(self.modal[:, 0]))
+        self.nsub = max(self.nsub, math.ceil(wmax / fs / 0.5))
+        self.extra_fields = ("force", *[f"acc_{s.name}" for s in structure.sensors])
+
+    def read(self):  # noqa: D102 - per-sample path not offered on the coupled twin
+        raise NotImplementedError("StructureRig runs in compiled blocks only")
+
+    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int) -> np.ndarray:
+        out = np.empty((N_RECORD + len(self.extra_fields), n))
+        run_structure_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes,
+                            self.noise, n, self.nsub, self.work, out)
+        return out

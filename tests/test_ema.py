@@ -1,0 +1,100 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.analysis.frf import fourier_coefficient
+from hydromodal.cli import main
+from hydromodal.config import load_config
+from hydromodal.control.params import Signal
+from hydromodal.ema import half_power_damping, identify_mode, mac
+from hydromodal.errors import ConfigError
+from hydromodal.rig.base import N_RECORD
+from hydromodal.rig.structure import StructureRig
+from hydromodal.runtime.controller import Controller
+from hydromodal.structure import load_structure
+
+
+def test_default_structure_is_a_footbridge():
+    st = load_structure()
+    f = [m.frequency_hz for m in st.modes]
+    assert len(f) >= 3 and all(1 <= v <= 10 for v in f)
+    assert all(0.005 <= m.damping_ratio <= 0.03 for m in st.modes)
+    assert all(1e4 <= m.modal_mass_kg <= 1e5 for m in st.modes)
+    assert st.shape_matrix().shape == (6, 4)
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("name='x'\n", "exciter_point"),
+    ("exciter_point='X'\n[[sensor]]\nname='S'\n", "[[mode]]"),
+    ("exciter_point='X'\n[[sensor]]\nname='S'\n[[mode]]\nfrequency_hz=2\ndamping_ratio=0.6\n"
+     "modal_mass_kg=1\nshape={X=1,S=1}\n", "damping_ratio"),
+    ("exciter_point='X'\n[[sensor]]\nname='S'\n[[mode]]\nfrequency_hz=2\ndamping_ratio=0.01\n"
+     "modal_mass_kg=1\nshape={X=1}\n", "shape lacks S"),
+])
+def test_bad_structure_files_refused(tmp_path, text, needle):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        load_structure(p)
+
+
+def test_coupled_twin_reproduces_the_structure_accelerance():
+    """Reaction-mass exciter on the footbridge: measured FRF = modal model at 1.85 Hz."""
+    cfg = load_config("450kg")
+    st = load_structure()
+    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl.advance(0.05)
+    ctl.start_motion()
+    ctl.advance(0.1)
+    f = 2.6
+    ctl.set_signal(Signal("sine", 0.015, f))
+    ctl.start_signal()
+    ctl.advance(40.0)
+    ctl.start_capture()
+    ctl.advance(10.0)
+    d = ctl.stop_capture()
+    force = fourier_coefficient(d[N_RECORD], 5000.0, f)
+    h = np.array([fourier_coefficient(d[N_RECORD + 1 + k], 5000.0, f) / force
+                  for k in range(6)])
+    np.testing.assert_allclose(h, st.accelerance([f])[:, 0], rtol=0.01)
+    # the force is the reaction of the moving mass: |F| ~ M w^2 x
+    x = abs(fourier_coefficient(d[1], 5000.0, f))
+    assert abs(force) == pytest.approx(459.0 * (2 * math.pi * f) ** 2 * x, rel=0.15)
+
+
+def test_identification_on_exact_frfs():
+    st = load_structure()
+    f = np.linspace(6.5, 7.3, 60)
+    h = st.accelerance(f)
+    m = identify_mode(f, h, 6.9, 0.015)
+    assert m.frequency_hz == pytest.approx(6.9, rel=1e-4)
+    assert m.damping_ratio == pytest.approx(0.015, rel=0.01)
+    assert mac(m.shape, st.shape_matrix()[:, 2]) > 0.999
+    assert half_power_damping(f, np.abs(h[0])) == pytest.approx(0.015, rel=0.1)
+
+
+def test_ema_run_finds_every_mode(capsys, tmp_path):
+    out = tmp_path / "ema"
+    code = main(["ema", "run", "--out", str(out), "--json", "--quiet"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["trips"] == []
+    st = load_structure()
+    assert len(d["modes"]) == len(st.modes)
+    for m in d["modes"]:
+        assert abs(m["frequency_error_pct"]) <= 0.5
+        assert abs(m["damping_error_pct"]) <= 10.0
+        assert m["mac_vs_truth"] >= 0.95
+        assert abs(m["dwell_phase_deg"] + 90.0) < 15.0  # phase resonance, single exciter
+    off = np.array(d["mac_matrix"]) - np.eye(len(d["modes"]))
+    assert np.max(np.abs(off)) < 0.1
+    assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 0.05
+               for x in d["dwells"])
+    for name in ("report.md", "frf.png", "fits.png", "mode-shapes.png", "frf.csv",
+                 "dwell-plan.txt", "dwells.h5"):
+        assert (out / name).stat().st_size > 100
+    from hydromodal.runtime.recorder import read_run
+
+    run = read_run(out / "dwells.h5")
+    assert len(run["modes"]) == 4 and run["samples"] > 100_000
