@@ -54,7 +54,7 @@ UNITS = ("s", "m", "m", "m", "V", "A", "Pa", "m/s", "m/s^2", "m")
 MAX_DURATION_S = 3600.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_block(cs, cp, z, pp, n_ticks, nsub, out, start):
     """Run ``n_ticks`` closed-loop ticks, writing columns ``start..`` of ``out``.
 

@@ -34,19 +34,19 @@ def lowpass_coefficients(cutoff_hz: float, rate_hz: float, order: int) -> np.nda
     return np.array([b[0], b[1], b[2], a[1], a[2]])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def volts_to_position(v, cp):
     """Conditioner volts to piston position [m] (inverse of eq. 2.10)."""
     return cp[C_XMIN] + (v - cp[C_LV_MIN]) / cp[C_KW]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def position_to_volts(x, cp):
     """Piston position [m] to conditioner volts (eq. 2.10)."""
     return cp[C_LV_MIN] + cp[C_KW] * (x - cp[C_XMIN])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clamp_conditioner(v, cp):
     """Clamp a raw LVDT reading to the conditioner output range."""
     if v > cp[C_LV_MAX]:
@@ -56,7 +56,7 @@ def clamp_conditioner(v, cp):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lowpass(v, cs, cp, first):
     """One step of the biquad low-pass (direct form I); starts at rest on ``v``."""
     if first:

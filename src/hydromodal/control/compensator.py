@@ -49,13 +49,13 @@ from hydromodal.control.layout import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clear_cycle(cs):
     for k in range(S_CN, S_CYC + 1):
         cs[k] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clear_average(cs):
     cs[S_AVG_SUM] = 0.0
     cs[S_AVG_N] = 0.0
@@ -63,7 +63,7 @@ def _clear_average(cs):
     cs[S_AVG_MAX] = -math.inf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_compensator(cs, cp):
     """R_c back to 1, everything forgotten (a new mode)."""
     cs[S_RC] = 1.0
@@ -77,7 +77,7 @@ def reset_compensator(cs, cp):
     _clear_average(cs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fit_cycle(cs):
     """Solve the 3x3 normal equations of d + a sin + b cos (Cramer's rule)."""
     n, sy, ss, sc = cs[S_CN], cs[S_CY], cs[S_CS], cs[S_CC]
@@ -95,15 +95,18 @@ def _fit_cycle(cs):
     return dd / det, math.hypot(da / det, db / det)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def compensate(cs, cp, y, phase, wrapped, steady):
     """Feed one sample of the raw feedback ``y`` [m]; update R_c at cycle ends."""
     if cp[C_COMP_RESET_SEQ] != cs[S_COMP_RESET_SEEN]:
         cs[S_COMP_RESET_SEEN] = cp[C_COMP_RESET_SEQ]
         reset_compensator(cs, cp)
-    if not steady:
-        _clear_cycle(cs)
-        _clear_average(cs)
+    if not steady or cp[C_COMP_ON] < 0.5:
+        # switched off or not steady: nothing is estimated (and the per-tick correlation
+        # is not paid for); the next estimate starts after the settling cycles
+        if cs[S_CN] != 0.0 or cs[S_AVG_N] != 0.0:
+            _clear_cycle(cs)
+            _clear_average(cs)
         cs[S_COMP_CONVERGED] = 0.0
         if cs[S_SKIP] < cp[C_COMP_SETTLE]:
             cs[S_SKIP] = cp[C_COMP_SETTLE]
@@ -145,7 +148,7 @@ def compensate(cs, cp, y, phase, wrapped, steady):
     is_steady = spread <= cp[C_COMP_STEADY_TOL]
     converged = abs(err) <= cp[C_COMP_CONV_TOL] and is_steady
     cs[S_COMP_CONVERGED] = 1.0 if converged else 0.0
-    if cp[C_COMP_ON] > 0.5 and is_steady and not converged and mean > 0.0:
+    if is_steady and not converged and mean > 0.0:
         rc = cs[S_RC] * target / mean
         if rc > cp[C_COMP_MAX]:
             rc = cp[C_COMP_MAX]

@@ -52,7 +52,7 @@ TWO_PI = 2.0 * math.pi
 FADE_PENDING_OUT = -2.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def smoothstep5(t):
     """Quintic smoothstep: 0 -> 1 with zero slope and curvature at both ends."""
     if t <= 0.0:
@@ -62,7 +62,7 @@ def smoothstep5(t):
     return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_generator(cs, offset):
     """Stop the generator and hold ``offset`` (used on entering CONTROL: bumpless)."""
     cs[S_RUNNING] = 0.0
@@ -77,7 +77,7 @@ def reset_generator(cs, offset):
     cs[S_OFF_DUR] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _offset(cs, cp):
     dt = cp[C_DT]
     target = cp[C_GEN_OFFSET]
@@ -96,7 +96,7 @@ def _offset(cs, cp):
     return cs[S_OFF]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def generate(cs, cp, amplitude):
     """Reference [m] for this tick; ``amplitude`` is the target times R_c (if applied).
 

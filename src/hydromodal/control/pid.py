@@ -39,7 +39,7 @@ from hydromodal.control.layout import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def follow_gains(cs, cp, immediate):
     """Move the active gains towards the targets (first order, ``C_GAIN_TAU``)."""
     tau = cp[C_GAIN_TAU]
@@ -60,14 +60,14 @@ def follow_gains(cs, cp, immediate):
     cs[S_TI] = math.inf if inv == 0.0 else 1.0 / inv
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_pid(cs):
     """Clear integral and derivative memories (valve off, CONFIGURE)."""
     cs[S_I] = 0.0
     cs[S_D] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pid_update(cs, cp, e, y, first):
     """One PID step on error ``e`` and measurement ``y`` [V]; returns the clamped command."""
     kp = cs[S_KP]

@@ -80,7 +80,7 @@ from hydromodal.control.layout import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_monitors(cs):
     """Clear the debounce counters and the acceleration history."""
     cs[S_FE_CNT] = 0.0
@@ -94,7 +94,7 @@ def reset_monitors(cs):
     cs[S_ACC_CNT] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _acceleration(cs, cp, x):
     """Second difference of the raw position over lag M: a(t - M dt)."""
     m = int(cp[C_ACC_LAG])
@@ -109,7 +109,7 @@ def _acceleration(cs, cp, x):
     return (x - 2.0 * x1 + x2) / (h * h)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active):
     """Return ``(code, value1, value2)`` of the first trip condition met, else code 0.
 

@@ -64,7 +64,7 @@ from hydromodal.control.pid import follow_gains, pid_update, reset_pid
 from hydromodal.control.safety import check, reset_monitors
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def amplifier(u, cp):
     """Servo amplifier: command volts to valve current [A] (eq. 2.11), output clamped."""
     i = cp[C_AMP_OUT_MIN] + cp[C_KSA] * (u - cp[C_AMP_IN_MIN])
@@ -75,7 +75,7 @@ def amplifier(u, cp):
     return i
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
     """One controller cycle.
 

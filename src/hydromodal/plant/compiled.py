@@ -96,10 +96,10 @@ def plant_params(cfg: RigConfig, model: str = "nonlinear") -> np.ndarray:
     return p
 
 
-@njit(cache=True, inline="always")
-def _rhs(v, x, pl, dq, q, current, p):
+@njit(cache=True, inline="always", error_model="numpy")
+def chamber_dpl(v, pl, q, p):
+    """dPl/dt of eq. 1.29 (linear flow law) or eq. 1.54 (square root per direction)."""
     ps = p[P_PS]
-    acc = (-p[P_CL] * v - p[P_KL] * x + pl * p[P_AH1] + ps * p[P_AH2]) / p[P_M]
     if p[P_NONLIN] > 0.5:
         if ps > 0.0:
             sgn = 1.0 if q >= 0.0 else -1.0
@@ -114,15 +114,51 @@ def _rhs(v, x, pl, dq, q, current, p):
         flow = q
         leak = p[P_CH] * pl
     flow *= p[P_OIL]
-    dpl = p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+    return p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def valve_dynamics(dq, q, current, p):
+    """(d2Q_NL/dt2, dQ_NL/dt) of eq. 1.30-1.31; a stuck spool (fault) freezes Q_NL."""
     if p[P_STUCK] > 0.5:
-        return acc, v, dpl, 0.0, 0.0
+        return 0.0, 0.0
     w = p[P_WSV]
-    ddq = -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * current
-    return acc, v, dpl, ddq, dq
+    return -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * current, dq
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
+def actuator_force(v, x, pl, p):
+    """Force on the moving mass: Pl A_H1 + Ps A_H2 - C_l v - K_l x (eq. 1.16, 1.27)."""
+    return pl * p[P_AH1] + p[P_PS] * p[P_AH2] - p[P_CL] * v - p[P_KL] * x
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def saturate(v, x, pl, p):
+    """End stops (eq. 2.13, inelastic) and |Pl| <= Ps (eq. 2.14); returns (v, x, pl)."""
+    if x > p[P_XMAX]:
+        x = p[P_XMAX]
+        if v > 0.0:
+            v = 0.0
+    elif x < p[P_XMIN]:
+        x = p[P_XMIN]
+        if v < 0.0:
+            v = 0.0
+    ps = p[P_PS]
+    if pl > ps:
+        pl = ps
+    elif pl < -ps:
+        pl = -ps
+    return v, x, pl
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rhs(v, x, pl, dq, q, current, p):
+    acc = actuator_force(v, x, pl, p) / p[P_M]
+    ddq, dqq = valve_dynamics(dq, q, current, p)
+    return acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
+
+
+@njit(cache=True, error_model="numpy")
 def rhs(z, current, p, dz):
     """Right-hand side ``dz = f(z, I)`` (eq. 1.27-1.31 or 1.52-1.56) into ``dz``."""
     a, b, c, d, e = _rhs(z[0], z[1], z[2], z[3], z[4], current, p)
@@ -133,7 +169,7 @@ def rhs(z, current, p, dz):
     dz[4] = e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clamp_current(current, p):
     """Torque-motor saturation ``|I| <= Isat`` (eq. 2.15)."""
     isat = p[P_ISAT]
@@ -144,7 +180,7 @@ def clamp_current(current, p):
     return current
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_step(z, p, current, dt, nsub):
     """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
 
@@ -155,7 +191,6 @@ def plant_step(z, p, current, dt, nsub):
     i = clamp_current(current, p)
     h = dt / nsub
     v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
-    ps = p[P_PS]
     acc0 = 0.0
     for n in range(nsub):
         k1 = _rhs(v, x, pl, dq, q, i, p)
@@ -173,18 +208,7 @@ def plant_step(z, p, current, dt, nsub):
         pl += s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
         dq += s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
         q += s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-        if x > p[P_XMAX]:
-            x = p[P_XMAX]
-            if v > 0.0:
-                v = 0.0
-        elif x < p[P_XMIN]:
-            x = p[P_XMIN]
-            if v < 0.0:
-                v = 0.0
-        if pl > ps:
-            pl = ps
-        elif pl < -ps:
-            pl = -ps
+        v, x, pl = saturate(v, x, pl, p)
     z[0] = v
     z[1] = x
     z[2] = pl
@@ -193,7 +217,7 @@ def plant_step(z, p, current, dt, nsub):
     return acc0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def acceleration(z, p, current):
     """Piston acceleration at state ``z`` (eq. 1.27 / 1.52)."""
     a, _, _, _, _ = _rhs(z[0], z[1], z[2], z[3], z[4], clamp_current(current, p), p)

@@ -95,12 +95,12 @@ LVDT_MODES = {"lvdt-loss": 1.0, "lvdt-rail": 1.0, "lvdt-stuck": 2.0, "lvdt-nan":
 RIG_FAULTS = ("estop", "pressure-drop", "valve-stuck", "overrun", *LVDT_MODES)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _seed(seed):
     np.random.seed(seed)  # noqa: NPY002 (numba keeps its own legacy-API generator)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rig_read(z, pp, rs, rp, cp):
     """Sample the simulated sensors: ``(lvdt_v, supply_pa, cycle_s)``; applies faults."""
     t = rs[RS_T]
@@ -133,7 +133,7 @@ def rig_read(z, pp, rs, rp, cp):
     return lv, ps, cycle
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def manifold_update(rs, rp, manifold_cmd, dt):
     """The manifold valve follows its command after ``F_MAN_DELAY``; returns its state."""
     t = rs[RS_T]
@@ -145,7 +145,7 @@ def manifold_update(rs, rp, manifold_cmd, dt):
     return rs[RS_MAN]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
     """Apply command and manifold, integrate the plant over one period; returns accel."""
     t = rs[RS_T]
@@ -158,7 +158,7 @@ def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out):
     """``n`` ticks of read -> tick -> write on the twin, recorded into ``out``."""
     dt = cp[C_DT]

@@ -27,25 +27,13 @@ from hydromodal.control.layout import S_ERR, S_FB, S_MANIFOLD, S_MODE, S_RAW, S_
 from hydromodal.control.layout import S_TRIP as _S_TRIP
 from hydromodal.control.tick import amplifier, tick
 from hydromodal.plant.compiled import (
-    P_AH1,
-    P_AH2,
-    P_B2V0,
-    P_C1,
-    P_C2,
-    P_CH,
-    P_CL,
-    P_DSV,
-    P_KL,
-    P_KSV,
     P_M,
-    P_NONLIN,
     P_OIL,
-    P_PS,
-    P_STUCK,
-    P_WSV,
-    P_XMAX,
-    P_XMIN,
+    actuator_force,
+    chamber_dpl,
     clamp_current,
+    saturate,
+    valve_dynamics,
 )
 from hydromodal.rig.base import (
     N_RECORD,
@@ -77,12 +65,11 @@ from hydromodal.rig.simulated import (
 from hydromodal.structure import Structure
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coupled_rhs(z, i, p, modal, dz):
     """Right-hand side of the coupled state ``[v, x, Pl, dQ, Q, q_1, q_1', ...]``."""
     v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
-    ps = p[P_PS]
-    fa = pl * p[P_AH1] + ps * p[P_AH2] - p[P_CL] * v - p[P_KL] * x
+    fa = actuator_force(v, x, pl, p)
     ys_acc = 0.0
     nr = modal.shape[0]
     for r in range(nr):
@@ -94,29 +81,11 @@ def coupled_rhs(z, i, p, modal, dz):
         ys_acc += phi * qdd
     dz[0] = fa / p[P_M] - ys_acc
     dz[1] = v
-    if p[P_NONLIN] > 0.5:
-        if ps > 0.0:
-            sgn = 1.0 if q >= 0.0 else -1.0
-            arg = (ps - sgn * pl) / ps
-            flow = q * math.sqrt(arg if arg > 0.0 else 0.0)
-        else:
-            flow = 0.0
-        leak = p[P_C1] * pl
-    else:
-        flow = q
-        leak = p[P_CH] * pl
-    flow *= p[P_OIL]
-    dz[2] = p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
-    if p[P_STUCK] > 0.5:
-        dz[3] = 0.0
-        dz[4] = 0.0
-    else:
-        ww = p[P_WSV]
-        dz[3] = -2.0 * p[P_DSV] * ww * dq - ww * ww * q + ww * ww * p[P_KSV] * i
-        dz[4] = dq
+    dz[2] = chamber_dpl(v, pl, q, p)
+    dz[3], dz[4] = valve_dynamics(dq, q, i, p)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coupled_step(z, p, modal, current, dt, nsub, work):
     """RK4 over one tick (``work``: (6, n) scratch); saturations as in ``plant_step``."""
     i = clamp_current(current, p)
@@ -136,22 +105,10 @@ def coupled_step(z, p, modal, current, dt, nsub, work):
         coupled_rhs(tmp, i, p, modal, k4)
         for j in range(n):
             z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        if z[1] > p[P_XMAX]:
-            z[1] = p[P_XMAX]
-            if z[0] > 0.0:
-                z[0] = 0.0
-        elif z[1] < p[P_XMIN]:
-            z[1] = p[P_XMIN]
-            if z[0] < 0.0:
-                z[0] = 0.0
-        ps = p[P_PS]
-        if z[2] > ps:
-            z[2] = ps
-        elif z[2] < -ps:
-            z[2] = -ps
+        z[0], z[1], z[2] = saturate(z[0], z[1], z[2], p)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, work, out):
     """``n`` ticks of read -> tick -> write on the coupled twin.
 
@@ -165,6 +122,7 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
     for j in range(n):
         t = rs[RS_T]
         x, v, pl = z[1], z[0], z[2]
+        fa = actuator_force(v, x, pl, pp)
         lv, ps, cycle = rig_read(z, pp, rs, rp, cp)
         u = tick(cs, cp, lv, ps, cycle)
         man = manifold_update(rs, rp, cs[S_MANIFOLD], dt)
@@ -174,7 +132,6 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
         rs[RS_LAST_I] = i
         # accelerations at the tick instant (with this tick's current applied)
         coupled_rhs(z, i, pp, modal, dz)
-        fa = pl * pp[P_AH1] + ps * pp[P_AH2] - pp[P_CL] * v - pp[P_KL] * x
         out[R_TIME, j] = t
         out[R_REF, j] = cs[S_REF]
         out[R_FB, j] = cs[S_FB]
