@@ -30,8 +30,14 @@ def _setup(amp_target=0.01, on=True):
     return cs, cp
 
 
-def test_per_cycle_fit_is_exact_with_non_integer_samples_per_cycle():
+def test_off_estimates_nothing():
     cs, cp = _setup(on=False)
+    _feed(cs, cp, 3.5, 0.0098, 6)
+    assert math.isnan(cs[L.S_H_RES]) and cs[L.S_RC] == 1.0 and cs[L.S_COMP_UPDATES] == 0
+
+
+def test_per_cycle_fit_is_exact_with_non_integer_samples_per_cycle():
+    cs, cp = _setup()
     _feed(cs, cp, 3.5, 0.0098, 6, offset=0.0004)
     assert cs[L.S_H_RES] == pytest.approx(0.0098, rel=1e-6)
     assert cs[L.S_H_STATIC] == pytest.approx(0.0004, abs=1e-8)
