@@ -12,11 +12,12 @@ import numpy as np
 
 from hydromodal.analysis.frf import FrfPoint, sine_frf
 from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
 from hydromodal.control.acquisition import lowpass_coefficients
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
-from hydromodal.rig.base import R_I, R_RAW, R_REF, RECORD_FIELDS
+from hydromodal.rig.base import R_I, R_RAW, R_REF
 from hydromodal.runtime.controller import Controller
 
 
@@ -68,7 +69,7 @@ def measure(cfg: RigConfig, freqs_hz: list[float], amplitude_m: float, records: 
         ctl.advance(0.1)
         ctl.set_signal(Signal("sine", amp, f))
         ctl.start_signal()
-        ctl.advance(settle_s + ctl.cp[28] / f)
+        ctl.advance(settle_s + ctl.cp[L.C_FADE_CYCLES] / f)
         if ctl.tripped:
             raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
         recs_cs, recs_sh = [], []
@@ -151,4 +152,4 @@ def plot(cfg: RigConfig, result: dict, path: str) -> None:
     plt.close(fig)
 
 
-__all__ = ["measure", "compare", "closed_loop_tf", "from_recordings", "plot", "RECORD_FIELDS"]
+__all__ = ["measure", "compare", "closed_loop_tf", "from_recordings", "plot"]

@@ -10,8 +10,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
 
@@ -343,5 +341,3 @@ def run(args: argparse.Namespace, emit) -> int:
         cfg = with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
     return args.rt(args, cfg, emit)
 
-
-__all__ = ["add_parsers", "run", "np"]

@@ -22,7 +22,6 @@ bracket end.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -513,5 +512,5 @@ def schedule_points(result: dict) -> list[dict]:
     return pts
 
 
-__all__ = ["tune", "tune_condition", "table_2_3_conditions", "schedule_points",
-           "compensated_error", "dataclasses"]
+__all__ = ["tune", "tune_campaign", "tune_condition", "table_2_3_conditions",
+           "schedule_points", "compensated_error"]

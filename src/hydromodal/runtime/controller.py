@@ -366,7 +366,8 @@ class Controller:
             self.run_until(lambda c: not c.running, timeout_s=60.0)
         self.enter_configure()
         self.advance(0.1)
-        self.rig.safe_state() if not isinstance(self.rig, SimulatedRig) else None
+        if not isinstance(self.rig, SimulatedRig):
+            self.rig.safe_state()
 
     # ---- running --------------------------------------------------------------------------
     def add_listener(self, fn: Callable[[np.ndarray], None]) -> None:
