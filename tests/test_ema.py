@@ -87,11 +87,14 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
         assert abs(m["damping_error_pct"]) <= 10.0
         assert m["mac_vs_truth"] >= 0.95
         assert abs(m["dwell_phase_deg"] + 90.0) < 15.0  # phase resonance, single exciter
+        # the LSCF (sdypy-EMA) cross-check on the uniform survey grid agrees
+        assert m["lscf_frequency_hz"] == pytest.approx(m["frequency_hz"], rel=0.01)
     off = np.array(d["mac_matrix"]) - np.eye(len(d["modes"]))
     assert np.max(np.abs(off)) < 0.1
     assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 0.05
                for x in d["dwells"])
     for name in ("report.md", "frf.png", "fits.png", "mode-shapes.png", "frf.csv",
+                 "stabilisation.png",
                  "dwell-plan.txt", "dwells.h5"):
         assert (out / name).stat().st_size > 100
     from hydromodal.runtime.recorder import read_run

@@ -196,6 +196,41 @@ def half_power_damping(f: np.ndarray, mag: np.ndarray) -> float:
     return (hi - lo) / (2 * f[i]) if math.isfinite(lo) and math.isfinite(hi) else math.nan
 
 
+def lscf_check(freqs: np.ndarray, h: np.ndarray, targets: list[float],
+               order: int = 30) -> dict:
+    """sdypy-EMA's LSCF on the uniform survey grid, as a global cross-check.
+
+    The poles come from the library; the pick is ours: at the highest order, the pole
+    nearest each target with a physical damping ratio (0 < zeta < 0.2).  sdypy-EMA's own
+    ``select_closest_poles`` relies on stabilisation tolerances that reject the lightly
+    damped poles of this grid (docs/model-notes.md §19).
+    """
+    import warnings
+
+    import sdypy.EMA as sdy
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = sdy.Model(frf=h, freq=freqs, lower=float(freqs[0]), upper=float(freqs[-1]),
+                          pol_order_high=order, frf_type="accelerance")
+        model.get_poles(show_progress=False)
+    poles = np.asarray(model.all_poles[-1])
+    fn = np.abs(poles) / (2 * math.pi)
+    zeta = -poles.real / np.abs(poles)
+    ok = (zeta > 0) & (zeta < 0.2) & (fn >= freqs[0]) & (fn <= freqs[-1])
+    picks = []
+    for t in targets:
+        cand = np.nonzero(ok)[0]
+        if cand.size == 0:
+            picks.append((math.nan, math.nan))
+            continue
+        j = cand[np.argmin(np.abs(fn[cand] - t))]
+        picks.append((float(fn[j]), float(zeta[j])))
+    stab = [(i + 1, np.abs(np.asarray(p)) / (2 * math.pi)) for i, p in
+            enumerate(model.all_poles)]
+    return {"picks": picks, "stabilisation": stab}
+
+
 def mac(a: np.ndarray, b: np.ndarray) -> float:
     """Modal assurance criterion of two real shape vectors."""
     return float(np.dot(a, b) ** 2 / (np.dot(a, a) * np.dot(b, b)))
@@ -228,6 +263,13 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         stepped_sine(ctl, fine, ns, survey, progress=lambda i, n, f: say("zoom", i, n, f))
     ctl.stop_signal()
     ctl.run_until(lambda c: not c.running, 10.0)
+    n_coarse = len(coarse)
+    coarse_h = np.array(survey.h[:n_coarse]).T
+    try:
+        lscf = lscf_check(coarse, coarse_h, peaks)
+    except Exception as exc:  # noqa: BLE001 - a failed cross-check is reported, not fatal
+        lscf = {"picks": [(math.nan, math.nan)] * len(peaks), "stabilisation": [],
+                "error": str(exc)}
     fr, h = survey.arrays()
     modes: list[IdentifiedMode] = []
     for p in peaks:
@@ -286,6 +328,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         "survey": survey,
         "peaks_hz": peaks,
         "modes": modes,
+        "lscf": lscf,
         "dwell_results": [r.to_json() for r in results],
         "mac_matrix": mac_matrix,
         "plan_text": plan_text,

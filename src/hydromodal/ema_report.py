@@ -18,12 +18,15 @@ from hydromodal.structure import Structure  # noqa: E402
 
 def mode_rows(result: dict, truth: list[dict] | None) -> list[dict]:
     rows = []
+    picks = result.get("lscf", {}).get("picks", [])
     for i, m in enumerate(result["modes"]):
         row = {"mode": i + 1, "frequency_hz": m.frequency_hz, "damping_pct": m.damping_ratio * 100,
                "half_power_damping_pct": m.half_power_damping * 100,
                "dwell_phase_deg": m.dwell_phase_deg,
                "refined_frequency_hz": m.refined_frequency_hz, "fit_points": m.points,
-               "shape": [float(v) for v in m.shape]}
+               "shape": [float(v) for v in m.shape],
+               "lscf_frequency_hz": picks[i][0] if i < len(picks) else None,
+               "lscf_damping_pct": picks[i][1] * 100 if i < len(picks) else None}
         if truth:
             t = truth[i]
             row.update({"true_mode": t["true_mode"], "frequency_error_pct":
@@ -120,17 +123,42 @@ def write_report(result: dict, structure: Structure, out: Path, truth: list[dict
         fig.savefig(p, dpi=110)
         plt.close(fig)
         files.append(p)
+    # stabilisation diagram of the LSCF cross-check
+    stab = result.get("lscf", {}).get("stabilisation", [])
+    if stab:
+        fig, ax = plt.subplots(figsize=(10, 4))
+        for order, fn in stab:
+            fn = fn[(fn >= f[0]) & (fn <= f[-1])]
+            ax.plot(fn, np.full(fn.size, order), "k.", ms=2)
+        ax2 = ax.twinx()
+        ax2.semilogy(f, np.sum(np.abs(h) ** 2, axis=0), "C0-", lw=0.8)
+        for m in result["modes"]:
+            ax.axvline(m.frequency_hz, color="r", lw=0.6, ls=":")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("LSCF model order")
+        ax2.set_ylabel("Σ|H|²")
+        ax.set_title("LSCF (sdypy-EMA) poles per model order on the survey grid; "
+                     "identified modes dotted")
+        fig.tight_layout()
+        p = out / "stabilisation.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        files.append(p)
     # Markdown
     rows = mode_rows(result, truth)
     md = [f"# Automatic modal test: {structure.name}", "",
           f"{len(result['survey'].freqs)} stepped-sine FRF points, {len(rows)} modes found "
           f"without being told where they are; {result['simulated_s']:.0f} s of test simulated "
           f"in {result['wall_s']:.1f} s.", "",
-          "| mode | f [Hz] | ζ [%] | ζ half-power [%] | dwell phase [°] | refined f [Hz] | "
-          "true mode | Δf [%] | Δζ [%] | MAC |", "|---|---|---|---|---|---|---|---|---|---|"]
+          "| mode | f [Hz] | ζ [%] | ζ half-power [%] | LSCF f [Hz] | LSCF ζ [%] | "
+          "dwell phase [°] | refined f [Hz] | true mode | Δf [%] | Δζ [%] | MAC |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        lf, lz = r["lscf_frequency_hz"], r["lscf_damping_pct"]
         md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['damping_pct']:.3f} | "
-                  f"{r['half_power_damping_pct']:.3f} | {r['dwell_phase_deg']:.1f} | "
+                  f"{r['half_power_damping_pct']:.3f} | "
+                  f"{lf if lf is None else format(lf, '.4f')} | "
+                  f"{lz if lz is None else format(lz, '.3f')} | {r['dwell_phase_deg']:.1f} | "
                   f"{r['refined_frequency_hz']:.4f} | {r.get('true_mode', '—')} | "
                   f"{r.get('frequency_error_pct', math.nan):+.3f} | "
                   f"{r.get('damping_error_pct', math.nan):+.2f} | "
@@ -148,7 +176,8 @@ def write_report(result: dict, structure: Structure, out: Path, truth: list[dict
                   f"{d['achieved_amplitude_mm'] or math.nan:.4f} | "
                   f"{d['main_harmonic_error_pct'] or math.nan:.5f} | "
                   f"{d['compensation_ratio'] or math.nan:.4f} | {d['status']} |")
-    md += ["", "![FRFs](frf.png)", "", "![fits](fits.png)", "", "![mode shapes](mode-shapes.png)",
+    md += ["", "![FRFs](frf.png)", "", "![fits](fits.png)", "",
+           "![stabilisation](stabilisation.png)", "", "![mode shapes](mode-shapes.png)",
            "", "Phase resonance: the displacement response at the sensor of largest modal "
            "constant lags the force by 90° at a mode; the dwell phase is measured there and "
            "the refined frequency is the single-mode estimate f (1 + ζ (φ + 90°)).  With a "
