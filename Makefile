@@ -16,12 +16,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job on the simulated rig: validate the Table 2.3 plan, run it as an automatic
-# modal test (0 kg and 450 kg), record to HDF5 and export CSV.
+# modal test (0 kg and 450 kg), record to HDF5 and export CSV; then the automatic EMA of
+# the simulated footbridge (report in demo-ema/report.md).
 demo: $(STAMP)
 	$(HM) plan check
 	$(HM) modal run --out demo-run.h5
 	$(HM) modal run --config 450kg --out demo-run-450kg.h5 --quiet
 	$(HM) export demo-run.h5 --csv
+	$(HM) ema run --out demo-ema
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks scripts
