@@ -107,6 +107,23 @@ def generate(cs, cp, amplitude):
     dt = cp[C_DT]
     kind = cp[C_GEN_KIND]
     run = cp[C_GEN_RUN] > 0.5
+    if (kind == GEN_SINE and run and cs[S_RUNNING] > 0.5 and cs[S_FADE] == 0.0
+            and cs[S_ENV] >= 1.0 and cs[S_AMP_TAU] >= 1.0 and cs[S_OFF_TAU] >= 1.0
+            and amplitude == cs[S_AMP_TO] and cp[C_GEN_OFFSET] == cs[S_OFF_TO]):
+        # steady sine, nothing ramping: the common case, kept short
+        phase = cs[S_PHASE]
+        ref = cs[S_OFF] + cs[S_AMP] * math.sin(phase)
+        ph = phase + TWO_PI * cp[C_GEN_FREQ] * dt
+        wrapped = ph >= TWO_PI
+        if wrapped:
+            ph -= TWO_PI
+            cs[S_CYCLES] += 1.0
+        cs[S_PHASE] = ph
+        if ref > cp[C_REF_MAX]:
+            ref = cp[C_REF_MAX]
+        elif ref < cp[C_REF_MIN]:
+            ref = cp[C_REF_MIN]
+        return ref, phase, wrapped, True
     off = _offset(cs, cp)
     ref = off
     phase = 0.0
