@@ -60,3 +60,19 @@ def test_frf_cli_controlled_system_matches_linear_model_up_to_15_hz(capsys, tmp_
     # the servo-hydraulic FRF is an integrator at low frequency: -20 dB/decade, ~-90 deg
     assert sh[0]["magnitude_db"] - sh[2]["magnitude_db"] == pytest.approx(20.0, abs=1.0)
     assert sh[0]["phase_deg"] == pytest.approx(-90.0, abs=5.0)
+
+
+def test_frf_from_recorded_runs(capsys, tmp_path):
+    runs = []
+    for k in range(3):
+        out = tmp_path / f"r{k}.h5"
+        code = main(["free", "sine", "--frequency", "5", "--amplitude", "3", "--duration", "3",
+                     "--out", str(out), "--json"])
+        assert code == 0
+        runs.append(str(out))
+    capsys.readouterr()
+    code = main(["frf", "--from", *runs, "--frequency", "5", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["controlled"][0]["records"] == 3
+    assert abs(d["controlled"][0]["delta_db"]) < 1.0
+    assert d["controlled"][0]["coherence"] > 0.99

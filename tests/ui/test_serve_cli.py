@@ -1,0 +1,70 @@
+"""The `hydromodal serve` command as a user starts it: loopback default, token elsewhere."""
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
+from tests.ui.conftest import _free_port
+
+
+def _start(*args):
+    p = subprocess.Popen([sys.executable, "-m", "hydromodal.cli", "serve", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60:
+        line = p.stdout.readline()
+        lines.append(line)
+        if "front panel on" in line and ("127.0.0.1" in line or "token" in "".join(lines)):
+            if "0.0.0.0" in line:
+                lines.append(p.stdout.readline())  # the token line
+            break
+    return p, "".join(lines)
+
+
+def _get(url):
+    t0 = time.monotonic()
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=5) as r:
+                return r.status, json.loads(r.read())
+        except urllib.error.HTTPError as e:
+            return e.code, None
+        except OSError:
+            if time.monotonic() - t0 > 30:
+                raise
+            time.sleep(0.2)
+
+
+def test_serve_on_loopback_needs_no_token(tmp_path):
+    port = _free_port()
+    p, out = _start("--port", str(port), "--runs-dir", str(tmp_path / "runs"))
+    try:
+        assert f"http://127.0.0.1:{port}/" in out and "token" not in out
+        code, body = _get(f"http://127.0.0.1:{port}/api/status")
+        assert code == 200 and body["mode"] == "CONFIGURE"
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
+
+
+def test_serve_elsewhere_prints_a_token_and_refuses_requests_without_it(tmp_path):
+    port = _free_port()
+    p, out = _start("--host", "0.0.0.0", "--port", str(port), "--runs-dir",
+                    str(tmp_path / "runs"))
+    try:
+        m = re.search(r"access token \(required for every request\): (\S+)", out)
+        assert m, out
+        token = m.group(1)
+        code, _ = _get(f"http://127.0.0.1:{port}/api/status")
+        assert code == 403
+        code, body = _get(f"http://127.0.0.1:{port}/api/status?token={token}")
+        assert code == 200 and body["trip"] is None
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
