@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
+from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime.controller import Controller
@@ -168,3 +169,16 @@ def test_estop_in_configure_latches_and_blocks_control():
     ctl.enter_control()
     ctl.advance(0.05)
     assert ctl.mode == "CONTROL"
+
+
+def test_hardware_estop_line_cannot_be_reset_while_pressed():
+    ctl = Controller(RigConfig(), faults=[("estop", 0.1)])
+    ctl.advance(0.05)
+    ctl.start_motion()
+    ctl.advance(0.2)
+    assert ctl.tripped == "estop"
+    assert "hardware line" in [e for e in ctl.events if e.trip][0].message
+    ctl.reset()
+    ctl.advance(0.1)
+    assert ctl.tripped == "estop"  # the button is still pressed on the box
+    assert ctl.cp[L.C_ESTOP] == 0.0  # the rig no longer writes the settings array

@@ -5,7 +5,7 @@ the tick then sends 0 V to the valve, opens the manifold relay and returns to
 CONFIGURE in the same tick.  Checks (all configurable, docs/safety.md):
 
 ====================  ============================================================
-E-stop                button pressed (UI, CLI, hardware input)
+E-stop                button pressed (UI/CLI via ``cp``, or the hardware line ``estop_in``)
 LVDT NaN / range      reading is NaN, or within ``C_RAIL_MARGIN`` of a rail
 LVDT stuck            identical readings for ``C_STUCK_TICKS`` while ``|I| > C_STUCK_I``
 stroke                raw LVDT position outside the soft limits
@@ -110,13 +110,13 @@ def _acceleration(cs, cp, x):
 
 
 @njit(cache=True, error_model="numpy")
-def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active):
+def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active, estop_in):
     """Return ``(code, value1, value2)`` of the first trip condition met, else code 0.
 
     ``active`` is true in CONTROL; only the E-stop and a NaN reading trip outside it.
     """
-    if cp[C_ESTOP] > 0.5:
-        return TRIP_ESTOP, 1.0, 0.0
+    if cp[C_ESTOP] > 0.5 or estop_in > 0.5:
+        return TRIP_ESTOP, cp[C_ESTOP], estop_in
     if math.isnan(raw_v):
         if active:
             return TRIP_LVDT_NAN, raw_v, 0.0

@@ -76,7 +76,7 @@ def amplifier(u, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
+def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
     """One controller cycle.
 
     Parameters
@@ -89,6 +89,8 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
         Supply pressure at the manifold [Pa].
     cycle_s
         Measured time since the previous cycle [s] (the loop-timing indicator).
+    estop_in
+        Hardware emergency-stop line (1.0 pressed), read with the other inputs.
 
     Returns
     -------
@@ -111,7 +113,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
     # ---- state machine ------------------------------------------------------------
     if cp[C_RESET_SEQ] != cs[S_RESET_SEEN]:
         cs[S_RESET_SEEN] = cp[C_RESET_SEQ]
-        if cp[C_ESTOP] < 0.5:
+        if cp[C_ESTOP] < 0.5 and estop_in < 0.5:
             cs[S_TRIP] = 0.0
     want_control = cp[C_MODE] > 0.5 and cs[S_TRIP] == 0.0
     if want_control and cs[S_MODE] < 0.5:
@@ -150,7 +152,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s):
     if cp[C_SAFETY_ON] > 0.5 and cs[S_TRIP] == 0.0:
         current = amplifier(u, cp)
         code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
-                             control)
+                             control, estop_in)
         if code != 0:
             cs[S_TRIP] = code
             cs[S_TRIP_T] = cs[S_T]

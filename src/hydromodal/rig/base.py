@@ -25,6 +25,7 @@ class Measurement:
     cycle_s: float  #: time since the previous sample [s]
     valve_current_a: float  #: shunt measurement of the servovalve current [A]
     manifold_on: bool  #: manifold relay state as fed back
+    estop_pressed: bool = False  #: hardware emergency-stop line
 
 
 class Rig(ABC):

@@ -19,7 +19,6 @@ from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import position_to_volts
 from hydromodal.control.layout import (
     C_DT,
-    C_ESTOP,
     C_LV_MAX,
     S_ERR,
     S_FB,
@@ -102,11 +101,11 @@ def _seed(seed):
 
 @njit(cache=True, error_model="numpy")
 def rig_read(z, pp, rs, rp, cp):
-    """Sample the simulated sensors: ``(lvdt_v, supply_pa, cycle_s)``; applies faults."""
+    """Sample the simulated inputs: ``(lvdt_v, supply_pa, cycle_s, estop_in)``; applies
+    faults (``estop`` presses the hardware E-stop line of the electrical box)."""
     t = rs[RS_T]
     dt = cp[C_DT]
-    if t >= rp[F_ESTOP_T] - 0.5 * dt:
-        cp[C_ESTOP] = 1.0  # the hardware E-stop line of the electrical box
+    estop = 1.0 if t >= rp[F_ESTOP_T] - 0.5 * dt else 0.0
     if t >= rp[F_STUCK_T] - 0.5 * dt:
         pp[P_STUCK] = 1.0
     ps = rp[F_PS_NOMINAL]
@@ -130,7 +129,7 @@ def rig_read(z, pp, rs, rp, cp):
     if t >= rp[F_OVERRUN_T] - 0.5 * dt and rs[RS_OVERRUN_DONE] < 0.5:
         rs[RS_OVERRUN_DONE] = 1.0
         cycle = rp[F_OVERRUN_S]
-    return lv, ps, cycle
+    return lv, ps, cycle, estop
 
 
 @njit(cache=True, error_model="numpy")
@@ -165,8 +164,8 @@ def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out):
     for j in range(n):
         t = rs[RS_T]
         x, v, pl = z[Z_X], z[Z_V], z[Z_PL]
-        lv, ps, cycle = rig_read(z, pp, rs, rp, cp)
-        u = tick(cs, cp, lv, ps, cycle)
+        lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
+        u = tick(cs, cp, lv, ps, cycle, estop)
         acc = rig_write(z, pp, rs, rp, u, cs[S_MANIFOLD], dt, nsub, cp)
         out[R_TIME, j] = t
         out[R_REF, j] = cs[S_REF]
@@ -273,9 +272,9 @@ class SimulatedRig(Rig):
         cp = self._pending_cp
         if cp is None:
             raise RuntimeError("SimulatedRig.read() before bind(cp)")
-        lv, ps, cycle = rig_read(self.z, self.pp, self.rs, self.rp, cp)
+        lv, ps, cycle, estop = rig_read(self.z, self.pp, self.rs, self.rp, cp)
         return Measurement(self.time_s, lv, ps, cycle, float(self.rs[RS_LAST_I]),
-                           self.manifold_open)
+                           self.manifold_open, estop > 0.5)
 
     def write(self, command_v: float, manifold_on: bool) -> None:
         cp = self._pending_cp

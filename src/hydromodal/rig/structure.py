@@ -123,8 +123,8 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
         t = rs[RS_T]
         x, v, pl = z[1], z[0], z[2]
         fa = actuator_force(v, x, pl, pp)
-        lv, ps, cycle = rig_read(z, pp, rs, rp, cp)
-        u = tick(cs, cp, lv, ps, cycle)
+        lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
+        u = tick(cs, cp, lv, ps, cycle, estop)
         man = manifold_update(rs, rp, cs[S_MANIFOLD], dt)
         pp[P_OIL] = man
         i = clamp_current(amplifier(u, cp), pp)

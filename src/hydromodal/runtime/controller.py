@@ -461,7 +461,8 @@ class Controller:
                 self._deadline += dt
                 tm.add_period(period)
             m = rig.read()
-            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period))
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
+                     1.0 if m.estop_pressed else 0.0)
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
             out[R_TIME, j] = m.time_s
             out[_R_REF, j] = cs[L.S_REF]
@@ -549,5 +550,5 @@ def _trip_message(name: str, v1: float, v2: float) -> str:
     if name == "heartbeat":
         return f"no supervisor heartbeat for {v1:.3f} s (limit {v2:.3f} s)"
     if name == "estop":
-        return "emergency stop"
+        return "emergency stop (hardware line)" if v2 > 0.5 else "emergency stop"
     return name
