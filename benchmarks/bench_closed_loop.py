@@ -16,34 +16,17 @@ import os
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.params import Signal, controller_params, controller_state
-from hydromodal.control.tick import amplifier, tick
-from hydromodal.plant.compiled import clamp_current, plant_params, rhs
-from hydromodal.sim import simulate, with_gains
+from hydromodal.control.params import Signal
+from hydromodal.sim import simulate, simulate_solve_ivp, with_gains
 
 
 def peer(cfg: RigConfig, sig: Signal, duration: float, method: str, rtol: float,
          atol: float) -> tuple[np.ndarray, float]:
-    """Same loop, plant by solve_ivp between ticks."""
-    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, "nonlinear"), controller_state()
-    dt = 1.0 / cfg.controller.rate_hz
-    n = int(round(duration * cfg.controller.rate_hz))
-    z, xs, dz = np.zeros(5), np.empty(n), np.zeros(5)
-
-    def f(_t, y, i):
-        rhs(y, i, pp, dz)
-        return dz.copy()
-
+    """Same loop, plant by solve_ivp between ticks; positions and wall time."""
     t0 = time.perf_counter()
-    for k in range(n):
-        xs[k] = z[1]
-        u = tick(cs, cp, position_to_volts(z[1], cp), pp[9], dt)
-        i = clamp_current(amplifier(u, cp), pp)
-        z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
+    xs = simulate_solve_ivp(cfg, sig, duration, "nonlinear", method, rtol, atol)
     return xs, time.perf_counter() - t0
 
 

@@ -2,36 +2,13 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from hydromodal.analysis.harmonics import harmonic_errors
 from hydromodal.analysis.step import step_metrics
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.params import Signal, controller_params, controller_state
-from hydromodal.control.tick import amplifier, tick
+from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
-from hydromodal.plant.compiled import clamp_current, plant_params, rhs
-from hydromodal.sim import FIELDS, simulate, with_gains
-
-
-def reference_solution(cfg, sig, model, duration):
-    """The same sampled-data loop with the plant solved by DOP853 at tight tolerances."""
-    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, model), controller_state()
-    dt = 1.0 / cfg.controller.rate_hz
-    n = int(round(duration * cfg.controller.rate_hz))
-    z, xs, dz = np.zeros(5), np.empty(n), np.zeros(5)
-
-    def f(_t, y, i):
-        rhs(y, i, pp, dz)
-        return dz.copy()
-
-    for k in range(n):
-        xs[k] = z[1]
-        i = clamp_current(amplifier(tick(cs, cp, position_to_volts(z[1], cp), 20.7e6, dt), cp),
-                          pp)
-        z = solve_ivp(f, (0, dt), z, method="DOP853", rtol=1e-12, atol=1e-16, args=(i,)).y[:, -1]
-    return xs
+from hydromodal.sim import FIELDS, simulate, simulate_solve_ivp, with_gains
 
 
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
@@ -40,7 +17,7 @@ def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
     cfg = with_gains(RigConfig().with_load_mass(mass), kp=8.0, td=0.0)
     sig = Signal("step", 0.010)
     res = simulate(cfg, sig, 0.15, model)
-    ref = reference_solution(cfg, sig, model, 0.15)
+    ref = simulate_solve_ivp(cfg, sig, 0.15, model)  # DOP853, rtol 1e-12
     assert np.max(np.abs(res.position - ref)) < 1e-6
     assert abs(res.position[-1]) > 0.009  # the step was actually made
 

@@ -166,6 +166,38 @@ def _warm_up(cp: np.ndarray, pp: np.ndarray, nsub: int) -> None:
               np.empty((N_OUT, 1)), 0)
 
 
+def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,
+                       model: str = "nonlinear", method: str = "DOP853", rtol: float = 1e-12,
+                       atol: float = 1e-16) -> np.ndarray:
+    """The same sampled-data loop with the plant solved by ``scipy.integrate.solve_ivp``.
+
+    An independent integration of the same controller and plant right-hand side (one
+    ``solve_ivp`` call per tick, command held): the accuracy reference of the tests and
+    the speed peer of the benchmark.  Returns the piston position at each tick [m].
+    """
+    from scipy.integrate import solve_ivp
+
+    from hydromodal.plant.compiled import rhs
+
+    sig.validate(cfg)
+    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, model), controller_state()
+    dt = 1.0 / cfg.controller.rate_hz
+    n = int(round(duration_s * cfg.controller.rate_hz))
+    z, xs, dz = np.zeros(N_PLANT_STATES), np.empty(n), np.zeros(N_PLANT_STATES)
+    z[Z_X] = sig.offset_m
+
+    def f(_t, y, i):
+        rhs(y, i, pp, dz)
+        return dz.copy()
+
+    for k in range(n):
+        xs[k] = z[Z_X]
+        u = tick(cs, cp, position_to_volts(z[Z_X], cp), pp[P_PS], dt)
+        i = clamp_current(amplifier(u, cp), pp)
+        z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
+    return xs
+
+
 def with_gains(cfg: RigConfig, kp: float | None = None, ti: float | None = None,
                td: float | None = None) -> RigConfig:
     """Copy of ``cfg`` with other PID gains (validated)."""

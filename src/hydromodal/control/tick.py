@@ -53,6 +53,7 @@ from hydromodal.control.layout import (
     S_RC,
     S_REF,
     S_RESET_SEEN,
+    S_RUNNING,
     S_T,
     S_TRIP,
     S_TRIP_T,
@@ -121,10 +122,8 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
         reset_generator(cs, fb)
         reset_compensator(cs, cp)
         reset_pid(cs)
-        cs[S_DX_PREV] = 0.0
-        follow_gains(cs, cp, True)
         reset_monitors(cs)
-        first = True
+        first = True  # gains immediate, PID and filter memories start here
     elif not want_control:
         cs[S_MODE] = 0.0
     control = cs[S_MODE] > 0.5
@@ -137,8 +136,8 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
         if cp[C_GEN_KIND] == GEN_SINE:
             compensate(cs, cp, raw_x, phase, wrapped, steady)
     else:
-        ref = fb
-        reset_generator(cs, fb)
+        ref = fb  # CONFIGURE: nothing generated (entering CONTROL resets the generator)
+        cs[S_RUNNING] = 0.0
     # ---- PID ------------------------------------------------------------------------
     follow_gains(cs, cp, first)
     e_v = position_to_volts(ref, cp) - fb_v

@@ -145,13 +145,41 @@ def manifold_update(rs, rp, manifold_cmd, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
-    """Apply command and manifold, integrate the plant over one period; returns accel."""
-    t = rs[RS_T]
+def apply_outputs(pp, rs, rp, cp, u, manifold_cmd, dt):
+    """Manifold valve (with its delay) and servo amplifier -> valve current [A]."""
     pp[P_OIL] = manifold_update(rs, rp, manifold_cmd, dt)
     i = clamp_current(amplifier(u, cp), pp)
     rs[RS_LAST_U] = u
     rs[RS_LAST_I] = i
+    return i
+
+
+@njit(cache=True, error_model="numpy")
+def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
+    """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
+    out[R_TIME, j] = t
+    out[R_REF, j] = cs[S_REF]
+    out[R_FB, j] = cs[S_FB]
+    out[R_RAW, j] = cs[S_RAW]
+    out[R_ERR, j] = cs[S_ERR]
+    out[R_CMD, j] = u
+    out[R_I, j] = i
+    out[R_PS, j] = ps
+    out[R_MAN, j] = man
+    out[R_MODE, j] = cs[S_MODE]
+    out[R_TRIP, j] = cs[S_TRIP]
+    out[R_RC, j] = cs[S_RC]
+    out[R_X, j] = x
+    out[R_V, j] = v
+    out[R_A, j] = acc
+    out[R_PL, j] = pl
+
+
+@njit(cache=True, error_model="numpy")
+def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
+    """Apply command and manifold, integrate the plant over one period; returns accel."""
+    t = rs[RS_T]
+    i = apply_outputs(pp, rs, rp, cp, u, manifold_cmd, dt)
     acc = plant_step(z, pp, i, dt, nsub)
     rs[RS_T] = t + dt
     return acc
@@ -167,22 +195,7 @@ def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out):
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
         u = tick(cs, cp, lv, ps, cycle, estop)
         acc = rig_write(z, pp, rs, rp, u, cs[S_MANIFOLD], dt, nsub, cp)
-        out[R_TIME, j] = t
-        out[R_REF, j] = cs[S_REF]
-        out[R_FB, j] = cs[S_FB]
-        out[R_RAW, j] = cs[S_RAW]
-        out[R_ERR, j] = cs[S_ERR]
-        out[R_CMD, j] = u
-        out[R_I, j] = rs[RS_LAST_I]
-        out[R_PS, j] = ps
-        out[R_MAN, j] = rs[RS_MAN]
-        out[R_MODE, j] = cs[S_MODE]
-        out[R_TRIP, j] = cs[S_TRIP]
-        out[R_RC, j] = cs[S_RC]
-        out[R_X, j] = x
-        out[R_V, j] = v
-        out[R_A, j] = acc
-        out[R_PL, j] = pl
+        record_sample(out, j, t, cs, u, rs[RS_LAST_I], ps, rs[RS_MAN], x, v, acc, pl)
 
 
 class SimulatedRig(Rig):

@@ -23,9 +23,8 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.layout import S_ERR, S_FB, S_MANIFOLD, S_MODE, S_RAW, S_RC, S_REF
-from hydromodal.control.layout import S_TRIP as _S_TRIP
-from hydromodal.control.tick import amplifier, tick
+from hydromodal.control.layout import S_MANIFOLD
+from hydromodal.control.tick import tick
 from hydromodal.plant.compiled import (
     P_M,
     P_OIL,
@@ -35,31 +34,12 @@ from hydromodal.plant.compiled import (
     saturate,
     valve_dynamics,
 )
-from hydromodal.rig.base import (
-    N_RECORD,
-    R_A,
-    R_CMD,
-    R_ERR,
-    R_FB,
-    R_I,
-    R_MAN,
-    R_MODE,
-    R_PL,
-    R_PS,
-    R_RAW,
-    R_RC,
-    R_REF,
-    R_TIME,
-    R_TRIP,
-    R_V,
-    R_X,
-)
+from hydromodal.rig.base import N_RECORD
 from hydromodal.rig.simulated import (
-    RS_LAST_I,
-    RS_LAST_U,
     RS_T,
     SimulatedRig,
-    manifold_update,
+    apply_outputs,
+    record_sample,
     rig_read,
 )
 from hydromodal.structure import Structure
@@ -125,29 +105,10 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
         fa = actuator_force(v, x, pl, pp)
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
         u = tick(cs, cp, lv, ps, cycle, estop)
-        man = manifold_update(rs, rp, cs[S_MANIFOLD], dt)
-        pp[P_OIL] = man
-        i = clamp_current(amplifier(u, cp), pp)
-        rs[RS_LAST_U] = u
-        rs[RS_LAST_I] = i
+        i = apply_outputs(pp, rs, rp, cp, u, cs[S_MANIFOLD], dt)
         # accelerations at the tick instant (with this tick's current applied)
         coupled_rhs(z, i, pp, modal, dz)
-        out[R_TIME, j] = t
-        out[R_REF, j] = cs[S_REF]
-        out[R_FB, j] = cs[S_FB]
-        out[R_RAW, j] = cs[S_RAW]
-        out[R_ERR, j] = cs[S_ERR]
-        out[R_CMD, j] = u
-        out[R_I, j] = i
-        out[R_PS, j] = ps
-        out[R_MAN, j] = man
-        out[R_MODE, j] = cs[S_MODE]
-        out[R_TRIP, j] = cs[_S_TRIP]
-        out[R_RC, j] = cs[S_RC]
-        out[R_X, j] = x
-        out[R_V, j] = v
-        out[R_A, j] = dz[0]
-        out[R_PL, j] = pl
+        record_sample(out, j, t, cs, u, i, ps, pp[P_OIL], x, v, dz[0], pl)
         out[N_RECORD, j] = -fa  # load cell: the force into the structure
         for k in range(ns):
             a = 0.0

@@ -22,12 +22,8 @@ from hydromodal.control.params import Signal, controller_params, controller_stat
 from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
-from hydromodal.rig.base import N_RECORD, R_CMD, R_I, R_MAN, R_MODE, R_PS, R_RC, R_TIME, Rig
-from hydromodal.rig.base import R_FB as _R_FB
-from hydromodal.rig.base import R_RAW as _R_RAW
-from hydromodal.rig.base import R_REF as _R_REF
-from hydromodal.rig.base import R_TRIP as _R_TRIP
-from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig
+from hydromodal.rig.base import N_RECORD, Rig
+from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig, record_sample
 
 CONTROLLER_FAULTS = ("gain-jump", "heartbeat")
 FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *CONTROLLER_FAULTS)))
@@ -439,6 +435,7 @@ class Controller:
         out = np.full((N_RECORD, n), math.nan)
         cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
         clock = time.perf_counter
+        nan = math.nan  # plant truth is not measured on this path
         for j in range(n):
             period = dt
             if self.realtime:
@@ -464,18 +461,8 @@ class Controller:
             u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
                      1.0 if m.estop_pressed else 0.0)
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
-            out[R_TIME, j] = m.time_s
-            out[_R_REF, j] = cs[L.S_REF]
-            out[_R_FB, j] = cs[L.S_FB]
-            out[_R_RAW, j] = cs[L.S_RAW]
-            out[4, j] = cs[L.S_ERR]
-            out[R_CMD, j] = u
-            out[R_I, j] = m.valve_current_a
-            out[R_PS, j] = m.supply_pa
-            out[R_MAN, j] = float(m.manifold_on)
-            out[R_MODE, j] = cs[L.S_MODE]
-            out[_R_TRIP, j] = cs[L.S_TRIP]
-            out[R_RC, j] = cs[L.S_RC]
+            record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
+                          float(m.manifold_on), nan, nan, nan, nan)
         return out
 
     def _check_trip(self) -> None:
