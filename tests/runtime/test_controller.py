@@ -137,3 +137,23 @@ def test_per_sample_path_matches_block_path():
     # read-backs (shunt current, manifold relay) arrive with the next sample
     for name in ("valve_current", "manifold"):
         np.testing.assert_allclose(a[F[name]][:-1], b[F[name]][1:], rtol=0, atol=1e-12)
+
+
+def test_switching_the_valve_on_off_centre_is_bumpless():
+    """Piston resting 30 mm off centre, CONTROL and manifold first, valve switched on
+    0.5 s later: the reference held the measured position while the loop was open, so
+    closing it neither kicks the derivative nor steps the error (it was a 10 V kick
+    and then an acceleration trip)."""
+    ctl, blocks = _ctl()
+    ctl.rig.z[1] = 0.03
+    ctl.advance(0.05)
+    ctl.enter_control()
+    ctl.set_manifold(True)
+    ctl.advance(0.5)
+    blocks.clear()
+    ctl.set_valve(True)
+    ctl.advance(0.1)
+    d = np.concatenate(blocks, axis=1)
+    assert ctl.tripped is None
+    assert np.max(np.abs(d[F["command"]])) < 0.05
+    assert d[F["reference"]][0] == pytest.approx(0.03, abs=1e-4)

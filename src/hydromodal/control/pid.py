@@ -61,6 +61,15 @@ def follow_gains(cs, cp, immediate):
 
 
 @njit(cache=True, error_model="numpy")
+def track(cs, cp, e, y):
+    """While no command is sent (valve off, CONFIGURE): memories at rest, and the
+    derivative input kept current so that switching on does not kick."""
+    cs[S_I] = 0.0
+    cs[S_D] = 0.0
+    cs[S_DX_PREV] = -y if cp[C_D_ON_MEAS] > 0.5 else e
+
+
+@njit(cache=True, error_model="numpy")
 def reset_pid(cs):
     """Clear integral and derivative memories (valve off, CONFIGURE)."""
     cs[S_I] = 0.0

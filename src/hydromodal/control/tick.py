@@ -6,10 +6,11 @@ rig's block loop and, sample by sample, by the real-time runner that talks to
 hardware: one implementation of the controller.
 
 States (Appendix A-VI): CONFIGURE (no command, manifold closed, the reference tracks the
-feedback) and CONTROL.  Entering CONTROL is bumpless: the generator starts holding the
-measured position and ramps to the commanded offset; the PID starts from rest with the
-target gains.  A trip latches, zeroes the command and closes the manifold in the same
-tick, and forces CONFIGURE until it is reset.
+feedback) and CONTROL.  The reference also tracks the feedback in CONTROL while the
+servovalve is off.  Closing the loop (CONTROL with the valve on) is bumpless: the
+generator starts holding the measured position and ramps to the commanded offset; the
+PID starts from rest with the target gains.  A trip latches, zeroes the command and
+closes the manifold in the same tick, and forces CONFIGURE until it is reset.
 """
 
 from __future__ import annotations
@@ -42,11 +43,11 @@ from hydromodal.control.layout import (
     C_SAFETY_ON,
     C_VALVE_ON,
     GEN_SINE,
-    S_DX_PREV,
     S_ERR,
     S_FB,
     S_INIT,
     S_LAST_RAW_V,
+    S_LOOP_CLOSED,
     S_MANIFOLD,
     S_MODE,
     S_RAW,
@@ -61,7 +62,7 @@ from hydromodal.control.layout import (
     S_TRIP_V2,
     S_U,
 )
-from hydromodal.control.pid import follow_gains, pid_update, reset_pid
+from hydromodal.control.pid import follow_gains, pid_update, reset_pid, track
 from hydromodal.control.safety import check, reset_monitors
 
 
@@ -119,16 +120,22 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
     want_control = cp[C_MODE] > 0.5 and cs[S_TRIP] == 0.0
     if want_control and cs[S_MODE] < 0.5:
         cs[S_MODE] = 1.0
-        reset_generator(cs, fb)
-        reset_compensator(cs, cp)
-        reset_pid(cs)
         reset_monitors(cs)
-        first = True  # gains immediate, PID and filter memories start here
     elif not want_control:
         cs[S_MODE] = 0.0
     control = cs[S_MODE] > 0.5
+    closed = control and cp[C_VALVE_ON] > 0.5
+    if closed and cs[S_LOOP_CLOSED] < 0.5:
+        # the loop closes: start from the measured position, PID at rest, gains immediate
+        cs[S_LOOP_CLOSED] = 1.0
+        reset_generator(cs, fb)
+        reset_compensator(cs, cp)
+        reset_pid(cs)
+        first = True
+    elif not closed:
+        cs[S_LOOP_CLOSED] = 0.0
     # ---- generator and compensator --------------------------------------------------
-    if control:
+    if closed:
         amp = cp[C_GEN_AMP]
         if cp[C_GEN_KIND] == GEN_SINE and cp[C_COMP_ON] > 0.5:
             amp *= cs[S_RC]
@@ -136,17 +143,16 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
         if cp[C_GEN_KIND] == GEN_SINE:
             compensate(cs, cp, raw_x, phase, wrapped, steady)
     else:
-        ref = fb  # CONFIGURE: nothing generated (entering CONTROL resets the generator)
+        ref = fb  # open loop: nothing generated (closing the loop resets the generator)
         cs[S_RUNNING] = 0.0
     # ---- PID ------------------------------------------------------------------------
     follow_gains(cs, cp, first)
     e_v = position_to_volts(ref, cp) - fb_v
-    if control and cp[C_VALVE_ON] > 0.5:
+    if closed:
         u = pid_update(cs, cp, e_v, fb_v, first)
     else:
         u = 0.0
-        reset_pid(cs)
-        cs[S_DX_PREV] = -fb_v
+        track(cs, cp, e_v, fb_v)
     # ---- safety -----------------------------------------------------------------------
     if cp[C_SAFETY_ON] > 0.5 and cs[S_TRIP] == 0.0:
         current = amplifier(u, cp)
@@ -160,6 +166,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
     if cs[S_TRIP] != 0.0:
         u = 0.0
         cs[S_MODE] = 0.0
+        cs[S_LOOP_CLOSED] = 0.0
         reset_pid(cs)
     cs[S_MANIFOLD] = 1.0 if (cs[S_MODE] > 0.5 and cp[C_MANIFOLD_ON] > 0.5) else 0.0
     # ---- outputs ------------------------------------------------------------------------
