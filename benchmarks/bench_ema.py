@@ -9,8 +9,8 @@ from __future__ import annotations
 import os
 
 from hydromodal.config import load_config
-from hydromodal.ema import compare_with_truth, run_ema
-from hydromodal.structure import load_structure
+from hydromodal.ema.run import compare_with_truth, run_ema
+from hydromodal.plant.structure import load_structure
 
 
 def main() -> None:

@@ -439,9 +439,9 @@ def cmd_ema(args: argparse.Namespace) -> int:
     import time
 
     from hydromodal.analysis.envelope import parse_range
-    from hydromodal.ema import compare_with_truth, run_ema
-    from hydromodal.ema_report import mode_rows, write_report
-    from hydromodal.structure import load_structure
+    from hydromodal.ema.report import mode_rows, write_report
+    from hydromodal.ema.run import compare_with_truth, run_ema
+    from hydromodal.plant.structure import load_structure
 
     cfg = load_config(args.config or "450kg")
     st = load_structure(args.structure)

@@ -34,6 +34,7 @@ from hydromodal.plant.compiled import (
     saturate,
     valve_dynamics,
 )
+from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD
 from hydromodal.rig.simulated import (
     RS_T,
@@ -42,7 +43,6 @@ from hydromodal.rig.simulated import (
     record_sample,
     rig_read,
 )
-from hydromodal.structure import Structure
 
 
 @njit(cache=True, error_model="numpy")

@@ -31,12 +31,12 @@ from hydromodal.analysis.frf import fourier_coefficient
 from hydromodal.config import RigConfig
 from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
+from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD
 from hydromodal.rig.structure import StructureRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
 from hydromodal.runtime.sequencer import Sequencer
-from hydromodal.structure import Structure
 
 
 @dataclass

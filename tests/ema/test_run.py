@@ -8,12 +8,12 @@ from hydromodal.analysis.frf import fourier_coefficient
 from hydromodal.cli import main
 from hydromodal.config import load_config
 from hydromodal.control.params import Signal
-from hydromodal.ema import half_power_damping, identify_mode, mac
+from hydromodal.ema.run import half_power_damping, identify_mode, mac
 from hydromodal.errors import ConfigError
+from hydromodal.plant.structure import load_structure
 from hydromodal.rig.base import N_RECORD
 from hydromodal.rig.structure import StructureRig
 from hydromodal.runtime.controller import Controller
-from hydromodal.structure import load_structure
 
 
 def test_default_structure_is_a_footbridge():

@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hydromodal.ema import _fit_linear, _model_matrix  # noqa: E402
-from hydromodal.structure import Structure  # noqa: E402
+from hydromodal.ema.run import _fit_linear, _model_matrix  # noqa: E402
+from hydromodal.plant.structure import Structure  # noqa: E402
 
 
 def mode_rows(result: dict, truth: list[dict] | None) -> list[dict]:
