@@ -125,3 +125,50 @@ def test_reference_never_leaves_usable_stroke():
 def test_signals_beyond_limits_refused(sig):
     with pytest.raises(InputError):
         sig.validate(RigConfig())
+
+
+def _wave_cp(fade_s=0.5, period_samples=500, amp=0.01):
+    cfg = RigConfig()
+    cfg.generator.fade_cycles = fade_s
+    w = np.sin(2 * np.pi * np.arange(period_samples) / period_samples) ** 3
+    sig = Signal("wave", amp, FS / period_samples, waveform=w)
+    cp = controller_params(cfg, sig, runtime=True)
+    cp[L.C_GEN_RUN] = 1.0
+    return cp, w
+
+
+def test_wave_plays_its_table_after_the_fade():
+    from hydromodal.control.generator import generate_wave
+
+    cp, w = _wave_cp()
+    cs = controller_state()
+    reset_generator(cs, 0.0)
+    ref = np.array([generate_wave(cs, cp, 0.01, w) for _ in range(5000)])
+    # fade of 0.5 s = 2500 samples (smoothstep), then the table itself, period 500 samples
+    assert abs(ref[0]) < 1e-12 and np.max(np.abs(np.diff(ref[:2600]))) < 0.01 * 0.02
+    tail = ref[3000:3500]
+    assert np.allclose(tail, 0.01 * w, atol=1e-12)
+    assert cs[L.S_CYCLES] >= 3
+
+
+def test_wave_stop_fades_out_at_once():
+    from hydromodal.control.generator import generate_wave
+
+    cp, w = _wave_cp(fade_s=0.2)
+    cs = controller_state()
+    reset_generator(cs, 0.0)
+    for _ in range(3000):
+        generate_wave(cs, cp, 0.01, w)
+    cp[L.C_GEN_RUN] = 0.0
+    ref = np.array([generate_wave(cs, cp, 0.01, w) for _ in range(1100)])
+    assert cs[L.S_RUNNING] == 0.0 and abs(ref[-1]) < 1e-12  # done within 0.2 s + 1 tick
+    assert np.max(np.abs(ref[1001:])) == 0.0
+
+
+def test_wave_signal_validated_against_the_stroke():
+    cfg = RigConfig()
+    with pytest.raises(InputError, match="needs one period"):
+        Signal("wave", 0.01, 0.1).validate(cfg)
+    with pytest.raises(InputError, match="usable"):
+        Signal("wave", 1.0, 0.1, waveform=np.array([0.0, 1.0, -0.5])).validate(cfg)
+    Signal("wave", 0.01, 0.1, waveform=np.array([0.0, 1.0, -0.5])).validate(cfg)

@@ -7,6 +7,10 @@
   velocity and acceleration are continuous at start and stop.
 * Amplitude changes (the user's or the compensator's R_c) ramp over one cycle, offset
   changes at ``C_OFFSET_RATE`` (at least 0.1 s), both with the same smoothstep.
+* Wave: ``r = offset + s5(env) * A * w(phase)`` with ``w`` one period of a normalised
+  waveform (peak 1) sampled at the tick rate and read with linear interpolation; the
+  envelope fades in over ``C_FADE_CYCLES`` *seconds* and, on stop, fades out at once over
+  as long (a period may last a minute: whole periods would be far too slow).
 * Step: offset + amplitude from ``C_GEN_T0`` on while the signal runs (a step is a step).
 * The reference is clamped to ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the
   stroke.
@@ -197,3 +201,57 @@ def generate(cs, cp, amplitude):
     elif ref < cp[C_REF_MIN]:
         ref = cp[C_REF_MIN]
     return ref, phase, wrapped, steady
+
+
+@njit(cache=True, error_model="numpy")
+def generate_wave(cs, cp, amplitude, wave):
+    """Reference [m] of a periodic waveform table (``GEN_WAVE``); see the module notes."""
+    dt = cp[C_DT]
+    run = cp[C_GEN_RUN] > 0.5
+    nf = cp[C_FADE_CYCLES]
+    f = cp[C_GEN_FREQ]
+    off = _offset(cs, cp)
+    n = wave.size
+    if n == 0 or f <= 0.0:
+        cs[S_RUNNING] = 0.0
+        return off
+    if run and cs[S_RUNNING] < 0.5:
+        cs[S_RUNNING] = 1.0
+        cs[S_PHASE] = 0.0
+        cs[S_CYCLES] = 0.0
+        cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
+        cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+    if cs[S_RUNNING] < 0.5:
+        return off
+    if not run and cs[S_FADE] >= 0.0:
+        cs[S_FADE] = -1.0
+    pos = cs[S_PHASE] / TWO_PI * n
+    k = int(pos)
+    frac = pos - k
+    k = k % n
+    w = wave[k] + frac * (wave[(k + 1) % n] - wave[k])
+    ref = off + smoothstep5(cs[S_ENV]) * amplitude * w
+    cs[S_AMP] = amplitude
+    step = dt / nf if nf > 0.0 else 1.0
+    if cs[S_FADE] == 1.0:
+        cs[S_ENV] += step
+        if cs[S_ENV] >= 1.0:
+            cs[S_ENV] = 1.0
+            cs[S_FADE] = 0.0
+    elif cs[S_FADE] == -1.0:
+        cs[S_ENV] -= step
+        if cs[S_ENV] <= 0.0:
+            cs[S_ENV] = 0.0
+            cs[S_FADE] = 0.0
+            cs[S_RUNNING] = 0.0
+    ph = cs[S_PHASE] + TWO_PI * f * dt
+    if ph >= TWO_PI:
+        ph -= TWO_PI
+        if cs[S_FADE] == 0.0 and cs[S_ENV] >= 1.0:
+            cs[S_CYCLES] += 1.0
+    cs[S_PHASE] = ph
+    if ref > cp[C_REF_MAX]:
+        ref = cp[C_REF_MAX]
+    elif ref < cp[C_REF_MIN]:
+        ref = cp[C_REF_MIN]
+    return ref

@@ -78,6 +78,9 @@ C_ACC_TICKS = 65  # debounce of the acceleration trip
 N_CTRL_PARAMS = 66
 
 GEN_HOLD, GEN_STEP, GEN_SINE = 0.0, 1.0, 2.0
+#: a periodic waveform played back from a table (one period, ``wave`` argument of the
+#: tick; ``C_GEN_FREQ`` is 1 / period) -- the broadband multisine survey of ``ema``
+GEN_WAVE = 3.0
 
 # ---- trip codes ------------------------------------------------------------------
 TRIP_NONE = 0

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -15,18 +15,21 @@ from hydromodal.errors import InputError
 
 @dataclass(frozen=True)
 class Signal:
-    """Generator settings in SI units: ``kind`` is ``"hold"``, ``"step"`` or ``"sine"``."""
+    """Generator settings in SI units: ``kind`` is ``"hold"``, ``"step"``, ``"sine"`` or
+    ``"wave"`` (a periodic waveform: ``waveform`` is one period normalised to a peak of 1
+    at the tick rate, ``amplitude_m`` its peak, ``frequency_hz`` 1 / period)."""
 
     kind: str = "hold"
     amplitude_m: float = 0.0
     frequency_hz: float = 0.0
     offset_m: float = 0.0
     start_s: float = 0.0
+    waveform: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def validate(self, cfg: RigConfig) -> None:
         """Refuse settings that would drive the reference past the stroke."""
-        if self.kind not in ("hold", "step", "sine"):
-            raise InputError(f"signal kind must be hold, step or sine, not {self.kind!r}")
+        if self.kind not in KIND_CODE:
+            raise InputError(f"signal kind must be hold, step, sine or wave, not {self.kind!r}")
         for name in ("amplitude_m", "frequency_hz", "offset_m", "start_s"):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -42,6 +45,13 @@ class Signal:
                     "(limits.max_frequency_hz)"
                 )
             peak = abs(self.offset_m) + self.amplitude_m
+        elif self.kind == "wave":
+            w = self.waveform
+            if w is None or w.ndim != 1 or w.size < 2 or not np.all(np.isfinite(w)):
+                raise InputError("a wave signal needs one period of finite samples")
+            if self.amplitude_m <= 0 or not self.frequency_hz > 0:
+                raise InputError("wave amplitude and frequency (1/period) must be > 0")
+            peak = abs(self.offset_m) + self.amplitude_m * float(np.max(np.abs(w)))
         else:
             peak = max(abs(self.offset_m), abs(self.offset_m + self.amplitude_m))
         if peak > half + 1e-12:
@@ -54,7 +64,7 @@ class Signal:
             raise InputError("step start time must be >= 0 s")
 
 
-KIND_CODE = {"hold": L.GEN_HOLD, "step": L.GEN_STEP, "sine": L.GEN_SINE}
+KIND_CODE = {"hold": L.GEN_HOLD, "step": L.GEN_STEP, "sine": L.GEN_SINE, "wave": L.GEN_WAVE}
 
 
 def set_signal(cp: np.ndarray, sig: Signal) -> None:

@@ -26,7 +26,7 @@ from hydromodal.control.acquisition import (
     volts_to_position,
 )
 from hydromodal.control.compensator import compensate, reset_compensator
-from hydromodal.control.generator import generate, reset_generator
+from hydromodal.control.generator import generate, generate_wave, reset_generator
 from hydromodal.control.layout import (
     C_AMP_IN_MIN,
     C_AMP_OUT_MAX,
@@ -43,6 +43,7 @@ from hydromodal.control.layout import (
     C_SAFETY_ON,
     C_VALVE_ON,
     GEN_SINE,
+    GEN_WAVE,
     S_ERR,
     S_FB,
     S_INIT,
@@ -78,7 +79,7 @@ def amplifier(u, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
+def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
     """One controller cycle.
 
     Parameters
@@ -93,6 +94,9 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
         Measured time since the previous cycle [s] (the loop-timing indicator).
     estop_in
         Hardware emergency-stop line (1.0 pressed), read with the other inputs.
+    wave
+        One period of the ``GEN_WAVE`` waveform (normalised, tick rate); callers that
+        never play a waveform omit it and get a tick compiled without that branch.
 
     Returns
     -------
@@ -139,7 +143,11 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0):
         amp = cp[C_GEN_AMP]
         if cp[C_GEN_KIND] == GEN_SINE and cp[C_COMP_ON] > 0.5:
             amp *= cs[S_RC]
-        ref, phase, wrapped, steady = generate(cs, cp, amp)
+        if wave is not None and cp[C_GEN_KIND] == GEN_WAVE:
+            ref = generate_wave(cs, cp, amp, wave)
+            phase, wrapped, steady = 0.0, False, False
+        else:
+            ref, phase, wrapped, steady = generate(cs, cp, amp)
         if cp[C_GEN_KIND] == GEN_SINE:
             compensate(cs, cp, raw_x, phase, wrapped, steady)
     else:

@@ -41,9 +41,11 @@ class Rig(ABC):
     def write(self, command_v: float, manifold_on: bool) -> None:
         """Set the analog output and the manifold relay."""
 
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int) -> np.ndarray | None:
+    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+                  wave: np.ndarray | None = None) -> np.ndarray | None:
         """Optional compiled fast path: run ``n`` ticks, return the recorded block.
 
+        ``wave`` is the period of a running ``"wave"`` signal (passed to the tick).
         Returns ``None`` when the rig has none; the runner then calls :meth:`read`,
         the tick and :meth:`write` once per sample.
         """

@@ -186,14 +186,14 @@ def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out):
+def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out, wave=None):
     """``n`` ticks of read -> tick -> write on the twin, recorded into ``out``."""
     dt = cp[C_DT]
     for j in range(n):
         t = rs[RS_T]
         x, v, pl = z[Z_X], z[Z_V], z[Z_PL]
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
-        u = tick(cs, cp, lv, ps, cycle, estop)
+        u = tick(cs, cp, lv, ps, cycle, estop, wave)
         acc = rig_write(z, pp, rs, rp, u, cs[S_MANIFOLD], dt, nsub, cp)
         record_sample(out, j, t, cs, u, rs[RS_LAST_I], ps, rs[RS_MAN], x, v, acc, pl)
 
@@ -297,7 +297,8 @@ class SimulatedRig(Rig):
                   self.dt, self.nsub, cp)
 
     # ---- compiled fast path ---------------------------------------------------------------
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int) -> np.ndarray:
+    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+                  wave: np.ndarray | None = None) -> np.ndarray:
         out = np.empty((N_RECORD, n))
-        run_rig_block(cs, cp, self.z, self.pp, self.rs, self.rp, n, self.nsub, out)
+        run_rig_block(cs, cp, self.z, self.pp, self.rs, self.rp, n, self.nsub, out, wave)
         return out

@@ -89,7 +89,8 @@ def coupled_step(z, p, modal, current, dt, nsub, work):
 
 
 @njit(cache=True, error_model="numpy")
-def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, work, out):
+def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, work, out,
+                        wave=None):
     """``n`` ticks of read -> tick -> write on the coupled twin.
 
     ``out`` rows: the ``RECORD_FIELDS`` then the load-cell force [N] and one acceleration
@@ -104,7 +105,7 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
         x, v, pl = z[1], z[0], z[2]
         fa = actuator_force(v, x, pl, pp)
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
-        u = tick(cs, cp, lv, ps, cycle, estop)
+        u = tick(cs, cp, lv, ps, cycle, estop, wave)
         i = apply_outputs(pp, rs, rp, cp, u, cs[S_MANIFOLD], dt)
         # accelerations at the tick instant (with this tick's current applied)
         coupled_rhs(z, i, pp, modal, dz)
@@ -144,8 +145,9 @@ class StructureRig(SimulatedRig):
     def read(self):  # noqa: D102 - per-sample path not offered on the coupled twin
         raise NotImplementedError("StructureRig runs in compiled blocks only")
 
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int) -> np.ndarray:
+    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+                  wave: np.ndarray | None = None) -> np.ndarray:
         out = np.empty((N_RECORD + len(self.extra_fields), n))
         run_structure_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes,
-                            self.noise, n, self.nsub, self.work, out)
+                            self.noise, n, self.nsub, self.work, out, wave)
         return out

@@ -173,6 +173,7 @@ class Controller:
         self.compensator_on = False
         self.analysis = "free"
         self.last_block: np.ndarray | None = None
+        self.waveform: np.ndarray | None = None  # one period of a "wave" signal
 
     # ---- state ---------------------------------------------------------------------------
     @property
@@ -328,11 +329,13 @@ class Controller:
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""
         sig.validate(self.cfg)
-        kind = {0: "hold", 1: "step", 2: "sine"}[int(self.cp[L.C_GEN_KIND])]
+        kind = {0: "hold", 1: "step", 2: "sine", 3: "wave"}[int(self.cp[L.C_GEN_KIND])]
         if self.running and sig.kind != kind:
             raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
         start = self.cp[L.C_GEN_T0]
         _write_signal(self.cp, sig)
+        self.waveform = (np.ascontiguousarray(sig.waveform, dtype=float)
+                         if sig.kind == "wave" else None)
         self.cp[L.C_GEN_T0] = start
         self._event("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
                     f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
@@ -406,7 +409,12 @@ class Controller:
             self.cp[L.C_HEARTBEAT] += 1.0
         n = self.block_ticks
         w0 = time.perf_counter()
-        block = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n)
+        if self.per_sample:
+            block = None
+        elif self.waveform is None:
+            block = self.rig.run_block(self.cs, self.cp, n)
+        else:
+            block = self.rig.run_block(self.cs, self.cp, n, wave=self.waveform)
         if block is None:
             block = self._per_sample(n)
         wall = time.perf_counter() - w0
@@ -458,8 +466,12 @@ class Controller:
                 self._deadline += dt
                 tm.add_period(period)
             m = rig.read()
-            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
-                     1.0 if m.estop_pressed else 0.0)
+            estop = 1.0 if m.estop_pressed else 0.0
+            if self.waveform is None:
+                u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period), estop)
+            else:
+                u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period), estop,
+                         self.waveform)
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)

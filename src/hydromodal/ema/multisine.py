@@ -1,0 +1,228 @@
+"""Broadband survey: a periodic multisine through the position controller.
+
+The exciter plays one period of a multisine position reference again and again (the
+generator's ``"wave"`` signal); once the structure's transient has died, every period
+gives the FRF at every excited line at once.  This is the standard periodic-excitation
+FRF measurement (Pintelon & Schoukens, *System Identification*, ch. 2-3):
+
+* **odd-bin design** — with ``M`` samples per period the DFT bins are ``k / T``; only
+  every other bin is excited (line spacing ``2 / T``), so the bins in between carry
+  only noise and transient leakage: the survey sees its own noise floor;
+* **shaped to the envelope** — line amplitudes give a flat *acceleration* spectrum where
+  acceleration limits the exciter and fall as ``1/ω`` / stay flat where the critical
+  speed / the stroke do; Schroeder phases keep the crest factor low; the whole
+  waveform is then scaled so that its peak displacement, velocity and acceleration
+  (computed over the period, not estimated) stay within ``margin`` of the rig's limits;
+* **transient, then average** — periods are discarded until two consecutive periods
+  agree to within their noise, so the settle time follows the structure's own decay
+  rather than a fixed rule; then ``H1 = Σ Y F* / Σ |F|²`` over the averaged periods,
+  with the noise of ``H`` from the period-to-period scatter.
+
+The FFT is numpy's; what is hand-written is the design and the stopping rule, which no
+library here offers for a position-controlled exciter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydromodal.config import RigConfig
+from hydromodal.control.params import Signal
+from hydromodal.rig.base import N_RECORD
+
+
+@dataclass
+class MultisineDesign:
+    """One period of a multisine position reference."""
+
+    fs: float  #: tick rate [Hz]
+    samples: int  #: samples per period (M)
+    bins: np.ndarray  #: excited DFT bins (odd)
+    amplitudes_m: np.ndarray  #: displacement amplitude per line [m]
+    waveform: np.ndarray  #: one period, normalised to a peak of 1
+    peak_m: float  #: peak displacement [m]
+    peak_velocity_m_s: float
+    peak_acceleration_m_s2: float
+
+    @property
+    def period_s(self) -> float:
+        return self.samples / self.fs
+
+    @property
+    def lines_hz(self) -> np.ndarray:
+        return self.bins * self.fs / self.samples
+
+    @property
+    def line_spacing_hz(self) -> float:
+        return 2.0 * self.fs / self.samples
+
+    @property
+    def crest_factor(self) -> float:
+        """Peak over rms of the acceleration (what the rig's limit sees)."""
+        return self.peak_acceleration_m_s2 / math.sqrt(
+            0.5 * float(np.sum((self.amplitudes_m * (2 * math.pi * self.lines_hz) ** 2) ** 2)))
+
+
+def rig_limits(cfg: RigConfig) -> tuple[float, float, float]:
+    """(displacement, velocity, acceleration) peaks the survey may use [SI].
+
+    The same envelope the stepped sine and the plans use (Table 2.3): 95 % of the usable
+    half stroke, the critical speed over sqrt(3) (eq. 2.19's margin), the maximum
+    acceleration of ``limits``.
+    """
+    return (0.95 * cfg.usable_half_stroke_m, 0.95 * cfg.critical_speed_m_s / math.sqrt(3),
+            cfg.limits.max_acceleration_m_s2)
+
+
+def design_multisine(cfg: RigConfig, f_lo: float, f_hi: float, line_spacing_hz: float,
+                     margin: float = 0.7, band_weights=None) -> MultisineDesign:
+    """Odd-bin multisine over ``[f_lo, f_hi]`` with lines ``line_spacing_hz`` apart.
+
+    Parameters
+    ----------
+    band_weights
+        Optional callable ``w(f) -> float`` multiplying the line amplitudes (e.g. more
+        force where a zoom is needed); the envelope scaling is applied afterwards.
+    """
+    fs = cfg.controller.rate_hz
+    if not (0 < f_lo < f_hi) or not line_spacing_hz > 0:
+        raise ValueError("need 0 < f_lo < f_hi and a positive line spacing")
+    samples = int(round(2.0 * fs / line_spacing_hz))
+    samples += samples % 2
+    df_bin = fs / samples
+    k_lo = max(1, math.ceil(f_lo / df_bin - 1e-9))
+    k_hi = math.floor(f_hi / df_bin + 1e-9)
+    bins = np.arange(k_lo + (1 - k_lo % 2), k_hi + 1, 2)
+    if bins.size == 0:
+        raise ValueError("no line inside the range: make the spacing smaller")
+    f = bins * df_bin
+    w = 2 * math.pi * f
+    x_lim, v_lim, a_lim = rig_limits(cfg)
+    # per-line envelope of a single sine, then a flat-acceleration shape inside it
+    amp = np.minimum.reduce([np.full_like(w, x_lim), v_lim / w, a_lim / w**2])
+    if band_weights is not None:
+        amp = amp * np.array([float(band_weights(fi)) for fi in f])
+    n = bins.size
+    phases = -math.pi * np.arange(n) * (np.arange(n) + 1) / n  # Schroeder
+    spec = np.zeros(samples // 2 + 1, complex)
+    spec[bins] = amp * np.exp(1j * phases) * samples / 2
+    x = np.fft.irfft(spec, samples)
+    v = np.fft.irfft(spec * 1j * 2 * math.pi * np.arange(spec.size) * df_bin, samples)
+    a = np.fft.irfft(-spec * (2 * math.pi * np.arange(spec.size) * df_bin) ** 2, samples)
+    px, pv, pa = (float(np.max(np.abs(s))) for s in (x, v, a))
+    scale = margin * min(x_lim / px, v_lim / pv, a_lim / pa)
+    peak = float(np.max(np.abs(x)))
+    return MultisineDesign(fs, samples, bins, amp * scale, x / peak, px * scale, pv * scale,
+                           pa * scale)
+
+
+@dataclass
+class MultisineSurvey:
+    """FRFs of a multisine survey on its uniform line grid."""
+
+    freqs: np.ndarray  #: excited lines [Hz]
+    h: np.ndarray  #: (S, F) accelerance, H1 over the averaged periods
+    noise: np.ndarray  #: (S, F) standard deviation of ``h``
+    force_n: np.ndarray  #: force amplitude per line [N]
+    coherence: np.ndarray  #: (S, F) from the averaged periods
+    noise_floor: np.ndarray  #: (S,) acceleration noise per unexcited bin, [m/s^2]
+    periods_discarded: int
+    periods_averaged: int
+    rig_time_s: float
+    design: MultisineDesign
+    transient_ratio: list[float] = field(default_factory=list)
+
+
+def _period_spectra(seg: np.ndarray, ns: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """DFT coefficients (amplitude scale) of force and accelerations over one period."""
+    sp = np.fft.rfft(seg[N_RECORD:N_RECORD + 1 + ns], axis=1) * (2.0 / samples)
+    return sp[0], sp[1:]
+
+
+def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int = 3,
+                  max_periods: int = 40, max_time_s: float = 1500.0, fade_s: float = 3.0,
+                  on_data=None) -> MultisineSurvey:
+    """Play ``design`` on a running controller (CONTROL, valve and manifold on).
+
+    Periods are discarded while the difference between consecutive periods is still
+    falling faster than the noise allows (a decaying transient), then ``min_average``
+    or more periods are averaged.  ``on_data(block)`` sees every recorded block.
+    """
+    m, t0 = design.samples, ctl.time_s
+    ctl.set_signal(Signal("wave", design.peak_m, design.fs / m, waveform=design.waveform))
+    ctl.start_signal()
+    # the fade: the first period starts after it, on a period boundary of the generator
+    fade_periods = math.ceil((fade_s + 0.05) / design.period_s)
+    ctl.start_capture()
+    ctl.advance(fade_periods * design.period_s)
+    if on_data is not None:
+        on_data(ctl.stop_capture())
+    else:
+        ctl.stop_capture()
+    bins = design.bins
+    odd_noise = np.setdiff1d(np.arange(max(1, bins[0] - 1), bins[-1] + 2, 2), bins)
+    f_list, y_list, ratio = [], [], []
+    steady_from = None
+    buf = np.empty((N_RECORD + 1 + n_sensors, 0))
+    while len(f_list) < max_periods and ctl.time_s - t0 < max_time_s:
+        ctl.start_capture()
+        ctl.advance(design.period_s)
+        blk = ctl.stop_capture()
+        if on_data is not None:
+            on_data(blk)
+        if ctl.tripped:
+            raise RuntimeError(f"the rig tripped during the multisine survey: {ctl.tripped}")
+        buf = np.hstack([buf, blk])
+        while buf.shape[1] >= m:
+            fk, yk = _period_spectra(buf[:, :m], n_sensors, m)
+            buf = buf[:, m:]
+            f_list.append(fk[bins])
+            y_list.append(yk)
+        p = len(f_list)
+        if p < 2:
+            continue
+        # transient test: change between the last two periods at the lines, against
+        # the noise seen in the unexcited bins of the same periods (x sqrt(2))
+        y1, y0 = y_list[-1], y_list[-2]
+        d = np.sum(np.abs(y1[:, bins] - y0[:, bins]) ** 2)
+        nz = np.sum(np.abs(y1[:, odd_noise]) ** 2 + np.abs(y0[:, odd_noise]) ** 2) / \
+            max(odd_noise.size, 1) * bins.size
+        ratio.append(float(d / max(nz, 1e-300)))
+        if steady_from is None and ratio[-1] < 2.0:
+            steady_from = p - 2
+        if steady_from is not None and p - steady_from >= min_average:
+            break
+    if steady_from is None:
+        steady_from = max(0, len(f_list) - min_average)
+    ctl.stop_signal()
+    ctl.run_until(lambda c: not c.running, 30.0)
+    fa = np.array(f_list[steady_from:])  # (P, F)
+    ya = np.array([y[:, bins] for y in y_list[steady_from:]])  # (P, S, F)
+    p_avg = fa.shape[0]
+    sff = np.sum(np.abs(fa) ** 2, axis=0)
+    syf = np.sum(ya * np.conj(fa)[:, None, :], axis=0)
+    h = syf / sff
+    syy = np.sum(np.abs(ya) ** 2, axis=0)
+    coh = np.abs(syf) ** 2 / np.maximum(sff * syy, 1e-300)
+    # noise of H: scatter of the per-period FRFs about their mean, smoothed over lines
+    hp = ya / fa[:, None, :]
+    if p_avg >= 2:
+        var = np.sum(np.abs(hp - h) ** 2, axis=0) / (p_avg - 1) / p_avg
+    else:
+        var = np.full(h.shape, np.nan)
+    noise = np.sqrt(_smooth_median(var, 9))
+    yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])
+    floor = np.sqrt(np.mean(np.abs(yn) ** 2, axis=(0, 2))) if odd_noise.size else \
+        np.zeros(n_sensors)
+    return MultisineSurvey(design.lines_hz, h, noise, np.abs(fa).mean(axis=0), coh, floor,
+                           steady_from, p_avg, ctl.time_s - t0, design, ratio)
+
+
+def _smooth_median(v: np.ndarray, width: int) -> np.ndarray:
+    """Running median along the last axis (robust smoothing of a noisy variance)."""
+    from scipy.ndimage import median_filter
+
+    return median_filter(v, size=(1, width), mode="nearest")
