@@ -39,6 +39,9 @@ class Structure:
     exciter_point: str
     modes: tuple[StructureMode, ...]
     sensors: tuple[Sensor, ...]
+    #: the sensor at the exciter mount (same point and direction), if any: it makes the
+    #: driving-point FRF, so modal masses and mass-normalised shapes can be identified
+    driving_point_sensor: str | None = None
 
     @property
     def sensor_names(self) -> list[str]:
@@ -71,55 +74,142 @@ def default_structure_path() -> Path:
     return Path(str(files("hydromodal") / "data" / "structure-footbridge.toml"))
 
 
-def load_structure(path: str | Path | None = None) -> Structure:
-    """Read and validate a structure file (default: the footbridge)."""
-    p = Path(path) if path is not None else default_structure_path()
+TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "mode", "sensor"}
+MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape"}
+SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction"}
+
+
+def read_text_file(p: Path, what: str) -> str:
+    """Text of a UTF-8 file (a byte-order mark, as Excel and Notepad write, is accepted)."""
     try:
-        data = tomllib.loads(p.read_text())
+        raw = p.read_bytes()
     except OSError as exc:
-        raise ConfigError(f"{p}: cannot read structure ({exc.strerror})") from None
+        raise ConfigError(f"{p}: cannot read {what} ({exc.strerror})") from None
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise ConfigError(f"{p}: the {what} is UTF-16 text; save it as UTF-8")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: the {what} is not UTF-8 text (byte {exc.start}); "
+                          "save it as UTF-8") from None
+
+
+def _unknown(where: str, table: dict, allowed: set[str]) -> None:
+    extra = sorted(set(table) - allowed)
+    if extra:
+        raise ConfigError(f"{where}: unknown key {extra[0]!r} (allowed: "
+                          f"{', '.join(sorted(allowed))})")
+
+
+def _number(where: str, table: dict, key: str, default: float | None = None) -> float:
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{where}: {key} is required")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{where}: {key} = {v!r} must be a number")
+    if not math.isfinite(v):
+        raise ConfigError(f"{where}: {key} = {v!r} must be finite")
+    return float(v)
+
+
+def load_structure(path: str | Path | None = None) -> Structure:
+    """Read and validate a structure file (default: the footbridge).
+
+    Refused, with the file, the mode or sensor and the field named: unknown keys,
+    missing or non-finite numbers, frequency outside (0, 100] Hz, damping ratio outside
+    (0, 0.5), modal mass not in (0, inf), duplicate mode or sensor names, a shape that
+    lacks a point, names an unknown point, is zero at every sensor or at the exciter
+    mount (a mode nothing could excite or see), and a ``driving_point_sensor`` that is
+    not one of the sensors.
+    """
+    p = Path(path) if path is not None else default_structure_path()
+    text = read_text_file(p, "structure file")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    _unknown(str(p), data, TOP_KEYS)
     point = data.get("exciter_point")
-    if not isinstance(point, str):
+    if not isinstance(point, str) or not point:
         raise ConfigError(f"{p}: exciter_point (the mount point's name) is required")
     sensors = []
-    for i, s in enumerate(data.get("sensor") or [], 1):
+    raw_sensors = data.get("sensor") or []
+    if not isinstance(raw_sensors, list):
+        raise ConfigError(f"{p}: sensor must be an array of tables ([[sensor]])")
+    for i, s in enumerate(raw_sensors, 1):
         where = f"{p}: sensor {i}"
-        try:
-            sensors.append(Sensor(str(s["name"]), float(s.get("noise_density_m_s2_rthz", 0.0)),
-                                  float(s.get("range_m_s2", 100.0))))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{where}: needs name and numeric fields ({exc})") from None
-        if sensors[-1].noise_density < 0 or not sensors[-1].range_m_s2 > 0:
-            raise ConfigError(f"{where}: noise_density_m_s2_rthz >= 0 and range_m_s2 > 0")
+        if not isinstance(s, dict):
+            raise ConfigError(f"{where}: must be a table")
+        if not isinstance(s.get("name"), str) or not s["name"]:
+            raise ConfigError(f"{where}: name is required")
+        where = f"{p}: sensor {i} ({s['name']})"
+        _unknown(where, s, SENSOR_KEYS)
+        nd = _number(where, s, "noise_density_m_s2_rthz", 0.0)
+        rng = _number(where, s, "range_m_s2", 100.0)
+        if nd < 0:
+            raise ConfigError(f"{where}: noise_density_m_s2_rthz = {nd:g} must be >= 0")
+        if not rng > 0:
+            raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
+        sensors.append(Sensor(s["name"], nd, rng))
     if not sensors:
         raise ConfigError(f"{p}: at least one [[sensor]] is required")
     names = [s.name for s in sensors]
-    if len(set(names)) != len(names) or point in names:
-        raise ConfigError(f"{p}: sensor names must be unique and differ from the exciter point")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConfigError(f"{p}: sensor name {dup[0]!r} is used twice")
+    if point in names:
+        raise ConfigError(f"{p}: sensor name {point!r} is the exciter point's name; name the "
+                          "sensor at the mount differently and give it as driving_point_sensor")
+    driving = data.get("driving_point_sensor")
+    if driving is not None and driving not in names:
+        raise ConfigError(f"{p}: driving_point_sensor {driving!r} is not one of the sensors "
+                          f"({', '.join(names)})")
     modes = []
-    for i, m in enumerate(data.get("mode") or [], 1):
+    raw_modes = data.get("mode") or []
+    if not isinstance(raw_modes, list):
+        raise ConfigError(f"{p}: mode must be an array of tables ([[mode]])")
+    for i, m in enumerate(raw_modes, 1):
         where = f"{p}: mode {i}"
-        try:
-            shape = {str(k): float(v) for k, v in dict(m["shape"]).items()}
-            mode = StructureMode(str(m.get("name", f"mode {i}")), float(m["frequency_hz"]),
-                                 float(m["damping_ratio"]), float(m["modal_mass_kg"]), shape)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{where}: needs frequency_hz, damping_ratio, modal_mass_kg and "
-                              f"a shape table ({exc})") from None
-        if not (0 < mode.frequency_hz <= 100):
-            raise ConfigError(f"{where}: frequency_hz {mode.frequency_hz:g} outside (0, 100]")
-        if not (0 < mode.damping_ratio < 0.5):
-            raise ConfigError(f"{where}: damping_ratio {mode.damping_ratio:g} outside (0, 0.5)")
-        if not mode.modal_mass_kg > 0:
-            raise ConfigError(f"{where}: modal_mass_kg must be > 0")
+        if not isinstance(m, dict):
+            raise ConfigError(f"{where}: must be a table")
+        name = m.get("name", f"mode {i}")
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{where}: name must be a text")
+        where = f"{p}: mode {i} ({name})"
+        _unknown(where, m, MODE_KEYS)
+        f = _number(where, m, "frequency_hz")
+        zeta = _number(where, m, "damping_ratio")
+        mass = _number(where, m, "modal_mass_kg")
+        if not (0 < f <= 100):
+            raise ConfigError(f"{where}: frequency_hz = {f:g} outside (0, 100] Hz")
+        if not (0 < zeta < 0.5):
+            raise ConfigError(f"{where}: damping_ratio = {zeta:g} outside (0, 0.5)")
+        if not mass > 0:
+            raise ConfigError(f"{where}: modal_mass_kg = {mass:g} must be > 0")
+        raw_shape = m.get("shape")
+        if not isinstance(raw_shape, dict):
+            raise ConfigError(f"{where}: shape (a table of point = value) is required")
+        shape = {str(k): _number(f"{where}: shape", raw_shape, k) for k in raw_shape}
         missing = [n for n in [point, *names] if n not in shape]
         if missing:
             raise ConfigError(f"{where}: shape lacks {', '.join(missing)}")
-        if not all(math.isfinite(v) for v in shape.values()):
-            raise ConfigError(f"{where}: shape values must be finite")
-        modes.append(mode)
+        unknown = [k for k in shape if k != point and k not in names]
+        if unknown:
+            raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither the "
+                              "exciter point nor a sensor")
+        if shape[point] == 0.0:
+            raise ConfigError(f"{where}: shape is 0 at the exciter point {point!r}: the "
+                              "exciter cannot excite this mode")
+        if all(shape[n] == 0.0 for n in names):
+            raise ConfigError(f"{where}: shape is 0 at every sensor: no sensor can see it")
+        modes.append(StructureMode(name, f, zeta, mass, shape))
     if not modes:
         raise ConfigError(f"{p}: at least one [[mode]] is required")
-    return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors))
+    mnames = [m.name for m in modes]
+    dup = sorted({n for n in mnames if mnames.count(n) > 1})
+    if dup:
+        raise ConfigError(f"{p}: mode name {dup[0]!r} is used twice")
+    return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
+                     driving)
