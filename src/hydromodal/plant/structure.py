@@ -31,6 +31,8 @@ class Sensor:
     name: str
     noise_density: float  #: (m/s^2)/sqrt(Hz)
     range_m_s2: float
+    node: int | None = None  #: node number in exchange files (UFF); default its index + 1
+    direction: int = 3  #: UFF direction code (1..3 = +X, +Y, +Z; negative for -)
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,8 @@ class Structure:
     #: the sensor at the exciter mount (same point and direction), if any: it makes the
     #: driving-point FRF, so modal masses and mass-normalised shapes can be identified
     driving_point_sensor: str | None = None
+    exciter_node: int | None = None  #: node of the exciter point in exchange files
+    exciter_direction: int = 3
 
     @property
     def sensor_names(self) -> list[str]:
@@ -74,7 +78,8 @@ def default_structure_path() -> Path:
     return Path(str(files("hydromodal") / "data" / "structure-footbridge.toml"))
 
 
-TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "mode", "sensor"}
+TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "exciter_node",
+            "exciter_direction", "mode", "sensor"}
 MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape"}
 SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction"}
 
@@ -112,6 +117,18 @@ def _number(where: str, table: dict, key: str, default: float | None = None) -> 
     if not math.isfinite(v):
         raise ConfigError(f"{where}: {key} = {v!r} must be finite")
     return float(v)
+
+
+def _node(where: str, table: dict, nkey: str, dkey: str) -> tuple[int | None, int]:
+    node = table.get(nkey)
+    if node is not None and (isinstance(node, bool) or not isinstance(node, int)
+                             or not 0 < node < 10**8):
+        raise ConfigError(f"{where}: {nkey} = {node!r} must be an integer in [1, 99999999]")
+    d = table.get(dkey, 3)
+    if isinstance(d, bool) or d not in (1, 2, 3, -1, -2, -3):
+        raise ConfigError(f"{where}: {dkey} = {d!r} must be 1, 2, 3 (+X, +Y, +Z) or "
+                          "-1, -2, -3")
+    return node, d
 
 
 def load_structure(path: str | Path | None = None) -> Structure:
@@ -152,7 +169,8 @@ def load_structure(path: str | Path | None = None) -> Structure:
             raise ConfigError(f"{where}: noise_density_m_s2_rthz = {nd:g} must be >= 0")
         if not rng > 0:
             raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
-        sensors.append(Sensor(s["name"], nd, rng))
+        node, direction = _node(where, s, "node", "direction")
+        sensors.append(Sensor(s["name"], nd, rng, node, direction))
     if not sensors:
         raise ConfigError(f"{p}: at least one [[sensor]] is required")
     names = [s.name for s in sensors]
@@ -211,5 +229,9 @@ def load_structure(path: str | Path | None = None) -> Structure:
     dup = sorted({n for n in mnames if mnames.count(n) > 1})
     if dup:
         raise ConfigError(f"{p}: mode name {dup[0]!r} is used twice")
+    xnode, xdir = _node(str(p), data, "exciter_node", "exciter_direction")
+    nodes = [s.node for s in sensors if s.node is not None] + ([xnode] if xnode else [])
+    if len(set(nodes)) != len(nodes):
+        raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node)")
     return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
-                     driving)
+                     driving, xnode, xdir)

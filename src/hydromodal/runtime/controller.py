@@ -207,6 +207,22 @@ class Controller:
         """A signal is being generated (including its fade-out)."""
         return bool(self.cs[L.S_RUNNING] > 0.5)
 
+    @property
+    def signal_frequency_hz(self) -> float:
+        """Frequency of the generator's setting [Hz] (1 / period for a wave)."""
+        return float(self.cp[L.C_GEN_FREQ])
+
+    @property
+    def signal_amplitude_m(self) -> float:
+        """Amplitude of the generator's setting [m] (before compensation)."""
+        return float(self.cp[L.C_GEN_AMP])
+
+    @property
+    def signal_at_full_amplitude(self) -> bool:
+        """The signal runs with its fade-in finished (and no fade-out started)."""
+        return bool(self.cs[L.S_RUNNING] > 0.5 and self.cs[L.S_FADE] == 0.0
+                    and self.cs[L.S_ENV] >= 1.0)
+
     def status(self) -> dict:
         """Everything an operator panel shows (SI units)."""
         cs, cp = self.cs, self.cp
@@ -325,6 +341,13 @@ class Controller:
         self.validate_gains(kp, ti, td)
         set_gains(self.cp, kp, ti, td)
         self._event("gains", f"gains Kp {kp:g}, Ti {ti:g} s, Td {td:g} s")
+
+    def reconfigure(self, cfg: RigConfig) -> None:
+        """Adopt a configuration that differs in sequencer and compensator settings only
+        (what the EMA's dwell plan changes); the rig, gains and limits stay."""
+        self.cfg = cfg
+        self.cp[L.C_COMP_MIN] = cfg.compensator.ratio_min
+        self.cp[L.C_COMP_MAX] = cfg.compensator.ratio_max
 
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""

@@ -1,0 +1,183 @@
+"""The EMA run file (``ema.h5``): the whole survey kept, so it can be analysed again.
+
+Layout::
+
+    /raw/<channel>        float32, every block of the test (survey, refinements, dwells),
+                          decimated from the tick rate to ``raw_rate_hz`` by an 8th-order
+                          Butterworth low-pass at 0.4 x that rate run across blocks (the
+                          same filter on force and responses, so FRFs from these channels
+                          are unchanged by it); attributes ``rate_hz``, ``t0_s``, ``unit``
+    /stages               table: stage, f_lo_hz, f_hi_hz, t_start_s
+    /frf/frequency_hz     (F,)   the survey's FRF points (sorted)
+    /frf/h_re, /frf/h_im  (S, F) accelerance [(m/s²)/N]
+    /frf/noise            (S, F) its standard deviation
+    /frf/source           (F,)   "multisine", "stepped", "refine 1", ...
+    /multisine            attributes of the design (lines, period, peaks) if one ran
+    attributes: config (TOML), structure (TOML text), sensor_names (JSON), range_hz,
+                settings (JSON), software
+
+Plain h5py, HDFView and MATLAB read it: no compression filter beyond gzip, which every
+HDF5 build has.  ``load_frf`` reads the FRF points back for ``ema identify``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+from scipy import signal as sps
+
+from hydromodal import __version__
+from hydromodal.errors import InputError
+from hydromodal.rig.base import R_FB, R_REF, R_TIME
+
+STAGE_DTYPE = np.dtype([("stage", "S32"), ("f_lo_hz", "f8"), ("f_hi_hz", "f8"),
+                        ("t_start_s", "f8")])
+
+
+class SurveyStore:
+    """Streams an EMA run's channels into ``path`` (see the module notes)."""
+
+    def __init__(self, path: str | Path, cfg, structure, structure_text: str = "",
+                 raw_rate_hz: float = 200.0, settings=None, f_range=(0.0, 0.0)) -> None:
+        self.path = Path(path)
+        fs = cfg.controller.rate_hz
+        self.decim = max(1, round(fs / raw_rate_hz))
+        self.rate = fs / self.decim
+        self.sos = sps.butter(8, 0.4 * self.rate, fs=fs, output="sos")
+        self.names = ["reference", "feedback", "force",
+                      *[f"acc_{n}" for n in structure.sensor_names]]
+        self.units = ["m", "m", "N", *["m/s^2"] * len(structure.sensor_names)]
+        self.zi = None
+        self.phase = 0
+        self.t0: float | None = None
+        self.buf: list[np.ndarray] = []
+        self.buffered = 0
+        self.f = h5py.File(self.path, "w")
+        self.f.attrs["config"] = cfg.to_toml()
+        self.f.attrs["structure"] = structure_text
+        self.f.attrs["structure_name"] = structure.name
+        self.f.attrs["sensor_names"] = json.dumps(structure.sensor_names)
+        self.f.attrs["range_hz"] = np.asarray(f_range, float)
+        self.f.attrs["settings"] = json.dumps(dataclasses.asdict(settings) if settings else {})
+        self.f.attrs["software"] = f"hydromodal {__version__}"
+        g = self.f.create_group("raw")
+        for n, u in zip(self.names, self.units, strict=True):
+            d = g.create_dataset(n, (0,), maxshape=(None,), dtype="f4", chunks=(8192,),
+                                 compression="gzip", compression_opts=1, shuffle=True)
+            d.attrs["unit"] = u
+            d.attrs["rate_hz"] = self.rate
+        self.stages = self.f.create_dataset("stages", (0,), maxshape=(None,),
+                                            dtype=STAGE_DTYPE, chunks=(64,))
+
+    def mark(self, stage: str, f_lo: float, f_hi: float, design=None,
+             t_s: float | None = None) -> None:
+        """A new stage starts (at the next block)."""
+        t = t_s if t_s is not None else (self.t_next if self.t0 is not None else 0.0)
+        n = self.stages.shape[0]
+        self.stages.resize((n + 1,))
+        self.stages[n] = (stage.encode()[:32], f_lo, f_hi, t)
+        if design is not None:
+            g = self.f.require_group("multisine")
+            g.attrs["lines_hz"] = design.lines_hz
+            g.attrs["amplitudes_m"] = design.amplitudes_m
+            g.attrs["period_s"] = design.period_s
+            g.attrs["peak_m"] = design.peak_m
+            g.attrs["peak_velocity_m_s"] = design.peak_velocity_m_s
+            g.attrs["peak_acceleration_m_s2"] = design.peak_acceleration_m_s2
+
+    @property
+    def t_next(self) -> float:
+        return float(self.t0 + (self.written + self.buffered) / self.rate) if self.t0 is not \
+            None else 0.0
+
+    @property
+    def written(self) -> int:
+        return int(self.f["raw"][self.names[0]].shape[0])
+
+    def append(self, block: np.ndarray) -> None:
+        """A recorded block of the structure rig (record fields, force, accelerations)."""
+        from hydromodal.rig.base import N_RECORD
+
+        rows = np.vstack([block[R_REF], block[R_FB], block[N_RECORD:]])
+        if self.zi is None:
+            # start in the steady state of the first sample: no filter transient
+            self.zi = sps.sosfilt_zi(self.sos)[:, None, :] * rows[None, :, :1]
+            self.t0 = float(block[R_TIME, 0])
+        y, self.zi = sps.sosfilt(self.sos, rows, axis=1, zi=self.zi)
+        start = (-self.phase) % self.decim
+        keep = y[:, start::self.decim]
+        self.phase = (self.phase + rows.shape[1]) % self.decim
+        self.buf.append(keep.astype(np.float32))
+        self.buffered += keep.shape[1]
+        if self.buffered >= 2000:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.buf:
+            return
+        data = np.hstack(self.buf)
+        n0 = self.written
+        for i, n in enumerate(self.names):
+            d = self.f["raw"][n]
+            d.resize((n0 + data.shape[1],))
+            d[n0:] = data[i]
+            d.attrs["t0_s"] = self.t0
+        self.buf, self.buffered = [], 0
+        self.f.flush()
+
+    def write_frf(self, survey, sensor_names: list[str]) -> None:
+        keep = survey.kept()
+        f, h, noise = survey.arrays()
+        g = self.f.require_group("frf")
+        for k in ("frequency_hz", "h_re", "h_im", "noise", "source"):
+            if k in g:
+                del g[k]
+        g["frequency_hz"] = f
+        g["h_re"] = h.real
+        g["h_im"] = h.imag
+        g["noise"] = noise
+        g["source"] = np.array([survey.source[j].encode() for j in keep], "S16")
+        g.attrs["sensor_names"] = json.dumps(sensor_names)
+        g.attrs["stages"] = json.dumps(survey.stages)
+
+    def write_fit(self, fit_json: dict) -> None:
+        self.f.attrs["fit"] = json.dumps(fit_json)
+
+    def close(self) -> None:
+        if self.f:
+            self.flush()
+            self.f.close()
+            self.f = None
+
+
+def load_frf(path: str | Path) -> dict:
+    """The FRF points an ``ema run`` stored: frequency, H, noise, sensor names, range."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "ema.h5"
+    if not p.exists():
+        raise InputError(f"{p}: no such file (give the --out folder of an `ema run` or its "
+                         "ema.h5)")
+    try:
+        with h5py.File(p, "r") as f:
+            if "frf" not in f:
+                raise InputError(f"{p}: not an `ema run` file (no /frf group)")
+            g = f["frf"]
+            return {
+                "frequency_hz": g["frequency_hz"][()],
+                "h": g["h_re"][()] + 1j * g["h_im"][()],
+                "noise": g["noise"][()],
+                "sensor_names": json.loads(g.attrs["sensor_names"]),
+                "range_hz": tuple(float(v) for v in f.attrs["range_hz"]),
+                "structure": str(f.attrs.get("structure", "")),
+                "structure_name": str(f.attrs.get("structure_name", "")),
+                "stages": json.loads(g.attrs.get("stages", "[]")),
+            }
+    except OSError as exc:
+        raise InputError(f"{p}: not a readable HDF5 file ({exc})") from None
+    except KeyError as exc:
+        raise InputError(f"{p}: incomplete `ema run` file (missing {exc})") from None
