@@ -1,0 +1,371 @@
+"""Automatic SIMO modal identification that has to explain all of the data.
+
+1. Common-denominator poles for model orders 4...48 (:mod:`.lscf`, any grid, weighted
+   by the noise), stabilisation diagram and clustering of the stable poles
+   (:mod:`.stabilisation`) give the candidate modes.
+2. LSFD with lower and upper residual terms and a joint variable-projection refinement
+   of all poles (:mod:`.lsfd`), weighted point by point by ``1 / sigma``.
+3. Significance: a mode whose removal (other poles fixed, residues refitted) does not
+   raise chi^2 by more than the BIC penalty ``(2 + 2 S) ln(2 F S) / 2`` is dropped
+   (spurious), one at a time, the least significant first; so are modes outside the
+   band or with ``zeta`` outside ``(0, zeta_max)``.
+4. Residual check (:mod:`.residual`): where the noise-normalised residual stays above
+   the noise, a pole is proposed (local single-mode fit of the residual, or the most
+   frequent diagram pole there), refitted jointly with the others and kept only if chi^2
+   drops by more than the same penalty.  What stays unexplained is returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydromodal.analysis.modal import lsfd
+from hydromodal.analysis.modal.lscf import lscf
+from hydromodal.analysis.modal.residual import Unexplained, unexplained_regions
+from hydromodal.analysis.modal.shapes import real_shape
+from hydromodal.analysis.modal.stabilisation import (
+    Candidate,
+    StabilityCriteria,
+    diagram,
+    select,
+)
+
+
+@dataclass
+class FitMode:
+    """One identified mode."""
+
+    frequency_hz: float  #: undamped natural frequency |lambda| / 2 pi
+    damping_ratio: float
+    shape: np.ndarray  #: (S,) real, unit norm, largest entry positive
+    residues: np.ndarray  #: (S,) complex receptance residues [m/N/s]
+    modal_constants: np.ndarray  #: (S,) real phi_s phi_mount / m_r [1/kg]
+    frequency_std_hz: float  #: 1-sigma from the fit covariance
+    damping_std: float  #: 1-sigma from the fit covariance
+    order_scatter_hz: float  #: std of the stable poles across orders (nan if none)
+    order_scatter_damping: float
+    stable_orders: int  #: orders in which the pole was stable
+    mpc: float  #: modal phase collinearity of the modal constants
+    significance: float  #: chi^2 increase without the mode / BIC penalty
+    confidence: str  #: "high", "medium" or "low"
+    source: str  #: "stabilisation" or "residual"
+
+    def to_json(self) -> dict:
+        return {
+            "frequency_hz": self.frequency_hz, "damping_ratio": self.damping_ratio,
+            "frequency_std_hz": self.frequency_std_hz, "damping_std": self.damping_std,
+            "order_scatter_hz": _nan_none(self.order_scatter_hz),
+            "order_scatter_damping": _nan_none(self.order_scatter_damping),
+            "shape": [float(v) for v in self.shape],
+            "modal_constants_per_kg": [float(v) for v in self.modal_constants],
+            "residues_re": [float(v) for v in self.residues.real],
+            "residues_im": [float(v) for v in self.residues.imag],
+            "stable_orders": self.stable_orders, "mpc": self.mpc,
+            "significance": self.significance, "confidence": self.confidence,
+            "source": self.source,
+        }
+
+
+def _nan_none(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+@dataclass
+class ModalFit:
+    """The identification result: modes, model, residual check, stabilisation data."""
+
+    modes: list[FitMode]
+    poles: np.ndarray  #: (R,) complex [rad/s], same order as ``modes``
+    coef: np.ndarray  #: (S, 2R + 2) linear parameters of :func:`lsfd.design`
+    w_ref: float
+    freqs_hz: np.ndarray  #: the points used (in the band)
+    h: np.ndarray
+    sigma: np.ndarray  #: (S, F) the noise used as weight
+    sensor_names: list[str]
+    f_lo_hz: float
+    f_hi_hz: float
+    unexplained: list[Unexplained]
+    stabilisation: dict
+    chi2: float  #: sum |H - H_fit|^2 / sigma^2 over channels and points
+    dof: float  #: complex points minus half the real parameters
+    noise_estimated: bool
+    log: list[str] = field(default_factory=list)
+
+    @property
+    def chi2_reduced(self) -> float:
+        """``chi2 / dof``: 1 when the model explains the data to the noise."""
+        return self.chi2 / max(self.dof, 1.0)
+
+    @property
+    def normalised_residual(self) -> np.ndarray:
+        """``(S, F)`` ``|H - H_fit| / sigma`` on the points used."""
+        return np.abs(self.h - self.synthesise(self.freqs_hz)) / self.sigma
+
+    def synthesise(self, freqs_hz: np.ndarray) -> np.ndarray:
+        """``(S, F)`` complex accelerance of the fitted model (modes + residual terms)."""
+        w = 2 * np.pi * np.asarray(freqs_hz, float)
+        return lsfd.synthesise(w, self.poles, self.coef, self.w_ref)
+
+    def to_json(self) -> dict:
+        st = self.stabilisation
+        return {
+            "f_lo_hz": self.f_lo_hz, "f_hi_hz": self.f_hi_hz,
+            "sensors": list(self.sensor_names),
+            "modes": [m.to_json() for m in self.modes],
+            "unexplained": [u.to_json() for u in self.unexplained],
+            "chi2": self.chi2, "chi2_reduced": self.chi2_reduced, "dof": self.dof,
+            "noise_estimated": self.noise_estimated, "points": int(self.freqs_hz.size),
+            "stabilisation": {k: np.asarray(st[k]).tolist() for k in
+                              ("order", "frequency_hz", "damping_ratio", "stable_f",
+                               "stable_zeta", "stable_shape", "stable")},
+            "log": list(self.log),
+        }
+
+
+def _fz(p: complex) -> tuple[float, float]:
+    wn = abs(p)
+    return wn / (2 * math.pi), -p.real / wn
+
+
+def _pole(f: float, z: float) -> complex:
+    wn = 2 * math.pi * f
+    return complex(-z * wn, wn * math.sqrt(max(1 - z * z, 1e-12)))
+
+
+class _Problem:
+    """The data of one identification and the fitting steps on it."""
+
+    def __init__(self, f, h, sigma, f_lo, f_hi, crit, max_modes, log):
+        self.f, self.h, self.sigma = f, h, sigma
+        self.w = 2 * math.pi * f
+        self.weight = 1.0 / sigma
+        self.f_lo, self.f_hi = f_lo, f_hi
+        self.w_ref = 2 * math.pi * f_hi
+        self.crit, self.max_modes, self.log = crit, max_modes, log
+        s, n = h.shape
+        self.penalty = 0.5 * (2 + 2 * s) * math.log(2 * n * s)
+        self.f_bounds = (0.9 * f_lo, 1.1 * f_hi)
+
+    def refine(self, poles) -> lsfd.PoleFit:
+        return lsfd.refine_poles(self.w, self.h, self.weight, np.asarray(poles, complex),
+                                 self.w_ref, self.f_bounds)
+
+    def chi2_without(self, poles, r) -> float:
+        rest = np.delete(poles, r)
+        return lsfd.solve_linear(self.w, self.h, self.weight, rest, self.w_ref).chi2
+
+    def significance(self, fit: lsfd.PoleFit) -> np.ndarray:
+        return np.array([(self.chi2_without(fit.poles, r) - fit.chi2) / self.penalty
+                         for r in range(fit.poles.size)])
+
+    def prune(self, fit: lsfd.PoleFit) -> lsfd.PoleFit:
+        """Drop unphysical, out-of-band and insignificant modes, one at a time."""
+        while fit.poles.size:
+            fz = [_fz(p) for p in fit.poles]
+            bad = [r for r, (f, z) in enumerate(fz)
+                   if not (self.f_lo <= f <= self.f_hi and 0 < z < self.crit.zeta_max)]
+            if bad:
+                self.log.append(f"drop {fz[bad[0]][0]:.4g} Hz: out of band or unphysical")
+                fit = self.refine(np.delete(fit.poles, bad[0]))
+                continue
+            sig = self.significance(fit)
+            r = int(np.argmin(sig))
+            too_many = self.max_modes is not None and fit.poles.size > self.max_modes
+            if sig[r] >= 1.0 and not too_many:
+                break
+            self.log.append(f"drop {fz[r][0]:.4g} Hz: significance {sig[r]:.2g}")
+            fit = self.refine(np.delete(fit.poles, r))
+        return fit
+
+    def q(self, fit: lsfd.PoleFit) -> np.ndarray:
+        r = fit.linear.resid
+        n = r.shape[1] // 2
+        return r[:, :n] ** 2 + r[:, n:] ** 2
+
+    def propose(self, fit: lsfd.PoleFit, reg: Unexplained, diag: dict) -> list[complex]:
+        """Starting poles for an unexplained band."""
+        out = []
+        hfit = lsfd.synthesise(self.w, fit.poles, fit.linear.coef, self.w_ref)
+        res = self.h - hfit
+        width = max(reg.f_hi_hz - reg.f_lo_hz, 0.02 * reg.f_center_hz)
+        band = (self.f >= reg.f_lo_hz - width) & (self.f <= reg.f_hi_hz + width)
+        if band.sum() < 4:
+            idx = np.argsort(np.abs(self.f - reg.f_center_hz))[:6]
+            band = np.zeros_like(band)
+            band[idx] = True
+        wb, rb, wtb = self.w[band], res[:, band], self.weight[:, band]
+        best = None
+        fb = (float(self.f[band].min()), float(self.f[band].max()))
+        for z0 in (0.003, 0.01, 0.03):
+            try:
+                pf = lsfd.refine_poles(wb, rb, wtb, np.array([_pole(reg.f_center_hz, z0)]),
+                                       self.w_ref, fb, max_nfev=30)
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+            if best is None or pf.chi2 < best.chi2:
+                best = pf
+        if best is not None:
+            out.append(complex(best.poles[0]))
+        fd, zd = diag["frequency_hz"], diag["damping_ratio"]
+        near = (fd >= fb[0]) & (fd <= fb[1])
+        if near.sum():
+            fs = fd[near]
+            counts = [np.sum(np.abs(fs - v) <= 0.005 * v) for v in fs]
+            i = int(np.argmax(counts))
+            sel = np.abs(fs - fs[i]) <= 0.005 * fs[i]
+            out.append(_pole(float(np.median(fs[sel])), float(np.median(zd[near][sel]))))
+        return out
+
+    def explain(self, fit: lsfd.PoleFit, diag: dict, max_tries: int = 12) -> lsfd.PoleFit:
+        """Add poles where the residual is above the noise while chi^2 improves enough."""
+        tried: list[float] = []
+        for _ in range(max_tries):
+            if self.max_modes is not None and fit.poles.size >= self.max_modes:
+                break
+            regs = unexplained_regions(self.f, self.q(fit), [""] * self.h.shape[0])
+            regs = [g for g in regs if not any(abs(g.f_center_hz - t) <= 0.002 * t
+                                               for t in tried)]
+            if not regs:
+                break
+            reg = regs[0]
+            best = None
+            for p0 in self.propose(fit, reg, diag):
+                trial = self.refine(np.append(fit.poles, p0))
+                if best is None or trial.chi2 < best.chi2:
+                    best = trial
+            if best is not None and fit.chi2 - best.chi2 > self.penalty:
+                self.log.append(f"add pole near {reg.f_center_hz:.4g} Hz "
+                                f"(chi2 {fit.chi2:.4g} -> {best.chi2:.4g})")
+                new = self.prune(best)
+                if new.poles.size < best.poles.size and new.chi2 >= fit.chi2 - self.penalty:
+                    tried.append(reg.f_center_hz)
+                fit = new
+            else:
+                tried.append(reg.f_center_hz)
+        return fit
+
+
+def _as_sigma(noise, h: np.ndarray) -> np.ndarray | None:
+    if noise is None:
+        return None
+    s = np.asarray(noise, float)
+    s = np.broadcast_to(s if s.ndim == 2 else s[None, :], h.shape).astype(float)
+    floor = 1e-12 * max(float(np.max(np.abs(h))), 1e-300)
+    return np.maximum(s, floor)
+
+
+def identify(freqs_hz, H, noise=None, f_lo: float | None = None, f_hi: float | None = None,
+             sensor_names: list[str] | None = None, max_modes: int | None = None,
+             orders: list[int] | None = None,
+             criteria: StabilityCriteria | None = None) -> ModalFit:
+    """Identify the modes of SIMO accelerance FRFs.
+
+    Parameters
+    ----------
+    freqs_hz : (F,) frequencies [Hz], any spacing (sorted here).
+    H : (S, F) complex accelerance (response acceleration / force).
+    noise : (S, F) or (F,) standard deviation of the *complex* FRF value
+        (``E|n|^2 = sigma^2``), or None: one level per channel is estimated from the
+        residual of a first fit.
+    f_lo, f_hi : band to fit [Hz] (default: the data's range).
+    sensor_names : names for the report (default ``S1...``).
+    max_modes : cap on the number of modes (None: as many as the data need).
+    orders : LSCF polynomial orders (default 4, 6, ..., 48).
+    criteria : stabilisation and selection tolerances.
+    """
+    f = np.asarray(freqs_hz, float)
+    h = np.atleast_2d(np.asarray(H, complex))
+    order = np.argsort(f)
+    f, h = f[order], h[:, order]
+    sig = _as_sigma(noise, h)
+    if sig is not None:
+        sig = sig[:, order]
+    f_lo = float(f[0]) if f_lo is None else float(f_lo)
+    f_hi = float(f[-1]) if f_hi is None else float(f_hi)
+    band = (f >= f_lo) & (f <= f_hi)
+    f, h = f[band], h[:, band]
+    names = list(sensor_names) if sensor_names is not None else \
+        [f"S{k + 1}" for k in range(h.shape[0])]
+    crit = criteria or StabilityCriteria()
+    orders = list(orders) if orders is not None else list(range(4, 49, 2))
+    log: list[str] = []
+    estimated = sig is None
+    if estimated:
+        sig0 = np.broadcast_to(1e-3 * np.max(np.abs(h), axis=1, keepdims=True), h.shape)
+        first = _run(f, h, np.array(sig0), f_lo, f_hi, crit, max_modes, orders, log,
+                     explain=False)
+        q = first[1].linear.resid
+        n = q.shape[1] // 2
+        r2 = (q[:, :n] ** 2 + q[:, n:] ** 2) * sig0**2
+        level = np.sqrt(np.median(r2, axis=1) / math.log(2))
+        sig = np.broadcast_to(np.maximum(level, 1e-12 * np.max(np.abs(h)))[:, None],
+                              h.shape).copy()
+        log.append("noise estimated per channel from the residual of a first fit")
+    prob, fit, diag, cands = _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log)
+    return _result(prob, fit, diag, cands, names, estimated)
+
+
+def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True):
+    prob = _Problem(f, h, sig, f_lo, f_hi, crit, max_modes, log)
+    w_max = 1.1 * 2 * math.pi * max(f_hi, float(f[-1]))
+    ops = lscf(prob.w, h, prob.weight, orders, w_max)
+    diag = diagram(ops, f_lo, f_hi, crit)
+    cands = select(diag, crit)
+    log.append(f"stabilisation: {len(cands)} candidate(s) "
+               + ", ".join(f"{c.frequency_hz:.4g} Hz" for c in cands))
+    fit = prob.refine([c.pole for c in cands])
+    fit = prob.prune(fit)
+    if explain:
+        fit = prob.explain(fit, diag)
+    return prob, fit, diag, cands
+
+
+def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate],
+            names: list[str], estimated: bool) -> ModalFit:
+    order = np.argsort(np.abs(fit.poles))
+    poles = fit.poles[order]
+    if order.size:
+        fit = lsfd.PoleFit(poles, lsfd.solve_linear(prob.w, prob.h, prob.weight, poles,
+                                                    prob.w_ref), fit.cov_x[np.ix_(
+                                                        np.concatenate([[2 * i, 2 * i + 1]
+                                                                        for i in order]),
+                                                        np.concatenate([[2 * i, 2 * i + 1]
+                                                                        for i in order]))],
+                           fit.success)
+    sig = prob.significance(fit) if poles.size else np.zeros(0)
+    res = fit.linear.residues
+    modes = []
+    for r, p in enumerate(poles):
+        fr, zr = _fz(p)
+        a, b = -p.real / (2 * math.pi), p.imag / (2 * math.pi)
+        wn = math.hypot(a, b)
+        jac = np.array([[a / wn, b / wn], [b * b / wn**3, -a * b / wn**3]])
+        cov = jac @ fit.cov_x[2 * r:2 * r + 2, 2 * r:2 * r + 2] @ jac.T
+        fstd, zstd = float(np.sqrt(max(cov[0, 0], 0))), float(np.sqrt(max(cov[1, 1], 0)))
+        near = [c for c in cands if abs(c.frequency_hz - fr) <= prob.crit.cluster_bw
+                * max(zr, 1e-3) * fr]
+        c = min(near, key=lambda c: abs(c.frequency_hz - fr)) if near else None
+        shape, consts, m = real_shape(res[:, r], p)
+        n_st = len(c.orders) if c else 0
+        good_cov = fstd <= 1e-3 * fr and zstd <= 0.05 * zr
+        if n_st >= prob.crit.min_orders and good_cov and sig[r] >= 4:
+            conf = "high"
+        elif good_cov or n_st >= prob.crit.min_orders:
+            conf = "medium"
+        else:
+            conf = "low"
+        modes.append(FitMode(fr, zr, shape, res[:, r], consts, fstd, zstd,
+                             c.frequency_std_hz if c else math.nan,
+                             c.damping_std if c else math.nan, n_st, m, float(sig[r]), conf,
+                             "stabilisation" if c else "residual"))
+    q = prob.q(fit)
+    regions = unexplained_regions(prob.f, q, names)
+    n_par = fit.linear.coef.size + 2 * poles.size
+    dof = q.size - 0.5 * n_par
+    stab = {k: v for k, v in diag.items() if k != "shape"}
+    return ModalFit(modes, poles, fit.linear.coef, prob.w_ref, prob.f, prob.h, prob.sigma,
+                    names, prob.f_lo, prob.f_hi, regions, stab, float(q.sum()), dof,
+                    estimated, prob.log)

@@ -1,0 +1,207 @@
+"""Seeded random modal structures and synthetic stepped-sine surveys (no rig).
+
+* :func:`random_structure` -- a plate-like deck (length 1, width ``b``) with sensors and
+  the exciter mount at random points; mode ``r`` has the shape
+  ``sin(m pi x) * cos(n pi y / b)`` (distinct ``(m, n)``) perturbed smoothly, normalised
+  to a largest entry of 1 over sensors and mount.  Frequencies in 1-10 Hz with, by
+  choice of the seed, close pairs 1.0-1.5 half-power bandwidths apart (bandwidth
+  ``2 zeta f``), modes 2-5 % inside either end of the range, weak mount participation
+  (0.2-0.3 of the shape's largest entry), damping 0.3-5 % (log-uniform), modal masses
+  10-500 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz), 3-12 sensors.  Shapes of two
+  modes with MAC > 0.9 at the sensors are redrawn.
+* :func:`synthetic_survey` -- the true accelerance plus complex Gaussian noise of the
+  sine-correlation estimator: white noise of density ``N_d`` gives a Fourier coefficient
+  over a window ``T`` with complex std ``N_d sqrt(2 / T)``; ``T`` is the survey's window
+  (``max(2, ceil(f / 2))`` whole cycles, as :func:`hydromodal.ema.run.stepped_sine`),
+  divided by the force amplitude ``F = M w^2 A(f)`` with ``A(f)`` the exciter's envelope
+  (:func:`hydromodal.ema.run.envelope_amplitude`, preset "450kg") and ``M`` the moving
+  mass (load + piston).  Simplification: the structure's own motion is left out of the
+  force (it is small against the exciter stroke for these masses) and the settling error
+  of the rig survey (its quality figure) is not modelled.
+* :func:`detectable` -- a mode is detectable when its own resonant response on its best
+  sensor, ``max_k |phi_k phi_mount| / (2 zeta m) * F(f_r)`` [m/s^2], is at least 20 dB
+  (a factor 10) above that sensor's noise on one survey point, ``N_d sqrt(2 / T(f_r))``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydromodal.plant.structure import Sensor, Structure, StructureMode
+
+F_LO, F_HI = 1.0, 10.0
+
+
+@dataclass(frozen=True)
+class Exciter:
+    """What sets the force of the synthetic survey."""
+
+    moving_mass_kg: float
+    envelope: object  #: callable f -> amplitude [m]
+
+    def force(self, f_hz: np.ndarray) -> np.ndarray:
+        f = np.atleast_1d(np.asarray(f_hz, float))
+        return np.array([self.moving_mass_kg * (2 * math.pi * v) ** 2 * self.envelope(v)
+                         for v in f])
+
+
+def default_exciter() -> Exciter:
+    """The 450 kg reaction-mass preset at its envelope."""
+    from hydromodal.config import load_config
+    from hydromodal.ema.run import envelope_amplitude
+
+    cfg = load_config("450kg")
+    return Exciter(cfg.load.mass_kg + cfg.actuator.piston_mass_kg,
+                   lambda f: envelope_amplitude(cfg, f))
+
+
+def window_s(f_hz: np.ndarray) -> np.ndarray:
+    """Sine-correlation window of the stepped-sine survey at ``f`` [s]."""
+    f = np.asarray(f_hz, float)
+    return np.maximum(2, np.ceil(0.5 * f)) / f
+
+
+def _frequencies(rng: np.random.Generator, n: int, zetas: np.ndarray,
+                 kind: set[str]) -> np.ndarray:
+    for _ in range(1000):
+        f = []
+        if "low_end" in kind:
+            f.append(F_LO * (1 + rng.uniform(0.02, 0.05)))
+        if "high_end" in kind:
+            f.append(F_HI * (1 - rng.uniform(0.02, 0.05)))
+        while len(f) < n:
+            f.append(math.exp(rng.uniform(math.log(1.1), math.log(9.4))))
+        f = np.sort(np.array(f[:n]))
+        if "close_pair" in kind and n >= 2:
+            i = int(rng.integers(0, n - 1))
+            bw = 2 * 0.5 * (zetas[i] + zetas[i + 1]) * f[i]
+            f[i + 1] = f[i] + rng.uniform(1.0, 1.5) * bw
+        order = np.argsort(f)
+        f = f[order]
+        bw = (zetas[order][:-1] + zetas[order][1:]) * f[:-1]
+        if np.all(np.diff(f) >= 0.999 * bw) and f[0] >= F_LO * 1.02 and f[-1] <= F_HI * 0.98:
+            return f
+    raise RuntimeError("could not place the frequencies")
+
+
+def random_structure(seed: int) -> Structure:
+    """One random modal structure (deterministic for a seed)."""
+    rng = np.random.default_rng(seed)
+    n_modes = int(rng.integers(2, 9))
+    n_sens = int(rng.integers(3, 13))
+    kind = {k for k, p in (("close_pair", 0.5), ("low_end", 0.3), ("high_end", 0.3),
+                           ("weak", 0.4)) if rng.random() < p}
+    zetas = np.exp(rng.uniform(math.log(0.003), math.log(0.05), n_modes))
+    freqs = _frequencies(rng, n_modes, zetas, kind)
+    b = rng.uniform(0.1, 0.4)
+    pts = np.column_stack([rng.uniform(0.05, 0.95, n_sens + 1),
+                           rng.uniform(0.0, b, n_sens + 1)])
+    pts[0] = [rng.uniform(0.2, 0.45), rng.uniform(0.0, b)]  # the mount
+    pairs = [(m, n) for m in range(1, 7) for n in range(0, 3)]
+    for _ in range(200):
+        chosen = rng.choice(len(pairs), n_modes, replace=False)
+        shapes = []
+        for c in chosen:
+            m, n = pairs[c]
+            ph = rng.uniform(-0.15, 0.15, 2)
+            v = (np.sin(m * math.pi * pts[:, 0] + ph[0])
+                 * np.cos(n * math.pi * pts[:, 1] / b + ph[1]))
+            v = v + 0.05 * rng.standard_normal(v.size)
+            shapes.append(v / np.max(np.abs(v)))
+        shapes = np.array(shapes)  # (R, 1 + S)
+        # mount participation between 0.2 and 1 of the largest entry
+        for r in range(n_modes):
+            mx = np.max(np.abs(shapes[r]))
+            sgn = 1.0 if shapes[r, 0] >= 0 else -1.0
+            if abs(shapes[r, 0]) < 0.2 * mx:
+                shapes[r, 0] = sgn * 0.2 * mx
+        if "weak" in kind:
+            r = int(rng.integers(0, n_modes))
+            shapes[r, 0] = math.copysign(rng.uniform(0.2, 0.3), shapes[r, 0] or 1.0)
+        sens = shapes[:, 1:]
+        g = sens @ sens.T
+        nrm = np.sqrt(np.diag(g))
+        macs = (g / np.outer(nrm, nrm)) ** 2
+        np.fill_diagonal(macs, 0)
+        if np.all(np.abs(sens).max(axis=1) > 0.3) and macs.max() < 0.9:
+            break
+    shapes = shapes / np.max(np.abs(shapes), axis=1, keepdims=True)
+    names = [f"S{k + 1}" for k in range(n_sens)]
+    masses = np.exp(rng.uniform(math.log(1e4), math.log(5e5), n_modes))
+    modes = tuple(StructureMode(f"mode {r + 1}", float(freqs[r]), float(zetas[r]),
+                                float(masses[r]),
+                                {"X": float(shapes[r, 0]),
+                                 **{nm: float(shapes[r, 1 + k]) for k, nm in enumerate(names)}})
+                  for r in range(n_modes))
+    noise = np.exp(rng.uniform(math.log(1e-5), math.log(1e-4), n_sens))
+    sensors = tuple(Sensor(nm, float(noise[k]), 100.0) for k, nm in enumerate(names))
+    return Structure(f"random-{seed}", "X", modes, sensors)
+
+
+def random_structures(n: int = 50, seed: int = 0) -> list[Structure]:
+    """``n`` structures from consecutive seeds ``seed, seed + 1, ...``."""
+    return [random_structure(seed + i) for i in range(n)]
+
+
+def noise_std(structure: Structure, f_hz: np.ndarray,
+              exciter: Exciter | None = None) -> np.ndarray:
+    """``(S, F)`` complex std of the FRF of one survey point."""
+    ex = exciter or default_exciter()
+    f = np.asarray(f_hz, float)
+    nd = np.array([s.noise_density for s in structure.sensors])
+    return nd[:, None] * np.sqrt(2 / window_s(f))[None, :] / ex.force(f)[None, :]
+
+
+def synthetic_survey(structure: Structure, f_hz: np.ndarray, rng: np.random.Generator,
+                     exciter: Exciter | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy stepped-sine FRFs ``(S, F)`` and their noise std ``(S, F)``."""
+    sig = noise_std(structure, f_hz, exciter)
+    h = structure.accelerance(np.asarray(f_hz, float))
+    n = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / math.sqrt(2)
+    return h + sig * n, sig
+
+
+def resonant_snr(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+    """``(R,)`` best-sensor resonant response of each mode over one point's noise."""
+    ex = exciter or default_exciter()
+    out = []
+    for m in structure.modes:
+        fr = np.array([m.frequency_hz])
+        force = ex.force(fr)[0]
+        noise = noise_std(structure, fr, ex)[:, 0] * force  # m/s^2
+        resp = np.array([abs(m.shape[s.name] * m.shape[structure.exciter_point])
+                         for s in structure.sensors]) / (2 * m.damping_ratio
+                                                         * m.modal_mass_kg) * force
+        out.append(float(np.max(resp / noise)))
+    return np.array(out)
+
+
+def detectable(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+    """``(R,)`` bool: resonant response >= 20 dB above the noise on the best sensor."""
+    return resonant_snr(structure, exciter) >= 10.0
+
+
+def survey_grid(structure_or_peaks, step_hz: float = 0.05, f_lo: float = F_LO,
+                f_hi: float = F_HI) -> np.ndarray:
+    """Coarse uniform grid ``f_lo:step:f_hi``."""
+    return np.round(np.arange(f_lo, f_hi + 1e-9, step_hz), 6)
+
+
+def zoom_grid(centres_hz, dampings, f_lo: float = F_LO, f_hi: float = F_HI,
+              n: int = 21, half_widths: float = 4.0, min_half_width_hz: float = 0.004
+              ) -> np.ndarray:
+    """Points around each ``(f, zeta)``: ``n`` over +-``half_widths`` half-power
+    half-widths ``zeta f`` (at least ``min_half_width_hz``), denser at the centre."""
+    pts = []
+    u = np.linspace(-1, 1, n)
+    u = np.sign(u) * np.abs(u) ** 1.5
+    for f, z in zip(centres_hz, dampings, strict=True):
+        hw = max(half_widths * z * f, min_half_width_hz)
+        pts.append(f + hw * u)
+    if not pts:
+        return np.zeros(0)
+    g = np.concatenate(pts)
+    return g[(g >= f_lo) & (g <= f_hi)]
