@@ -205,3 +205,47 @@ def zoom_grid(centres_hz, dampings, f_lo: float = F_LO, f_hi: float = F_HI,
         return np.zeros(0)
     g = np.concatenate(pts)
     return g[(g >= f_lo) & (g <= f_hi)]
+
+
+def peak_frequencies(f_hz: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Local maxima of ``|H|`` on any channel and of the summed power (a survey's peaks)."""
+    from scipy.signal import find_peaks
+
+    out = []
+    for row in [*np.abs(h), np.sqrt(np.sum(np.abs(h) ** 2, axis=0))]:
+        lr = np.log(np.maximum(row, 1e-300))
+        idx, _ = find_peaks(lr, prominence=0.05 * (np.max(lr) - np.min(lr)))
+        out.extend(f_hz[idx])
+    return np.unique(np.round(out, 6))
+
+
+def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
+                  step_hz: float = 0.05, passes: int = 2, exciter: Exciter | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
+    """Coarse survey, then ``passes`` zooms where the last fit puts modes or leaves
+    response unexplained, and around every coarse peak; truth is not used.
+
+    ``identify_fn(f, h, sigma)`` returns a :class:`hydromodal.analysis.modal.ModalFit`.
+    Returns ``(f, h, sigma, fit)`` of the final pass.
+    """
+    f = survey_grid(None, step_hz)
+    h, sig = synthetic_survey(structure, f, rng, exciter)
+    peaks = peak_frequencies(f, h)
+    fit = identify_fn(f, h, sig)
+    extra = zoom_grid(peaks, [0.0] * len(peaks), n=13, min_half_width_hz=0.03)
+    for _ in range(passes):
+        cent = [m.frequency_hz for m in fit.modes] + [u.f_center_hz for u in fit.unexplained]
+        damp = [m.damping_ratio for m in fit.modes] + [0.003] * len(fit.unexplained)
+        new = np.concatenate([extra, zoom_grid(cent, damp)])
+        extra = np.zeros(0)
+        new = new[np.min(np.abs(new[:, None] - f[None, :]), axis=1) > 2e-4] if f.size else new
+        new = np.unique(np.round(new, 6))
+        if new.size:
+            hn, sn = synthetic_survey(structure, new, rng, exciter)
+            f = np.concatenate([f, new])
+            h = np.concatenate([h, hn], axis=1)
+            sig = np.concatenate([sig, sn], axis=1)
+            o = np.argsort(f)
+            f, h, sig = f[o], h[:, o], sig[:, o]
+        fit = identify_fn(f, h, sig)
+    return f, h, sig, fit

@@ -78,7 +78,7 @@ class ModalFit:
     """The identification result: modes, model, residual check, stabilisation data."""
 
     modes: list[FitMode]
-    poles: np.ndarray  #: (R,) complex [rad/s], same order as ``modes``
+    poles: np.ndarray  #: (R,) complex [rad/s]: modes and residual poles, by |pole|
     coef: np.ndarray  #: (S, 2R + 2) linear parameters of :func:`lsfd.design`
     w_ref: float
     freqs_hz: np.ndarray  #: the points used (in the band)
@@ -92,6 +92,8 @@ class ModalFit:
     chi2: float  #: sum |H - H_fit|^2 / sigma^2 over channels and points
     dof: float  #: complex points minus half the real parameters
     noise_estimated: bool
+    #: out-of-band poles kept as residual terms (frequency_hz, damping_ratio, significance)
+    residual_poles: list[dict] = field(default_factory=list)
     log: list[str] = field(default_factory=list)
 
     @property
@@ -118,6 +120,7 @@ class ModalFit:
             "unexplained": [u.to_json() for u in self.unexplained],
             "chi2": self.chi2, "chi2_reduced": self.chi2_reduced, "dof": self.dof,
             "noise_estimated": self.noise_estimated, "points": int(self.freqs_hz.size),
+            "residual_poles": list(self.residual_poles),
             "stabilisation": {k: np.asarray(st[k]).tolist() for k in
                               ("order", "frequency_hz", "damping_ratio", "stable_f",
                                "stable_zeta", "stable_shape", "stable")},
@@ -147,7 +150,10 @@ class _Problem:
         self.crit, self.max_modes, self.log = crit, max_modes, log
         s, n = h.shape
         self.penalty = 0.5 * (2 + 2 * s) * math.log(2 * n * s)
-        self.f_bounds = (0.9 * f_lo, 1.1 * f_hi)
+        self.f_bounds = (0.3 * f_lo, 3.0 * f_hi)
+
+    def in_band(self, p: complex) -> bool:
+        return self.f_lo <= _fz(p)[0] <= self.f_hi
 
     def refine(self, poles) -> lsfd.PoleFit:
         return lsfd.refine_poles(self.w, self.h, self.weight, np.asarray(poles, complex),
@@ -165,16 +171,21 @@ class _Problem:
         """Drop unphysical, out-of-band and insignificant modes, one at a time."""
         while fit.poles.size:
             fz = [_fz(p) for p in fit.poles]
+            # in the band a physical damping; outside it a pole is a residual term
             bad = [r for r, (f, z) in enumerate(fz)
-                   if not (self.f_lo <= f <= self.f_hi and 0 < z < self.crit.zeta_max)]
+                   if not (0 < z < (self.crit.zeta_max if self.f_lo <= f <= self.f_hi
+                                    else 0.9))]
             if bad:
-                self.log.append(f"drop {fz[bad[0]][0]:.4g} Hz: out of band or unphysical")
+                self.log.append(f"drop {fz[bad[0]][0]:.4g} Hz: unphysical damping")
                 fit = self.refine(np.delete(fit.poles, bad[0]))
                 continue
             sig = self.significance(fit)
             r = int(np.argmin(sig))
-            too_many = self.max_modes is not None and fit.poles.size > self.max_modes
-            if sig[r] >= 1.0 and not too_many:
+            inb = np.array([self.in_band(p) for p in fit.poles])
+            too_many = self.max_modes is not None and inb.sum() > self.max_modes
+            if too_many and sig[r] >= 1.0:
+                r = int(np.nonzero(inb)[0][np.argmin(sig[inb])])
+            elif sig[r] >= 1.0:
                 break
             self.log.append(f"drop {fz[r][0]:.4g} Hz: significance {sig[r]:.2g}")
             fit = self.refine(np.delete(fit.poles, r))
@@ -217,13 +228,20 @@ class _Problem:
             i = int(np.argmax(counts))
             sel = np.abs(fs - fs[i]) <= 0.005 * fs[i]
             out.append(_pole(float(np.median(fs[sel])), float(np.median(zd[near][sel]))))
+        # a band reaching an end of the range: an out-of-band mode (a residual pole)
+        edge = 3
+        if reg.f_lo_hz <= self.f[min(edge, self.f.size - 1)]:
+            out.append(_pole(0.7 * self.f_lo, 0.05))
+        if reg.f_hi_hz >= self.f[max(self.f.size - 1 - edge, 0)]:
+            out.append(_pole(1.4 * self.f_hi, 0.05))
         return out
 
     def explain(self, fit: lsfd.PoleFit, diag: dict, max_tries: int = 12) -> lsfd.PoleFit:
         """Add poles where the residual is above the noise while chi^2 improves enough."""
         tried: list[float] = []
         for _ in range(max_tries):
-            if self.max_modes is not None and fit.poles.size >= self.max_modes:
+            if self.max_modes is not None and \
+                    sum(self.in_band(p) for p in fit.poles) >= self.max_modes:
                 break
             regs = unexplained_regions(self.f, self.q(fit), [""] * self.h.shape[0])
             regs = [g for g in regs if not any(abs(g.f_center_hz - t) <= 0.002 * t
@@ -337,9 +355,13 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
                            fit.success)
     sig = prob.significance(fit) if poles.size else np.zeros(0)
     res = fit.linear.residues
-    modes = []
+    modes, residual_poles = [], []
     for r, p in enumerate(poles):
         fr, zr = _fz(p)
+        if not prob.in_band(p):
+            residual_poles.append({"frequency_hz": fr, "damping_ratio": zr,
+                                   "significance": float(sig[r])})
+            continue
         a, b = -p.real / (2 * math.pi), p.imag / (2 * math.pi)
         wn = math.hypot(a, b)
         jac = np.array([[a / wn, b / wn], [b * b / wn**3, -a * b / wn**3]])
@@ -368,4 +390,4 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
     stab = {k: v for k, v in diag.items() if k != "shape"}
     return ModalFit(modes, poles, fit.linear.coef, prob.w_ref, prob.f, prob.h, prob.sigma,
                     names, prob.f_lo, prob.f_hi, regions, stab, float(q.sum()), dof,
-                    estimated, prob.log)
+                    estimated, residual_poles, prob.log)

@@ -1,0 +1,105 @@
+"""Modal identification on random structures through synthetic stepped-sine surveys.
+
+Each structure of :func:`hydromodal.ema.generator.random_structures` is surveyed without
+the rig (:func:`hydromodal.ema.generator.zoomed_survey`): a 0.05 Hz grid over 1-10 Hz,
+then two zooms (21 points over +-4 half-power half-widths of every mode the last fit
+found, at least +-4 mHz; 13 points over +-30 mHz around every coarse peak of any
+channel) -- truth is never used to place points.  Each pass runs
+:func:`hydromodal.analysis.modal.identify`; the last one is scored against the truth:
+
+* found: a detectable true mode (:func:`hydromodal.ema.generator.detectable`) with an
+  identified mode within 1 % in frequency (each identified mode matched once, nearest
+  first);
+* spurious: an identified mode matched to no true mode;
+* errors of the matched modes: frequency [%], damping [%], MAC.
+
+Prints the figures; asserts nothing.
+
+Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_modal_id.py [--n 50] [--seed 0]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from hydromodal.analysis.modal import identify, mac
+from hydromodal.ema import generator as gen
+
+
+def score(structure, fit):
+    det = gen.detectable(structure)
+    tf = np.array([m.frequency_hz for m in structure.modes])
+    tsh = structure.shape_matrix()
+    pairs = sorted(((abs(m.frequency_hz - tf[r]) / tf[r], i, r)
+                    for i, m in enumerate(fit.modes) for r in range(tf.size)))
+    used_i, used_r, rows = set(), set(), []
+    for d, i, r in pairs:
+        if d > 0.01 or i in used_i or r in used_r:
+            continue
+        used_i.add(i)
+        used_r.add(r)
+        m, t = fit.modes[i], structure.modes[r]
+        rows.append({"r": r, "df_pct": 100 * (m.frequency_hz / t.frequency_hz - 1),
+                     "dz_pct": 100 * (m.damping_ratio / t.damping_ratio - 1),
+                     "mac": mac(m.shape, tsh[:, r])})
+    spurious = len(fit.modes) - len(used_i)
+    found = sum(1 for r in used_r if det[r])
+    missed = [(structure.modes[r].frequency_hz, structure.modes[r].damping_ratio)
+              for r in range(tf.size) if det[r] and r not in used_r]
+    return rows, int(det.sum()), found, spurious, missed
+
+
+def stats(v):
+    v = np.abs(np.asarray(v))
+    return f"median {np.median(v):.3g}  p95 {np.percentile(v, 95):.3g}  max {np.max(v):.3g}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--verbose", action="store_true")
+    a = ap.parse_args()
+    rows_all, n_det, n_found, n_spur, walls, npts = [], 0, 0, 0, [], []
+    for k in range(a.n):
+        st = gen.random_structure(a.seed + k)
+        rng = np.random.default_rng(10_000 + a.seed + k)
+        times = []
+
+        def ident(f, h, s, st=st, times=times):
+            t0 = time.perf_counter()
+            fit = identify(f, h, noise=s, f_lo=1.0, f_hi=10.0, sensor_names=st.sensor_names)
+            times.append(time.perf_counter() - t0)
+            return fit
+
+        f, h, s, fit = gen.zoomed_survey(st, rng, ident)
+        rows, nd, nf, ns, missed = score(st, fit)
+        rows_all += rows
+        n_det += nd
+        n_found += nf
+        n_spur += ns
+        walls.append(times[-1])
+        npts.append(f.size)
+        bad = [r for r in rows if abs(r["df_pct"]) > 0.2 or abs(r["dz_pct"]) > 5
+               or r["mac"] < 0.98]
+        if a.verbose or missed or ns or bad:
+            print(f"{st.name}: {len(st.modes)} modes, {len(st.sensors)} sensors, "
+                  f"{f.size} points: found {nf}/{nd}, spurious {ns}, missed {missed}, "
+                  f"bad {bad}, unexplained {[str(u) for u in fit.unexplained]}")
+    df = [r["df_pct"] for r in rows_all]
+    dz = [r["dz_pct"] for r in rows_all]
+    mc = [1 - r["mac"] for r in rows_all]
+    print(f"structures {a.n}, detectable modes {n_det}, found {n_found} "
+          f"({100 * n_found / max(n_det, 1):.1f} %), spurious {n_spur}")
+    print(f"frequency error [%]: {stats(df)}")
+    print(f"damping error [%]:   {stats(dz)}")
+    print(f"1 - MAC:             {stats(mc)}  (min MAC {1 - max(mc):.5f})")
+    print(f"points per survey: median {np.median(npts):.0f}, max {max(npts)}")
+    print(f"identify wall time (last pass) [s]: {stats(walls)}")
+
+
+if __name__ == "__main__":
+    main()

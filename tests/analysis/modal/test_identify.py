@@ -1,0 +1,157 @@
+import numpy as np
+import pytest
+
+from hydromodal.analysis.modal import identify, mac
+from hydromodal.ema import generator as gen
+
+from .helpers import match, structure, survey
+
+COARSE = np.round(np.arange(1.0, 10.0 + 1e-9, 0.05), 6)
+
+
+def grid_with_zoom(st):
+    z = gen.zoom_grid([m.frequency_hz for m in st.modes], [m.damping_ratio for m in st.modes])
+    return np.unique(np.concatenate([COARSE, z]))
+
+
+def check(fit, st, f_tol=0.002, z_tol=0.05, mac_min=0.98):
+    got = match(fit, st)
+    shapes = st.shape_matrix()
+    for r, (m, t) in enumerate(zip(got, st.modes, strict=True)):
+        assert m is not None, f"mode at {t.frequency_hz} Hz not found"
+        assert abs(m.frequency_hz / t.frequency_hz - 1) < f_tol
+        assert abs(m.damping_ratio / t.damping_ratio - 1) < z_tol
+        assert mac(m.shape, shapes[:, r]) >= mac_min
+    assert len(fit.modes) == len(st.modes), [m.frequency_hz for m in fit.modes]
+
+
+def test_single_mode_exact_recovery_without_noise():
+    st = structure([(3.2, 0.012, 5e4, [0.9, 1.0, 0.5, -0.7])])
+    f = grid_with_zoom(st)
+    h = st.accelerance(f)
+    sig = gen.noise_std(st, f)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    (m,) = fit.modes
+    assert m.frequency_hz == pytest.approx(3.2, rel=1e-8)
+    assert m.damping_ratio == pytest.approx(0.012, rel=1e-6)
+    true = np.array([1.0, 0.5, -0.7])
+    assert m.shape == pytest.approx(true / np.linalg.norm(true), abs=1e-8)
+    assert m.modal_constants == pytest.approx(0.9 * true / 5e4, rel=1e-6)
+    assert m.mpc == pytest.approx(1.0, abs=1e-9)
+    assert fit.chi2 < 1e-6
+    assert fit.unexplained == []
+
+
+def test_single_mode_with_noise_errors_within_the_reported_std():
+    st = structure([(3.2, 0.012, 5e4, [0.9, 1.0, 0.5, -0.7])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=3, scale=300.0)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    (m,) = fit.modes
+    assert abs(m.frequency_hz - 3.2) < 4 * m.frequency_std_hz
+    assert abs(m.damping_ratio - 0.012) < 4 * m.damping_std
+    assert 0 < m.frequency_std_hz < 1e-3 * 3.2
+    assert fit.chi2_reduced == pytest.approx(1.0, abs=0.15)
+    assert m.confidence == "high"
+
+
+def test_close_pair_one_half_power_bandwidth_apart_is_fitted_jointly():
+    z = 0.015
+    f1 = 4.0
+    f2 = f1 * (1 + 2 * z)  # one half-power bandwidth 2 zeta f
+    st = structure([(f1, z, 4e4, [1.0, 1.0, 0.8, 0.3, -0.5, 0.9]),
+                    (f2, 0.018, 6e4, [0.8, 0.2, -0.9, 1.0, 0.7, -0.4])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=1, scale=30.0)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    check(fit, st)
+    assert all(m.confidence in ("high", "medium") for m in fit.modes)
+
+
+def test_weak_mount_participation():
+    st = structure([(2.5, 0.04, 2e5, [0.2, 1.0, 0.6, -0.3, 0.8]),
+                    (5.5, 0.01, 3e4, [1.0, 0.3, 1.0, 0.9, -0.6])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=2, scale=10.0)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    check(fit, st)
+
+
+def test_lightly_damped_mode_on_coarse_then_zoomed_grid():
+    st = structure([(3.37, 0.003, 5e4, [0.7, 1.0, -0.4, 0.6]),
+                    (6.1, 0.02, 5e4, [1.0, 0.5, 1.0, -0.8])])
+    # coarse pass: the 0.3 % mode's half-power band (0.02 Hz) is below the 0.05 Hz step
+    h0, s0 = survey(st, COARSE, seed=4)
+    fit0 = identify(COARSE, h0, noise=s0, f_lo=1.0, f_hi=10.0)
+    zoom = gen.zoom_grid([m.frequency_hz for m in fit0.modes],
+                         [m.damping_ratio for m in fit0.modes])
+    f = np.unique(np.concatenate([COARSE, zoom]))
+    h, sig = survey(st, f, seed=5)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    check(fit, st, f_tol=2e-4, z_tol=0.01)
+
+
+def test_mode_near_the_top_of_the_range_with_out_of_band_neighbours():
+    shapes = [[0.9, 1.0, 0.4, -0.6, 0.2], [0.6, 0.3, 1.0, 0.8, -0.5],
+              [1.0, -0.5, 0.7, 1.0, 0.9], [0.8, 0.9, -0.8, 0.1, 1.0]]
+    st_all = structure([(0.6, 0.02, 3e4, shapes[0]), (4.0, 0.015, 5e4, shapes[1]),
+                        (9.7, 0.01, 4e4, shapes[2]), (14.0, 0.02, 4e4, shapes[3])])
+    f = np.unique(np.concatenate([COARSE, gen.zoom_grid([4.0, 9.7], [0.015, 0.01])]))
+    h, sig = survey(st_all, f, seed=6)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    in_band = structure([(4.0, 0.015, 5e4, shapes[1]), (9.7, 0.01, 4e4, shapes[2])])
+    check(fit, in_band)
+    assert fit.chi2_reduced < 1.3
+    assert fit.unexplained == []
+
+
+def test_no_spurious_mode_on_noise_only_or_smooth_data():
+    rng = np.random.default_rng(7)
+    f = COARSE
+    sig = np.full((6, f.size), 1e-7)
+    noise = sig * (rng.standard_normal(sig.shape) + 1j * rng.standard_normal(sig.shape)) / 2**0.5
+    fit = identify(f, noise, noise=sig, f_lo=1.0, f_hi=10.0)
+    assert fit.modes == []
+    assert fit.unexplained == []
+    # smooth out-of-band response only (modes at 0.5 and 20 Hz)
+    st = structure([(0.5, 0.02, 3e4, [1.0, 0.5, 1.0, -0.3]),
+                    (20.0, 0.02, 3e4, [1.0, 1.0, -0.2, 0.7])])
+    h, s = survey(st, f, seed=8)
+    fit = identify(f, h, noise=s, f_lo=1.0, f_hi=10.0)
+    assert fit.modes == []
+    assert fit.chi2_reduced < 1.3
+
+
+def test_unmodelled_mode_is_reported_as_unexplained():
+    st = structure([(2.0, 0.01, 3e4, [1.0, 1.0, 0.5, 0.0]),
+                    (8.4, 0.01, 3e4, [0.5, 0.0, 1.0, 0.8])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=9, scale=300.0)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0, sensor_names=["A", "B", "C"],
+                   max_modes=1)
+    assert len(fit.modes) == 1
+    assert fit.unexplained
+    u = max(fit.unexplained, key=lambda u: u.excess)
+    assert u.f_lo_hz <= 8.4 <= u.f_hi_hz or abs(u.f_center_hz - 8.4) < 0.05
+    assert "A" not in u.sensors and {"B", "C"} <= set(u.sensors)
+    assert u.excess > 10
+    assert "8.4 Hz on B, C" in str(u)
+
+
+def test_noise_estimated_when_not_given_and_json():
+    st = structure([(2.2, 0.02, 3e4, [1.0, 0.7, -0.5]), (5.0, 0.01, 6e4, [0.6, 0.4, 1.0])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=10, scale=100.0)
+    fit = identify(f, h, f_lo=1.0, f_hi=10.0)
+    assert fit.noise_estimated
+    check(fit, st)
+    d = fit.to_json()
+    import json
+
+    json.dumps(d)
+    assert {"frequency_hz", "damping_ratio", "frequency_std_hz", "damping_std", "shape",
+            "confidence", "mpc"} <= set(d["modes"][0])
+    assert len(d["stabilisation"]["order"]) == len(d["stabilisation"]["stable"])
+    hs = fit.synthesise(f)
+    assert hs.shape == h.shape
+    assert np.max(np.abs(hs - h) / sig) < 100 * 5
