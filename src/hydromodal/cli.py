@@ -434,70 +434,6 @@ def cmd_frf(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_ema(args: argparse.Namespace) -> int:
-    """Automatic modal test of a simulated structure: survey, identification, dwells."""
-    import time
-
-    from hydromodal.analysis.envelope import parse_range
-    from hydromodal.ema.report import mode_rows, write_report
-    from hydromodal.ema.run import compare_with_truth, run_ema
-    from hydromodal.plant.structure import load_structure
-
-    cfg = load_config(args.config or "450kg")
-    st = load_structure(args.structure)
-    rng = parse_range(args.range.replace(":", ",")) if ":" in args.range else None
-    if rng is None or len(rng) != 2 or not (0 < rng[0] < rng[1]):
-        raise InputError(f"--range {args.range!r}: use START:STOP in Hz, e.g. 1:10")
-    if rng[1] > cfg.limits.max_frequency_hz:
-        raise InputError(f"--range: above limits.max_frequency_hz {cfg.limits.max_frequency_hz:g}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    from hydromodal.rig.structure import StructureRig
-    from hydromodal.runtime.recorder import Recorder
-
-    extra = StructureRig(cfg, st).extra_fields
-    rec = Recorder(out / "dwells.h5", cfg, "", meta={"command": "ema run",
-                                                    "structure": st.name}, extra_fields=extra)
-    t0 = time.perf_counter()
-    last = [0.0]
-
-    def progress(stage, i, n, f):
-        if args.quiet:
-            return
-        now = time.perf_counter()
-        if now - last[0] > 0.5 or i == n:
-            last[0] = now
-            print(f"{now - t0:7.1f}s {stage:12s} {i:4d}/{n:<4d} {f:7.3f} Hz", file=sys.stderr,
-                  flush=True)
-
-    try:
-        result = run_ema(cfg, st, float(rng[0]), float(rng[1]), args.step, recorder=rec,
-                         progress=progress)
-    finally:
-        rec.close()
-    truth = compare_with_truth(result, st)
-    files = [str(p) for p in write_report(result, st, out, truth)] + [str(out / "dwells.h5")]
-    rows = mode_rows(result, truth)
-    lines = [f"EMA of {st.name}: {len(result['survey'].freqs)} FRF points, "
-             f"{len(rows)} modes, {result['simulated_s']:.0f} s simulated in "
-             f"{result['wall_s']:.1f} s",
-             f"{'mode':>4} {'f [Hz]':>9} {'ζ [%]':>7} {'ζ hp [%]':>8} {'phase':>7} "
-             f"{'Δf [%]':>8} {'Δζ [%]':>7} {'MAC':>7}"]
-    for r in rows:
-        lines.append(f"{r['mode']:4d} {r['frequency_hz']:9.4f} {r['damping_pct']:7.3f} "
-                     f"{r['half_power_damping_pct']:8.3f} {r['dwell_phase_deg']:7.1f} "
-                     f"{r['frequency_error_pct']:+8.3f} {r['damping_error_pct']:+7.2f} "
-                     f"{r['mac_vs_truth']:7.4f}")
-    lines.append(f"report: {out / 'report.md'}")
-    _emit({"structure": st.name, "modes": rows, "mac_matrix": result["mac_matrix"].tolist(),
-           "dwells": result["dwell_results"], "trips": result["trips"],
-           "frf_points": len(result["survey"].freqs), "simulated_s": result["simulated_s"],
-           "wall_s": result["wall_s"], "files": files}, args.json, "\n".join(lines))
-    return 1 if result["trips"] else 0
-
-
 def cmd_config(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.json:
@@ -615,18 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
     fr.add_argument("--plot", metavar="F.png")
     fr.set_defaults(func=cmd_frf)
 
-    em = sub.add_parser("ema", help="automatic modal test of a simulated structure")
-    esub = em.add_subparsers(dest="ema_cmd", required=True)
-    er = esub.add_parser("run", help="survey, identify, tuned dwells, report")
-    er.add_argument("--structure", metavar="F.toml", help="default: the shipped footbridge")
-    er.add_argument("--range", default="1:10", metavar="START:STOP")
-    er.add_argument("--step", type=_number(0.005, 1.0), default=0.05, metavar="HZ",
-                    help="survey step (peaks are then surveyed on a fine grid)")
-    er.add_argument("--config", metavar="F", help="rig configuration (default: 450kg preset)")
-    er.add_argument("--out", default="ema", metavar="DIR")
-    er.add_argument("--quiet", action="store_true")
-    er.add_argument("--json", action="store_true")
-    er.set_defaults(func=cmd_ema)
+    from hydromodal import cli_ema
+
+    cli_ema.add_parser(sub, _number)
 
     c = sub.add_parser("config", help="print the (validated) configuration as TOML")
     c.add_argument("--config", metavar="F")

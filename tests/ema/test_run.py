@@ -8,7 +8,6 @@ from hydromodal.analysis.frf import fourier_coefficient
 from hydromodal.cli import main
 from hydromodal.config import load_config
 from hydromodal.control.params import Signal
-from hydromodal.ema.run import half_power_damping, identify_mode, mac
 from hydromodal.errors import ConfigError
 from hydromodal.plant.structure import load_structure
 from hydromodal.rig.base import N_RECORD
@@ -64,17 +63,6 @@ def test_coupled_twin_reproduces_the_structure_accelerance():
     assert abs(force) == pytest.approx(459.0 * (2 * math.pi * f) ** 2 * x, rel=0.15)
 
 
-def test_identification_on_exact_frfs():
-    st = load_structure()
-    f = np.linspace(6.5, 7.3, 60)
-    h = st.accelerance(f)
-    m = identify_mode(f, h, 6.9, 0.015)
-    assert m.frequency_hz == pytest.approx(6.9, rel=1e-4)
-    assert m.damping_ratio == pytest.approx(0.015, rel=0.01)
-    assert mac(m.shape, st.shape_matrix()[:, 2]) > 0.999
-    assert half_power_damping(f, np.abs(h[0])) == pytest.approx(0.015, rel=0.1)
-
-
 def test_ema_run_finds_every_mode(capsys, tmp_path):
     out = tmp_path / "ema"
     code = main(["ema", "run", "--out", str(out), "--json", "--quiet"])
@@ -83,21 +71,41 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     st = load_structure()
     assert len(d["modes"]) == len(st.modes)
     for m in d["modes"]:
-        assert abs(m["frequency_error_pct"]) <= 0.5
-        assert abs(m["damping_error_pct"]) <= 10.0
-        assert m["mac_vs_truth"] >= 0.95
+        assert abs(m["frequency_error_pct"]) <= 0.2
+        assert abs(m["damping_error_pct"]) <= 5.0
+        assert m["mac_vs_truth"] >= 0.98
+        assert m["confidence"] == "high"
         assert abs(m["dwell_phase_deg"] + 90.0) < 15.0  # phase resonance, single exciter
-        # the LSCF (sdypy-EMA) cross-check on the uniform survey grid agrees
+        # the LSCF (sdypy-EMA) cross-check on the uniform multisine grid agrees
         assert m["lscf_frequency_hz"] == pytest.approx(m["frequency_hz"], rel=0.01)
+    assert d["unexplained"] == []
+    # the budget: the footbridge in <= 15 minutes of rig time
+    assert d["survey_rig_time_s"] <= 900
     off = np.array(d["mac_matrix"]) - np.eye(len(d["modes"]))
     assert np.max(np.abs(off)) < 0.1
     assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 0.05
                for x in d["dwells"])
-    for name in ("report.md", "frf.png", "fits.png", "mode-shapes.png", "frf.csv",
-                 "stabilisation.png",
-                 "dwell-plan.txt", "dwells.h5"):
+    for name in ("report.md", "frf.png", "mode-shapes.png", "frf.csv", "stabilisation.png",
+                 "dwell-plan.txt", "dwells.h5", "ema.h5", "ema.uff"):
         assert (out / name).stat().st_size > 100
     from hydromodal.runtime.recorder import read_run
 
     run = read_run(out / "dwells.h5")
     assert len(run["modes"]) == 4 and run["samples"] > 100_000
+    # the whole survey is in ema.h5: identify again from the file alone, same modes
+    code = main(["ema", "identify", str(out), "--json"])
+    again = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(again["modes"]) == 4
+    for a, b in zip(again["modes"], d["modes"], strict=True):
+        assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-6)
+        assert a["damping_ratio"] == pytest.approx(b["damping_pct"] / 100, rel=1e-4)
+    import h5py
+
+    with h5py.File(out / "ema.h5", "r") as f:
+        raw = f["raw/force"]
+        assert raw.attrs["rate_hz"] == 200.0
+        # the whole test is there: survey, refinements and dwells, at 200 Hz
+        assert raw.shape[0] / 200.0 == pytest.approx(d["simulated_s"], abs=2.0)
+    # a second run into the same folder is refused without --overwrite
+    assert main(["ema", "run", "--out", str(out), "--quiet"]) == 2
+    assert "--overwrite" in capsys.readouterr().err

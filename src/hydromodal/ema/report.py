@@ -6,27 +6,30 @@ import csv
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from hydromodal.ema.run import _fit_linear, _model_matrix  # noqa: E402
-from hydromodal.plant.structure import Structure  # noqa: E402
+from hydromodal.plant.structure import Structure
 
 
-def mode_rows(result: dict, truth: list[dict] | None) -> list[dict]:
+def mode_rows(result, truth: list[dict] | None) -> list[dict]:
+    """One JSON-able row per identified mode (with its truth where the twin knows it)."""
+    from hydromodal.ema.run import lscf_nearest
+
     rows = []
-    picks = result.get("lscf", {}).get("picks", [])
-    for i, m in enumerate(result["modes"]):
-        row = {"mode": i + 1, "frequency_hz": m.frequency_hz, "damping_pct": m.damping_ratio * 100,
-               "half_power_damping_pct": m.half_power_damping * 100,
-               "dwell_phase_deg": m.dwell_phase_deg,
-               "refined_frequency_hz": m.refined_frequency_hz, "fit_points": m.points,
+    for i, m in enumerate(result.modes):
+        d = result.dwells[i] if i < len(result.dwells) else {}
+        lf, lz = lscf_nearest(result.lscf, m.frequency_hz)
+        row = {"mode": i + 1, "frequency_hz": m.frequency_hz,
+               "damping_pct": m.damping_ratio * 100,
+               "frequency_std_hz": m.frequency_std_hz,
+               "damping_std_pct": m.damping_std * 100,
+               "confidence": m.confidence, "stable_orders": m.stable_orders,
+               "mpc": m.mpc, "source": m.source,
                "shape": [float(v) for v in m.shape],
-               "lscf_frequency_hz": picks[i][0] if i < len(picks) else None,
-               "lscf_damping_pct": picks[i][1] * 100 if i < len(picks) else None}
+               "dwell_phase_deg": d.get("phase_deg"),
+               "refined_frequency_hz": d.get("refined_frequency_hz"),
+               "lscf_frequency_hz": None if math.isnan(lf) else lf,
+               "lscf_damping_pct": None if math.isnan(lz) else lz * 100}
         if truth:
             t = truth[i]
             row.update({"true_mode": t["true_mode"], "frequency_error_pct":
@@ -36,41 +39,68 @@ def mode_rows(result: dict, truth: list[dict] | None) -> list[dict]:
     return rows
 
 
-def write_report(result: dict, structure: Structure, out: Path, truth: list[dict]) -> list[Path]:
+def _fmt(v, spec: str) -> str:
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def unexplained_text(result) -> list[str]:
+    """One sentence per band the fit leaves unexplained (empty when it explains all)."""
+    out = []
+    for u in result.unexplained:
+        out.append(f"unexplained response near {u['f_center_hz']:.2f} Hz "
+                   f"({u['f_lo_hz']:.2f}-{u['f_hi_hz']:.2f} Hz) on "
+                   f"{', '.join(u['sensors'])}: residual {u['excess']:.1f}x the noise")
+    return out
+
+
+def write_report(result, structure: Structure, out: Path, truth: list[dict] | None
+                 ) -> list[Path]:
+    """``report.md``, ``frf.csv``, ``frf.png``, ``stabilisation.png``, ``mode-shapes.png``,
+    ``dwell-plan.txt`` in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    f, h = result["survey"].arrays()
-    names = structure.sensor_names
-    # FRF table
+    f, h, noise = result.survey.arrays()
+    names = result.sensor_names
+    keep = result.survey.kept()
     p = out / "frf.csv"
     with open(p, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["frequency_hz", "force_n", "quality", *[f"{n}_re" for n in names],
-                    *[f"{n}_im" for n in names]])
-        sv = result["survey"]
-        order = np.argsort(sv.freqs)
-        for j in order:
-            hj = sv.h[j]
-            w.writerow([sv.freqs[j], sv.force_n[j], sv.quality[j], *hj.real, *hj.imag])
+        w.writerow(["frequency_hz", "source", "force_n", *[f"{n}_re" for n in names],
+                    *[f"{n}_im" for n in names], *[f"{n}_noise" for n in names]])
+        for col, j in enumerate(keep):
+            w.writerow([f[col], result.survey.source[j], result.survey.force_n[j],
+                        *h[:, col].real, *h[:, col].imag, *noise[:, col]])
     files.append(p)
-    # FRF figure with the fitted modes
+    # FRFs, the fit and the truth
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    fg = np.linspace(f[0], f[-1], 4000)
+    hs = result.fit.synthesise(fg)
     for k, n in enumerate(names):
-        axes[0].semilogy(f, np.abs(h[k]), ".-", ms=3, lw=0.8, label=n)
-        axes[1].plot(f, np.degrees(np.angle(h[k])), ".", ms=3)
-    for m in result["modes"]:
+        axes[0].semilogy(f, np.abs(h[k]), ".", ms=2.5, color=f"C{k % 10}", label=n)
+        axes[0].semilogy(fg, np.abs(hs[k]), "-", lw=0.7, color=f"C{k % 10}")
+        axes[1].plot(f, np.degrees(np.angle(h[k])), ".", ms=2.5, color=f"C{k % 10}")
+    if structure is not None:
+        ht = structure.accelerance(fg)
+        for k in range(len(names)):
+            axes[0].semilogy(fg, np.abs(ht[k]), "k:", lw=0.4)
+    for m in result.modes:
         for ax in axes:
-            ax.axvline(m.frequency_hz, color="k", lw=0.6, ls=":")
-    fg = np.linspace(f[0], f[-1], 2000)
-    truth_h = structure.accelerance(fg)
-    for k in range(len(names)):
-        axes[0].semilogy(fg, np.abs(truth_h[k]), "k-", lw=0.4, alpha=0.5)
+            ax.axvline(m.frequency_hz, color="k", lw=0.5, ls="--", alpha=0.5)
+    for u in result.unexplained:
+        for ax in axes:
+            ax.axvspan(u["f_lo_hz"], u["f_hi_hz"], color="r", alpha=0.15)
     axes[0].set_ylabel("|accelerance| [(m/s²)/N]")
     axes[1].set_ylabel("phase [deg]")
     axes[1].set_xlabel("frequency [Hz]")
-    axes[0].set_title(f"FRFs of {structure.name}: stepped-sine points (dots), model truth "
-                      "(thin black), identified modes (dotted)")
-    axes[0].legend(fontsize=8, ncol=3)
+    axes[0].set_title(f"{structure.name if structure else result.structure}: measured "
+                      "(dots), fitted model (lines), identified modes (dashed), unexplained "
+                      "(red)")
+    axes[0].legend(fontsize=7, ncol=4)
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
@@ -78,115 +108,107 @@ def write_report(result: dict, structure: Structure, out: Path, truth: list[dict
     fig.savefig(p, dpi=110)
     plt.close(fig)
     files.append(p)
-    # fit plots per mode
-    nm = len(result["modes"])
-    if nm:
-        fig, axes = plt.subplots(1, nm, figsize=(4 * nm, 3.6), squeeze=False)
-        for ax, m in zip(axes[0], result["modes"], strict=True):
-            band = np.abs(f - m.frequency_hz) <= max(6 * m.damping_ratio * m.frequency_hz,
-                                                     3 * np.min(np.diff(f)))
-            fb, hb = f[band], h[:, band]
-            k = int(np.argmax(np.max(np.abs(hb), axis=1)))
-            fg2 = np.linspace(fb[0], fb[-1], 400)
-            scale = np.max(np.abs(hb))
-            coef, _ = _fit_linear(2 * math.pi * fb, hb[k] / scale, 2 * math.pi * m.frequency_hz,
-                                  m.damping_ratio)
-            model = _model_matrix(2 * math.pi * fg2, 2 * math.pi * m.frequency_hz,
-                                  m.damping_ratio) @ coef * scale
-            ax.plot(fb, np.abs(hb[k]), "o", ms=3, label=f"{names[k]} measured")
-            ax.plot(fg2, np.abs(model), "-", label="fit")
-            ax.set_title(f"{m.frequency_hz:.4f} Hz, ζ {m.damping_ratio * 100:.3f} %")
-            ax.set_xlabel("frequency [Hz]")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        p = out / "fits.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
-        # mode shapes
-        truth_s = structure.shape_matrix()
-        fig, axes = plt.subplots(1, nm, figsize=(4 * nm, 3.2), squeeze=False)
-        for i, (ax, m) in enumerate(zip(axes[0], result["modes"], strict=True)):
-            x = np.arange(len(names))
-            r = int(np.argmin([abs(t.frequency_hz - m.frequency_hz) for t in structure.modes]))
-            t = truth_s[:, r] / np.linalg.norm(truth_s[:, r])
-            t = t * np.sign(np.dot(t, m.shape) or 1.0)
-            ax.bar(x - 0.18, m.shape, 0.36, label="identified")
-            ax.bar(x + 0.18, t, 0.36, label="model truth")
-            ax.set_xticks(x, names)
-            ax.set_title(f"mode {i + 1}: {m.frequency_hz:.3f} Hz (MAC {truth[i]['mac']:.4f})")
-            ax.axhline(0, color="k", lw=0.6)
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        p = out / "mode-shapes.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
-    # stabilisation diagram of the LSCF cross-check
-    stab = result.get("lscf", {}).get("stabilisation", [])
-    if stab:
+    # stabilisation diagram of our own estimator
+    stab = result.fit.stabilisation
+    if stab and len(stab.get("order", [])):
         fig, ax = plt.subplots(figsize=(10, 4))
-        for order, fn in stab:
-            fn = fn[(fn >= f[0]) & (fn <= f[-1])]
-            ax.plot(fn, np.full(fn.size, order), "k.", ms=2)
-        ax2 = ax.twinx()
-        ax2.semilogy(f, np.sum(np.abs(h) ** 2, axis=0), "C0-", lw=0.8)
-        for m in result["modes"]:
+        o = np.asarray(stab["order"])
+        fr = np.asarray(stab["frequency_hz"])
+        st = np.asarray(stab["stable"], bool)
+        ax.plot(fr[~st], o[~st], "o", mfc="none", ms=3, color="0.6", label="new / unstable")
+        ax.plot(fr[st], o[st], "k+", ms=4, label="stable in f, ζ and shape")
+        for m in result.modes:
             ax.axvline(m.frequency_hz, color="r", lw=0.6, ls=":")
+        ax2 = ax.twinx()
+        ax2.semilogy(f, np.sum(np.abs(h) ** 2, axis=0), "C0-", lw=0.7)
+        ax.set_xlim(f[0], f[-1])
         ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("LSCF model order")
+        ax.set_ylabel("model order")
         ax2.set_ylabel("Σ|H|²")
-        ax.set_title("LSCF (sdypy-EMA) poles per model order on the survey grid; "
-                     "identified modes dotted")
+        ax.set_title("stabilisation diagram; selected modes dotted")
+        ax.legend(fontsize=7, loc="upper left")
         fig.tight_layout()
         p = out / "stabilisation.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
         files.append(p)
-    # Markdown
+    nm = len(result.modes)
+    if nm:
+        fig, axes = plt.subplots(1, nm, figsize=(max(3.2 * nm, 5), 3.2), squeeze=False)
+        truth_s = structure.shape_matrix() if structure is not None else None
+        for i, (ax, m) in enumerate(zip(axes[0], result.modes, strict=True)):
+            x = np.arange(len(names))
+            ax.bar(x - 0.18, m.shape, 0.36, label="identified")
+            if truth_s is not None and truth:
+                r = int(np.argmin([abs(t.frequency_hz - m.frequency_hz)
+                                   for t in structure.modes]))
+                t = truth_s[:, r] / np.linalg.norm(truth_s[:, r])
+                t = t * np.sign(np.dot(t, m.shape) or 1.0)
+                ax.bar(x + 0.18, t, 0.36, label="model truth")
+                ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz (MAC {truth[i]['mac']:.3f})",
+                             fontsize=8)
+            else:
+                ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz", fontsize=8)
+            ax.set_xticks(x, names, fontsize=6, rotation=90)
+            ax.axhline(0, color="k", lw=0.6)
+        axes[0][0].legend(fontsize=6)
+        fig.tight_layout()
+        p = out / "mode-shapes.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        files.append(p)
     rows = mode_rows(result, truth)
-    md = [f"# Automatic modal test: {structure.name}", "",
-          f"{len(result['survey'].freqs)} stepped-sine FRF points, {len(rows)} modes found "
-          f"without being told where they are; {result['simulated_s']:.0f} s of test simulated "
-          f"in {result['wall_s']:.1f} s.", "",
-          "| mode | f [Hz] | ζ [%] | ζ half-power [%] | LSCF f [Hz] | LSCF ζ [%] | "
-          "dwell phase [°] | refined f [Hz] | true mode | Δf [%] | Δζ [%] | MAC |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    md = [f"# Automatic modal test: {structure.name if structure else result.structure}", "",
+          f"{len(f)} FRF points ({result.settings.survey} survey), {len(rows)} modes found "
+          f"without being told where they are; {result.simulated_s:.0f} s of test "
+          f"({result.simulated_s / 60:.1f} min) simulated in {result.wall_s:.1f} s.", "",
+          "| stage | rig time [s] | points |", "|---|---|---|"]
+    md += [f"| {s['stage']} | {s['rig_time_s']:.0f} | {s['points']} |" for s in result.stages]
+    md += ["", f"Fit: reduced χ² {result.fit.chi2_reduced:.2f} (1 = the data explained to its "
+           "noise).", ""]
+    unexpl = unexplained_text(result)
+    md += ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
+        ["The fit explains every channel to its noise over the whole range.", ""]
+    md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | "
+           "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | true mode | Δf [%] | Δζ [%] | MAC |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lf, lz = r["lscf_frequency_hz"], r["lscf_damping_pct"]
-        md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['damping_pct']:.3f} | "
-                  f"{r['half_power_damping_pct']:.3f} | "
-                  f"{lf if lf is None else format(lf, '.4f')} | "
-                  f"{lz if lz is None else format(lz, '.3f')} | {r['dwell_phase_deg']:.1f} | "
-                  f"{r['refined_frequency_hz']:.4f} | {r.get('true_mode', '—')} | "
-                  f"{r.get('frequency_error_pct', math.nan):+.3f} | "
-                  f"{r.get('damping_error_pct', math.nan):+.2f} | "
-                  f"{r.get('mac_vs_truth', math.nan):.4f} |")
-    md += ["", "MAC between identified modes:", "",
-           "| | " + " | ".join(str(i + 1) for i in range(len(rows))) + " |",
-           "|---|" + "---|" * len(rows)]
-    for i, line in enumerate(result["mac_matrix"]):
-        md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
-    md += ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, amplitude compensator on):", "",
-           "| mode | f [Hz] | A [mm] | achieved [mm] | MH error [%] | R_c | status |",
-           "|---|---|---|---|---|---|---|"]
-    for d in result["dwell_results"]:
-        md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
-                  f"{d['achieved_amplitude_mm'] or math.nan:.4f} | "
-                  f"{d['main_harmonic_error_pct'] or math.nan:.5f} | "
-                  f"{d['compensation_ratio'] or math.nan:.4f} | {d['status']} |")
-    md += ["", "![FRFs](frf.png)", "", "![fits](fits.png)", "",
-           "![stabilisation](stabilisation.png)", "", "![mode shapes](mode-shapes.png)",
-           "", "Phase resonance: the displacement response at the sensor of largest modal "
-           "constant lags the force by 90° at a mode; the dwell phase is measured there and "
-           "the refined frequency is the single-mode estimate f (1 + ζ (φ + 90°)).  With a "
-           "single exciter, neighbouring modes shift that phase by a few degrees, so the "
-           "identified frequency (from the fit) is the one reported as the result."]
+        md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['frequency_std_hz']:.2g} | "
+                  f"{r['damping_pct']:.3f} | {r['damping_std_pct']:.2g} | {r['confidence']} | "
+                  f"{r['mpc']:.3f} | {_fmt(r['lscf_frequency_hz'], '.4f')} | "
+                  f"{_fmt(r['lscf_damping_pct'], '.3f')} | "
+                  f"{_fmt(r['dwell_phase_deg'], '.1f')} | {r.get('true_mode', '—')} | "
+                  f"{_fmt(r.get('frequency_error_pct'), '+.3f')} | "
+                  f"{_fmt(r.get('damping_error_pct'), '+.2f')} | "
+                  f"{_fmt(r.get('mac_vs_truth'), '.4f')} |")
+    if rows:
+        md += ["", "MAC between identified modes:", "",
+               "| | " + " | ".join(str(i + 1) for i in range(len(rows))) + " |",
+               "|---|" + "---|" * len(rows)]
+        for i, line in enumerate(result.mac_matrix):
+            md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
+    if result.dwell_results:
+        md += ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, amplitude compensator "
+               "on):", "", "| mode | f [Hz] | A [mm] | achieved [mm] | MH error [%] | R_c | "
+               "status |", "|---|---|---|---|---|---|---|"]
+        for d in result.dwell_results:
+            md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
+                      f"{_fmt(d['achieved_amplitude_mm'], '.4f')} | "
+                      f"{_fmt(d['main_harmonic_error_pct'], '.5f')} | "
+                      f"{_fmt(d['compensation_ratio'], '.4f')} | {d['status']} |")
+    md += ["", "![FRFs](frf.png)", "", "![stabilisation](stabilisation.png)", "",
+           "![mode shapes](mode-shapes.png)", "",
+           "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable over "
+           "many model orders and its σ are small, 'low' when it rests on few orders or its "
+           "residues are barely significant.  Phase resonance: at a mode the displacement at "
+           "the sensor of largest modal constant lags the force by 90°; with one exciter, "
+           "neighbouring modes shift that by a few degrees, so the fitted frequency is the "
+           "result."]
     p = out / "report.md"
     p.write_text("\n".join(md) + "\n")
     files.append(p)
-    p = out / "dwell-plan.txt"
-    p.write_text(result["plan_text"])
-    files.append(p)
+    if result.plan_text:
+        p = out / "dwell-plan.txt"
+        p.write_text(result.plan_text)
+        files.append(p)
     return files

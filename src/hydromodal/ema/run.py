@@ -16,7 +16,7 @@
    the bands and sensors the fit does not explain.
 3. **Refinement** — where a mode's half-power band holds fewer than three points, or the
    fit leaves response unexplained, stepped-sine points are measured there, each settled
-   for three time constants ``1 / (zeta omega)`` of the modes near it, and the
+   for eight time constants ``1 / (zeta omega)`` of the modes near it, and the
    identification runs again (at most ``max_refinements`` times).  What stays
    unexplained is reported, never dropped.
 4. **Tuned-sinusoidal dwells** (optional) — a modal-analysis plan (the ``*.txt`` format)
@@ -129,12 +129,13 @@ def _stage(survey: Survey, name: str, ctl, t0: float, n0: int, wall0: float) -> 
                           "wall_s": time.perf_counter() - wall0})
 
 
-def settle_rule(modes: list[FitMode], n_tau: float = 3.0, floor_s: float = 1.0):
+def settle_rule(modes: list[FitMode], n_tau: float = 8.0, floor_s: float = 1.0):
     """Settle time at ``f``: ``n_tau`` time constants of the modes near it.
 
     Each mode contributes ``n_tau tau_r`` weighted by a Lorentzian of its half-power
     bandwidth (1 on the resonance, 1/5 two half-bandwidths away), so points far from
-    every mode settle for ``floor_s`` only.
+    every mode settle for ``floor_s`` only.  Eight time constants leave e^-8 = 3e-4 of
+    the step's transient: below the noise of a point at 70 dB SNR.
     """
     poles = [(m.frequency_hz, max(m.damping_ratio, 1e-4)) for m in modes]
 
@@ -151,11 +152,16 @@ def settle_rule(modes: list[FitMode], n_tau: float = 3.0, floor_s: float = 1.0):
 
 def plan_refinement(fit: ModalFit, freqs: np.ndarray, f_lo: float, f_hi: float
                     ) -> list[float]:
-    """Frequencies to measure next: thin half-power bands and unexplained regions."""
+    """Frequencies to measure next: modes the data pins down loosely (a 1-sigma damping
+    above 2 % of itself or frequency above 0.02 %, from the fit's covariance), and the
+    regions the fit leaves unexplained.  A mode the fit pins down needs no more points,
+    however few it has in its half-power band."""
     targets: list[float] = []
     for m in fit.modes:
         b = m.damping_ratio * m.frequency_hz  # half of the half-power bandwidth
-        if np.sum(np.abs(freqs - m.frequency_hz) <= b) < 3:
+        uncertain = not (m.damping_std <= 0.02 * m.damping_ratio
+                         and m.frequency_std_hz <= 2e-4 * m.frequency_hz)
+        if uncertain:
             targets += [m.frequency_hz + b * k for k in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)]
     for u in fit.unexplained:
         lo, hi = float(u.f_lo_hz), float(u.f_hi_hz)
@@ -204,7 +210,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     names = structure.sensor_names
     ns = len(names)
     say = progress or (lambda *a: None)
-    on_data = survey_recorder.append if survey_recorder is not None else None
+    on_data = None
+    if survey_recorder is not None:  # every block of the test, from the first on
+        ctl.add_listener(survey_recorder.append)
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)

@@ -10,7 +10,9 @@ nearest mode — instead of one rule for the whole range.
 The FRF of a point is sensor acceleration / load-cell force by sine correlation over the
 window (``analysis.frf.fourier_coefficient``); its noise is the standard deviation of
 that coefficient from the window's own residual (the samples left after removing the
-fitted sinusoid and mean): ``sigma_c = sqrt(2 var_res / N)``.
+fitted sinusoid and mean): ``sigma_c = sqrt(2 var_res / N)``, combined with the change
+between the last two windows (the transient that is left, which the residual cannot
+see).
 """
 
 from __future__ import annotations
@@ -143,6 +145,10 @@ def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[
                 if rel < tol or within_noise or elapsed >= max_settle_s:
                     break
             prev = h
+        # what is left of the transient is part of the point's uncertainty: the change
+        # between the last two windows adds to the noise of the window's residual
+        if prev is not None:
+            noise = np.sqrt(noise**2 + np.abs(h - prev) ** 2)
         survey.add(f, h, noise, fa, rel, elapsed, source)
         if progress:
             progress(n + 1, len(freqs), f)

@@ -1,0 +1,227 @@
+"""``hydromodal ema run | identify``: the automatic EMA of a structure and its re-analysis.
+
+Heavy modules (numba, scipy, h5py, matplotlib) are imported inside the commands, so
+building the parser stays cheap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from hydromodal.errors import InputError
+
+
+def _range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--range {text!r}: use START:STOP in Hz, e.g. 1:10") from None
+    if not (0 < lo < hi) or hi != hi or lo != lo:
+        raise InputError(f"--range {text!r}: need 0 < START < STOP (Hz)")
+    return lo, hi
+
+
+def add_parser(sub, number) -> None:
+    """Register ``ema run`` and ``ema identify`` on the top-level subparsers."""
+    em = sub.add_parser("ema", help="automatic modal test of a simulated structure")
+    esub = em.add_subparsers(dest="ema_cmd", required=True)
+    er = esub.add_parser("run", help="survey, identify, refine, tuned dwells, report")
+    er.add_argument("--structure", metavar="F.toml", help="default: the shipped footbridge")
+    er.add_argument("--range", default="1:10", metavar="START:STOP")
+    er.add_argument("--survey", choices=("auto", "multisine", "stepped"), default="auto",
+                    help="auto: broadband multisine, then stepped-sine points where the "
+                         "fit asks for them (default)")
+    er.add_argument("--line-spacing", type=number(0.001, 0.5), default=0.02, metavar="HZ",
+                    help="multisine line spacing (the period is 2 / spacing)")
+    er.add_argument("--step", type=number(0.001, 0.2), default=0.01, metavar="REL",
+                    help="stepped survey: relative step of its geometric grid")
+    er.add_argument("--max-response", type=number(0.01, 100), default=2.0, metavar="M/S2",
+                    help="structure response kept below this in zooms and dwells")
+    er.add_argument("--no-dwell", action="store_true", help="skip the tuned dwells")
+    er.add_argument("--config", metavar="F", help="rig configuration (default: 450kg preset)")
+    er.add_argument("--out", default="ema", metavar="DIR")
+    er.add_argument("--overwrite", action="store_true",
+                    help="replace the results of an earlier run in --out")
+    er.add_argument("--quiet", action="store_true")
+    er.add_argument("--json", action="store_true")
+    er.set_defaults(func=cmd_ema_run)
+    ei = esub.add_parser("identify", help="identify again from a run's recorded survey")
+    ei.add_argument("run", metavar="RUN", help="the --out folder of `ema run` (or its ema.h5)")
+    ei.add_argument("--range", metavar="START:STOP", help="default: the run's range")
+    ei.add_argument("--max-modes", type=int, metavar="N")
+    ei.add_argument("--out", metavar="DIR", help="write report and UFF files here")
+    ei.add_argument("--json", action="store_true")
+    ei.set_defaults(func=cmd_ema_identify)
+
+
+def _emit(obj, as_json: bool, text: str) -> None:
+    from hydromodal.cli import _emit as emit
+
+    emit(obj, as_json, text)
+
+
+def _mode_lines(rows: list[dict], truth: bool) -> list[str]:
+    head = f"{'mode':>4} {'f [Hz]':>9} {'±σ':>8} {'ζ [%]':>7} {'±σ':>6} {'conf':>6}"
+    if truth:
+        head += f" {'Δf [%]':>8} {'Δζ [%]':>7} {'MAC':>7}"
+    lines = [head]
+    for r in rows:
+        s = (f"{r['mode']:4d} {r['frequency_hz']:9.4f} {r['frequency_std_hz']:8.2g} "
+             f"{r['damping_pct']:7.3f} {r['damping_std_pct']:6.2g} {r['confidence']:>6}")
+        if truth:
+            s += (f" {r['frequency_error_pct']:+8.3f} {r['damping_error_pct']:+7.2f} "
+                  f"{r['mac_vs_truth']:7.4f}")
+        lines.append(s)
+    return lines
+
+
+def _check_out(out: Path, overwrite: bool, names: tuple[str, ...]) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    taken = [n for n in names if (out / n).exists()]
+    if taken and not overwrite:
+        raise InputError(f"--out {out}: holds an earlier run ({taken[0]}); give another "
+                         "folder or --overwrite")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    probe = out / ".hydromodal-write-test"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out}: not writable ({exc.strerror})") from None
+
+
+def cmd_ema_run(args: argparse.Namespace) -> int:
+    """Automatic modal test of a simulated structure: survey, identification, dwells."""
+    from hydromodal.config import load_config
+    from hydromodal.ema.run import EmaSettings
+    from hydromodal.plant.structure import default_structure_path, load_structure, read_text_file
+
+    cfg = load_config(args.config or "450kg")
+    spath = Path(args.structure) if args.structure else default_structure_path()
+    st = load_structure(spath)
+    lo, hi = _range(args.range)
+    if hi > cfg.limits.max_frequency_hz:
+        raise InputError(f"--range: {hi:g} Hz above limits.max_frequency_hz "
+                         f"{cfg.limits.max_frequency_hz:g}")
+    settings = EmaSettings(survey=args.survey, line_spacing_hz=args.line_spacing,
+                           stepped_rel_step=args.step, max_response_m_s2=args.max_response,
+                           dwell=not args.no_dwell)
+    settings.validate()
+    out = Path(args.out)
+    _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
+    # everything is validated: now the heavy part
+    from hydromodal.ema.report import mode_rows, unexplained_text, write_report
+    from hydromodal.ema.run import compare_with_truth, run_ema
+    from hydromodal.ema.store import SurveyStore
+    from hydromodal.ema.uff import write_uff
+    from hydromodal.rig.structure import StructureRig
+    from hydromodal.runtime.recorder import Recorder
+
+    extra = StructureRig(cfg, st).extra_fields
+    for n in ("ema.h5", "dwells.h5"):
+        if (out / n).exists():
+            (out / n).unlink()
+    rec = Recorder(out / "dwells.h5", cfg, "", meta={"command": "ema run",
+                                                    "structure": st.name}, extra_fields=extra)
+    store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
+                        settings=settings, f_range=(lo, hi))
+    t0 = time.perf_counter()
+    last = [0.0]
+
+    def progress(stage, i, n, f):
+        if args.quiet:
+            return
+        now = time.perf_counter()
+        if now - last[0] > 0.5 or i == n:
+            last[0] = now
+            print(f"{now - t0:7.1f}s {stage:12s} {i:4d}/{n:<4d} {f:7.3f} Hz", file=sys.stderr,
+                  flush=True)
+
+    try:
+        result = run_ema(cfg, st, lo, hi, settings, recorder=rec, survey_recorder=store,
+                         progress=progress)
+        store.write_frf(result.survey, st.sensor_names)
+        store.write_fit(result.fit.to_json())
+    except RuntimeError as exc:  # a trip during the survey: what was measured stays on disk
+        print(f"hydromodal: {exc}; the data measured so far is in {out / 'ema.h5'}",
+              file=sys.stderr)
+        return 1
+    finally:
+        rec.close()
+        store.close()
+    truth = compare_with_truth(result, st)
+    f, h, _ = result.survey.arrays()
+    uff = write_uff(out / "ema.uff", st, f, h, result.modes)
+    files = [str(p) for p in write_report(result, st, out, truth)] + [
+        str(out / "ema.h5"), str(out / "dwells.h5"), str(uff)]
+    rows = mode_rows(result, truth)
+    survey_s = sum(s["rig_time_s"] for s in result.stages if s["stage"] != "dwells")
+    lines = [f"EMA of {st.name}: {len(f)} FRF points ({args.survey}), {len(rows)} modes; "
+             f"survey {survey_s:.0f} s, whole test {result.simulated_s:.0f} s of rig time, "
+             f"simulated in {result.wall_s:.1f} s",
+             *_mode_lines(rows, True), *unexplained_text(result),
+             f"report: {out / 'report.md'}"]
+    _emit({"structure": st.name, "survey": args.survey, "modes": rows,
+           "unexplained": result.unexplained, "stages": result.stages,
+           "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
+           "trips": result.trips, "frf_points": len(f), "survey_rig_time_s": survey_s,
+           "simulated_s": result.simulated_s, "wall_s": result.wall_s,
+           "chi2_reduced": result.fit.chi2_reduced, "files": files},
+          args.json, "\n".join(lines))
+    return 1 if result.trips else 0
+
+
+def cmd_ema_identify(args: argparse.Namespace) -> int:
+    """Identify again from the FRFs an ``ema run`` recorded (no rig needed)."""
+    from hydromodal.ema.store import load_frf
+
+    data = load_frf(args.run)
+    lo, hi = _range(args.range) if args.range else data["range_hz"]
+    f = data["frequency_hz"]
+    if not (f.min() <= hi and f.max() >= lo) or ((f >= lo) & (f <= hi)).sum() < 8:
+        raise InputError(f"--range {lo:g}:{hi:g}: fewer than 8 survey points inside "
+                         f"(the survey covers {f.min():g}-{f.max():g} Hz)")
+    if args.max_modes is not None and not 1 <= args.max_modes <= 60:
+        raise InputError("--max-modes must be in [1, 60]")
+    if args.out:
+        _check_out(Path(args.out), True, ())
+    from hydromodal.analysis.modal import identify
+
+    t = time.perf_counter()
+    fit = identify(f, data["h"], noise=data["noise"], f_lo=lo, f_hi=hi,
+                   sensor_names=data["sensor_names"], max_modes=args.max_modes)
+    wall = time.perf_counter() - t
+    rows = [{"mode": i + 1, **m.to_json(), "damping_pct": m.damping_ratio * 100,
+             "damping_std_pct": m.damping_std * 100} for i, m in enumerate(fit.modes)]
+    unexpl = [u.to_json() for u in fit.unexplained]
+    files = []
+    if args.out:
+        from hydromodal.ema.uff import write_uff
+        from hydromodal.plant.structure import load_structure
+
+        out = Path(args.out)
+        tmp = out / "structure.toml"
+        tmp.write_text(data["structure"])
+        st = load_structure(tmp)
+        sel = (f >= lo) & (f <= hi)
+        files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel],
+                                   fit.modes)))
+        (out / "fit.json").write_text(json.dumps(fit.to_json(), indent=1))
+        files.append(str(out / "fit.json"))
+    lines = [f"{data['structure_name']}: {len(rows)} modes in {lo:g}-{hi:g} Hz from "
+             f"{int(((f >= lo) & (f <= hi)).sum())} recorded FRF points ({wall:.1f} s)",
+             *_mode_lines(rows, False)]
+    lines += [f"unexplained response near {u['f_center_hz']:.2f} Hz on "
+              f"{', '.join(u['sensors'])}" for u in unexpl]
+    _emit({"structure": data["structure_name"], "range_hz": [lo, hi], "modes": rows,
+           "unexplained": unexpl, "chi2_reduced": fit.chi2_reduced, "wall_s": wall,
+           "files": files}, args.json, "\n".join(lines))
+    return 0
