@@ -60,14 +60,18 @@ def main() -> None:
     ap.add_argument("--survey", default="auto")
     ap.add_argument("--dwell", action="store_true")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
     jobs = [(a.seed + k, a.survey, a.dwell) for k in range(a.n)]
     t0 = time.perf_counter()
-    if a.jobs > 1:
-        with ProcessPoolExecutor(a.jobs) as ex:
-            res = list(ex.map(one, jobs))
-    else:
-        res = [one(j) for j in jobs]
+    res = []
+    with ProcessPoolExecutor(a.jobs) as ex:
+        for r in ex.map(one, jobs):
+            res.append(r)
+            if a.verbose and "error" not in r:
+                print(f"  {r['name']}: found {r['found']}/{r['det']} spurious {r['spurious']}"
+                      f" rig {r['rig_s']:.0f} s wall {r['wall_s']:.1f} s {r['stages']}",
+                      flush=True)
     ok = [r for r in res if "error" not in r]
     for r in res:
         if "error" in r:
