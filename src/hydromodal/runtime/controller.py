@@ -171,6 +171,8 @@ class Controller:
         self._last_start = 0.0
         self._sim_t0 = 0.0
         self.compensator_on = False
+        self._pending_open: str | None = None
+        self._then_manifold_off = False
         self.analysis = "free"
         self.last_block: np.ndarray | None = None
 
@@ -219,6 +221,8 @@ class Controller:
             "compensator_on": self.compensator_on,
             "analysis": self.analysis,
             "running": self.running,
+            "moving": self.moving,
+            "opening": self.opening,
             "reference_m": float(cs[L.S_REF]),
             "feedback_m": float(cs[L.S_FB]),
             "error_m": float(cs[L.S_ERR]),
@@ -250,14 +254,64 @@ class Controller:
         """CONFIGURE -> CONTROL; restores the default PID gains (§2.4.2)."""
         if self.tripped:
             raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE first")
+        if self._pending_open == "configure":
+            self._pending_open = None
+            self._event("state", "CONFIGURE request withdrawn: staying in CONTROL")
+            return
         c = self.cfg.controller
         set_gains(self.cp, c.kp, c.ti_s, c.td_s)
         self.cp[L.C_MODE] = 1.0
+        self.cp[L.C_GEN_RUN] = 0.0  # entering CONTROL never starts a signal
         self._event("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
                     f"Td {c.td_s:g} s)")
 
+    @property
+    def moving(self) -> bool:
+        """The generator is producing motion: a signal (or its fade) or an offset ramp."""
+        return self.running or bool(self.cs[L.S_LOOP_CLOSED] > 0.5 and self.cs[L.S_OFF_TAU] < 1.0)
+
+    @property
+    def opening(self) -> str | None:
+        """``"valve"`` or ``"configure"`` while the loop waits for a fade-out to open."""
+        return self._pending_open
+
+    def _defer_open(self, action: str, what: str) -> bool:
+        """If the piston moves, fade out first and open the loop when at rest (True)."""
+        if not (self.moving and self.cs[L.S_MODE] > 0.5 and not self.tripped):
+            return False
+        self.cp[L.C_GEN_RUN] = 0.0
+        self._pending_open = action
+        self._event("state", f"{what} requested while moving: the signal fades out first, "
+                    "the loop opens when the piston is at rest")
+        return True
+
+    def _apply_pending_open(self) -> None:
+        action = self._pending_open
+        if action is None:
+            return
+        if self.tripped:
+            self._pending_open = None
+            return
+        if self.moving:
+            return
+        self._pending_open = None
+        if action == "configure":
+            self._open_configure()
+        else:
+            self._open_valve()
+
     def enter_configure(self) -> None:
-        """CONTROL -> CONFIGURE: command to zero, manifold closed."""
+        """CONTROL -> CONFIGURE: command to zero, manifold closed.
+
+        While the piston moves the signal fades out first; the loop opens (and CONFIGURE
+        is entered) once it has ended — never a step of the command while moving.
+        """
+        if self._defer_open("configure", "CONFIGURE"):
+            return
+        self._open_configure()
+
+    def _open_configure(self) -> None:
+        self._pending_open = None
         self.cp[L.C_MODE] = 0.0
         self.cp[L.C_GEN_RUN] = 0.0
         self.cp[L.C_VALVE_ON] = 0.0
@@ -268,19 +322,75 @@ class Controller:
         if self.cp[L.C_MODE] < 0.5:
             raise InputError(f"{what} needs the CONTROL state")
 
+    def why_cannot_move(self) -> str | None:
+        """Why a signal may not start now (``None``: the loop is closed and can move)."""
+        if self.tripped:
+            return f"trip '{self.tripped}' is latched: reset it in CONFIGURE first"
+        if self.cp[L.C_ESTOP] > 0.5:
+            return "the emergency stop is pressed: reset it in CONFIGURE first"
+        if self.cp[L.C_MODE] < 0.5:
+            return "select CONTROL first, then switch the manifold and the servovalve ON"
+        if self._pending_open is not None:
+            return "the loop is being opened (a fade-out is in progress)"
+        if self.cp[L.C_MANIFOLD_ON] < 0.5:
+            return "the manifold is OFF: switch the manifold ON, then the servovalve"
+        if self.cp[L.C_VALVE_ON] < 0.5:
+            return "the servovalve is OFF: switch it ON first"
+        return None
+
     def set_valve(self, on: bool) -> None:
-        """Servovalve switch (Fig. A-VI.4 item 1): OFF sends 0 V."""
+        """Servovalve switch (Fig. A-VI.4 item 1): OFF sends 0 V.
+
+        Switching it ON never starts motion (the loop closes holding the measured
+        position) and needs the manifold open; OFF while moving fades out first.
+        """
         if on:
             self._require_control("servovalve ON")
-        self.cp[L.C_VALVE_ON] = 1.0 if on else 0.0
-        self._event("valve", "servovalve ON" if on else "servovalve OFF")
+            if self.tripped:
+                raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE "
+                                 "first")
+            if self.cp[L.C_MANIFOLD_ON] < 0.5:
+                raise InputError("open the manifold first (Manifold ON), then switch the "
+                                 "servovalve ON")
+            if self._pending_open == "valve":
+                self._pending_open = None
+                self._event("valve", "servovalve OFF request withdrawn: the valve stays ON")
+                return
+            if not self.running:
+                self.cp[L.C_GEN_RUN] = 0.0  # a stale Start never starts motion
+            self.cp[L.C_VALVE_ON] = 1.0
+            self._event("valve", "servovalve ON")
+            return
+        if self.cp[L.C_VALVE_ON] > 0.5 and self._defer_open("valve", "servovalve OFF"):
+            return
+        self._open_valve()
+
+    def _open_valve(self) -> None:
+        self._pending_open = None
+        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp[L.C_VALVE_ON] = 0.0
+        self._event("valve", "servovalve OFF")
 
     def set_manifold(self, on: bool) -> None:
-        """Manifold switch (Fig. A-VI.4 item 2)."""
+        """Manifold switch (Fig. A-VI.4 item 2).
+
+        ON never starts motion.  OFF with the servovalve ON opens the loop too (a closed
+        loop cannot hold with the oil cut off): while moving, after a fade-out.
+        """
         if on:
             self._require_control("manifold ON")
-        self.cp[L.C_MANIFOLD_ON] = 1.0 if on else 0.0
-        self._event("manifold", "manifold ON" if on else "manifold OFF")
+            if not self.running:
+                self.cp[L.C_GEN_RUN] = 0.0
+            self.cp[L.C_MANIFOLD_ON] = 1.0
+            self._event("manifold", "manifold ON")
+            return
+        if self.cp[L.C_VALVE_ON] > 0.5 and self.cp[L.C_MODE] > 0.5:
+            if self._defer_open("valve", "manifold OFF (servovalve OFF first)"):
+                self._then_manifold_off = True
+                return
+            self._open_valve()
+        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self._event("manifold", "manifold OFF")
 
     def set_compensator(self, on: bool) -> None:
         """Amplitude compensator switch (item 3)."""
@@ -299,6 +409,8 @@ class Controller:
 
     def reset(self) -> None:
         """Release the E-stop and clear a latched trip (only in CONFIGURE)."""
+        self._pending_open = None
+        self._then_manifold_off = False
         self.cp[L.C_ESTOP] = 0.0
         self.cp[L.C_MODE] = 0.0
         self.cp[L.C_GEN_RUN] = 0.0
@@ -339,7 +451,9 @@ class Controller:
 
     def start_signal(self) -> None:
         """Start the generator (sine fades in; a step is applied now)."""
-        self._require_control("starting a signal")
+        why = self.why_cannot_move()
+        if why is not None:
+            raise InputError(f"start refused: {why}")
         self.cp[L.C_GEN_T0] = self.time_s
         self.cp[L.C_GEN_RUN] = 1.0
         self._event("signal", "signal started")
@@ -350,10 +464,10 @@ class Controller:
         self._event("signal", "signal stop requested")
 
     def start_motion(self) -> None:
-        """CONTROL, servovalve ON, manifold ON — the usual start sequence."""
+        """CONTROL, manifold ON, servovalve ON — the usual start sequence (no motion yet)."""
         self.enter_control()
-        self.set_valve(True)
         self.set_manifold(True)
+        self.set_valve(True)
 
     def shutdown(self) -> None:
         """Stop the signal, wait for it to end, go to CONFIGURE, leave the rig safe."""
@@ -361,6 +475,10 @@ class Controller:
             self.stop_signal()
             self.run_until(lambda c: not c.running, timeout_s=60.0)
         self.enter_configure()
+        if self.opening is not None:
+            self.run_until(lambda c: c.opening is None, timeout_s=60.0)
+            if self.opening is not None:  # never at rest: open regardless when leaving
+                self._open_configure()
         self.advance(0.1)
         if not isinstance(self.rig, SimulatedRig):
             self.rig.safe_state()
@@ -417,6 +535,13 @@ class Controller:
         if len(tm.block_wall_s) > 20000:
             del tm.block_wall_s[:10000]
         self._check_trip()
+        if self._pending_open is not None:
+            self._apply_pending_open()
+            if self._pending_open is None and self._then_manifold_off:
+                self._then_manifold_off = False
+                if not self.tripped:
+                    self.cp[L.C_MANIFOLD_ON] = 0.0
+                    self._event("manifold", "manifold OFF")
         self.last_block = block
         if self._capture is not None:
             self._capture.append(block)

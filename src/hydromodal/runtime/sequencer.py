@@ -29,7 +29,7 @@ class ModeResult:
     index: int
     frequency_hz: float
     amplitude_m: float  #: target
-    status: str  #: ok | timeout | tripped | not-run
+    status: str  #: ok | timeout | aborted | tripped | not-run
     achieved_amplitude_m: float = math.nan
     main_harmonic_error_pct: float = math.nan
     static_error_pct: float = math.nan
@@ -128,7 +128,19 @@ class Sequencer:
                 self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
                                         "not-run"))
                 continue
-            self._finish(self._run_mode(mode))
+            try:
+                r = self._run_mode(mode)
+            except KeyboardInterrupt:
+                # Ctrl-C inside a mode: it is on file as interrupted, never as "ok"
+                self.abort_requested = True
+                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                                        "tripped" if ctl.tripped else "aborted"))
+                for rest in plan.modes[mode.index:]:
+                    self._finish(ModeResult(rest.index, rest.frequency_hz, rest.amplitude_m,
+                                            "not-run"))
+                ctl.analysis = "free"
+                raise
+            self._finish(r)
         ctl.analysis = "free"
         return self.results
 
@@ -151,29 +163,32 @@ class Sequencer:
         self.progress(mode.index, self.n_modes, "fade-in", info)
         ctl.start_signal()
         fade_s = ctl.cp[L.C_FADE_CYCLES] / f
-        ctl.run_until(lambda c: c.cs[L.S_FADE] == 0.0 and c.cs[L.S_ENV] >= 1.0,
-                      timeout_s=fade_s + 1.0)
-        self.progress(mode.index, self.n_modes, "settle", info)
-        ctl.advance(max(sq.settle_cycles / f, sq.settle_min_s))
-        if self.compensate and not ctl.tripped:
+        ctl.run_until(lambda c: (c.cs[L.S_FADE] == 0.0 and c.cs[L.S_ENV] >= 1.0)
+                      or self._stopped(), timeout_s=fade_s + 1.0)
+        if not self._stopped():
+            self.progress(mode.index, self.n_modes, "settle", info)
+            ctl.run_until(lambda c: self._stopped(),
+                          timeout_s=max(sq.settle_cycles / f, sq.settle_min_s))
+        if self.compensate and not self._stopped():
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
-                lambda c: c.cs[L.S_COMP_CONVERGED] > 0.5 or self.abort_requested,
+                lambda c: c.cs[L.S_COMP_CONVERGED] > 0.5 or self._stopped(),
                 timeout_s=sq.compensate_timeout_s)
-            if not ok and not ctl.tripped:
+            if not ok and not self._stopped():
                 res.status = "timeout"
                 ctl._event("compensator", f"mode {mode.index}: compensator did not converge "
                            f"in {sq.compensate_timeout_s:g} s (R_c {ctl.cs[L.S_RC]:.4f}, "
                            f"error {ctl.cs[L.S_COMP_ERR] * 100:.4f} %)")
-        if not ctl.tripped:
+        if not self._stopped():
             cycles = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
             res.dwell_start_s = ctl.time_s
             ctl.start_capture()
-            ctl.advance(cycles / f + 2 * ctl.block_ticks * ctl.dt)
+            ctl.run_until(lambda c: self._stopped(),
+                          timeout_s=cycles / f + 2 * ctl.block_ticks * ctl.dt)
             data = ctl.stop_capture()
             res.dwell_end_s = ctl.time_s
-            if not ctl.tripped:
+            if not self._stopped():
                 self._analyse(res, data, mode, cycles)
                 if self.on_dwell is not None:
                     self.on_dwell(mode, data)
@@ -183,12 +198,21 @@ class Sequencer:
             res.status = "tripped"
             ctl.advance(sq.post_trip_record_s)
         else:
+            if self.abort_requested:
+                # interrupted (Abort, a lost client, Configure): never reported "ok"
+                res.status = "aborted"
+                ctl._event("modal", f"mode {mode.index} aborted")
             self.progress(mode.index, self.n_modes, "fade-out", info)
             ctl.stop_signal()
             ctl.run_until(lambda c: not c.running, timeout_s=ctl.cp[L.C_FADE_CYCLES] / f + 2.0)
+            if ctl.tripped:
+                res.status = "tripped"
         res.end_s = ctl.time_s
         res.duration_s = res.end_s - res.start_s
         return res
+
+    def _stopped(self) -> bool:
+        return self.abort_requested or self.ctl.tripped is not None
 
     def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
         fs = self.ctl.cfg.controller.rate_hz

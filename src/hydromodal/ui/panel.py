@@ -243,11 +243,15 @@ class Panel:
         ctl = self.ctl
         if cmd == "mode":
             value = _choice(msg, "value", ("control", "configure"))
+            if value == "configure" and self.sequencer is not None:
+                self.sequencer.abort()  # the mode is reported "aborted", then the loop opens
             self.call(ctl.enter_control if value == "control" else ctl.enter_configure)
         elif cmd == "reset":
             self.call(ctl.reset)
         elif cmd in ("valve", "manifold", "compensator"):
             on = _bool(msg, "on")
+            if cmd != "compensator" and not on and self.sequencer is not None:
+                self.sequencer.abort()
             fn = {"valve": ctl.set_valve, "manifold": ctl.set_manifold,
                   "compensator": ctl.set_compensator}[cmd]
             self.call(lambda: fn(on))
@@ -410,7 +414,9 @@ class Panel:
         periods = list(self.stream_times)
         stream_ms = float(np.mean(np.diff(periods)) * 1e3) if len(periods) > 2 else None
         st.update({
-            "modal_led": self.sequencer is not None,
+            # off as soon as the analysis is interrupted (the fade-out may still run)
+            "modal_led": self.sequencer is not None and not self.sequencer.abort_requested
+            and not ctl.tripped,
             "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
             else None,
             "modal_progress": self.modal_progress,
