@@ -90,6 +90,25 @@ def _faults(args: argparse.Namespace) -> list:
     return [parse_fault(f) for f in (args.fault or [])]
 
 
+def _check_gains(args, cfg: RigConfig) -> None:
+    """Refuse gains the linear model predicts unstable, unless --force-gains."""
+    from hydromodal.runtime.preflight import gain_problem
+
+    c = cfg.controller
+    bad = gain_problem(cfg, c.kp, c.ti_s, c.td_s)
+    if bad and not getattr(args, "force_gains", False):
+        raise InputError(f"{bad}; nothing was run (--force-gains applies them anyway)")
+
+
+def _refuse_late_faults(args, run_s: float) -> None:
+    """A fault scheduled after the (estimated) end of the run would never act: refuse."""
+    late = [(k, t) for k, t, _ in _faults(args) if t > run_s]
+    if late:
+        spec = ", ".join(f"{k}@{t:g}" for k, t in late)
+        raise InputError(f"--fault {spec}: after the end of the run (about {run_s:.1f} s of "
+                         "controller time): it would never act")
+
+
 def _open_run(args, cfg, plan_text: str, meta: dict):
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.recorder import Recorder
@@ -119,6 +138,15 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         from hydromodal.schedule import load_schedule
 
         schedule = load_schedule(args.schedule, cfg)
+    if not args.skip_preflight:
+        from hydromodal.runtime.preflight import plan_problems
+
+        problems = plan_problems(cfg, plan, schedule, compensate=not args.no_compensator,
+                                 model=args.model)
+        if problems:
+            raise InputError(f"{path}: pre-flight check: {len(problems)} mode(s) predicted "
+                             "not to be reached, nothing was run\n  " + "\n  ".join(problems)
+                             + "\n  (--skip-preflight runs it anyway)")
     ctl, rec = _open_run(args, cfg, plan.text, {"command": "modal run", "plan": path})
     progress = Progress(not args.quiet)
     seq = Sequencer(ctl, compensate=not args.no_compensator, progress=progress,
@@ -141,8 +169,10 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         _close_run(ctl, rec)
     wall = time.perf_counter() - w0
     trips = [e for e in ctl.events if e.trip]
+    never = [(k, t) for k, t, *_ in _faults(args) if t > ctl.time_s]
     out = {
         "plan": path,
+        "faults_not_applied": [{"kind": k, "time_s": t} for k, t in never],
         "load_mass_kg": cfg.load.mass_kg,
         "n_modes": len(plan.modes),
         "modes": [r.to_json() for r in results],
@@ -168,6 +198,12 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                      f"{cells[4]:>7} {cells[5]:>6}  {j['status']}")
     for e in trips:
         lines.append(f"TRIP {e.kind} at {e.time_s:.4f} s: {e.message}")
+    for k, t in never:
+        msg = (f"warning: --fault {k}@{t:g} never acted: the run ended at {ctl.time_s:.1f} s "
+               "of controller time")
+        lines.append(msg)
+        if args.json:
+            print(f"hydromodal: {msg}", file=sys.stderr)
     if args.out:
         lines.append(f"recording: {args.out}")
     emit(out, "\n".join(lines))
@@ -180,6 +216,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     from hydromodal.analysis.harmonics import harmonics
     from hydromodal.analysis.step import step_metrics
     from hydromodal.control.params import Signal
+    from hydromodal.limits import sine_problems
     from hydromodal.rig.base import R_RAW, R_TIME
 
     if args.kind == "sine":
@@ -187,6 +224,13 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     else:
         sig = Signal("step", args.amplitude * 1e-3, offset_m=args.offset * 1e-3)
     sig.validate(cfg)
+    if args.kind == "sine":  # the envelope plans are checked against, before motion
+        bad = sine_problems(cfg, sig.frequency_hz, sig.amplitude_m, sig.offset_m)
+        if bad:
+            raise InputError(f"free sine refused, nothing was run: {'; '.join(bad)}")
+    _check_gains(args, cfg)
+    setup = 0.4 + abs(sig.offset_m) / cfg.generator.offset_rate_m_s + 0.2
+    _refuse_late_faults(args, 0.1 + setup + args.duration)
     ctl, rec = _open_run(args, cfg, "", {"command": f"free {args.kind}"})
     w0 = time.perf_counter()
     try:
@@ -261,6 +305,7 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
 
 def add_parsers(sub, number, mass) -> None:
     """Register the runtime commands on the main parser."""
+    from hydromodal.limits import GAIN_RANGES
     from hydromodal.runtime.controller import FAULT_KINDS
 
     def run_opts(p):
@@ -293,6 +338,8 @@ def add_parsers(sub, number, mass) -> None:
     mr.add_argument("--no-compensator", action="store_true")
     mr.add_argument("--schedule", metavar="F.toml", help="gain schedule (hydromodal tune)")
     mr.add_argument("--quiet", action="store_true", help="no progress display")
+    mr.add_argument("--skip-preflight", action="store_true",
+                    help="run even if the pre-flight check predicts modes not reached")
     mr.set_defaults(rt=cmd_modal_run)
 
     fr = sub.add_parser("free", help="free analysis with manual parameters")
@@ -307,9 +354,14 @@ def add_parsers(sub, number, mass) -> None:
         fk.add_argument("--duration", type=number(0, 3600, lo_open=True), default=5.0,
                         metavar="S")
         fk.add_argument("--compensator", action="store_true")
-        fk.add_argument("--kp", type=number(0, 1000), metavar="KP")
-        fk.add_argument("--ti", type=number(0, lo_open=True, allow_inf=True), metavar="S")
-        fk.add_argument("--td", type=number(0, 10), metavar="S")
+        g = GAIN_RANGES
+        fk.add_argument("--kp", type=number(g["kp"].lo, g["kp"].hi, lo_open=g["kp"].lo_open),
+                        metavar="KP")
+        fk.add_argument("--ti", type=number(g["ti_s"].lo, lo_open=True, allow_inf=True),
+                        metavar="S")
+        fk.add_argument("--td", type=number(g["td_s"].lo, g["td_s"].hi), metavar="S")
+        fk.add_argument("--force-gains", action="store_true",
+                        help="apply gains the linear model predicts unstable (it trips)")
         run_opts(fk)
         fk.set_defaults(rt=cmd_free)
 

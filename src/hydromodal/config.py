@@ -394,9 +394,14 @@ class RigConfig:
             f"inside the AI range [{d.ai_min_v:g}, {d.ai_max_v:g}] V",
         )
         need(100.0 <= c.rate_hz <= 100_000.0, "controller", "rate_hz", "[100, 100000] Hz")
-        need(0 <= c.kp <= 1000, "controller", "kp", "[0, 1000]")
-        need(c.ti_s > 0, "controller", "ti_s", "> 0 (inf for no integral action)")
-        need(0 <= c.td_s <= 10, "controller", "td_s", "[0, 10] s")
+        from hydromodal.limits import GAIN_RANGES  # the one table of gain ranges
+
+        for key in ("kp", "ti_s", "td_s"):
+            rng = GAIN_RANGES[key]
+            need(rng.problem(getattr(c, key)) is None, "controller", key,
+                 rng.text() + (" (0 leaves the loop open: nothing would move)"
+                               if key == "kp" else " (inf for no integral action)"
+                               if key == "ti_s" else ""))
         need(1 <= c.derivative_filter_n <= 1000, "controller", "derivative_filter_n", "[1, 1000]")
         need(
             c.derivative_on in ("error", "measurement"),
@@ -423,10 +428,32 @@ class RigConfig:
             need(getattr(sf, name) > 0, "safety", name, "> 0")
         need(sf.following_error_rel >= 0, "safety", "following_error_rel", ">= 0")
         need(sf.acceleration_trip_factor >= 1, "safety", "acceleration_trip_factor", ">= 1")
+        # upper bounds: a threshold too large to ever act is a trip silently switched off
+        for name, hi, why in (
+                ("following_error_abs_m", 0.25 * a.stroke_m, "a quarter of the stroke"),
+                ("following_error_rel", 5.0, ""),
+                ("following_error_time_s", 1.0, ""),
+                ("acceleration_trip_factor", 3.0, ""),
+                ("acceleration_time_s", 0.05, ""),
+                ("valve_saturation_time_s", 5.0, ""),
+                ("pressure_debounce_s", 1.0, ""),
+                ("overrun_limit_s", 1.0, ""),
+                ("heartbeat_timeout_s", 5.0, ""),
+                ("lvdt_stuck_time_s", 1.0, ""),
+                ("lvdt_stuck_current_a", 0.5 * sv.saturation_current_a,
+                 "half of servovalve.saturation_current_a"),
+                ("lvdt_rail_margin_v", 0.1 * (t.output_max_v - t.output_min_v),
+                 "a tenth of the conditioner span")):
+            unit = " s" if name.endswith("_s") else ""
+            need(getattr(sf, name) <= hi, "safety", name,
+                 f"<= {hi:g}{unit}" + (f" ({why})" if why else "")
+                 + ": a larger value switches the trip off")
         lag_max = (N_ACC_RING // 2 - 1) / c.rate_hz
         need(1.0 / c.rate_hz <= sf.acceleration_lag_s <= lag_max, "safety",
              "acceleration_lag_s", f"[{1.0 / c.rate_hz:g}, {lag_max:g}] s")
-        need(0 <= g.fade_cycles <= 100, "generator", "fade_cycles", "[0, 100]")
+        # a sine started or stopped without a fade steps the velocity: an acceleration trip
+        need(1 <= g.fade_cycles <= 100, "generator", "fade_cycles",
+             "[1, 100] (0 starts the sine with a velocity step: a certain acceleration trip)")
         need(g.offset_rate_m_s > 0, "generator", "offset_rate_m_s", "> 0")
         need(0 <= g.gain_transition_s <= 10, "generator", "gain_transition_s", "[0, 10] s")
         need(0 < cm.ratio_min <= 1, "compensator", "ratio_min", "(0, 1]")
@@ -505,6 +532,18 @@ def preset_path(name: str) -> Path | None:
     return None if fname is None else Path(str(files("hydromodal") / "data" / fname))
 
 
+def decode_text(raw: bytes, path: str | Path, what: str) -> str:
+    """UTF-8 text, with or without a BOM ("UTF-8 with BOM" of Excel and Notepad);
+    anything else (UTF-16, Latin-1 ...) is a one-line :class:`ConfigError`."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ConfigError(f"{path}: {what} saved as UTF-16: save it as UTF-8")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: {what} is not UTF-8 text (byte {exc.start}): save it as "
+                          "UTF-8") from None
+
+
 def load_config(path: str | Path | None) -> RigConfig:
     """Read and validate a TOML rig configuration.
 
@@ -519,9 +558,10 @@ def load_config(path: str | Path | None) -> RigConfig:
         return cfg
     p = Path(path)
     try:
-        text = p.read_text()
+        raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read configuration ({exc.strerror})") from None
+    text = decode_text(raw, p, "configuration")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

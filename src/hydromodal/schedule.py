@@ -52,7 +52,9 @@ def load_schedule(path: str | Path, cfg: RigConfig) -> Schedule:
     """Read and validate a schedule; every point's gains within the controller's limits."""
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        from hydromodal.config import decode_text
+
+        data = tomllib.loads(decode_text(p.read_bytes(), p, "gain schedule"))
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read schedule ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
@@ -78,12 +80,12 @@ def load_schedule(path: str | Path, cfg: RigConfig) -> Schedule:
         if not (math.isfinite(f) and 0 < f <= cfg.limits.max_frequency_hz):
             raise ConfigError(f"{where}: frequency_hz {f:g} outside (0, "
                               f"{cfg.limits.max_frequency_hz:g}] Hz")
-        if not (math.isfinite(kp) and 0 <= kp <= 1000):
-            raise ConfigError(f"{where}: kp {kp:g} outside [0, 1000]")
-        if not (ti > 0) or math.isnan(ti):
-            raise ConfigError(f"{where}: ti_s {ti:g} must be > 0 (inf for none)")
-        if not (math.isfinite(td) and 0 <= td <= 10):
-            raise ConfigError(f"{where}: td_s {td:g} outside [0, 10] s")
+        from hydromodal.limits import GAIN_RANGES
+
+        for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
+            bad = GAIN_RANGES[key].problem(v)
+            if bad:
+                raise ConfigError(f"{where}: {key}: {bad}")
         out.append({"frequency_hz": f, "kp": kp, "ti_s": ti, "td_s": td})
     meta = {k: v for k, v in data.items() if k != "point"}
     return Schedule(out, meta)

@@ -421,15 +421,11 @@ class Controller:
 
     def validate_gains(self, kp: float, ti: float, td: float) -> None:
         """Refuse gains outside the configuration's limits (named)."""
-        for name, v, lo, hi, inf_ok in (("Kp", kp, 0.0, 1000.0, False),
-                                        ("Ti", ti, 1e-4, math.inf, True),
-                                        ("Td", td, 0.0, 10.0, False)):
-            if not isinstance(v, int | float) or math.isnan(v):
-                raise InputError(f"{name} = {v!r} is not a number")
-            if math.isinf(v) and not inf_ok:
-                raise InputError(f"{name} must be finite")
-            if not (lo <= v <= hi):
-                raise InputError(f"{name} = {v:g} outside [{lo:g}, {hi:g}]")
+        from hydromodal.limits import gain_range_problem
+
+        bad = gain_range_problem(kp, ti, td)
+        if bad:
+            raise InputError(bad)
 
     def set_gains(self, kp: float, ti: float, td: float) -> None:
         """New PID gains; applied bumplessly while moving."""

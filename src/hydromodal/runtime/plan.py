@@ -15,6 +15,7 @@ from pathlib import Path
 from hydromodal.analysis.envelope import SQRT3
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
+from hydromodal.limits import sine_problems
 
 MAX_PLAN_BYTES = 1_000_000
 MAX_MODES = 1000
@@ -84,22 +85,12 @@ class PlanError(InputError):
         super().__init__(f"{source}: {len(problems)} problem(s), nothing was run\n  {shown}{more}")
 
 
-def _limits(cfg: RigConfig) -> dict[str, float]:
-    return {
-        "f_max": cfg.limits.max_frequency_hz,
-        "a_max": cfg.usable_half_stroke_m,
-        "acc_max": cfg.limits.max_acceleration_m_s2,
-        "acc_tol": cfg.limits.acceleration_tolerance,
-        "v_crit": cfg.critical_speed_m_s,
-    }
-
-
 def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
     """Parse and validate plan text; raise :class:`PlanError` listing every problem."""
     problems: list[PlanProblem] = []
+    text = text.removeprefix("\ufeff")  # "UTF-8 with BOM" (Excel, Notepad)
     if len(text.encode("utf-8", "replace")) > MAX_PLAN_BYTES:
         raise PlanError(source, [PlanProblem(0, f"file larger than {MAX_PLAN_BYTES} bytes")])
-    lim = _limits(cfg)
     modes: list[Mode] = []
     for ln, raw in enumerate(text.splitlines(), 1):
         body = raw.split("#", 1)[0].strip()
@@ -129,25 +120,8 @@ def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
             continue
         a = a_mm * 1e-3
         mode = Mode(len(modes) + 1, ln, f, a)
-        if f > lim["f_max"]:
-            problems.append(PlanProblem(ln, f"frequency {f:g} Hz above the configured maximum "
-                                            f"{lim['f_max']:g} Hz (limits.max_frequency_hz)"))
-        if a > lim["a_max"] + 1e-12:
-            problems.append(PlanProblem(
-                ln, f"amplitude {a_mm:g} mm above the usable half stroke "
-                    f"{lim['a_max'] * 1e3:g} mm (stroke {cfg.actuator.stroke_m * 1e3:g} mm / 2 "
-                    "minus the soft-limit and reference margins)"))
-        if mode.acceleration_m_s2 > lim["acc_max"] * (1 + lim["acc_tol"]):
-            amax_a = lim["acc_max"] / (2 * math.pi * f) ** 2
-            problems.append(PlanProblem(
-                ln, f"acceleration w^2 A = {mode.acceleration_m_s2:.3f} m/s^2 above the maximum "
-                    f"{lim['acc_max']:g} m/s^2 (limits.max_acceleration_m_s2); at {f:g} Hz the "
-                    f"amplitude may be at most {amax_a * 1e3:.3f} mm"))
-        if mode.spc_m_s >= lim["v_crit"]:
-            problems.append(PlanProblem(
-                ln, f"critical speed sqrt(3) w A = {mode.spc_m_s * 1e3:.1f} mm/s at or above the "
-                    f"rig's {lim['v_crit'] * 1e3:.1f} mm/s (Qr / (A sqrt 3), eq. 1.20 at "
-                    "Pl = 2Ps/3)"))
+        for msg in sine_problems(cfg, f, a):
+            problems.append(PlanProblem(ln, msg))
         modes.append(mode)
     if not modes and not problems:
         problems.append(PlanProblem(0, "the plan holds no mode (empty or only comments)"))
@@ -166,9 +140,10 @@ def load_plan(path: str | Path, cfg: RigConfig) -> Plan:
         if size > MAX_PLAN_BYTES:
             raise PlanError(str(p), [PlanProblem(0, f"file of {size} bytes is larger than "
                                                     f"{MAX_PLAN_BYTES} bytes")])
-        text = p.read_bytes().decode("utf-8")
+        text = p.read_bytes().decode("utf-8-sig")  # Excel/Notepad write a BOM
     except UnicodeDecodeError:
-        raise PlanError(str(p), [PlanProblem(0, "not a UTF-8 text file")]) from None
+        raise PlanError(str(p), [PlanProblem(
+            0, "not a UTF-8 text file (save it as UTF-8; UTF-16 is not read)")]) from None
     except OSError as exc:
         raise InputError(f"{p}: cannot read plan ({exc.strerror})") from None
     return parse_plan(text, cfg, str(p))

@@ -276,6 +276,12 @@ class Panel:
             freq = _num(msg, "frequency_hz", 0, 1000, default=0.0) if kind == "sine" else 0.0
             sig = Signal(kind, amp, freq, off)
             sig.validate(self.cfg)
+            if kind == "sine":  # the envelope plans are checked against
+                from hydromodal.limits import sine_problems
+
+                bad = sine_problems(self.cfg, freq, amp, off)
+                if bad:
+                    raise InputError("; ".join(bad))
             self.call(lambda: ctl.set_signal(sig))
         elif cmd == "start":
             if ctl.analysis == "modal":
@@ -284,9 +290,21 @@ class Panel:
         elif cmd == "stop":
             self.call(ctl.stop_signal)
         elif cmd == "gains":
-            kp = _num(msg, "kp", 0, 1000)
-            ti = _num(msg, "ti_s", 1e-4, math.inf, allow_inf=True)
-            td = _num(msg, "td_s", 0, 10)
+            kp = _num(msg, "kp", -math.inf, math.inf)
+            ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
+            td = _num(msg, "td_s", -math.inf, math.inf)
+            from hydromodal.limits import GAIN_RANGES  # the one table of gain ranges
+
+            for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
+                bad = GAIN_RANGES[key].problem(v)
+                if bad:
+                    raise InputError(f"{key}: {bad}")
+            if msg.get("confirm") is not True:
+                from hydromodal.runtime.preflight import gain_problem
+
+                bad = gain_problem(self.cfg, kp, ti, td)
+                if bad:
+                    raise InputError(bad + " (send confirm: true to apply them anyway)")
             self.call(lambda: ctl.set_gains(kp, ti, td))
         elif cmd == "stream_rate":
             hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
