@@ -89,10 +89,11 @@ def test_free_sine_and_step(capsys):
     assert code == 0
     d = json.loads(out)
     assert abs(d["main_harmonic_error_pct"]) < 0.05
-    # a step is violent: at the default 5 m/s^2 limit it trips the acceleration check ...
+    # a step is shaped to the limits (issue 11: a bare step always tripped at 5 m/s^2) ...
     code, out, _ = run(capsys, "free", "step", "--amplitude", "5", "--duration", "1", "--json")
-    assert code == 1 and json.loads(out)["trips"][0]["kind"] == "acceleration"
-    # ... a no-load bench test raises the limit (Table 4.1 ran 50 mm steps)
+    d = json.loads(out)
+    assert code == 0 and d["trips"] == [] and abs(d["steady_state_error_pct"]) < 0.1
+    # ... a no-load bench test raises the limit (Table 4.1 ran 50 mm steps): a faster step
     code, out, _ = run(capsys, "free", "step", "--amplitude", "5", "--duration", "1",
                        "--max-accel", "200", "--json")
     d = json.loads(out)

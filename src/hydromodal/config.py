@@ -156,6 +156,9 @@ class Safety:
     #: trip at this factor times limits.max_acceleration_m_s2
     acceleration_trip_factor: float = 1.25
     acceleration_lag_s: float = 0.005
+    #: not in thesis: 4th-order Butterworth low-pass of the position the acceleration is
+    #: estimated from, so LVDT noise cannot trip it (docs/safety.md); 0 = none
+    acceleration_filter_hz: float = 25.0
     #: the estimate must stay beyond the trip level this long (a glitch is not motion)
     acceleration_time_s: float = 0.002
     valve_saturation_time_s: float = 0.25
@@ -448,6 +451,9 @@ class RigConfig:
             need(getattr(sf, name) <= hi, "safety", name,
                  f"<= {hi:g}{unit}" + (f" ({why})" if why else "")
                  + ": a larger value switches the trip off")
+        need(sf.acceleration_filter_hz == 0 or
+             1.0 <= sf.acceleration_filter_hz <= 0.2 * c.rate_hz, "safety",
+             "acceleration_filter_hz", f"0 (off) or [1, {0.2 * c.rate_hz:g}] Hz")
         lag_max = (N_ACC_RING // 2 - 1) / c.rate_hz
         need(1.0 / c.rate_hz <= sf.acceleration_lag_s <= lag_max, "safety",
              "acceleration_lag_s", f"[{1.0 / c.rate_hz:g}, {lag_max:g}] s")

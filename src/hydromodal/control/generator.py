@@ -7,7 +7,10 @@
   velocity and acceleration are continuous at start and stop.
 * Amplitude changes (the user's or the compensator's R_c) ramp over one cycle, offset
   changes at ``C_OFFSET_RATE`` (at least 0.1 s), both with the same smoothstep.
-* Step: offset + amplitude from ``C_GEN_T0`` on while the signal runs (a step is a step).
+* Step: offset + amplitude from ``C_GEN_T0`` on while the signal runs.  With
+  ``C_STEP_RISE`` > 0 (the runtime) it rises and, on stop, falls along the quintic
+  smoothstep over that time, chosen so its peak acceleration is the configured maximum;
+  0 (the thesis's simulation runs) is a true step.
 * The reference is clamped to ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the
   stroke.
 """
@@ -29,6 +32,7 @@ from hydromodal.control.layout import (
     C_OFFSET_RATE,
     C_REF_MAX,
     C_REF_MIN,
+    C_STEP_RISE,
     GEN_SINE,
     GEN_STEP,
     S_AMP,
@@ -45,6 +49,10 @@ from hydromodal.control.layout import (
     S_OFF_TO,
     S_PHASE,
     S_RUNNING,
+    S_STEP_FROM,
+    S_STEP_LVL,
+    S_STEP_TAU,
+    S_STEP_TO,
     S_T,
 )
 
@@ -75,6 +83,10 @@ def reset_generator(cs, offset):
     cs[S_OFF_TO] = offset
     cs[S_OFF_TAU] = 1.0
     cs[S_OFF_DUR] = 0.0
+    cs[S_STEP_LVL] = 0.0
+    cs[S_STEP_FROM] = 0.0
+    cs[S_STEP_TO] = 0.0
+    cs[S_STEP_TAU] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -189,9 +201,27 @@ def generate(cs, cp, amplitude):
                 cs[S_FADE] = 0.0
                 cs[S_RUNNING] = 0.0
     elif kind == GEN_STEP:
-        cs[S_RUNNING] = 1.0 if run else 0.0
-        if run and cs[S_T] >= cp[C_GEN_T0] - 0.5 * dt:
-            ref = off + amplitude
+        on = run and cs[S_T] >= cp[C_GEN_T0] - 0.5 * dt
+        rise = cp[C_STEP_RISE]
+        if rise <= 0.0:  # a true step (the thesis's §2.3 runs)
+            cs[S_RUNNING] = 1.0 if run else 0.0
+            if on:
+                ref = off + amplitude
+        else:
+            # shaped to the limits: quintic smoothstep up on start, down on stop
+            target = 1.0 if on else 0.0
+            if target != cs[S_STEP_TO]:
+                cs[S_STEP_FROM] = cs[S_STEP_LVL]
+                cs[S_STEP_TO] = target
+                cs[S_STEP_TAU] = 0.0
+            if cs[S_STEP_TAU] < 1.0:
+                cs[S_STEP_TAU] += dt / rise
+                cs[S_STEP_LVL] = cs[S_STEP_FROM] + (target - cs[S_STEP_FROM]) * smoothstep5(
+                    cs[S_STEP_TAU])
+            else:
+                cs[S_STEP_LVL] = target
+            cs[S_RUNNING] = 1.0 if (run or cs[S_STEP_LVL] > 0.0) else 0.0
+            ref = off + amplitude * cs[S_STEP_LVL]
     if ref > cp[C_REF_MAX]:
         ref = cp[C_REF_MAX]
     elif ref < cp[C_REF_MIN]:

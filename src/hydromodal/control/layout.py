@@ -75,7 +75,9 @@ C_STUCK_I = 62  # ... while |I| exceeds this [A]
 C_RAIL_MARGIN = 63  # [V] reading within this of a rail is a lost signal
 C_ISAT = 64  # servovalve saturation current [A]
 C_ACC_TICKS = 65  # debounce of the acceleration trip
-N_CTRL_PARAMS = 66
+C_AF = 66  # 4th-order low-pass of the acceleration estimate: 2 sections [b0 b1 b2 a1 a2]
+C_STEP_RISE = 76  # rise time of a shaped step [s] (0: a true step, as in the thesis runs)
+N_CTRL_PARAMS = 77
 
 GEN_HOLD, GEN_STEP, GEN_SINE = 0.0, 1.0, 2.0
 
@@ -178,6 +180,11 @@ S_ACC_EST = 67  # acceleration estimate [m/s^2]
 S_RING_POS = 68
 S_ACC_CNT = 69
 S_LOOP_CLOSED = 70  # 1 while CONTROL with the servovalve on (the loop is closed)
-S_RING = 71  # ring buffer of raw positions for the acceleration estimate
+S_RING = 71  # ring buffer of filtered positions for the acceleration estimate
 RING_LEN = 64
-N_CTRL_STATES = S_RING + RING_LEN
+S_AF = S_RING + RING_LEN  # acceleration low-pass: 2 sections x (x1, x2, y1, y2)
+S_STEP_LVL = S_AF + 8  # shaped step: level 0..1, ramp from / to, progress 0..1
+S_STEP_FROM = S_STEP_LVL + 1
+S_STEP_TO = S_STEP_LVL + 2
+S_STEP_TAU = S_STEP_LVL + 3
+N_CTRL_STATES = S_STEP_LVL + 4

@@ -73,6 +73,28 @@ def set_gains(cp: np.ndarray, kp: float, ti: float, td: float) -> None:
     cp[L.C_TD] = td
 
 
+def acceleration_filter(cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    """4th-order Butterworth as two biquads ``[b0 b1 b2 a1 a2] x 2`` (zeros: no filter)."""
+    if cutoff_hz <= 0:
+        return np.zeros(10)
+    from scipy import signal
+
+    sos = signal.butter(4, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+    out = []
+    for r in sos:  # each section at unity DC gain: it starts at rest on the reading
+        g = (r[0] + r[1] + r[2]) / (1.0 + r[4] + r[5])
+        out += [r[0] / g, r[1] / g, r[2] / g, r[4], r[5]]
+    return np.array(out)
+
+
+def step_rise_s(cfg: RigConfig, height_m: float) -> float:
+    """Rise time of a quintic-smoothstep step whose peak acceleration is
+    ``limits.max_acceleration_m_s2`` (the runtime shapes steps to the limits)."""
+    from hydromodal.limits import step_rise_s as rise
+
+    return rise(cfg, height_m)
+
+
 def controller_params(cfg: RigConfig, sig: Signal | None = None,
                       runtime: bool = False) -> np.ndarray:
     """Flat parameter array ``cp`` for the compiled tick.
@@ -121,6 +143,7 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None,
     cp[L.C_ACC_MAX] = sf.acceleration_trip_factor * lim.max_acceleration_m_s2
     cp[L.C_ACC_LAG] = max(1, round(sf.acceleration_lag_s * rate))
     cp[L.C_ACC_TICKS] = max(1, round(sf.acceleration_time_s * rate))
+    cp[L.C_AF:L.C_AF + 10] = acceleration_filter(sf.acceleration_filter_hz, rate)
     cp[L.C_SAT_TICKS] = max(1, round(sf.valve_saturation_time_s * rate))
     cp[L.C_PS_MIN] = cfg.hydraulics.supply_pressure_min_pa
     cp[L.C_PS_MAX] = cfg.hydraulics.supply_pressure_max_pa

@@ -10,8 +10,9 @@ LVDT NaN / range      reading is NaN, or within ``C_RAIL_MARGIN`` of a rail
 LVDT stuck            identical readings for ``C_STUCK_TICKS`` while ``|I| > C_STUCK_I``
 stroke                raw LVDT position outside the soft limits
 following error       ``|ref - fb| > abs + rel * A`` for ``C_FE_TICKS``
-acceleration          second difference of the raw position over ``C_ACC_LAG`` ticks,
-                      beyond ``C_ACC_MAX`` for ``C_ACC_TICKS``
+acceleration          second difference over ``C_ACC_LAG`` ticks of the raw position
+                      low-passed (4th order, ``C_AF``), beyond ``C_ACC_MAX`` for
+                      ``C_ACC_TICKS``
 valve saturation      ``|I| >= 0.98 Isat`` or command at the AO rail for ``C_SAT_TICKS``
 supply pressure       outside ``[C_PS_MIN, C_PS_MAX]`` for ``C_PS_TICKS``
 overrun               a cycle longer than ``C_OVERRUN_S``
@@ -29,6 +30,7 @@ from hydromodal.control.layout import (
     C_ACC_LAG,
     C_ACC_MAX,
     C_ACC_TICKS,
+    C_AF,
     C_AO_MAX,
     C_AO_MIN,
     C_DT,
@@ -54,6 +56,7 @@ from hydromodal.control.layout import (
     RING_LEN,
     S_ACC_CNT,
     S_ACC_EST,
+    S_AF,
     S_AMP,
     S_FE_CNT,
     S_HB_CNT,
@@ -94,11 +97,37 @@ def reset_monitors(cs):
     cs[S_ACC_CNT] = 0.0
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _section(cs, cp, j, x):
+    """One biquad section (direct form I) of the acceleration low-pass."""
+    c = C_AF + 5 * j
+    s = S_AF + 4 * j
+    y = (cp[c] * x + cp[c + 1] * cs[s] + cp[c + 2] * cs[s + 1]
+         - cp[c + 3] * cs[s + 2] - cp[c + 4] * cs[s + 3])
+    cs[s + 1] = cs[s]
+    cs[s] = x
+    cs[s + 3] = cs[s + 2]
+    cs[s + 2] = y
+    return y
+
+
 @njit(cache=True, error_model="numpy")
-def _acceleration(cs, cp, x):
-    """Second difference of the raw position over lag M: a(t - M dt)."""
+def _acceleration(cs, cp, x_raw):
+    """Second difference over lag M of the low-passed raw position: a(t - M dt - delay).
+
+    The 4th-order Butterworth low-pass (``safety.acceleration_filter_hz``) keeps LVDT
+    noise from tripping (the bare second difference turns 0.1 mm of noise into
+    ~10 m/s^2 rms); it starts at rest on the current reading.
+    """
     m = int(cp[C_ACC_LAG])
     k = int(cs[S_RING_POS])
+    if k == 0:
+        for j in range(8):
+            cs[S_AF + j] = x_raw
+    if cp[C_AF] != 0.0:
+        x = _section(cs, cp, 1, _section(cs, cp, 0, x_raw))
+    else:
+        x = x_raw
     cs[S_RING + k % RING_LEN] = x
     cs[S_RING_POS] = k + 1.0
     if k < 2 * m:

@@ -18,7 +18,13 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.control import layout as L
-from hydromodal.control.params import Signal, controller_params, controller_state, set_gains
+from hydromodal.control.params import (
+    Signal,
+    controller_params,
+    controller_state,
+    set_gains,
+    step_rise_s,
+)
 from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
@@ -442,6 +448,9 @@ class Controller:
         start = self.cp[L.C_GEN_T0]
         _write_signal(self.cp, sig)
         self.cp[L.C_GEN_T0] = start
+        if sig.kind == "step":
+            # shaped to the limits: peak reference acceleration = limits.max_acceleration
+            self.cp[L.C_STEP_RISE] = step_rise_s(self.cfg, sig.amplitude_m)
         self._event("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
                     f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
 
