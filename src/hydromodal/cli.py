@@ -382,10 +382,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if runs.exists() and not runs.is_dir():
         raise InputError(f"--runs-dir {runs}: not a folder")
     panel = Panel(cfg, runs_dir=runs)
-    url = f"http://{args.host}:{args.port}/" + (f"?token={token}" if token else "")
-    print(f"hydromodal front panel on {url}", flush=True)
+    q = f"?token={token}" if token else ""
     if token:
         print(f"access token (required for every request): {token}", flush=True)
+    from hydromodal.ui.server import reachable_hosts
+
+    urls = [f"http://{h}:{args.port}/{q}" for h in reachable_hosts(args.host)]
+    print(f"hydromodal front panel on {', '.join(urls)}", flush=True)
     try:
         serve(args.host, args.port, panel, token)
     except KeyboardInterrupt:

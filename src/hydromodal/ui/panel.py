@@ -64,6 +64,7 @@ class Panel:
         self._modal_requested = False
         self.recorder: Recorder | None = None
         self.recording_name = ""
+        self._rec_event0 = 0
         self.controlling: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
@@ -88,7 +89,7 @@ class Panel:
         self._stop.set()
         self._thread.join(timeout=5.0)
         if self.recorder is not None:
-            self.recorder.add_events(self.ctl.events)
+            self.recorder.add_events(self.ctl.events[self._rec_event0:])
             self.recorder.close()
             self.recorder = None
 
@@ -310,7 +311,10 @@ class Panel:
             hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
             self.stream_hz = hz
         elif cmd == "config":
-            self._configure(msg.get("values") or {})
+            values = msg.get("values") or {}
+            if not isinstance(values, dict):
+                raise InputError("values: an object of configuration fields required")
+            self._configure(values)
         elif cmd == "plan":
             return self._load_plan(str(msg.get("name") or "plan.txt"), str(msg.get("text", "")))
         elif cmd == "modal_start":
@@ -399,6 +403,9 @@ class Panel:
             safe += ".h5"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
         path = self.runs_dir / safe
+        if path.exists():
+            raise InputError(f"a recording named {safe} already exists: choose another name "
+                             "(it is never overwritten)")
         plan_text = self.plan.text if self.plan else ""
 
         def start():
@@ -406,6 +413,7 @@ class Panel:
             self.ctl.on_block = rec.append
             self.recorder = rec
             self.recording_name = safe
+            self._rec_event0 = len(self.ctl.events)  # the recording holds its own events
             self.ctl._event("record", f"recording to {safe}")
         self.call(start)
         return {"file": safe}
@@ -418,10 +426,20 @@ class Panel:
             rec, self.recorder = self.recorder, None
             self.ctl.on_block = None
             self.ctl._event("record", f"recording {self.recording_name} stopped")
-            rec.add_events(self.ctl.events)
+            rec.add_events(self.ctl.events[self._rec_event0:])
             rec.close()
         self.call(stop)
         return {"file": self.recording_name}
+
+    def recordings(self) -> list[dict]:
+        """The recordings in the runs folder, newest first (listed after a reload too)."""
+        if not self.runs_dir.is_dir():
+            return []
+        files = sorted(self.runs_dir.glob("*.h5"), key=lambda p: p.stat().st_mtime,
+                       reverse=True)
+        return [{"name": p.name, "bytes": p.stat().st_size,
+                 "recording": self.recorder is not None and p.name == self.recording_name}
+                for p in files]
 
     # ---- status -------------------------------------------------------------------------
     def status(self) -> dict:

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from fastapi import FastAPI, Request, WebSocket, WebSocketDisconnect
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from hydromodal.errors import HydromodalError
@@ -22,7 +22,21 @@ from hydromodal.ui.panel import Panel, PanelPlanError
 
 STATIC = Path(__file__).parent / "static"
 SEND_PERIOD_S = 0.04
-GRACE_S = 1.0
+#: a controlling client whose stream is gone this long loses control (its signal fades
+#: out); a page reload reconnects with the same client id well within it
+GRACE_S = 2.0
+
+TOKEN_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>hydromodal - access token</title>
+<style>body{font:15px system-ui,sans-serif;background:#eef1f4;display:flex;justify-content:center;
+padding-top:12vh}form{background:#fff;padding:24px 28px;border-radius:8px;
+box-shadow:0 1px 3px rgba(0,0,0,.15)}input{font:inherit;width:22em;padding:4px}
+.err{color:#b00020}</style></head><body><form method="get" action="/">
+<h2>hydromodal front panel</h2>
+<p>This panel is served beyond this machine: enter the access token printed by
+<code>hydromodal serve</code>.</p>
+<p>%s<input name="token" id="token" autofocus autocomplete="off" placeholder="access token">
+<button type="submit">Open the panel</button></p></form></body></html>"""
 
 
 def is_loopback(host: str) -> bool:
@@ -33,6 +47,31 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def reachable_hosts(host: str) -> list[str]:
+    """Addresses a browser can use for a bind address (0.0.0.0 / :: are not one)."""
+    import socket
+
+    if host not in ("0.0.0.0", "::", ""):
+        return [host]
+    out = ["127.0.0.1"]
+    try:
+        for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET):
+            ip = info[4][0]
+            if ip not in out and not ip.startswith("127."):
+                out.append(ip)
+    except OSError:
+        pass
+    try:  # the address of the default route, no packet sent
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.connect(("192.0.2.1", 9))
+            ip = s.getsockname()[0]
+            if ip not in out and not ip.startswith("127."):
+                out.append(ip)
+    except OSError:
+        pass
+    return out
 
 
 def _clean(obj):
@@ -59,6 +98,10 @@ def create_app(panel: Panel, token: str | None = None) -> FastAPI:
             given = request.query_params.get("token") or request.headers.get("x-token") or \
                 request.cookies.get("hm_token")
             if given != token:
+                if request.method == "GET" and request.url.path in ("/", "/index.html"):
+                    wrong = ('<span class="err">wrong token.</span> '
+                             if request.query_params.get("token") else "")
+                    return HTMLResponse(TOKEN_PAGE % wrong, status_code=403)
                 return JSONResponse({"ok": False, "error": "token required"}, status_code=403)
         resp = await call_next(request)
         if token is not None:
@@ -96,6 +139,10 @@ def create_app(panel: Panel, token: str | None = None) -> FastAPI:
             return JSONResponse({"ok": False, "error": "the control loop did not answer"},
                                 status_code=503)
         return _clean({"ok": True, **(result or {})})
+
+    @app.get("/api/recordings")
+    async def recordings():
+        return {"recordings": panel.recordings()}
 
     @app.get("/api/recordings/{name}")
     async def download(name: str):

@@ -3,12 +3,18 @@
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
 const TOKEN = params.get("token") || "";
-const CLIENT = (crypto.randomUUID ? crypto.randomUUID() : String(Math.random()).slice(2));
+// the client id lives in the tab's session storage: a reload keeps control (and does not
+// abort a running modal analysis); another tab or browser is another client
+const CLIENT = sessionStorage.getItem("hm_client") ||
+  (crypto.randomUUID ? crypto.randomUUID() : String(Math.random()).slice(2));
+sessionStorage.setItem("hm_client", CLIENT);
+const STALE_MS = 1000;  // no stream message this long: shown as disconnected
+let connected = false, lastMsg = 0;
 const WINDOW_S = 5;
 const MAXPTS = 12000;
 const data = { t: [], ref: [], fb: [], err: [], u: [], i: [] };
 let status = null, kw = 48.54, units = "mm", lastWall = 0, latencies = [];
-window.hm = { latencyMs: null, samples: 0, status: null, client: CLIENT, data };
+window.hm = { latencyMs: null, samples: 0, status: null, client: CLIENT, data, connected: false };
 
 function show(msg, ok) {
   const el = $("message");
@@ -17,15 +23,34 @@ function show(msg, ok) {
 }
 
 async function send(msg) {
-  const r = await fetch("/api/command" + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""), {
-    method: "POST", headers: { "Content-Type": "application/json", "X-Client": CLIENT, "X-Token": TOKEN },
-    body: JSON.stringify(msg),
-  });
+  let r;
+  try {
+    r = await fetch("/api/command" + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""), {
+      method: "POST", headers: { "Content-Type": "application/json", "X-Client": CLIENT, "X-Token": TOKEN },
+      body: JSON.stringify(msg),
+    });
+  } catch (e) {
+    setConnected(false);
+    show(msg.cmd === "estop" ? "E-STOP NOT DELIVERED: no connection to the controller — use the hardware E-stop"
+      : "not sent: no connection to the controller");
+    return { ok: false, error: "no connection" };
+  }
   let body = {};
   try { body = await r.json(); } catch (e) { body = { ok: false, error: "bad reply" }; }
   if (!body.ok) show("refused: " + body.error); else show("");
   return body;
 }
+
+function setConnected(on) {
+  if (on === connected) return;
+  connected = on; window.hm.connected = on;
+  document.body.classList.toggle("disconnected", !on);
+  $("disconnected").classList.toggle("hidden", on);
+  // marked unavailable, but still tried: a stale stream is not proof the server is gone
+  $("estop").classList.toggle("unavailable", !on);
+  $("estop").title = on ? "Emergency stop (Esc)" : "unavailable: no connection — use the hardware E-stop";
+}
+setInterval(() => { if (connected && Date.now() - lastMsg > STALE_MS) setConnected(false); }, 200);
 
 // ---- stream ------------------------------------------------------------------------
 function connect() {
@@ -33,6 +58,7 @@ function connect() {
   const ws = new WebSocket(`${proto}://${location.host}/ws?client=${CLIENT}` + (TOKEN ? "&token=" + encodeURIComponent(TOKEN) : ""));
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
+    lastMsg = Date.now(); setConnected(true);
     for (const s of msg.samples) {
       const [wall, t, ref, fb, err, u, i] = s;
       data.t.push(t); data.ref.push(ref); data.fb.push(fb); data.err.push(err); data.u.push(u); data.i.push(i);
@@ -43,7 +69,7 @@ function connect() {
     if (msg.events.length) addEvents(msg.events);
     update(msg.status);
   };
-  ws.onclose = () => setTimeout(connect, 500);
+  ws.onclose = () => { setConnected(false); setTimeout(connect, 500); };
 }
 
 function addEvents(evs) {
@@ -89,11 +115,30 @@ function update(st) {
   $("cur-mode").textContent = mp.mode || 0; $("modal-freq").textContent = fmt(mp.frequency_hz, 2);
   $("modal-amp").textContent = fmt(mp.amplitude_mm, 3); $("modal-phase").textContent = mp.phase || "";
   $("rec-file").textContent = st.recording ? "recording to " + st.recording : "";
+  if (st.recording !== lastRecording) { lastRecording = st.recording; listRecordings(); }
+  if (st.plan && !planShown) { $("plan-summary").textContent = `${st.plan.name}: ${st.plan.n_modes} modes loaded`; planShown = true; }
   fillConfig(st.config);
   fillResults(st.results);
 }
 
-let configFilled = false, gainsFilled = false;
+let configFilled = false, gainsFilled = false, planShown = false, lastRecording;
+async function listRecordings() {
+  let body;
+  try { body = await (await fetch("/api/recordings" + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""))).json(); }
+  catch (e) { return; }
+  const ul = $("rec-list"); ul.innerHTML = "";
+  for (const r of body.recordings || []) {
+    const li = document.createElement("li");
+    if (r.recording) { li.textContent = r.name + " (recording)"; }
+    else {
+      const a = document.createElement("a");
+      a.href = "/api/recordings/" + encodeURIComponent(r.name) + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : "");
+      a.textContent = r.name; li.appendChild(a);
+      li.appendChild(document.createTextNode(` ${(r.bytes / 1e6).toFixed(1)} MB`));
+    }
+    ul.appendChild(li);
+  }
+}
 function fillConfig(c) {
   if (!configFilled) {
     const map = { "ao-min": c.ao_min_v, "ao-max": c.ao_max_v, "ai-min": c.ai_min_v, "ai-max": c.ai_max_v,
@@ -198,7 +243,7 @@ function wire() {
     const text = await f.text();
     const r = await send({ cmd: "plan", name: f.name, text });
     const ul = $("plan-errors"); ul.innerHTML = "";
-    if (r.ok) { $("plan-summary").textContent = `${f.name}: ${r.modes.length} modes, all within the limits`; }
+    if (r.ok) { $("plan-summary").textContent = `${f.name}: ${r.modes.length} modes, all within the limits`; planShown = true; }
     else {
       $("plan-summary").textContent = `${f.name}: refused, nothing was loaded`;
       for (const p of (r.problems || [])) { const li = document.createElement("li"); li.textContent = `line ${p.line}: ${p.message}`; ul.appendChild(li); }
@@ -216,5 +261,6 @@ function wire() {
 }
 function tab(name) {
   for (const n of ["configure", "control"]) { $("pane-" + n).classList.toggle("hidden", n !== name); $("tab-" + n).classList.toggle("active", n === name); }
+  sessionStorage.setItem("hm_tab", name);
 }
-wire(); connect(); requestAnimationFrame(frame);
+wire(); tab(sessionStorage.getItem("hm_tab") || "configure"); setConnected(false); connect(); requestAnimationFrame(frame);
