@@ -109,7 +109,7 @@ def test_out_of_range_gain_refused_with_limit_and_nothing_changes(browser, serve
     page.fill("#kp", "-5")
     page.click("#apply-gains")
     page.wait_for_function("document.getElementById('message').textContent.includes('outside')")
-    assert "kp: -5 outside [0, 1000]" in page.text_content("#message")
+    assert "kp: Kp = -5 outside (0, 1000]" in page.text_content("#message")
     assert served.panel.ctl.cp[L.C_KP] == kp_before
     ctx.close()
 

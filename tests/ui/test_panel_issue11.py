@@ -30,7 +30,8 @@ def test_start_with_the_valve_off_is_refused_and_switching_it_on_starts_nothing(
     page.check("#manifold")
     page.wait_for_function("window.hm.status.manifold_on === true")
     page.click("#start")
-    page.wait_for_function("document.getElementById('message').textContent.includes('servovalve is OFF')")
+    page.wait_for_function(
+        "document.getElementById('message').textContent.includes('servovalve is OFF')")
     page.check("#valve")
     page.wait_for_function("window.hm.status.valve_on === true")
     time.sleep(2.0)  # the old panel started the sine about a second after this

@@ -225,7 +225,11 @@ function wire() {
   $("units").onchange = () => { units = $("units").value; document.querySelectorAll(".u").forEach((e) => e.textContent = units); };
   $("stream-rate-set").onclick = () => send({ cmd: "stream_rate", hz: num("stream-rate") });
   $("tab-configure").onclick = () => tab("configure"); $("tab-control").onclick = () => tab("control");
-  for (const id of ["valve", "manifold", "compensator"]) $(id).onchange = () => send({ cmd: id, on: $(id).checked });
+  // a refused switch flips back at once (the status update skips the focused element)
+  for (const id of ["valve", "manifold", "compensator"]) $(id).onchange = async () => {
+    const r = await send({ cmd: id, on: $(id).checked });
+    if (!r.ok && status) $(id).checked = !!status[id + "_on"];
+  };
   $("analysis").onchange = () => send({ cmd: "analysis", value: $("analysis").value });
   const signal = () => send({ cmd: "signal", kind: $("signal-type").value, amplitude_mm: num("amp"), offset_mm: num("offset"), frequency_hz: num("freq") });
   $("apply-signal").onclick = signal;
