@@ -114,3 +114,28 @@ def test_valve_on_again_during_the_fade_withdraws_the_request():
     ctl.set_valve(True)
     ctl.advance(3.0)
     assert ctl.opening is None and ctl.valve_on and not ctl.running
+
+
+def test_withdrawn_manifold_off_leaves_no_stale_request():
+    ctl, _ = _ctl()
+    _moving_sine(ctl)
+    ctl.set_manifold(False)  # waits for the fade, then valve and manifold OFF
+    ctl.set_valve(True)  # withdrawn
+    ctl.advance(3.0)
+    assert ctl.valve_on and ctl.manifold_on
+    ctl.set_signal(Signal("sine", 0.01, 2.0))
+    ctl.start_signal()
+    ctl.advance(2.0)
+    ctl.set_valve(False)  # only the valve this time
+    ctl.advance(3.0)
+    assert not ctl.valve_on and ctl.manifold_on and ctl.tripped is None
+
+
+def test_estop_during_the_fade_out_acts_at_once():
+    ctl, _ = _ctl()
+    _moving_sine(ctl)
+    ctl.enter_configure()
+    ctl.estop()
+    ctl.advance(0.01)
+    assert ctl.tripped == "estop" and ctl.opening is None
+    assert ctl.cs[L.S_U] == 0.0

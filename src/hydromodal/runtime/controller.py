@@ -262,6 +262,7 @@ class Controller:
             raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE first")
         if self._pending_open == "configure":
             self._pending_open = None
+            self._then_manifold_off = False
             self._event("state", "CONFIGURE request withdrawn: staying in CONTROL")
             return
         c = self.cfg.controller
@@ -297,6 +298,7 @@ class Controller:
             return
         if self.tripped:
             self._pending_open = None
+            self._then_manifold_off = False
             return
         if self.moving:
             return
@@ -360,6 +362,7 @@ class Controller:
                                  "servovalve ON")
             if self._pending_open == "valve":
                 self._pending_open = None
+                self._then_manifold_off = False
                 self._event("valve", "servovalve OFF request withdrawn: the valve stays ON")
                 return
             if not self.running:
