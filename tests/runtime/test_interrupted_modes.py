@@ -88,3 +88,26 @@ def test_panel_interrupted_mode_never_ok_in_results_or_recording(tmp_path, how):
     statuses = [m["status"] for m in modes] if isinstance(modes, list) else list(modes["status"])
     statuses = [s.decode() if isinstance(s, bytes) else s for s in statuses]
     assert statuses == [want, "not-run"]
+
+
+def test_ctrl_c_during_a_modal_run_reports_the_mode_aborted(tmp_path):
+    import json
+    import signal
+    import subprocess
+    import sys
+
+    plan = tmp_path / "p.txt"
+    plan.write_text("3 5\n5 2\n")
+    p = subprocess.Popen([sys.executable, "-m", "hydromodal.cli", "modal", "run", str(plan),
+                          "--realtime", "--json"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:  # wait for the first mode's compensation
+        line = p.stderr.readline()
+        if "compensate" in line:
+            break
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    d = json.loads(out)
+    assert [m["status"] for m in d["modes"]] == ["aborted", "not-run"]
