@@ -88,3 +88,19 @@ def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
     assert np.max(np.abs(d[F["acceleration"]])) < 1.25 * cfg.limits.max_acceleration_m_s2
     rise = math.sqrt(10 / math.sqrt(3) * 0.005 / cfg.limits.max_acceleration_m_s2)
     assert 0.07 < rise < 0.08 and abs(ref[-1]) < 1e-9
+
+
+def test_noise_settings_reach_0_05_pct_at_5_mv():
+    """docs/safety.md: longer compensator windows and dwells for a noisy LVDT."""
+    cfg = config_from_dict({"simulated_rig": {"lvdt_noise_v": 5e-3},
+                            "compensator": {"cycles_per_update": 20, "steady_tolerance": 0.05},
+                            "sequencer": {"dwell_min_s": 20.0, "compensate_timeout_s": 300.0}})
+    ctl = Controller(cfg)
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    res = Sequencer(ctl).run(parse_plan("2 31.66\n10 1.27\n", cfg))
+    assert ctl.tripped is None
+    for r in res:
+        assert r.status == "ok" and abs(r.main_harmonic_error_pct) <= 0.05, r
+        assert abs(r.true_main_harmonic_error_pct) <= 0.1, r
