@@ -151,3 +151,39 @@ def test_lost_connection_is_shown_at_once(browser, tmp_path):
         page.wait_for_function(
             "document.getElementById('message').textContent.includes('hardware E-stop')")
         ctx.close()
+
+
+def test_unstable_gains_need_an_explicit_confirmation(browser, served):
+    ctx, page = _open(browser, served.url)
+    _control(page)
+    page.fill("#kp", "1000")
+    page.once("dialog", lambda d: d.dismiss())
+    page.click("#apply-gains")
+    page.wait_for_function(
+        "document.getElementById('message').textContent.includes('ultimate gain')")
+    time.sleep(0.3)
+    assert served.panel.ctl.status()["kp"] != 1000.0
+    page.once("dialog", lambda d: d.accept())
+    page.click("#apply-gains")
+    page.wait_for_function("window.hm.status.kp === 1000")
+    ctx.close()
+
+
+def test_panel_modal_start_runs_the_preflight(tmp_path):
+    from hydromodal.config import RigConfig
+    from hydromodal.errors import InputError
+    from hydromodal.ui.panel import Panel
+
+    panel = Panel(RigConfig().with_load_mass(450), runs_dir=tmp_path, realtime=False)
+    for m in ({"cmd": "take_control"}, {"cmd": "plan", "name": "p.txt", "text": "5 5.07\n"},
+              {"cmd": "mode", "value": "control"}, {"cmd": "manifold", "on": True},
+              {"cmd": "valve", "on": True}, {"cmd": "analysis", "value": "modal"}):
+        panel.command("me", m)
+    panel.ctl.advance(0.2)
+    try:
+        panel.command("me", {"cmd": "modal_start"})
+    except InputError as exc:
+        assert "pre-flight" in str(exc) and "short" in str(exc)
+    else:
+        raise AssertionError("modal start not refused")
+    assert not panel._modal_requested

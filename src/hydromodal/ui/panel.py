@@ -392,6 +392,13 @@ class Panel:
             raise InputError("modal analysis needs CONTROL with servovalve and manifold ON")
         if ctl.running:
             raise InputError("stop the running signal first")
+        from hydromodal.runtime.preflight import plan_problems
+
+        gains = (float(ctl.cp[L.C_KP]), float(ctl.cp[L.C_TI]), float(ctl.cp[L.C_TD]))
+        problems = plan_problems(self.cfg, self.plan, lambda f: gains)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise InputError(f"pre-flight check: {problems[0]}{more}; nothing was run")
         self._modal_requested = True
 
     def _record_start(self, name: str) -> dict:

@@ -235,7 +235,14 @@ function wire() {
   $("apply-signal").onclick = signal;
   $("start").onclick = async () => { const r = await signal(); if (r.ok) send({ cmd: "start" }); };
   $("stop").onclick = () => send({ cmd: "stop" });
-  $("apply-gains").onclick = () => send({ cmd: "gains", kp: num("kp"), ti_s: num("ti"), td_s: num("td") });
+  $("apply-gains").onclick = async () => {
+    const g = { cmd: "gains", kp: num("kp"), ti_s: num("ti"), td_s: num("td") };
+    const r = await send(g);
+    // beyond the predicted ultimate gain: the operator may confirm explicitly
+    if (!r.ok && (r.error || "").includes("confirm: true") &&
+        window.confirm(r.error.replace(" (send confirm: true to apply them anyway)", "") + "\n\nApply these gains anyway?"))
+      send({ ...g, confirm: true });
+  };
   $("reset").onclick = () => send({ cmd: "reset" });
   $("modal-start").onclick = () => send({ cmd: "modal_start" });
   $("modal-abort").onclick = () => send({ cmd: "modal_abort" });
