@@ -68,3 +68,15 @@ def test_serve_elsewhere_prints_a_token_and_refuses_requests_without_it(tmp_path
     finally:
         p.send_signal(signal.SIGINT)
         p.wait(timeout=20)
+
+
+def test_serve_on_all_interfaces_prints_reachable_addresses(tmp_path):
+    port = _free_port()
+    p, out = _start("--host", "0.0.0.0", "--port", str(port), "--runs-dir",
+                    str(tmp_path / "runs"))
+    try:
+        line = [ln for ln in out.splitlines() if "front panel on" in ln][0]
+        assert "0.0.0.0" not in line and f"http://127.0.0.1:{port}/?token=" in line
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
