@@ -22,8 +22,8 @@ def _start_sine(page, amp="10", freq="2"):
     page.check("#mode-control")
     page.wait_for_selector("#state-control-led.on")
     page.click("#tab-control")
-    page.check("#valve")
     page.check("#manifold")
+    page.check("#valve")
     page.fill("#amp", amp)
     page.fill("#freq", freq)
     page.click("#start")
@@ -109,7 +109,7 @@ def test_out_of_range_gain_refused_with_limit_and_nothing_changes(browser, serve
     page.fill("#kp", "-5")
     page.click("#apply-gains")
     page.wait_for_function("document.getElementById('message').textContent.includes('outside')")
-    assert "kp: -5 outside [0, 1000]" in page.text_content("#message")
+    assert "kp: Kp = -5 outside (0, 1000]" in page.text_content("#message")
     assert served.panel.ctl.cp[L.C_KP] == kp_before
     ctx.close()
 

@@ -64,6 +64,7 @@ class Panel:
         self._modal_requested = False
         self.recorder: Recorder | None = None
         self.recording_name = ""
+        self._rec_event0 = 0
         self.controlling: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
@@ -88,7 +89,7 @@ class Panel:
         self._stop.set()
         self._thread.join(timeout=5.0)
         if self.recorder is not None:
-            self.recorder.add_events(self.ctl.events)
+            self.recorder.add_events(self.ctl.events[self._rec_event0:])
             self.recorder.close()
             self.recorder = None
 
@@ -243,11 +244,15 @@ class Panel:
         ctl = self.ctl
         if cmd == "mode":
             value = _choice(msg, "value", ("control", "configure"))
+            if value == "configure" and self.sequencer is not None:
+                self.sequencer.abort()  # the mode is reported "aborted", then the loop opens
             self.call(ctl.enter_control if value == "control" else ctl.enter_configure)
         elif cmd == "reset":
             self.call(ctl.reset)
         elif cmd in ("valve", "manifold", "compensator"):
             on = _bool(msg, "on")
+            if cmd != "compensator" and not on and self.sequencer is not None:
+                self.sequencer.abort()
             fn = {"valve": ctl.set_valve, "manifold": ctl.set_manifold,
                   "compensator": ctl.set_compensator}[cmd]
             self.call(lambda: fn(on))
@@ -272,6 +277,12 @@ class Panel:
             freq = _num(msg, "frequency_hz", 0, 1000, default=0.0) if kind == "sine" else 0.0
             sig = Signal(kind, amp, freq, off)
             sig.validate(self.cfg)
+            if kind == "sine":  # the envelope plans are checked against
+                from hydromodal.limits import sine_problems
+
+                bad = sine_problems(self.cfg, freq, amp, off)
+                if bad:
+                    raise InputError("; ".join(bad))
             self.call(lambda: ctl.set_signal(sig))
         elif cmd == "start":
             if ctl.analysis == "modal":
@@ -280,15 +291,30 @@ class Panel:
         elif cmd == "stop":
             self.call(ctl.stop_signal)
         elif cmd == "gains":
-            kp = _num(msg, "kp", 0, 1000)
-            ti = _num(msg, "ti_s", 1e-4, math.inf, allow_inf=True)
-            td = _num(msg, "td_s", 0, 10)
+            kp = _num(msg, "kp", -math.inf, math.inf)
+            ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
+            td = _num(msg, "td_s", -math.inf, math.inf)
+            from hydromodal.limits import GAIN_RANGES  # the one table of gain ranges
+
+            for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
+                bad = GAIN_RANGES[key].problem(v)
+                if bad:
+                    raise InputError(f"{key}: {bad}")
+            if msg.get("confirm") is not True:
+                from hydromodal.runtime.preflight import gain_problem
+
+                bad = gain_problem(self.cfg, kp, ti, td)
+                if bad:
+                    raise InputError(bad + " (send confirm: true to apply them anyway)")
             self.call(lambda: ctl.set_gains(kp, ti, td))
         elif cmd == "stream_rate":
             hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
             self.stream_hz = hz
         elif cmd == "config":
-            self._configure(msg.get("values") or {})
+            values = msg.get("values") or {}
+            if not isinstance(values, dict):
+                raise InputError("values: an object of configuration fields required")
+            self._configure(values)
         elif cmd == "plan":
             return self._load_plan(str(msg.get("name") or "plan.txt"), str(msg.get("text", "")))
         elif cmd == "modal_start":
@@ -366,6 +392,13 @@ class Panel:
             raise InputError("modal analysis needs CONTROL with servovalve and manifold ON")
         if ctl.running:
             raise InputError("stop the running signal first")
+        from hydromodal.runtime.preflight import plan_problems
+
+        gains = (float(ctl.cp[L.C_KP]), float(ctl.cp[L.C_TI]), float(ctl.cp[L.C_TD]))
+        problems = plan_problems(self.cfg, self.plan, lambda f: gains)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise InputError(f"pre-flight check: {problems[0]}{more}; nothing was run")
         self._modal_requested = True
 
     def _record_start(self, name: str) -> dict:
@@ -377,6 +410,9 @@ class Panel:
             safe += ".h5"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
         path = self.runs_dir / safe
+        if path.exists():
+            raise InputError(f"a recording named {safe} already exists: choose another name "
+                             "(it is never overwritten)")
         plan_text = self.plan.text if self.plan else ""
 
         def start():
@@ -384,6 +420,7 @@ class Panel:
             self.ctl.on_block = rec.append
             self.recorder = rec
             self.recording_name = safe
+            self._rec_event0 = len(self.ctl.events)  # the recording holds its own events
             self.ctl._event("record", f"recording to {safe}")
         self.call(start)
         return {"file": safe}
@@ -396,10 +433,20 @@ class Panel:
             rec, self.recorder = self.recorder, None
             self.ctl.on_block = None
             self.ctl._event("record", f"recording {self.recording_name} stopped")
-            rec.add_events(self.ctl.events)
+            rec.add_events(self.ctl.events[self._rec_event0:])
             rec.close()
         self.call(stop)
         return {"file": self.recording_name}
+
+    def recordings(self) -> list[dict]:
+        """The recordings in the runs folder, newest first (listed after a reload too)."""
+        if not self.runs_dir.is_dir():
+            return []
+        files = sorted(self.runs_dir.glob("*.h5"), key=lambda p: p.stat().st_mtime,
+                       reverse=True)
+        return [{"name": p.name, "bytes": p.stat().st_size,
+                 "recording": self.recorder is not None and p.name == self.recording_name}
+                for p in files]
 
     # ---- status -------------------------------------------------------------------------
     def status(self) -> dict:
@@ -410,7 +457,9 @@ class Panel:
         periods = list(self.stream_times)
         stream_ms = float(np.mean(np.diff(periods)) * 1e3) if len(periods) > 2 else None
         st.update({
-            "modal_led": self.sequencer is not None,
+            # off as soon as the analysis is interrupted (the fade-out may still run)
+            "modal_led": self.sequencer is not None and not self.sequencer.abort_requested
+            and not ctl.tripped,
             "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
             else None,
             "modal_progress": self.modal_progress,
