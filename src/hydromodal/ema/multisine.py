@@ -16,7 +16,8 @@ FRF measurement (Pintelon & Schoukens, *System Identification*, ch. 2-3):
 * **transient, then average** — periods are discarded until two consecutive periods
   agree to within their noise, so the settle time follows the structure's own decay
   rather than a fixed rule; then ``H1 = Σ Y F* / Σ |F|²`` over the averaged periods,
-  with the noise of ``H`` from the period-to-period scatter.
+  with the noise of ``H`` from the unexcited bins (the noise floor each channel shows,
+  smoothed over neighbouring bins, divided by the force at the line).
 
 The FFT is numpy's; what is hand-written is the design and the stopping rule, which no
 library here offers for a position-controlled exciter.
@@ -207,22 +208,28 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
     h = syf / sff
     syy = np.sum(np.abs(ya) ** 2, axis=0)
     coh = np.abs(syf) ** 2 / np.maximum(sff * syy, 1e-300)
-    # noise of H: scatter of the per-period FRFs about their mean, smoothed over lines
-    hp = ya / fa[:, None, :]
-    if p_avg >= 2:
-        var = np.sum(np.abs(hp - h) ** 2, axis=0) / (p_avg - 1) / p_avg
+    # noise of H from the unexcited (even) bins of the averaged periods: per channel the
+    # acceleration noise per bin, averaged over the periods and over +-25 neighbouring
+    # bins (hundreds of degrees of freedom, where the period scatter of 3 periods has 4
+    # per line), at the line's frequency, divided by the force there and by sqrt(P)
+    yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])  # (P, S, N)
+    if odd_noise.size:
+        pn = np.mean(np.abs(yn) ** 2, axis=0)  # (S, N)
+        pn = _running_mean(pn, 51)
+        var_y = np.array([np.interp(bins, odd_noise, pn[k]) for k in range(n_sensors)])
+        noise = np.sqrt(var_y / p_avg) / np.abs(fa).mean(axis=0)
+        floor = np.sqrt(np.mean(np.abs(yn) ** 2, axis=(0, 2)))
     else:
-        var = np.full(h.shape, np.nan)
-    noise = np.sqrt(_smooth_median(var, 9))
-    yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])
-    floor = np.sqrt(np.mean(np.abs(yn) ** 2, axis=(0, 2))) if odd_noise.size else \
-        np.zeros(n_sensors)
+        hp = ya / fa[:, None, :]
+        var = np.sum(np.abs(hp - h) ** 2, axis=0) / max(p_avg - 1, 1) / p_avg
+        noise = np.sqrt(var)
+        floor = np.zeros(n_sensors)
     return MultisineSurvey(design.lines_hz, h, noise, np.abs(fa).mean(axis=0), coh, floor,
                            steady_from, p_avg, ctl.time_s - t0, design, ratio)
 
 
-def _smooth_median(v: np.ndarray, width: int) -> np.ndarray:
-    """Running median along the last axis (robust smoothing of a noisy variance)."""
-    from scipy.ndimage import median_filter
+def _running_mean(v: np.ndarray, width: int) -> np.ndarray:
+    """Centred running mean along the last axis (shorter windows at the ends)."""
+    from scipy.ndimage import uniform_filter1d
 
-    return median_filter(v, size=(1, width), mode="nearest")
+    return uniform_filter1d(v, size=min(width, v.shape[-1]), axis=-1, mode="nearest")
