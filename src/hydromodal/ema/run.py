@@ -163,27 +163,30 @@ def plan_refinement(fit: ModalFit, freqs: np.ndarray, f_lo: float, f_hi: float
                          and m.frequency_std_hz <= 2e-4 * m.frequency_hz)
         if uncertain:
             targets += [m.frequency_hz + b * k for k in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)]
-    for u in fit.unexplained:
-        lo, hi = float(u.f_lo_hz), float(u.f_hi_hz)
-        if hi - lo < 1e-6:
-            lo, hi = lo * 0.995, hi * 1.005
-        targets += list(np.linspace(lo, hi, 7))
-    out: list[float] = []
     have = np.asarray(freqs, float)
+    mids: list[float] = []
+    for u in fit.unexplained:
+        # halve the spacing there: midpoints between the points in (and next to) the band
+        lo, hi = float(u.f_lo_hz), float(u.f_hi_hz)
+        i0 = max(int(np.searchsorted(have, lo)) - 1, 0)
+        i1 = min(int(np.searchsorted(have, hi, side="right")) + 1, have.size)
+        pts = have[i0:i1]
+        if pts.size >= 2:
+            mids += list(0.5 * (pts[1:] + pts[:-1]))
+        else:
+            mids += list(np.linspace(lo * 0.995, hi * 1.005, 7))
+    out: list[float] = []
     for t in sorted(targets):
         if not (f_lo <= t <= f_hi):
             continue
-        near_mode = min((abs(t - m.frequency_hz) / max(m.damping_ratio * m.frequency_hz, 1e-4)
-                         for m in fit.modes), default=math.inf)
-        gap = 0.15 if near_mode < 4 else 0.002 * t
-        tol = gap * (min(m.damping_ratio * m.frequency_hz for m in fit.modes)
-                     if fit.modes and near_mode < 4 else 1.0)
+        tol = 0.15 * min(m.damping_ratio * m.frequency_hz for m in fit.modes)
         if have.size and np.min(np.abs(have - t)) < tol:
             continue
         if out and abs(out[-1] - t) < tol:
             continue
         out.append(round(float(t), 6))
-    return out
+    out += [round(float(t), 6) for t in mids if f_lo <= t <= f_hi]
+    return sorted(set(out))
 
 
 def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: float,

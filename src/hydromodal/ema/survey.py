@@ -10,7 +10,8 @@ nearest mode — instead of one rule for the whole range.
 The FRF of a point is sensor acceleration / load-cell force by sine correlation over the
 window (``analysis.frf.fourier_coefficient``); its noise is the standard deviation of
 that coefficient from the window's own residual (the samples left after removing the
-fitted sinusoid and mean): ``sigma_c = sqrt(2 var_res / N)``, combined with the change
+fitted sinusoid and mean): ``E|n_c|^2 = 4 var_res / N`` (complex, as the
+identification expects), combined with the change
 between the last two windows (the transient that is left, which the residual cannot
 see).
 """
@@ -95,7 +96,7 @@ def window_frf(data: np.ndarray, ns: int, fs: float, f: float
     c = coef[0] - 1j * coef[1]  # amplitude phasor: y = Re(c e^{jwt})
     res = ys - basis @ coef
     var = np.sum(res**2, axis=0) / max(n - 3, 1)
-    sig_c = np.sqrt(2.0 * var / n)
+    sig_c = np.sqrt(4.0 * var / n)  # complex: E|n|^2 (each part 2 var / n)
     force = c[0]
     h = c[1:] / force
     noise = np.sqrt(sig_c[1:] ** 2 + (np.abs(h) * sig_c[0]) ** 2) / abs(force)
