@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(HM) modal run --out demo-run.h5
 	$(HM) modal run --config 450kg --out demo-run-450kg.h5 --quiet
 	$(HM) export demo-run.h5 --csv
-	$(HM) ema run --out demo-ema
+	$(HM) ema run --out demo-ema --overwrite
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks scripts
