@@ -1,19 +1,41 @@
-"""Recording to HDF5 (h5py), crash-safe.
+"""Recording to HDF5 (h5py): chunked, compact, crash-safe, readable everywhere.
 
-Layout of a run file::
+Layout of a run file (``layout`` attribute ``hydromodal-run-2``)::
 
-    /time, /reference, /feedback, /error, /command, /valve_current, /supply_pressure
-    /feedback_raw, /manifold, /mode, /trip, /compensation_ratio          (SI units)
-    /position, /velocity, /acceleration, /load_pressure    (simulated rig only: truth)
+    /time                                                   float64 [s]
+    /reference, /feedback, /feedback_raw, /error, /command, /valve_current,
+    /supply_pressure, /compensation_ratio                   float32 (SI units)
+    /manifold, /mode, /trip                                 uint8 (0/1, trip code)
+    /position, /velocity, /acceleration, /load_pressure     float32 (simulated truth)
+    /<extra channel>      float32, e.g. /force, /acc_<sensor> of the structure rig
     /events   table: time_s, kind, message, value1, value2, trip
     /modes    table: index, frequency_hz, amplitude_m, start_s, dwell_start_s,
               dwell_end_s, end_s, achieved_amplitude_m, main_harmonic_error_pct,
               static_error_pct, thd_pct, compensation_ratio, status
-    attributes: config (TOML), plan (text), rate_hz, created, software, units (JSON)
+    /tables/<name>        tables added with :meth:`Recorder.add_table`
+    attributes: config (TOML), plan (text), rate_hz, created, software, units (JSON),
+              meta (JSON), layout, samples (committed samples), complete (0 while
+              recording or after a crash, 1 once closed), channels (JSON: name -> dtype)
 
-The file is written in SWMR mode (single writer, multiple readers) with every dataset
-chunked and resizable, and flushed at least once a second: a process killed with SIGKILL
-leaves a file that h5py opens, holding everything up to the last flush.
+Every channel is a 1-D dataset of the same length, chunked along time
+(:data:`CHUNK_SAMPLES` samples, 13 s at 5 kHz) and stored with the byte-shuffle and
+deflate (gzip, level 1) filters that every HDF5 reader has built in (h5py, HDFView,
+MATLAB ``h5read``, h5dump); the compression runs in a worker thread and the chunks are
+written whole.  The other filters (:data:`FILTERS`) are for comparison
+(``benchmarks/bench_recording.py``); ``lzf`` is readable by h5py only, ``zstd`` and
+``blosc-lz4`` need the ``hdf5plugin`` filters (or ``HDF5_PLUGIN_PATH``) in every reader.
+
+Crash safety.  Blocks are buffered in memory and written at most every ``flush_s`` of
+wall time (0.5 s): complete chunks compressed, the incomplete last chunk raw (HDF5's
+per-chunk filter mask says so; every reader understands it), then the file is flushed.
+The file uses the oldest superblock (no "file open for write" flag) and no SWMR, so a
+process killed with SIGKILL leaves a file that any HDF5 reader opens, holding
+everything up to the last flush (at most ``flush_s`` lost).  Events are written at every
+flush, and at once when a trip arrives.  Files left by older versions (SWMR, flag set)
+are fixed with ``hydromodal recover FILE`` (:func:`recover`).
+
+Reading.  :func:`read_run` is the one reader (``export``, ``frf --from``, the tests): it
+returns float64 arrays for every channel, the events, modes and tables.
 """
 
 from __future__ import annotations
@@ -21,7 +43,12 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import os
+import struct
 import time
+import zlib
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import h5py
@@ -30,7 +57,7 @@ import numpy as np
 from hydromodal import __version__
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
-from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
+from hydromodal.rig.base import N_RECORD, RECORD_FIELDS, RECORD_UNITS
 
 EVENT_DTYPE = np.dtype([("time_s", "f8"), ("kind", "S32"), ("message", "S200"),
                         ("value1", "f8"), ("value2", "f8"), ("trip", "u1")])
@@ -41,88 +68,334 @@ MODE_DTYPE = np.dtype([
     ("static_error_pct", "f8"), ("thd_pct", "f8"), ("compensation_ratio", "f8"),
     ("status", "S16"),
 ])
-CHUNK = 5000
+#: Samples per HDF5 chunk along time (chosen by measurement: 2^16 compresses the Table 2.3
+#: run 3.8x in float32 against 3.2x for 2^14 and 2.2x for 2^12).
+CHUNK_SAMPLES = 65536
+#: Storage type of each standard channel (all others, extra channels included: float32).
+STORAGE = {"time": "f8", "manifold": "u1", "mode": "u1", "trip": "u1"}
+FILTERS = ("gzip", "lzf", "zstd", "blosc-lz4", "none")
+LAYOUT = "hydromodal-run-2"
+#: Units of the structure rig's extra channels (by name prefix).
+EXTRA_UNITS = {"force": "N", "acc_": "m/s^2"}
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def storage_dtype(name: str) -> np.dtype:
+    """The stored type of channel ``name``."""
+    return np.dtype(STORAGE.get(name, "f4"))
+
+
+def _extra_unit(name: str) -> str:
+    for prefix, unit in EXTRA_UNITS.items():
+        if name.startswith(prefix):
+            return unit
+    return ""
+
+
+def is_hdf5(path: str | Path) -> bool:
+    """True if ``path`` is an HDF5 file (signature at 0, 512, 1024, ...)."""
+    try:
+        with open(path, "rb") as fh:
+            off = 0
+            size = os.fstat(fh.fileno()).st_size
+            while off + 8 <= size:
+                fh.seek(off)
+                if fh.read(8) == _HDF5_SIGNATURE:
+                    return True
+                off = 512 if off == 0 else off * 2
+    except OSError:
+        return False
+    return False
+
+
+def check_output(path: str | Path, what: str = "--out", suffixes=(".h5", ".hdf5"),
+                 overwrite: bool = False, source: str | Path | None = None) -> Path:
+    """Refuse an output file before anything runs (one-line :class:`InputError`).
+
+    The folder must exist, be a folder and be writable; the name must end in one of
+    ``suffixes``; an existing file is replaced only with ``overwrite`` and never when it is
+    ``source`` (the file being read).
+    """
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise InputError(f"{what} {path}: give a {' or '.join(suffixes)} file name")
+    parent = p.parent
+    if not parent.exists():
+        raise InputError(f"{what} {path}: folder {parent} does not exist")
+    if not parent.is_dir():
+        raise InputError(f"{what} {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {path}: folder {parent} is not writable")
+    if p.is_dir():
+        raise InputError(f"{what} {path}: is a folder")
+    if source is not None and p.exists() and Path(source).exists() \
+            and os.path.samefile(p, source):
+        raise InputError(f"{what} {path}: is the file being read")
+    if p.exists() and not overwrite:
+        raise InputError(f"{what} {path}: exists (give --overwrite to replace it)")
+    return p
+
+
+def _filter_kwargs(compression: str) -> dict:
+    if compression == "gzip":
+        return {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+    if compression == "lzf":
+        return {"compression": "lzf", "shuffle": True}
+    if compression in ("zstd", "blosc-lz4"):
+        try:
+            import hdf5plugin
+        except ImportError:
+            raise InputError(f"compression {compression!r} needs the hdf5plugin package "
+                             "(pip install hdf5plugin)") from None
+        if compression == "zstd":
+            return {**hdf5plugin.Zstd(clevel=1), "shuffle": True}
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+    if compression == "none":
+        return {}
+    raise InputError(f"compression {compression!r}: use one of {', '.join(FILTERS)}")
+
+
+def _shuffle_deflate(raw: np.ndarray) -> bytes:
+    """HDF5 shuffle + deflate(level 1) of one chunk (runs without the GIL in zlib)."""
+    b = raw.view(np.uint8)
+    if raw.dtype.itemsize > 1:
+        b = b.reshape(-1, raw.dtype.itemsize).T
+    return zlib.compress(b.tobytes(), 1)
+
+
+def _to_storage(x: np.ndarray, dt: np.dtype) -> np.ndarray:
+    if dt.kind == "u":
+        return np.nan_to_num(np.rint(x), nan=0.0, posinf=0.0, neginf=0.0).astype(dt)
+    return x.astype(dt)
+
+
+def _decode(v) -> str:
+    return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
 
 
 class Recorder:
-    """Append-only HDF5 recording of a run.
+    """Append-only HDF5 recording of a run (see the module docstring for the layout).
 
     Parameters
     ----------
     path
-        File to create (refused if its folder does not exist).
+        File to create (``.h5``/``.hdf5``; its folder must exist and be writable).
     cfg
-        Configuration stored as an attribute.
+        Configuration stored as an attribute (and the sample rate).
     plan_text
         The plan, stored verbatim.
     flush_s
-        Longest wall time between two flushes.
+        Longest wall time between two writes to the file (what a kill can lose).
+    meta
+        JSON-able dict stored as the ``meta`` attribute.
+    extra_fields
+        Channels after the :data:`RECORD_FIELDS` rows of a block, e.g.
+        ``StructureRig.extra_fields`` (``force``, ``acc_<sensor>``); stored float32 with
+        units from ``extra_units`` (default: ``force`` N, ``acc_*`` m/s^2).  Blocks with
+        only the standard rows get NaN in the extra channels (the columns stay aligned).
+    overwrite
+        Replace an existing file (otherwise refused).
+    compression
+        One of :data:`FILTERS` (default gzip: every HDF5 reader has it).
+
+    Use::
+
+        rec = Recorder("run.h5", cfg, plan.text, extra_fields=rig.extra_fields)
+        rec.watch_events(ctl.events)           # events written as they happen
+        ctl.on_block = rec.append              # blocks (rows: RECORD_FIELDS + extras)
+        rec.add_mode(result.recorder_row())    # one row of /modes
+        rec.add_table("survey_points", rows,   # list of dicts or a structured array
+                      attrs={"window": "hann"})
+        rec.set_attrs(structure="footbridge")  # root attributes (JSON if not scalar)
+        rec.close()
+
+    and ``read_run("run.h5")["tables"]["survey_points"]`` gives the rows back.
     """
 
     def __init__(self, path: str | Path, cfg: RigConfig, plan_text: str = "",
-                 flush_s: float = 1.0, meta: dict | None = None,
-                 extra_fields: tuple[str, ...] = ()) -> None:
-        self.path = Path(path)
-        if not self.path.parent.exists():
-            raise InputError(f"--out {path}: folder {self.path.parent} does not exist")
-        if self.path.suffix.lower() not in (".h5", ".hdf5"):
-            raise InputError(f"--out {path}: give an .h5 file name")
-        self.f = h5py.File(self.path, "w", libver="latest")
+                 flush_s: float = 0.5, meta: dict | None = None,
+                 extra_fields: Sequence[str] = (), extra_units: Mapping[str, str] | None = None,
+                 *, overwrite: bool = True, compression: str = "gzip",
+                 chunk_samples: int = CHUNK_SAMPLES, threads: bool = True) -> None:
+        self.path = check_output(path, overwrite=overwrite)
+        fkw = _filter_kwargs(compression)
+        self.compression = compression
+        self.chunk = int(chunk_samples)
+        self.extra = tuple(extra_fields)
+        self.names = RECORD_FIELDS + self.extra
+        units = dict(zip(RECORD_FIELDS, RECORD_UNITS, strict=True))
+        for name in self.extra:
+            units[name] = (extra_units or {}).get(name, _extra_unit(name))
+        self.units = units
+        self.dtypes = {n: storage_dtype(n) for n in self.names}
+        try:
+            self.f = h5py.File(self.path, "w", libver="earliest", locking=False)
+        except OSError as exc:
+            raise InputError(f"--out {path}: cannot create ({_first_line(exc)})") from None
         f = self.f
+        f.attrs["layout"] = LAYOUT
         f.attrs["config"] = cfg.to_toml()
         f.attrs["plan"] = plan_text
         f.attrs["rate_hz"] = cfg.controller.rate_hz
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat()
         f.attrs["software"] = f"hydromodal {__version__}"
-        f.attrs["units"] = json.dumps(dict(zip(RECORD_FIELDS, RECORD_UNITS, strict=True)))
+        f.attrs["units"] = json.dumps(units)
+        f.attrs["channels"] = json.dumps({n: self.dtypes[n].str for n in self.names})
+        f.attrs["compression"] = compression
         f.attrs["meta"] = json.dumps(meta or {})
-        self.ds = {}
-        for name, unit in zip(RECORD_FIELDS, RECORD_UNITS, strict=True):
-            d = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype="f8",
-                                 chunks=(CHUNK,))
-            d.attrs["unit"] = unit
+        f.attrs["samples"] = 0
+        f.attrs["complete"] = 0
+        self.ds: dict[str, h5py.Dataset] = {}
+        for name in self.names:
+            d = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=self.dtypes[name],
+                                 chunks=(self.chunk,), **fkw)
+            d.attrs["unit"] = units[name]
             self.ds[name] = d
-        self.extra = tuple(extra_fields)
-        for name in self.extra:
-            self.ds[name] = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype="f8",
-                                             chunks=(CHUNK,))
         self.events = f.create_dataset("events", shape=(0,), maxshape=(None,),
                                        dtype=EVENT_DTYPE, chunks=(64,))
         self.modes = f.create_dataset("modes", shape=(0,), maxshape=(None,),
                                       dtype=MODE_DTYPE, chunks=(64,))
-        f.swmr_mode = True
+        f.flush()
         self.flush_s = flush_s
+        self._direct = compression == "gzip"
+        self._pool = ThreadPoolExecutor(1) if threads and self._direct else None
+        self._buf: list[np.ndarray] = []  # blocks not yet in a complete chunk
+        self._nbuf = 0
+        self._pending: list[tuple[int, dict]] = []  # (chunk index, name -> bytes/Future)
+        self.n_chunks = 0  # complete chunks handed to the writer
+        self.n = 0  # samples appended
+        self._committed = 0
+        self._tail_n = (0, 0)  # (chunk, samples) of the raw partial chunk last written
+        self._written_events: dict[int, object] = {}
+        self._watched: list | None = None
+        self._watched_n = self._checked_n = 0
         self._last_flush = time.monotonic()
-        self.n = 0
 
+    # ---- samples -------------------------------------------------------------------------
     def append(self, block: np.ndarray) -> None:
-        """Append a block (rows as :data:`RECORD_FIELDS`)."""
+        """Append a block (rows :data:`RECORD_FIELDS`, then the extra channels)."""
         m = block.shape[1]
         if m == 0:
             return
-        names = RECORD_FIELDS + self.extra if block.shape[0] > len(RECORD_FIELDS) else \
-            RECORD_FIELDS
-        for k, name in enumerate(names):
-            d = self.ds[name]
-            d.resize((self.n + m,))
-            d[self.n:] = block[k]
+        rows = len(self.names)
+        if block.shape[0] == rows:
+            b = block  # kept by reference until written: rigs hand out a new array per block
+        elif block.shape[0] > rows:
+            b = block[:rows]
+        else:
+            b = np.full((rows, m), math.nan)
+            b[:N_RECORD] = block[:N_RECORD]
+        self._buf.append(b)
+        self._nbuf += m
         self.n += m
-        if time.monotonic() - self._last_flush >= self.flush_s:
+        if self._nbuf >= self.chunk:
+            self._cut_chunks()
+        trip = False
+        w = self._watched
+        if w is not None and len(w) > self._checked_n:
+            trip = any(getattr(e, "trip", False) for e in w[self._checked_n:])
+            self._checked_n = len(w)
+        if trip or time.monotonic() - self._last_flush >= self.flush_s:
             self.flush()
+        elif len(self._pending) >= 8:  # bound the memory of an unpaced run
+            self._write_pending()
+            self._commit()
+
+    def _cut_chunks(self) -> None:
+        """Complete chunks out of the buffer, compressed in the worker thread."""
+        data = np.concatenate(self._buf, axis=1) if len(self._buf) > 1 else self._buf[0]
+        k = data.shape[1] // self.chunk
+        for c in range(k):
+            part = data[:, c * self.chunk:(c + 1) * self.chunk]
+            self._pending.append((self.n_chunks, self._encode(part)))
+            self.n_chunks += 1
+        rest = data[:, k * self.chunk:]
+        self._buf = [rest] if rest.shape[1] else []
+        self._nbuf = rest.shape[1]
+
+    def _encode(self, part: np.ndarray) -> dict:
+        out = {}
+        for i, name in enumerate(self.names):
+            raw = _to_storage(part[i], self.dtypes[name])
+            if self._direct:
+                out[name] = self._pool.submit(_shuffle_deflate, raw) if self._pool else \
+                    _shuffle_deflate(raw)
+            else:
+                out[name] = raw
+        return out
+
+    def _write_pending(self) -> None:
+        if not self._pending:
+            return
+        last = self._pending[-1][0]
+        size = (last + 1) * self.chunk
+        for d in self.ds.values():
+            if d.shape[0] < size:
+                d.resize((size,))
+        for c, parts in self._pending:
+            for name, v in parts.items():
+                d = self.ds[name]
+                if self._direct:
+                    d.id.write_direct_chunk((c * self.chunk,),
+                                            v.result() if isinstance(v, Future) else v, 0)
+                else:
+                    d[c * self.chunk:(c + 1) * self.chunk] = v
+        self._committed = size
+        self._pending = []
+
+    def _write_tail(self, final: bool) -> None:
+        """The incomplete last chunk: raw (filter mask) while recording, compressed at close."""
+        n_tail = self._nbuf
+        if n_tail == 0 or (not final and self._tail_n == (self.n_chunks, n_tail)):
+            return
+        data = np.concatenate(self._buf, axis=1) if len(self._buf) > 1 else self._buf[0]
+        self._buf = [data]
+        c = self.n_chunks
+        size = c * self.chunk + n_tail
+        for d in self.ds.values():
+            d.resize((size,))
+        for i, name in enumerate(self.names):
+            dt = self.dtypes[name]
+            full = np.zeros(self.chunk, dtype=dt)
+            full[:n_tail] = _to_storage(data[i], dt)
+            d = self.ds[name]
+            if final and self._direct:
+                d.id.write_direct_chunk((c * self.chunk,), _shuffle_deflate(full), 0)
+            elif final:
+                d[c * self.chunk:size] = full[:n_tail]
+            else:
+                # every filter of the pipeline skipped for this chunk (the mask bits)
+                d.id.write_direct_chunk((c * self.chunk,), full.tobytes(), 0xFFFFFFFF)
+        self._tail_n = (c, n_tail)
+        self._committed = size
+
+    # ---- events, modes, tables, attributes ------------------------------------------------
+    def watch_events(self, events: list) -> None:
+        """Write the events of this (growing) list as they appear (e.g. ``ctl.events``)."""
+        self._watched = events
+        self._watched_n = self._checked_n = 0
 
     def add_events(self, events) -> None:
-        """Append events (``runtime.controller.Event``)."""
-        if not events:
+        """Append events (``runtime.controller.Event``) not written yet."""
+        new = [e for e in events if self._written_events.get(id(e)) is not e]
+        if not new:
             return
         rows = np.array([(e.time_s, e.kind.encode()[:32], e.message.encode()[:200],
-                          e.value1, e.value2, int(e.trip)) for e in events], dtype=EVENT_DTYPE)
+                          e.value1, e.value2, int(e.trip)) for e in new], dtype=EVENT_DTYPE)
         k = self.events.shape[0]
         self.events.resize((k + len(rows),))
         self.events[k:] = rows
-        self.events.flush()
+        for e in new:
+            self._written_events[id(e)] = e
+
+    def _pull_events(self) -> None:
+        if self._watched is not None and len(self._watched) > self._watched_n:
+            n = len(self._watched)
+            self.add_events(self._watched[self._watched_n:n])
+            self._watched_n = n
 
     def add_mode(self, row: dict) -> None:
-        """Append one mode's boundaries and results."""
+        """Append one mode's boundaries and results (written and flushed at once)."""
         rec = np.zeros(1, dtype=MODE_DTYPE)
         for name in MODE_DTYPE.names:
             v = row.get(name, math.nan if MODE_DTYPE[name].kind == "f" else 0)
@@ -130,60 +403,266 @@ class Recorder:
         k = self.modes.shape[0]
         self.modes.resize((k + 1,))
         self.modes[k:] = rec
-        self.modes.flush()
+        self._commit()
 
+    def add_table(self, name: str, rows, attrs: Mapping | None = None) -> None:
+        """Store (or extend) the table ``/tables/<name>``.
+
+        ``rows`` is a list of dicts with the same keys (floats, ints, bools, strings;
+        complex values become ``<key>_re``/``<key>_im``) or a numpy structured array.
+        Calling again with the same name appends rows (same columns).  ``attrs`` are
+        stored on the table (JSON if not scalar).  Read back with
+        ``read_run(path)["tables"][name]`` (a list of dicts) and
+        ``read_run(path)["table_attrs"][name]``.
+        """
+        if not name or "/" in name:
+            raise InputError(f"table name {name!r}: give a plain name")
+        arr = _structured(rows)
+        g = self.f.require_group("tables")
+        if name in g:
+            d = g[name]
+            if d.dtype.names != arr.dtype.names:
+                raise InputError(f"table {name}: columns {arr.dtype.names} differ from "
+                                 f"{d.dtype.names}")
+            arr = arr.astype(d.dtype)
+            k = d.shape[0]
+            d.resize((k + arr.shape[0],))
+            d[k:] = arr
+        else:
+            d = g.create_dataset(name, data=arr, maxshape=(None,),
+                                 chunks=(max(1, min(1024, arr.shape[0] or 1)),))
+        for k, v in (attrs or {}).items():
+            d.attrs[k] = _attr_value(v)
+        self._commit()
+
+    def set_attrs(self, **attrs) -> None:
+        """Root attributes (numbers and strings as such, anything else as JSON)."""
+        for k, v in attrs.items():
+            self.f.attrs[k] = _attr_value(v)
+
+    # ---- durability ------------------------------------------------------------------------
     def flush(self) -> None:
-        """Make everything appended so far durable and visible to readers."""
-        for d in self.ds.values():
-            d.flush()
-        self.events.flush()
-        self.modes.flush()
-        self.f.flush()
+        """Write everything appended so far and flush the file (what a kill keeps)."""
+        if not self.f.id.valid:
+            return
+        self._write_pending()
+        self._write_tail(final=False)
+        self._commit()
         self._last_flush = time.monotonic()
 
+    def _commit(self) -> None:
+        """New events, the committed sample count, then the file flushed (consistent)."""
+        self._pull_events()
+        self.f.attrs["samples"] = self._committed
+        self.f.flush()
+
     def close(self) -> None:
-        """Flush and close."""
-        if self.f.id.valid:
-            self.flush()
+        """Write the last chunk compressed, mark the file complete and close it."""
+        if not self.f.id.valid:
+            return
+        try:
+            if self._nbuf >= self.chunk:
+                self._cut_chunks()
+            self._write_pending()
+            self._write_tail(final=True)
+            self._pull_events()
+            self.f.attrs["samples"] = self._committed
+            self.f.attrs["complete"] = 1
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
             self.f.close()
 
 
-def read_run(path: str | Path) -> dict:
-    """Load a run file (complete or cut short) into plain arrays and lists."""
+def _attr_value(v):
+    if isinstance(v, str | bytes | int | float | bool | np.number):
+        return v
+    return json.dumps(v)
+
+
+def _structured(rows) -> np.ndarray:
+    if isinstance(rows, np.ndarray) and rows.dtype.names:
+        fields = []
+        for n in rows.dtype.names:
+            dt = rows.dtype[n]
+            fields.append((n, np.dtype(f"S{dt.itemsize // 4 or 1}") if dt.kind == "U" else dt))
+        out = np.zeros(rows.shape[0], dtype=fields)
+        for n in rows.dtype.names:
+            out[n] = np.char.encode(rows[n], "utf-8") if rows.dtype[n].kind == "U" else rows[n]
+        return out
+    rows = list(rows)
+    if not rows:
+        raise InputError("add_table: give at least one row")
+    keys = list(rows[0])
+    fields, cols = [], {}
+    for k in keys:
+        vals = [r.get(k) for r in rows]
+        if any(isinstance(v, str) for v in vals):
+            enc = [("" if v is None else str(v)).encode("utf-8") for v in vals]
+            fields.append((k, f"S{max(1, max(len(e) for e in enc))}"))
+            cols[k] = enc
+        elif any(isinstance(v, complex | np.complexfloating) for v in vals):
+            c = np.array([complex(math.nan, math.nan) if v is None else v for v in vals])
+            fields += [(f"{k}_re", "f8"), (f"{k}_im", "f8")]
+            cols[f"{k}_re"], cols[f"{k}_im"] = c.real, c.imag
+        elif all(isinstance(v, bool | np.bool_) for v in vals):
+            fields.append((k, "u1"))
+            cols[k] = [int(v) for v in vals]
+        elif all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in vals):
+            fields.append((k, "i8"))
+            cols[k] = vals
+        else:
+            fields.append((k, "f8"))
+            cols[k] = [math.nan if v is None else float(v) for v in vals]
+    out = np.zeros(len(rows), dtype=fields)
+    for k, v in cols.items():
+        out[k] = v
+    return out
+
+
+# ---- reading -------------------------------------------------------------------------------
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _superblock_flags(path: Path) -> int:
+    """File consistency flags of a version-3 superblock (0 for older superblocks)."""
+    with open(path, "rb") as fh:
+        head = fh.read(16)
+    if len(head) >= 12 and head[:8] == _HDF5_SIGNATURE and head[8] >= 3:
+        return head[11]
+    return 0
+
+
+def _open_for_reading(path: str | Path) -> h5py.File:
     p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file")
+    if not p.is_file():
+        raise InputError(f"{p}: not a file")
+    if not is_hdf5(p):
+        raise InputError(f"{p}: not a readable hydromodal HDF5 file (no HDF5 signature)")
+    if _superblock_flags(p):
+        raise InputError(f"{p}: left open for writing by a process that was killed; run "
+                         f"'hydromodal recover {p}' first")
     try:
-        f = h5py.File(p, "r", libver="latest", swmr=True)
+        return h5py.File(p, "r", locking=False)
     except OSError as exc:
-        raise InputError(f"{p}: not a readable hydromodal HDF5 file ({exc})") from None
-    with f:
-        if "time" not in f:
-            raise InputError(f"{p}: not a hydromodal recording (no /time dataset)")
-        n = min(f[name].shape[0] for name in RECORD_FIELDS if name in f)
-        data = {name: f[name][:n] for name in RECORD_FIELDS if name in f}
-        events = [{"time_s": float(r["time_s"]), "kind": r["kind"].decode(),
-                   "message": r["message"].decode(), "value1": float(r["value1"]),
-                   "value2": float(r["value2"]), "trip": bool(r["trip"])}
-                  for r in f["events"][:]] if "events" in f else []
-        modes = [{k: (r[k].decode() if isinstance(r[k], bytes) else r[k].item())
-                  for k in MODE_DTYPE.names} for r in f["modes"][:]] if "modes" in f else []
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-    return {"data": data, "events": events, "modes": modes, "attrs": attrs, "samples": n}
+        msg = _first_line(exc)
+        if "truncated" in msg:
+            raise InputError(f"{p}: truncated file (cut short: {msg})") from None
+        raise InputError(f"{p}: not a readable hydromodal HDF5 file ({msg})") from None
+
+
+def read_run(path: str | Path, channels: Sequence[str] | None = None) -> dict:
+    """Load a run file (complete, or left by a crash) into plain arrays and lists.
+
+    Returns ``{"data": {channel: float64 array}, "events": [dict], "modes": [dict],
+    "tables": {name: [dict]}, "table_attrs": {name: dict}, "attrs": dict,
+    "samples": int, "storage": {channel: dtype string}, "complete": bool}``.
+    ``channels`` limits what is loaded.  Any problem is an :class:`InputError` naming the
+    file (not HDF5, truncated, not a hydromodal recording, unreadable).
+    """
+    p = Path(path)
+    f = _open_for_reading(p)
+    try:
+        with f:
+            return _read(f, p, channels)
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise InputError(f"{p}: cannot read the recording ({_first_line(exc)})") from None
+
+
+def _read(f: h5py.File, p: Path, channels) -> dict:
+    if not isinstance(f.get("time"), h5py.Dataset) or f["time"].ndim != 1:
+        raise InputError(f"{p}: not a hydromodal recording (no /time dataset)")
+    attrs = {k: _decode(v) if isinstance(v, bytes) else v for k, v in f.attrs.items()}
+    if "rate_hz" not in attrs:
+        raise InputError(f"{p}: not a hydromodal recording (no rate_hz attribute)")
+    try:
+        names = list(json.loads(attrs["channels"])) if "channels" in attrs else \
+            [n for n in RECORD_FIELDS if n in f]
+    except (ValueError, TypeError):
+        raise InputError(f"{p}: not a hydromodal recording (bad channels attribute)") from None
+    names = [n for n in names if isinstance(f.get(n), h5py.Dataset) and f[n].ndim == 1]
+    if channels is not None:
+        unknown = [c for c in channels if c not in names]
+        if unknown:
+            raise InputError(f"{p}: no channel {unknown[0]!r} (has {', '.join(names)})")
+        names = [n for n in names if n in channels or n == "time"]
+    n = min(f[name].shape[0] for name in names)
+    if "samples" in attrs and attrs.get("layout") == LAYOUT:
+        n = min(n, int(attrs["samples"]))
+    data = {name: f[name][:n].astype(np.float64) for name in names}
+    storage = {name: f[name].dtype.str for name in names}
+    events = []
+    if isinstance(f.get("events"), h5py.Dataset):
+        for r in f["events"][:]:
+            events.append({"time_s": float(r["time_s"]), "kind": _decode(r["kind"]),
+                           "message": _decode(r["message"]), "value1": float(r["value1"]),
+                           "value2": float(r["value2"]), "trip": bool(r["trip"])})
+    modes = []
+    if isinstance(f.get("modes"), h5py.Dataset):
+        modes = [{k: (_decode(r[k]) if isinstance(r[k], bytes) else r[k].item())
+                  for k in MODE_DTYPE.names} for r in f["modes"][:]]
+    tables, table_attrs = {}, {}
+    if isinstance(f.get("tables"), h5py.Group):
+        for name, d in f["tables"].items():
+            if isinstance(d, h5py.Dataset) and d.dtype.names:
+                tables[name] = [{k: (_decode(r[k]) if isinstance(r[k], bytes) else r[k].item())
+                                 for k in d.dtype.names} for r in d[:]]
+                table_attrs[name] = {k: _decode(v) if isinstance(v, bytes) else v
+                                     for k, v in d.attrs.items()}
+    return {"data": data, "events": events, "modes": modes, "tables": tables,
+            "table_attrs": table_attrs, "attrs": attrs, "samples": n, "storage": storage,
+            "complete": bool(attrs.get("complete", 1))}
+
+
+# ---- export --------------------------------------------------------------------------------
+def _csv_format(dtype_str: str) -> str:
+    dt = np.dtype(dtype_str)
+    if dt.kind in "iu":
+        return "%d"
+    return "%.17g" if dt.itemsize >= 8 else "%.9g"  # shortest exact round trip per type
 
 
 def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, Path]:
-    """Write ``RUN.csv`` (samples) and ``RUN-events.csv`` next to it (or at ``out``)."""
-    run = read_run(path)
+    """Write ``RUN.csv`` (samples) and ``RUN-events.csv`` next to it (or at ``out``).
+
+    Each column is printed with the digits that give its stored value back exactly
+    (float32 9, float64 17 significant digits, integers as such).  Existing CSV files are
+    replaced (they are derived); an HDF5 file, the source itself or a folder never.
+    """
     src = Path(path)
     out_p = Path(out) if out else src.with_suffix(".csv")
-    if not out_p.parent.exists():
-        raise InputError(f"--out {out_p}: folder does not exist")
+    ev_p = out_p.with_name(out_p.stem + "-events.csv")
+    for q, what in ((out_p, "--out"), (ev_p, "events file")):
+        check_output(q, what, suffixes=(".csv",), overwrite=True, source=src)
+        if q.exists() and is_hdf5(q):
+            raise InputError(f"{what} {q}: is an HDF5 file, not replaced")
+    run = read_run(src)
     units = json.loads(run["attrs"].get("units", "{}"))
     names = list(run["data"])
-    cols = np.column_stack([run["data"][n] for n in names]) if names else np.empty((0, 0))
     header = ",".join(f"{n}_{units.get(n, '').replace('/', '_per_').replace('^', '')}"
                       for n in names)
-    np.savetxt(out_p, cols, delimiter=",", header=header, comments="", fmt="%.9g")
-    ev_p = out_p.with_name(out_p.stem + "-events.csv")
+    fmt = [_csv_format(run["storage"][n]) for n in names]
+    row_fmt = ",".join(fmt) + "\n"
+    tmp = out_p.with_name(f".{out_p.name}.part")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(header + "\n")
+            step = 20000
+            for k in range(0, run["samples"], step):
+                block = [run["data"][n][k:k + step] for n in names]
+                cols = [b.astype(np.int64) if f_ == "%d" else b for b, f_ in zip(block, fmt,
+                                                                                strict=True)]
+                fh.write("".join(row_fmt % r for r in zip(*cols, strict=True)))
+        os.replace(tmp, out_p)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     with open(ev_p, "w") as fh:
         fh.write("time_s,kind,trip,value1,value2,message\n")
         for e in run["events"]:
@@ -191,3 +670,92 @@ def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, P
             fh.write(f'{e["time_s"]:.6f},{e["kind"]},{int(e["trip"])},{e["value1"]:.9g},'
                      f'{e["value2"]:.9g},"{msg}"\n')
     return out_p, ev_p
+
+
+# ---- recovery ------------------------------------------------------------------------------
+def _rot(x: int, k: int) -> int:
+    return ((x << k) | (x >> (32 - k))) & 0xFFFFFFFF
+
+
+def lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle`` (HDF5's metadata checksum)."""
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & 0xFFFFFFFF
+    k = 0
+    while n - k > 12:
+        a = (a + struct.unpack_from("<I", data, k)[0]) & 0xFFFFFFFF
+        b = (b + struct.unpack_from("<I", data, k + 4)[0]) & 0xFFFFFFFF
+        c = (c + struct.unpack_from("<I", data, k + 8)[0]) & 0xFFFFFFFF
+        a = (a - c) & 0xFFFFFFFF
+        a ^= _rot(c, 4)
+        c = (c + b) & 0xFFFFFFFF
+        b = (b - a) & 0xFFFFFFFF
+        b ^= _rot(a, 6)
+        a = (a + c) & 0xFFFFFFFF
+        c = (c - b) & 0xFFFFFFFF
+        c ^= _rot(b, 8)
+        b = (b + a) & 0xFFFFFFFF
+        a = (a - c) & 0xFFFFFFFF
+        a ^= _rot(c, 16)
+        c = (c + b) & 0xFFFFFFFF
+        b = (b - a) & 0xFFFFFFFF
+        b ^= _rot(a, 19)
+        a = (a + c) & 0xFFFFFFFF
+        c = (c - b) & 0xFFFFFFFF
+        c ^= _rot(b, 4)
+        b = (b + a) & 0xFFFFFFFF
+        k += 12
+    rest = data[k:] + b"\0" * (12 - (n - k))
+    if n - k == 0:
+        return c
+    a = (a + struct.unpack_from("<I", rest, 0)[0]) & 0xFFFFFFFF
+    b = (b + struct.unpack_from("<I", rest, 4)[0]) & 0xFFFFFFFF
+    c = (c + struct.unpack_from("<I", rest, 8)[0]) & 0xFFFFFFFF
+    c ^= b
+    c = (c - _rot(b, 14)) & 0xFFFFFFFF
+    a ^= c
+    a = (a - _rot(c, 11)) & 0xFFFFFFFF
+    b ^= a
+    b = (b - _rot(a, 25)) & 0xFFFFFFFF
+    c ^= b
+    c = (c - _rot(b, 16)) & 0xFFFFFFFF
+    a ^= c
+    a = (a - _rot(c, 4)) & 0xFFFFFFFF
+    b ^= a
+    b = (b - _rot(a, 14)) & 0xFFFFFFFF
+    c ^= b
+    c = (c - _rot(b, 24)) & 0xFFFFFFFF
+    return c
+
+
+def recover(path: str | Path) -> dict:
+    """Make a recording left by a killed writer open in every HDF5 reader.
+
+    Clears the "open for write"/SWMR flags of a version-3 superblock (what ``h5clear -s``
+    does; files of hydromodal < 0.2 were written with SWMR) and checks that the file then
+    reads.  Files of the current layout need nothing: they never carry the flag.
+    Returns ``{"file", "flags_cleared", "samples", "complete"}``.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    if not is_hdf5(p):
+        raise InputError(f"{p}: not an HDF5 file")
+    cleared = False
+    with open(p, "r+b") as fh:
+        head = bytearray(fh.read(64))
+        if head[:8] == _HDF5_SIGNATURE and head[8] >= 3 and head[11]:
+            so = head[9]
+            end = 12 + 4 * so  # base, extension, EOF, root object header addresses
+            if len(head) < end + 4:
+                raise InputError(f"{p}: superblock cut short")
+            if lookup3(bytes(head[:end])) != struct.unpack_from("<I", head, end)[0]:
+                raise InputError(f"{p}: superblock checksum does not match; not changed")
+            head[11] = 0
+            struct.pack_into("<I", head, end, lookup3(bytes(head[:end])))
+            fh.seek(0)
+            fh.write(bytes(head[:end + 4]))
+            cleared = True
+    run = read_run(p)
+    return {"file": str(p), "flags_cleared": cleared, "samples": run["samples"],
+            "complete": run["complete"]}

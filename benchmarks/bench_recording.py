@@ -1,0 +1,184 @@
+"""Recording at the twin's speed (issue 14): wall time, file size, round trip, filters.
+
+Prints
+1. the Table 2.3 plan (91 s of test) run unrecorded and recorded (wall time of the loop,
+   as ``modal run`` reports it), and the ratio (target <= 1.5x);
+2. one hour of simulated test (the Table 2.3 rows as long sine dwells, every standard
+   channel recorded): speed against real time (target >= 200x) and file size (target
+   <= 250 MB);
+3. the round trip record -> ``export --csv`` -> compare, exact to the stored precision;
+4. the filter comparison on the Table 2.3 run's samples (size, write and read speed,
+   which readers can open it).
+
+Usage: python benchmarks/bench_recording.py [--hour-s 3600] [--skip-hour]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hydromodal.config import RigConfig
+from hydromodal.control.params import Signal
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.plan import default_plan_path, load_plan
+from hydromodal.runtime.recorder import FILTERS, Recorder, export_csv, read_run
+from hydromodal.runtime.sequencer import Sequencer
+
+
+def plan_run(cfg, plan, out: Path | None, keep: list | None = None) -> float:
+    rec = Recorder(out, cfg, plan.text) if out else None
+    sink = rec.append if rec else (keep.append if keep is not None else None)
+    ctl = Controller(cfg, on_block=sink)
+    if rec:
+        rec.watch_events(ctl.events)
+    w0 = time.perf_counter()
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    Sequencer(ctl, on_mode=(lambda r: rec.add_mode(r.recorder_row())) if rec else None).run(plan)
+    ctl.shutdown()
+    if rec:
+        rec.add_events(ctl.events)
+        rec.close()
+    return time.perf_counter() - w0
+
+
+def hour_run(cfg, plan, seconds: float, out: Path | None) -> tuple[float, float]:
+    """``seconds`` of test: each plan row as a sine dwell of equal length."""
+    rec = Recorder(out, cfg, plan.text) if out else None
+    ctl = Controller(cfg, on_block=rec.append if rec else None)
+    if rec:
+        rec.watch_events(ctl.events)
+    w0 = time.perf_counter()
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    per = seconds / len(plan.modes)
+    for m in plan.modes:
+        ctl.set_signal(Signal("sine", m.amplitude_m, m.frequency_hz))
+        ctl.set_compensator(False)
+        ctl.start_signal()
+        ctl.advance(per - 2 * cfg.generator.fade_cycles / m.frequency_hz - 0.1)
+        ctl.stop_signal()
+        ctl.run_until(lambda c: not c.running, timeout_s=60)
+        ctl.advance(0.1)
+    ctl.shutdown()
+    if rec:
+        rec.add_events(ctl.events)
+        rec.close()
+    return time.perf_counter() - w0, ctl.time_s
+
+
+def round_trip(path: Path) -> list[str]:
+    run = read_run(path)
+    csv, _ = export_csv(path, path.with_suffix(".csv"))
+    with open(csv) as fh:
+        header = fh.readline().strip().split(",")
+    table = np.loadtxt(csv, delimiter=",", skiprows=1, dtype=np.float64)
+    lines = []
+    worst = 0
+    for j, name in enumerate(run["data"]):
+        stored = run["data"][name]
+        back = table[:, j].astype(np.dtype(run["storage"][name]))
+        bad = int(np.sum(~((back == stored.astype(back.dtype)) |
+                           (np.isnan(back) & np.isnan(stored)))))
+        worst = max(worst, bad)
+        lines.append(f"    {header[j]:28s} {run['storage'][name]:4s} {bad:d} differing of "
+                     f"{stored.size}")
+    lines.insert(0, f"  round trip {path.name} -> {csv.name}: {run['samples']} samples, "
+                 f"{len(run['data'])} channels, {'EXACT' if worst == 0 else 'DIFFERS'} "
+                 "to the stored precision")
+    return lines
+
+
+def filter_table(cfg, blocks, tmp: Path) -> list[str]:
+    n = sum(b.shape[1] for b in blocks)
+    raw64 = n * blocks[0].shape[0] * 8
+    lines = [f"  filter comparison: the Table 2.3 run ({n} samples, 16 channels, "
+             f"{raw64 / 1e6:.1f} MB as float64)",
+             f"    {'filter':10s} {'MB':>7s} {'ratio':>6s} {'write s':>8s} {'read s':>7s}  "
+             "readers"]
+    readers = {"gzip": "every HDF5 reader (h5py, HDFView, MATLAB, h5dump, R, Julia)",
+               "lzf": "h5py only (HDFView/MATLAB: no)",
+               "zstd": "needs the hdf5plugin / HDF5_PLUGIN_PATH filter in every reader",
+               "blosc-lz4": "needs the hdf5plugin / HDF5_PLUGIN_PATH filter in every reader",
+               "none": "every HDF5 reader"}
+    for comp in FILTERS:
+        p = tmp / f"filter-{comp}.h5"
+        try:
+            w0 = time.perf_counter()
+            rec = Recorder(p, cfg, compression=comp)
+            for b in blocks:
+                rec.append(b)
+            rec.close()
+            w = time.perf_counter() - w0
+        except Exception as exc:  # noqa: BLE001 - e.g. hdf5plugin missing
+            lines.append(f"    {comp:10s} skipped ({exc})")
+            continue
+        r0 = time.perf_counter()
+        if comp in ("zstd", "blosc-lz4"):
+            import hdf5plugin  # noqa: F401 - registers the filters for reading
+        read_run(p)
+        r = time.perf_counter() - r0
+        size = p.stat().st_size
+        lines.append(f"    {comp:10s} {size / 1e6:7.2f} {raw64 / size:6.1f} {w:8.3f} {r:7.3f}  "
+                     f"{readers[comp]}")
+    return lines
+
+
+def cli_time(*argv: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "hydromodal.cli", *argv], check=True,
+                   capture_output=True)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--hour-s", type=float, default=3600.0)
+    ap.add_argument("--skip-hour", action="store_true")
+    args = ap.parse_args()
+    cfg = RigConfig()
+    plan = load_plan(str(default_plan_path()), cfg)
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        blocks: list = []
+        plan_run(cfg, plan, None, keep=blocks)  # warm-up (compile cache) + the samples
+        un = min(plan_run(cfg, plan, None) for _ in range(2))
+        recs = []
+        for k in range(2):
+            recs.append(plan_run(cfg, plan, tmp / f"plan{k}.h5"))
+        rec_w = min(recs)
+        size = (tmp / "plan0.h5").stat().st_size
+        sim = sum(b.shape[1] for b in blocks) / cfg.controller.rate_hz
+        print(f"1. Table 2.3 plan ({sim:.0f} s of test): unrecorded {un:.2f} s wall, "
+              f"recorded {rec_w:.2f} s wall -> {rec_w / un:.2f}x (target <= 1.5x); "
+              f"file {size / 1e6:.1f} MB ({size / sim / 1e3:.1f} kB per s of test)")
+        w_un = cli_time("modal", "run", "--quiet")
+        w_rec = cli_time("modal", "run", "--quiet", "--out", str(tmp / "cli.h5"))
+        print(f"   as whole processes: hydromodal modal run {w_un:.2f} s, "
+              f"with --out {w_rec:.2f} s -> {w_rec / w_un:.2f}x")
+        if not args.skip_hour:
+            hp = tmp / "hour.h5"
+            wu, simu = hour_run(cfg, plan, min(args.hour_s, 600.0), None)
+            w, sim_s = hour_run(cfg, plan, args.hour_s, hp)
+            size = hp.stat().st_size
+            print(f"2. {sim_s:.0f} s of test recorded in {w:.1f} s wall -> {sim_s / w:.0f}x "
+                  f"real time (target >= 200x; unrecorded {simu / wu:.0f}x); file "
+                  f"{size / 1e6:.0f} MB = {size / 1e6 * 3600 / sim_s:.0f} MB per hour "
+                  f"(target <= 250 MB; float64 uncompressed "
+                  f"{16 * 8 * cfg.controller.rate_hz * 3600 / 1e6:.0f} MB)")
+            hp.unlink()
+        print("3. " + "\n".join(round_trip(tmp / "plan0.h5")).lstrip())
+        print("4. " + "\n".join(filter_table(cfg, blocks, tmp)).lstrip())
+
+
+if __name__ == "__main__":
+    main()
