@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	$(HM) warmup
 	touch $(STAMP)
 
 # The main job on the simulated rig: validate the Table 2.3 plan, run it as an automatic
@@ -20,8 +21,8 @@ $(STAMP): pyproject.toml
 # the simulated footbridge (report in demo-ema/report.md).
 demo: $(STAMP)
 	$(HM) plan check
-	$(HM) modal run --out demo-run.h5
-	$(HM) modal run --config 450kg --out demo-run-450kg.h5 --quiet
+	$(HM) modal run --out demo-run.h5 --overwrite
+	$(HM) modal run --config 450kg --out demo-run-450kg.h5 --quiet --overwrite
 	$(HM) export demo-run.h5 --csv
 	$(HM) ema run --out demo-ema
 
@@ -44,6 +45,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_ema.py
 	$(PY) benchmarks/bench_paced_loop.py --seconds 60
+	$(PY) benchmarks/bench_recording.py
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info

@@ -3,6 +3,10 @@
 Units at this edge are the thesis's: mm, Hz, mm/s, %.  Every command that produces
 numbers has ``--json`` (one object on stdout).  Bad input ends with a one-line message
 on stderr and exit status 2, before anything runs.
+
+Building the parser imports nothing heavy (numpy, numba, scipy, h5py, matplotlib, the
+runtime are imported by the commands that need them): ``--help``, ``plan check`` and
+``config`` answer in a fraction of a second.
 """
 
 from __future__ import annotations
@@ -14,8 +18,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from hydromodal.config import RigConfig, load_config
 from hydromodal.errors import HydromodalError, InputError
@@ -57,9 +59,10 @@ def _clean(obj: Any) -> Any:
         return {k: _clean(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
+    np = sys.modules.get("numpy")  # no numpy object exists unless numpy was imported
+    if np is not None and isinstance(obj, np.ndarray):
         return _clean(obj.tolist())
-    if isinstance(obj, np.generic):
+    if np is not None and isinstance(obj, np.generic):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -176,6 +179,8 @@ def _sim_config(args: argparse.Namespace) -> RigConfig:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from hydromodal.analysis.harmonics import harmonic_errors
     from hydromodal.analysis.step import step_metrics
     from hydromodal.control.params import Signal
@@ -459,7 +464,8 @@ def cmd_ema(args: argparse.Namespace) -> int:
 
     extra = StructureRig(cfg, st).extra_fields
     rec = Recorder(out / "dwells.h5", cfg, "", meta={"command": "ema run",
-                                                    "structure": st.name}, extra_fields=extra)
+                                                    "structure": st.name}, extra_fields=extra,
+                   overwrite=True)  # the --out folder is regenerated
     t0 = time.perf_counter()
     last = [0.0]
 
@@ -496,6 +502,16 @@ def cmd_ema(args: argparse.Namespace) -> int:
            "frf_points": len(result["survey"].freqs), "simulated_s": result["simulated_s"],
            "wall_s": result["wall_s"], "files": files}, args.json, "\n".join(lines))
     return 1 if result["trips"] else 0
+
+
+def cmd_warmup(args: argparse.Namespace) -> int:
+    """Fill numba's compile cache (the install step runs this)."""
+    from hydromodal.warmup import warmup
+
+    r = warmup()
+    _emit(r, args.json, f"compiled code ready: {r['entry_points']} entry points in "
+          f"{r['seconds']:.1f} s (cache {r['cache_dir']})")
+    return 0
 
 
 def cmd_config(args: argparse.Namespace) -> int:
@@ -627,6 +643,10 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--quiet", action="store_true")
     er.add_argument("--json", action="store_true")
     er.set_defaults(func=cmd_ema)
+
+    w = sub.add_parser("warmup", help="compile the loop once (fills the cache; make does it)")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=cmd_warmup)
 
     c = sub.add_parser("config", help="print the (validated) configuration as TOML")
     c.add_argument("--config", metavar="F")

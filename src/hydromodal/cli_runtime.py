@@ -1,4 +1,10 @@
-"""Command-line front of the runtime: ``plan check``, ``modal run``, ``free``, ``export``."""
+"""Command-line front of the runtime: ``plan check``, ``modal run``, ``free``, ``export``,
+``recover``.
+
+Everything a command is given is checked before any output is opened: a bad plan,
+``--fault`` spec or ``--out`` path ends with one line and exit 2, and leaves existing
+files untouched.  An existing recording is replaced only with ``--overwrite``.
+"""
 
 from __future__ import annotations
 
@@ -90,22 +96,57 @@ def _faults(args: argparse.Namespace) -> list:
     return [parse_fault(f) for f in (args.fault or [])]
 
 
+def _check_out(args: argparse.Namespace) -> None:
+    """Refuse a bad ``--out`` before anything runs (and before the file is touched)."""
+    if args.out:
+        from hydromodal.runtime.recorder import check_output
+
+        check_output(args.out, overwrite=args.overwrite)
+
+
 def _open_run(args, cfg, plan_text: str, meta: dict):
+    """Controller (faults validated) first, then the recording: nothing is opened for
+    writing until everything the command was given has been accepted."""
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.recorder import Recorder
 
-    rec = Recorder(args.out, cfg, plan_text, meta=meta) if args.out else None
-    ctl = Controller(cfg, faults=_faults(args), realtime=args.realtime,
-                     on_block=rec.append if rec else None, model=args.model)
+    faults = _faults(args)
+    _check_out(args)
+    ctl = Controller(cfg, faults=faults, realtime=args.realtime, model=args.model)
+    rec = Recorder(args.out, cfg, plan_text, meta=meta, overwrite=args.overwrite) \
+        if args.out else None
+    if rec is not None:
+        rec.watch_events(ctl.events)
+        ctl.on_block = rec.append
     return ctl, rec
 
 
+def _record_after_trip(ctl, max_s: float = 5.0) -> None:
+    """After a trip keep recording ``sequencer.post_trip_record_s`` past the trip and until
+    the manifold is seen closed (a trip in the last mode or during the shutdown too)."""
+    from hydromodal.rig.base import R_MAN
+
+    trips = [e for e in ctl.events if e.trip]
+    if not trips:
+        return
+    t_end = trips[0].time_s + ctl.cfg.sequencer.post_trip_record_s
+    t_limit = ctl.time_s + max_s
+    while ctl.time_s < t_limit:
+        closed = ctl.last_block is not None and ctl.last_block[R_MAN][-1] < 0.5
+        if ctl.time_s >= t_end - 1e-9 and closed:
+            break
+        ctl.advance(min(0.1, max(t_end - ctl.time_s, ctl.block_ticks * ctl.dt)))
+
+
 def _close_run(ctl, rec) -> None:
-    if not ctl.tripped:
-        ctl.shutdown()
-    if rec is not None:
-        rec.add_events(ctl.events)
-        rec.close()
+    try:
+        if not ctl.tripped:
+            ctl.shutdown()
+        _record_after_trip(ctl)
+    finally:
+        if rec is not None:
+            rec.add_events(ctl.events)
+            rec.close()
 
 
 def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
@@ -251,22 +292,35 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
     if not Path(args.run).exists():
         raise InputError(f"{args.run}: no such file")
     samples, events = export_csv(args.run, args.out)
-    run = read_run(args.run)
+    run = read_run(args.run, channels=["time"])
     emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
-          "events": len(run["events"]), "modes": run["modes"]},
+          "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
          f"{args.run}: {run['samples']} samples -> {samples}; {len(run['events'])} events -> "
-         f"{events}")
+         f"{events}" + ("" if run["complete"] else
+                        " (the recording was not closed: cut short by a crash)"))
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace, emit) -> int:
+    from hydromodal.runtime.recorder import recover
+
+    r = recover(args.run)
+    emit(r, f"{args.run}: {'flags cleared, ' if r['flags_cleared'] else ''}opens in any HDF5 "
+            f"reader; {r['samples']} samples"
+            + ("" if r["complete"] else " (cut short: the recording was not closed)"))
     return 0
 
 
 def add_parsers(sub, number, mass) -> None:
     """Register the runtime commands on the main parser."""
-    from hydromodal.runtime.controller import FAULT_KINDS
+    from hydromodal.faults import FAULT_KINDS
 
     def run_opts(p):
         p.add_argument("--config", metavar="F", help="TOML file or preset (default, 450kg)")
         p.add_argument("--load-mass", type=mass, metavar="KG")
         p.add_argument("--out", metavar="RUN.h5", help="record to HDF5")
+        p.add_argument("--overwrite", action="store_true",
+                       help="replace an existing --out recording")
         p.add_argument("--fault", action="append", metavar="KIND@TIME_S",
                        help=f"inject a fault ({', '.join(FAULT_KINDS)})")
         p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
@@ -316,15 +370,20 @@ def add_parsers(sub, number, mass) -> None:
     ex = sub.add_parser("export", help="export a recording")
     ex.add_argument("run", metavar="RUN.h5")
     ex.add_argument("--csv", action="store_true")
-    ex.add_argument("--out", metavar="F.csv")
+    ex.add_argument("--out", metavar="F.csv", help="default: RUN.csv (and RUN-events.csv)")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(rt_noconfig=cmd_export)
+
+    rc = sub.add_parser("recover", help="make a recording left by a killed process open "
+                                        "in any HDF5 reader")
+    rc.add_argument("run", metavar="RUN.h5")
+    rc.add_argument("--json", action="store_true")
+    rc.set_defaults(rt_noconfig=cmd_recover)
 
 
 def run(args: argparse.Namespace, emit) -> int:
     """Dispatch a runtime command."""
     from hydromodal.config import load_config
-    from hydromodal.sim import with_gains
 
     if hasattr(args, "rt_noconfig"):
         return args.rt_noconfig(args, emit)
@@ -338,6 +397,8 @@ def run(args: argparse.Namespace, emit) -> int:
             cfg.limits, max_acceleration_m_s2=args.max_accel))
         cfg.validate("--max-accel")
     if any(getattr(args, k, None) is not None for k in ("kp", "ti", "td")):
+        from hydromodal.sim import with_gains
+
         cfg = with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
     return args.rt(args, cfg, emit)
 

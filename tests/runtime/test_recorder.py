@@ -1,3 +1,4 @@
+import json
 import os
 import signal
 import subprocess
@@ -10,9 +11,10 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
+from hydromodal.rig.base import N_RECORD, R_MAN, R_MODE, R_TIME, R_TRIP
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan
-from hydromodal.runtime.recorder import Recorder, export_csv, read_run
+from hydromodal.runtime.recorder import LAYOUT, Recorder, export_csv, read_run, recover
 from hydromodal.runtime.sequencer import Sequencer
 
 
@@ -21,6 +23,7 @@ def _record_plan(path, faults=(), plan_text="3 5\n"):
     plan = parse_plan(plan_text, cfg)
     rec = Recorder(path, cfg, plan.text)
     ctl = Controller(cfg, faults=list(faults), on_block=rec.append)
+    rec.watch_events(ctl.events)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
@@ -89,31 +92,236 @@ def test_refuses_bad_paths(tmp_path):
         read_run(tmp_path / "junk.h5")
 
 
-def test_sigkill_mid_test_leaves_a_readable_file(tmp_path):
+def test_sigkill_mid_test_leaves_a_file_any_reader_opens(tmp_path):
+    """Killed 0.8 s after an E-stop: samples up to the kill, the trip event, plain open."""
     out = tmp_path / "killed.h5"
     plan = tmp_path / "plan.txt"
     plan.write_text("2 10\n3 5\n")
     proc = subprocess.Popen(
         [sys.executable, "-m", "hydromodal.cli", "modal", "run", str(plan), "--out", str(out),
-         "--realtime", "--quiet"],
+         "--realtime", "--quiet", "--fault", "estop@3"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    # wait until recording has visibly started, then let it run a little longer
+    # the file is readable while it is written (no lock, no SWMR): follow the test time
+    seen = 0.0
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 60:
+    while time.monotonic() - t0 < 120 and seen < 3.3:
         if out.exists():
             try:
-                if read_run(out)["samples"] > 5000:
-                    break
+                t = read_run(out, channels=["time"])["data"]["time"]
+                seen = float(t[-1]) if t.size else 0.0
             except InputError:
                 pass
-        time.sleep(0.2)
-    time.sleep(2.5)
+        time.sleep(0.05)
+    assert seen >= 3.3, "the recording did not reach 3.3 s"
+    time.sleep(0.3)  # about 0.8 s after the E-stop
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     assert proc.returncode == -signal.SIGKILL
+    with h5py.File(out, "r") as f:  # plain open: no SWMR flag, no h5clear needed
+        n = int(f.attrs["samples"])
+        assert f["time"].shape[0] == n and f["feedback"].shape[0] == n
+        assert f.attrs["complete"] == 0
+        kinds = [k.decode() for k in f["events"]["kind"]]
+    assert "estop" in kinds
     run = read_run(out)
     t = run["data"]["time"]
-    # everything but (at most) the last second of a >= 3 s recording is there
-    assert t.size > 5000 and t[-1] > 2.0
+    trip = next(e for e in run["events"] if e["trip"])
+    assert trip["kind"] == "estop" and trip["time_s"] == pytest.approx(3.0, abs=0.01)
+    # everything up to (at most) the last flush before the kill is there
+    assert t[-1] >= seen and t[-1] > trip["time_s"]
     assert np.all(np.diff(t) > 0)
     assert np.all(np.isfinite(run["data"]["feedback"]))
+
+
+def _blocks(n_blocks, rows=N_RECORD, m=50, t0=0.0):
+    rng = np.random.default_rng(1)
+    out = []
+    for k in range(n_blocks):
+        b = rng.normal(size=(rows, m))
+        b[R_TIME] = t0 + (k * m + np.arange(m)) / 5000.0
+        b[R_MAN] = 1.0
+        b[R_MODE] = k % 2
+        b[R_TRIP] = 0.0
+        out.append(b)
+    return out
+
+
+def test_storage_types_chunks_and_filters(tmp_path):
+    p = tmp_path / "r.h5"
+    rec = Recorder(p, RigConfig(), chunk_samples=1000)
+    blocks = _blocks(50)
+    for b in blocks:
+        rec.append(b)
+    rec.close()
+    full = np.concatenate(blocks, axis=1)
+    with h5py.File(p, "r") as f:
+        assert f.attrs["layout"] == LAYOUT and f.attrs["complete"] == 1
+        assert f["time"].dtype == np.float64 and f["feedback"].dtype == np.float32
+        assert f["manifold"].dtype == np.uint8 and f["trip"].dtype == np.uint8
+        assert f["feedback"].chunks == (1000,)
+        assert f["feedback"].compression == "gzip" and f["feedback"].shuffle
+        assert f["time"].shape == (2500,)
+        # written with direct chunk writes: HDF5's own gzip/shuffle reads them back
+        assert np.array_equal(f["feedback"][:], full[2].astype(np.float32))
+        assert np.array_equal(f["time"][:], full[R_TIME])
+        assert np.array_equal(f["mode"][:], full[R_MODE].astype(np.uint8))
+    run = read_run(p)
+    assert run["storage"]["feedback"] == "<f4" and run["data"]["feedback"].dtype == np.float64
+    assert run["samples"] == 2500 and run["complete"]
+
+
+def test_flush_makes_partial_chunks_visible_to_a_plain_reader(tmp_path):
+    p = tmp_path / "r.h5"
+    rec = Recorder(p, RigConfig(), chunk_samples=1000, flush_s=1e9)
+    blocks = _blocks(50)
+    for b in blocks[:25]:  # 1250 samples: one whole chunk and a partial one
+        rec.append(b)
+    rec.flush()
+    # while the recorder is still open (in this process HDF5 shares the open file, hence
+    # the same locking flag; another process opens it plainly, as the SIGKILL test does)
+    with h5py.File(p, "r", locking=False) as f:
+        assert f["time"].shape == (1250,) and f.attrs["samples"] == 1250
+        assert np.array_equal(f["time"][:], np.concatenate(blocks[:25], axis=1)[R_TIME])
+        assert f.attrs["complete"] == 0
+    for b in blocks[25:]:
+        rec.append(b)
+    rec.close()
+    run = read_run(p)
+    assert np.array_equal(run["data"]["time"], np.concatenate(blocks, axis=1)[R_TIME])
+
+
+def test_events_are_written_when_a_trip_arrives(tmp_path):
+    from hydromodal.runtime.controller import Event
+
+    p = tmp_path / "r.h5"
+    rec = Recorder(p, RigConfig(), flush_s=1e9)
+    events = []
+    rec.watch_events(events)
+    blocks = _blocks(4)
+    rec.append(blocks[0])
+    events.append(Event(0.01, "state", "CONTROL requested"))
+    rec.append(blocks[1])
+    events.append(Event(0.02, "estop", "emergency stop", trip=True))
+    rec.append(blocks[2])
+    with h5py.File(p, "r", locking=False) as f:  # before close: the trip is in the file
+        assert [k.decode() for k in f["events"]["kind"]] == ["state", "estop"]
+        assert f.attrs["samples"] == 150
+    rec.add_events(events)  # what the CLI does at the end: no duplicates
+    rec.close()
+    assert [e["kind"] for e in read_run(p)["events"]] == ["state", "estop"]
+
+
+def test_extra_channels_tables_and_attributes(tmp_path):
+    p = tmp_path / "survey.h5"
+    extra = ("force", "acc_mid", "acc_quarter")
+    rec = Recorder(p, RigConfig(), extra_fields=extra, meta={"command": "ema run"})
+    full = _blocks(3, rows=N_RECORD + len(extra))
+    for b in full:
+        rec.append(b)
+    rec.append(_blocks(1, t0=0.03)[0])  # a block without the extra rows: NaN there
+    rows = [{"point": 1, "frequency_hz": 2.5, "window": "hann", "ok": True,
+             "accelerance": 1 + 2j},
+            {"point": 2, "frequency_hz": 2.55, "window": "hann-long", "ok": False,
+             "accelerance": -1j}]
+    rec.add_table("survey_points", rows, attrs={"step_hz": 0.05, "sensors": list(extra[1:])})
+    rec.add_table("survey_points", [{"point": 3, "frequency_hz": 2.6, "window": "x",
+                                     "ok": True, "accelerance": 0j}])
+    arr = np.array([(1, 0.5), (2, 0.25)], dtype=[("mode", "i4"), ("mac", "f8")])
+    rec.add_table("mac", arr)
+    rec.set_attrs(structure="footbridge", survey={"start_hz": 1.0, "stop_hz": 10.0})
+    with pytest.raises(InputError, match="columns"):
+        rec.add_table("mac", [{"other": 1}])
+    rec.close()
+    run = read_run(p)
+    assert list(run["data"])[-3:] == list(extra)
+    assert run["storage"]["force"] == "<f4"
+    got = run["data"]["acc_mid"]
+    assert np.array_equal(got[:150], np.concatenate(full, axis=1)[N_RECORD + 1]
+                          .astype(np.float32))
+    assert np.all(np.isnan(got[150:])) and got.size == 200
+    units = json.loads(run["attrs"]["units"])
+    assert units["force"] == "N" and units["acc_mid"] == "m/s^2"
+    t = run["tables"]["survey_points"]
+    assert [r["point"] for r in t] == [1, 2, 3]
+    assert t[1]["window"] == "hann-long" and t[1]["ok"] == 0
+    assert t[0]["accelerance_re"] == 1.0 and t[0]["accelerance_im"] == 2.0
+    assert run["table_attrs"]["survey_points"]["step_hz"] == 0.05
+    assert json.loads(run["table_attrs"]["survey_points"]["sensors"]) == ["acc_mid",
+                                                                         "acc_quarter"]
+    assert run["tables"]["mac"] == [{"mode": 1, "mac": 0.5}, {"mode": 2, "mac": 0.25}]
+    assert run["attrs"]["structure"] == "footbridge"
+    assert json.loads(run["attrs"]["survey"])["stop_hz"] == 10.0
+
+
+def test_bad_files_are_one_line_errors(tmp_path):
+    p = tmp_path / "run.h5"
+    rec = Recorder(p, RigConfig(), chunk_samples=1000)
+    for b in _blocks(60):
+        rec.append(b)
+    rec.close()
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+    with pytest.raises(InputError, match="truncated"):
+        read_run(cut)
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["signal"] = np.arange(10.0)
+    with pytest.raises(InputError, match="not a hydromodal recording"):
+        read_run(other)
+    with h5py.File(other, "w") as f:
+        f["time"] = np.zeros((3, 3))
+    with pytest.raises(InputError, match="not a hydromodal recording"):
+        read_run(other)
+    empty = tmp_path / "empty.h5"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="not a readable"):
+        read_run(empty)
+    with pytest.raises(InputError, match="no such file"):
+        read_run(tmp_path / "absent.h5")
+
+
+def test_existing_recordings_are_kept(tmp_path):
+    p = tmp_path / "r.h5"
+    p.write_bytes(b"precious")
+    with pytest.raises(InputError, match="--overwrite"):
+        Recorder(p, RigConfig(), overwrite=False)
+    assert p.read_bytes() == b"precious"
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="not a folder"):
+        Recorder(tmp_path / "file" / "r.h5", RigConfig())
+    with pytest.raises(InputError, match="give a .csv"):
+        export_csv(p, tmp_path / "out.h5")
+
+
+def test_recover_clears_the_flag_of_an_old_swmr_file(tmp_path):
+    p = tmp_path / "old.h5"
+    code = (
+        "import h5py, numpy as np, os, sys\n"
+        "f = h5py.File(sys.argv[1], 'w', libver='latest')\n"
+        "f.attrs['rate_hz'] = 5000.0\n"
+        "d = f.create_dataset('time', shape=(0,), maxshape=(None,), chunks=(100,))\n"
+        "f.swmr_mode = True\n"
+        "d.resize((500,)); d[:] = np.arange(500) / 5000; d.flush(); f.flush()\n"
+        "os._exit(0)\n")
+    subprocess.run([sys.executable, "-c", code, str(p)], check=True)
+    with pytest.raises(OSError):
+        h5py.File(p, "r")
+    with pytest.raises(InputError, match="hydromodal recover"):
+        read_run(p)
+    r = recover(p)
+    assert r["flags_cleared"] and r["samples"] == 500
+    with h5py.File(p, "r") as f:
+        assert f["time"].shape == (500,)
+    assert not recover(p)["flags_cleared"]  # idempotent
+
+
+def test_export_is_exact_to_the_stored_precision(tmp_path):
+    p = tmp_path / "run.h5"
+    _record_plan(p)
+    run = read_run(p)
+    csv, _ = export_csv(p)
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    for j, name in enumerate(run["data"]):
+        dt = np.dtype(run["storage"][name])
+        assert np.array_equal(table[:, j].astype(dt), run["data"][name].astype(dt),
+                              equal_nan=True), name

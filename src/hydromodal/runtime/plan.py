@@ -12,9 +12,10 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hydromodal.analysis.envelope import SQRT3
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
+
+SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: plan check needs no numpy)
 
 MAX_PLAN_BYTES = 1_000_000
 MAX_MODES = 1000

@@ -471,7 +471,30 @@ class Recorder:
         finally:
             if self._pool is not None:
                 self._pool.shutdown(wait=True)
+            used = sum(d.id.get_storage_size() for d in self.ds.values())
             self.f.close()
+        self._repack_if_sparse(used)
+
+    def _repack_if_sparse(self, used: int) -> None:
+        """Copy the file afresh when the raw partial chunks of a paced run left much dead
+        space (more than a quarter of the file and 1 MB): a short paced run's file."""
+        size = self.path.stat().st_size
+        if size - used < max(1 << 20, size // 4):
+            return
+        tmp = self.path.with_name(f".{self.path.name}.repack")
+        try:
+            with h5py.File(self.path, "r", locking=False) as src, \
+                    h5py.File(tmp, "w", libver="earliest", locking=False) as dst:
+                for k, v in src.attrs.items():
+                    dst.attrs[k] = v
+                for name in src:
+                    src.copy(src[name], dst, name=name)
+            os.replace(tmp, self.path)
+        except OSError:
+            pass  # the original stays; it is complete, only larger
+        finally:
+            if tmp.exists():
+                tmp.unlink()
 
 
 def _attr_value(v):

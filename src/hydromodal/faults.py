@@ -1,0 +1,8 @@
+"""Names of the injectable faults (light: no numba, for the command line's help text).
+
+The authoritative lists are ``rig.simulated.RIG_FAULTS`` and
+``runtime.controller.CONTROLLER_FAULTS``; ``tests/test_cli_runtime.py`` holds them equal.
+"""
+
+FAULT_KINDS = ("estop", "gain-jump", "heartbeat", "lvdt-loss", "lvdt-nan", "lvdt-rail",
+               "lvdt-stuck", "overrun", "pressure-drop", "valve-stuck")
