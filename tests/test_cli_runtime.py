@@ -2,6 +2,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from hydromodal.cli import main
@@ -114,3 +115,126 @@ def test_export(capsys, tmp_path):
     assert code == 0 and d["samples"] > 0
     r = cli("export", str(tmp_path / "nope.h5"), "--csv")
     assert r.returncode == 2
+
+
+# ---- nothing lost, nothing hangs (issue 11) ------------------------------------------------
+def _recording(tmp_path, name="r.h5"):
+    p = tmp_path / "plan.txt"
+    p.write_text("5 2\n")
+    out = tmp_path / name
+    r = cli("modal", "run", str(p), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    return p, out
+
+
+def _one_line_error(r):
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hydromodal: error:"), r.stderr
+
+
+@pytest.mark.parametrize("fault", ["bogus@1", "estop@abc"])
+def test_bad_fault_leaves_an_existing_recording_untouched(tmp_path, fault):
+    plan, out = _recording(tmp_path)
+    before = out.read_bytes()
+    for extra in ((), ("--overwrite",)):
+        r = cli("modal", "run", str(plan), "--out", str(out), "--fault", fault, *extra)
+        _one_line_error(r)
+        assert "--fault" in r.stderr
+        assert out.read_bytes() == before
+
+
+def test_existing_recording_needs_overwrite(tmp_path):
+    plan, out = _recording(tmp_path)
+    before = out.read_bytes()
+    r = cli("modal", "run", str(plan), "--out", str(out), "--quiet")
+    _one_line_error(r)
+    assert "--overwrite" in r.stderr and out.read_bytes() == before
+    r = cli("free", "sine", "--frequency", "2", "--amplitude", "1", "--duration", "0.5",
+            "--out", str(out))
+    _one_line_error(r)
+    assert out.read_bytes() == before
+    r = cli("modal", "run", str(plan), "--out", str(out), "--quiet", "--overwrite")
+    assert r.returncode == 0 and out.read_bytes() != before
+
+
+def test_export_never_replaces_a_recording(tmp_path):
+    _, out = _recording(tmp_path)
+    other = tmp_path / "other.h5"
+    other.write_bytes(out.read_bytes())
+    before = out.read_bytes()
+    for target in (out, other, tmp_path / "x.txt"):
+        r = cli("export", str(out), "--csv", "--out", str(target))
+        _one_line_error(r)
+    assert out.read_bytes() == before and other.read_bytes() == before
+
+
+def test_truncated_foreign_and_misplaced_files_are_one_line_errors(tmp_path):
+    plan, out = _recording(tmp_path)
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(out.read_bytes()[: out.stat().st_size // 3])
+    # a hang guard, not a timing test: the old SWMR reader looped for > 10 minutes here
+    for argv in (("export", str(cut), "--csv"), ("frf", "--from", str(cut), "--frequency", "5")):
+        r = subprocess.run([sys.executable, "-m", "hydromodal.cli", *argv], capture_output=True,
+                           text=True, timeout=120)
+        _one_line_error(r)
+        assert "truncated" in r.stderr
+    foreign = tmp_path / "foreign.h5"
+    import h5py
+
+    with h5py.File(foreign, "w") as f:
+        f["data"] = [1.0, 2.0]
+    r = cli("export", str(foreign), "--csv")
+    _one_line_error(r)
+    assert "not a hydromodal recording" in r.stderr
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv in (("export", str(out), "--csv", "--out", str(afile / "x.csv")),
+                 ("modal", "run", str(plan), "--out", str(afile / "x.h5")),
+                 ("modal", "run", str(plan), "--out", str(tmp_path / "nope" / "x.h5"))):
+        r = cli(*argv)
+        _one_line_error(r)
+    assert not (tmp_path / "nope").exists()
+
+
+def test_trip_at_the_end_keeps_a_second_after_it(tmp_path):
+    p = tmp_path / "plan.txt"
+    p.write_text("5 2\n")
+    d = json.loads(cli("modal", "run", str(p), "--json", "--quiet").stdout)
+    t_trip = round(d["simulated_s"] - 0.06, 2)  # during the shutdown after the last mode
+    out = tmp_path / "end.h5"
+    r = cli("modal", "run", str(p), "--out", str(out), "--quiet", "--fault", f"estop@{t_trip}")
+    assert r.returncode == 1
+    run = read_run(out)
+    trip = next(e for e in run["events"] if e["trip"])
+    t = run["data"]["time"]
+    assert trip["time_s"] == pytest.approx(t_trip, abs=1e-3)
+    assert t[-1] - trip["time_s"] >= 1.0
+    after = run["data"]["manifold"][t > trip["time_s"] + 0.5]
+    assert after.size and np.all(after == 0.0)  # the manifold closure is in the file
+
+
+def test_recover_command(tmp_path):
+    _, out = _recording(tmp_path)
+    r = cli("recover", str(out), "--json")
+    assert r.returncode == 0 and not json.loads(r.stdout)["flags_cleared"]
+    _one_line_error(cli("recover", str(tmp_path / "absent.h5")))
+
+
+def test_parser_imports_nothing_heavy():
+    code = ("import sys\n"
+            "from hydromodal.cli import build_parser\n"
+            "build_parser().format_help()\n"
+            "heavy = ('numpy', 'numba', 'scipy', 'h5py', 'matplotlib', 'control',\n"
+            "         'hydromodal.runtime.controller')\n"
+            "print(','.join(m for m in heavy if m in sys.modules))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "", r.stdout
+
+
+def test_fault_names_for_help_match_the_runtime():
+    from hydromodal.faults import FAULT_KINDS as light
+    from hydromodal.runtime.controller import FAULT_KINDS
+
+    assert light == FAULT_KINDS

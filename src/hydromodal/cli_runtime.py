@@ -129,7 +129,8 @@ def _record_after_trip(ctl, max_s: float = 5.0) -> None:
     trips = [e for e in ctl.events if e.trip]
     if not trips:
         return
-    t_end = trips[0].time_s + ctl.cfg.sequencer.post_trip_record_s
+    # one block more: the last recorded sample is then >= post_trip_record_s after the trip
+    t_end = trips[0].time_s + ctl.cfg.sequencer.post_trip_record_s + ctl.block_ticks * ctl.dt
     t_limit = ctl.time_s + max_s
     while ctl.time_s < t_limit:
         closed = ctl.last_block is not None and ctl.last_block[R_MAN][-1] < 0.5
