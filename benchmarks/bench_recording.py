@@ -50,10 +50,33 @@ def plan_run(cfg, plan, out: Path | None, keep: list | None = None) -> float:
     return time.perf_counter() - w0
 
 
-def hour_run(cfg, plan, seconds: float, out: Path | None) -> tuple[float, float]:
+#: a hardware-like file: transducer noise (rms) on what a real rig measures (16-bit
+#: conversion of the LVDT over +-103 mm, the command over +-10 V, valve current, supply
+#: pressure) and NaN in the plant-truth channels, as the hardware path records them
+NOISE = {"feedback": 3e-6, "feedback_raw": 3e-6, "error": 3e-6, "command": 3e-4,
+         "valve_current": 1e-6, "supply_pressure": 1e4}
+TRUTH = ("position", "velocity", "acceleration", "load_pressure")
+
+
+def hour_run(cfg, plan, seconds: float, out: Path | None, noise: bool = False
+             ) -> tuple[float, float]:
     """``seconds`` of test: each plan row as a sine dwell of equal length."""
     rec = Recorder(out, cfg, plan.text) if out else None
-    ctl = Controller(cfg, on_block=rec.append if rec else None)
+    sink = rec.append if rec else None
+    if rec and noise:
+        from hydromodal.rig.base import RECORD_FIELDS
+
+        rng = np.random.default_rng(0)
+        idx = [RECORD_FIELDS.index(n) for n in NOISE]
+        truth = [RECORD_FIELDS.index(n) for n in TRUTH]
+        sig = np.array(list(NOISE.values()))[:, None]
+
+        def sink(block):
+            b = block.copy()
+            b[idx] += sig * rng.standard_normal((len(idx), b.shape[1]))
+            b[truth] = np.nan
+            rec.append(b)
+    ctl = Controller(cfg, on_block=sink)
     if rec:
         rec.watch_events(ctl.events)
     w0 = time.perf_counter()
@@ -133,11 +156,16 @@ def filter_table(cfg, blocks, tmp: Path) -> list[str]:
     return lines
 
 
-def cli_time(*argv: str) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "hydromodal.cli", *argv], check=True,
-                   capture_output=True)
-    return time.perf_counter() - t0
+def cli_time(*argv: str, repeat: int = 3) -> float:
+    """Best of ``repeat`` whole-process wall times (the machine is shared)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "hydromodal.cli", *argv, "--overwrite"]
+                       if "--out" in argv else [sys.executable, "-m", "hydromodal.cli", *argv],
+                       check=True, capture_output=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def main() -> None:
@@ -151,11 +179,8 @@ def main() -> None:
         tmp = Path(d)
         blocks: list = []
         plan_run(cfg, plan, None, keep=blocks)  # warm-up (compile cache) + the samples
-        un = min(plan_run(cfg, plan, None) for _ in range(2))
-        recs = []
-        for k in range(2):
-            recs.append(plan_run(cfg, plan, tmp / f"plan{k}.h5"))
-        rec_w = min(recs)
+        un = min(plan_run(cfg, plan, None) for _ in range(3))
+        rec_w = min(plan_run(cfg, plan, tmp / f"plan{k}.h5") for k in range(3))
         size = (tmp / "plan0.h5").stat().st_size
         sim = sum(b.shape[1] for b in blocks) / cfg.controller.rate_hz
         print(f"1. Table 2.3 plan ({sim:.0f} s of test): unrecorded {un:.2f} s wall, "
@@ -163,8 +188,10 @@ def main() -> None:
               f"file {size / 1e6:.1f} MB ({size / sim / 1e3:.1f} kB per s of test)")
         w_un = cli_time("modal", "run", "--quiet")
         w_rec = cli_time("modal", "run", "--quiet", "--out", str(tmp / "cli.h5"))
-        print(f"   as whole processes: hydromodal modal run {w_un:.2f} s, "
+        print(f"   as whole processes (best of 3): hydromodal modal run {w_un:.2f} s, "
               f"with --out {w_rec:.2f} s -> {w_rec / w_un:.2f}x")
+        for argv in (("--help",), ("plan", "check"), ("config",)):
+            print(f"   hydromodal {' '.join(argv)}: {cli_time(*argv):.2f} s (target <= 0.5 s)")
         if not args.skip_hour:
             hp = tmp / "hour.h5"
             wu, simu = hour_run(cfg, plan, min(args.hour_s, 600.0), None)
@@ -175,6 +202,13 @@ def main() -> None:
                   f"{size / 1e6:.0f} MB = {size / 1e6 * 3600 / sim_s:.0f} MB per hour "
                   f"(target <= 250 MB; float64 uncompressed "
                   f"{16 * 8 * cfg.controller.rate_hz * 3600 / 1e6:.0f} MB)")
+            hp.unlink()
+            noisy_s = min(args.hour_s, 600.0)
+            _, sim_n = hour_run(cfg, plan, noisy_s, hp, noise=True)
+            size = hp.stat().st_size
+            print(f"   hardware-like (16-bit transducer noise on the measured channels, no "
+                  f"plant truth; the twin's own signals are noise-free): {sim_n:.0f} s -> "
+                  f"{size / 1e6:.0f} MB = {size / 1e6 * 3600 / sim_n:.0f} MB per hour")
             hp.unlink()
         print("3. " + "\n".join(round_trip(tmp / "plan0.h5")).lstrip())
         print("4. " + "\n".join(filter_table(cfg, blocks, tmp)).lstrip())

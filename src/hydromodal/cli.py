@@ -509,8 +509,8 @@ def cmd_warmup(args: argparse.Namespace) -> int:
     from hydromodal.warmup import warmup
 
     r = warmup()
-    _emit(r, args.json, f"compiled code ready: {r['entry_points']} entry points in "
-          f"{r['seconds']:.1f} s (cache {r['cache_dir']})")
+    _emit(r, args.json, f"compiled code ready in {r['seconds']:.1f} s ({r['entry_points']} "
+          f"functions compiled or loaded; cache {r['cache_dir']})")
     return 0
 
 
