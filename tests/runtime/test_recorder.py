@@ -325,3 +325,38 @@ def test_export_is_exact_to_the_stored_precision(tmp_path):
         dt = np.dtype(run["storage"][name])
         assert np.array_equal(table[:, j].astype(dt), run["data"][name].astype(dt),
                               equal_nan=True), name
+
+
+def test_structure_rig_channels_are_recorded_compactly(tmp_path):
+    from hydromodal.control.params import Signal
+    from hydromodal.plant.structure import load_structure
+    from hydromodal.rig.structure import StructureRig
+
+    cfg = RigConfig()
+    rig = StructureRig(cfg, load_structure(None))
+    p = tmp_path / "structure.h5"
+    rec = Recorder(p, cfg, extra_fields=rig.extra_fields)
+    ctl = Controller(cfg, rig=rig, on_block=rec.append)
+    rec.watch_events(ctl.events)
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    ctl.set_signal(Signal("sine", 1e-3, 3.0))
+    ctl.start_signal()
+    ctl.start_capture()
+    ctl.advance(1.0)
+    data = ctl.stop_capture()
+    ctl.shutdown()
+    rec.close()
+    run = read_run(p)
+    assert set(rig.extra_fields) <= set(run["data"])
+    assert all(run["storage"][n] == "<f4" for n in rig.extra_fields)
+    t = run["data"]["time"]
+    k = np.searchsorted(t, data[R_TIME][0])
+    for j, name in enumerate(rig.extra_fields):
+        got = run["data"][name][k:k + data.shape[1]]
+        assert np.array_equal(got, data[N_RECORD + j].astype(np.float32)), name
+    with h5py.File(p, "r") as f:
+        assert f[rig.extra_fields[-1]].compression == "gzip"
+        assert f[rig.extra_fields[-1]].attrs["unit"] == "m/s^2"
+        assert f["force"].attrs["unit"] == "N"
