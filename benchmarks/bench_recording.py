@@ -156,6 +156,54 @@ def filter_table(cfg, blocks, tmp: Path) -> list[str]:
     return lines
 
 
+CHILD = """
+import sys
+from hydromodal.config import RigConfig
+from hydromodal.control.params import Signal
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.recorder import Recorder
+cfg = RigConfig()
+rec = Recorder(sys.argv[1], cfg)
+ctl = Controller(cfg, realtime=True, on_block=rec.append)
+rec.watch_events(ctl.events)
+ctl.add_listener(lambda b: print(f"{b[0, -1]:.4f}", flush=True))
+ctl.advance(0.1)
+ctl.start_motion()
+ctl.advance(0.3)
+ctl.set_signal(Signal("sine", 5e-3, 3.0))
+ctl.start_signal()
+ctl.advance(3600)
+"""
+
+
+def kill_losses(tmp: Path, kills: int = 4) -> list[str]:
+    """Paced recordings killed with SIGKILL: what the file lacks, opened with plain h5py."""
+    import signal
+
+    import h5py
+
+    rng = np.random.default_rng(3)
+    losses = []
+    for k in range(kills):
+        p = tmp / f"killed{k}.h5"
+        proc = subprocess.Popen([sys.executable, "-c", CHILD, str(p)], stdout=subprocess.PIPE,
+                                text=True)
+        t_stop = 3.0 + rng.uniform(0, 2)
+        last = 0.0
+        for line in proc.stdout:
+            last = float(line)
+            if last >= t_stop:
+                break
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        with h5py.File(p, "r") as f:  # no SWMR flag, no h5clear
+            t_file = float(f["time"][-1])
+        losses.append(last - t_file)
+    return [f"5. SIGKILL of a paced recording ({kills} kills 3-5 s into a 3 Hz sine): "
+            f"lost {max(losses):.2f} s at most (mean {np.mean(losses):.2f} s; target <= 1 s); "
+            "every file opened with plain h5py.File(path, 'r')"]
+
+
 def cli_time(*argv: str, repeat: int = 3) -> float:
     """Best of ``repeat`` whole-process wall times (the machine is shared)."""
     best = float("inf")
@@ -212,6 +260,7 @@ def main() -> None:
             hp.unlink()
         print("3. " + "\n".join(round_trip(tmp / "plan0.h5")).lstrip())
         print("4. " + "\n".join(filter_table(cfg, blocks, tmp)).lstrip())
+        print("\n".join(kill_losses(tmp)))
 
 
 if __name__ == "__main__":
