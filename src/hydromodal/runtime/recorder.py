@@ -578,27 +578,30 @@ def _open_for_reading(path: str | Path) -> h5py.File:
         raise InputError(f"{p}: not a readable hydromodal HDF5 file ({msg})") from None
 
 
-def read_run(path: str | Path, channels: Sequence[str] | None = None) -> dict:
+def read_run(path: str | Path, channels: Sequence[str] | None = None,
+             samples: slice | None = None) -> dict:
     """Load a run file (complete, or left by a crash) into plain arrays and lists.
 
     Returns ``{"data": {channel: float64 array}, "events": [dict], "modes": [dict],
     "tables": {name: [dict]}, "table_attrs": {name: dict}, "attrs": dict,
     "samples": int, "storage": {channel: dtype string}, "complete": bool}``.
-    ``channels`` limits what is loaded.  Any problem is an :class:`InputError` naming the
-    file (not HDF5, truncated, not a hydromodal recording, unreadable).
+    ``channels`` limits what is loaded, ``samples`` (a slice) which samples (``"samples"``
+    stays the file's count; ``slice(0, 0)`` loads none, for the metadata alone).  Any
+    problem is an :class:`InputError` naming the file (not HDF5, truncated, not a
+    hydromodal recording, unreadable).
     """
     p = Path(path)
     f = _open_for_reading(p)
     try:
         with f:
-            return _read(f, p, channels)
+            return _read(f, p, channels, samples)
     except InputError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise InputError(f"{p}: cannot read the recording ({_first_line(exc)})") from None
 
 
-def _read(f: h5py.File, p: Path, channels) -> dict:
+def _read(f: h5py.File, p: Path, channels, samples=None) -> dict:
     if not isinstance(f.get("time"), h5py.Dataset) or f["time"].ndim != 1:
         raise InputError(f"{p}: not a hydromodal recording (no /time dataset)")
     attrs = {k: _decode(v) if isinstance(v, bytes) else v for k, v in f.attrs.items()}
@@ -618,7 +621,9 @@ def _read(f: h5py.File, p: Path, channels) -> dict:
     n = min(f[name].shape[0] for name in names)
     if "samples" in attrs and attrs.get("layout") == LAYOUT:
         n = min(n, int(attrs["samples"]))
-    data = {name: f[name][:n].astype(np.float64) for name in names}
+    sel = slice(*slice(0, n).indices(n)) if samples is None else \
+        slice(*slice(samples.start, samples.stop).indices(n))
+    data = {name: f[name][sel].astype(np.float64) for name in names}
     storage = {name: f[name].dtype.str for name in names}
     events = []
     if isinstance(f.get("events"), h5py.Dataset):
@@ -665,7 +670,7 @@ def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, P
         check_output(q, what, suffixes=(".csv",), overwrite=True, source=src)
         if q.exists() and is_hdf5(q):
             raise InputError(f"{what} {q}: is an HDF5 file, not replaced")
-    run = read_run(src)
+    run = read_run(src, samples=slice(0, 0))  # metadata; the samples are streamed
     units = json.loads(run["attrs"].get("units", "{}"))
     names = list(run["data"])
     header = ",".join(f"{n}_{units.get(n, '').replace('/', '_per_').replace('^', '')}"
@@ -676,11 +681,11 @@ def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, P
     try:
         with open(tmp, "w") as fh:
             fh.write(header + "\n")
-            step = 20000
+            step = CHUNK_SAMPLES
             for k in range(0, run["samples"], step):
-                block = [run["data"][n][k:k + step] for n in names]
-                cols = [b.astype(np.int64) if f_ == "%d" else b for b, f_ in zip(block, fmt,
-                                                                                strict=True)]
+                part = read_run(src, samples=slice(k, k + step))["data"]
+                cols = [part[n].astype(np.int64) if f_ == "%d" else part[n]
+                        for n, f_ in zip(names, fmt, strict=True)]
                 fh.write("".join(row_fmt % r for r in zip(*cols, strict=True)))
         os.replace(tmp, out_p)
     finally:
