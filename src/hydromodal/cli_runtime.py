@@ -293,7 +293,7 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
     if not Path(args.run).exists():
         raise InputError(f"{args.run}: no such file")
     samples, events = export_csv(args.run, args.out)
-    run = read_run(args.run, channels=["time"])
+    run = read_run(args.run, samples=slice(0, 0))  # the counts, not the samples
     emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
           "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
          f"{args.run}: {run['samples']} samples -> {samples}; {len(run['events'])} events -> "
