@@ -204,6 +204,57 @@ def kill_losses(tmp: Path, kills: int = 4) -> list[str]:
             "every file opened with plain h5py.File(path, 'r')"]
 
 
+STRESS = """
+import sys, numpy as np
+from hydromodal.config import RigConfig
+from hydromodal.runtime.controller import Event
+from hydromodal.runtime.recorder import Recorder
+rec = Recorder(sys.argv[1], RigConfig(), flush_s=0.0, chunk_samples=4096)
+events = []
+rec.watch_events(events)
+rng = np.random.default_rng(0)
+print("go", flush=True)
+k = 0
+while True:  # a flush after every block: the kill lands in the middle of a write
+    b = rng.normal(size=(16, 50))
+    b[0] = (k * 50 + np.arange(50)) / 5000
+    rec.append(b)
+    k += 1
+    if k % 37 == 0:
+        events.append(Event(k / 100, "state", "x", trip=k % 111 == 0))
+"""
+
+
+def kill_stress(tmp: Path, kills: int) -> str:
+    """Kills while the recorder writes all the time: does every file still open?"""
+    import signal
+
+    import h5py
+
+    rng = np.random.default_rng(4)
+    good = 0
+    for k in range(kills):
+        p = tmp / f"stress{k}.h5"
+        proc = subprocess.Popen([sys.executable, "-c", STRESS, str(p)], stdout=subprocess.PIPE,
+                                text=True)
+        proc.stdout.readline()
+        time.sleep(rng.uniform(0.2, 1.5))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        try:
+            with h5py.File(p, "r") as f:
+                n = int(f.attrs["samples"])
+                t = f["time"][:]
+                ok = t.size == n and (n == 0 or abs(t[-1] - (n - 1) / 5000) < 1e-9)
+            read_run(p)
+            good += ok
+        except Exception:  # noqa: BLE001 - counted as a file that does not open
+            pass
+        p.unlink()
+    return (f"6. SIGKILL while flushing after every block ({kills} kills): {good}/{kills} files "
+            "open with plain h5py, consistent, and read with read_run")
+
+
 def cli_time(*argv: str, repeat: int = 3) -> float:
     """Best of ``repeat`` whole-process wall times (the machine is shared)."""
     best = float("inf")
@@ -220,6 +271,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--hour-s", type=float, default=3600.0)
     ap.add_argument("--skip-hour", action="store_true")
+    ap.add_argument("--stress", type=int, default=10, metavar="N",
+                    help="kills of a recorder that flushes after every block")
     args = ap.parse_args()
     cfg = RigConfig()
     plan = load_plan(str(default_plan_path()), cfg)
@@ -261,6 +314,7 @@ def main() -> None:
         print("3. " + "\n".join(round_trip(tmp / "plan0.h5")).lstrip())
         print("4. " + "\n".join(filter_table(cfg, blocks, tmp)).lstrip())
         print("\n".join(kill_losses(tmp)))
+        print(kill_stress(tmp, args.stress))
 
 
 if __name__ == "__main__":
