@@ -8,9 +8,11 @@ Prints
    <= 250 MB);
 3. the round trip record -> ``export --csv`` -> compare, exact to the stored precision;
 4. the filter comparison on the Table 2.3 run's samples (size, write and read speed,
-   which readers can open it).
+   which readers can open it);
+5. paced recordings killed with SIGKILL: seconds lost (target <= 1 s), plain h5py open;
+6. kills in the middle of writes: how many files still open and read.
 
-Usage: python benchmarks/bench_recording.py [--hour-s 3600] [--skip-hour]
+Usage: python benchmarks/bench_recording.py [--hour-s 3600] [--skip-hour] [--stress N]
 """
 
 from __future__ import annotations
