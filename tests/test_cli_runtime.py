@@ -238,3 +238,35 @@ def test_fault_names_for_help_match_the_runtime():
     from hydromodal.runtime.controller import FAULT_KINDS
 
     assert light == FAULT_KINDS
+
+
+@pytest.mark.parametrize("argv", [
+    ("simulate", "step", "--amplitude", "5", "--out", "{f}/x.csv"),
+    ("simulate", "step", "--amplitude", "5", "--plot", "{f}/x.png"),
+    ("model", "--plot", "{f}/x.png"),
+    ("ema", "run", "--out", "{f}/sub", "--range", "2:3"),
+    ("tune", "--out", "{f}/sub", "--freqs", "2:3:1"),
+    ("serve", "--runs-dir", "{f}/sub"),
+    ("free", "sine", "--frequency", "2", "--amplitude", "1", "--out", "{f}/x.h5"),
+])
+def test_outputs_under_a_file_are_one_line_errors(tmp_path, argv):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "hydromodal.cli",
+                        *[a.format(f=afile) for a in argv]],
+                       capture_output=True, text=True, timeout=300)
+    _one_line_error(r)
+    assert "not a folder" in r.stderr and afile.read_text() == "x"
+
+
+def test_unwritable_folders_are_refused(tmp_path, monkeypatch):
+    import os
+
+    from hydromodal.errors import InputError
+    from hydromodal.paths import check_output, check_output_dir
+
+    monkeypatch.setattr(os, "access", lambda *a, **k: False)  # root ignores chmod
+    with pytest.raises(InputError, match="not writable"):
+        check_output(tmp_path / "r.h5")
+    with pytest.raises(InputError, match="not writable"):
+        check_output_dir(tmp_path / "new" / "sub")

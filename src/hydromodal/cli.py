@@ -92,11 +92,9 @@ def _config(args: argparse.Namespace) -> RigConfig:
 def _check_plot_path(path: str | None) -> None:
     if path is None:
         return
-    p = Path(path)
-    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise InputError(f"--plot {path}: give a .png, .pdf or .svg file name")
-    if not p.parent.exists():
-        raise InputError(f"--plot {path}: folder {p.parent} does not exist")
+    from hydromodal.paths import check_output
+
+    check_output(path, "--plot", suffixes=(".png", ".pdf", ".svg"), overwrite=True)
 
 
 # ---- commands ------------------------------------------------------------------------
@@ -187,8 +185,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from hydromodal.sim import simulate
 
     _check_plot_path(args.plot)
-    if args.out is not None and not Path(args.out).parent.exists():
-        raise InputError(f"--out {args.out}: folder does not exist")
+    if args.out is not None:
+        from hydromodal.paths import check_output
+
+        check_output(args.out, "--out", suffixes=None, overwrite=True)
     cfg = _sim_config(args)
     offset = args.offset * 1e-3
     if args.kind == "step":
@@ -321,8 +321,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if too_big:
         raise InputError(f"--freqs: {too_big[0]:g} Hz needs more than the usable stroke")
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
+    if out is not None:
+        from hydromodal.paths import check_output_dir
+
+        check_output_dir(out)
     total = len(masses) * len(models) * len(conds)
     done = [0]
     t0 = time.perf_counter()
@@ -383,9 +385,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     cfg = _config(args)
     token = None if is_loopback(args.host) else new_token()
-    runs = Path(args.runs_dir)
-    if runs.exists() and not runs.is_dir():
-        raise InputError(f"--runs-dir {runs}: not a folder")
+    from hydromodal.paths import check_output_dir
+
+    runs = check_output_dir(args.runs_dir, "--runs-dir")
     panel = Panel(cfg, runs_dir=runs)
     url = f"http://{args.host}:{args.port}/" + (f"?token={token}" if token else "")
     print(f"hydromodal front panel on {url}", flush=True)
@@ -455,9 +457,9 @@ def cmd_ema(args: argparse.Namespace) -> int:
         raise InputError(f"--range {args.range!r}: use START:STOP in Hz, e.g. 1:10")
     if rng[1] > cfg.limits.max_frequency_hz:
         raise InputError(f"--range: above limits.max_frequency_hz {cfg.limits.max_frequency_hz:g}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
+    from hydromodal.paths import check_output_dir
+
+    out = check_output_dir(args.out)
     out.mkdir(parents=True, exist_ok=True)
     from hydromodal.rig.structure import StructureRig
     from hydromodal.runtime.recorder import Recorder
@@ -667,6 +669,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except HydromodalError as exc:
         print(f"hydromodal: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a file the checks could not foresee (disk full, permissions)
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"hydromodal: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("hydromodal: interrupted", file=sys.stderr)

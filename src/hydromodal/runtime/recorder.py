@@ -57,6 +57,8 @@ import numpy as np
 from hydromodal import __version__
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
+from hydromodal.paths import HDF5_SIGNATURE as _HDF5_SIGNATURE
+from hydromodal.paths import check_output, is_hdf5
 from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
 
 EVENT_DTYPE = np.dtype([("time_s", "f8"), ("kind", "S32"), ("message", "S200"),
@@ -77,7 +79,7 @@ FILTERS = ("gzip", "lzf", "zstd", "blosc-lz4", "none")
 LAYOUT = "hydromodal-run-2"
 #: Units of the structure rig's extra channels (by name prefix).
 EXTRA_UNITS = {"force": "N", "acc_": "m/s^2"}
-_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+__all__ = ["Recorder", "read_run", "export_csv", "recover", "check_output", "is_hdf5"]
 
 
 def storage_dtype(name: str) -> np.dtype:
@@ -90,50 +92,6 @@ def _extra_unit(name: str) -> str:
         if name.startswith(prefix):
             return unit
     return ""
-
-
-def is_hdf5(path: str | Path) -> bool:
-    """True if ``path`` is an HDF5 file (signature at 0, 512, 1024, ...)."""
-    try:
-        with open(path, "rb") as fh:
-            off = 0
-            size = os.fstat(fh.fileno()).st_size
-            while off + 8 <= size:
-                fh.seek(off)
-                if fh.read(8) == _HDF5_SIGNATURE:
-                    return True
-                off = 512 if off == 0 else off * 2
-    except OSError:
-        return False
-    return False
-
-
-def check_output(path: str | Path, what: str = "--out", suffixes=(".h5", ".hdf5"),
-                 overwrite: bool = False, source: str | Path | None = None) -> Path:
-    """Refuse an output file before anything runs (one-line :class:`InputError`).
-
-    The folder must exist, be a folder and be writable; the name must end in one of
-    ``suffixes``; an existing file is replaced only with ``overwrite`` and never when it is
-    ``source`` (the file being read).
-    """
-    p = Path(path)
-    if suffixes and p.suffix.lower() not in suffixes:
-        raise InputError(f"{what} {path}: give a {' or '.join(suffixes)} file name")
-    parent = p.parent
-    if not parent.exists():
-        raise InputError(f"{what} {path}: folder {parent} does not exist")
-    if not parent.is_dir():
-        raise InputError(f"{what} {path}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{what} {path}: folder {parent} is not writable")
-    if p.is_dir():
-        raise InputError(f"{what} {path}: is a folder")
-    if source is not None and p.exists() and Path(source).exists() \
-            and os.path.samefile(p, source):
-        raise InputError(f"{what} {path}: is the file being read")
-    if p.exists() and not overwrite:
-        raise InputError(f"{what} {path}: exists (give --overwrite to replace it)")
-    return p
 
 
 def _filter_kwargs(compression: str) -> dict:
