@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -360,3 +361,29 @@ def test_structure_rig_channels_are_recorded_compactly(tmp_path):
         assert f[rig.extra_fields[-1]].compression == "gzip"
         assert f[rig.extra_fields[-1]].attrs["unit"] == "m/s^2"
         assert f["force"].attrs["unit"] == "N"
+
+
+@pytest.mark.skipif(shutil.which("h5dump") is None, reason="h5dump (hdf5-tools) not installed")
+def test_another_hdf5_library_reads_live_and_closed_files(tmp_path):
+    """h5dump (the C tools, e.g. Debian's HDF5 1.10) reads the raw partial chunk of a file
+    still being written, and the compressed file once closed."""
+    p = tmp_path / "r.h5"
+    rec = Recorder(p, RigConfig(), chunk_samples=1000, flush_s=1e9)
+    blocks = _blocks(30)
+    for b in blocks:
+        rec.append(b)
+    rec.flush()
+    t = np.concatenate(blocks, axis=1)[R_TIME]
+
+    def last_time():
+        out = subprocess.run(["h5dump", "-d", "/time", "-s", str(t.size - 1), "-c", "1",
+                              "-p", "-m", "%.17g", str(p)], capture_output=True, text=True,
+                             check=True).stdout
+        return float(out.split("DATA {")[1].split(":")[1].split()[0].rstrip(","))
+
+    assert last_time() == t[-1]  # the raw partial chunk, written with the filter mask
+    rec.close()
+    assert last_time() == t[-1]
+    out = subprocess.run(["h5dump", "-H", "-p", "-d", "/feedback", str(p)],
+                         capture_output=True, text=True, check=True).stdout
+    assert "SHUFFLE" in out and "DEFLATE" in out
