@@ -288,7 +288,8 @@ def main() -> None:
         sim = sum(b.shape[1] for b in blocks) / cfg.controller.rate_hz
         print(f"1. Table 2.3 plan ({sim:.0f} s of test): unrecorded {un:.2f} s wall, "
               f"recorded {rec_w:.2f} s wall -> {rec_w / un:.2f}x (target <= 1.5x); "
-              f"file {size / 1e6:.1f} MB ({size / sim / 1e3:.1f} kB per s of test)")
+              f"file {size / 1e6:.1f} MB ({size / sim / 1e3:.1f} kB per s of test = "
+              f"{size / sim * 3600 / 1e6:.0f} MB per hour of such a test)")
         w_un = cli_time("modal", "run", "--quiet")
         w_rec = cli_time("modal", "run", "--quiet", "--out", str(tmp / "cli.h5"))
         print(f"   as whole processes (best of 3): hydromodal modal run {w_un:.2f} s, "
