@@ -3,6 +3,10 @@
 Units at this edge are the thesis's: mm, Hz, mm/s, %.  Every command that produces
 numbers has ``--json`` (one object on stdout).  Bad input ends with a one-line message
 on stderr and exit status 2, before anything runs.
+
+Building the parser imports nothing heavy (numpy, numba, scipy, h5py, matplotlib, the
+runtime are imported by the commands that need them): ``--help``, ``plan check`` and
+``config`` answer in a fraction of a second.
 """
 
 from __future__ import annotations
@@ -14,8 +18,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from hydromodal.config import RigConfig, load_config
 from hydromodal.errors import HydromodalError, InputError
@@ -57,9 +59,10 @@ def _clean(obj: Any) -> Any:
         return {k: _clean(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
+    np = sys.modules.get("numpy")  # no numpy object exists unless numpy was imported
+    if np is not None and isinstance(obj, np.ndarray):
         return _clean(obj.tolist())
-    if isinstance(obj, np.generic):
+    if np is not None and isinstance(obj, np.generic):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -89,11 +92,9 @@ def _config(args: argparse.Namespace) -> RigConfig:
 def _check_plot_path(path: str | None) -> None:
     if path is None:
         return
-    p = Path(path)
-    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise InputError(f"--plot {path}: give a .png, .pdf or .svg file name")
-    if not p.parent.exists():
-        raise InputError(f"--plot {path}: folder {p.parent} does not exist")
+    from hydromodal.paths import check_output
+
+    check_output(path, "--plot", suffixes=(".png", ".pdf", ".svg"), overwrite=True)
 
 
 # ---- commands ------------------------------------------------------------------------
@@ -176,14 +177,18 @@ def _sim_config(args: argparse.Namespace) -> RigConfig:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from hydromodal.analysis.harmonics import harmonic_errors
     from hydromodal.analysis.step import step_metrics
     from hydromodal.control.params import Signal
     from hydromodal.sim import simulate
 
     _check_plot_path(args.plot)
-    if args.out is not None and not Path(args.out).parent.exists():
-        raise InputError(f"--out {args.out}: folder does not exist")
+    if args.out is not None:
+        from hydromodal.paths import check_output
+
+        check_output(args.out, "--out", suffixes=None, overwrite=True)
     cfg = _sim_config(args)
     offset = args.offset * 1e-3
     if args.kind == "step":
@@ -316,8 +321,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if too_big:
         raise InputError(f"--freqs: {too_big[0]:g} Hz needs more than the usable stroke")
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
+    if out is not None:
+        from hydromodal.paths import check_output_dir
+
+        check_output_dir(out)
     total = len(masses) * len(models) * len(conds)
     done = [0]
     t0 = time.perf_counter()
@@ -378,9 +385,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     cfg = _config(args)
     token = None if is_loopback(args.host) else new_token()
-    runs = Path(args.runs_dir)
-    if runs.exists() and not runs.is_dir():
-        raise InputError(f"--runs-dir {runs}: not a folder")
+    from hydromodal.paths import check_output_dir
+
+    runs = check_output_dir(args.runs_dir, "--runs-dir")
     panel = Panel(cfg, runs_dir=runs)
     q = f"?token={token}" if token else ""
     if token:
@@ -434,6 +441,16 @@ def cmd_frf(args: argparse.Namespace) -> int:
         out["plot"] = args.plot
         lines.append(f"plot: {args.plot}")
     _emit(out, args.json, "\n".join(lines))
+    return 0
+
+
+def cmd_warmup(args: argparse.Namespace) -> int:
+    """Fill numba's compile cache (the install step runs this)."""
+    from hydromodal.warmup import warmup
+
+    r = warmup()
+    _emit(r, args.json, f"compiled code ready in {r['seconds']:.1f} s ({r['entry_points']} "
+          f"functions compiled or loaded; cache {r['cache_dir']})")
     return 0
 
 
@@ -558,6 +575,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_ema.add_parser(sub, _number)
 
+    w = sub.add_parser("warmup", help="compile the loop once (fills the cache; make does it)")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=cmd_warmup)
+
     c = sub.add_parser("config", help="print the (validated) configuration as TOML")
     c.add_argument("--config", metavar="F")
     c.add_argument("--json", action="store_true")
@@ -577,6 +598,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except HydromodalError as exc:
         print(f"hydromodal: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a file the checks could not foresee (disk full, permissions)
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"hydromodal: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("hydromodal: interrupted", file=sys.stderr)
