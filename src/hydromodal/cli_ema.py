@@ -80,8 +80,10 @@ def _mode_lines(rows: list[dict], truth: bool) -> list[str]:
 
 
 def _check_out(out: Path, overwrite: bool, names: tuple[str, ...]) -> None:
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
+    """A writable folder that holds no earlier run (unless ``--overwrite``), created."""
+    from hydromodal.paths import check_output_dir
+
+    check_output_dir(out)
     taken = [n for n in names if (out / n).exists()]
     if taken and not overwrite:
         raise InputError(f"--out {out}: holds an earlier run ({taken[0]}); give another "
@@ -90,12 +92,6 @@ def _check_out(out: Path, overwrite: bool, names: tuple[str, ...]) -> None:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
-    probe = out / ".hydromodal-write-test"
-    try:
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"--out {out}: not writable ({exc.strerror})") from None
 
 
 def cmd_ema_run(args: argparse.Namespace) -> int:

@@ -11,8 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hydromodal.analysis.envelope import SQRT3
 from hydromodal.config import RigConfig
+
+SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: the parser needs no numpy)
 
 
 @dataclass(frozen=True)
