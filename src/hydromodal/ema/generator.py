@@ -7,8 +7,9 @@
   choice of the seed, close pairs 1.0-1.5 half-power bandwidths apart (bandwidth
   ``2 zeta f``), modes 2-5 % inside either end of the range, weak mount participation
   (0.2-0.3 of the shape's largest entry), damping 0.3-5 % (log-uniform), modal masses
-  10-500 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz), 3-12 sensors.  Shapes of two
-  modes with MAC > 0.9 at the sensors are redrawn.
+  10-500 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz), 3-12 sensors.  Shapes are redrawn
+  (up to 300 times, then the least collinear draw is kept) until no two modes have a MAC
+  above 0.9 at the sensors and every mode reaches 0.3 on some sensor.
 * :func:`synthetic_survey` -- the true accelerance plus complex Gaussian noise of the
   sine-correlation estimator: white noise of density ``N_d`` gives a Fourier coefficient
   over a window ``T`` with complex std ``N_d sqrt(2 / T)``; ``T`` is the survey's window
@@ -25,6 +26,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -48,6 +50,7 @@ class Exciter:
                          for v in f])
 
 
+@functools.cache
 def default_exciter() -> Exciter:
     """The 450 kg reaction-mass preset at its envelope."""
     from hydromodal.config import load_config
@@ -101,7 +104,8 @@ def random_structure(seed: int) -> Structure:
                            rng.uniform(0.0, b, n_sens + 1)])
     pts[0] = [rng.uniform(0.2, 0.45), rng.uniform(0.0, b)]  # the mount
     pairs = [(m, n) for m in range(1, 7) for n in range(0, 3)]
-    for _ in range(200):
+    best = (np.inf, None)
+    for _ in range(300):
         chosen = rng.choice(len(pairs), n_modes, replace=False)
         shapes = []
         for c in chosen:
@@ -126,8 +130,12 @@ def random_structure(seed: int) -> Structure:
         nrm = np.sqrt(np.diag(g))
         macs = (g / np.outer(nrm, nrm)) ** 2
         np.fill_diagonal(macs, 0)
-        if np.all(np.abs(sens).max(axis=1) > 0.3) and macs.max() < 0.9:
+        worst = macs.max() + (1.0 if np.any(np.abs(sens).max(axis=1) <= 0.3) else 0.0)
+        if worst < best[0]:
+            best = (worst, shapes.copy())
+        if worst < 0.9:
             break
+    shapes = best[1]  # the least collinear draw if none reached MAC < 0.9
     shapes = shapes / np.max(np.abs(shapes), axis=1, keepdims=True)
     names = [f"S{k + 1}" for k in range(n_sens)]
     masses = np.exp(rng.uniform(math.log(1e4), math.log(5e5), n_modes))

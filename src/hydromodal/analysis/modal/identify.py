@@ -13,6 +13,10 @@
    the noise, a pole is proposed (local single-mode fit of the residual, or the most
    frequent diagram pole there), refitted jointly with the others and kept only if chi^2
    drops by more than the same penalty.  What stays unexplained is returned.
+
+The BLAS runs single-threaded inside :func:`identify` (``threadpoolctl``): the matrices
+are small (a few hundred rows by tens of columns per channel) and a multithreaded
+OpenBLAS was 20 times slower on a machine whose cores were busy.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from hydromodal.analysis.modal import lsfd
 from hydromodal.analysis.modal.lscf import lscf
@@ -294,6 +299,13 @@ def identify(freqs_hz, H, noise=None, f_lo: float | None = None, f_hi: float | N
     orders : LSCF polynomial orders (default 4, 6, ..., 48).
     criteria : stabilisation and selection tolerances.
     """
+    with threadpool_limits(1, user_api="blas"):
+        return _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
+                         criteria)
+
+
+def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
+              criteria) -> ModalFit:
     f = np.asarray(freqs_hz, float)
     h = np.atleast_2d(np.asarray(H, complex))
     order = np.argsort(f)
@@ -359,7 +371,7 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
     for r, p in enumerate(poles):
         fr, zr = _fz(p)
         if not prob.in_band(p):
-            residual_poles.append({"frequency_hz": fr, "damping_ratio": zr,
+            residual_poles.append({"frequency_hz": float(fr), "damping_ratio": float(zr),
                                    "significance": float(sig[r])})
             continue
         a, b = -p.real / (2 * math.pi), p.imag / (2 * math.pi)

@@ -1,0 +1,96 @@
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.analysis.modal import identify, mac
+from hydromodal.ema import generator as gen
+
+
+@pytest.fixture(scope="module")
+def suite():
+    return gen.random_structures(60, seed=0)
+
+
+def test_generator_is_seeded():
+    a, b = gen.random_structure(7), gen.random_structure(7)
+    assert a == b
+    assert a != gen.random_structure(8)
+
+
+def test_generator_covers_the_issue_ranges(suite):
+    n_modes = [len(s.modes) for s in suite]
+    n_sens = [len(s.sensors) for s in suite]
+    assert min(n_modes) == 2 and max(n_modes) == 8
+    assert min(n_sens) >= 3 and max(n_sens) <= 12 and max(n_sens) >= 10
+    modes = [m for s in suite for m in s.modes]
+    f = np.array([m.frequency_hz for m in modes])
+    z = np.array([m.damping_ratio for m in modes])
+    mass = np.array([m.modal_mass_kg for m in modes])
+    assert f.min() >= 1.02 and f.max() <= 9.8
+    assert np.sum(f <= 1.05) >= 3 and np.sum(f >= 9.5) >= 3
+    assert z.min() >= 0.003 and z.max() <= 0.05 and z.min() < 0.0035 and z.max() > 0.045
+    assert mass.min() >= 1e4 and mass.max() <= 5e5
+    noise = np.array([s.noise_density for st in suite for s in st.sensors])
+    assert noise.min() >= 1e-5 and noise.max() <= 1e-4
+    part, closest = [], []
+    for st in suite:
+        sh = st.shape_matrix()
+        for r, m in enumerate(st.modes):
+            allv = np.append(sh[:, r], m.shape["X"])
+            part.append(abs(m.shape["X"]) / np.max(np.abs(allv)))
+        macs = [mac(sh[:, i], sh[:, j]) for i in range(sh.shape[1])
+                for j in range(i + 1, sh.shape[1])]
+        assert max(macs) < 0.9
+        for a, b in zip(st.modes[:-1], st.modes[1:], strict=True):
+            bw = (a.damping_ratio + b.damping_ratio) * a.frequency_hz
+            closest.append((b.frequency_hz - a.frequency_hz) / bw)
+    assert min(part) == pytest.approx(0.2, abs=0.01) and np.mean(np.array(part) < 0.3) > 0.05
+    assert min(closest) >= 0.99 and sum(c < 1.5 for c in closest) >= 10
+
+
+def test_synthetic_survey_noise_level():
+    st = gen.random_structure(3)
+    f = np.full(4000, 4.0)
+    h, sig = gen.synthetic_survey(st, f, np.random.default_rng(0))
+    ex = gen.default_exciter()
+    # 4 Hz: a 2-cycle window (0.5 s); force M w^2 A at the envelope
+    assert ex.force([4.0])[0] == pytest.approx(
+        ex.moving_mass_kg * (2 * math.pi * 4.0) ** 2 * ex.envelope(4.0))
+    expected = st.sensors[0].noise_density * math.sqrt(2 / (2 / 4.0)) / ex.force([4.0])[0]
+    assert sig[0, 0] == pytest.approx(expected)
+    n = h - st.accelerance(f)
+    assert np.sqrt(np.mean(np.abs(n[0]) ** 2)) == pytest.approx(expected, rel=0.05)
+    assert np.std(n[0].real) == pytest.approx(expected / math.sqrt(2), rel=0.05)
+
+
+def test_detectability_is_20_db_on_the_best_sensor():
+    st = gen.random_structure(5)
+    snr = gen.resonant_snr(st)
+    assert np.all(gen.detectable(st) == (snr >= 10))
+    m = st.modes[0]
+    ex = gen.default_exciter()
+    f = np.array([m.frequency_hz])
+    sig = gen.noise_std(st, f)[:, 0]
+    resp = np.abs(st.accelerance(f)[:, 0])  # includes the other modes: close to its own
+    assert np.max(resp / sig) == pytest.approx(snr[0], rel=0.2)
+    assert ex.force(f)[0] > 1000
+
+
+@pytest.mark.parametrize("seed", [0, 4, 11, 23, 42])
+def test_generated_structures_are_identified(seed):
+    st = gen.random_structure(seed)
+    rng = np.random.default_rng(10_000 + seed)
+    f, h, s, fit = gen.zoomed_survey(
+        st, rng, lambda f, h, s: identify(f, h, noise=s, f_lo=1.0, f_hi=10.0))
+    det = gen.detectable(st)
+    sh = st.shape_matrix()
+    assert len(fit.modes) == len(st.modes)
+    for r, t in enumerate(st.modes):
+        m = min(fit.modes, key=lambda m: abs(m.frequency_hz - t.frequency_hz))
+        if not det[r]:
+            continue
+        assert abs(m.frequency_hz / t.frequency_hz - 1) < 0.002
+        assert abs(m.damping_ratio / t.damping_ratio - 1) < 0.05
+        assert mac(m.shape, sh[:, r]) >= 0.98
+    assert fit.unexplained == []
