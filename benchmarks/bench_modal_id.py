@@ -28,9 +28,11 @@ import numpy as np
 from hydromodal.analysis.modal import identify, mac
 from hydromodal.ema import generator as gen
 
+NOISE_SCALE = [1.0]
+
 
 def score(structure, fit):
-    det = gen.detectable(structure)
+    det = gen.detectable(structure, noise_scale=NOISE_SCALE[0])
     tf = np.array([m.frequency_hz for m in structure.modes])
     tsh = structure.shape_matrix()
     pairs = sorted(((abs(m.frequency_hz - tf[r]) / tf[r], i, r)
@@ -61,8 +63,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--noise-scale", type=float, default=1.0,
+                    help="sensor noise times this (harder surveys)")
+    ap.add_argument("--rel-error", type=float, default=0.0,
+                    help="extra complex error of this fraction of |H| per point (a rig "
+                         "survey's settling error); its std is part of sigma")
+    ap.add_argument("--estimate-noise", action="store_true",
+                    help="pass noise=None: identify estimates it")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
+    NOISE_SCALE[0] = a.noise_scale
     rows_all, n_det, n_found, n_spur, walls, npts = [], 0, 0, 0, [], []
     for k in range(a.n):
         st = gen.random_structure(a.seed + k)
@@ -71,11 +81,13 @@ def main() -> None:
 
         def ident(f, h, s, st=st, times=times):
             t0 = time.perf_counter()
-            fit = identify(f, h, noise=s, f_lo=1.0, f_hi=10.0, sensor_names=st.sensor_names)
+            fit = identify(f, h, noise=None if a.estimate_noise else s, f_lo=1.0, f_hi=10.0,
+                           sensor_names=st.sensor_names)
             times.append(time.perf_counter() - t0)
             return fit
 
-        f, h, s, fit = gen.zoomed_survey(st, rng, ident)
+        f, h, s, fit = gen.zoomed_survey(st, rng, ident, noise_scale=a.noise_scale,
+                                         rel_error=a.rel_error)
         rows, nd, nf, ns, missed = score(st, fit)
         rows_all += rows
         n_det += nd
@@ -92,6 +104,8 @@ def main() -> None:
     df = [r["df_pct"] for r in rows_all]
     dz = [r["dz_pct"] for r in rows_all]
     mc = [1 - r["mac"] for r in rows_all]
+    print(f"noise x{a.noise_scale:g}, relative error {a.rel_error:g}, noise "
+          f"{'estimated' if a.estimate_noise else 'given'}")
     print(f"structures {a.n}, detectable modes {n_det}, found {n_found} "
           f"({100 * n_found / max(n_det, 1):.1f} %), spurious {n_spur}")
     print(f"frequency error [%]: {stats(df)}")

@@ -164,22 +164,30 @@ def noise_std(structure: Structure, f_hz: np.ndarray,
 
 
 def synthetic_survey(structure: Structure, f_hz: np.ndarray, rng: np.random.Generator,
-                     exciter: Exciter | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Noisy stepped-sine FRFs ``(S, F)`` and their noise std ``(S, F)``."""
-    sig = noise_std(structure, f_hz, exciter)
+                     exciter: Exciter | None = None, noise_scale: float = 1.0,
+                     rel_error: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy stepped-sine FRFs ``(S, F)`` and their noise std ``(S, F)``.
+
+    ``noise_scale`` multiplies the sensor noise; ``rel_error`` adds an independent
+    complex error of std ``rel_error |H|`` per point (e.g. a survey's settling error,
+    0.003 for the 0.3 % window agreement of :func:`hydromodal.ema.run.stepped_sine`),
+    included in the returned std.
+    """
     h = structure.accelerance(np.asarray(f_hz, float))
+    sig = np.hypot(noise_scale * noise_std(structure, f_hz, exciter), rel_error * np.abs(h))
     n = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / math.sqrt(2)
     return h + sig * n, sig
 
 
-def resonant_snr(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+def resonant_snr(structure: Structure, exciter: Exciter | None = None,
+                 noise_scale: float = 1.0) -> np.ndarray:
     """``(R,)`` best-sensor resonant response of each mode over one point's noise."""
     ex = exciter or default_exciter()
     out = []
     for m in structure.modes:
         fr = np.array([m.frequency_hz])
         force = ex.force(fr)[0]
-        noise = noise_std(structure, fr, ex)[:, 0] * force  # m/s^2
+        noise = noise_scale * noise_std(structure, fr, ex)[:, 0] * force  # m/s^2
         resp = np.array([abs(m.shape[s.name] * m.shape[structure.exciter_point])
                          for s in structure.sensors]) / (2 * m.damping_ratio
                                                          * m.modal_mass_kg) * force
@@ -187,9 +195,10 @@ def resonant_snr(structure: Structure, exciter: Exciter | None = None) -> np.nda
     return np.array(out)
 
 
-def detectable(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+def detectable(structure: Structure, exciter: Exciter | None = None,
+               noise_scale: float = 1.0) -> np.ndarray:
     """``(R,)`` bool: resonant response >= 20 dB above the noise on the best sensor."""
-    return resonant_snr(structure, exciter) >= 10.0
+    return resonant_snr(structure, exciter, noise_scale) >= 10.0
 
 
 def survey_grid(structure_or_peaks, step_hz: float = 0.05, f_lo: float = F_LO,
@@ -228,7 +237,8 @@ def peak_frequencies(f_hz: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
-                  step_hz: float = 0.05, passes: int = 2, exciter: Exciter | None = None
+                  step_hz: float = 0.05, passes: int = 2, exciter: Exciter | None = None,
+                  noise_scale: float = 1.0, rel_error: float = 0.0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
     """Coarse survey, then ``passes`` zooms where the last fit puts modes or leaves
     response unexplained, and around every coarse peak; truth is not used.
@@ -237,7 +247,7 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
     Returns ``(f, h, sigma, fit)`` of the final pass.
     """
     f = survey_grid(None, step_hz)
-    h, sig = synthetic_survey(structure, f, rng, exciter)
+    h, sig = synthetic_survey(structure, f, rng, exciter, noise_scale, rel_error)
     peaks = peak_frequencies(f, h)
     fit = identify_fn(f, h, sig)
     extra = zoom_grid(peaks, [0.0] * len(peaks), n=13, min_half_width_hz=0.03)
@@ -249,7 +259,7 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
         new = new[np.min(np.abs(new[:, None] - f[None, :]), axis=1) > 2e-4] if f.size else new
         new = np.unique(np.round(new, 6))
         if new.size:
-            hn, sn = synthetic_survey(structure, new, rng, exciter)
+            hn, sn = synthetic_survey(structure, new, rng, exciter, noise_scale, rel_error)
             f = np.concatenate([f, new])
             h = np.concatenate([h, hn], axis=1)
             sig = np.concatenate([sig, sn], axis=1)
