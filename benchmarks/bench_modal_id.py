@@ -70,6 +70,9 @@ def main() -> None:
                          "survey's settling error); its std is part of sigma")
     ap.add_argument("--estimate-noise", action="store_true",
                     help="pass noise=None: identify estimates it")
+    ap.add_argument("--sensor-sigma-only", action="store_true",
+                    help="pass only the sensor-noise std as sigma (the --rel-error part "
+                         "left out: an underestimated noise)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
     NOISE_SCALE[0] = a.noise_scale
@@ -81,6 +84,8 @@ def main() -> None:
 
         def ident(f, h, s, st=st, times=times):
             t0 = time.perf_counter()
+            if a.sensor_sigma_only:
+                s = a.noise_scale * gen.noise_std(st, f)
             fit = identify(f, h, noise=None if a.estimate_noise else s, f_lo=1.0, f_hi=10.0,
                            sensor_names=st.sensor_names)
             times.append(time.perf_counter() - t0)
@@ -104,8 +109,9 @@ def main() -> None:
     df = [r["df_pct"] for r in rows_all]
     dz = [r["dz_pct"] for r in rows_all]
     mc = [1 - r["mac"] for r in rows_all]
+    given = "sensor part only" if a.sensor_sigma_only else "given"
     print(f"noise x{a.noise_scale:g}, relative error {a.rel_error:g}, noise "
-          f"{'estimated' if a.estimate_noise else 'given'}")
+          f"{'estimated' if a.estimate_noise else given}")
     print(f"structures {a.n}, detectable modes {n_det}, found {n_found} "
           f"({100 * n_found / max(n_det, 1):.1f} %), spurious {n_spur}")
     print(f"frequency error [%]: {stats(df)}")
