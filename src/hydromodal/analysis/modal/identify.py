@@ -254,11 +254,18 @@ class _Problem:
             if not regs:
                 break
             reg = regs[0]
+            # rank the proposals by the linear fit with every pole fixed, refine the
+            # best two at most (the first that clears the penalty wins)
+            props = self.propose(fit, reg, diag)
+            props.sort(key=lambda p0: lsfd.solve_linear(
+                self.w, self.h, self.weight, np.append(fit.poles, p0), self.w_ref).chi2)
             best = None
-            for p0 in self.propose(fit, reg, diag):
+            for p0 in props[:2]:
                 trial = self.refine(np.append(fit.poles, p0))
                 if best is None or trial.chi2 < best.chi2:
                     best = trial
+                if fit.chi2 - best.chi2 > self.penalty:
+                    break
             if best is not None and fit.chi2 - best.chi2 > self.penalty:
                 self.log.append(f"add pole near {reg.f_center_hz:.4g} Hz "
                                 f"(chi2 {fit.chi2:.4g} -> {best.chi2:.4g})")

@@ -47,9 +47,10 @@ def lscf(w: np.ndarray, h: np.ndarray, weight: np.ndarray, orders: list[int],
     w2 = weight**2
     wo = omega.conj()
     # R_s = Re(X^H X), S_s = Re(X^H Y), T_s = Re(Y^H Y) with X = W Omega, Y = -W H Omega
-    rr = np.einsum("fk,sf,fl->skl", wo, w2, omega).real
-    ss = -np.einsum("fk,sf,fl->skl", wo, w2 * h, omega).real
-    tt = np.einsum("fk,sf,fl->skl", wo, w2 * np.abs(h) ** 2, omega).real
+    wot = wo.T[None]  # (1, n+1, F)
+    rr = ((wot * w2[:, None, :]) @ omega).real
+    ss = -((wot * (w2 * h)[:, None, :]) @ omega).real
+    tt = ((wot * (w2 * np.abs(h) ** 2)[:, None, :]) @ omega).real
     out = []
     for n in orders:
         k = n + 1

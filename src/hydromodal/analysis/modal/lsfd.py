@@ -105,13 +105,14 @@ def solve_linear(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.nda
     norms[norms == 0] = 1.0
     an = a / norms[:, None, :]
     q, r = np.linalg.qr(an)
-    qtb = np.einsum("sfp,sf->sp", q, b)
+    qt = np.swapaxes(q, 1, 2)
+    qtb = (qt @ b[:, :, None])[:, :, 0]
     try:
         cn = np.linalg.solve(r, qtb[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         cn = np.stack([np.linalg.lstsq(r[k], qtb[k], rcond=None)[0] for k in range(len(r))])
     coef = cn / norms
-    resid = b - np.einsum("sfp,sp->sf", q, qtb)
+    resid = b - (q @ qtb[:, :, None])[:, :, 0]
     cov = np.empty((0,))
     if covariance:
         rinv = np.linalg.pinv(r)
@@ -154,7 +155,7 @@ def _jacobian(w: np.ndarray, poles: np.ndarray, sol: LinearSolution,
     d[:, :, 0::2] = dm_da
     d[:, :, 1::2] = dm_db
     ds = _stack(d, weight)  # (S, 2F, 2R)
-    proj = ds - np.einsum("sfp,spk->sfk", sol.q, np.einsum("sfp,sfk->spk", sol.q, ds))
+    proj = ds - sol.q @ (np.swapaxes(sol.q, 1, 2) @ ds)
     return -2 * np.pi * proj.reshape(s_n * 2 * w.size, 2 * r_n)
 
 
