@@ -73,6 +73,8 @@ def main() -> None:
     ap.add_argument("--sensor-sigma-only", action="store_true",
                     help="pass only the sensor-noise std as sigma (the --rel-error part "
                          "left out: an underestimated noise)")
+    ap.add_argument("--passes", type=int, default=2, help="zoom passes (0: coarse only)")
+    ap.add_argument("--step", type=float, default=0.05, help="coarse step [Hz]")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
     NOISE_SCALE[0] = a.noise_scale
@@ -91,8 +93,8 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
             return fit
 
-        f, h, s, fit = gen.zoomed_survey(st, rng, ident, noise_scale=a.noise_scale,
-                                         rel_error=a.rel_error)
+        f, h, s, fit = gen.zoomed_survey(st, rng, ident, step_hz=a.step, passes=a.passes,
+                                         noise_scale=a.noise_scale, rel_error=a.rel_error)
         rows, nd, nf, ns, missed = score(st, fit)
         rows_all += rows
         n_det += nd
@@ -110,6 +112,7 @@ def main() -> None:
     dz = [r["dz_pct"] for r in rows_all]
     mc = [1 - r["mac"] for r in rows_all]
     given = "sensor part only" if a.sensor_sigma_only else "given"
+    print(f"coarse step {a.step:g} Hz, {a.passes} zoom pass(es)")
     print(f"noise x{a.noise_scale:g}, relative error {a.rel_error:g}, noise "
           f"{'estimated' if a.estimate_noise else given}")
     print(f"structures {a.n}, detectable modes {n_det}, found {n_found} "
