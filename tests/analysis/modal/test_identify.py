@@ -155,3 +155,19 @@ def test_noise_estimated_when_not_given_and_json():
     hs = fit.synthesise(f)
     assert hs.shape == h.shape
     assert np.max(np.abs(hs - h) / sig) < 100 * 5
+
+
+def test_residual_check_adds_the_modes_the_stabilisation_missed():
+    from hydromodal.analysis.modal import StabilityCriteria
+
+    st = structure([(2.0, 0.01, 3e4, [1.0, 1.0, 0.5, 0.2]),
+                    (2.04, 0.012, 4e4, [0.7, -0.3, 1.0, 0.8]),
+                    (7.5, 0.02, 3e4, [0.5, 0.2, 1.0, -0.8])])
+    f = grid_with_zoom(st)
+    h, sig = survey(st, f, seed=11, scale=30.0)
+    fit = identify(f, h, noise=sig[0], f_lo=1.0, f_hi=10.0,
+                   criteria=StabilityCriteria(min_orders=1000))  # no stable candidate
+    check(fit, st)
+    assert all(m.source == "residual" and m.stable_orders == 0 for m in fit.modes)
+    assert fit.unexplained == []
+    assert sum("add pole" in line for line in fit.log) == 3
