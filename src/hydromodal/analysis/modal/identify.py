@@ -88,7 +88,7 @@ class ModalFit:
     w_ref: float
     freqs_hz: np.ndarray  #: the points used (in the band)
     h: np.ndarray
-    sigma: np.ndarray  #: (S, F) the noise used as weight
+    sigma: np.ndarray  #: (S, F) the noise used as weight (given or estimated, + relative)
     sensor_names: list[str]
     f_lo_hz: float
     f_hi_hz: float
@@ -97,6 +97,8 @@ class ModalFit:
     chi2: float  #: sum |H - H_fit|^2 / sigma^2 over channels and points
     dof: float  #: complex points minus half the real parameters
     noise_estimated: bool
+    #: relative error of |H| added to the noise (0: the given noise explained the data)
+    relative_error: float
     #: out-of-band poles kept as residual terms (frequency_hz, damping_ratio, significance)
     residual_poles: list[dict] = field(default_factory=list)
     log: list[str] = field(default_factory=list)
@@ -125,6 +127,7 @@ class ModalFit:
             "unexplained": [u.to_json() for u in self.unexplained],
             "chi2": self.chi2, "chi2_reduced": self.chi2_reduced, "dof": self.dof,
             "noise_estimated": self.noise_estimated, "points": int(self.freqs_hz.size),
+            "relative_error": self.relative_error,
             "residual_poles": list(self.residual_poles),
             "stabilisation": {k: np.asarray(st[k]).tolist() for k in
                               ("order", "frequency_hz", "damping_ratio", "stable_f",
@@ -147,15 +150,51 @@ class _Problem:
     """The data of one identification and the fitting steps on it."""
 
     def __init__(self, f, h, sigma, f_lo, f_hi, crit, max_modes, log):
-        self.f, self.h, self.sigma = f, h, sigma
+        self.f, self.h, self.sigma, self.sigma0 = f, h, sigma, sigma
         self.w = 2 * math.pi * f
         self.weight = 1.0 / sigma
+        self.eps = 0.0
         self.f_lo, self.f_hi = f_lo, f_hi
         self.w_ref = 2 * math.pi * f_hi
         self.crit, self.max_modes, self.log = crit, max_modes, log
         s, n = h.shape
         self.penalty = 0.5 * (2 + 2 * s) * math.log(2 * n * s)
         self.f_bounds = (0.3 * f_lo, 3.0 * f_hi)
+
+    def model(self, fit: lsfd.PoleFit) -> np.ndarray:
+        return lsfd.synthesise(self.w, fit.poles, fit.linear.coef, self.w_ref)
+
+    def estimate_relative(self, fit: lsfd.PoleFit) -> float:
+        """Relative error ``eps`` such that ``sigma0^2 + eps^2 |H_fit|^2`` is the noise.
+
+        Measured on the second differences of the residual along the grid,
+        ``d_j = r_j - (r_(j-1) + r_(j+1)) / 2``: random errors pass, a smooth misfit (a
+        missing mode's tail) does not.  ``eps`` makes the *median* of ``|d|^2 / var d``
+        equal to ``ln 2`` (complex Gaussian); 0 while the given noise already explains it
+        (up to 1.5 times).
+        """
+        hm = self.model(fit)
+        d2 = np.abs(_d2(self.h - hm)) ** 2
+        a2, s2 = np.abs(hm) ** 2, self.sigma0**2
+
+        def med(e):
+            return float(np.median(d2 / _d2_var(s2 + e * e * a2)))
+
+        if med(0.0) <= 1.5 * math.log(2):
+            return 0.0
+        lo, hi = 1e-8, 1.0
+        if med(hi) > math.log(2):
+            return hi
+        for _ in range(50):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if med(mid) > math.log(2) else (lo, mid)
+        return hi
+
+    def reweight(self, fit: lsfd.PoleFit, eps: float) -> None:
+        """Noise ``sqrt(sigma0^2 + eps^2 |H_fit|^2)`` from now on."""
+        self.eps = eps
+        self.sigma = np.sqrt(self.sigma0**2 + (eps * np.abs(self.model(fit))) ** 2)
+        self.weight = 1.0 / self.sigma
 
     def in_band(self, p: complex) -> bool:
         return self.f_lo <= _fz(p)[0] <= self.f_hi
@@ -278,6 +317,37 @@ class _Problem:
         return fit
 
 
+def _d2(r: np.ndarray) -> np.ndarray:
+    """Second difference along the grid (high-pass: the noise passes, smooth misfit not)."""
+    return r[:, 1:-1] - 0.5 * (r[:, :-2] + r[:, 2:])
+
+
+def _d2_var(v: np.ndarray) -> np.ndarray:
+    """Variance of :func:`_d2` of independent points of variance ``v``."""
+    return v[:, 1:-1] + 0.25 * (v[:, :-2] + v[:, 2:])
+
+
+def estimate_noise(f: np.ndarray, resid: np.ndarray, degree: int = 2) -> np.ndarray:
+    """``(S, F)`` noise std from a residual: per channel a smooth trend in ``log f``.
+
+    ``log |d|^2`` of the residual's second differences is fitted by a polynomial of
+    ``log f`` (points more than 3 above the trend, i.e. misfit, are dropped and the fit
+    repeated); for complex Gaussian noise ``E log |d|^2 = log var d - gamma``.
+    """
+    d = np.abs(_d2(resid)) ** 2
+    x = np.log(f[1:-1])
+    out = np.empty(resid.shape)
+    for k in range(resid.shape[0]):
+        y = np.log(np.maximum(d[k], 1e-300))
+        keep = np.isfinite(y)
+        for _ in range(4):
+            c = np.polyfit(x[keep], y[keep], min(degree, max(keep.sum() - 1, 0)))
+            keep = keep & (y - np.polyval(c, x) < 3.0)
+        var_d = np.exp(np.polyval(c, np.log(f)) + np.euler_gamma)
+        out[k] = np.sqrt(var_d / 1.5)
+    return out
+
+
 def _as_sigma(noise, h: np.ndarray) -> np.ndarray | None:
     if noise is None:
         return None
@@ -290,7 +360,8 @@ def _as_sigma(noise, h: np.ndarray) -> np.ndarray | None:
 def identify(freqs_hz, H, noise=None, f_lo: float | None = None, f_hi: float | None = None,
              sensor_names: list[str] | None = None, max_modes: int | None = None,
              orders: list[int] | None = None,
-             criteria: StabilityCriteria | None = None) -> ModalFit:
+             criteria: StabilityCriteria | None = None,
+             relative_error: float | str = "auto") -> ModalFit:
     """Identify the modes of SIMO accelerance FRFs.
 
     Parameters
@@ -298,21 +369,25 @@ def identify(freqs_hz, H, noise=None, f_lo: float | None = None, f_hi: float | N
     freqs_hz : (F,) frequencies [Hz], any spacing (sorted here).
     H : (S, F) complex accelerance (response acceleration / force).
     noise : (S, F) or (F,) standard deviation of the *complex* FRF value
-        (``E|n|^2 = sigma^2``), or None: one level per channel is estimated from the
-        residual of a first fit.
+        (``E|n|^2 = sigma^2``), or None: estimated per channel from the residual of a
+        first fit (:func:`estimate_noise`, a smooth trend over frequency).
     f_lo, f_hi : band to fit [Hz] (default: the data's range).
     sensor_names : names for the report (default ``S1...``).
     max_modes : cap on the number of modes (None: as many as the data need).
     orders : LSCF polynomial orders (default 4, 6, ..., 48).
     criteria : stabilisation and selection tolerances.
+    relative_error : an error proportional to ``|H|`` added to ``noise`` (a stepped-sine
+        survey's settling error): ``"auto"`` estimates it when the given noise does not
+        explain the median residual (see ``ModalFit.relative_error``), a number fixes
+        it, 0 turns it off.
     """
     with threadpool_limits(1, user_api="blas"):
         return _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
-                         criteria)
+                         criteria, relative_error)
 
 
 def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
-              criteria) -> ModalFit:
+              criteria, relative_error) -> ModalFit:
     f = np.asarray(freqs_hz, float)
     h = np.atleast_2d(np.asarray(H, complex))
     order = np.argsort(f)
@@ -334,18 +409,16 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
         sig0 = np.broadcast_to(1e-3 * np.max(np.abs(h), axis=1, keepdims=True), h.shape)
         first = _run(f, h, np.array(sig0), f_lo, f_hi, crit, max_modes, orders, log,
                      explain=False)
-        q = first[1].linear.resid
-        n = q.shape[1] // 2
-        r2 = (q[:, :n] ** 2 + q[:, n:] ** 2) * sig0**2
-        level = np.sqrt(np.median(r2, axis=1) / math.log(2))
-        sig = np.broadcast_to(np.maximum(level, 1e-12 * np.max(np.abs(h)))[:, None],
-                              h.shape).copy()
+        resid = h - first[0].model(first[1])
+        sig = np.maximum(estimate_noise(f, resid), 1e-12 * np.max(np.abs(h)))
         log.append("noise estimated per channel from the residual of a first fit")
-    prob, fit, diag, cands = _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log)
+    prob, fit, diag, cands = _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log,
+                                  relative=relative_error)
     return _result(prob, fit, diag, cands, names, estimated)
 
 
-def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True):
+def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True,
+         relative="auto"):
     prob = _Problem(f, h, sig, f_lo, f_hi, crit, max_modes, log)
     w_max = 1.1 * 2 * math.pi * max(f_hi, float(f[-1]))
     ops = lscf(prob.w, h, prob.weight, orders, w_max)
@@ -355,8 +428,20 @@ def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True):
                + ", ".join(f"{c.frequency_hz:.4g} Hz" for c in cands))
     fit = prob.refine([c.pole for c in cands])
     fit = prob.prune(fit)
+    auto = relative == "auto"
+    eps = prob.estimate_relative(fit) if auto else float(relative or 0.0)
+    if eps > 0:
+        prob.reweight(fit, eps)
+        log.append(f"noise: relative error {eps:.3g} of |H| added to sigma")
+        fit = prob.prune(prob.refine(fit.poles))
     if explain:
         fit = prob.explain(fit, diag)
+        if auto:
+            eps2 = prob.estimate_relative(fit)
+            if abs(math.log(max(eps2, 1e-9) / max(eps, 1e-9))) > math.log(2):
+                prob.reweight(fit, eps2)
+                log.append(f"noise: relative error now {eps2:.3g} of |H|")
+                fit = prob.explain(prob.prune(prob.refine(fit.poles)), diag)
     return prob, fit, diag, cands
 
 
@@ -409,4 +494,4 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
     stab = {k: v for k, v in diag.items() if k != "shape"}
     return ModalFit(modes, poles, fit.linear.coef, prob.w_ref, prob.f, prob.h, prob.sigma,
                     names, prob.f_lo, prob.f_hi, regions, stab, float(q.sum()), dof,
-                    estimated, residual_poles, prob.log)
+                    estimated, prob.eps, residual_poles, prob.log)
