@@ -4,7 +4,9 @@
    by the noise), stabilisation diagram and clustering of the stable poles
    (:mod:`.stabilisation`) give the candidate modes.
 2. LSFD with lower and upper residual terms and a joint variable-projection refinement
-   of all poles (:mod:`.lsfd`), weighted point by point by ``1 / sigma``.
+   of all poles (:mod:`.lsfd`), weighted point by point by ``1 / sigma``.  If the given
+   noise does not explain the residual, an error proportional to ``|H|`` is estimated
+   and added (:meth:`_Problem.estimate_relative`).
 3. Significance: a mode whose removal (other poles fixed, residues refitted) does not
    raise chi^2 by more than the BIC penalty ``(2 + 2 S) ln(2 F S) / 2`` is dropped
    (spurious), one at a time, the least significant first; so are modes outside the
