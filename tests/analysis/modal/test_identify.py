@@ -171,3 +171,19 @@ def test_residual_check_adds_the_modes_the_stabilisation_missed():
     assert all(m.source == "residual" and m.stable_orders == 0 for m in fit.modes)
     assert fit.unexplained == []
     assert sum("add pole" in line for line in fit.log) == 3
+
+
+def test_settling_error_not_in_the_given_noise_is_estimated_not_fitted_as_modes():
+    st = structure([(2.2, 0.01, 3e4, [1.0, 0.7, -0.5, 0.3]),
+                    (5.0, 0.004, 6e4, [0.6, 0.4, 1.0, 0.9]),
+                    (8.1, 0.02, 4e4, [0.9, 1.0, 0.2, -0.6])])
+    f = grid_with_zoom(st)
+    rng = np.random.default_rng(12)
+    h = st.accelerance(f)
+    sens = gen.noise_std(st, f)
+    sig = np.hypot(sens, 0.003 * np.abs(h))
+    h = h + sig * (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / 2**0.5
+    fit = identify(f, h, noise=sens, f_lo=1.0, f_hi=10.0)
+    check(fit, st)
+    assert fit.relative_error == pytest.approx(0.003, rel=0.3)
+    assert fit.chi2_reduced < 1.5
