@@ -310,6 +310,9 @@ class _Problem:
             if best is not None and fit.chi2 - best.chi2 > self.penalty:
                 self.log.append(f"add pole near {reg.f_center_hz:.4g} Hz "
                                 f"(chi2 {fit.chi2:.4g} -> {best.chi2:.4g})")
+                if self.eps > 0:  # the relative error follows the better model
+                    self.reweight(best, self.eps)
+                    best = self.refine(best.poles)
                 new = self.prune(best)
                 if new.poles.size < best.poles.size and new.chi2 >= fit.chi2 - self.penalty:
                     tried.append(reg.f_center_hz)
@@ -444,6 +447,9 @@ def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True,
                 prob.reweight(fit, eps2)
                 log.append(f"noise: relative error now {eps2:.3g} of |H|")
                 fit = prob.explain(prob.prune(prob.refine(fit.poles)), diag)
+            elif eps > 0:
+                prob.reweight(fit, eps)
+                fit = prob.prune(prob.refine(fit.poles))
     return prob, fit, diag, cands
 
 
