@@ -201,8 +201,7 @@ def detectable(structure: Structure, exciter: Exciter | None = None,
     return resonant_snr(structure, exciter, noise_scale) >= 10.0
 
 
-def survey_grid(structure_or_peaks, step_hz: float = 0.05, f_lo: float = F_LO,
-                f_hi: float = F_HI) -> np.ndarray:
+def survey_grid(step_hz: float = 0.05, f_lo: float = F_LO, f_hi: float = F_HI) -> np.ndarray:
     """Coarse uniform grid ``f_lo:step:f_hi``."""
     return np.round(np.arange(f_lo, f_hi + 1e-9, step_hz), 6)
 
@@ -246,7 +245,7 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
     ``identify_fn(f, h, sigma)`` returns a :class:`hydromodal.analysis.modal.ModalFit`.
     Returns ``(f, h, sigma, fit)`` of the final pass.
     """
-    f = survey_grid(None, step_hz)
+    f = survey_grid(step_hz)
     h, sig = synthetic_survey(structure, f, rng, exciter, noise_scale, rel_error)
     peaks = peak_frequencies(f, h)
     fit = identify_fn(f, h, sig)
