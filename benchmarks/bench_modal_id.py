@@ -75,10 +75,14 @@ def main() -> None:
                          "left out: an underestimated noise)")
     ap.add_argument("--passes", type=int, default=2, help="zoom passes (0: coarse only)")
     ap.add_argument("--step", type=float, default=0.05, help="coarse step [Hz]")
+    ap.add_argument("--sdypy", action="store_true",
+                    help="also sdypy-EMA's LSCF (order 30) on a uniform 0.05 Hz survey, the "
+                         "pole nearest each detectable true mode (an oracle pick)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
     NOISE_SCALE[0] = a.noise_scale
     rows_all, n_det, n_found, n_spur, walls, npts = [], 0, 0, 0, [], []
+    sdy_df, sdy_dz = [], []
     for k in range(a.n):
         st = gen.random_structure(a.seed + k)
         rng = np.random.default_rng(10_000 + a.seed + k)
@@ -96,6 +100,18 @@ def main() -> None:
         f, h, s, fit = gen.zoomed_survey(st, rng, ident, step_hz=a.step, passes=a.passes,
                                          noise_scale=a.noise_scale, rel_error=a.rel_error)
         rows, nd, nf, ns, missed = score(st, fit)
+        if a.sdypy:
+            from hydromodal.ema.run import lscf_check
+
+            fu = gen.survey_grid(a.step)
+            hu, _ = gen.synthetic_survey(st, fu, rng, noise_scale=a.noise_scale,
+                                         rel_error=a.rel_error)
+            det = gen.detectable(st, noise_scale=a.noise_scale)
+            tm = [m for m, d in zip(st.modes, det, strict=True) if d]
+            picks = lscf_check(fu, hu, [m.frequency_hz for m in tm])["picks"]
+            for m, (fp, zp) in zip(tm, picks, strict=True):
+                sdy_df.append(100 * (fp / m.frequency_hz - 1))
+                sdy_dz.append(100 * (zp / m.damping_ratio - 1))
         rows_all += rows
         n_det += nd
         n_found += nf
@@ -120,6 +136,11 @@ def main() -> None:
     print(f"frequency error [%]: {stats(df)}")
     print(f"damping error [%]:   {stats(dz)}")
     print(f"1 - MAC:             {stats(mc)}  (min MAC {1 - max(mc):.5f})")
+    if sdy_df:
+        ok = np.abs(sdy_df) < 1.0
+        print(f"sdypy-EMA LSCF, oracle pick on the uniform grid: within 1 % "
+              f"{100 * ok.mean():.1f} %; frequency error [%] {stats(np.array(sdy_df)[ok])}; "
+              f"damping error [%] {stats(np.array(sdy_dz)[ok])}")
     print(f"points per survey: median {np.median(npts):.0f}, max {max(npts)}")
     print(f"identify wall time (last pass) [s]: {stats(walls)}")
 

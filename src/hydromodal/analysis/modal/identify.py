@@ -469,7 +469,7 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
     res = fit.linear.residues
     modes, residual_poles = [], []
     for r, p in enumerate(poles):
-        fr, zr = _fz(p)
+        fr, zr = (float(v) for v in _fz(p))
         if not prob.in_band(p):
             residual_poles.append({"frequency_hz": float(fr), "damping_ratio": float(zr),
                                    "significance": float(sig[r])})
