@@ -154,13 +154,26 @@ def random_structures(n: int = 50, seed: int = 0) -> list[Structure]:
     return [random_structure(seed + i) for i in range(n)]
 
 
+def stepped_sine_sigma(f_hz: np.ndarray, force_n: np.ndarray,
+                       noise_density: np.ndarray) -> np.ndarray:
+    """``(S, F)`` complex std of stepped-sine FRF points from the sensor noise.
+
+    ``N_d sqrt(2 / T(f)) / |F|`` with ``T`` the survey's window (:func:`window_s`): the
+    ``noise`` to give :func:`hydromodal.analysis.modal.identify` for a rig survey
+    (``force_n`` the measured force amplitude of each point, ``noise_density`` per
+    sensor [(m/s^2)/sqrt(Hz)]).
+    """
+    f = np.asarray(f_hz, float)
+    nd = np.asarray(noise_density, float)
+    return nd[:, None] * np.sqrt(2 / window_s(f))[None, :] / np.abs(force_n)[None, :]
+
+
 def noise_std(structure: Structure, f_hz: np.ndarray,
               exciter: Exciter | None = None) -> np.ndarray:
-    """``(S, F)`` complex std of the FRF of one survey point."""
+    """``(S, F)`` complex std of the FRF of one synthetic survey point."""
     ex = exciter or default_exciter()
     f = np.asarray(f_hz, float)
-    nd = np.array([s.noise_density for s in structure.sensors])
-    return nd[:, None] * np.sqrt(2 / window_s(f))[None, :] / ex.force(f)[None, :]
+    return stepped_sine_sigma(f, ex.force(f), [s.noise_density for s in structure.sensors])
 
 
 def synthetic_survey(structure: Structure, f_hz: np.ndarray, rng: np.random.Generator,
