@@ -172,25 +172,33 @@ class _Problem:
         Measured on the second differences of the residual along the grid,
         ``d_j = r_j - (r_(j-1) + r_(j+1)) / 2``: random errors pass, a smooth misfit (a
         missing mode's tail) does not.  ``eps`` makes the *median* of ``|d|^2 / var d``
-        equal to ``ln 2`` (complex Gaussian); 0 while the given noise already explains it
-        (up to 1.5 times).
+        equal to ``ln 2`` (complex Gaussian), over all points and over the quarter of
+        highest SNR (the larger ``eps`` of the two); 0 while the given noise already
+        explains both medians (up to 1.5 times).
         """
         hm = self.model(fit)
         d2 = np.abs(_d2(self.h - hm)) ** 2
         a2, s2 = np.abs(hm) ** 2, self.sigma0**2
+        snr = (a2 / s2)[:, 1:-1]
+        # all points, and the quarter with the highest SNR (where a relative error
+        # dominates: a smooth noise estimate can explain the median of all points)
+        subsets = [np.ones(d2.shape, bool), snr >= np.quantile(snr, 0.75)]
+        best = 0.0
+        for sub in subsets:
 
-        def med(e):
-            return float(np.median(d2 / _d2_var(s2 + e * e * a2)))
+            def med(e, sub=sub):
+                return float(np.median((d2 / _d2_var(s2 + e * e * a2))[sub]))
 
-        if med(0.0) <= 1.5 * math.log(2):
-            return 0.0
-        lo, hi = 1e-8, 1.0
-        if med(hi) > math.log(2):
-            return hi
-        for _ in range(50):
-            mid = math.sqrt(lo * hi)
-            lo, hi = (mid, hi) if med(mid) > math.log(2) else (lo, mid)
-        return hi
+            if med(0.0) <= 1.5 * math.log(2):
+                continue
+            lo, hi = 1e-8, 1.0
+            if med(hi) > math.log(2):
+                return hi
+            for _ in range(50):
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if med(mid) > math.log(2) else (lo, mid)
+            best = max(best, hi)
+        return best
 
     def reweight(self, fit: lsfd.PoleFit, eps: float) -> None:
         """Noise ``sqrt(sigma0^2 + eps^2 |H_fit|^2)`` from now on."""
