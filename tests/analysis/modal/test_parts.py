@@ -98,3 +98,13 @@ def test_unexplained_regions_group_channels_and_ignore_noise():
     assert u.sensors == ["B", "C"]
     assert f[199] <= u.f_center_hz <= f[206]
     assert u.excess > 4
+
+
+def test_solve_linear_when_channels_equal_points():
+    st = structure([(3.0, 0.01, 2e4, [0.8, 1.0, -0.5, 0.3, 0.9, 0.1])])
+    f = np.array([2.9, 2.97, 3.0, 3.03, 3.1])  # 5 points, 5 channels
+    w = 2 * math.pi * f
+    pole = np.array([complex(-0.01 * 2 * math.pi * 3.0, 2 * math.pi * 3.0 * math.sqrt(1 - 1e-4))])
+    lin = lsfd.solve_linear(w, st.accelerance(f), np.ones((5, 5)) * 1e6, pole, w[-1])
+    assert lin.coef.shape == (5, 4)
+    assert lin.chi2 < 1e-12

@@ -53,12 +53,13 @@ def design(w: np.ndarray, poles: np.ndarray, w_ref: float) -> np.ndarray:
     return np.hstack([mode_columns(w, poles), res])
 
 
-def _stack(cplx: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def _stack(cplx: np.ndarray, weight: np.ndarray, shared: bool = False) -> np.ndarray:
     """Real stacking ``[Re; Im]`` along the frequency axis with weights ``(S, F)``.
 
-    ``cplx`` is ``(F, P)`` (shared by the channels) or ``(S, F)`` / ``(S, F, P)``.
+    ``cplx`` is ``(S, F)`` or ``(S, F, P)``, or ``(F, P)`` shared by the channels
+    (``shared``).
     """
-    if cplx.ndim == 2 and cplx.shape[0] == weight.shape[1] and weight.shape[0] != cplx.shape[0]:
+    if shared:
         cplx = np.broadcast_to(cplx, (weight.shape[0], *cplx.shape))
     wt = weight if cplx.ndim == 2 else weight[:, :, None]
     return np.concatenate([cplx.real * wt, cplx.imag * wt], axis=1)
@@ -99,7 +100,7 @@ def solve_linear(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.nda
     covariance : also return ``(A^T A)^-1`` per channel.
     """
     phi = design(w, poles, w_ref)
-    a = _stack(phi, weight)  # (S, 2F, P)
+    a = _stack(phi, weight, shared=True)  # (S, 2F, P)
     b = _stack(h, weight)  # (S, 2F)
     norms = np.linalg.norm(a, axis=1)  # (S, P)
     norms[norms == 0] = 1.0
