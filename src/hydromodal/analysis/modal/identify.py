@@ -7,10 +7,12 @@
    of all poles (:mod:`.lsfd`), weighted point by point by ``1 / sigma``.  If the given
    noise does not explain the residual, an error proportional to ``|H|`` is estimated
    and added (:meth:`_Problem.estimate_relative`).
-3. Significance: a mode whose removal (other poles fixed, residues refitted) does not
-   raise chi^2 by more than the BIC penalty ``(2 + 2 S) ln(2 F S) / 2`` is dropped
-   (spurious), one at a time, the least significant first; so are modes outside the
-   band or with ``zeta`` outside ``(0, zeta_max)``.
+3. Significance: a mode whose frequency the fit does not determine (1-sigma above
+   ``zeta f / 2``) is dropped, and so is a mode whose removal (other poles fixed,
+   residues refitted) does not raise chi^2 by more than the BIC penalty
+   ``(2 + 2 S) ln(2 F S) / 2`` (spurious), one at a time, the least significant first;
+   so are in-band modes with ``zeta`` outside ``(0, zeta_max)``.  Poles outside the
+   band are residual terms (``ModalFit.residual_poles``), not modes.
 4. Residual check (:mod:`.residual`): where the noise-normalised residual stays above
    the noise, a pole is proposed (local single-mode fit of the residual, or the most
    frequent diagram pole there), refitted jointly with the others and kept only if chi^2
@@ -143,6 +145,15 @@ def _fz(p: complex) -> tuple[float, float]:
     return wn / (2 * math.pi), -p.real / wn
 
 
+def _f_std(fit: lsfd.PoleFit, r: int) -> float:
+    """1-sigma of the natural frequency of pole ``r`` [Hz] from the fit covariance."""
+    p = fit.poles[r]
+    a, b = -p.real / (2 * math.pi), p.imag / (2 * math.pi)
+    g = np.array([a, b]) / math.hypot(a, b)
+    v = float(g @ fit.cov_x[2 * r:2 * r + 2, 2 * r:2 * r + 2] @ g)
+    return math.sqrt(v) if v > 0 else (0.0 if v == 0 else math.inf)
+
+
 def _pole(f: float, z: float) -> complex:
     wn = 2 * math.pi * f
     return complex(-z * wn, wn * math.sqrt(max(1 - z * z, 1e-12)))
@@ -232,6 +243,17 @@ class _Problem:
             if bad:
                 self.log.append(f"drop {fz[bad[0]][0]:.4g} Hz: unphysical damping")
                 fit = self.refine(np.delete(fit.poles, bad[0]))
+                continue
+            # a mode the data do not localise: frequency std above half a half-power
+            # half-width (zeta f / 2)
+            loose = [(_f_std(fit, r) / (z * f), r) for r, (f, z) in enumerate(fz)
+                     if self.f_lo <= f <= self.f_hi]
+            worst = max(loose, default=(0.0, -1))
+            if worst[0] > 0.5:
+                r = worst[1]
+                self.log.append(f"drop {fz[r][0]:.4g} Hz: frequency not determined "
+                                f"(std {worst[0]:.2g} zeta f)")
+                fit = self.refine(np.delete(fit.poles, r))
                 continue
             sig = self.significance(fit)
             r = int(np.argmin(sig))
