@@ -28,9 +28,11 @@ import numpy as np
 from hydromodal.analysis.modal import identify, mac
 from hydromodal.ema import generator as gen
 
+NOISE_SCALE = [1.0]
+
 
 def score(structure, fit):
-    det = gen.detectable(structure)
+    det = gen.detectable(structure, noise_scale=NOISE_SCALE[0])
     tf = np.array([m.frequency_hz for m in structure.modes])
     tsh = structure.shape_matrix()
     pairs = sorted(((abs(m.frequency_hz - tf[r]) / tf[r], i, r)
@@ -61,9 +63,26 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--noise-scale", type=float, default=1.0,
+                    help="sensor noise times this (harder surveys)")
+    ap.add_argument("--rel-error", type=float, default=0.0,
+                    help="extra complex error of this fraction of |H| per point (a rig "
+                         "survey's settling error); its std is part of sigma")
+    ap.add_argument("--estimate-noise", action="store_true",
+                    help="pass noise=None: identify estimates it")
+    ap.add_argument("--sensor-sigma-only", action="store_true",
+                    help="pass only the sensor-noise std as sigma (the --rel-error part "
+                         "left out: an underestimated noise)")
+    ap.add_argument("--passes", type=int, default=2, help="zoom passes (0: coarse only)")
+    ap.add_argument("--step", type=float, default=0.05, help="coarse step [Hz]")
+    ap.add_argument("--sdypy", action="store_true",
+                    help="also sdypy-EMA's LSCF (order 30) on a uniform 0.05 Hz survey, the "
+                         "pole nearest each detectable true mode (an oracle pick)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
+    NOISE_SCALE[0] = a.noise_scale
     rows_all, n_det, n_found, n_spur, walls, npts = [], 0, 0, 0, [], []
+    sdy_df, sdy_dz = [], []
     for k in range(a.n):
         st = gen.random_structure(a.seed + k)
         rng = np.random.default_rng(10_000 + a.seed + k)
@@ -71,12 +90,28 @@ def main() -> None:
 
         def ident(f, h, s, st=st, times=times):
             t0 = time.perf_counter()
-            fit = identify(f, h, noise=s, f_lo=1.0, f_hi=10.0, sensor_names=st.sensor_names)
+            if a.sensor_sigma_only:
+                s = a.noise_scale * gen.noise_std(st, f)
+            fit = identify(f, h, noise=None if a.estimate_noise else s, f_lo=1.0, f_hi=10.0,
+                           sensor_names=st.sensor_names)
             times.append(time.perf_counter() - t0)
             return fit
 
-        f, h, s, fit = gen.zoomed_survey(st, rng, ident)
+        f, h, s, fit = gen.zoomed_survey(st, rng, ident, step_hz=a.step, passes=a.passes,
+                                         noise_scale=a.noise_scale, rel_error=a.rel_error)
         rows, nd, nf, ns, missed = score(st, fit)
+        if a.sdypy:
+            from hydromodal.ema.run import lscf_check
+
+            fu = gen.survey_grid(a.step)
+            hu, _ = gen.synthetic_survey(st, fu, rng, noise_scale=a.noise_scale,
+                                         rel_error=a.rel_error)
+            det = gen.detectable(st, noise_scale=a.noise_scale)
+            tm = [m for m, d in zip(st.modes, det, strict=True) if d]
+            picks = lscf_check(fu, hu, [m.frequency_hz for m in tm])["picks"]
+            for m, (fp, zp) in zip(tm, picks, strict=True):
+                sdy_df.append(100 * (fp / m.frequency_hz - 1))
+                sdy_dz.append(100 * (zp / m.damping_ratio - 1))
         rows_all += rows
         n_det += nd
         n_found += nf
@@ -92,11 +127,20 @@ def main() -> None:
     df = [r["df_pct"] for r in rows_all]
     dz = [r["dz_pct"] for r in rows_all]
     mc = [1 - r["mac"] for r in rows_all]
+    given = "sensor part only" if a.sensor_sigma_only else "given"
+    print(f"coarse step {a.step:g} Hz, {a.passes} zoom pass(es)")
+    print(f"noise x{a.noise_scale:g}, relative error {a.rel_error:g}, noise "
+          f"{'estimated' if a.estimate_noise else given}")
     print(f"structures {a.n}, detectable modes {n_det}, found {n_found} "
           f"({100 * n_found / max(n_det, 1):.1f} %), spurious {n_spur}")
     print(f"frequency error [%]: {stats(df)}")
     print(f"damping error [%]:   {stats(dz)}")
     print(f"1 - MAC:             {stats(mc)}  (min MAC {1 - max(mc):.5f})")
+    if sdy_df:
+        ok = np.abs(sdy_df) < 1.0
+        print(f"sdypy-EMA LSCF, oracle pick on the uniform grid: within 1 % "
+              f"{100 * ok.mean():.1f} %; frequency error [%] {stats(np.array(sdy_df)[ok])}; "
+              f"damping error [%] {stats(np.array(sdy_dz)[ok])}")
     print(f"points per survey: median {np.median(npts):.0f}, max {max(npts)}")
     print(f"identify wall time (last pass) [s]: {stats(walls)}")
 

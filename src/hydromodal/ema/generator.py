@@ -7,8 +7,9 @@
   choice of the seed, close pairs 1.0-1.5 half-power bandwidths apart (bandwidth
   ``2 zeta f``), modes 2-5 % inside either end of the range, weak mount participation
   (0.2-0.3 of the shape's largest entry), damping 0.3-5 % (log-uniform), modal masses
-  10-500 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz), 3-12 sensors.  Shapes of two
-  modes with MAC > 0.9 at the sensors are redrawn.
+  10-500 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz), 3-12 sensors.  Shapes are redrawn
+  (up to 300 times, then the least collinear draw is kept) until no two modes have a MAC
+  above 0.9 at the sensors and every mode reaches 0.3 on some sensor.
 * :func:`synthetic_survey` -- the true accelerance plus complex Gaussian noise of the
   sine-correlation estimator: white noise of density ``N_d`` gives a Fourier coefficient
   over a window ``T`` with complex std ``N_d sqrt(2 / T)``; ``T`` is the survey's window
@@ -25,6 +26,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -48,6 +50,7 @@ class Exciter:
                          for v in f])
 
 
+@functools.cache
 def default_exciter() -> Exciter:
     """The 450 kg reaction-mass preset at its envelope."""
     from hydromodal.config import load_config
@@ -101,7 +104,8 @@ def random_structure(seed: int) -> Structure:
                            rng.uniform(0.0, b, n_sens + 1)])
     pts[0] = [rng.uniform(0.2, 0.45), rng.uniform(0.0, b)]  # the mount
     pairs = [(m, n) for m in range(1, 7) for n in range(0, 3)]
-    for _ in range(200):
+    best = (np.inf, None)
+    for _ in range(300):
         chosen = rng.choice(len(pairs), n_modes, replace=False)
         shapes = []
         for c in chosen:
@@ -126,8 +130,12 @@ def random_structure(seed: int) -> Structure:
         nrm = np.sqrt(np.diag(g))
         macs = (g / np.outer(nrm, nrm)) ** 2
         np.fill_diagonal(macs, 0)
-        if np.all(np.abs(sens).max(axis=1) > 0.3) and macs.max() < 0.9:
+        worst = macs.max() + (1.0 if np.any(np.abs(sens).max(axis=1) <= 0.3) else 0.0)
+        if worst < best[0]:
+            best = (worst, shapes.copy())
+        if worst < 0.9:
             break
+    shapes = best[1]  # the least collinear draw if none reached MAC < 0.9
     shapes = shapes / np.max(np.abs(shapes), axis=1, keepdims=True)
     names = [f"S{k + 1}" for k in range(n_sens)]
     masses = np.exp(rng.uniform(math.log(1e4), math.log(5e5), n_modes))
@@ -146,32 +154,53 @@ def random_structures(n: int = 50, seed: int = 0) -> list[Structure]:
     return [random_structure(seed + i) for i in range(n)]
 
 
+def stepped_sine_sigma(f_hz: np.ndarray, force_n: np.ndarray,
+                       noise_density: np.ndarray) -> np.ndarray:
+    """``(S, F)`` complex std of stepped-sine FRF points from the sensor noise.
+
+    ``N_d sqrt(2 / T(f)) / |F|`` with ``T`` the survey's window (:func:`window_s`): the
+    ``noise`` to give :func:`hydromodal.analysis.modal.identify` for a rig survey
+    (``force_n`` the measured force amplitude of each point, ``noise_density`` per
+    sensor [(m/s^2)/sqrt(Hz)]).
+    """
+    f = np.asarray(f_hz, float)
+    nd = np.asarray(noise_density, float)
+    return nd[:, None] * np.sqrt(2 / window_s(f))[None, :] / np.abs(force_n)[None, :]
+
+
 def noise_std(structure: Structure, f_hz: np.ndarray,
               exciter: Exciter | None = None) -> np.ndarray:
-    """``(S, F)`` complex std of the FRF of one survey point."""
+    """``(S, F)`` complex std of the FRF of one synthetic survey point."""
     ex = exciter or default_exciter()
     f = np.asarray(f_hz, float)
-    nd = np.array([s.noise_density for s in structure.sensors])
-    return nd[:, None] * np.sqrt(2 / window_s(f))[None, :] / ex.force(f)[None, :]
+    return stepped_sine_sigma(f, ex.force(f), [s.noise_density for s in structure.sensors])
 
 
 def synthetic_survey(structure: Structure, f_hz: np.ndarray, rng: np.random.Generator,
-                     exciter: Exciter | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Noisy stepped-sine FRFs ``(S, F)`` and their noise std ``(S, F)``."""
-    sig = noise_std(structure, f_hz, exciter)
+                     exciter: Exciter | None = None, noise_scale: float = 1.0,
+                     rel_error: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy stepped-sine FRFs ``(S, F)`` and their noise std ``(S, F)``.
+
+    ``noise_scale`` multiplies the sensor noise; ``rel_error`` adds an independent
+    complex error of std ``rel_error |H|`` per point (e.g. a survey's settling error,
+    0.003 for the 0.3 % window agreement of :func:`hydromodal.ema.run.stepped_sine`),
+    included in the returned std.
+    """
     h = structure.accelerance(np.asarray(f_hz, float))
+    sig = np.hypot(noise_scale * noise_std(structure, f_hz, exciter), rel_error * np.abs(h))
     n = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / math.sqrt(2)
     return h + sig * n, sig
 
 
-def resonant_snr(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+def resonant_snr(structure: Structure, exciter: Exciter | None = None,
+                 noise_scale: float = 1.0) -> np.ndarray:
     """``(R,)`` best-sensor resonant response of each mode over one point's noise."""
     ex = exciter or default_exciter()
     out = []
     for m in structure.modes:
         fr = np.array([m.frequency_hz])
         force = ex.force(fr)[0]
-        noise = noise_std(structure, fr, ex)[:, 0] * force  # m/s^2
+        noise = noise_scale * noise_std(structure, fr, ex)[:, 0] * force  # m/s^2
         resp = np.array([abs(m.shape[s.name] * m.shape[structure.exciter_point])
                          for s in structure.sensors]) / (2 * m.damping_ratio
                                                          * m.modal_mass_kg) * force
@@ -179,13 +208,13 @@ def resonant_snr(structure: Structure, exciter: Exciter | None = None) -> np.nda
     return np.array(out)
 
 
-def detectable(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+def detectable(structure: Structure, exciter: Exciter | None = None,
+               noise_scale: float = 1.0) -> np.ndarray:
     """``(R,)`` bool: resonant response >= 20 dB above the noise on the best sensor."""
-    return resonant_snr(structure, exciter) >= 10.0
+    return resonant_snr(structure, exciter, noise_scale) >= 10.0
 
 
-def survey_grid(structure_or_peaks, step_hz: float = 0.05, f_lo: float = F_LO,
-                f_hi: float = F_HI) -> np.ndarray:
+def survey_grid(step_hz: float = 0.05, f_lo: float = F_LO, f_hi: float = F_HI) -> np.ndarray:
     """Coarse uniform grid ``f_lo:step:f_hi``."""
     return np.round(np.arange(f_lo, f_hi + 1e-9, step_hz), 6)
 
@@ -220,7 +249,8 @@ def peak_frequencies(f_hz: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
-                  step_hz: float = 0.05, passes: int = 2, exciter: Exciter | None = None
+                  step_hz: float = 0.05, passes: int = 2, exciter: Exciter | None = None,
+                  noise_scale: float = 1.0, rel_error: float = 0.0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
     """Coarse survey, then ``passes`` zooms where the last fit puts modes or leaves
     response unexplained, and around every coarse peak; truth is not used.
@@ -228,8 +258,8 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
     ``identify_fn(f, h, sigma)`` returns a :class:`hydromodal.analysis.modal.ModalFit`.
     Returns ``(f, h, sigma, fit)`` of the final pass.
     """
-    f = survey_grid(None, step_hz)
-    h, sig = synthetic_survey(structure, f, rng, exciter)
+    f = survey_grid(step_hz)
+    h, sig = synthetic_survey(structure, f, rng, exciter, noise_scale, rel_error)
     peaks = peak_frequencies(f, h)
     fit = identify_fn(f, h, sig)
     extra = zoom_grid(peaks, [0.0] * len(peaks), n=13, min_half_width_hz=0.03)
@@ -241,7 +271,7 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
         new = new[np.min(np.abs(new[:, None] - f[None, :]), axis=1) > 2e-4] if f.size else new
         new = np.unique(np.round(new, 6))
         if new.size:
-            hn, sn = synthetic_survey(structure, new, rng, exciter)
+            hn, sn = synthetic_survey(structure, new, rng, exciter, noise_scale, rel_error)
             f = np.concatenate([f, new])
             h = np.concatenate([h, hn], axis=1)
             sig = np.concatenate([sig, sn], axis=1)

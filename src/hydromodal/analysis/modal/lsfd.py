@@ -53,12 +53,13 @@ def design(w: np.ndarray, poles: np.ndarray, w_ref: float) -> np.ndarray:
     return np.hstack([mode_columns(w, poles), res])
 
 
-def _stack(cplx: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def _stack(cplx: np.ndarray, weight: np.ndarray, shared: bool = False) -> np.ndarray:
     """Real stacking ``[Re; Im]`` along the frequency axis with weights ``(S, F)``.
 
-    ``cplx`` is ``(F, P)`` (shared by the channels) or ``(S, F)`` / ``(S, F, P)``.
+    ``cplx`` is ``(S, F)`` or ``(S, F, P)``, or ``(F, P)`` shared by the channels
+    (``shared``).
     """
-    if cplx.ndim == 2 and cplx.shape[0] == weight.shape[1] and weight.shape[0] != cplx.shape[0]:
+    if shared:
         cplx = np.broadcast_to(cplx, (weight.shape[0], *cplx.shape))
     wt = weight if cplx.ndim == 2 else weight[:, :, None]
     return np.concatenate([cplx.real * wt, cplx.imag * wt], axis=1)
@@ -99,19 +100,20 @@ def solve_linear(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.nda
     covariance : also return ``(A^T A)^-1`` per channel.
     """
     phi = design(w, poles, w_ref)
-    a = _stack(phi, weight)  # (S, 2F, P)
+    a = _stack(phi, weight, shared=True)  # (S, 2F, P)
     b = _stack(h, weight)  # (S, 2F)
     norms = np.linalg.norm(a, axis=1)  # (S, P)
     norms[norms == 0] = 1.0
     an = a / norms[:, None, :]
     q, r = np.linalg.qr(an)
-    qtb = np.einsum("sfp,sf->sp", q, b)
+    qt = np.swapaxes(q, 1, 2)
+    qtb = (qt @ b[:, :, None])[:, :, 0]
     try:
         cn = np.linalg.solve(r, qtb[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         cn = np.stack([np.linalg.lstsq(r[k], qtb[k], rcond=None)[0] for k in range(len(r))])
     coef = cn / norms
-    resid = b - np.einsum("sfp,sp->sf", q, qtb)
+    resid = b - (q @ qtb[:, :, None])[:, :, 0]
     cov = np.empty((0,))
     if covariance:
         rinv = np.linalg.pinv(r)
@@ -154,7 +156,7 @@ def _jacobian(w: np.ndarray, poles: np.ndarray, sol: LinearSolution,
     d[:, :, 0::2] = dm_da
     d[:, :, 1::2] = dm_db
     ds = _stack(d, weight)  # (S, 2F, 2R)
-    proj = ds - np.einsum("sfp,spk->sfk", sol.q, np.einsum("sfp,sfk->spk", sol.q, ds))
+    proj = ds - sol.q @ (np.swapaxes(sol.q, 1, 2) @ ds)
     return -2 * np.pi * proj.reshape(s_n * 2 * w.size, 2 * r_n)
 
 
