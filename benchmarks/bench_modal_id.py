@@ -25,33 +25,16 @@ import time
 
 import numpy as np
 
-from hydromodal.analysis.modal import identify, mac
+from hydromodal.analysis.modal import identify
 from hydromodal.ema import generator as gen
+from hydromodal.ema import validation
 
 NOISE_SCALE = [1.0]
 
 
 def score(structure, fit):
-    det = gen.detectable(structure, noise_scale=NOISE_SCALE[0])
-    tf = np.array([m.frequency_hz for m in structure.modes])
-    tsh = structure.shape_matrix()
-    pairs = sorted(((abs(m.frequency_hz - tf[r]) / tf[r], i, r)
-                    for i, m in enumerate(fit.modes) for r in range(tf.size)))
-    used_i, used_r, rows = set(), set(), []
-    for d, i, r in pairs:
-        if d > 0.01 or i in used_i or r in used_r:
-            continue
-        used_i.add(i)
-        used_r.add(r)
-        m, t = fit.modes[i], structure.modes[r]
-        rows.append({"r": r, "df_pct": 100 * (m.frequency_hz / t.frequency_hz - 1),
-                     "dz_pct": 100 * (m.damping_ratio / t.damping_ratio - 1),
-                     "mac": mac(m.shape, tsh[:, r])})
-    spurious = len(fit.modes) - len(used_i)
-    found = sum(1 for r in used_r if det[r])
-    missed = [(structure.modes[r].frequency_hz, structure.modes[r].damping_ratio)
-              for r in range(tf.size) if det[r] and r not in used_r]
-    return rows, int(det.sum()), found, spurious, missed
+    sc = validation.score(structure, fit.modes)
+    return sc.rows, sc.detectable, sc.found, sc.spurious, sc.missed
 
 
 def stats(v):
