@@ -43,7 +43,7 @@ def test_start_with_the_valve_off_is_refused_and_switching_it_on_starts_nothing(
 def test_valve_on_with_the_manifold_closed_says_open_the_manifold(browser, served):
     ctx, page = _open(browser, served.url)
     _control(page)
-    page.check("#valve")
+    page.click("#valve")  # refused: the page flips it back (check() would race that)
     page.wait_for_function(
         "document.getElementById('message').textContent.includes('open the manifold first')")
     page.wait_for_function("document.getElementById('valve').checked === false")

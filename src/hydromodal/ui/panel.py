@@ -430,11 +430,12 @@ class Panel:
             raise InputError("not recording")
 
         def stop():
-            rec, self.recorder = self.recorder, None
+            rec = self.recorder
             self.ctl.on_block = None
             self.ctl._event("record", f"recording {self.recording_name} stopped")
             rec.add_events(self.ctl.events[self._rec_event0:])
             rec.close()
+            self.recorder = None  # "not recording" only once the file is complete
         self.call(stop)
         return {"file": self.recording_name}
 

@@ -24,7 +24,7 @@ STATIC = Path(__file__).parent / "static"
 SEND_PERIOD_S = 0.04
 #: a controlling client whose stream is gone this long loses control (its signal fades
 #: out); a page reload reconnects with the same client id well within it
-GRACE_S = 2.0
+GRACE_S = 5.0  #: a controlling client that reconnects within this keeps control (a reload)
 
 TOKEN_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>hydromodal - access token</title>
@@ -59,14 +59,6 @@ def reachable_hosts(host: str) -> list[str]:
     try:
         for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET):
             ip = info[4][0]
-            if ip not in out and not ip.startswith("127."):
-                out.append(ip)
-    except OSError:
-        pass
-    try:  # the address of the default route, no packet sent
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.connect(("192.0.2.1", 9))
-            ip = s.getsockname()[0]
             if ip not in out and not ip.startswith("127."):
                 out.append(ip)
     except OSError:
