@@ -22,7 +22,7 @@ def main() -> None:
     a = ap.parse_args()
     cfg = load_config("450kg")
     st = load_structure()
-    run_ema(cfg, st, 1.8, 1.9, EmaSettings(dwell=False, line_spacing_hz=0.05))  # warm-up
+    run_ema(cfg, st, 1.5, 2.5, EmaSettings(dwell=False, line_spacing_hz=0.05))  # warm-up
     print(f"machine: {os.cpu_count()} cores; default footbridge, 1-10 Hz")
     for survey in a.survey.split(","):
         r = run_ema(cfg, st, settings=EmaSettings(survey=survey, dwell=a.dwell))

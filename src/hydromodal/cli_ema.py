@@ -111,6 +111,9 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                            stepped_rel_step=args.step, max_response_m_s2=args.max_response,
                            dwell=not args.no_dwell)
     settings.validate()
+    from hydromodal.ema.run import check_range
+
+    check_range(settings, lo, hi)
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
     # everything is validated: now the heavy part
@@ -163,8 +166,10 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     lines = [f"EMA of {st.name}: {len(f)} FRF points ({args.survey}), {len(rows)} modes; "
              f"survey {survey_s:.0f} s, whole test {result.simulated_s:.0f} s of rig time, "
              f"simulated in {result.wall_s:.1f} s",
-             *_mode_lines(rows, True), *unexplained_text(result),
-             f"report: {out / 'report.md'}"]
+             *(_mode_lines(rows, True) if rows else [
+                 f"no mode in {lo:g}-{hi:g} Hz: the response there is explained by the "
+                 "residual terms of modes outside the range"]),
+             *unexplained_text(result), f"report: {out / 'report.md'}"]
     _emit({"structure": st.name, "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,

@@ -95,6 +95,9 @@ def test_refinement_only_where_the_fit_is_loose():
     (["ema", "identify", "NOPE"], "no such file"),
     (["ema", "run", "--range", "5:2"], "need 0 < START < STOP"),
     (["ema", "run", "--range", "x"], "use START:STOP"),
+    (["ema", "run", "--range", "1.8:1.9"], "holds only 4 survey lines"),
+    (["ema", "run", "--range", "2:3", "--survey", "stepped", "--step", "0.05"],
+     "holds only 8 survey points"),
 ])
 def test_ema_commands_refuse_bad_input(capsys, argv, needle):
     assert main(argv) == 2
@@ -120,3 +123,10 @@ def test_ema_run_out_must_be_a_writable_folder(tmp_path, capsys):
     f.write_text("x")
     assert main(["ema", "run", "--out", str(f), "--quiet"]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_ema_run_over_a_range_without_modes_says_so(tmp_path, capsys):
+    out = tmp_path / "e"
+    assert main(["ema", "run", "--range", "1.2:1.6", "--out", str(out), "--quiet"]) == 0
+    assert "no mode in 1.2-1.6 Hz" in capsys.readouterr().out
+    assert (out / "report.md").exists() and (out / "ema.h5").exists()

@@ -123,6 +123,25 @@ class EmaResult:
         return [u.to_json() if hasattr(u, "to_json") else dict(u) for u in self.fit.unexplained]
 
 
+MIN_POINTS = 12  #: fewest survey points the identification is asked to work with
+
+
+def check_range(st: EmaSettings, f_lo: float, f_hi: float) -> None:
+    """Refuse a range too narrow for the survey's grid (before anything moves)."""
+    from hydromodal.errors import InputError
+
+    if st.survey in ("auto", "multisine"):
+        n = int((f_hi - f_lo) / st.line_spacing_hz)
+        what = f"lines {st.line_spacing_hz:g} Hz apart (--line-spacing)"
+    else:
+        n = int(math.log(f_hi / f_lo) / math.log1p(st.stepped_rel_step))
+        what = f"points {st.stepped_rel_step * 100:g} % apart (--step)"
+    if n < MIN_POINTS:
+        raise InputError(f"--range {f_lo:g}:{f_hi:g} Hz holds only {n} survey {what}; "
+                         f"the identification needs at least {MIN_POINTS}: widen the range "
+                         "or make the spacing finer")
+
+
 def _stage(survey: Survey, name: str, ctl, t0: float, n0: int, wall0: float) -> None:
     survey.stages.append({"stage": name, "rig_time_s": ctl.time_s - t0,
                           "points": len(survey.freqs) - n0,
@@ -207,6 +226,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     """The whole automatic test: survey, identification, refinement, tuned dwells."""
     st = settings or EmaSettings()
     st.validate()
+    check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
     rig = StructureRig(cfg, structure)
     ctl = Controller(cfg, rig=rig)
