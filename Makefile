@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 HM := $(VENV)/bin/hydromodal
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean chromium screenshots
+.PHONY: demo test test-fast lint bench clean chromium screenshots
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(STAMP): pyproject.toml
@@ -36,6 +36,10 @@ chromium:
 
 test: $(STAMP) lint chromium
 	$(PY) -m pytest -q
+
+# the inner loop: everything but the tests marked slow (tests/conftest.py)
+test-fast: $(STAMP) lint
+	$(PY) -m pytest -q -m "not slow"
 
 screenshots: $(STAMP) chromium
 	$(PY) scripts/panel_screenshots.py docs

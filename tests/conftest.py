@@ -1,0 +1,31 @@
+"""Test-suite wide settings: the ``slow`` marker.
+
+``make test`` runs everything; ``make test-fast`` skips what is marked slow (browser
+tests, whole-process CLI runs, full automatic tests on the twin) for a quick inner loop.
+Slow tests are marked here by file or by name, so a test module need not know.
+"""
+
+import pytest
+
+SLOW_FILES = (
+    "tests/ui/",  # a real browser, a real server
+    "tests/test_cli_runtime.py",  # whole processes, recordings, SIGKILL
+    "tests/runtime/test_interrupted_modes.py",
+    "tests/test_envelope_and_gains.py",
+    "tests/ema/test_validation_subset.py",
+    "tests/runtime/test_recorder.py",
+)
+SLOW_TESTS = (
+    "test_ema_run_finds_every_mode",
+    "test_ema_run_over_a_range_without_modes_says_so",
+    "test_bad_input_exit_2_without_traceback",
+    "test_bad_config_names_file_and_field",
+    "test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = item.nodeid.split("::")[0]
+        if path.startswith(SLOW_FILES) or item.name.split("[")[0] in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)
