@@ -50,7 +50,15 @@ def warmup() -> dict:
         simulate_solve_ivp(cfg, Signal("step", 1e-3), 4e-4, model)
     Controller(cfg, per_sample=True).advance(0.002)
     st = load_structure(None)
-    Controller(cfg, rig=StructureRig(cfg, st)).advance(0.02)
+    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl.advance(0.02)
+    # the EMA's broadband survey: the tick compiled with a waveform table
+    import numpy as np
+
+    ctl.start_motion()
+    ctl.set_signal(Signal("wave", 1e-3, 1.0, waveform=np.sin(np.linspace(0, 6.28, 5000))))
+    ctl.start_signal()
+    ctl.advance(0.02)
     ds = _dispatchers()
     inlined = sorted(f"{d.__module__}.{d.__name__}" for d in ds if not d.signatures)
     return {"seconds": time.perf_counter() - t0, "import_s": t_import,

@@ -69,7 +69,7 @@ class EmaSettings:
     max_response_m_s2: float = 2.0  #: structure response kept below this where predicted
     dwell: bool = True
     dwell_share: float = 0.6  #: dwell amplitude / exciter envelope (before the cap)
-    max_rig_time_s: float = 3600.0  #: refinements stop when the test has used this
+    max_refine_s: float = 1800.0  #: rig time the refinement rounds may use in all
 
     def validate(self) -> None:
         from hydromodal.errors import InputError
@@ -267,8 +267,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     fit = identify(f, h, noise=noise, f_lo=f_lo, f_hi=f_hi, sensor_names=names)
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
+        t_refine = ctl.time_s
         for it in range(st.max_refinements):
-            if ctl.time_s > st.max_rig_time_s:
+            if ctl.time_s - t_refine > st.max_refine_s:
                 break
             targets = plan_refinement(fit, f, f_lo, f_hi)
             if not targets:

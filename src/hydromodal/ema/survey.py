@@ -5,15 +5,17 @@ and in again for a big jump, or lowers its amplitude first so it never leaves th
 envelope), waits for the settle time, then measures windows of whole cycles until two
 consecutive windows agree to within ``tol`` or to within their noise.  The settle time is
 given per point by the caller — the identified decay ``tau = 1 / (zeta omega)`` of the
-nearest mode — instead of one rule for the whole range.
+nearest mode — instead of one rule for the whole range; after it, windows go on until
+what is left of the transient is below ``tol`` of the response or below the noise.  That
+remainder is estimated from the point's own decay: two successive window-to-window
+changes give its ratio ``q``, and the changes still to come sum to ``d q / (1 - q)``.
 
 The FRF of a point is sensor acceleration / load-cell force by sine correlation over the
 window (``analysis.frf.fourier_coefficient``); its noise is the standard deviation of
 that coefficient from the window's own residual (the samples left after removing the
 fitted sinusoid and mean): ``E|n_c|^2 = 4 var_res / N`` (complex, as the
-identification expects), combined with the change
-between the last two windows (the transient that is left, which the residual cannot
-see).
+identification expects), combined with the estimated remainder of the transient (which
+the residual cannot see).
 """
 
 from __future__ import annotations
@@ -127,7 +129,7 @@ def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[
             ctl.advance(wait)
         cycles = max(2, math.ceil(0.5 * f))
         win = cycles / f
-        prev, rel = None, math.inf
+        prev, d_prev, rel, tail = None, None, math.inf, None
         while True:
             ctl.start_capture()
             ctl.advance(win + 2 * ctl.block_ticks * ctl.dt)
@@ -141,15 +143,21 @@ def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[
             elapsed = ctl.time_s - t0
             if prev is not None:
                 d = np.abs(h - prev)
-                rel = float(np.max(d) / np.max(np.abs(h)))
-                within_noise = bool(np.all(d < 3.0 * math.sqrt(2.0) * noise))
-                if rel < tol or within_noise or elapsed >= max_settle_s:
-                    break
+                # the transient decays geometrically from window to window: its ratio q
+                # from two successive changes, and what is still left of it, the sum of
+                # the changes to come (d q / (1 - q)) -- the point's settling error
+                if d_prev is not None:
+                    q = np.clip(d / np.maximum(d_prev, 1e-300), 0.0, 0.95)
+                    tail = d * q / (1.0 - q)
+                    rel = float(np.max(tail) / np.max(np.abs(h)))
+                    within_noise = bool(np.all(tail < 2.0 * noise))
+                    if rel < tol or within_noise or elapsed >= max_settle_s:
+                        break
+                d_prev = d
             prev = h
-        # what is left of the transient is part of the point's uncertainty: the change
-        # between the last two windows adds to the noise of the window's residual
-        if prev is not None:
-            noise = np.sqrt(noise**2 + np.abs(h - prev) ** 2)
+        # what is left of the transient is part of the point's uncertainty
+        if tail is not None:
+            noise = np.sqrt(noise**2 + tail**2)
         survey.add(f, h, noise, fa, rel, elapsed, source)
         if progress:
             progress(n + 1, len(freqs), f)
