@@ -47,7 +47,9 @@ screenshots: $(STAMP) chromium
 bench: $(STAMP)
 	$(PY) benchmarks/bench_closed_loop.py
 	$(PY) benchmarks/bench_tune.py
-	$(PY) benchmarks/bench_ema.py
+	$(PY) benchmarks/bench_ema.py --survey auto
+	$(PY) benchmarks/bench_ema_suite.py --n 50 --jobs 2
+	$(PY) benchmarks/bench_modal_id.py --n 50
 	$(PY) benchmarks/bench_paced_loop.py --seconds 60
 	$(PY) benchmarks/bench_recording.py
 

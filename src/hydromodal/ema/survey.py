@@ -6,9 +6,11 @@ envelope), waits for the settle time, then measures windows of whole cycles unti
 consecutive windows agree to within ``tol`` or to within their noise.  The settle time is
 given per point by the caller — the identified decay ``tau = 1 / (zeta omega)`` of the
 nearest mode — instead of one rule for the whole range; after it, windows go on until
-what is left of the transient is below ``tol`` of the response or below the noise.  That
-remainder is estimated from the point's own decay: two successive window-to-window
-changes give its ratio ``q``, and the changes still to come sum to ``d q / (1 - q)``.
+two consecutive ones agree within ``tol`` or within their noise.  What is left of the
+transient then is estimated from the point's own decay (two successive window-to-window
+changes give its ratio ``q``; the changes still to come sum to ``d q / (1 - q)``) and
+counted in the point's uncertainty.  (Waiting until that remainder itself is below
+``tol`` was tried: 3.7x the rig time on the footbridge for no better fit.)
 
 The FRF of a point is sensor acceleration / load-cell force by sine correlation over the
 window (``analysis.frf.fourier_coefficient``); its noise is the standard deviation of
@@ -143,16 +145,18 @@ def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[
             elapsed = ctl.time_s - t0
             if prev is not None:
                 d = np.abs(h - prev)
+                rel = float(np.max(d) / np.max(np.abs(h)))
                 # the transient decays geometrically from window to window: its ratio q
                 # from two successive changes, and what is still left of it, the sum of
                 # the changes to come (d q / (1 - q)) -- the point's settling error
                 if d_prev is not None:
                     q = np.clip(d / np.maximum(d_prev, 1e-300), 0.0, 0.95)
                     tail = d * q / (1.0 - q)
-                    rel = float(np.max(tail) / np.max(np.abs(h)))
-                    within_noise = bool(np.all(tail < 2.0 * noise))
-                    if rel < tol or within_noise or elapsed >= max_settle_s:
-                        break
+                else:
+                    tail = d
+                within_noise = bool(np.all(d < 3.0 * math.sqrt(2.0) * noise))
+                if rel < tol or within_noise or elapsed >= max_settle_s:
+                    break
                 d_prev = d
             prev = h
         # what is left of the transient is part of the point's uncertainty
