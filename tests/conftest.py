@@ -1,11 +1,20 @@
-"""Test-suite wide settings: the ``slow`` marker.
+"""Test-suite wide settings: the ``slow`` marker and the hypothesis profile.
 
 ``make test`` runs everything; ``make test-fast`` skips what is marked slow (browser
 tests, whole-process CLI runs, full automatic tests on the twin) for a quick inner loop.
 Slow tests are marked here by file or by name, so a test module need not know.
 """
 
+import os
+
 import pytest
+from hypothesis import settings
+
+# property-based tests: random examples locally (they hunt for new bugs), a fixed
+# sequence in CI (a landing must not depend on the luck of the draw)
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 SLOW_FILES = (
     "tests/ui/",  # a real browser, a real server

@@ -75,3 +75,13 @@ def test_ti_inf_string_accepted():
     cfg = config_from_dict({"controller": {"ti_s": "inf", "kp": 2}})
     assert math.isinf(cfg.controller.ti_s)
     assert cfg.controller.kp == 2.0
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 2.5, "3"])
+def test_integer_fields_refuse_non_integers(bad):
+    """Found by the fuzz suite: NaN or inf in an integer field raised ValueError."""
+    from hydromodal.config import config_from_dict
+    from hydromodal.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"\[compensator\] cycles_per_update .* integer"):
+        config_from_dict({"compensator": {"cycles_per_update": bad}}, "x.toml")

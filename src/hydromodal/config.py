@@ -508,7 +508,8 @@ def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
                 if not isinstance(val, str):
                     raise ConfigError(f"{where} = {val!r} must be a string")
             elif isinstance(default, int):
-                if isinstance(val, bool) or not isinstance(val, int | float) or val != int(val):
+                if isinstance(val, bool) or not isinstance(val, int | float) or not \
+                        math.isfinite(val) or val != int(val):
                     raise ConfigError(f"{where} = {val!r} must be an integer")
                 val = int(val)
             else:
