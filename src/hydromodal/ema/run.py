@@ -169,12 +169,18 @@ def settle_rule(modes: list[FitMode], n_tau: float = 8.0, floor_s: float = 1.0):
     return settle
 
 
-def plan_refinement(fit: ModalFit, freqs: np.ndarray, f_lo: float, f_hi: float
-                    ) -> list[float]:
+def plan_refinement(fit: ModalFit, freqs: np.ndarray, f_lo: float, f_hi: float,
+                    remeasure_near_modes: bool = False) -> list[float]:
     """Frequencies to measure next: modes the data pins down loosely (a 1-sigma damping
     above 2 % of itself or frequency above 0.02 %, from the fit's covariance), and the
     regions the fit leaves unexplained.  A mode the fit pins down needs no more points,
-    however few it has in its half-power band."""
+    however few it has in its half-power band.
+
+    ``remeasure_near_modes`` (after a stepped coarse pass): the points already measured
+    within four half-bandwidths of a mode are measured again, now settled for the mode's
+    decay; the better point replaces the coarse one (:meth:`Survey.kept`).  A coarse
+    point near a lightly damped mode keeps a few per cent of its transient.
+    """
     targets: list[float] = []
     for m in fit.modes:
         b = m.damping_ratio * m.frequency_hz  # half of the half-power bandwidth
@@ -205,6 +211,10 @@ def plan_refinement(fit: ModalFit, freqs: np.ndarray, f_lo: float, f_hi: float
             continue
         out.append(round(float(t), 6))
     out += [round(float(t), 6) for t in mids if f_lo <= t <= f_hi]
+    if remeasure_near_modes:
+        out += [float(v) for v in have if any(
+            abs(v - m.frequency_hz) <= 4 * m.damping_ratio * m.frequency_hz
+            for m in fit.modes)]
     return sorted(set(out))
 
 
@@ -233,7 +243,6 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     names = structure.sensor_names
     ns = len(names)
     say = progress or (lambda *a: None)
-    on_data = None
     if survey_recorder is not None:  # every block of the test, from the first on
         ctl.add_listener(survey_recorder.append)
     ctl.advance(0.05)
@@ -249,7 +258,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         design = design_multisine(cfg, f_lo, f_hi, st.line_spacing_hz)
         if survey_recorder is not None:
             survey_recorder.mark("multisine", f_lo, f_hi, design=design)
-        ms = run_multisine(ctl, design, ns, on_data=on_data)
+        ms = run_multisine(ctl, design, ns)
         for j, f in enumerate(ms.freqs):
             survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
                 np.min(ms.coherence[:, j])), 0.0, "multisine")
@@ -260,7 +269,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         grid = coarse_grid(f_lo, f_hi, st.stepped_rel_step)
         if survey_recorder is not None:
             survey_recorder.mark("stepped", f_lo, f_hi)
-        stepped_sine(ctl, grid, ns, survey, lambda f: 2.0, on_data=on_data,
+        stepped_sine(ctl, grid, ns, survey, lambda f: 2.0,
                      progress=lambda i, n, f: say("stepped", i, n, f))
         _stage(survey, "stepped", ctl, t0, n0, w0)
     f, h, noise = survey.arrays()
@@ -271,7 +280,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         for it in range(st.max_refinements):
             if ctl.time_s - t_refine > st.max_refine_s:
                 break
-            targets = plan_refinement(fit, f, f_lo, f_hi)
+            targets = plan_refinement(fit, f, f_lo, f_hi,
+                                      remeasure_near_modes=st.survey == "stepped" and it == 0)
             if not targets:
                 break
             t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
@@ -281,7 +291,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             for tf in targets:
                 share = response_share(fit, cfg, tf, st.max_response_m_s2)
                 stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
-                             on_data=on_data, source=f"refine {it + 1}")
+                             source=f"refine {it + 1}")
                 say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
             _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
             f, h, noise = survey.arrays()
