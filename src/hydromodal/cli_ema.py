@@ -117,7 +117,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
     # everything is validated: now the heavy part
-    from hydromodal.ema.report import mode_rows, unexplained_text, write_report
+    from hydromodal.ema.report import candidates_text, mode_rows, unexplained_text, write_report
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
@@ -169,9 +169,11 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
              *(_mode_lines(rows, True) if rows else [
                  f"no mode in {lo:g}-{hi:g} Hz: the response there is explained by the "
                  "residual terms of modes outside the range"]),
-             *unexplained_text(result), f"report: {out / 'report.md'}"]
+             *unexplained_text(result), *candidates_text(result.candidates),
+             f"report: {out / 'report.md'}"]
     _emit({"structure": st.name, "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
+           "candidates": [m.to_json() for m in result.candidates],
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
            "trips": result.trips, "frf_points": len(f), "survey_rig_time_s": survey_s,
            "simulated_s": result.simulated_s, "wall_s": result.wall_s,
@@ -200,8 +202,12 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     fit = identify(f, data["h"], noise=data["noise"], f_lo=lo, f_hi=hi,
                    sensor_names=data["sensor_names"], max_modes=args.max_modes)
     wall = time.perf_counter() - t
+    from hydromodal.ema.report import candidates_text
+    from hydromodal.ema.run import split_confident
+
+    modes, candidates = split_confident(fit.modes)
     rows = [{"mode": i + 1, **m.to_json(), "damping_pct": m.damping_ratio * 100,
-             "damping_std_pct": m.damping_std * 100} for i, m in enumerate(fit.modes)]
+             "damping_std_pct": m.damping_std * 100} for i, m in enumerate(modes)]
     unexpl = [u.to_json() for u in fit.unexplained]
     files = []
     if args.out:
@@ -213,8 +219,7 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
         tmp.write_text(data["structure"])
         st = load_structure(tmp)
         sel = (f >= lo) & (f <= hi)
-        files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel],
-                                   fit.modes)))
+        files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel], modes)))
         (out / "fit.json").write_text(json.dumps(fit.to_json(), indent=1))
         files.append(str(out / "fit.json"))
     lines = [f"{data['structure_name']}: {len(rows)} modes in {lo:g}-{hi:g} Hz from "
@@ -222,7 +227,9 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
              *_mode_lines(rows, False)]
     lines += [f"unexplained response near {u['f_center_hz']:.2f} Hz on "
               f"{', '.join(u['sensors'])}" for u in unexpl]
+    lines += candidates_text(candidates)
     _emit({"structure": data["structure_name"], "range_hz": [lo, hi], "modes": rows,
-           "unexplained": unexpl, "chi2_reduced": fit.chi2_reduced, "wall_s": wall,
+           "unexplained": unexpl, "candidates": [m.to_json() for m in candidates],
+           "chi2_reduced": fit.chi2_reduced, "wall_s": wall,
            "files": files}, args.json, "\n".join(lines))
     return 0

@@ -130,3 +130,19 @@ def test_ema_run_over_a_range_without_modes_says_so(tmp_path, capsys):
     assert main(["ema", "run", "--range", "1.2:1.6", "--out", str(out), "--quiet"]) == 0
     assert "no mode in 1.2-1.6 Hz" in capsys.readouterr().out
     assert (out / "report.md").exists() and (out / "ema.h5").exists()
+
+
+def test_low_confidence_poles_are_candidates_not_modes():
+    from hydromodal.ema.report import candidates_text
+    from hydromodal.ema.run import split_confident
+
+    class M:
+        def __init__(self, f, c):
+            self.frequency_hz, self.damping_ratio, self.confidence = f, 0.01, c
+
+    modes, cand = split_confident([M(2.0, "high"), M(3.1, "low"), M(4.0, "medium")])
+    assert [m.frequency_hz for m in modes] == [2.0, 4.0]
+    assert [m.frequency_hz for m in cand] == [3.1]
+    text = candidates_text(cand)
+    assert len(text) == 1 and "3.100 Hz" in text[0] and "not reported as modes" in text[0]
+    assert candidates_text([]) == []

@@ -53,6 +53,16 @@ def unexplained_text(result) -> list[str]:
     return out
 
 
+def candidates_text(candidates) -> list[str]:
+    """One sentence for the poles the fit could not vouch for (empty when none)."""
+    if not candidates:
+        return []
+    poles = ", ".join(f"{m.frequency_hz:.3f} Hz (ζ {m.damping_ratio * 100:.2f} %)"
+                      for m in candidates)
+    return [f"candidate poles, low confidence, not reported as modes: {poles}; measure "
+            "again there (a longer settle, a finer survey) to confirm or dismiss them"]
+
+
 def write_report(result, structure: Structure, out: Path, truth: list[dict] | None
                  ) -> list[Path]:
     """``report.md``, ``frf.csv``, ``frf.png``, ``stabilisation.png``, ``mode-shapes.png``,
@@ -166,7 +176,7 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
     md += [f"| {s['stage']} | {s['rig_time_s']:.0f} | {s['points']} |" for s in result.stages]
     md += ["", f"Fit: reduced χ² {result.fit.chi2_reduced:.2f} (1 = the data explained to its "
            "noise).", ""]
-    unexpl = unexplained_text(result)
+    unexpl = unexplained_text(result) + candidates_text(result.candidates)
     md += ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
         ["The fit explains every channel to its noise over the whole range.", ""]
     md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | "
