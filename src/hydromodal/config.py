@@ -27,7 +27,7 @@ N_ACC_RING = 64
 
 
 @dataclass
-class Actuator:
+class ActuatorConfig:
     """Double-acting, double-rod cylinder (MTS 242.25 class), eq. 1.6-1.16."""
 
     area_1_m2: float = 5.9e-4
@@ -42,7 +42,7 @@ class Actuator:
 
 
 @dataclass
-class Load:
+class LoadConfig:
     """Attached load as mass-spring-damper (eq. 1.14)."""
 
     mass_kg: float = 0.0
@@ -51,7 +51,7 @@ class Load:
 
 
 @dataclass
-class Hydraulics:
+class HydraulicsConfig:
     """Oil supply and leakage (eq. 1.1-1.13, §3.1.5)."""
 
     supply_pressure_pa: float = 20.7e6
@@ -64,7 +64,7 @@ class Hydraulics:
 
 
 @dataclass
-class Servovalve:
+class ServovalveConfig:
     """Two-stage flapper-nozzle servovalve (MTS 252.25 class), eq. 1.17-1.20."""
 
     rated_flow_m3_s: float = 9.0e-4
@@ -77,7 +77,7 @@ class Servovalve:
 
 
 @dataclass
-class Transducer:
+class TransducerConfig:
     """LVDT and its conditioner (LDM-1000, ±5 V over the stroke, eq. 2.10)."""
 
     output_min_v: float = -5.0
@@ -88,7 +88,7 @@ class Transducer:
 
 
 @dataclass
-class Amplifier:
+class AmplifierConfig:
     """Servo amplifier AX 178 (±10 V in, ±50 mA out, eq. 2.11)."""
 
     input_min_v: float = -10.0
@@ -98,7 +98,7 @@ class Amplifier:
 
 
 @dataclass
-class Daq:
+class DaqConfig:
     """Analog I/O ranges (C-RIO 9263 AO, 9205 AI)."""
 
     ao_min_v: float = -10.0
@@ -108,7 +108,7 @@ class Daq:
 
 
 @dataclass
-class Controller:
+class ControllerConfig:
     """PID of eq. 2.2 and its execution rate."""
 
     rate_hz: float = 5000.0
@@ -129,7 +129,7 @@ class Controller:
 
 
 @dataclass
-class Limits:
+class LimitsConfig:
     """Test limits (Appendix A-VI.3: maximum stroke and acceleration; §2.3.4)."""
 
     #: maximum acceleration of the structure/load [m/s^2] (§2.3.4: 5 m/s^2)
@@ -146,7 +146,7 @@ class Limits:
 
 
 @dataclass
-class Safety:
+class SafetyConfig:
     """Trip thresholds of the safety supervisor (docs/safety.md)."""
 
     following_error_abs_m: float = 0.005
@@ -172,7 +172,7 @@ class Safety:
 
 
 @dataclass
-class Generator:
+class GeneratorConfig:
     """Signal generator behaviour (fades, ramps, bumpless gain changes)."""
 
     fade_cycles: float = 2.0
@@ -181,7 +181,7 @@ class Generator:
 
 
 @dataclass
-class Compensator:
+class CompensatorConfig:
     """Amplitude compensator (eq. 2.23)."""
 
     ratio_min: float = 0.9
@@ -193,7 +193,7 @@ class Compensator:
 
 
 @dataclass
-class Sequencer:
+class SequencerConfig:
     """Modal-analysis sequencing (per mode: fade in, settle, compensate, dwell, fade out)."""
 
     settle_cycles: int = 2
@@ -206,7 +206,7 @@ class Sequencer:
 
 
 @dataclass
-class SimulatedRig:
+class SimulatedRigConfig:
     """The embedded digital twin's hardware properties."""
 
     #: 3/2 solenoid manifold valve: relay (~10 ms) plus valve (~30 ms) response
@@ -220,20 +220,20 @@ class SimulatedRig:
 class RigConfig:
     """The whole rig: every parameter in SI units."""
 
-    actuator: Actuator = field(default_factory=Actuator)
-    load: Load = field(default_factory=Load)
-    hydraulics: Hydraulics = field(default_factory=Hydraulics)
-    servovalve: Servovalve = field(default_factory=Servovalve)
-    transducer: Transducer = field(default_factory=Transducer)
-    amplifier: Amplifier = field(default_factory=Amplifier)
-    daq: Daq = field(default_factory=Daq)
-    controller: Controller = field(default_factory=Controller)
-    limits: Limits = field(default_factory=Limits)
-    safety: Safety = field(default_factory=Safety)
-    generator: Generator = field(default_factory=Generator)
-    compensator: Compensator = field(default_factory=Compensator)
-    sequencer: Sequencer = field(default_factory=Sequencer)
-    simulated_rig: SimulatedRig = field(default_factory=SimulatedRig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    load: LoadConfig = field(default_factory=LoadConfig)
+    hydraulics: HydraulicsConfig = field(default_factory=HydraulicsConfig)
+    servovalve: ServovalveConfig = field(default_factory=ServovalveConfig)
+    transducer: TransducerConfig = field(default_factory=TransducerConfig)
+    amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
+    daq: DaqConfig = field(default_factory=DaqConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    generator: GeneratorConfig = field(default_factory=GeneratorConfig)
+    compensator: CompensatorConfig = field(default_factory=CompensatorConfig)
+    sequencer: SequencerConfig = field(default_factory=SequencerConfig)
+    simulated_rig: SimulatedRigConfig = field(default_factory=SimulatedRigConfig)
 
     # ---- derived quantities (thesis notation) -------------------------------------
     @property
