@@ -55,18 +55,9 @@ def _gain_list(text: str) -> list[float]:
 # ---- output helpers ------------------------------------------------------------------
 def _clean(obj: Any) -> Any:
     """JSON-safe copy: numpy to Python, non-finite floats to null."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    np = sys.modules.get("numpy")  # no numpy object exists unless numpy was imported
-    if np is not None and isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if np is not None and isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+    from hydromodal.jsonsafe import json_safe
+
+    return json_safe(obj)
 
 
 def _emit(obj: dict[str, Any], as_json: bool, text: str) -> None:

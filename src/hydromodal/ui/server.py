@@ -9,7 +9,6 @@ from __future__ import annotations
 import asyncio
 import ipaddress
 import json
-import math
 import time
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from hydromodal.errors import HydromodalError
+from hydromodal.jsonsafe import json_safe
 from hydromodal.ui.panel import Panel, PanelPlanError
 
 STATIC = Path(__file__).parent / "static"
@@ -67,13 +67,7 @@ def reachable_hosts(host: str) -> list[str]:
 
 
 def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj
+    return json_safe(obj, inf_as_text=True)
 
 
 def create_app(panel: Panel, token: str | None = None) -> FastAPI:
