@@ -34,9 +34,8 @@ from hydromodal.runtime.recorder import FILTERS, Recorder, export_csv, read_run
 from hydromodal.runtime.sequencer import Sequencer
 
 
-def plan_run(cfg, plan, out: Path | None, keep: list | None = None) -> float:
-    rec = Recorder(out, cfg, plan.text) if out else None
-    sink = rec.append if rec else (keep.append if keep is not None else None)
+def _started(cfg, sink, rec):
+    """A controller recording into ``rec`` (if any), moved to CONTROL; the wall clock."""
     ctl = Controller(cfg, on_block=sink)
     if rec:
         rec.watch_events(ctl.events)
@@ -44,6 +43,13 @@ def plan_run(cfg, plan, out: Path | None, keep: list | None = None) -> float:
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
+    return ctl, w0
+
+
+def plan_run(cfg, plan, out: Path | None, keep: list | None = None) -> float:
+    rec = Recorder(out, cfg, plan.text) if out else None
+    sink = rec.append if rec else (keep.append if keep is not None else None)
+    ctl, w0 = _started(cfg, sink, rec)
     Sequencer(ctl, on_mode=(lambda r: rec.add_mode(r.recorder_row())) if rec else None).run(plan)
     ctl.shutdown()
     if rec:
@@ -78,13 +84,7 @@ def hour_run(cfg, plan, seconds: float, out: Path | None, noise: bool = False
             b[idx] += sig * rng.standard_normal((len(idx), b.shape[1]))
             b[truth] = np.nan
             rec.append(b)
-    ctl = Controller(cfg, on_block=sink)
-    if rec:
-        rec.watch_events(ctl.events)
-    w0 = time.perf_counter()
-    ctl.advance(0.1)
-    ctl.start_motion()
-    ctl.advance(0.3)
+    ctl, w0 = _started(cfg, sink, rec)
     per = seconds / len(plan.modes)
     for m in plan.modes:
         ctl.set_signal(Signal("sine", m.amplitude_m, m.frequency_hz))

@@ -93,6 +93,54 @@ def reset_generator(cs, offset):
     cs[S_STEP_TAU] = 1.0
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _clamp(ref, cp):
+    """The reference inside ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the stroke."""
+    if ref > cp[C_REF_MAX]:
+        return cp[C_REF_MAX]
+    if ref < cp[C_REF_MIN]:
+        return cp[C_REF_MIN]
+    return ref
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _ramp(cs, i_from, i_to, i_tau, i_val, target, dtau):
+    """Smoothstep ramp of ``cs[i_val]`` to ``target``: restarted from the present value
+    when the target changes, its progress ``cs[i_tau]`` (0..1) advancing ``dtau`` a tick."""
+    if target != cs[i_to]:
+        cs[i_from] = cs[i_val]
+        cs[i_to] = target
+        cs[i_tau] = 0.0
+    if cs[i_tau] < 1.0:
+        cs[i_tau] += dtau
+        cs[i_val] = cs[i_from] + (cs[i_to] - cs[i_from]) * smoothstep5(cs[i_tau])
+    else:
+        cs[i_val] = cs[i_to]
+    return cs[i_val]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _start(cs, nf):
+    """A sine or wave starts: phase 0, envelope fading in (at once when ``nf`` is 0)."""
+    cs[S_RUNNING] = 1.0
+    cs[S_PHASE] = 0.0
+    cs[S_CYCLES] = 0.0
+    cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
+    cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fade(cs, step):
+    """Envelope one tick on: up to 1 while fading in, down while fading out."""
+    if cs[S_FADE] == 1.0:
+        cs[S_ENV] += step
+        if cs[S_ENV] >= 1.0:
+            cs[S_ENV] = 1.0
+            cs[S_FADE] = 0.0
+    elif cs[S_FADE] == -1.0:
+        cs[S_ENV] -= step
+
+
 @njit(cache=True, error_model="numpy")
 def _offset(cs, cp):
     dt = cp[C_DT]
@@ -135,11 +183,7 @@ def generate(cs, cp, amplitude):
             ph -= TWO_PI
             cs[S_CYCLES] += 1.0
         cs[S_PHASE] = ph
-        if ref > cp[C_REF_MAX]:
-            ref = cp[C_REF_MAX]
-        elif ref < cp[C_REF_MIN]:
-            ref = cp[C_REF_MIN]
-        return ref, phase, wrapped, True
+        return _clamp(ref, cp), phase, wrapped, True
     off = _offset(cs, cp)
     ref = off
     phase = 0.0
@@ -149,11 +193,7 @@ def generate(cs, cp, amplitude):
         f = cp[C_GEN_FREQ]
         nf = cp[C_FADE_CYCLES]
         if run and cs[S_RUNNING] < 0.5:
-            cs[S_RUNNING] = 1.0
-            cs[S_PHASE] = 0.0
-            cs[S_CYCLES] = 0.0
-            cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
-            cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+            _start(cs, nf)
             cs[S_AMP] = amplitude
             cs[S_AMP_FROM] = amplitude
             cs[S_AMP_TO] = amplitude
@@ -161,17 +201,7 @@ def generate(cs, cp, amplitude):
         if cs[S_RUNNING] > 0.5:
             if not run and cs[S_FADE] >= 0.0:
                 cs[S_FADE] = FADE_PENDING_OUT
-            if amplitude != cs[S_AMP_TO]:
-                cs[S_AMP_FROM] = cs[S_AMP]
-                cs[S_AMP_TO] = amplitude
-                cs[S_AMP_TAU] = 0.0
-            if cs[S_AMP_TAU] < 1.0:
-                cs[S_AMP_TAU] += f * dt
-                cs[S_AMP] = cs[S_AMP_FROM] + (cs[S_AMP_TO] - cs[S_AMP_FROM]) * smoothstep5(
-                    cs[S_AMP_TAU]
-                )
-            else:
-                cs[S_AMP] = cs[S_AMP_TO]
+            _ramp(cs, S_AMP_FROM, S_AMP_TO, S_AMP_TAU, S_AMP, amplitude, f * dt)
             phase = cs[S_PHASE]
             env = smoothstep5(cs[S_ENV])
             ref = off + env * cs[S_AMP] * math.sin(phase)
@@ -179,14 +209,7 @@ def generate(cs, cp, amplitude):
                 cs[S_OFF_TAU] >= 1.0
             )
             # advance
-            step = f * dt / nf if nf > 0.0 else 1.0
-            if cs[S_FADE] == 1.0:
-                cs[S_ENV] += step
-                if cs[S_ENV] >= 1.0:
-                    cs[S_ENV] = 1.0
-                    cs[S_FADE] = 0.0
-            elif cs[S_FADE] == -1.0:
-                cs[S_ENV] -= step
+            _fade(cs, f * dt / nf if nf > 0.0 else 1.0)
             ph = phase + TWO_PI * f * dt
             if ph >= TWO_PI:
                 ph -= TWO_PI
@@ -213,24 +236,11 @@ def generate(cs, cp, amplitude):
                 ref = off + amplitude
         else:
             # shaped to the limits: quintic smoothstep up on start, down on stop
-            target = 1.0 if on else 0.0
-            if target != cs[S_STEP_TO]:
-                cs[S_STEP_FROM] = cs[S_STEP_LVL]
-                cs[S_STEP_TO] = target
-                cs[S_STEP_TAU] = 0.0
-            if cs[S_STEP_TAU] < 1.0:
-                cs[S_STEP_TAU] += dt / rise
-                cs[S_STEP_LVL] = cs[S_STEP_FROM] + (target - cs[S_STEP_FROM]) * smoothstep5(
-                    cs[S_STEP_TAU])
-            else:
-                cs[S_STEP_LVL] = target
+            _ramp(cs, S_STEP_FROM, S_STEP_TO, S_STEP_TAU, S_STEP_LVL, 1.0 if on else 0.0,
+                  dt / rise)
             cs[S_RUNNING] = 1.0 if (run or cs[S_STEP_LVL] > 0.0) else 0.0
             ref = off + amplitude * cs[S_STEP_LVL]
-    if ref > cp[C_REF_MAX]:
-        ref = cp[C_REF_MAX]
-    elif ref < cp[C_REF_MIN]:
-        ref = cp[C_REF_MIN]
-    return ref, phase, wrapped, steady
+    return _clamp(ref, cp), phase, wrapped, steady
 
 
 @njit(cache=True, error_model="numpy")
@@ -246,11 +256,7 @@ def generate_wave(cs, cp, amplitude, wave):
         cs[S_RUNNING] = 0.0
         return off
     if run and cs[S_RUNNING] < 0.5:
-        cs[S_RUNNING] = 1.0
-        cs[S_PHASE] = 0.0
-        cs[S_CYCLES] = 0.0
-        cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
-        cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+        _start(cs, nf)
     if cs[S_RUNNING] < 0.5:
         return off
     if not run and cs[S_FADE] >= 0.0:
@@ -262,26 +268,15 @@ def generate_wave(cs, cp, amplitude, wave):
     w = wave[k] + frac * (wave[(k + 1) % n] - wave[k])
     ref = off + smoothstep5(cs[S_ENV]) * amplitude * w
     cs[S_AMP] = amplitude
-    step = dt / nf if nf > 0.0 else 1.0
-    if cs[S_FADE] == 1.0:
-        cs[S_ENV] += step
-        if cs[S_ENV] >= 1.0:
-            cs[S_ENV] = 1.0
-            cs[S_FADE] = 0.0
-    elif cs[S_FADE] == -1.0:
-        cs[S_ENV] -= step
-        if cs[S_ENV] <= 0.0:
-            cs[S_ENV] = 0.0
-            cs[S_FADE] = 0.0
-            cs[S_RUNNING] = 0.0
+    _fade(cs, dt / nf if nf > 0.0 else 1.0)
+    if cs[S_FADE] == -1.0 and cs[S_ENV] <= 0.0:  # faded out
+        cs[S_ENV] = 0.0
+        cs[S_FADE] = 0.0
+        cs[S_RUNNING] = 0.0
     ph = cs[S_PHASE] + TWO_PI * f * dt
     if ph >= TWO_PI:
         ph -= TWO_PI
         if cs[S_FADE] == 0.0 and cs[S_ENV] >= 1.0:
             cs[S_CYCLES] += 1.0
     cs[S_PHASE] = ph
-    if ref > cp[C_REF_MAX]:
-        ref = cp[C_REF_MAX]
-    elif ref < cp[C_REF_MIN]:
-        ref = cp[C_REF_MIN]
-    return ref
+    return _clamp(ref, cp)

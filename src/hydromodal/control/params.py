@@ -97,14 +97,6 @@ def acceleration_filter(cutoff_hz: float, rate_hz: float) -> np.ndarray:
     return np.array(out)
 
 
-def step_rise_s(cfg: RigConfig, height_m: float) -> float:
-    """Rise time of a quintic-smoothstep step whose peak acceleration is
-    ``limits.max_acceleration_m_s2`` (the runtime shapes steps to the limits)."""
-    from hydromodal.limits import step_rise_s as rise
-
-    return rise(cfg, height_m)
-
-
 def controller_params(cfg: RigConfig, sig: Signal | None = None,
                       runtime: bool = False) -> np.ndarray:
     """Flat parameter array ``cp`` for the compiled tick.

@@ -32,6 +32,7 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
+from hydromodal.ema.survey import rig_limits
 from hydromodal.rig.base import N_RECORD
 
 
@@ -65,17 +66,6 @@ class MultisineDesign:
         """Peak over rms of the acceleration (what the rig's limit sees)."""
         return self.peak_acceleration_m_s2 / math.sqrt(
             0.5 * float(np.sum((self.amplitudes_m * (2 * math.pi * self.lines_hz) ** 2) ** 2)))
-
-
-def rig_limits(cfg: RigConfig) -> tuple[float, float, float]:
-    """(displacement, velocity, acceleration) peaks the survey may use [SI].
-
-    The same envelope the stepped sine and the plans use (Table 2.3): 95 % of the usable
-    half stroke, the critical speed over sqrt(3) (eq. 2.19's margin), the maximum
-    acceleration of ``limits``.
-    """
-    return (0.95 * cfg.usable_half_stroke_m, 0.95 * cfg.critical_speed_m_s / math.sqrt(3),
-            cfg.limits.max_acceleration_m_s2)
 
 
 def design_multisine(cfg: RigConfig, f_lo: float, f_hi: float, line_spacing_hz: float,
@@ -144,25 +134,20 @@ def _period_spectra(seg: np.ndarray, ns: int, samples: int) -> tuple[np.ndarray,
 
 
 def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int = 3,
-                  max_periods: int = 40, max_time_s: float = 1500.0, fade_s: float = 3.0,
-                  on_data=None) -> MultisineSurvey:
+                  max_periods: int = 40, max_time_s: float = 1500.0) -> MultisineSurvey:
     """Play ``design`` on a running controller (CONTROL, valve and manifold on).
 
     Periods are discarded while the difference between consecutive periods is still
     falling faster than the noise allows (a decaying transient), then ``min_average``
-    or more periods are averaged.  ``on_data(block)`` sees every recorded block.
+    or more periods are averaged.
     """
     m, t0 = design.samples, ctl.time_s
     ctl.set_signal(Signal("wave", design.peak_m, design.fs / m, waveform=design.waveform))
     ctl.start_signal()
-    # the fade: the first period starts after it, on a period boundary of the generator
-    fade_periods = math.ceil((fade_s + 0.05) / design.period_s)
-    ctl.start_capture()
-    ctl.advance(fade_periods * design.period_s)
-    if on_data is not None:
-        on_data(ctl.stop_capture())
-    else:
-        ctl.stop_capture()
+    # the fade-in (``generator.fade_cycles`` seconds for a wave): the first period used
+    # starts after it, on a period boundary of the generator
+    fade_s = ctl.cfg.generator.fade_cycles
+    ctl.advance(math.ceil((fade_s + 0.05) / design.period_s) * design.period_s)
     bins = design.bins
     odd_noise = np.setdiff1d(np.arange(max(1, bins[0] - 1), bins[-1] + 2, 2), bins)
     f_list, y_list, ratio = [], [], []
@@ -172,8 +157,6 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
         ctl.start_capture()
         ctl.advance(design.period_s)
         blk = ctl.stop_capture()
-        if on_data is not None:
-            on_data(blk)
         if ctl.tripped:
             raise RuntimeError(f"the rig tripped during the multisine survey: {ctl.tripped}")
         buf = np.hstack([buf, blk])

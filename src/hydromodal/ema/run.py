@@ -122,7 +122,7 @@ class EmaResult:
 
     @property
     def unexplained(self) -> list[dict]:
-        return [u.to_json() if hasattr(u, "to_json") else dict(u) for u in self.fit.unexplained]
+        return [u.to_json() for u in self.fit.unexplained]
 
 
 MIN_POINTS = 12  #: fewest survey points the identification is asked to work with

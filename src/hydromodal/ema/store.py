@@ -76,7 +76,7 @@ class SurveyStore:
     def mark(self, stage: str, f_lo: float, f_hi: float, design=None,
              t_s: float | None = None) -> None:
         """A new stage starts (at the next block)."""
-        t = t_s if t_s is not None else (self.t_next if self.t0 is not None else 0.0)
+        t = t_s if t_s is not None else self.t_next
         n = self.stages.shape[0]
         self.stages.resize((n + 1,))
         self.stages[n] = (stage.encode()[:32], f_lo, f_hi, t)

@@ -80,12 +80,22 @@ class Survey:
         return float(sum(s["rig_time_s"] for s in self.stages))
 
 
+def rig_limits(cfg: RigConfig) -> tuple[float, float, float]:
+    """(displacement, velocity, acceleration) peaks the survey may use [SI].
+
+    The same envelope the stepped sine and the plans use (Table 2.3): 95 % of the usable
+    half stroke, the critical speed over sqrt(3) (eq. 2.19's margin), the maximum
+    acceleration of ``limits``.
+    """
+    return (0.95 * cfg.usable_half_stroke_m, 0.95 * cfg.critical_speed_m_s / math.sqrt(3),
+            cfg.limits.max_acceleration_m_s2)
+
+
 def envelope_amplitude(cfg: RigConfig, f: float) -> float:
-    """Largest exciter amplitude [m] at ``f``: stroke, acceleration, critical speed."""
+    """Largest exciter amplitude [m] of a sine at ``f`` inside :func:`rig_limits`."""
+    x_lim, v_lim, a_lim = rig_limits(cfg)
     w = 2 * math.pi * f
-    a_acc = cfg.limits.max_acceleration_m_s2 / w**2
-    a_speed = 0.95 * cfg.critical_speed_m_s / (math.sqrt(3) * w)
-    return min(0.95 * cfg.usable_half_stroke_m, a_acc, a_speed)
+    return min(x_lim, v_lim / w, a_lim / w**2)
 
 
 def window_frf(data: np.ndarray, ns: int, fs: float, f: float
@@ -109,7 +119,7 @@ def window_frf(data: np.ndarray, ns: int, fs: float, f: float
 
 def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[[float], float],
                  tol: float = 0.003, max_settle_s: float = 180.0, amplitude_share: float = 1.0,
-                 progress=None, on_data=None, source: str = "stepped") -> None:
+                 progress=None, source: str = "stepped") -> None:
     """Step the running sine through ``freqs`` (phase-continuous), one FRF point each."""
     cfg, fs = ctl.cfg, ctl.cfg.controller.rate_hz
     for n, f in enumerate(freqs):
@@ -136,8 +146,6 @@ def stepped_sine(ctl, freqs, n_sensors: int, survey: Survey, settle_s: Callable[
             ctl.start_capture()
             ctl.advance(win + 2 * ctl.block_ticks * ctl.dt)
             data = ctl.stop_capture()
-            if on_data is not None:
-                on_data(data)
             if ctl.tripped:
                 raise RuntimeError(f"the rig tripped during the survey at {f:g} Hz: "
                                    f"{ctl.tripped}")

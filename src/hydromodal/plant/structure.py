@@ -86,17 +86,30 @@ SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "directi
 
 def read_text_file(p: Path, what: str) -> str:
     """Text of a UTF-8 file (a byte-order mark, as Excel and Notepad write, is accepted)."""
+    from hydromodal.config import decode_text
+
     try:
         raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read {what} ({exc.strerror})") from None
-    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
-        raise ConfigError(f"{p}: the {what} is UTF-16 text; save it as UTF-8")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: the {what} is not UTF-8 text (byte {exc.start}); "
-                          "save it as UTF-8") from None
+    return decode_text(raw, p, what)
+
+
+def _tables(p: Path, data: dict, key: str):
+    """``(index, table)`` of the ``[[key]]`` array of tables, refused if malformed."""
+    raw = data.get(key) or []
+    if not isinstance(raw, list):
+        raise ConfigError(f"{p}: {key} must be an array of tables ([[{key}]])")
+    for i, t in enumerate(raw, 1):
+        if not isinstance(t, dict):
+            raise ConfigError(f"{p}: {key} {i}: must be a table")
+        yield i, t
+
+
+def _unique(p: Path, what: str, names: list[str]) -> None:
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConfigError(f"{p}: {what} name {dup[0]!r} is used twice")
 
 
 def _unknown(where: str, table: dict, allowed: set[str]) -> None:
@@ -151,32 +164,11 @@ def load_structure(path: str | Path | None = None) -> Structure:
     point = data.get("exciter_point")
     if not isinstance(point, str) or not point:
         raise ConfigError(f"{p}: exciter_point (the mount point's name) is required")
-    sensors = []
-    raw_sensors = data.get("sensor") or []
-    if not isinstance(raw_sensors, list):
-        raise ConfigError(f"{p}: sensor must be an array of tables ([[sensor]])")
-    for i, s in enumerate(raw_sensors, 1):
-        where = f"{p}: sensor {i}"
-        if not isinstance(s, dict):
-            raise ConfigError(f"{where}: must be a table")
-        if not isinstance(s.get("name"), str) or not s["name"]:
-            raise ConfigError(f"{where}: name is required")
-        where = f"{p}: sensor {i} ({s['name']})"
-        _unknown(where, s, SENSOR_KEYS)
-        nd = _number(where, s, "noise_density_m_s2_rthz", 0.0)
-        rng = _number(where, s, "range_m_s2", 100.0)
-        if nd < 0:
-            raise ConfigError(f"{where}: noise_density_m_s2_rthz = {nd:g} must be >= 0")
-        if not rng > 0:
-            raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
-        node, direction = _node(where, s, "node", "direction")
-        sensors.append(Sensor(s["name"], nd, rng, node, direction))
+    sensors = [_sensor(f"{p}: sensor {i}", s) for i, s in _tables(p, data, "sensor")]
     if not sensors:
         raise ConfigError(f"{p}: at least one [[sensor]] is required")
     names = [s.name for s in sensors]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ConfigError(f"{p}: sensor name {dup[0]!r} is used twice")
+    _unique(p, "sensor", names)
     if point in names:
         raise ConfigError(f"{p}: sensor name {point!r} is the exciter point's name; name the "
                           "sensor at the mount differently and give it as driving_point_sensor")
@@ -184,54 +176,62 @@ def load_structure(path: str | Path | None = None) -> Structure:
     if driving is not None and driving not in names:
         raise ConfigError(f"{p}: driving_point_sensor {driving!r} is not one of the sensors "
                           f"({', '.join(names)})")
-    modes = []
-    raw_modes = data.get("mode") or []
-    if not isinstance(raw_modes, list):
-        raise ConfigError(f"{p}: mode must be an array of tables ([[mode]])")
-    for i, m in enumerate(raw_modes, 1):
-        where = f"{p}: mode {i}"
-        if not isinstance(m, dict):
-            raise ConfigError(f"{where}: must be a table")
-        name = m.get("name", f"mode {i}")
-        if not isinstance(name, str) or not name:
-            raise ConfigError(f"{where}: name must be a text")
-        where = f"{p}: mode {i} ({name})"
-        _unknown(where, m, MODE_KEYS)
-        f = _number(where, m, "frequency_hz")
-        zeta = _number(where, m, "damping_ratio")
-        mass = _number(where, m, "modal_mass_kg")
-        if not (0 < f <= 100):
-            raise ConfigError(f"{where}: frequency_hz = {f:g} outside (0, 100] Hz")
-        if not (0 < zeta < 0.5):
-            raise ConfigError(f"{where}: damping_ratio = {zeta:g} outside (0, 0.5)")
-        if not mass > 0:
-            raise ConfigError(f"{where}: modal_mass_kg = {mass:g} must be > 0")
-        raw_shape = m.get("shape")
-        if not isinstance(raw_shape, dict):
-            raise ConfigError(f"{where}: shape (a table of point = value) is required")
-        shape = {str(k): _number(f"{where}: shape", raw_shape, k) for k in raw_shape}
-        missing = [n for n in [point, *names] if n not in shape]
-        if missing:
-            raise ConfigError(f"{where}: shape lacks {', '.join(missing)}")
-        unknown = [k for k in shape if k != point and k not in names]
-        if unknown:
-            raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither the "
-                              "exciter point nor a sensor")
-        if shape[point] == 0.0:
-            raise ConfigError(f"{where}: shape is 0 at the exciter point {point!r}: the "
-                              "exciter cannot excite this mode")
-        if all(shape[n] == 0.0 for n in names):
-            raise ConfigError(f"{where}: shape is 0 at every sensor: no sensor can see it")
-        modes.append(StructureMode(name, f, zeta, mass, shape))
+    modes = [_mode(p, i, m, point, names) for i, m in _tables(p, data, "mode")]
     if not modes:
         raise ConfigError(f"{p}: at least one [[mode]] is required")
-    mnames = [m.name for m in modes]
-    dup = sorted({n for n in mnames if mnames.count(n) > 1})
-    if dup:
-        raise ConfigError(f"{p}: mode name {dup[0]!r} is used twice")
+    _unique(p, "mode", [m.name for m in modes])
     xnode, xdir = _node(str(p), data, "exciter_node", "exciter_direction")
     nodes = [s.node for s in sensors if s.node is not None] + ([xnode] if xnode else [])
     if len(set(nodes)) != len(nodes):
         raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node)")
     return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
                      driving, xnode, xdir)
+
+
+def _sensor(where: str, s: dict) -> Sensor:
+    if not isinstance(s.get("name"), str) or not s["name"]:
+        raise ConfigError(f"{where}: name is required")
+    where = f"{where} ({s['name']})"
+    _unknown(where, s, SENSOR_KEYS)
+    nd = _number(where, s, "noise_density_m_s2_rthz", 0.0)
+    rng = _number(where, s, "range_m_s2", 100.0)
+    if nd < 0:
+        raise ConfigError(f"{where}: noise_density_m_s2_rthz = {nd:g} must be >= 0")
+    if not rng > 0:
+        raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
+    node, direction = _node(where, s, "node", "direction")
+    return Sensor(s["name"], nd, rng, node, direction)
+
+
+def _mode(p: Path, i: int, m: dict, point: str, names: list[str]) -> StructureMode:
+    name = m.get("name", f"mode {i}")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{p}: mode {i}: name must be a text")
+    where = f"{p}: mode {i} ({name})"
+    _unknown(where, m, MODE_KEYS)
+    f = _number(where, m, "frequency_hz")
+    zeta = _number(where, m, "damping_ratio")
+    mass = _number(where, m, "modal_mass_kg")
+    if not (0 < f <= 100):
+        raise ConfigError(f"{where}: frequency_hz = {f:g} outside (0, 100] Hz")
+    if not (0 < zeta < 0.5):
+        raise ConfigError(f"{where}: damping_ratio = {zeta:g} outside (0, 0.5)")
+    if not mass > 0:
+        raise ConfigError(f"{where}: modal_mass_kg = {mass:g} must be > 0")
+    raw_shape = m.get("shape")
+    if not isinstance(raw_shape, dict):
+        raise ConfigError(f"{where}: shape (a table of point = value) is required")
+    shape = {str(k): _number(f"{where}: shape", raw_shape, k) for k in raw_shape}
+    missing = [n for n in [point, *names] if n not in shape]
+    if missing:
+        raise ConfigError(f"{where}: shape lacks {', '.join(missing)}")
+    unknown = [k for k in shape if k != point and k not in names]
+    if unknown:
+        raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither the "
+                          "exciter point nor a sensor")
+    if shape[point] == 0.0:
+        raise ConfigError(f"{where}: shape is 0 at the exciter point {point!r}: the "
+                          "exciter cannot excite this mode")
+    if all(shape[n] == 0.0 for n in names):
+        raise ConfigError(f"{where}: shape is 0 at every sensor: no sensor can see it")
+    return StructureMode(name, f, zeta, mass, shape)

@@ -19,15 +19,16 @@ import numpy as np
 from hydromodal.config import RigConfig
 from hydromodal.control import layout as L
 from hydromodal.control.params import (
+    KIND_CODE,
     Signal,
     controller_params,
     controller_state,
     set_gains,
-    step_rise_s,
 )
 from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
+from hydromodal.limits import step_rise_s
 from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig, record_sample
 
@@ -469,7 +470,7 @@ class Controller:
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""
         sig.validate(self.cfg)
-        kind = {0: "hold", 1: "step", 2: "sine", 3: "wave"}[int(self.cp[L.C_GEN_KIND])]
+        kind = next(k for k, v in KIND_CODE.items() if v == self.cp[L.C_GEN_KIND])
         if self.running and sig.kind != kind:
             raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
         start = self.cp[L.C_GEN_T0]
@@ -558,12 +559,8 @@ class Controller:
             self.cp[L.C_HEARTBEAT] += 1.0
         n = self.block_ticks
         w0 = time.perf_counter()
-        if self.per_sample:
-            block = None
-        elif self.waveform is None:
-            block = self.rig.run_block(self.cs, self.cp, n)
-        else:
-            block = self.rig.run_block(self.cs, self.cp, n, wave=self.waveform)
+        block = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n,
+                                                                  wave=self.waveform)
         if block is None:
             block = self._per_sample(n)
         wall = time.perf_counter() - w0
@@ -622,12 +619,8 @@ class Controller:
                 self._deadline += dt
                 tm.add_period(period)
             m = rig.read()
-            estop = 1.0 if m.estop_pressed else 0.0
-            if self.waveform is None:
-                u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period), estop)
-            else:
-                u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period), estop,
-                         self.waveform)
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
+                     1.0 if m.estop_pressed else 0.0, self.waveform)
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)

@@ -663,55 +663,36 @@ def _rot(x: int, k: int) -> int:
     return ((x << k) | (x >> (32 - k))) & 0xFFFFFFFF
 
 
+#: lookup3's mix() and final() as (target, source, other, rotation) steps on [a, b, c]
+_MIX = ((0, 2, 1, 4), (1, 0, 2, 6), (2, 1, 0, 8), (0, 2, 1, 16), (1, 0, 2, 19), (2, 1, 0, 4))
+_FINAL = ((2, 1, 14), (0, 2, 11), (1, 0, 25), (2, 1, 16), (0, 2, 4), (1, 0, 14), (2, 1, 24))
+_M32 = 0xFFFFFFFF
+
+
 def lookup3(data: bytes, initval: int = 0) -> int:
-    """Bob Jenkins' lookup3 ``hashlittle`` (HDF5's metadata checksum)."""
+    """Bob Jenkins' lookup3 ``hashlittle`` (HDF5's metadata checksum).
+
+    Hand-written: neither h5py nor the standard library exposes it, and clearing a
+    superblock flag (what ``h5clear -s`` does) must rewrite the checksum.
+    """
     n = len(data)
-    a = b = c = (0xDEADBEEF + n + initval) & 0xFFFFFFFF
+    s = [(0xDEADBEEF + n + initval) & _M32] * 3
+    padded = data + b"\0" * (-n % 12)
     k = 0
     while n - k > 12:
-        a = (a + struct.unpack_from("<I", data, k)[0]) & 0xFFFFFFFF
-        b = (b + struct.unpack_from("<I", data, k + 4)[0]) & 0xFFFFFFFF
-        c = (c + struct.unpack_from("<I", data, k + 8)[0]) & 0xFFFFFFFF
-        a = (a - c) & 0xFFFFFFFF
-        a ^= _rot(c, 4)
-        c = (c + b) & 0xFFFFFFFF
-        b = (b - a) & 0xFFFFFFFF
-        b ^= _rot(a, 6)
-        a = (a + c) & 0xFFFFFFFF
-        c = (c - b) & 0xFFFFFFFF
-        c ^= _rot(b, 8)
-        b = (b + a) & 0xFFFFFFFF
-        a = (a - c) & 0xFFFFFFFF
-        a ^= _rot(c, 16)
-        c = (c + b) & 0xFFFFFFFF
-        b = (b - a) & 0xFFFFFFFF
-        b ^= _rot(a, 19)
-        a = (a + c) & 0xFFFFFFFF
-        c = (c - b) & 0xFFFFFFFF
-        c ^= _rot(b, 4)
-        b = (b + a) & 0xFFFFFFFF
+        for j, w in enumerate(struct.unpack_from("<3I", padded, k)):
+            s[j] = (s[j] + w) & _M32
+        for x, z, y, r in _MIX:  # x -= z; x ^= rot(z, r); z += y
+            s[x] = ((s[x] - s[z]) & _M32) ^ _rot(s[z], r)
+            s[z] = (s[z] + s[y]) & _M32
         k += 12
-    rest = data[k:] + b"\0" * (12 - (n - k))
     if n - k == 0:
-        return c
-    a = (a + struct.unpack_from("<I", rest, 0)[0]) & 0xFFFFFFFF
-    b = (b + struct.unpack_from("<I", rest, 4)[0]) & 0xFFFFFFFF
-    c = (c + struct.unpack_from("<I", rest, 8)[0]) & 0xFFFFFFFF
-    c ^= b
-    c = (c - _rot(b, 14)) & 0xFFFFFFFF
-    a ^= c
-    a = (a - _rot(c, 11)) & 0xFFFFFFFF
-    b ^= a
-    b = (b - _rot(a, 25)) & 0xFFFFFFFF
-    c ^= b
-    c = (c - _rot(b, 16)) & 0xFFFFFFFF
-    a ^= c
-    a = (a - _rot(c, 4)) & 0xFFFFFFFF
-    b ^= a
-    b = (b - _rot(a, 14)) & 0xFFFFFFFF
-    c ^= b
-    c = (c - _rot(b, 24)) & 0xFFFFFFFF
-    return c
+        return s[2]
+    for j, w in enumerate(struct.unpack_from("<3I", padded, k)):
+        s[j] = (s[j] + w) & _M32
+    for x, y, r in _FINAL:  # x ^= y; x -= rot(y, r)
+        s[x] = ((s[x] ^ s[y]) - _rot(s[y], r)) & _M32
+    return s[2]
 
 
 def recover(path: str | Path) -> dict:
