@@ -19,7 +19,7 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
-from hydromodal.sim import simulate, simulate_solve_ivp, with_gains
+from hydromodal.rig.simulate import simulate, simulate_solve_ivp, with_gains
 
 
 def peer(cfg: RigConfig, sig: Signal, duration: float, method: str, rtol: float,

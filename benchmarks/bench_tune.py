@@ -12,7 +12,7 @@ import os
 import time
 
 from hydromodal.config import RigConfig
-from hydromodal.tuning import table_2_3_conditions, tune_campaign
+from hydromodal.tuning.procedure import table_2_3_conditions, tune_campaign
 
 
 def main() -> None:

@@ -10,15 +10,13 @@ ROOT = Path(hydromodal.__file__).parent
 
 #: layer of each top-level module or package; lower numbers are lower layers
 LAYER = {
-    "errors": 0, "config": 0, "limits": 0, "paths": 0, "faults": 0, "jsonsafe": 0,
-    "__init__": 0,
+    "errors": 0, "config": 0, "paths": 0, "faults": 0, "jsonsafe": 0, "__init__": 0,
     "analysis": 1,
     "control": 2, "plant": 2,
-    "rig": 3, "sim": 3,
+    "rig": 3,
     "runtime": 4,
-    "tuning": 5, "tuning_report": 5, "schedule": 5, "characterise": 5, "ema": 5, "ui": 5,
-    "plots": 5, "warmup": 5,
-    "cli": 6, "cli_runtime": 6, "cli_ema": 6,  # the command line: one layer
+    "tuning": 5, "ema": 5, "ui": 5,
+    "cli": 6,  # the command line
 }
 
 
@@ -52,9 +50,9 @@ def test_imports_go_down_the_layers():
             if other == me or other not in LAYER:
                 continue
             lo, hi = LAYER[other], LAYER[me]
-            # down the layers; the foundation from anywhere; the command-line modules
-            # use each other; the application groups (tuning, ema, ui, ...) do not
-            if lo < hi or lo == 0 or lo == hi == 6:
+            # down the layers, the foundation from anywhere; the application groups
+            # (tuning, ema, ui) do not import each other
+            if lo < hi or lo == 0:
                 continue
             bad.append(f"{p.relative_to(ROOT)}:{line} ({me}, layer {hi}) imports {other} "
                        f"(layer {lo})")

@@ -8,8 +8,8 @@ import sys
 import pytest
 
 from hydromodal.config import RigConfig, load_config
+from hydromodal.config.limits import GAIN_RANGES, sine_problems
 from hydromodal.errors import InputError
-from hydromodal.limits import GAIN_RANGES, sine_problems
 from hydromodal.runtime.plan import default_plan_path, load_plan
 from hydromodal.runtime.preflight import gain_problem, loop_prediction, plan_problems
 from hydromodal.ui.panel import Panel

@@ -57,7 +57,7 @@ def substeps(cfg: RigConfig, rho_h_max: float = 1.5) -> int:
     Automatic: the smallest ``n`` with ``(dt / n) * max|pole| <= rho_h_max`` where the
     poles are those of the linear model (the fastest is the upper hydraulic pole).
     RK4's stability interval on the negative real axis is 2.785, so 1.5 keeps a margin;
-    ``tests/test_sim.py`` checks the accuracy against ``solve_ivp``.
+    ``tests/rig/test_simulate.py`` checks the accuracy against ``solve_ivp``.
     """
     n = cfg.controller.plant_substeps
     if n > 0:

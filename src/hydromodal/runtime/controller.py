@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hydromodal.config import RigConfig
+from hydromodal.config.limits import step_rise_s
 from hydromodal.control import layout as L
 from hydromodal.control.params import (
     KIND_CODE,
@@ -28,7 +29,6 @@ from hydromodal.control.params import (
 from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
-from hydromodal.limits import step_rise_s
 from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig, record_sample
 
@@ -448,7 +448,7 @@ class Controller:
 
     def validate_gains(self, kp: float, ti: float, td: float) -> None:
         """Refuse gains outside the configuration's limits (named)."""
-        from hydromodal.limits import gain_range_problem
+        from hydromodal.config.limits import gain_range_problem
 
         bad = gain_range_problem(kp, ti, td)
         if bad:

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydromodal.config import RigConfig
+from hydromodal.config.limits import sine_problems
 from hydromodal.errors import InputError
-from hydromodal.limits import sine_problems
 
 SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: plan check needs no numpy)
 

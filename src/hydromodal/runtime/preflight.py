@@ -146,7 +146,7 @@ def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
     from hydromodal.analysis.harmonics import harmonics
     from hydromodal.control.params import Signal
     from hydromodal.plant.linear import loop_gain
-    from hydromodal.sim import simulate, with_gains
+    from hydromodal.rig.simulate import simulate, with_gains
 
     c = with_gains(cfg, kp=kp, ti=ti, td=td)
     settle = min(max(1.0, 12.0 / loop_gain(c, kp)), 4.0)

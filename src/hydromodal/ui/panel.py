@@ -278,7 +278,7 @@ class Panel:
             sig = Signal(kind, amp, freq, off)
             sig.validate(self.cfg)
             if kind == "sine":  # the envelope plans are checked against
-                from hydromodal.limits import sine_problems
+                from hydromodal.config.limits import sine_problems
 
                 bad = sine_problems(self.cfg, freq, amp, off)
                 if bad:
@@ -294,7 +294,7 @@ class Panel:
             kp = _num(msg, "kp", -math.inf, math.inf)
             ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
             td = _num(msg, "td_s", -math.inf, math.inf)
-            from hydromodal.limits import GAIN_RANGES  # the one table of gain ranges
+            from hydromodal.config.limits import GAIN_RANGES  # the one table of gain ranges
 
             for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
                 bad = GAIN_RANGES[key].problem(v)

@@ -59,7 +59,7 @@ def add_parser(sub, number) -> None:
 
 
 def _emit(obj, as_json: bool, text: str) -> None:
-    from hydromodal.cli import _emit as emit
+    from hydromodal.cli.main import _emit as emit
 
     emit(obj, as_json, text)
 

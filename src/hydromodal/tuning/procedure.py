@@ -38,7 +38,7 @@ from hydromodal.analysis.step import step_metrics
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.plant.linear import loop_gain, pole_summary
-from hydromodal.sim import simulate, with_gains
+from hydromodal.rig.simulate import simulate, with_gains
 
 KP_MIN = 0.2
 KP_MAX = 1000.0

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from hydromodal.config import RigConfig  # noqa: E402
 
 if TYPE_CHECKING:
-    from hydromodal.sim import SimResult
+    from hydromodal.rig.simulate import SimResult
 
 
 def plot_model(cfg: RigConfig, path: str) -> None:

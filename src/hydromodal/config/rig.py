@@ -397,7 +397,7 @@ class RigConfig:
             f"inside the AI range [{d.ai_min_v:g}, {d.ai_max_v:g}] V",
         )
         need(100.0 <= c.rate_hz <= 100_000.0, "controller", "rate_hz", "[100, 100000] Hz")
-        from hydromodal.limits import GAIN_RANGES  # the one table of gain ranges
+        from hydromodal.config.limits import GAIN_RANGES  # the one table of gain ranges
 
         for key in ("kp", "ti_s", "td_s"):
             rng = GAIN_RANGES[key]

@@ -128,7 +128,7 @@ def cmd_model(args: argparse.Namespace) -> int:
         ]
     )
     if args.plot:
-        from hydromodal.plots import plot_model
+        from hydromodal.cli.plots import plot_model
 
         plot_model(cfg, args.plot)
         text += f"\n  plot: {args.plot}"
@@ -161,7 +161,7 @@ def cmd_limits(args: argparse.Namespace) -> int:
 
 
 def _sim_config(args: argparse.Namespace) -> RigConfig:
-    from hydromodal.sim import with_gains
+    from hydromodal.rig.simulate import with_gains
 
     cfg = _config(args)
     return with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
@@ -173,7 +173,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from hydromodal.analysis.harmonics import harmonic_errors
     from hydromodal.analysis.step import step_metrics
     from hydromodal.control.params import Signal
-    from hydromodal.sim import simulate
+    from hydromodal.rig.simulate import simulate
 
     _check_plot_path(args.plot)
     if args.out is not None:
@@ -251,7 +251,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         out["csv"] = args.out
         text += f"\n  series: {args.out}"
     if args.plot:
-        from hydromodal.plots import plot_run
+        from hydromodal.cli.plots import plot_run
 
         plot_run(res, args.plot)
         out["plot"] = args.plot
@@ -265,7 +265,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
     """Step responses at several Kp, linear and non-linear (Figs. 2.12-2.19)."""
     from hydromodal.analysis.step import step_metrics
     from hydromodal.control.params import Signal
-    from hydromodal.sim import simulate, with_gains
+    from hydromodal.rig.simulate import simulate, with_gains
 
     _check_plot_path(args.plot)
     base = _config(args)
@@ -283,7 +283,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
         lines.append(f"{r['model']:>10} {r['kp']:7.3g} {_fmt(r['rise_time_s']):>9} "
                      f"{_fmt(r['response_speed_mm_s']):>10} {_fmt(r['overshoot_pct'], '.3f'):>8}")
     if args.plot:
-        from hydromodal.plots import plot_gains
+        from hydromodal.cli.plots import plot_gains
 
         plot_gains([(r["model"], r["kp"], r["_res"]) for r in runs], args.amplitude, args.plot)
         lines.append(f"plot: {args.plot}")
@@ -300,8 +300,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     import time
 
     from hydromodal.analysis.envelope import parse_range
-    from hydromodal.schedule import Schedule
-    from hydromodal.tuning import schedule_points, table_2_3_conditions, tune_campaign
+    from hydromodal.tuning.procedure import schedule_points, table_2_3_conditions, tune_campaign
+    from hydromodal.tuning.schedule import Schedule
 
     base = load_config(args.config)
     masses = args.load_mass or [base.load.mass_kg]
@@ -337,7 +337,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     files = []
     schedules = []
     if out is not None:
-        from hydromodal.tuning_report import write_report
+        from hydromodal.tuning.report import write_report
 
         files = [str(f) for f in write_report(runs, out)]
         for run in runs:
@@ -396,8 +396,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_frf(args: argparse.Namespace) -> int:
     """FRFs of the controlled and the servo-hydraulic system (Figs. 4.12, 4.13)."""
-    from hydromodal import characterise as ch
     from hydromodal.analysis.envelope import parse_range
+    from hydromodal.tuning import characterise as ch
 
     _check_plot_path(args.plot)
     cfg = _config(args)
@@ -437,7 +437,7 @@ def cmd_frf(args: argparse.Namespace) -> int:
 
 def cmd_warmup(args: argparse.Namespace) -> int:
     """Fill numba's compile cache (the install step runs this)."""
-    from hydromodal.warmup import warmup
+    from hydromodal.cli.warmup import warmup
 
     r = warmup()
     _emit(r, args.json, f"compiled code ready in {r['seconds']:.1f} s ({r['entry_points']} "
@@ -519,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     common(g, gains_list=True)
     g.set_defaults(func=cmd_gains)
 
-    from hydromodal import cli_runtime
+    from hydromodal.cli import runtime as cli_runtime
 
     cli_runtime.add_parsers(sub, _number, mass)
 
@@ -562,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     fr.add_argument("--plot", metavar="F.png")
     fr.set_defaults(func=cmd_frf)
 
-    from hydromodal import cli_ema
+    from hydromodal.cli import ema as cli_ema
 
     cli_ema.add_parser(sub, _number)
 
@@ -583,7 +583,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if not hasattr(args, "func"):
-            from hydromodal import cli_runtime
+            from hydromodal.cli import runtime as cli_runtime
 
             return int(cli_runtime.run(args, lambda obj, text: _emit(obj, args.json, text)))
         return int(args.func(args))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hydromodal.config import RigConfig
+from hydromodal.config.rig import RigConfig
 
 SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: the parser needs no numpy)
 

@@ -5,8 +5,8 @@ import pytest
 
 from hydromodal.cli import main
 from hydromodal.config import RigConfig
-from hydromodal.schedule import Schedule, load_schedule
-from hydromodal.tuning import tune_condition
+from hydromodal.tuning.procedure import tune_condition
+from hydromodal.tuning.schedule import Schedule, load_schedule
 
 CFG0 = RigConfig()
 CFG450 = RigConfig().with_load_mass(450.0)

@@ -177,7 +177,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     plan = load_plan(path, cfg)  # refused before anything moves
     schedule = None
     if getattr(args, "schedule", None):
-        from hydromodal.schedule import load_schedule
+        from hydromodal.tuning.schedule import load_schedule
 
         schedule = load_schedule(args.schedule, cfg)
     if not args.skip_preflight:
@@ -257,8 +257,8 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
 def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     from hydromodal.analysis.harmonics import harmonics
     from hydromodal.analysis.step import step_metrics
+    from hydromodal.config.limits import sine_problems
     from hydromodal.control.params import Signal
-    from hydromodal.limits import sine_problems
     from hydromodal.rig.base import R_RAW, R_TIME
 
     if args.kind == "sine":
@@ -358,8 +358,8 @@ def cmd_recover(args: argparse.Namespace, emit) -> int:
 
 def add_parsers(sub, number, mass) -> None:
     """Register the runtime commands on the main parser."""
+    from hydromodal.config.limits import GAIN_RANGES
     from hydromodal.faults import FAULT_KINDS
-    from hydromodal.limits import GAIN_RANGES
 
     def run_opts(p):
         p.add_argument("--config", metavar="F", help="TOML file or preset (default, 450kg)")
@@ -450,7 +450,7 @@ def run(args: argparse.Namespace, emit) -> int:
             cfg.limits, max_acceleration_m_s2=args.max_accel))
         cfg.validate("--max-accel")
     if any(getattr(args, k, None) is not None for k in ("kp", "ti", "td")):
-        from hydromodal.sim import with_gains
+        from hydromodal.rig.simulate import with_gains
 
         cfg = with_gains(cfg, kp=args.kp, ti=args.ti, td=args.td)
     return args.rt(args, cfg, emit)

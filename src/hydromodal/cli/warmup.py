@@ -34,9 +34,9 @@ def warmup() -> dict:
     from hydromodal.config import RigConfig
     from hydromodal.control.params import Signal
     from hydromodal.plant.structure import load_structure
+    from hydromodal.rig.simulate import simulate, simulate_solve_ivp
     from hydromodal.rig.structure import StructureRig
     from hydromodal.runtime.controller import Controller
-    from hydromodal.sim import simulate, simulate_solve_ivp
 
     t_import = time.perf_counter() - t0
     cfg = RigConfig()

@@ -80,7 +80,7 @@ def load_schedule(path: str | Path, cfg: RigConfig) -> Schedule:
         if not (math.isfinite(f) and 0 < f <= cfg.limits.max_frequency_hz):
             raise ConfigError(f"{where}: frequency_hz {f:g} outside (0, "
                               f"{cfg.limits.max_frequency_hz:g}] Hz")
-        from hydromodal.limits import GAIN_RANGES
+        from hydromodal.config.limits import GAIN_RANGES
 
         for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
             bad = GAIN_RANGES[key].problem(v)

@@ -8,7 +8,7 @@ from hydromodal.analysis.step import step_metrics
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
-from hydromodal.sim import FIELDS, simulate, simulate_solve_ivp, with_gains
+from hydromodal.rig.simulate import FIELDS, simulate, simulate_solve_ivp, with_gains
 
 
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
