@@ -11,3 +11,7 @@ class ConfigError(HydromodalError):
 
 class InputError(HydromodalError):
     """A command-line or API argument breaks a documented limit."""
+
+
+class RigError(HydromodalError):
+    """The rig cannot open or arm (device missing, sensor out of range, E-stop pressed)."""

@@ -1,10 +1,25 @@
-"""Rig interface (like ros2_control's hardware interface): read -> tick -> write.
+"""Rig interface (like ros2_control's hardware interface) and its lifecycle.
 
-A rig exposes measurements in volts and SI units and takes the command volts and the
-manifold relay state.  The controller tick is *not* part of the rig: the runner calls
-the one compiled :func:`hydromodal.control.tick.tick` between ``read`` and ``write``.
-A rig may also offer :meth:`Rig.run_block`, a compiled fast path that runs the same tick
-and its own physics for many samples in one call (the simulated rig does).
+A rig goes **open → arm → read/write (or run_block) → safe → close**:
+
+* :meth:`Rig.open` acquires what the rig needs (devices, tasks, channels); a rig that
+  cannot open raises :class:`~hydromodal.errors.RigError` naming what is missing;
+* :meth:`Rig.arm` checks that the loop may be closed now (sensor inside its range and
+  valid, supply pressure inside its window, E-stop released) and starts what protects
+  the rig while it runs (the hardware watchdog); it raises ``RigError`` with the reason;
+* :meth:`Rig.read` / :meth:`Rig.write` exchange one sample: measurements in volts and SI,
+  the command volts and the manifold relay.  The controller tick is *not* part of the
+  rig: the runner calls the one compiled :func:`hydromodal.control.tick.tick` between
+  them.  A rig may instead offer :meth:`Rig.run_block`, a compiled fast path that runs
+  the same tick and its own physics for many samples in one call (the twin does);
+* :meth:`Rig.service` is called once per block (the watchdog is reset there);
+* :meth:`Rig.safe` puts 0 V on the command and closes the manifold; every way out
+  (normal end, trip, exception, Ctrl-C) ends there;
+* :meth:`Rig.close` makes the rig safe and releases it.  ``with rig:`` opens and closes.
+
+The rig measures with its *own* sensor and amplifier truth: it never reads the
+controller's settings.  Nothing above the rig asks which kind of rig it is; what differs
+is declared here (:attr:`Rig.clocked`, :attr:`Rig.fault_kinds`, :attr:`Rig.extra_fields`).
 """
 
 from __future__ import annotations
@@ -13,6 +28,8 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+
+from hydromodal.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -23,19 +40,71 @@ class Measurement:
     lvdt_v: float  #: conditioner output [V] (NaN if the acquisition failed)
     supply_pa: float  #: supply pressure at the manifold [Pa]
     cycle_s: float  #: time since the previous sample [s]
-    valve_current_a: float  #: shunt measurement of the servovalve current [A]
+    valve_current_a: float  #: shunt measurement of the servovalve current [A] (NaN: none)
     manifold_on: bool  #: manifold relay state as fed back
     estop_pressed: bool = False  #: hardware emergency-stop line
 
 
 class Rig(ABC):
-    """What a controller needs from a rig."""
+    """What a controller needs from a rig (see the module docstring for the lifecycle)."""
 
+    #: sample rate of :meth:`read` / :meth:`write` [Hz]
     rate_hz: float
+    #: True when :meth:`read` waits for the rig's own sample clock (hardware-timed):
+    #: the runner then does not pace the samples itself
+    clocked: bool = False
+    #: fault kinds :meth:`inject` accepts (the twin's; none on hardware)
+    fault_kinds: tuple[str, ...] = ()
+    #: rows recorded after :data:`RECORD_FIELDS` (load cell, accelerometers) and units
+    extra_fields: tuple[str, ...] = ()
+    extra_units: tuple[str, ...] = ()
 
+    is_open: bool = False
+    armed: bool = False
+
+    # ---- lifecycle ----------------------------------------------------------------------
+    def open(self) -> None:
+        """Acquire the rig (idempotent)."""
+        self.is_open = True
+
+    def arm(self) -> None:
+        """Check the rig may be driven now and start its protection (idempotent).
+
+        Raises
+        ------
+        hydromodal.errors.RigError
+            When the loop must not close (reason in the message).
+        """
+        if not self.is_open:
+            self.open()
+        self.armed = True
+
+    def service(self) -> None:
+        """Called by the runner once per block (hardware: reset the watchdog)."""
+
+    def safe(self) -> None:
+        """Command 0 V and close the manifold (used on every way out)."""
+        if self.is_open:
+            self.write(0.0, False)
+        self.armed = False
+
+    def close(self) -> None:
+        """Make the rig safe and release it (idempotent)."""
+        if self.is_open:
+            self.safe()
+        self.is_open = False
+
+    def __enter__(self) -> Rig:
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- samples ------------------------------------------------------------------------
     @abstractmethod
     def read(self) -> Measurement:
-        """Sample the inputs (blocks until the next sample on hardware)."""
+        """Sample the inputs (blocks until the next sample on a clocked rig)."""
 
     @abstractmethod
     def write(self, command_v: float, manifold_on: bool) -> None:
@@ -51,13 +120,11 @@ class Rig(ABC):
         """
         return None
 
-    def safe_state(self) -> None:
-        """Command 0 V and close the manifold (used on shutdown and on errors)."""
-        self.write(0.0, False)
-
-    def close(self) -> None:
-        """Release the hardware."""
-        self.safe_state()
+    # ---- faults -------------------------------------------------------------------------
+    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
+        """Schedule a fault (only rigs that model faults take them)."""
+        raise InputError(f"fault {kind!r}: faults can only be injected into the simulated "
+                         f"rig, not {type(self).__name__}")
 
 
 #: Rows of a recorded block (SI units).  ``position``, ``velocity``, ``acceleration`` and

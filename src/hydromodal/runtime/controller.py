@@ -516,7 +516,7 @@ class Controller:
                 self._open_configure()
         self.advance(0.1)
         if not isinstance(self.rig, SimulatedRig):
-            self.rig.safe_state()
+            self.rig.safe()
 
     # ---- running --------------------------------------------------------------------------
     def add_listener(self, fn: Callable[[np.ndarray], None]) -> None:
