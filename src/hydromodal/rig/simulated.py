@@ -296,6 +296,13 @@ class SimulatedRig(Rig):
         rig_write(self.z, self.pp, self.rs, self.rp, command_v, 1.0 if manifold_on else 0.0,
                   self.dt, self.nsub, cp)
 
+    def safe(self) -> None:
+        """0 V and the manifold commanded closed, without advancing the twin's time."""
+        self.rs[RS_MAN_CMD] = 0.0
+        self.rs[RS_MAN_T] = self.rs[RS_T]
+        self.rs[RS_LAST_U] = 0.0
+        self.armed = False
+
     # ---- compiled fast path ---------------------------------------------------------------
     def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray:

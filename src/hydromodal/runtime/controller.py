@@ -161,6 +161,7 @@ class Controller:
         self.cs = controller_state()
         if hasattr(self.rig, "bind"):
             self.rig.bind(self.cp)
+        self.rig.open()
         self.realtime = realtime
         self.per_sample = per_sample
         self.block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
@@ -385,6 +386,7 @@ class Controller:
                 return
             if not self.running:
                 self.cp[L.C_GEN_RUN] = 0.0  # a stale Start never starts motion
+            self.rig.arm()  # RigError (sensor, pressure, E-stop) refuses before motion
             self.cp[L.C_VALVE_ON] = 1.0
             self._event("valve", "servovalve ON")
             return
@@ -515,8 +517,7 @@ class Controller:
             if self.opening is not None:  # never at rest: open regardless when leaving
                 self._open_configure()
         self.advance(0.1)
-        if not isinstance(self.rig, SimulatedRig):
-            self.rig.safe()
+        self.rig.safe()
 
     # ---- running --------------------------------------------------------------------------
     def add_listener(self, fn: Callable[[np.ndarray], None]) -> None:
@@ -555,6 +556,7 @@ class Controller:
         for fn in self._before:
             fn()
         self._apply_controller_faults()
+        self.rig.service()
         if self._heartbeat_alive:
             self.cp[L.C_HEARTBEAT] += 1.0
         n = self.block_ticks
