@@ -39,6 +39,11 @@ class ActuatorConfig:
     #: 206 mm and the 90 mm-amplitude sines of Table 4.2 fit (docs/model-notes.md).
     stroke_m: float = 0.206
     double_rod: bool = True
+    #: not in the model of ch. 1: stiffness and damping at the piston (§4.1 attributes
+    #: the rig's mean steady-state error of Table 4.1 to them); in parallel with the
+    #: load's K_l, C_l of eq. 1.14.  0 in the default twin; fitted by ``calibrate``.
+    piston_stiffness_n_m: float = 0.0
+    piston_damping_n_s_m: float = 0.0
 
 
 @dataclass
@@ -59,8 +64,10 @@ class HydraulicsConfig:
     supply_pressure_max_pa: float = 31.0e6
     return_pressure_pa: float = 0.0
     bulk_modulus_pa: float = 1.8e9
-    external_leakage_m5_n_s: float = 2.11e-11
-    internal_leakage_m5_n_s: float = 2.11e-11
+    #: measurements win (docs/model-notes.md §2a): A-I gives 2.11e-11 each; Tables
+    #: 2.6-2.8 (the loaded loop's damping) need 7x less.  ``--config thesis-a1`` keeps A-I.
+    external_leakage_m5_n_s: float = 3.0e-12
+    internal_leakage_m5_n_s: float = 3.0e-12
 
 
 @dataclass
@@ -74,6 +81,10 @@ class ServovalveConfig:
     #: not in thesis: Table 2.4 shows a complex pair of magnitude 70 Hz; 0.7 is the
     #: usual second-order fit of a two-stage valve's catalogue Bode plot (eq. 1.17).
     damping_ratio: float = 0.7
+    #: measured / Appendix A-I loop gain (docs/model-notes.md §7): multiplies the flow
+    #: gain K_SV = Qr / Isat of eq. 1.18.  It lumps the conditioner, amplifier and valve
+    #: gains the thesis does not report; Table 4.1 (Tr = 0.039 s at Kp = 1) needs 7.6.
+    flow_gain_scale: float = 5.53
 
 
 @dataclass
@@ -112,11 +123,11 @@ class ControllerConfig:
     """PID of eq. 2.2 and its execution rate."""
 
     rate_hz: float = 5000.0
-    #: default gains (restored on entering CONTROL).  Not the thesis's Kp values: with
-    #: the physical K_w and K_sa our Kp is ~7x the thesis's (docs/model-notes.md §7).
-    #: Kp 20 / Td 2 ms keeps every Table 2.3 row within 3 % at 0 kg before compensation;
-    #: the 450 kg preset (``--config 450kg``) uses Kp 6 / Td 50 ms.
-    kp: float = 20.0
+    #: default gains (restored on entering CONTROL), in the thesis's units (the measured
+    #: loop gain, servovalve.flow_gain_scale; docs/model-notes.md §7).  Kp 3.6 / Td 2 ms
+    #: keeps every Table 2.3 row within 1 % at 0 kg before compensation; the 450 kg
+    #: preset (``--config 450kg``) uses Kp 1.2 / Td 2 ms.
+    kp: float = 3.6
     ti_s: float = math.inf
     td_s: float = 0.002
     #: not in thesis: derivative filter, time constant Td/N (Astrom & Hagglund, N = 10).
@@ -342,6 +353,8 @@ class RigConfig:
         need(a.stroke_m <= 2.0, "actuator", "stroke_m", "<= 2.0 m")
         for name in ("mass_kg", "stiffness_n_m", "damping_n_s_m"):
             need(getattr(ld, name) >= 0, "load", name, ">= 0")
+        for name in ("piston_stiffness_n_m", "piston_damping_n_s_m"):
+            need(getattr(a, name) >= 0, "actuator", name, ">= 0")
         need(ld.mass_kg <= 1.0e5, "load", "mass_kg", "<= 100000 kg")
         need(h.supply_pressure_min_pa > 0, "hydraulics", "supply_pressure_min_pa", "> 0")
         need(
@@ -369,6 +382,7 @@ class RigConfig:
             need(getattr(sv, name) > 0, "servovalve", name, "> 0")
         need(sv.natural_frequency_hz > 0, "servovalve", "natural_frequency_hz", "> 0")
         need(0 < sv.damping_ratio <= 5, "servovalve", "damping_ratio", "(0, 5]")
+        need(0.01 <= sv.flow_gain_scale <= 100, "servovalve", "flow_gain_scale", "[0.01, 100]")
         need(
             t.output_max_v > t.output_min_v, "transducer", "output_max_v", "> output_min_v"
         )
@@ -528,7 +542,8 @@ def config_from_dict(data: dict[str, Any], source: str = "configuration") -> Rig
     return _from_mapping(data, source)
 
 
-PRESETS = {"default": None, "0kg": None, "450kg": "rig-450kg.toml"}
+PRESETS = {"default": None, "0kg": None, "450kg": "rig-450kg.toml",
+           "thesis-a1": "rig-thesis-a1.toml"}
 
 
 def preset_path(name: str) -> Path | None:
@@ -554,8 +569,8 @@ def decode_text(raw: bytes, path: str | Path, what: str) -> str:
 def load_config(path: str | Path | None) -> RigConfig:
     """Read and validate a TOML rig configuration.
 
-    ``None`` gives the defaults; a preset name (``default``, ``0kg``, ``450kg``) a
-    configuration shipped with the package.
+    ``None`` gives the defaults; a preset name (``default``, ``0kg``, ``450kg``,
+    ``thesis-a1``) a configuration shipped with the package.
     """
     if isinstance(path, str) and path in PRESETS:
         path = preset_path(path)

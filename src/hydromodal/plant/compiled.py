@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.plant.linear import coefficients
+from hydromodal.plant.linear import coefficients, load_damping, load_stiffness
 
 # ---- parameter layout ------------------------------------------------------------
 P_M = 0  # M° [kg]
@@ -76,8 +76,8 @@ def plant_params(cfg: RigConfig, model: str = "nonlinear") -> np.ndarray:
     k = coefficients(cfg)
     p = np.zeros(N_PLANT_PARAMS)
     p[P_M] = k.m_total
-    p[P_CL] = cfg.load.damping_n_s_m
-    p[P_KL] = cfg.load.stiffness_n_m
+    p[P_CL] = load_damping(cfg)
+    p[P_KL] = load_stiffness(cfg)
     p[P_AH1] = k.a_h1
     p[P_AH2] = k.a_h2
     p[P_B2V0] = k.beta2_v0

@@ -30,7 +30,7 @@ class Coefficients:
     c_2: float  #: C°_2 (eq. 1.13)
     c_h: float  #: C°_H = C°_1 + 3 Qr / (2 Ps0) (eq. 1.32)
     beta2_v0: float  #: 2 beta / V0
-    k_sv: float  #: K_SV = Qr / Isat (eq. 1.18)
+    k_sv: float  #: K_SV = Qr / Isat (eq. 1.18) x servovalve.flow_gain_scale
     omega_sv: float  #: rad/s
     delta_sv: float
 
@@ -52,10 +52,20 @@ def coefficients(cfg: RigConfig) -> Coefficients:
         c_2=c_2,
         c_h=c_1 + 3.0 * sv.rated_flow_m3_s / (2.0 * ps0),
         beta2_v0=2.0 * h.bulk_modulus_pa / a.chamber_volume_m3,
-        k_sv=cfg.ksv_m3_s_a,
+        k_sv=cfg.ksv_m3_s_a * sv.flow_gain_scale,  # measured loop gain (model-notes §7)
         omega_sv=TWO_PI * sv.natural_frequency_hz,
         delta_sv=sv.damping_ratio,
     )
+
+
+def load_stiffness(cfg: RigConfig) -> float:
+    """K_l of eq. 1.14 plus the piston's own stiffness (§4.1) [N/m]."""
+    return cfg.load.stiffness_n_m + cfg.actuator.piston_stiffness_n_m
+
+
+def load_damping(cfg: RigConfig) -> float:
+    """C_l of eq. 1.14 plus the piston's own damping (§4.1) [N s/m]."""
+    return cfg.load.damping_n_s_m + cfg.actuator.piston_damping_n_s_m
 
 
 def matrices(cfg: RigConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -68,7 +78,7 @@ def matrices(cfg: RigConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     pressure row and ``omega_sv**2 * I / Isat = omega_sv**2`` in the valve row.
     """
     k = coefficients(cfg)
-    cl, kl = cfg.load.damping_n_s_m, cfg.load.stiffness_n_m
+    cl, kl = load_damping(cfg), load_stiffness(cfg)
     m, w, d = k.m_total, k.omega_sv, k.delta_sv
     a = np.array(
         [
@@ -147,7 +157,7 @@ def delta_h(cfg: RigConfig) -> float:
     k = coefficients(cfg)
     beta = cfg.hydraulics.bulk_modulus_pa
     v0 = cfg.actuator.chamber_volume_m3
-    cl = cfg.load.damping_n_s_m
+    cl = load_damping(cfg)
     return k.c_h / k.a_h1 * math.sqrt(k.m_total * beta / (2.0 * v0)) + cl / (
         2.0 * k.a_h1
     ) * math.sqrt(v0 / (2.0 * beta * k.m_total))
