@@ -73,7 +73,8 @@ def test_g12_low_frequency_is_integrator_with_velocity_gain():
     w = 1e-3
     h = complex(np.squeeze(ct.frequency_response(g, [w]).complex))
     assert abs(h) * w == pytest.approx(linear.velocity_gain(cfg), rel=1e-4)
-    assert linear.velocity_gain(cfg) == pytest.approx(0.018 / 5.9e-4)
+    assert linear.velocity_gain(cfg) == pytest.approx(
+        0.018 / 5.9e-4 * cfg.servovalve.flow_gain_scale)  # measured loop gain (issue 13)
 
 
 def test_g11_zero_for_symmetric_actuator_nonzero_otherwise():

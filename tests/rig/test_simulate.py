@@ -5,16 +5,24 @@ import pytest
 
 from hydromodal.analysis.harmonics import harmonic_errors
 from hydromodal.analysis.step import step_metrics
-from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.simulate import FIELDS, simulate, simulate_solve_ivp, with_gains
 
 
+def _A1():
+    """Appendix A-I as printed (``--config thesis-a1``): these tests check the simulator
+    itself and their gains are in the physical units of eq. 2.10/2.11 (issue 13)."""
+    from hydromodal.config import load_config
+
+    return load_config("thesis-a1")
+
+
+
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 @pytest.mark.parametrize("mass", [0.0, 450.0])
 def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
-    cfg = with_gains(RigConfig().with_load_mass(mass), kp=8.0, td=0.0)
+    cfg = with_gains(_A1().with_load_mass(mass), kp=8.0, td=0.0)
     sig = Signal("step", 0.010)
     res = simulate(cfg, sig, 0.15, model)
     ref = simulate_solve_ivp(cfg, sig, 0.15, model)  # DOP853, rtol 1e-12
@@ -25,7 +33,7 @@ def test_simulator_within_one_micrometre_of_solve_ivp(model, mass):
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_table_4_1_shape_p_only(model):
     """P-only: rise time independent of amplitude, Sr proportional, OS < 1 %, ess = 0."""
-    cfg = with_gains(RigConfig(), kp=1.0, td=0.0)
+    cfg = with_gains(_A1(), kp=1.0, td=0.0)
     metrics = []
     for a_mm in (5, 10, 20, 50):
         res = simulate(cfg, Signal("step", a_mm * 1e-3), 2.5, model)
@@ -59,7 +67,7 @@ def _discrete_closed_loop(cfg):
 def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
     import control as ct
 
-    cfg = with_gains(RigConfig().with_load_mass(mass), kp=kp, td=0.0)
+    cfg = with_gains(_A1().with_load_mass(mass), kp=kp, td=0.0)
     res = simulate(cfg, Signal("step", 0.005), 1.0, "linear")
     _, y = ct.step_response(_discrete_closed_loop(cfg) * 0.005, res.time)
     assert np.max(np.abs(y - res.position)) < 1e-4 * 0.005
@@ -68,7 +76,7 @@ def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
 def test_sine_gain_and_phase_match_closed_loop_frequency_response():
     import control as ct
 
-    cfg = with_gains(RigConfig().with_load_mass(450.0), kp=4.0, td=0.0)
+    cfg = with_gains(_A1().with_load_mass(450.0), kp=4.0, td=0.0)
     res = simulate(cfg, Signal("sine", 0.01, 2.0), 8.0, "linear")
     half = slice(res.time.size // 2, None)
     e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 2.0)
@@ -83,7 +91,7 @@ def test_sine_gain_and_phase_match_closed_loop_frequency_response():
 def test_linear_and_nonlinear_close_when_load_pressure_is_small():
     """At 0 kg the two flow laws differ only by the linearised slope 3 Qr / (2 Ps0) on a
     small Pl; the responses agree within 2 % of the amplitude."""
-    cfg = with_gains(RigConfig(), kp=4.0, td=0.0)
+    cfg = with_gains(_A1(), kp=4.0, td=0.0)
     a = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "linear")
     b = simulate(cfg, Signal("sine", 0.005, 2.0), 2.0, "nonlinear")
     assert np.max(np.abs(a.position - b.position)) < 0.02 * 0.005
@@ -91,7 +99,7 @@ def test_linear_and_nonlinear_close_when_load_pressure_is_small():
 
 
 def test_result_series_and_csv(tmp_path):
-    res = simulate(RigConfig(), Signal("step", 0.001), 0.05)
+    res = simulate(_A1(), Signal("step", 0.001), 0.05)
     assert res.data.shape == (len(FIELDS), 250)
     assert res.time[1] - res.time[0] == pytest.approx(2e-4)
     np.testing.assert_allclose(res.error, res.reference - res.feedback)
@@ -105,8 +113,8 @@ def test_result_series_and_csv(tmp_path):
 
 def test_bad_arguments_refused():
     with pytest.raises(InputError):
-        simulate(RigConfig(), Signal("step", 0.001), -1.0)
+        simulate(_A1(), Signal("step", 0.001), -1.0)
     with pytest.raises(InputError):
-        simulate(RigConfig(), Signal("step", 0.001), 1.0, "quadratic")
+        simulate(_A1(), Signal("step", 0.001), 1.0, "quadratic")
     with pytest.raises(InputError):
-        simulate(RigConfig(), Signal("step", 0.5), 1.0)
+        simulate(_A1(), Signal("step", 0.5), 1.0)

@@ -68,10 +68,10 @@ def test_gain_change_while_moving_is_bumpless():
     ctl.start_signal()
     ctl.advance(2.0)
     blocks.clear()
-    ctl.set_gains(40.0, math.inf, 0.002)
+    ctl.set_gains(2.0 * ctl.cfg.controller.kp, math.inf, 0.002)
     ctl.advance(0.5)
     u = np.concatenate(blocks, axis=1)[F["command"]]
-    # a jump of Kp 20 -> 40 on a ~mm error would step the command by volts; it is smooth
+    # a jump of Kp x2 (3.6 -> 7.2, thesis units) on a ~mm error would step the command by volts; it is smooth
     assert np.max(np.abs(np.diff(u))) < 0.05
 
 

@@ -118,7 +118,9 @@ def test_following_error_trip():
 
 
 def test_valve_saturation_trip():
-    cfg = RigConfig()
+    from hydromodal.config import load_config
+
+    cfg = load_config("thesis-a1")  # the gains of this scenario are in A-I's units
     cfg.safety.following_error_abs_m = 0.09  # let the saturation check act first
     blocks = []
     ctl = Controller(cfg, on_block=blocks.append)

@@ -566,6 +566,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_ema.add_parser(sub, _number)
 
+    from hydromodal.cli import calibrate as cli_calibrate  # issue 13
+
+    cli_calibrate.add_parser(sub)
+
     w = sub.add_parser("warmup", help="compile the loop once (fills the cache; make does it)")
     w.add_argument("--json", action="store_true")
     w.set_defaults(func=cmd_warmup)

@@ -1,0 +1,376 @@
+"""Calibration of the twin from recordings: the uncertain plant parameters fitted so that
+the twin, driven by the recorded reference, reproduces the recorded response.
+
+Every record (a ``free step`` or ``free sine`` run, from the rig or from the twin) is
+reduced to the generator signal that produced it: the reference is at rest up to the start
+of motion, then a step (constant) or a sine (faded in by the generator).  The twin
+(:func:`hydromodal.rig.simulate.simulate`, non-linear model eq. 1.52-1.56) runs the same
+signal with the recording's own controller, conditioner and load, and the residual is the
+difference of the filtered LVDT feedback, normalised by the record's amplitude.
+
+The fit is :func:`scipy.optimize.least_squares` (trust region, bounds) on the logarithm of
+every positive parameter and on a scaled value of the parameters that may be zero (piston
+stiffness and damping).  Confidence intervals come from the Jacobian at the optimum:
+``cov = s² (JᵀJ)⁻¹`` with ``s²`` the residual variance (95 %: 1.96 σ).  A parameter is
+*not identified* when the records barely move the response (its scaled Jacobian column is
+below 1e-6 of the largest singular value) or when it is almost perfectly correlated with
+another one (|ρ| > 0.999, e.g. internal and external leakage, which enter the double-rod
+model only through C°_1 = C_il + C_el / 2, eq. 1.13); such parameters are reported and
+kept at their start value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import optimize
+
+from hydromodal.config import RigConfig
+from hydromodal.config.rig import config_from_dict
+from hydromodal.control.params import Signal
+from hydromodal.errors import ConfigError, InputError
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A fittable configuration field: dotted name, and how it is parametrised."""
+
+    name: str  #: ``section.field`` of :class:`RigConfig`
+    log: bool  #: fitted as log(value) (positive parameters)
+    scale: float = 1.0  #: for linear parameters: value = x * scale, bound x >= 0
+    what: str = ""
+
+
+#: The uncertain parameters (issue 13): loop gain, leakages, piston stiffness and damping
+#: (§4.1), servovalve natural frequency and damping (eq. 1.17).
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
+    Parameter("servovalve.flow_gain_scale", True, what="loop gain / A-I (K_SV scale)"),
+    Parameter("hydraulics.internal_leakage_m5_n_s", True, what="C_il, eq. 1.13"),
+    Parameter("hydraulics.external_leakage_m5_n_s", True, what="C_el, eq. 1.13"),
+    Parameter("actuator.piston_stiffness_n_m", False, 1.0e5, "piston stiffness (§4.1)"),
+    Parameter("actuator.piston_damping_n_s_m", False, 1.0e3, "piston damping (§4.1)"),
+    Parameter("servovalve.natural_frequency_hz", True, what="omega_sv, eq. 1.17"),
+    Parameter("servovalve.damping_ratio", True, what="delta_sv, eq. 1.17"),
+)}
+
+DEFAULT_FIT = tuple(PARAMETERS)
+#: sections the experiment fixes (taken from the recording, not from the start)
+EXPERIMENT_SECTIONS = ("controller", "transducer", "amplifier", "daq", "generator", "load")
+REST_TOL_M = 1e-7
+SHIFT_SEARCH = 20  #: ticks searched to align the replayed reference
+
+
+@dataclass
+class Record:
+    """One recording: the reference the twin replays and the response to match."""
+
+    path: str
+    config: RigConfig  #: the recording's configuration (experiment sections used)
+    reference: np.ndarray  #: recorded reference from one sample before motion [m]
+    feedback: np.ndarray  #: recorded (filtered LVDT) feedback, same samples [m]
+    offset_m: float  #: reference at rest before the motion [m]
+    amplitude_m: float  #: largest excursion of the reference from the offset [m]
+
+
+def get_value(cfg: RigConfig, name: str) -> float:
+    """Value of a dotted configuration field."""
+    sec, key = name.split(".", 1)
+    return float(getattr(getattr(cfg, sec), key))
+
+
+def with_values(cfg: RigConfig, values: dict[str, float]) -> RigConfig:
+    """Copy of ``cfg`` with the dotted fields replaced (validated)."""
+    secs: dict[str, dict[str, float]] = {}
+    for name, v in values.items():
+        sec, key = name.split(".", 1)
+        secs.setdefault(sec, {})[key] = v
+    new = dataclasses.replace(cfg, **{s: dataclasses.replace(getattr(cfg, s), **kv)
+                                      for s, kv in secs.items()})
+    new.validate("calibration")
+    return new
+
+
+def check_fit_names(names: list[str]) -> list[str]:
+    """The ``--fit`` names, checked against :data:`PARAMETERS` (one-line error)."""
+    for n in names:
+        if n not in PARAMETERS:
+            raise InputError(f"--fit {n!r} is not a fittable parameter (known: "
+                             f"{', '.join(PARAMETERS)})")
+    return list(dict.fromkeys(names))
+
+
+def load_record(path: str | Path) -> Record:
+    """Read a recording: its configuration, reference and feedback from the start of motion.
+
+    Any problem (not a recording, no configuration, a reference that never moves,
+    non-finite samples) is a one-line :class:`InputError` naming the file.
+    """
+    import tomllib
+
+    from hydromodal.runtime.recorder import read_run
+
+    p = Path(path)
+    run = read_run(p, channels=["time", "reference", "feedback"])
+    attrs, data = run["attrs"], run["data"]
+    try:
+        rec_cfg = config_from_dict(tomllib.loads(str(attrs["config"])), f"{p} (config)")
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"{p}: recording has no readable configuration ({exc})") from None
+    except ConfigError as exc:
+        raise InputError(str(exc)) from None
+    ref, fb = data.get("reference"), data.get("feedback")
+    if ref is None or fb is None or ref.size < 100:
+        raise InputError(f"{p}: recording needs reference and feedback channels with "
+                         ">= 100 samples")
+    if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(fb))):
+        raise InputError(f"{p}: recording holds non-finite samples")
+    moving = np.nonzero(np.abs(ref - ref[0]) > REST_TOL_M)[0]
+    if moving.size == 0:
+        raise InputError(f"{p}: the reference never moves: nothing to calibrate on")
+    start = max(int(moving[0]) - 1, 0)
+    r0 = float(ref[0])
+    amp = float(np.max(np.abs(ref[start:] - r0)))
+    return Record(str(p), rec_cfg, ref[start:].copy(), fb[start:].copy(), r0, amp)
+
+
+def experiment_config(start: RigConfig, rec: Record) -> RigConfig:
+    """The start's plant with the recording's experiment (controller, conditioner, load)."""
+    new = dataclasses.replace(start, **{s: getattr(rec.config, s) for s in
+                                        EXPERIMENT_SECTIONS})
+    new.validate("calibration")
+    return new
+
+
+def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """Run the recorded reference through the twin; returns (reference, feedback) [m].
+
+    The reference is played as the generator's periodic ``wave`` (one period = a rest
+    of ``fade_cycles`` seconds, during which the generator's fade-in acts on zeros, then
+    the record) on the runtime controller, after the loop has closed at the offset.
+    """
+    from hydromodal.rig.base import R_FB, R_REF
+    from hydromodal.runtime.controller import Controller
+
+    rate = cfg.controller.rate_hz
+    pad = int(math.ceil((cfg.generator.fade_cycles + 0.05) * rate))
+    dev = rec.reference - rec.offset_m
+    w = np.concatenate([np.zeros(pad), dev / rec.amplitude_m])
+    n = w.size
+    ctl = Controller(cfg, model=model)
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(max(0.3, 2 * cfg.simulated_rig.manifold_delay_s))
+    if rec.offset_m:
+        ctl.set_signal(Signal("hold", offset_m=rec.offset_m))
+        ctl.advance(abs(rec.offset_m) / cfg.generator.offset_rate_m_s + 0.2)
+    ctl.set_signal(Signal("wave", rec.amplitude_m, rate / n, offset_m=rec.offset_m,
+                          waveform=w))
+    ctl.start_signal()
+    ctl.start_capture()
+    ctl.advance((n + 2 * SHIFT_SEARCH) / rate)
+    data = ctl.stop_capture()
+    ref, fb = data[R_REF], data[R_FB]
+    # the wave starts within a few ticks of start_signal: align on the played reference
+    m = dev.size
+    best, k_best = math.inf, pad
+    for k in range(max(pad - SHIFT_SEARCH, 0), pad + SHIFT_SEARCH + 1):
+        if k + m > ref.size:
+            break
+        e = float(np.max(np.abs(ref[k:k + m] - rec.reference)))
+        if e < best:
+            best, k_best = e, k
+    return ref[k_best:k_best + m], fb[k_best:k_best + m]
+
+
+def residuals_for(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> np.ndarray:
+    """Twin minus record, filtered feedback, per unit of the record's amplitude."""
+    _, fb = replay(experiment_config(cfg, rec), rec, model)
+    n = min(fb.size, rec.feedback.size)
+    r = (fb[:n] - rec.feedback[:n]) / rec.amplitude_m
+    r = np.where(np.isfinite(r), r, 10.0)
+    if n < rec.feedback.size:
+        r = np.concatenate([r, np.full(rec.feedback.size - n, 10.0)])
+    return r
+
+
+@dataclass
+class CalibrationResult:
+    """Fitted values, their 95 % intervals and what the records could not identify."""
+
+    parameters: dict[str, dict]
+    residual_pct: float
+    start_residual_pct: float
+    not_identified: list[str]
+    config: RigConfig
+    records: list[str]
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        """JSON-ready summary (dotted config names, SI units)."""
+        return {"parameters": self.parameters, "residual_pct": self.residual_pct,
+                "start_residual_pct": self.start_residual_pct,
+                "not_identified": self.not_identified, "records": self.records,
+                "notes": self.notes}
+
+
+def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = None,
+              model: str = "nonlinear", max_nfev: int = 30) -> CalibrationResult:
+    """Fit the ``fit`` parameters of ``start`` to the records (least squares).
+
+    Parameters
+    ----------
+    records
+        From :func:`load_record`.
+    start
+        Starting configuration (its plant parameters are the initial guess).
+    fit
+        Dotted names from :data:`PARAMETERS` (default: all of them).
+    """
+    names = check_fit_names(list(fit) if fit else list(DEFAULT_FIT))
+    specs = [PARAMETERS[n] for n in names]
+    v0 = np.array([get_value(start, n) for n in names])
+
+    def to_values(x: np.ndarray) -> dict[str, float]:
+        out = {}
+        for s, xi, v in zip(specs, x, v0, strict=True):
+            out[s.name] = float(v * math.exp(xi)) if s.log else float(max(xi, 0.0) * s.scale)
+        return out
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        try:
+            cfg = with_values(start, to_values(x))
+        except ConfigError:
+            return np.full(sum(r.feedback.size for r in records), 10.0)
+        return np.concatenate([residuals_for(cfg, r, model) for r in records])
+
+    for s, v in zip(specs, v0, strict=True):
+        if s.log and not v > 0:
+            raise InputError(f"--config: {s.name} = {v!r} must be > 0 to be fitted")
+    x0 = np.array([0.0 if s.log else v / s.scale for s, v in zip(specs, v0, strict=True)])
+    lo = np.array([-5.0 if s.log else 0.0 for s in specs])
+    hi = np.array([5.0 if s.log else 1e3 for s in specs])
+    def jacobian(x: np.ndarray, *_: object) -> np.ndarray:
+        """Forward differences, 1 % of a log parameter or 0.01 scale units."""
+        f0 = fun(x)
+        cols = []
+        for i in range(x.size):
+            h = 1e-2 if x[i] + 1e-2 <= hi[i] else -1e-2
+            xx = x.copy()
+            xx[i] += h
+            cols.append((fun(xx) - f0) / h)
+        return np.column_stack(cols)
+
+    r0 = fun(x0)
+    sol = optimize.least_squares(fun, x0, jac=jacobian, bounds=(lo, hi), x_scale=1.0,
+                                 max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+    x, jac, res = sol.x, sol.jac, sol.fun
+    m, n = jac.shape
+    dof = max(m - n, 1)
+    s2 = float(res @ res) / dof
+    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv[0] * 1e-6 if sv.size and sv[0] > 0 else 0.0
+    inv_sv2 = np.zeros_like(sv)
+    inv_sv2[sv > tol] = 1.0 / sv[sv > tol] ** 2
+    cov = (vt.T * inv_sv2) @ vt * s2
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    colnorm = np.linalg.norm(jac, axis=0)
+    not_id = []
+    for i, s in enumerate(specs):
+        weak = colnorm[i] <= 1e-6 * max(float(sv[0]) if sv.size else 0.0, 1e-300)
+        tied = [specs[j].name for j in range(n) if j != i and np.isfinite(corr[i, j])
+                and abs(corr[i, j]) > 0.999]
+        rel_unbounded = s.log and sd[i] > 1.0  # more than a factor e at 1 sigma
+        if weak or tied or rel_unbounded:
+            not_id.append(s.name)
+    # the unidentified parameters stay at their start values
+    x_final = x.copy()
+    for i, s in enumerate(specs):
+        if s.name in not_id:
+            x_final[i] = x0[i]
+    if not_id and len(not_id) < n:
+        keep = [i for i, s in enumerate(specs) if s.name not in not_id]
+
+        def fun_sub(xs: np.ndarray) -> np.ndarray:
+            xx = x_final.copy()
+            xx[keep] = xs
+            return fun(xx)
+
+        def jac_sub(xs: np.ndarray) -> np.ndarray:
+            xx = x_final.copy()
+            xx[keep] = xs
+            return jacobian(xx)[:, keep]
+
+        sol2 = optimize.least_squares(fun_sub, x[keep], jac=jac_sub,
+                                      bounds=(lo[keep], hi[keep]), max_nfev=max_nfev, xtol=1e-10,
+                                      ftol=1e-12, gtol=1e-12)
+        x_final[keep] = sol2.x
+        j2, res = sol2.jac, sol2.fun
+        s2 = float(res @ res) / max(m - len(keep), 1)
+        cov2 = np.linalg.pinv(j2.T @ j2) * s2
+        sd = np.zeros(n)
+        sd[keep] = np.sqrt(np.maximum(np.diag(cov2), 0.0))
+    values = to_values(x_final)
+    params = {}
+    for i, s in enumerate(specs):
+        v = values[s.name]
+        ident = s.name not in not_id
+        if s.log:
+            e = math.exp(min(1.96 * float(sd[i]), 700.0))
+            lo95, hi95 = v / e, v * e
+        else:
+            lo95, hi95 = max(v - 1.96 * sd[i] * s.scale, 0.0), v + 1.96 * sd[i] * s.scale
+        params[s.name] = {"value": v, "start": float(v0[i]),
+                          "ci95": [lo95, hi95] if ident else None,
+                          "identified": ident, "what": s.what}
+    rms = float(np.sqrt(np.mean(res ** 2))) * 100.0
+    rms0 = float(np.sqrt(np.mean(r0 ** 2))) * 100.0
+    notes = []
+    if "hydraulics.internal_leakage_m5_n_s" in names and \
+            "hydraulics.external_leakage_m5_n_s" in names and start.actuator.double_rod:
+        notes.append("double-rod cylinder: the leakages enter only as C°_1 = C_il + C_el/2 "
+                     "(eq. 1.13); fit one of them")
+    return CalibrationResult(params, rms, rms0, not_id, with_values(start, values),
+                             [r.path for r in records], notes)
+
+
+def calibrated_toml(result: CalibrationResult, start: RigConfig) -> str:
+    """Rig TOML (``--config`` reads it): the start configuration with the fitted values."""
+    head = ("# hydromodal rig configuration calibrated from "
+            + ", ".join(Path(r).name for r in result.records)
+            + f"\n# residual {result.residual_pct:.4g} % of the amplitude (rms)\n")
+    cfg = with_values(start, {k: v["value"] for k, v in result.parameters.items()})
+    return head + cfg.to_toml()
+
+
+def report_text(result: CalibrationResult) -> str:
+    """Human-readable table of the fit."""
+    lines = [f"calibration on {len(result.records)} record(s): residual "
+             f"{result.residual_pct:.4g} % rms of the amplitude (start "
+             f"{result.start_residual_pct:.4g} %)",
+             f"{'parameter':<36} {'start':>11} {'fitted':>11}  95 % interval"]
+    for name, p in result.parameters.items():
+        ci = ("not identified (kept)" if p["ci95"] is None
+              else f"[{p['ci95'][0]:.4g}, {p['ci95'][1]:.4g}]")
+        lines.append(f"{name:<36} {p['start']:>11.4g} {p['value']:>11.4g}  {ci}")
+    if result.not_identified:
+        lines.append("not identified by these records: " + ", ".join(result.not_identified))
+    lines += [f"note: {n}" for n in result.notes]
+    return "\n".join(lines)
+
+
+def dumps(result: CalibrationResult) -> str:
+    """JSON text of :meth:`CalibrationResult.to_json`."""
+    return json.dumps(result.to_json(), indent=2)
+
+
+__all__ = ["PARAMETERS", "DEFAULT_FIT", "Record", "load_record", "calibrate",
+           "calibrated_toml", "report_text", "with_values", "get_value", "check_fit_names",
+           "CalibrationResult"]

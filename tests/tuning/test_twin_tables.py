@@ -1,0 +1,78 @@
+"""The default twin against the thesis's measured and simulated tables (issue 13)."""
+
+from __future__ import annotations
+
+import pytest
+from scipy import optimize
+
+from hydromodal.analysis.envelope import SQRT3, sp
+from hydromodal.config import RigConfig, load_config
+from hydromodal.tuning.procedure import Evaluator, table_2_3_conditions
+
+#: Table 2.7 (0 kg, K_spc) and Table 2.8 (450 kg, K_sine), 2-8 Hz rows, thesis's Kp units
+TABLE_2_7_KSPC = [1.046, 1.303, 1.558, 1.81, 2.055, 2.307, 2.54, 2.78, 3.08, 3.28, 3.39,
+                  3.57, 3.96]
+TABLE_2_8_KSINE = [0.932, 0.933, 0.933, 0.936, 0.942, 0.949, 0.96, 0.972, 0.986, 1.0, 1.015,
+                   1.031, 1.048]
+ROWS = table_2_3_conditions()[:13]  # 2.0 ... 8.0 Hz
+
+
+def _p_only(mass: float) -> RigConfig:
+    cfg = RigConfig().with_load_mass(mass)
+    cfg.controller.td_s = 0.0
+    return cfg
+
+
+@pytest.mark.parametrize("amplitude_mm", [5, 10, 20, 50])
+def test_table_4_1_rise_time_at_the_thesis_kp_1(amplitude_mm):
+    """Table 4.1: Tr = 0.039 s at Kp = 1 (0 kg, P only), overshoot < 2 %."""
+    m, _ = Evaluator(_p_only(0.0), "nonlinear", 1.0, amplitude_mm * 1e-3).step(1.0)
+    assert m.rise_time_s == pytest.approx(0.039, rel=0.10)
+    assert m.overshoot_pct < 2.0
+
+
+def test_table_4_1_response_speed_matches_the_simulated_rows():
+    """Table 4.1's non-linear simulated Sr (102.36 ... 1041.83 mm/s) within 2 %."""
+    thesis = {5: 102.36, 10: 205.14, 20: 412.14, 50: 1041.83}
+    for a_mm, sr in thesis.items():
+        m, _ = Evaluator(_p_only(0.0), "nonlinear", 1.0, a_mm * 1e-3).step(1.0)
+        assert m.response_speed_m_s * 1e3 == pytest.approx(sr, rel=0.02)
+
+
+@pytest.mark.parametrize("i", range(len(ROWS)))
+def test_table_2_8_k_sine_450kg_within_10_percent(i):
+    """Table 2.8: the P gain with zero main-harmonic error at 450 kg, row by row."""
+    f, a = ROWS[i]
+    ev = Evaluator(_p_only(450.0), "nonlinear", f, a)
+    k = optimize.brentq(lambda kp: ev.sine(kp)[0].main_harmonic_error_pct, 0.5, 2.0,
+                        xtol=1e-4)
+    assert k == pytest.approx(TABLE_2_8_KSINE[i], rel=0.10)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_table_2_7_k_spc_0kg_low_rows(i):
+    """Table 2.7: K_spc (Sr = sqrt(3) Sp) at 0 kg within 10 % for 2.0 and 2.5 Hz.
+
+    Above 2.5 Hz the thesis's K_spc grows in proportion to the frequency (a first-order
+    loop up to ~35 Hz of crossover); the twin's 100 Hz LVDT filter and 70 Hz valve make
+    its high-gain steps faster, so its K_spc falls short (-13 % at 3 Hz, -38 % at 8 Hz):
+    docs/model-notes.md §2a.
+    """
+    f, a = ROWS[i]
+    ev = Evaluator(_p_only(0.0), "nonlinear", f, a)
+    target = SQRT3 * sp(f, a)
+    k = optimize.brentq(lambda kp: ev.step(kp)[0].response_speed_m_s - target, 0.5, 2.5,
+                        xtol=1e-4)
+    assert k == pytest.approx(TABLE_2_7_KSPC[i], rel=0.10)
+
+
+def test_thesis_a1_preset_keeps_appendix_a1():
+    """The literal Appendix A-I set stays available as ``--config thesis-a1``."""
+    cfg = load_config("thesis-a1")
+    assert cfg.servovalve.flow_gain_scale == 1.0
+    assert cfg.hydraulics.internal_leakage_m5_n_s == 2.11e-11
+    assert cfg.hydraulics.external_leakage_m5_n_s == 2.11e-11
+    a1 = load_config("thesis-a1")
+    a1.controller.td_s = 0.0
+    m, _ = Evaluator(a1, "nonlinear", 1.0, 0.01).step(1.0)
+    assert m.rise_time_s == pytest.approx(0.28, rel=0.05)  # model-notes §7
