@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from hydromodal.cli.main import main
@@ -61,3 +62,49 @@ def test_malformed_recording_is_a_one_line_error(tmp_path, capsys):
     assert main(["calibrate", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.h5" in err[0]
+
+
+@pytest.mark.slow
+def test_calibrate_recovers_leakage_stiffness_and_loop_gain_issue_13(tmp_path, capsys):
+    """Issue 13: a twin with leakage x0.3, piston stiffness 3e5 N/m and loop gain x1.3;
+    from two steps and a sine ``calibrate`` recovers each within 5 % (inside its 95 %
+    interval; 1 mV of LVDT noise on the records) starting from the default twin, and the
+    calibrated twin reproduces the
+    records' step metrics within 2 %."""
+    d = RigConfig()
+    true = {"servovalve.flow_gain_scale": 1.3 * d.servovalve.flow_gain_scale,
+            "hydraulics.internal_leakage_m5_n_s": 0.3 * d.hydraulics.internal_leakage_m5_n_s,
+            "hydraulics.external_leakage_m5_n_s": 0.3 * d.hydraulics.external_leakage_m5_n_s,
+            "actuator.piston_stiffness_n_m": 3.0e5}
+    toml = "\n".join(f"{k} = {v!r}" for k, v in true.items()) + \
+        "\ncontroller.kp = 1.0\ncontroller.td_s = 0.0\n" \
+        "simulated_rig.lvdt_noise_v = 0.001\n"  # 21 um rms: the intervals mean something
+    runs = [_record(tmp_path, "s5", toml, "step", "--amplitude", "5", "--duration", "0.8"),
+            _record(tmp_path, "s20", toml, "step", "--amplitude", "20", "--duration", "0.8"),
+            _record(tmp_path, "sn", toml, "sine", "--frequency", "4", "--amplitude", "5",
+                    "--duration", "1.5")]
+    capsys.readouterr()
+    out = tmp_path / "rig.toml"
+    assert main(["calibrate", *map(str, runs), "--fit", *true, "--out", str(out),
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for name, v in true.items():
+        p = res["parameters"][name]
+        assert p["value"] == pytest.approx(v, rel=0.05), name
+        assert p["ci95"][0] <= v * (1 + 1e-6) and v * (1 - 1e-6) <= p["ci95"][1], name
+    assert res["residual_pct"] < 1.0  # the noise: 21 um on 5-20 mm
+    # the calibrated twin's step metrics = those of the record's twin (noise removed)
+    from hydromodal.analysis.step import step_metrics
+    from hydromodal.config import load_config
+
+    cal_cfg = load_config(out)
+    for run in runs[:2]:
+        rec = cal.load_record(run)
+        t = np.arange(rec.reference.size) / cal_cfg.controller.rate_hz
+        m = [step_metrics(t, cal.replay(cal.experiment_config(c, rec), rec)[1] - rec.offset_m,
+                          rec.amplitude_m)
+             for c in (cal_cfg, cal.with_values(RigConfig(), true))]
+        assert m[0].rise_time_s == pytest.approx(m[1].rise_time_s, rel=0.02)
+        assert m[0].final_value_m == pytest.approx(m[1].final_value_m, rel=0.02)
+        assert m[0].steady_state_error_pct == pytest.approx(m[1].steady_state_error_pct,
+                                                            rel=0.02)

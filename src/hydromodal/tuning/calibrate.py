@@ -6,11 +6,12 @@ reduced to the generator signal that produced it: the reference is at rest up to
 of motion, then a step (constant) or a sine (faded in by the generator).  The twin
 (:func:`hydromodal.rig.simulate.simulate`, non-linear model eq. 1.52-1.56) runs the same
 signal with the recording's own controller, conditioner and load, and the residual is the
-difference of the filtered LVDT feedback, normalised by the record's amplitude.
+difference of the raw LVDT position (the filtered feedback if the raw channel is absent),
+normalised by the record's amplitude.
 
-The fit is :func:`scipy.optimize.least_squares` (trust region, bounds) on the logarithm of
-every positive parameter and on a scaled value of the parameters that may be zero (piston
-stiffness and damping).  Confidence intervals come from the Jacobian at the optimum:
+The fit is :func:`scipy.optimize.least_squares` (trust region) on the logarithm of every
+parameter (a parameter that may be zero, piston stiffness or damping, starts at 1 % of its
+typical size).  Confidence intervals come from the Jacobian at the optimum:
 ``cov = s² (JᵀJ)⁻¹`` with ``s²`` the residual variance (95 %: 1.96 σ).  A parameter is
 *not identified* when the records barely move the response (its scaled Jacobian column is
 below 1e-6 of the largest singular value) or when it is almost perfectly correlated with
@@ -41,8 +42,8 @@ class Parameter:
     """A fittable configuration field: dotted name, and how it is parametrised."""
 
     name: str  #: ``section.field`` of :class:`RigConfig`
-    log: bool  #: fitted as log(value) (positive parameters)
-    scale: float = 1.0  #: for linear parameters: value = x * scale, bound x >= 0
+    log: bool  #: strictly positive in the configuration (False: may be 0)
+    scale: float = 1.0  #: typical size of a parameter that may be 0 (its fit starts at 1 %)
     what: str = ""
 
 
@@ -59,6 +60,7 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
 )}
 
 DEFAULT_FIT = tuple(PARAMETERS)
+INTERNAL, EXTERNAL = "hydraulics.internal_leakage_m5_n_s", "hydraulics.external_leakage_m5_n_s"
 #: sections the experiment fixes (taken from the recording, not from the start)
 EXPERIMENT_SECTIONS = ("controller", "transducer", "amplifier", "daq", "generator", "load")
 REST_TOL_M = 1e-7
@@ -72,9 +74,10 @@ class Record:
     path: str
     config: RigConfig  #: the recording's configuration (experiment sections used)
     reference: np.ndarray  #: recorded reference from one sample before motion [m]
-    feedback: np.ndarray  #: recorded (filtered LVDT) feedback, same samples [m]
+    feedback: np.ndarray  #: recorded raw LVDT position (else the filtered feedback) [m]
     offset_m: float  #: reference at rest before the motion [m]
     amplitude_m: float  #: largest excursion of the reference from the offset [m]
+    raw: bool = True  #: ``feedback`` is the raw LVDT channel
 
 
 def get_value(cfg: RigConfig, name: str) -> float:
@@ -115,7 +118,9 @@ def load_record(path: str | Path) -> Record:
     from hydromodal.runtime.recorder import read_run
 
     p = Path(path)
-    run = read_run(p, channels=["time", "reference", "feedback"])
+    head = read_run(p, samples=slice(0, 0))
+    has_raw = "feedback_raw" in head["storage"]
+    run = read_run(p, channels=["time", "reference", "feedback_raw" if has_raw else "feedback"])
     attrs, data = run["attrs"], run["data"]
     try:
         rec_cfg = config_from_dict(tomllib.loads(str(attrs["config"])), f"{p} (config)")
@@ -123,7 +128,7 @@ def load_record(path: str | Path) -> Record:
         raise InputError(f"{p}: recording has no readable configuration ({exc})") from None
     except ConfigError as exc:
         raise InputError(str(exc)) from None
-    ref, fb = data.get("reference"), data.get("feedback")
+    ref, fb = data.get("reference"), data.get("feedback_raw" if has_raw else "feedback")
     if ref is None or fb is None or ref.size < 100:
         raise InputError(f"{p}: recording needs reference and feedback channels with "
                          ">= 100 samples")
@@ -135,7 +140,7 @@ def load_record(path: str | Path) -> Record:
     start = max(int(moving[0]) - 1, 0)
     r0 = float(ref[0])
     amp = float(np.max(np.abs(ref[start:] - r0)))
-    return Record(str(p), rec_cfg, ref[start:].copy(), fb[start:].copy(), r0, amp)
+    return Record(str(p), rec_cfg, ref[start:].copy(), fb[start:].copy(), r0, amp, has_raw)
 
 
 def experiment_config(start: RigConfig, rec: Record) -> RigConfig:
@@ -154,7 +159,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     of ``fade_cycles`` seconds, during which the generator's fade-in acts on zeros, then
     the record) on the runtime controller, after the loop has closed at the offset.
     """
-    from hydromodal.rig.base import R_FB, R_REF
+    from hydromodal.rig.base import R_FB, R_RAW, R_REF
     from hydromodal.runtime.controller import Controller
 
     rate = cfg.controller.rate_hz
@@ -175,7 +180,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     ctl.start_capture()
     ctl.advance((n + 2 * SHIFT_SEARCH) / rate)
     data = ctl.stop_capture()
-    ref, fb = data[R_REF], data[R_FB]
+    ref, fb = data[R_REF], data[R_RAW if rec.raw else R_FB]
     # the wave starts within a few ticks of start_signal: align on the played reference
     m = dev.size
     best, k_best = math.inf, pad
@@ -189,7 +194,8 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
 
 
 def residuals_for(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> np.ndarray:
-    """Twin minus record, filtered feedback, per unit of the record's amplitude."""
+    """Twin minus record, raw LVDT position (white noise on a rig, so the intervals hold),
+    per unit of the record's amplitude."""
     _, fb = replay(experiment_config(cfg, rec), rec, model)
     n = min(fb.size, rec.feedback.size)
     r = (fb[:n] - rec.feedback[:n]) / rec.amplitude_m
@@ -233,13 +239,28 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
         Dotted names from :data:`PARAMETERS` (default: all of them).
     """
     names = check_fit_names(list(fit) if fit else list(DEFAULT_FIT))
-    specs = [PARAMETERS[n] for n in names]
-    v0 = np.array([get_value(start, n) for n in names])
+    notes = []
+    # a double-rod cylinder sees its leakages only through C°_1 = C_il + C_el / 2 (eq.
+    # 1.13): asked for both, they are fitted as one common factor
+    tied_leak = (INTERNAL in names and EXTERNAL in names and start.actuator.double_rod)
+    if tied_leak:
+        notes.append("double-rod cylinder: the leakages enter only as C°_1 = C_il + C_el/2 "
+                     "(eq. 1.13); both were fitted as one common factor")
+    fitted = [n for n in names if not (tied_leak and n == EXTERNAL)]
+    specs = [PARAMETERS[n] for n in fitted]
+    v0 = np.array([get_value(start, n) for n in fitted])
+    # every parameter is fitted as log(value / base): the base of one that may be zero
+    # (piston stiffness, damping) is a small value of its scale (1 % of it)
+    base = np.array([v if s.log or v > 0 else 0.01 * s.scale for s, v in zip(specs, v0,
+                                                                               strict=True)])
+    v_ext0 = get_value(start, EXTERNAL)
 
     def to_values(x: np.ndarray) -> dict[str, float]:
         out = {}
-        for s, xi, v in zip(specs, x, v0, strict=True):
-            out[s.name] = float(v * math.exp(xi)) if s.log else float(max(xi, 0.0) * s.scale)
+        for s, xi, v in zip(specs, x, base, strict=True):
+            out[s.name] = float(v * math.exp(min(max(xi, -30.0), 30.0)))
+            if tied_leak and s.name == INTERNAL:
+                out[EXTERNAL] = float(v_ext0 * math.exp(xi))
         return out
 
     def fun(x: np.ndarray) -> np.ndarray:
@@ -252,22 +273,20 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
     for s, v in zip(specs, v0, strict=True):
         if s.log and not v > 0:
             raise InputError(f"--config: {s.name} = {v!r} must be > 0 to be fitted")
-    x0 = np.array([0.0 if s.log else v / s.scale for s, v in zip(specs, v0, strict=True)])
-    lo = np.array([-5.0 if s.log else 0.0 for s in specs])
-    hi = np.array([5.0 if s.log else 1e3 for s in specs])
+    x0 = np.zeros(len(specs))
     def jacobian(x: np.ndarray, *_: object) -> np.ndarray:
         """Forward differences, 1 % of a log parameter or 0.01 scale units."""
         f0 = fun(x)
         cols = []
         for i in range(x.size):
-            h = 1e-2 if x[i] + 1e-2 <= hi[i] else -1e-2
+            h = 1e-2
             xx = x.copy()
             xx[i] += h
             cols.append((fun(xx) - f0) / h)
         return np.column_stack(cols)
 
     r0 = fun(x0)
-    sol = optimize.least_squares(fun, x0, jac=jacobian, bounds=(lo, hi), x_scale=1.0,
+    sol = optimize.least_squares(fun, x0, jac=jacobian,
                                  max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-12)
     x, jac, res = sol.x, sol.jac, sol.fun
     m, n = jac.shape
@@ -287,7 +306,7 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
         weak = colnorm[i] <= 1e-6 * max(float(sv[0]) if sv.size else 0.0, 1e-300)
         tied = [specs[j].name for j in range(n) if j != i and np.isfinite(corr[i, j])
                 and abs(corr[i, j]) > 0.999]
-        rel_unbounded = s.log and sd[i] > 1.0  # more than a factor e at 1 sigma
+        rel_unbounded = sd[i] > 1.0  # more than a factor e at 1 sigma
         if weak or tied or rel_unbounded:
             not_id.append(s.name)
     # the unidentified parameters stay at their start values
@@ -309,7 +328,7 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
             return jacobian(xx)[:, keep]
 
         sol2 = optimize.least_squares(fun_sub, x[keep], jac=jac_sub,
-                                      bounds=(lo[keep], hi[keep]), max_nfev=max_nfev, xtol=1e-10,
+ max_nfev=max_nfev, xtol=1e-10,
                                       ftol=1e-12, gtol=1e-12)
         x_final[keep] = sol2.x
         j2, res = sol2.jac, sol2.fun
@@ -322,21 +341,21 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
     for i, s in enumerate(specs):
         v = values[s.name]
         ident = s.name not in not_id
-        if s.log:
-            e = math.exp(min(1.96 * float(sd[i]), 700.0))
-            lo95, hi95 = v / e, v * e
-        else:
-            lo95, hi95 = max(v - 1.96 * sd[i] * s.scale, 0.0), v + 1.96 * sd[i] * s.scale
+        e = math.exp(min(1.96 * float(sd[i]), 700.0))
+        lo95, hi95 = v / e, v * e
         params[s.name] = {"value": v, "start": float(v0[i]),
                           "ci95": [lo95, hi95] if ident else None,
                           "identified": ident, "what": s.what}
+        if tied_leak and s.name == INTERNAL:
+            ve = values[EXTERNAL]
+            params[EXTERNAL] = {"value": ve, "start": v_ext0,
+                                "ci95": [ve / e, ve * e] if ident else None,
+                                "identified": ident,
+                                "what": PARAMETERS[EXTERNAL].what + " (same factor as C_il)"}
+    if tied_leak and INTERNAL in not_id:
+        not_id.append(EXTERNAL)
     rms = float(np.sqrt(np.mean(res ** 2))) * 100.0
     rms0 = float(np.sqrt(np.mean(r0 ** 2))) * 100.0
-    notes = []
-    if "hydraulics.internal_leakage_m5_n_s" in names and \
-            "hydraulics.external_leakage_m5_n_s" in names and start.actuator.double_rod:
-        notes.append("double-rod cylinder: the leakages enter only as C°_1 = C_il + C_el/2 "
-                     "(eq. 1.13); fit one of them")
     return CalibrationResult(params, rms, rms0, not_id, with_values(start, values),
                              [r.path for r in records], notes)
 

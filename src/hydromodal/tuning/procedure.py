@@ -9,8 +9,11 @@ For a load mass, a model and a set of (frequency, amplitude) conditions (default
    the linear model's gain margin), K_spc (Sr = sqrt(3) Sp), K_sp (Sr = Sp), K_OS (10 %
    overshoot, kept only below K_spc), K_CD (largest gain without overshoot);
 4. P-only sines at K_OS / K_spc: main-harmonic and static errors (Tables 2.6, 2.7);
-5. K_sine: the gain at or below K_spc with the smallest |main-harmonic error| (Table 2.8),
-   found by a log-spaced bracket and Brent refinement (root or bounded minimum);
+5. K_sine: the gain with the smallest |main-harmonic error| (Table 2.8) among gains
+   whose steps do not oscillate (§2.3.3: at or below K_OS and K_spc), found by a
+   log-spaced bracket and Brent refinement (root or bounded minimum); the error it leaves
+   for the compensator and the sensitivity of every gain (% amplitude error per % gain)
+   are reported;
 6. harmonics above 2 % of the amplitude;
 7. the amplitude compensator on the runtime sequencer at K_sine (Tables 2.9, 2.10);
 8. PD step and sine where derivative action is feasible (Table 2.5 ranges), and the
@@ -273,14 +276,18 @@ def tune_condition(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m:
         ref_err = {"kp": k_ref, "gain": "k_os" if k_ref == k_os else "k_spc",
                    "main_harmonic_error_pct": he.main_harmonic_error_pct,
                    "static_error_pct": he.static_error_pct}
-    # K_sine: smallest |error| at or below K_spc (or K_u if K_spc is missing)
-    upper = k_spc if k_spc is not None else (ku * 0.9 if ku else None)
+    # K_sine: smallest |error| among gains whose steps are not oscillatory (§2.3.3): at or
+    # below K_OS (10 % overshoot) and K_spc (critical speed); K_u only if neither exists
+    caps = [k for k in (k_spc, k_os) if k is not None]
+    upper = min(caps) if caps else (ku * 0.9 if ku else None)
+    upper_name = ("K_OS" if k_os is not None and upper == k_os else "K_spc") if caps else "0.9 K_u"
     k_sine = None
     sine_err = None
     if upper is None:
-        notes.append("K_sine: no upper bound (neither K_spc nor K_u)")
+        notes.append("K_sine: no upper bound (neither K_spc, K_OS nor K_u)")
     else:
-        k_sine, sine_err = _search_k_sine(ev, upper, [k for k in (k_os, k_spc) if k])
+        k_sine, sine_err = _search_k_sine(ev, upper, [k for k in (k_os, k_spc, k_cd)
+                                                      if k and k <= upper * (1 + 1e-12)])
         if k_sine is None:
             notes.append("K_sine: every gain below the bound is unstable on the sine")
     harmonics = []
@@ -294,6 +301,18 @@ def tune_condition(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m:
         comp = compensated_error(cfg, model, frequency_hz, amplitude_m, k_sine, 0.0)
         if comp["status"] != "ok":
             notes.append(f"compensation at K_sine ended with status {comp['status']}")
+    # what the compensator (eq. 2.23, R_c within [ratio_min, ratio_max]) has to close
+    comp_left = None
+    if sine_err is not None and math.isfinite(sine_err):
+        rc_needed = 1.0 / (1.0 - sine_err / 100.0) if sine_err < 100.0 else math.inf
+        cm = cfg.compensator
+        comp_left = {"error_pct": sine_err, "ratio_needed": rc_needed,
+                     "within_authority": bool(cm.ratio_min <= rc_needed <= cm.ratio_max)}
+        if not comp_left["within_authority"]:
+            notes.append(f"K_sine leaves {sine_err:.3g} %: R_c = {rc_needed:.4g} is outside "
+                         f"the compensator's [{cm.ratio_min:g}, {cm.ratio_max:g}]")
+    sensitivity = {name: _sensitivity(ev, k) for name, k in
+                   (("k_sine", k_sine), ("k_os", k_os), ("k_spc", k_spc), ("k_cd", k_cd))}
     pd = _pd_results(cfg, ev, k_sine or k_spc)
     zn = None
     if ku is not None and tu is not None:
@@ -315,6 +334,10 @@ def tune_condition(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m:
         "k_os_unrestricted": k_os,
         "k_cd": k_cd,
         "k_sine": k_sine,
+        "k_sine_upper": upper,
+        "k_sine_upper_gain": upper_name if upper is not None else None,
+        "error_left_for_compensator": comp_left,
+        "sensitivity_pct_per_pct": sensitivity,
         "sr_at_k_spc_mm_s": _mm(g["k_spc"].sr_m_s),
         "sr_at_k_sp_mm_s": _mm(g["k_sp"].sr_m_s),
         "sr_at_k_os_mm_s": _mm(g["k_os"].sr_m_s),
@@ -378,6 +401,19 @@ def _search_k_sine(ev: Evaluator, upper: float, must: list[float]) -> tuple[floa
         best = best_scan if best is None or best_scan < best else best
     k = best[1]
     return k, err(k)
+
+
+def _sensitivity(ev: Evaluator, kp: float | None, rel: float = 0.01) -> float | None:
+    """Main-harmonic amplitude error change per % of gain [percentage points / %].
+
+    Central difference over ``kp (1 ± rel)`` on the P-only sine of the condition: how
+    much a gain error (or a plant drift of the loop gain) moves the amplitude (§2.3.3)."""
+    if kp is None:
+        return None
+    lo, _ = ev.sine(kp * (1 - rel))
+    hi, _ = ev.sine(kp * (1 + rel))
+    d = hi.main_harmonic_error_pct - lo.main_harmonic_error_pct
+    return float(d / (2 * rel * 100.0)) if math.isfinite(d) else None
 
 
 def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
