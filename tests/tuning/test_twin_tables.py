@@ -17,10 +17,29 @@ TABLE_2_8_KSINE = [0.932, 0.933, 0.933, 0.936, 0.942, 0.949, 0.96, 0.972, 0.986,
 ROWS = table_2_3_conditions()[:13]  # 2.0 ... 8.0 Hz
 
 
-def _p_only(mass: float) -> RigConfig:
-    cfg = RigConfig().with_load_mass(mass)
+#: Table 2.6 (450 kg, P only at the thesis's K_OS): (Kp, main-harmonic error [%])
+TABLE_2_6 = [(1.04, -0.275), (1.23, -0.850), (1.34, -1.415), (1.3, -1.841), (1.26, -2.277),
+             (1.24, -2.772), (1.22, -3.225), (1.22, -3.774), (1.21, -4.159), (1.21, -4.576),
+             (1.21, -4.914), (1.21, -5.164), (1.2, -5.084)]
+
+
+def _p_only(mass: float, preset: str | None = None) -> RigConfig:
+    cfg = (load_config(preset) if preset else RigConfig()).with_load_mass(mass)
     cfg.controller.td_s = 0.0
     return cfg
+
+
+def _k_sine(cfg: RigConfig, f: float, a: float) -> float:
+    ev = Evaluator(cfg, "nonlinear", f, a)
+    return optimize.brentq(lambda kp: ev.sine(kp)[0].main_harmonic_error_pct, 0.5, 2.0,
+                           xtol=1e-4)
+
+
+def _k_spc(cfg: RigConfig, f: float, a: float) -> float:
+    ev = Evaluator(cfg, "nonlinear", f, a)
+    target = SQRT3 * sp(f, a)
+    return optimize.brentq(lambda kp: ev.step(kp)[0].response_speed_m_s - target, 0.5, 6.0,
+                           xtol=1e-4)
 
 
 @pytest.mark.parametrize("amplitude_mm", [5, 10, 20, 50])
@@ -39,31 +58,62 @@ def test_table_4_1_response_speed_matches_the_simulated_rows():
         assert m.response_speed_m_s * 1e3 == pytest.approx(sr, rel=0.02)
 
 
+@pytest.mark.slow  # row by row: ~1 s a row
 @pytest.mark.parametrize("i", range(len(ROWS)))
-def test_table_2_8_k_sine_450kg_within_10_percent(i):
-    """Table 2.8: the P gain with zero main-harmonic error at 450 kg, row by row."""
+def test_table_2_8_k_sine_450kg_within_10_percent_and_below_k_os(i):
+    """Table 2.8: the P gain with zero main-harmonic error at 450 kg, row by row, on the
+    default twin; it never exceeds K_OS (10 % step overshoot, §2.3.3)."""
     f, a = ROWS[i]
-    ev = Evaluator(_p_only(450.0), "nonlinear", f, a)
-    k = optimize.brentq(lambda kp: ev.sine(kp)[0].main_harmonic_error_pct, 0.5, 2.0,
-                        xtol=1e-4)
+    cfg = _p_only(450.0)
+    k = _k_sine(cfg, f, a)
     assert k == pytest.approx(TABLE_2_8_KSINE[i], rel=0.10)
+    ev = Evaluator(cfg, "nonlinear", f, a)
+    k_os = optimize.brentq(lambda kp: ev.step(kp)[0].overshoot_pct - 10.0, 0.5, 3.0,
+                           xtol=1e-4)
+    assert k < k_os
 
 
 @pytest.mark.parametrize("i", [0, 1])
-def test_table_2_7_k_spc_0kg_low_rows(i):
+def test_table_2_7_k_spc_0kg_default_twin_low_rows(i):
     """Table 2.7: K_spc (Sr = sqrt(3) Sp) at 0 kg within 10 % for 2.0 and 2.5 Hz.
 
     Above 2.5 Hz the thesis's K_spc grows in proportion to the frequency (a first-order
-    loop up to ~35 Hz of crossover); the twin's 100 Hz LVDT filter and 70 Hz valve make
-    its high-gain steps faster, so its K_spc falls short (-13 % at 3 Hz, -38 % at 8 Hz):
-    docs/model-notes.md §2a.
+    loop up to ~35 Hz of crossover); the default twin's 100 Hz LVDT filter and 70 Hz
+    valve make its high-gain steps faster, so its K_spc falls short (-13 % at 3 Hz,
+    -38 % at 8 Hz): docs/model-notes.md §2a.  ``thesis-sim`` (below) reproduces more.
     """
     f, a = ROWS[i]
-    ev = Evaluator(_p_only(0.0), "nonlinear", f, a)
-    target = SQRT3 * sp(f, a)
-    k = optimize.brentq(lambda kp: ev.step(kp)[0].response_speed_m_s - target, 0.5, 2.5,
-                        xtol=1e-4)
+    assert _k_spc(_p_only(0.0), f, a) == pytest.approx(TABLE_2_7_KSPC[i], rel=0.10)
+
+
+@pytest.mark.slow  # row by row: ~1 s a row
+@pytest.mark.parametrize("i", [0, 1, 2, 3, 4, 5, 6, 9, 10])
+def test_table_2_7_k_spc_0kg_thesis_sim(i):
+    """Table 2.7 on ``--config thesis-sim``: 2.0-5.0, 6.5 and 7.0 Hz within 10 % (5.5, 6.0,
+    7.5 and 8.0 Hz are 12-23 % low: the lightly damped 0 kg hydraulic mode)."""
+    f, a = ROWS[i]
+    k = _k_spc(_p_only(0.0, "thesis-sim"), f, a)
     assert k == pytest.approx(TABLE_2_7_KSPC[i], rel=0.10)
+
+
+@pytest.mark.slow  # row by row: ~1 s a row
+@pytest.mark.parametrize("i", range(1, len(ROWS)))
+def test_table_2_6_errors_thesis_sim_within_half_a_point(i):
+    """Table 2.6 on ``--config thesis-sim``: the main-harmonic error at the thesis's K_OS
+    within 0.5 percentage point, 2.5-8 Hz (2.0 Hz: -0.79 % for -0.275 %)."""
+    f, a = ROWS[i]
+    kp, err = TABLE_2_6[i]
+    he, _ = Evaluator(_p_only(450.0, "thesis-sim"), "nonlinear", f, a).sine(kp)
+    assert he.main_harmonic_error_pct == pytest.approx(err, abs=0.5)
+
+
+@pytest.mark.slow  # row by row: ~1 s a row
+@pytest.mark.parametrize("i", range(1, len(ROWS)))
+def test_table_2_8_k_sine_thesis_sim(i):
+    """Table 2.8 on ``--config thesis-sim``: within 10 % at 2.5-8 Hz (2.0 Hz: -14 %)."""
+    f, a = ROWS[i]
+    assert _k_sine(_p_only(450.0, "thesis-sim"), f, a) == pytest.approx(
+        TABLE_2_8_KSINE[i], rel=0.10)
 
 
 def test_thesis_a1_preset_keeps_appendix_a1():

@@ -543,7 +543,7 @@ def config_from_dict(data: dict[str, Any], source: str = "configuration") -> Rig
 
 
 PRESETS = {"default": None, "0kg": None, "450kg": "rig-450kg.toml",
-           "thesis-a1": "rig-thesis-a1.toml"}
+           "thesis-a1": "rig-thesis-a1.toml", "thesis-sim": "rig-thesis-sim.toml"}
 
 
 def preset_path(name: str) -> Path | None:
@@ -570,7 +570,7 @@ def load_config(path: str | Path | None) -> RigConfig:
     """Read and validate a TOML rig configuration.
 
     ``None`` gives the defaults; a preset name (``default``, ``0kg``, ``450kg``,
-    ``thesis-a1``) a configuration shipped with the package.
+    ``thesis-a1``, ``thesis-sim``) a configuration shipped with the package.
     """
     if isinstance(path, str) and path in PRESETS:
         path = preset_path(path)
