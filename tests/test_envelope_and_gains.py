@@ -45,10 +45,13 @@ def test_free_sine_beyond_the_envelope_refused_before_motion(tmp_path, argv, wor
 def test_ultimate_gain_from_the_linear_model():
     cfg = RigConfig()
     p = loop_prediction(cfg, cfg.controller.kp, cfg.controller.ti_s, cfg.controller.td_s)
-    assert p.stable and 30 < p.ku < 40
-    assert gain_problem(cfg, 20.0, math.inf, 0.002) is None
+    # thesis units since issue 13 (K_u = 35.7 with A-I's physical loop gain, / 5.53)
+    assert p.stable and 6 < p.ku < 7
+    assert gain_problem(cfg, 3.6, math.inf, 0.002) is None
     msg = gain_problem(cfg, 1000.0, math.inf, 0.002)
-    assert "ultimate gain" in msg and "K_u = 35" in msg
+    assert "ultimate gain" in msg and "K_u = 6.45" in msg
+    a1 = load_config("thesis-a1")
+    assert 30 < loop_prediction(a1, 20.0, math.inf, 0.002).ku < 40
 
 
 def test_free_with_an_unstable_kp_refused_unless_forced():
@@ -76,7 +79,7 @@ def test_panel_refuses_unstable_gains_and_free_sines_beyond_the_envelope(tmp_pat
         panel.command("me", {"cmd": "gains", "kp": 1000, "ti_s": "inf", "td_s": 0.002})
     with pytest.raises(InputError, match="Kp"):
         panel.command("me", {"cmd": "gains", "kp": 0, "ti_s": "inf", "td_s": 0.002})
-    panel.command("me", {"cmd": "gains", "kp": 25, "ti_s": "inf", "td_s": 0.002})
+    panel.command("me", {"cmd": "gains", "kp": 5, "ti_s": "inf", "td_s": 0.002})
     with pytest.raises(InputError, match="acceleration"):
         panel.command("me", {"cmd": "signal", "kind": "sine", "amplitude_mm": 10,
                              "frequency_hz": 5})

@@ -175,7 +175,8 @@ def test_panel_modal_start_runs_the_preflight(tmp_path):
     from hydromodal.ui.panel import Panel
 
     panel = Panel(RigConfig().with_load_mass(450), runs_dir=tmp_path, realtime=False)
-    for m in ({"cmd": "take_control"}, {"cmd": "plan", "name": "p.txt", "text": "5 5.07\n"},
+    # 10 Hz at 450 kg with the 0 kg default gains: 23 % over before compensation
+    for m in ({"cmd": "take_control"}, {"cmd": "plan", "name": "p.txt", "text": "10 1.27\n"},
               {"cmd": "mode", "value": "control"}, {"cmd": "manifold", "on": True},
               {"cmd": "valve", "on": True}, {"cmd": "analysis", "value": "modal"}):
         panel.command("me", m)

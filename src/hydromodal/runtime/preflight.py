@@ -178,7 +178,7 @@ def plan_problems(cfg: RigConfig, plan, gains_for=None, compensate: bool = True,
     cm = cfg.compensator
     out: list[str] = []
     checked: dict[tuple, str | None] = {}
-    remedy = ("pick gains for this load: --config 450kg (Kp 6, Td 50 ms, for 450 kg), a gain "
+    remedy = ("pick gains for this load: --config 450kg (Kp 1.2, Td 2 ms, for 450 kg), a gain "
               "schedule from `hydromodal tune` (--schedule), or --kp/--td")
     lo = 1 - AUTHORITY_USE * (1 - cm.ratio_min)
     hi = 1 + AUTHORITY_USE * (cm.ratio_max - 1)
