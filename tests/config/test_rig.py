@@ -85,3 +85,25 @@ def test_integer_fields_refuse_non_integers(bad):
 
     with pytest.raises(ConfigError, match=r"\[compensator\] cycles_per_update .* integer"):
         config_from_dict({"compensator": {"cycles_per_update": bad}}, "x.toml")
+
+
+def test_presets_of_issue_13_load_and_differ_where_documented():
+    """Default twin = measured loop gain and leakage (model-notes §2a); thesis-a1 = A-I."""
+    from hydromodal.config import load_config
+
+    d, a1, sim = load_config("default"), load_config("thesis-a1"), load_config("thesis-sim")
+    assert d.servovalve.flow_gain_scale == pytest.approx(5.53)
+    assert d.hydraulics.internal_leakage_m5_n_s == pytest.approx(3.0e-12)
+    assert a1.servovalve.flow_gain_scale == 1.0 and a1.controller.kp == 20.0
+    assert sim.transducer.filter_cutoff_hz == 500.0
+    assert load_config("450kg").controller.kp == pytest.approx(1.2)
+
+
+def test_flow_gain_scale_and_piston_fields_are_validated():
+    from hydromodal.config import config_from_dict
+    from hydromodal.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"\[servovalve\] flow_gain_scale = 0.0 breaks"):
+        config_from_dict({"servovalve": {"flow_gain_scale": 0.0}}, "r.toml")
+    with pytest.raises(ConfigError, match=r"\[actuator\] piston_stiffness_n_m"):
+        config_from_dict({"actuator": {"piston_stiffness_n_m": -1.0}}, "r.toml")

@@ -116,3 +116,16 @@ def test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it(capsys, t
                for m in res["modes"])
     gains = [e["message"] for e in res["events"] if e["kind"] == "gains"]
     assert len(gains) == 2  # one scheduled gain set per mode
+
+
+def test_k_sine_searched_below_k_os_with_sensitivity_and_what_is_left(row_450kg_6hz):
+    """§2.3.3 (issue 13): at 450 kg K_sine lies at or below K_OS (non-oscillatory steps),
+    its error for the compensator and its sensitivity (point per % of gain) reported."""
+    r = row_450kg_6hz
+    assert r["k_sine_upper_gain"] == "K_OS" and r["k_sine"] <= r["k_os"] * (1 + 1e-9)
+    assert r["k_sine"] == pytest.approx(0.986, rel=0.10)  # Table 2.8, 6 Hz
+    left = r["error_left_for_compensator"]
+    assert left["within_authority"] and left["error_pct"] == r["main_harmonic_error_pct"]
+    s = r["sensitivity_pct_per_pct"]
+    # a larger gain lifts the response (error falls): negative, below 1 point per %
+    assert -1.0 < s["k_sine"] < 0 and s["k_os"] is not None

@@ -343,6 +343,10 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
         ident = s.name not in not_id
         e = math.exp(min(1.96 * float(sd[i]), 700.0))
         lo95, hi95 = v / e, v * e
+        if not s.log and ident and 1.96 * sd[i] >= 1.0:
+            # the linearised interval v (1 +- 1.96 sd) reaches 0: the records allow none
+            lo95 = 0.0
+            notes.append(f"{s.name}: consistent with 0 (95 % interval [0, {hi95:.3g}])")
         params[s.name] = {"value": v, "start": float(v0[i]),
                           "ci95": [lo95, hi95] if ident else None,
                           "identified": ident, "what": s.what}
