@@ -18,8 +18,10 @@ import time
 import numpy as np
 
 from hydromodal.config import RigConfig
-from hydromodal.control.params import Signal
+from hydromodal.control.params import Signal, controller_params, controller_state
+from hydromodal.plant.structure import load_structure
 from hydromodal.rig.simulate import simulate, simulate_solve_ivp, with_gains
+from hydromodal.rig.simulated import SimulatedRig
 
 
 def peer(cfg: RigConfig, sig: Signal, duration: float, method: str, rtol: float,
@@ -49,6 +51,27 @@ def main() -> None:
     print(f"hydromodal: best {ours * 1e3:.2f} ms, median {np.median(walls) * 1e3:.2f} ms "
           f"-> {duration / ours:.0f}x real time (best), "
           f"{duration / np.median(walls):.0f}x (median)")
+
+    # The same loop with the exciter standing on a structure (the footbridge's modal
+    # model, 6 modes, 6 accelerometers and the load cell recorded): one plant, coupling on.
+    st = load_structure(None)
+
+    def on(structure):
+        best = []
+        for _ in range(args.repeat):
+            rig = SimulatedRig(cfg, manifold_open=True, structure=structure)
+            cp, cs = controller_params(cfg, sig), controller_state()
+            t0 = time.perf_counter()
+            rig.run_block(cs, cp, int(duration * 5000))
+            best.append(time.perf_counter() - t0)
+        return min(best), rig.nsub
+
+    on(st)
+    plain, n0 = on(None)
+    coupled, n1 = on(st)
+    print(f"structure-coupled twin ({len(st.modes)} modes, {len(st.sensors)} sensors, "
+          f"{n1} plant sub-steps vs {n0}): {duration / coupled:.0f}x real time vs "
+          f"{duration / plain:.0f}x plain -> {coupled / plain:.2f}x the plain loop's cost")
 
     # Accuracy of both against a tight DOP853 reference on the peer window.
     T = args.peer_seconds

@@ -8,7 +8,7 @@ import pytest
 from hydromodal.config import load_config
 from hydromodal.ema.multisine import design_multisine, rig_limits, run_multisine
 from hydromodal.plant.structure import Sensor, Structure, StructureMode
-from hydromodal.rig.structure import StructureRig
+from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 
 
@@ -38,7 +38,7 @@ def _one_mode(noise=2e-5):
 def test_multisine_frf_matches_the_structure_within_its_noise():
     cfg = load_config("450kg")
     st = _one_mode()
-    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl = Controller(cfg, rig=SimulatedRig(cfg, structure=st))
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)

@@ -11,7 +11,7 @@ from hydromodal.control.params import Signal
 from hydromodal.errors import ConfigError
 from hydromodal.plant.structure import load_structure
 from hydromodal.rig.base import N_RECORD
-from hydromodal.rig.structure import StructureRig
+from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 
 
@@ -43,7 +43,7 @@ def test_coupled_twin_reproduces_the_structure_accelerance():
     """Reaction-mass exciter on the footbridge: measured FRF = modal model at 1.85 Hz."""
     cfg = load_config("450kg")
     st = load_structure()
-    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl = Controller(cfg, rig=SimulatedRig(cfg, structure=st))
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)

@@ -3,6 +3,7 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.plant.compiled import (
+    NO_MODES,
     P_ISAT,
     P_OIL,
     P_PS,
@@ -10,6 +11,7 @@ from hydromodal.plant.compiled import (
     clamp_current,
     plant_params,
     plant_step,
+    plant_work,
     rhs,
     substeps,
 )
@@ -19,7 +21,7 @@ def _dpl(model, pl, q, v=0.0):
     p = plant_params(RigConfig(), model)
     z = np.array([v, 0.0, pl, 0.0, q])
     dz = np.zeros(5)
-    rhs(z, 0.0, p, dz)
+    rhs(z, 0.0, p, NO_MODES, dz)
     return dz[2], p
 
 
@@ -55,7 +57,7 @@ def test_manifold_closed_stops_valve_flow():
     p[P_OIL] = 0.0
     z = np.array([0.0, 0.0, 0.0, 0.0, 1e-4])
     dz = np.zeros(5)
-    rhs(z, 0.05, p, dz)
+    rhs(z, 0.05, p, NO_MODES, dz)
     assert dz[2] == 0.0
 
 
@@ -72,7 +74,7 @@ def test_end_stops_eq_2_13_and_pressure_bound_eq_2_14(model):
     z = np.zeros(5)
     xs = []
     for _ in range(5000):  # 1 s at full current, open loop: runs into the stop
-        plant_step(z, p, 1.0, 2e-4, 1)
+        plant_step(z, p, NO_MODES, 1.0, 2e-4, 1, plant_work(0))
         xs.append(z[1])
         assert abs(z[2]) <= p[P_PS]
     assert max(xs) <= p[P_XMAX]

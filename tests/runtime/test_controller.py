@@ -120,7 +120,8 @@ def test_status_and_timing():
 
 
 def test_per_sample_path_matches_block_path():
-    """The hardware-like path (read -> tick -> write per sample) equals the compiled one."""
+    """The hardware-like path (read -> tick -> write per sample) equals the compiled one,
+    column for column: every recorded value belongs to the same instant on both."""
     res = []
     for per_sample in (False, True):
         ctl, blocks = _ctl(per_sample=per_sample)
@@ -132,11 +133,10 @@ def test_per_sample_path_matches_block_path():
         ctl.advance(0.5)
         res.append(np.concatenate(blocks, axis=1))
     a, b = res
-    for name in ("reference", "feedback", "feedback_raw", "error", "command", "mode"):
-        np.testing.assert_allclose(a[F[name]], b[F[name]], rtol=0, atol=1e-12)
-    # read-backs (shunt current, manifold relay) arrive with the next sample
-    for name in ("valve_current", "manifold"):
-        np.testing.assert_allclose(a[F[name]][:-1], b[F[name]][1:], rtol=0, atol=1e-12)
+    assert np.max(np.abs(a[F["reference"]])) > 4e-3  # it moved
+    for name in ("time", "reference", "feedback", "feedback_raw", "error", "command", "mode",
+                 "valve_current", "manifold", "supply_pressure", "trip"):
+        np.testing.assert_allclose(a[F[name]], b[F[name]], rtol=0, atol=1e-12, err_msg=name)
 
 
 def test_switching_the_valve_on_off_centre_is_bumpless():

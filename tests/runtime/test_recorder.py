@@ -331,10 +331,10 @@ def test_export_is_exact_to_the_stored_precision(tmp_path):
 def test_structure_rig_channels_are_recorded_compactly(tmp_path):
     from hydromodal.control.params import Signal
     from hydromodal.plant.structure import load_structure
-    from hydromodal.rig.structure import StructureRig
+    from hydromodal.rig.simulated import SimulatedRig
 
     cfg = RigConfig()
-    rig = StructureRig(cfg, load_structure(None))
+    rig = SimulatedRig(cfg, structure=load_structure(None))
     p = tmp_path / "structure.h5"
     rec = Recorder(p, cfg, extra_fields=rig.extra_fields)
     ctl = Controller(cfg, rig=rig, on_block=rec.append)

@@ -121,10 +121,10 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
-    from hydromodal.rig.structure import StructureRig
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.recorder import Recorder
 
-    extra = StructureRig(cfg, st).extra_fields
+    extra = SimulatedRig(cfg, structure=st).extra_fields
     for n in ("ema.h5", "dwells.h5"):
         if (out / n).exists():
             (out / n).unlink()

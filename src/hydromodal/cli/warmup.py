@@ -35,7 +35,7 @@ def warmup() -> dict:
     from hydromodal.control.params import Signal
     from hydromodal.plant.structure import load_structure
     from hydromodal.rig.simulate import simulate, simulate_solve_ivp
-    from hydromodal.rig.structure import StructureRig
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
 
     t_import = time.perf_counter() - t0
@@ -50,7 +50,7 @@ def warmup() -> dict:
         simulate_solve_ivp(cfg, Signal("step", 1e-3), 4e-4, model)
     Controller(cfg, per_sample=True).advance(0.002)
     st = load_structure(None)
-    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl = Controller(cfg, rig=SimulatedRig(cfg, structure=st))
     ctl.advance(0.02)
     # the EMA's broadband survey: the tick compiled with a waveform table
     import numpy as np

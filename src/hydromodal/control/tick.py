@@ -79,7 +79,7 @@ def amplifier(u, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
+def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=math.nan):
     """One controller cycle.
 
     Parameters
@@ -97,6 +97,9 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
     wave
         One period of the ``GEN_WAVE`` waveform (normalised, tick rate); callers that
         never play a waveform omit it and get a tick compiled without that branch.
+    valve_i
+        Measured servovalve current [A] (the amplifier's shunt); NaN when the rig does
+        not measure it, and safety then supervises the current the command implies.
 
     Returns
     -------
@@ -163,7 +166,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
         track(cs, cp, e_v, fb_v)
     # ---- safety -----------------------------------------------------------------------
     if cp[C_SAFETY_ON] > 0.5 and cs[S_TRIP] == 0.0:
-        current = amplifier(u, cp)
+        current = valve_i if not math.isnan(valve_i) else amplifier(u, cp)
         code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
                              control, estop_in)
         if code != 0:

@@ -50,7 +50,7 @@ from hydromodal.ema.survey import (
 )
 from hydromodal.plant.compiled import P_M, plant_params
 from hydromodal.plant.structure import Structure
-from hydromodal.rig.structure import StructureRig
+from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
 from hydromodal.runtime.sequencer import Sequencer
@@ -251,7 +251,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     st.validate()
     check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
-    rig = StructureRig(cfg, structure)
+    rig = SimulatedRig(cfg, structure=structure)
     ctl = Controller(cfg, rig=rig)
     names = structure.sensor_names
     ns = len(names)

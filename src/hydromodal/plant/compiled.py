@@ -7,9 +7,11 @@ The two models differ only in the valve flow law, so one right-hand side serves 
   law of eq. 1.20/1.54 applied per flow direction, leakage C°_1 only (the linearised
   slope in C°_H is what the square root replaces; docs/model-notes.md).
 
-Saturations of eq. 2.13-2.15 (end stops, ``|Pl| <= Ps``, ``|I| <= Isat``) are applied
-by :func:`plant_step`.  Parameters live in a flat float array (indices ``P_*``) so that
-the functions compile with numba and run allocation-free.
+The structure the exciter stands on is an option of the same plant (modal coupling,
+:func:`_deriv`); with no modes it is the exciter alone.  Saturations of eq. 2.13-2.15
+(end stops, ``|Pl| <= Ps``, ``|I| <= Isat``) are applied by :func:`plant_step`.
+Parameters live in a flat float array (indices ``P_*``) so that the functions compile
+with numba and run allocation-free.
 """
 
 from __future__ import annotations
@@ -152,16 +154,33 @@ def saturate(v, x, pl, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _rhs(v, x, pl, dq, q, current, p):
-    acc = actuator_force(v, x, pl, p) / p[P_M]
+def _deriv(v, x, pl, dq, q, qm, current, p, modal, dqm):
+    """Derivatives of the exciter states (returned) and of the modal ones (into ``dqm``).
+
+    The exciter is a reaction-mass shaker on the structure (docs/model-notes.md §18):
+    with ``F_a`` the actuator force, each mode ``r`` (rows of ``modal``: ``[omega, zeta,
+    modal mass, shape at the mount]``) obeys ``m_r (q_r'' + 2 zeta_r w_r q_r' + w_r^2
+    q_r) = -phi_r F_a``, the mount moves with ``y_s'' = sum_r phi_r q_r''`` and the piston,
+    measured relative to the cylinder, with ``x'' = F_a / M - y_s''``.  With no modes the
+    structure is rigid and this is eq. 1.27-1.31 / 1.52-1.56 as they stand.
+    """
+    fa = actuator_force(v, x, pl, p)
+    ys_acc = 0.0
+    for r in range(modal.shape[0]):
+        w, zeta, phi = modal[r, 0], modal[r, 1], modal[r, 3]
+        qd = qm[2 * r + 1]
+        qdd = -phi * fa / modal[r, 2] - 2.0 * zeta * w * qd - w * w * qm[2 * r]
+        dqm[2 * r] = qd
+        dqm[2 * r + 1] = qdd
+        ys_acc += phi * qdd
     ddq, dqq = valve_dynamics(dq, q, current, p)
-    return acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
+    return fa / p[P_M] - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(z, current, p, dz):
-    """Right-hand side ``dz = f(z, I)`` (eq. 1.27-1.31 or 1.52-1.56) into ``dz``."""
-    a, b, c, d, e = _rhs(z[0], z[1], z[2], z[3], z[4], current, p)
+def rhs(z, current, p, modal, dz):
+    """Right-hand side ``dz = f(z, I)`` of the state ``[v, x, Pl, dQ, Q, q_1, q_1', ...]``."""
+    a, b, c, d, e = _deriv(z[0], z[1], z[2], z[3], z[4], z[5:], current, p, modal, dz[5:])
     dz[0] = a
     dz[1] = b
     dz[2] = c
@@ -180,34 +199,60 @@ def clamp_current(current, p):
     return current
 
 
+def plant_work(n_modes: int) -> np.ndarray:
+    """Scratch for :func:`plant_step`: the four RK4 stages, a stage state and the modal
+    derivatives at the start of the step (rows), one column per modal state."""
+    return np.zeros((6, 2 * n_modes))
+
+
+#: no structure: the exciter on a rigid foundation
+NO_MODES = np.zeros((0, 4))
+
+
 @njit(cache=True, error_model="numpy")
-def plant_step(z, p, current, dt, nsub):
+def plant_step(z, p, modal, current, dt, nsub, work):
     """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
 
-    After every sub-step the saturations of eq. 2.13-2.14 are applied: at an end stop
-    the piston stops (inelastic contact) and ``|Pl| <= Ps``.  Returns the acceleration
-    at the start of the step (the first RK4 stage, eq. 1.27 / 1.52).
+    ``z`` is ``[v, x, Pl, dQ, Q]`` followed by ``(q_r, q_r')`` per row of ``modal``
+    (:data:`NO_MODES`: none).  The exciter's states are kept in scalars, so with no modes
+    the step costs what the plain exciter costs.  After every sub-step the saturations
+    of eq. 2.13-2.14 are applied: at an end stop the piston stops (inelastic contact) and
+    ``|Pl| <= Ps``.  Returns the piston's acceleration at the start of the step (the
+    first RK4 stage, eq. 1.27 / 1.52); ``work[5]`` then holds the modal derivatives there.
     """
     i = clamp_current(current, p)
     h = dt / nsub
     v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
+    qm = z[5:]
+    nm = qm.size
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     acc0 = 0.0
     for n in range(nsub):
-        k1 = _rhs(v, x, pl, dq, q, i, p)
+        a1 = _deriv(v, x, pl, dq, q, qm, i, p, modal, k1)
         if n == 0:
-            acc0 = k1[0]
-        k2 = _rhs(v + 0.5 * h * k1[0], x + 0.5 * h * k1[1], pl + 0.5 * h * k1[2],
-                  dq + 0.5 * h * k1[3], q + 0.5 * h * k1[4], i, p)
-        k3 = _rhs(v + 0.5 * h * k2[0], x + 0.5 * h * k2[1], pl + 0.5 * h * k2[2],
-                  dq + 0.5 * h * k2[3], q + 0.5 * h * k2[4], i, p)
-        k4 = _rhs(v + h * k3[0], x + h * k3[1], pl + h * k3[2], dq + h * k3[3],
-                  q + h * k3[4], i, p)
+            acc0 = a1[0]
+            for j in range(nm):
+                work[5, j] = k1[j]
+        for j in range(nm):
+            tmp[j] = qm[j] + 0.5 * h * k1[j]
+        a2 = _deriv(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
+                    dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], tmp, i, p, modal, k2)
+        for j in range(nm):
+            tmp[j] = qm[j] + 0.5 * h * k2[j]
+        a3 = _deriv(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
+                    dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], tmp, i, p, modal, k3)
+        for j in range(nm):
+            tmp[j] = qm[j] + h * k3[j]
+        a4 = _deriv(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
+                    q + h * a3[4], tmp, i, p, modal, k4)
         s = h / 6.0
-        v += s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        x += s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        pl += s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        dq += s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        q += s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+        x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+        pl += s * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2])
+        dq += s * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3])
+        q += s * (a1[4] + 2.0 * a2[4] + 2.0 * a3[4] + a4[4])
+        for j in range(nm):
+            qm[j] += s * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         v, x, pl = saturate(v, x, pl, p)
     z[0] = v
     z[1] = x
@@ -215,10 +260,3 @@ def plant_step(z, p, current, dt, nsub):
     z[3] = dq
     z[4] = q
     return acc0
-
-
-@njit(cache=True, error_model="numpy")
-def acceleration(z, p, current):
-    """Piston acceleration at state ``z`` (eq. 1.27 / 1.52)."""
-    a, _, _, _, _ = _rhs(z[0], z[1], z[2], z[3], z[4], clamp_current(current, p), p)
-    return a

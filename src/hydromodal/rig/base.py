@@ -79,7 +79,7 @@ class Rig(ABC):
             self.open()
         self.armed = True
 
-    def service(self) -> None:
+    def service(self) -> None:  # noqa: B027 - optional hook, nothing to do by default
         """Called by the runner once per block (hardware: reset the watchdog)."""
 
     def safe(self) -> None:

@@ -1,5 +1,9 @@
-"""Closed-loop simulation: the compiled controller tick at its rate, the plant integrated
-between ticks with the command held (zero-order hold), a whole run in one compiled call.
+"""Closed-loop simulation: a thin façade over the twin's one block loop.
+
+:func:`simulate` puts the controller (safety off, CONTROL, manifold and valve on) on a
+fresh :class:`~hydromodal.rig.simulated.SimulatedRig` with the manifold open and runs
+the whole duration in one compiled call of :func:`hydromodal.rig.simulated.run_block` —
+the same loop, plant and record layout as every supervised run.
 """
 
 from __future__ import annotations
@@ -12,82 +16,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.layout import C_DT, S_ERR, S_FB, S_REF, S_T
 from hydromodal.control.params import Signal, controller_params, controller_state
-from hydromodal.control.tick import amplifier, tick
+from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
-from hydromodal.plant.compiled import (
-    MODELS,
-    N_PLANT_STATES,
-    P_PS,
-    Z_PL,
-    Z_V,
-    Z_X,
-    clamp_current,
-    plant_params,
-    plant_step,
-    substeps,
-)
+from hydromodal.plant.compiled import MODELS, NO_MODES, P_PS, Z_X, clamp_current, rhs
 from hydromodal.plant.linear import loop_gain
+from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
+from hydromodal.rig.simulated import SimulatedRig, amplifier_current, lvdt_volts
 
-# Rows of the output block
-O_T, O_REF, O_FB, O_ERR, O_U, O_I, O_PL, O_V, O_A, O_X = range(10)
-N_OUT = 10
-FIELDS = (
-    "time",
-    "reference",
-    "feedback",
-    "error",
-    "command",
-    "valve_current",
-    "load_pressure",
-    "velocity",
-    "acceleration",
-    "position",
-)
-UNITS = ("s", "m", "m", "m", "V", "A", "Pa", "m/s", "m/s^2", "m")
+FIELDS = RECORD_FIELDS
+UNITS = RECORD_UNITS
 
 MAX_DURATION_S = 3600.0
-
-
-@njit(cache=True, error_model="numpy")
-def run_block(cs, cp, z, pp, n_ticks, nsub, out, start):
-    """Run ``n_ticks`` closed-loop ticks, writing columns ``start..`` of ``out``.
-
-    Order per tick (DESIGN.md): read LVDT -> tick -> amplifier -> plant over one period.
-    The columns hold the values at the tick instant; the command applies until the next.
-    This is the pure-simulation loop (no supervisor, no faults): the rig's block loop in
-    ``hydromodal.rig.simulated`` adds those around the same tick.
-    """
-    dt = cp[C_DT]
-    ps = pp[P_PS]
-    for k in range(n_ticks):
-        j = start + k
-        t = cs[S_T]
-        lv = position_to_volts(z[Z_X], cp)
-        u = tick(cs, cp, lv, ps, dt)
-        i = clamp_current(amplifier(u, cp), pp)
-        out[O_T, j] = t
-        out[O_REF, j] = cs[S_REF]
-        out[O_FB, j] = cs[S_FB]
-        out[O_ERR, j] = cs[S_ERR]
-        out[O_U, j] = u
-        out[O_I, j] = i
-        out[O_PL, j] = z[Z_PL]
-        out[O_V, j] = z[Z_V]
-        out[O_X, j] = z[Z_X]
-        out[O_A, j] = plant_step(z, pp, i, dt, nsub)
 
 
 @dataclass
 class SimResult:
     """Time series of one closed-loop run (SI units) and how it was made."""
 
-    data: np.ndarray  #: shape (10, n): rows as :data:`FIELDS`
+    data: np.ndarray  #: shape (16, n): rows as :data:`FIELDS`
     config: RigConfig
     signal: Signal
     model: str
@@ -146,24 +95,18 @@ def simulate(
     if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_DURATION_S):
         raise InputError(f"duration {duration_s!r} s outside (0, {MAX_DURATION_S:g}] s")
     cp = controller_params(cfg, sig)
-    pp = plant_params(cfg, model)
     n = int(round(duration_s * cfg.controller.rate_hz))
-    out = np.empty((N_OUT, n))
-    nsub = substeps(cfg)
-    _warm_up(cp, pp, nsub)
-    cs = controller_state()
-    z = np.zeros(N_PLANT_STATES)
-    z[Z_X] = sig.offset_m  # start at rest on the offset
+    _warm_up(cfg, cp, model)
+    rig = SimulatedRig(cfg, model, manifold_open=True, start_m=sig.offset_m)
     t0 = time.perf_counter()
-    run_block(cs, cp, z, pp, n, nsub, out, 0)
+    out = rig.run_block(controller_state(), cp, n)
     wall = time.perf_counter() - t0
-    return SimResult(out, cfg, sig, model, wall, {"plant_substeps": nsub})
+    return SimResult(out, cfg, sig, model, wall, {"plant_substeps": rig.nsub})
 
 
-def _warm_up(cp: np.ndarray, pp: np.ndarray, nsub: int) -> None:
+def _warm_up(cfg: RigConfig, cp: np.ndarray, model: str) -> None:
     """Compile (or load from cache) before timing."""
-    run_block(controller_state(), cp.copy(), np.zeros(N_PLANT_STATES), pp.copy(), 1, nsub,
-              np.empty((N_OUT, 1)), 0)
+    SimulatedRig(cfg, model, manifold_open=True).run_block(controller_state(), cp.copy(), 1)
 
 
 def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,
@@ -177,23 +120,23 @@ def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,
     """
     from scipy.integrate import solve_ivp
 
-    from hydromodal.plant.compiled import rhs
-
     sig.validate(cfg)
-    cp, pp, cs = controller_params(cfg, sig), plant_params(cfg, model), controller_state()
+    cp, cs = controller_params(cfg, sig), controller_state()
+    twin = SimulatedRig(cfg, model, manifold_open=True)
+    pp, rp = twin.pp, twin.rp
     dt = 1.0 / cfg.controller.rate_hz
     n = int(round(duration_s * cfg.controller.rate_hz))
-    z, xs, dz = np.zeros(N_PLANT_STATES), np.empty(n), np.zeros(N_PLANT_STATES)
+    z, xs, dz = twin.z.copy(), np.empty(n), np.zeros(twin.z.size)
     z[Z_X] = sig.offset_m
 
     def f(_t, y, i):
-        rhs(y, i, pp, dz)
+        rhs(y, i, pp, NO_MODES, dz)
         return dz.copy()
 
     for k in range(n):
         xs[k] = z[Z_X]
-        u = tick(cs, cp, position_to_volts(z[Z_X], cp), pp[P_PS], dt)
-        i = clamp_current(amplifier(u, cp), pp)
+        u = tick(cs, cp, lvdt_volts(z[Z_X], rp), pp[P_PS], dt)
+        i = clamp_current(amplifier_current(u, rp), pp)
         z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
     return xs
 

@@ -1,11 +1,26 @@
 """The embedded digital twin: the plant of ``hydromodal.plant`` behind the rig interface.
 
-It integrates the non-linear (or linear) model between ticks, models the manifold valve
-with its closing/opening delay, an optional LVDT noise, and injects faults at given
-times (``estop``, ``lvdt-loss``/``lvdt-rail``, ``lvdt-stuck``, ``lvdt-nan``,
-``pressure-drop``, ``valve-stuck``, ``overrun``).  Its :meth:`SimulatedRig.run_block`
-runs tick and plant together in one compiled call; :meth:`read` / :meth:`write` give the
-same physics one sample at a time for the paced, hardware-like runner.
+One compiled block loop (:func:`run_block`) serves every simulated path — the
+supervised rig, the pure closed-loop simulation of ``rig.simulate`` (tuning,
+``hydromodal simulate``) and the exciter on a structure for the EMA: read -> tick ->
+amplifier -> plant over one period -> record, with the structure coupling an option of
+the one plant (no modes: the exciter on a rigid foundation).  :meth:`SimulatedRig.read`
+and :meth:`SimulatedRig.write` give the same physics one sample at a time, for the
+hardware-like runner.
+
+The twin measures and drives with its **own** truth — LVDT sensitivity and conditioner
+range, servo-amplifier gain and ranges, taken from the configuration it was built with
+— never with the controller's settings, so a wrong range typed into the controller
+shows on the twin as it would on the rig.  It models the manifold valve with its
+delay, an optional LVDT noise, a shunt measurement of the valve current, and injects
+faults at given times (``estop``, ``lvdt-loss``/``lvdt-rail``, ``lvdt-stuck``,
+``lvdt-nan``, ``pressure-drop``, ``valve-stuck``, ``overrun``).
+
+Each recorded column holds the values at one tick instant ``t``: the plant's truth
+before the step, the inputs read at ``t`` (among them the valve current the shunt
+measures and the manifold relay's read-back, both still those of the previous
+command), the tick's outputs, and the accelerations at ``t`` with this tick's current
+applied; the same on the block and on the per-sample path.
 """
 
 from __future__ import annotations
@@ -16,10 +31,7 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import position_to_volts
 from hydromodal.control.layout import (
-    C_DT,
-    C_LV_MAX,
     S_ERR,
     S_FB,
     S_MANIFOLD,
@@ -29,20 +41,24 @@ from hydromodal.control.layout import (
     S_REF,
     S_TRIP,
 )
-from hydromodal.control.tick import amplifier, tick
+from hydromodal.control.tick import tick
 from hydromodal.plant.compiled import (
     N_PLANT_STATES,
+    NO_MODES,
     P_OIL,
     P_PS,
     P_STUCK,
     Z_PL,
     Z_V,
     Z_X,
+    actuator_force,
     clamp_current,
     plant_params,
     plant_step,
+    plant_work,
     substeps,
 )
+from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import (
     N_RECORD,
     R_A,
@@ -65,7 +81,7 @@ from hydromodal.rig.base import (
     Rig,
 )
 
-# ---- fault/rig parameter layout (rp) ------------------------------------------------
+# ---- twin parameters (rp): its own truth and the scheduled faults ----------------------
 F_ESTOP_T = 0
 F_LVDT_T = 1
 F_LVDT_MODE = 2  # 1 rail, 2 stuck, 3 NaN
@@ -77,9 +93,18 @@ F_OVERRUN_S = 7
 F_MAN_DELAY = 8
 F_NOISE_V = 9
 F_PS_NOMINAL = 10
-N_RIG_PARAMS = 11
+T_DT = 11  # sample period [s]
+T_KW = 12  # LVDT + conditioner sensitivity [V/m] (eq. 2.10)
+T_XMIN = 13  # position at the conditioner's lower output [m]
+T_LV_MIN = 14  # conditioner output at T_XMIN [V]
+T_LV_MAX = 15  # conditioner rail [V] (a broken wire reads beyond it)
+T_KSA = 16  # servo-amplifier gain [A/V] (eq. 2.11)
+T_AMP_IN_MIN = 17
+T_AMP_OUT_MIN = 18
+T_AMP_OUT_MAX = 19
+N_RIG_PARAMS = 20
 
-# ---- rig state layout (rs) --------------------------------------------------------------
+# ---- twin state (rs) ------------------------------------------------------------------
 RS_T = 0
 RS_MAN_CMD = 1
 RS_MAN_T = 2  # time of the last command change
@@ -87,7 +112,7 @@ RS_MAN = 3  # physical manifold state
 RS_LV_HELD = 4  # reading frozen by an lvdt-stuck fault
 RS_OVERRUN_DONE = 5
 RS_LAST_U = 6
-RS_LAST_I = 7
+RS_LAST_I = 7  # valve current flowing now [A] (what the shunt measures)
 N_RIG_STATES = 8
 
 LVDT_MODES = {"lvdt-loss": 1.0, "lvdt-rail": 1.0, "lvdt-stuck": 2.0, "lvdt-nan": 3.0}
@@ -100,55 +125,66 @@ def _seed(seed):
 
 
 @njit(cache=True, error_model="numpy")
-def rig_read(z, pp, rs, rp, cp):
-    """Sample the simulated inputs: ``(lvdt_v, supply_pa, cycle_s, estop_in)``; applies
-    faults (``estop`` presses the hardware E-stop line of the electrical box)."""
+def lvdt_volts(x, rp):
+    """The twin's LVDT and conditioner: position [m] to volts (eq. 2.10)."""
+    return rp[T_LV_MIN] + rp[T_KW] * (x - rp[T_XMIN])
+
+
+@njit(cache=True, error_model="numpy")
+def amplifier_current(u, rp):
+    """The twin's servo amplifier: command volts to valve current [A] (eq. 2.11)."""
+    i = rp[T_AMP_OUT_MIN] + rp[T_KSA] * (u - rp[T_AMP_IN_MIN])
+    return min(max(i, rp[T_AMP_OUT_MIN]), rp[T_AMP_OUT_MAX])
+
+
+@njit(cache=True, error_model="numpy")
+def rig_read(z, pp, rs, rp):
+    """Sample the inputs: ``(lvdt_v, supply_pa, cycle_s, estop_in, valve_i)``.
+
+    Applies the scheduled faults (``estop`` presses the hardware E-stop line of the
+    electrical box).
+    """
     t = rs[RS_T]
-    dt = cp[C_DT]
-    estop = 1.0 if t >= rp[F_ESTOP_T] - 0.5 * dt else 0.0
-    if t >= rp[F_STUCK_T] - 0.5 * dt:
+    half = 0.5 * rp[T_DT]
+    estop = 1.0 if t >= rp[F_ESTOP_T] - half else 0.0
+    if t >= rp[F_STUCK_T] - half:
         pp[P_STUCK] = 1.0
     ps = rp[F_PS_NOMINAL]
-    if t >= rp[F_PDROP_T] - 0.5 * dt:
+    if t >= rp[F_PDROP_T] - half:
         ps = rp[F_PDROP_PA]
     pp[P_PS] = ps
-    lv = position_to_volts(z[Z_X], cp)
+    lv = lvdt_volts(z[Z_X], rp)
     if rp[F_NOISE_V] > 0.0:
         lv += rp[F_NOISE_V] * np.random.standard_normal()  # noqa: NPY002
-    if t >= rp[F_LVDT_T] - 0.5 * dt:
+    if t >= rp[F_LVDT_T] - half:
         mode = rp[F_LVDT_MODE]
         if mode == 1.0:
-            lv = cp[C_LV_MAX] + 0.5  # broken wire: conditioner output to its rail
+            lv = rp[T_LV_MAX] + 0.5  # broken wire: conditioner output to its rail
         elif mode == 2.0:
             if math.isnan(rs[RS_LV_HELD]):
                 rs[RS_LV_HELD] = lv
             lv = rs[RS_LV_HELD]
         else:
             lv = math.nan
-    cycle = dt
-    if t >= rp[F_OVERRUN_T] - 0.5 * dt and rs[RS_OVERRUN_DONE] < 0.5:
+    cycle = rp[T_DT]
+    if t >= rp[F_OVERRUN_T] - half and rs[RS_OVERRUN_DONE] < 0.5:
         rs[RS_OVERRUN_DONE] = 1.0
         cycle = rp[F_OVERRUN_S]
-    return lv, ps, cycle, estop
+    return lv, ps, cycle, estop, rs[RS_LAST_I]
 
 
 @njit(cache=True, error_model="numpy")
-def manifold_update(rs, rp, manifold_cmd, dt):
-    """The manifold valve follows its command after ``F_MAN_DELAY``; returns its state."""
+def apply_outputs(pp, rs, rp, u, manifold_cmd):
+    """Manifold valve (following its command after ``F_MAN_DELAY``) and servo amplifier;
+    returns the valve current [A]."""
     t = rs[RS_T]
     if manifold_cmd != rs[RS_MAN_CMD]:
         rs[RS_MAN_CMD] = manifold_cmd
         rs[RS_MAN_T] = t
-    if rs[RS_MAN] != rs[RS_MAN_CMD] and t - rs[RS_MAN_T] >= rp[F_MAN_DELAY] - 0.5 * dt:
+    if rs[RS_MAN] != rs[RS_MAN_CMD] and t - rs[RS_MAN_T] >= rp[F_MAN_DELAY] - 0.5 * rp[T_DT]:
         rs[RS_MAN] = rs[RS_MAN_CMD]
-    return rs[RS_MAN]
-
-
-@njit(cache=True, error_model="numpy")
-def apply_outputs(pp, rs, rp, cp, u, manifold_cmd, dt):
-    """Manifold valve (with its delay) and servo amplifier -> valve current [A]."""
-    pp[P_OIL] = manifold_update(rs, rp, manifold_cmd, dt)
-    i = clamp_current(amplifier(u, cp), pp)
+    pp[P_OIL] = rs[RS_MAN]
+    i = clamp_current(amplifier_current(u, rp), pp)
     rs[RS_LAST_U] = u
     rs[RS_LAST_I] = i
     return i
@@ -176,26 +212,58 @@ def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
 
 
 @njit(cache=True, error_model="numpy")
-def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
-    """Apply command and manifold, integrate the plant over one period; returns accel."""
-    t = rs[RS_T]
-    i = apply_outputs(pp, rs, rp, cp, u, manifold_cmd, dt)
-    acc = plant_step(z, pp, i, dt, nsub)
-    rs[RS_T] = t + dt
-    return acc
+def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=None):
+    """``n`` ticks of read -> tick -> amplifier -> plant on the twin, recorded into ``out``.
 
-
-@njit(cache=True, error_model="numpy")
-def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out, wave=None):
-    """``n`` ticks of read -> tick -> write on the twin, recorded into ``out``."""
-    dt = cp[C_DT]
+    ``out`` rows: :data:`~hydromodal.rig.base.RECORD_FIELDS`, then — when the twin
+    stands on a structure (``modal`` has rows) — the load-cell force into the structure
+    [N] and one acceleration per sensor [m/s^2] (``shapes`` rows; noise-free: the
+    accelerometers' noise is added per block by :meth:`SimulatedRig.run_block`).
+    """
+    dt = rp[T_DT]
+    ns = shapes.shape[0]
+    nr = modal.shape[0]
+    extra = out.shape[0] > N_RECORD
     for j in range(n):
         t = rs[RS_T]
-        x, v, pl = z[Z_X], z[Z_V], z[Z_PL]
-        lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
-        u = tick(cs, cp, lv, ps, cycle, estop, wave)
-        acc = rig_write(z, pp, rs, rp, u, cs[S_MANIFOLD], dt, nsub, cp)
-        record_sample(out, j, t, cs, u, rs[RS_LAST_I], ps, rs[RS_MAN], x, v, acc, pl)
+        v, x, pl = z[Z_V], z[Z_X], z[Z_PL]
+        lv, ps, cycle, estop, i_meas = rig_read(z, pp, rs, rp)
+        man = rs[RS_MAN]  # the relay's read-back at t
+        u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
+        i = apply_outputs(pp, rs, rp, u, cs[S_MANIFOLD])
+        if extra:
+            fa = actuator_force(v, x, pl, pp)
+        acc = plant_step(z, pp, modal, i, dt, nsub, work)
+        record_sample(out, j, t, cs, u, i_meas, ps, man, x, v, acc, pl)
+        if extra:
+            out[N_RECORD, j] = -fa  # load cell: the force into the structure
+            for k in range(ns):
+                a = 0.0
+                for r in range(nr):
+                    a += shapes[k, r] * work[5, 2 * r + 1]
+                out[N_RECORD + 1 + k, j] = a
+        rs[RS_T] = t + dt
+
+
+def twin_params(cfg: RigConfig) -> np.ndarray:
+    """The twin's truth (sensor, amplifier, rate) and no scheduled fault."""
+    rp = np.full(N_RIG_PARAMS, math.inf)
+    rp[F_LVDT_MODE] = 0.0
+    rp[F_PDROP_PA] = 10.0e6
+    rp[F_OVERRUN_S] = 0.2
+    rp[F_MAN_DELAY] = cfg.simulated_rig.manifold_delay_s
+    rp[F_NOISE_V] = cfg.simulated_rig.lvdt_noise_v
+    rp[F_PS_NOMINAL] = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
+    rp[T_DT] = 1.0 / cfg.controller.rate_hz
+    rp[T_KW] = cfg.kw_v_m
+    rp[T_XMIN] = cfg.stroke_min_m
+    rp[T_LV_MIN] = cfg.transducer.output_min_v
+    rp[T_LV_MAX] = cfg.transducer.output_max_v
+    rp[T_KSA] = cfg.ksa_a_v
+    rp[T_AMP_IN_MIN] = cfg.amplifier.input_min_v
+    rp[T_AMP_OUT_MIN] = cfg.amplifier.output_min_a
+    rp[T_AMP_OUT_MAX] = cfg.amplifier.output_max_a
+    return rp
 
 
 class SimulatedRig(Rig):
@@ -204,7 +272,8 @@ class SimulatedRig(Rig):
     Parameters
     ----------
     cfg
-        Rig configuration; the plant, the manifold delay and the LVDT noise come from it.
+        The rig's truth: plant, sensor and amplifier, manifold delay, LVDT noise.  The
+        controller's settings are its own; the twin never reads them.
     model
         ``"nonlinear"`` (default) or ``"linear"``.
     faults
@@ -212,32 +281,55 @@ class SimulatedRig(Rig):
         :data:`RIG_FAULTS`; ``value`` is the dropped pressure [Pa] for
         ``pressure-drop`` (default 10 MPa) and the stall [s] for ``overrun``
         (default 0.2 s).
+    structure
+        Stand the exciter on this structure (reaction-mass exciter): the record gains
+        the load cell and one accelerometer per sensor (:attr:`extra_fields`).
+    manifold_open
+        Start with oil supplied (pure simulation); otherwise the manifold is closed until
+        the controller opens it.
+    start_m
+        Initial piston position [m] (at rest).
     """
 
+    fault_kinds = RIG_FAULTS
+
     def __init__(self, cfg: RigConfig, model: str = "nonlinear",
-                 faults: list[tuple] | None = None) -> None:
+                 faults: list[tuple] | None = None, structure: Structure | None = None,
+                 manifold_open: bool = False, start_m: float = 0.0) -> None:
         self.cfg = cfg
         self.rate_hz = cfg.controller.rate_hz
         self.dt = 1.0 / self.rate_hz
         self.model = model
-        self.z = np.zeros(N_PLANT_STATES)
         self.pp = plant_params(cfg, model)
         self.nsub = substeps(cfg)
+        self.structure = structure
+        if structure is None:
+            self.modal, self.shapes, self.noise = NO_MODES, np.zeros((0, 0)), np.zeros(0)
+        else:
+            self.modal = structure.modal_array()
+            self.shapes = structure.shape_matrix()
+            self.noise = np.array([s.noise_density * math.sqrt(self.rate_hz / 2.0)
+                                   for s in structure.sensors])
+            # the structure's fastest mode must be resolved by the plant's steps as well
+            wmax = float(np.max(self.modal[:, 0]))
+            self.nsub = max(self.nsub, math.ceil(wmax / self.rate_hz / 0.5))
+            self.extra_fields = ("force", *[f"acc_{s.name}" for s in structure.sensors])
+            self.extra_units = ("N", *["m/s^2"] * len(structure.sensors))
+        nr = self.modal.shape[0]
+        self.z = np.zeros(N_PLANT_STATES + 2 * nr)
+        self.z[Z_X] = start_m
+        self.work = plant_work(nr)
         self.rs = np.zeros(N_RIG_STATES)
         self.rs[RS_LV_HELD] = math.nan
-        rp = np.full(N_RIG_PARAMS, math.inf)
-        rp[F_LVDT_MODE] = 0.0
-        rp[F_PDROP_PA] = 10.0e6
-        rp[F_OVERRUN_S] = 0.2
-        rp[F_MAN_DELAY] = cfg.simulated_rig.manifold_delay_s
-        rp[F_NOISE_V] = cfg.simulated_rig.lvdt_noise_v
-        rp[F_PS_NOMINAL] = self.pp[P_PS]
-        self.rp = rp
+        if manifold_open:
+            self.rs[RS_MAN_CMD] = self.rs[RS_MAN] = 1.0
+            self.pp[P_OIL] = 1.0
+        self.rp = twin_params(cfg)
         self.faults: list[tuple[str, float]] = []
         for f in faults or []:
             self.inject(*f)
         _seed(cfg.simulated_rig.seed)
-        self._pending_cp: np.ndarray | None = None
+        self._rng = np.random.default_rng(cfg.simulated_rig.seed)
 
     def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
         """Schedule a fault on the twin."""
@@ -277,24 +369,16 @@ class SimulatedRig(Rig):
         return float(self.z[Z_X])
 
     # ---- per-sample interface (hardware-like) --------------------------------------------
-    def bind(self, cp: np.ndarray) -> None:
-        """Give the rig the controller's parameter array (scales, E-stop line)."""
-        self._pending_cp = cp
-
     def read(self) -> Measurement:
-        cp = self._pending_cp
-        if cp is None:
-            raise RuntimeError("SimulatedRig.read() before bind(cp)")
-        lv, ps, cycle, estop = rig_read(self.z, self.pp, self.rs, self.rp, cp)
-        return Measurement(self.time_s, lv, ps, cycle, float(self.rs[RS_LAST_I]),
-                           self.manifold_open, estop > 0.5)
+        lv, ps, cycle, estop, i_meas = rig_read(self.z, self.pp, self.rs, self.rp)
+        return Measurement(self.time_s, lv, ps, cycle, i_meas, self.manifold_open,
+                           estop > 0.5)
 
     def write(self, command_v: float, manifold_on: bool) -> None:
-        cp = self._pending_cp
-        if cp is None:
-            raise RuntimeError("SimulatedRig.write() before bind(cp)")
-        rig_write(self.z, self.pp, self.rs, self.rp, command_v, 1.0 if manifold_on else 0.0,
-                  self.dt, self.nsub, cp)
+        """Apply the command and the manifold, advance the plant by one period."""
+        i = apply_outputs(self.pp, self.rs, self.rp, command_v, 1.0 if manifold_on else 0.0)
+        plant_step(self.z, self.pp, self.modal, i, self.dt, self.nsub, self.work)
+        self.rs[RS_T] += self.dt
 
     def safe(self) -> None:
         """0 V and the manifold commanded closed, without advancing the twin's time."""
@@ -306,6 +390,12 @@ class SimulatedRig(Rig):
     # ---- compiled fast path ---------------------------------------------------------------
     def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray:
-        out = np.empty((N_RECORD, n))
-        run_rig_block(cs, cp, self.z, self.pp, self.rs, self.rp, n, self.nsub, out, wave)
+        out = np.empty((N_RECORD + len(self.extra_fields), n))
+        run_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes, n,
+                  self.nsub, self.work, out, wave)
+        if self.noise.any():
+            # accelerometer noise, white, one draw per sample: vectorised here, where
+            # numpy's ziggurat is ~4x cheaper than numba's generator inside the loop
+            out[N_RECORD + 1:] += self.noise[:, None] * self._rng.standard_normal(
+                (self.noise.size, n))
         return out

@@ -152,15 +152,11 @@ class Controller:
         for f in faults:
             (self._ctl_faults if f[0] in CONTROLLER_FAULTS else rig_faults).append(f)
         self.rig = rig if rig is not None else SimulatedRig(cfg, model, rig_faults)
-        if rig is not None and rig_faults:
-            if not isinstance(rig, SimulatedRig):
-                raise InputError("rig faults can only be injected into the simulated rig")
+        if rig is not None:
             for f in rig_faults:
                 rig.inject(*f)
         self.cp = controller_params(cfg, runtime=True)
         self.cs = controller_state()
-        if hasattr(self.rig, "bind"):
-            self.rig.bind(self.cp)
         self.rig.open()
         self.realtime = realtime
         self.per_sample = per_sample
@@ -595,13 +591,14 @@ class Controller:
         Pacing busy-waits on ``perf_counter`` deadlines one period apart; the measured
         period is what the tick receives as its cycle time (and trips on if too long).
         """
-        out = np.full((N_RECORD, n), math.nan)
+        # the rig's extra rows (load cell, accelerometers) are not read on this path
+        out = np.full((N_RECORD + len(self.rig.extra_fields), n), math.nan)
         cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
         clock = time.perf_counter
         nan = math.nan  # plant truth is not measured on this path
         for j in range(n):
             period = dt
-            if self.realtime:
+            if self.realtime and not rig.clocked:
                 if self._deadline is None:
                     self._deadline = clock()
                     self._last_start = self._deadline - dt
@@ -622,7 +619,7 @@ class Controller:
                 tm.add_period(period)
             m = rig.read()
             u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
-                     1.0 if m.estop_pressed else 0.0, self.waveform)
+                     1.0 if m.estop_pressed else 0.0, self.waveform, m.valve_current_a)
             rig.write(u, cs[L.S_MANIFOLD] > 0.5)
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)

@@ -159,7 +159,7 @@ class Recorder:
         JSON-able dict stored as the ``meta`` attribute.
     extra_fields
         Channels after the :data:`RECORD_FIELDS` rows of a block, e.g.
-        ``StructureRig.extra_fields`` (``force``, ``acc_<sensor>``); stored float32 with
+        ``Rig.extra_fields`` (``force``, ``acc_<sensor>``); stored float32 with
         units from ``extra_units`` (default: ``force`` N, ``acc_*`` m/s^2).  Blocks with
         only the standard rows get NaN in the extra channels (the columns stay aligned).
     overwrite

@@ -356,12 +356,7 @@ class Panel:
             old = self.ctl
             ctl = Controller(new, rig=old.rig, realtime=old.realtime)
             ctl.events = old.events
-            if hasattr(old.rig, "pp"):
-                from hydromodal.plant.compiled import plant_params
-
-                z = old.rig.z.copy()
-                old.rig.pp[:] = plant_params(new, old.rig.model)
-                old.rig.z[:] = z
+            # the controller's settings change; the rig (its truth) stays as it is
             self._attach(ctl)
             ctl._event("config", "configuration changed: " + ", ".join(
                 f"{k} = {v}" for k, v in values.items()))
