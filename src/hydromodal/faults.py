@@ -1,7 +1,7 @@
 """Names of the injectable faults (light: no numba, for the command line's help text).
 
 The authoritative lists are ``rig.simulated.RIG_FAULTS`` and
-``runtime.controller.CONTROLLER_FAULTS``; ``tests/cli/test_runtime.py`` holds them equal.
+``runtime.faults.HOST_FAULTS``; ``tests/cli/test_runtime.py`` holds them equal.
 """
 
 FAULT_KINDS = ("estop", "gain-jump", "heartbeat", "lvdt-loss", "lvdt-nan", "lvdt-rail",

@@ -236,7 +236,7 @@ def test_parser_imports_nothing_heavy():
 
 def test_fault_names_for_help_match_the_runtime():
     from hydromodal.faults import FAULT_KINDS as light
-    from hydromodal.runtime.controller import FAULT_KINDS
+    from hydromodal.runtime.faults import FAULT_KINDS
 
     assert light == FAULT_KINDS
 

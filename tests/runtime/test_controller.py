@@ -8,7 +8,8 @@ from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
-from hydromodal.runtime.controller import Controller, parse_fault
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.faults import parse_fault
 
 F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 

@@ -17,7 +17,7 @@ T_FAULT = 3.0
 def run_with(fault, cfg=None, amplitude=0.03166, frequency=2.0, after=1.5):
     cfg = cfg or RigConfig()
     blocks = []
-    ctl = Controller(cfg, faults=[fault], on_block=blocks.append)
+    ctl = Controller.on_twin(cfg, faults=[fault], on_block=blocks.append)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
@@ -172,7 +172,7 @@ def test_estop_in_configure_latches_and_blocks_control():
 
 
 def test_hardware_estop_line_cannot_be_reset_while_pressed():
-    ctl = Controller(RigConfig(), faults=[("estop", 0.1)])
+    ctl = Controller.on_twin(RigConfig(), faults=[("estop", 0.1)])
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.2)

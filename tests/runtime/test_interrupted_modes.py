@@ -15,7 +15,7 @@ from hydromodal.ui.panel import Panel
 
 def _seq(faults=(), abort_at=None):
     cfg = RigConfig()
-    ctl = Controller(cfg, faults=faults)
+    ctl = Controller.on_twin(cfg, faults=faults)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

@@ -23,7 +23,7 @@ def _record_plan(path, faults=(), plan_text="3 5\n"):
     cfg = RigConfig()
     plan = parse_plan(plan_text, cfg)
     rec = Recorder(path, cfg, plan.text)
-    ctl = Controller(cfg, faults=list(faults), on_block=rec.append)
+    ctl = Controller.on_twin(cfg, faults=list(faults), on_block=rec.append)
     rec.watch_events(ctl.events)
     ctl.advance(0.1)
     ctl.start_motion()

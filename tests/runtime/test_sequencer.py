@@ -58,7 +58,7 @@ def test_timeout_reported_when_compensator_range_too_small():
 def test_trip_stops_the_plan_and_marks_remaining_modes():
     cfg = load_config("default")
     plan = parse_plan("2 10\n3 5\n4 2\n", cfg)
-    ctl = Controller(cfg, faults=[("estop", 4.0)])
+    ctl = Controller.on_twin(cfg, faults=[("estop", 4.0)])
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

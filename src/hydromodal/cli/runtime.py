@@ -91,7 +91,7 @@ def _f(v: Any, spec: str = ".4f") -> str:
 
 
 def _faults(args: argparse.Namespace) -> list:
-    from hydromodal.runtime.controller import parse_fault
+    from hydromodal.runtime.faults import parse_fault
 
     return [parse_fault(f) for f in (args.fault or [])]
 
@@ -126,12 +126,16 @@ def _check_out(args: argparse.Namespace) -> None:
 def _open_run(args, cfg, plan_text: str, meta: dict):
     """Controller (faults validated) first, then the recording: nothing is opened for
     writing until everything the command was given has been accepted."""
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
+    from hydromodal.runtime.faults import split_faults
     from hydromodal.runtime.recorder import Recorder
 
     faults = _faults(args)
     _check_out(args)
-    ctl = Controller(cfg, faults=faults, realtime=args.realtime, model=args.model)
+    rig_faults, host_faults = split_faults(faults)
+    rig = SimulatedRig(cfg, args.model, rig_faults)
+    ctl = Controller(cfg, rig, host_faults=host_faults, realtime=args.realtime)
     rec = Recorder(args.out, cfg, plan_text, meta=meta, overwrite=args.overwrite) \
         if args.out else None
     if rec is not None:

@@ -41,7 +41,7 @@ def warmup() -> dict:
     t_import = time.perf_counter() - t0
     cfg = RigConfig()
     for model in ("nonlinear", "linear"):
-        ctl = Controller(cfg, model=model)
+        ctl = Controller(cfg, SimulatedRig(cfg, model))
         ctl.advance(0.02)
         ctl.start_motion()
         ctl.advance(0.02)

@@ -349,7 +349,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         compensator=dataclasses.replace(cfg.compensator, ratio_min=0.5,
                                         ratio_max=1.0 / st.dwell_share))
     plan = parse_plan(plan_text, dcfg, "ema-dwell-plan.txt")
-    ctl.reconfigure(dcfg)
+    ctl.set_compensator_range(dcfg.compensator.ratio_min, dcfg.compensator.ratio_max)
     fs = cfg.controller.rate_hz
 
     def on_dwell(mode, data):
@@ -368,7 +368,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         if recorder is not None:
             recorder.append(data)
 
-    seq = Sequencer(ctl, compensate=True, on_dwell=on_dwell,
+    seq = Sequencer(ctl, compensate=True, on_dwell=on_dwell, settings=dcfg.sequencer,
                     progress=lambda i, n, ph, info: say(f"dwell {ph}", i, n,
                                                         info.get("frequency_hz", 0.0)),
                     on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder else None)

@@ -28,7 +28,9 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+from hydromodal.control.layout import S_ERR, S_FB, S_MODE, S_RAW, S_RC, S_REF, S_TRIP
 from hydromodal.errors import InputError
 
 
@@ -152,3 +154,24 @@ RECORD_UNITS = ("s", "m", "m", "m", "m", "V", "A", "Pa", "1", "1", "1", "1", "m"
 (R_TIME, R_REF, R_FB, R_RAW, R_ERR, R_CMD, R_I, R_PS, R_MAN, R_MODE, R_TRIP, R_RC, R_X, R_V,
  R_A, R_PL) = range(len(RECORD_FIELDS))
 N_RECORD = len(RECORD_FIELDS)
+
+
+@njit(cache=True, error_model="numpy")
+def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
+    """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
+    out[R_TIME, j] = t
+    out[R_REF, j] = cs[S_REF]
+    out[R_FB, j] = cs[S_FB]
+    out[R_RAW, j] = cs[S_RAW]
+    out[R_ERR, j] = cs[S_ERR]
+    out[R_CMD, j] = u
+    out[R_I, j] = i
+    out[R_PS, j] = ps
+    out[R_MAN, j] = man
+    out[R_MODE, j] = cs[S_MODE]
+    out[R_TRIP, j] = cs[S_TRIP]
+    out[R_RC, j] = cs[S_RC]
+    out[R_X, j] = x
+    out[R_V, j] = v
+    out[R_A, j] = acc
+    out[R_PL, j] = pl

@@ -31,16 +31,7 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.layout import (
-    S_ERR,
-    S_FB,
-    S_MANIFOLD,
-    S_MODE,
-    S_RAW,
-    S_RC,
-    S_REF,
-    S_TRIP,
-)
+from hydromodal.control.layout import S_MANIFOLD
 from hydromodal.control.tick import tick
 from hydromodal.plant.compiled import (
     N_PLANT_STATES,
@@ -59,27 +50,7 @@ from hydromodal.plant.compiled import (
     substeps,
 )
 from hydromodal.plant.structure import Structure
-from hydromodal.rig.base import (
-    N_RECORD,
-    R_A,
-    R_CMD,
-    R_ERR,
-    R_FB,
-    R_I,
-    R_MAN,
-    R_MODE,
-    R_PL,
-    R_PS,
-    R_RAW,
-    R_RC,
-    R_REF,
-    R_TIME,
-    R_TRIP,
-    R_V,
-    R_X,
-    Measurement,
-    Rig,
-)
+from hydromodal.rig.base import N_RECORD, Measurement, Rig, record_sample
 
 # ---- twin parameters (rp): its own truth and the scheduled faults ----------------------
 F_ESTOP_T = 0
@@ -188,27 +159,6 @@ def apply_outputs(pp, rs, rp, u, manifold_cmd):
     rs[RS_LAST_U] = u
     rs[RS_LAST_I] = i
     return i
-
-
-@njit(cache=True, error_model="numpy")
-def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
-    """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
-    out[R_TIME, j] = t
-    out[R_REF, j] = cs[S_REF]
-    out[R_FB, j] = cs[S_FB]
-    out[R_RAW, j] = cs[S_RAW]
-    out[R_ERR, j] = cs[S_ERR]
-    out[R_CMD, j] = u
-    out[R_I, j] = i
-    out[R_PS, j] = ps
-    out[R_MAN, j] = man
-    out[R_MODE, j] = cs[S_MODE]
-    out[R_TRIP, j] = cs[S_TRIP]
-    out[R_RC, j] = cs[S_RC]
-    out[R_X, j] = x
-    out[R_V, j] = v
-    out[R_A, j] = acc
-    out[R_PL, j] = pl
 
 
 @njit(cache=True, error_model="numpy")

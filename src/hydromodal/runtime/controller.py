@@ -1,18 +1,18 @@
-"""The slow side: state machine of Appendix A-VI, validated commands, events, pacing.
+"""The supervisor: the state machine of Appendix A-VI, validated commands, events.
 
-:class:`Controller` owns the controller's parameter/state arrays and a rig.  Between
-blocks of ticks (10 ms by default) it applies the operator's commands to ``cp`` (a
-settings snapshot the tick reads), beats the heartbeat, reads the trip latch and
-records events.  The ticks themselves run in compiled code: in one call per block on
-the simulated rig, or one call per sample around the rig's ``read``/``write``.
+:class:`Controller` owns the controller's settings ``cp`` and state ``cs`` and drives a
+rig through a :class:`~hydromodal.runtime.runner.LoopRunner`.  Between blocks of ticks
+(10 ms by default) it applies the operator's commands to ``cp`` (a settings snapshot the
+tick reads), reads the trip latch and records events.  Everything the sequencer, the
+panel and the EMA need is a public method or property here; none of them touches
+``cs``/``cp`` directly.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,100 +27,24 @@ from hydromodal.control.params import (
     set_gains,
 )
 from hydromodal.control.params import set_signal as _write_signal
-from hydromodal.control.tick import tick
 from hydromodal.errors import InputError
 from hydromodal.rig.base import N_RECORD, Rig
-from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig, record_sample
+from hydromodal.rig.simulated import SimulatedRig
+from hydromodal.runtime.events import Event, trip_message
+from hydromodal.runtime.faults import HostFaults
+from hydromodal.runtime.runner import LoopRunner, LoopTiming
 
-CONTROLLER_FAULTS = ("gain-jump", "heartbeat")
-FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *CONTROLLER_FAULTS)))
-
-
-@dataclass
-class Event:
-    """Something that happened: a trip, a state change, an operator command."""
-
-    time_s: float
-    kind: str
-    message: str
-    value1: float = math.nan
-    value2: float = math.nan
-    trip: bool = False
-
-    def to_json(self) -> dict:
-        """JSON-ready dict (NaN as null)."""
-        d = {"time_s": self.time_s, "kind": self.kind, "message": self.message,
-             "trip": self.trip}
-        for k in ("value1", "value2"):
-            v = getattr(self, k)
-            d[k] = None if not math.isfinite(v) else v
-        return d
+__all__ = ["CompensatorStatus", "Controller", "Event", "LoopTiming"]
 
 
-@dataclass
-class LoopTiming:
-    """Loop-timing indicators (the thesis's "FPGA time" and "cycle time")."""
+@dataclass(frozen=True)
+class CompensatorStatus:
+    """The amplitude compensator's state (eq. 2.23)."""
 
-    blocks: int = 0
-    ticks: int = 0
-    block_wall_s: list[float] = field(default_factory=list)
-    overruns: int = 0  #: paced blocks/samples that started more than a period late
-    max_lateness_s: float = 0.0
-    #: measured sample periods of the sample-paced loop [s] (most recent 2e6)
-    periods: np.ndarray = field(default_factory=lambda: np.empty(2_000_000))
-    n_periods: int = 0
-
-    def add_period(self, p: float) -> None:
-        """Record one measured sample period."""
-        self.periods[self.n_periods % self.periods.size] = p
-        self.n_periods += 1
-
-    def period_stats(self, nominal_s: float) -> dict:
-        """Statistics of the measured sample periods (the thesis's cycle-time indicator)."""
-        n = min(self.n_periods, self.periods.size)
-        if n == 0:
-            return {}
-        p = self.periods[:n]
-        q = np.percentile(p, [50, 99, 99.9])
-        return {"samples": int(n), "mean_us": float(np.mean(p) * 1e6),
-                "std_us": float(np.std(p) * 1e6), "p50_us": float(q[0] * 1e6),
-                "p99_us": float(q[1] * 1e6), "p999_us": float(q[2] * 1e6),
-                "max_us": float(np.max(p) * 1e6),
-                "p99_jitter_us": float(np.percentile(np.abs(p - nominal_s), 99) * 1e6)}
-
-    def summary(self) -> dict:
-        """Mean/p99 wall time per tick and block, overruns."""
-        w = np.asarray(self.block_wall_s[-10000:])
-        per_tick = float(np.sum(w) / max(self.ticks, 1)) if w.size else math.nan
-        return {
-            "blocks": self.blocks,
-            "ticks": self.ticks,
-            "mean_tick_us": per_tick * 1e6,
-            "p99_block_ms": float(np.percentile(w, 99) * 1e3) if w.size else None,
-            "overruns": self.overruns,
-            "max_lateness_ms": self.max_lateness_s * 1e3,
-        }
-
-
-def parse_fault(text: str) -> tuple[str, float, float | None]:
-    """``KIND@TIME_S`` or ``KIND@TIME_S=VALUE`` -> ``(kind, time, value)``."""
-    try:
-        kind, rest = text.split("@", 1)
-        value = None
-        if "=" in rest:
-            rest, v = rest.split("=", 1)
-            value = float(v)
-        t = float(rest)
-    except ValueError:
-        raise InputError(f"--fault {text!r}: use KIND@TIME_S (e.g. estop@2.5)") from None
-    if kind not in FAULT_KINDS:
-        raise InputError(f"--fault {text!r}: unknown kind {kind!r} "
-                         f"(known: {', '.join(FAULT_KINDS)})")
-    if not (math.isfinite(t) and t >= 0):
-        raise InputError(f"--fault {text!r}: time must be >= 0 s")
-    if value is not None and not math.isfinite(value):
-        raise InputError(f"--fault {text!r}: value must be finite")
-    return kind, t, value
+    ratio: float  #: R_c
+    updates: int
+    converged: bool
+    error: float  #: last averaged (A - H_res) / A
 
 
 class Controller:
@@ -132,54 +56,66 @@ class Controller:
         Validated configuration; its controller gains are the defaults restored on
         entering CONTROL (§2.4.2).
     rig
-        A :class:`~hydromodal.rig.base.Rig`; the simulated rig by default.
-    faults
-        Fault specifications ``(kind, time_s[, value])`` (:data:`FAULT_KINDS`).
+        The :class:`~hydromodal.rig.base.Rig`, built by the caller (a fresh digital twin
+        of ``cfg`` if omitted).  Faults are the rig's: inject them into the twin.
+    host_faults
+        The host's faults to play (``gain-jump``, ``heartbeat``;
+        :mod:`hydromodal.runtime.faults`).
     realtime
         Pace the blocks to the wall clock (interactive use).
     block_s
         Slow-side period.
     on_block
         Called with each recorded block (``RECORD_FIELDS`` rows), e.g. a recorder.
+    per_sample
+        Run the tick per sample around ``read``/``write`` even on a rig with blocks.
     """
 
-    def __init__(self, cfg: RigConfig, rig: Rig | None = None, faults=(),
+    def __init__(self, cfg: RigConfig, rig: Rig | None = None, host_faults=(),
                  realtime: bool = False, block_s: float = 0.01,
                  on_block: Callable[[np.ndarray], None] | None = None,
-                 model: str = "nonlinear", per_sample: bool = False) -> None:
+                 per_sample: bool = False) -> None:
         self.cfg = cfg
-        rig_faults, self._ctl_faults = [], []
-        for f in faults:
-            (self._ctl_faults if f[0] in CONTROLLER_FAULTS else rig_faults).append(f)
-        self.rig = rig if rig is not None else SimulatedRig(cfg, model, rig_faults)
-        if rig is not None:
-            for f in rig_faults:
-                rig.inject(*f)
+        self.rig = rig if rig is not None else SimulatedRig(cfg)
         self.cp = controller_params(cfg, runtime=True)
         self.cs = controller_state()
         self.rig.open()
-        self.realtime = realtime
-        self.per_sample = per_sample
-        self.block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
         self.dt = 1.0 / cfg.controller.rate_hz
+        self.block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
+        self.runner = LoopRunner(self.rig, self.cs, self.cp, self.block_ticks, realtime,
+                                 per_sample, HostFaults(host_faults))
         self.events: list[Event] = []
-        self.timing = LoopTiming()
         self.on_block = on_block
         self._listeners: list[Callable[[np.ndarray], None]] = []
         self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
-        self._heartbeat_alive = True
         self._last_trip = 0.0
-        self._t_wall0: float | None = None
-        self._deadline: float | None = None
-        self._last_start = 0.0
-        self._sim_t0 = 0.0
         self.compensator_on = False
         self._pending_open: str | None = None
         self._then_manifold_off = False
         self.analysis = "free"
         self.last_block: np.ndarray | None = None
-        self.waveform: np.ndarray | None = None  # one period of a "wave" signal
+
+    @classmethod
+    def on_twin(cls, cfg: RigConfig, faults=(), model: str = "nonlinear",
+                **kwargs) -> Controller:
+        """A controller on a fresh digital twin of ``cfg``, with the faults sorted to where
+        they act: the rig's into the twin, the host's into the runner."""
+        from hydromodal.runtime.faults import split_faults
+
+        rig_faults, host_faults = split_faults(faults)
+        return cls(cfg, SimulatedRig(cfg, model, rig_faults), host_faults=host_faults,
+                   **kwargs)
+
+    @property
+    def realtime(self) -> bool:
+        """Blocks are paced to the wall clock."""
+        return self.runner.realtime
+
+    @property
+    def timing(self) -> LoopTiming:
+        """Loop-timing indicators of the runner."""
+        return self.runner.timing
 
     # ---- state ---------------------------------------------------------------------------
     @property
@@ -264,11 +200,40 @@ class Controller:
             "timing": self.timing.summary(),
         }
 
-    def _event(self, kind: str, message: str, v1: float = math.nan, v2: float = math.nan,
-               trip: bool = False, t: float | None = None) -> Event:
+    def note(self, kind: str, message: str, v1: float = math.nan, v2: float = math.nan,
+             trip: bool = False, t: float | None = None) -> Event:
+        """Record an event (now, or at controller time ``t``)."""
         ev = Event(self.time_s if t is None else t, kind, message, v1, v2, trip)
         self.events.append(ev)
         return ev
+
+    @property
+    def requested_mode(self) -> str:
+        """The state the operator asked for (the active one follows in the next tick)."""
+        return "CONTROL" if self.cp[L.C_MODE] > 0.5 else "CONFIGURE"
+
+    @property
+    def estop_pressed(self) -> bool:
+        """The operator's emergency stop is pressed (until reset)."""
+        return bool(self.cp[L.C_ESTOP] > 0.5)
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """Target PID gains ``(Kp, Ti [s], Td [s])``."""
+        return float(self.cp[L.C_KP]), float(self.cp[L.C_TI]), float(self.cp[L.C_TD])
+
+    @property
+    def fade_s(self) -> float:
+        """Length of the running sine's fade-in / fade-out [s]."""
+        f = self.signal_frequency_hz
+        return float(self.cp[L.C_FADE_CYCLES]) / f if f > 0 else 0.0
+
+    @property
+    def compensator(self) -> CompensatorStatus:
+        """R_c, its updates, convergence and last error (eq. 2.23)."""
+        cs = self.cs
+        return CompensatorStatus(float(cs[L.S_RC]), int(cs[L.S_COMP_UPDATES]),
+                                 bool(cs[L.S_COMP_CONVERGED] > 0.5), float(cs[L.S_COMP_ERR]))
 
     # ---- operator commands (validated; nothing changes when refused) -----------------------
     def enter_control(self) -> None:
@@ -278,13 +243,13 @@ class Controller:
         if self._pending_open == "configure":
             self._pending_open = None
             self._then_manifold_off = False
-            self._event("state", "CONFIGURE request withdrawn: staying in CONTROL")
+            self.note("state", "CONFIGURE request withdrawn: staying in CONTROL")
             return
         c = self.cfg.controller
         set_gains(self.cp, c.kp, c.ti_s, c.td_s)
         self.cp[L.C_MODE] = 1.0
         self.cp[L.C_GEN_RUN] = 0.0  # entering CONTROL never starts a signal
-        self._event("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
+        self.note("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
                     f"Td {c.td_s:g} s)")
 
     @property
@@ -303,7 +268,7 @@ class Controller:
             return False
         self.cp[L.C_GEN_RUN] = 0.0
         self._pending_open = action
-        self._event("state", f"{what} requested while moving: the signal fades out first, "
+        self.note("state", f"{what} requested while moving: the signal fades out first, "
                     "the loop opens when the piston is at rest")
         return True
 
@@ -339,7 +304,7 @@ class Controller:
         self.cp[L.C_GEN_RUN] = 0.0
         self.cp[L.C_VALVE_ON] = 0.0
         self.cp[L.C_MANIFOLD_ON] = 0.0
-        self._event("state", "CONFIGURE requested")
+        self.note("state", "CONFIGURE requested")
 
     def _require_control(self, what: str) -> None:
         if self.cp[L.C_MODE] < 0.5:
@@ -378,13 +343,13 @@ class Controller:
             if self._pending_open == "valve":
                 self._pending_open = None
                 self._then_manifold_off = False
-                self._event("valve", "servovalve OFF request withdrawn: the valve stays ON")
+                self.note("valve", "servovalve OFF request withdrawn: the valve stays ON")
                 return
             if not self.running:
                 self.cp[L.C_GEN_RUN] = 0.0  # a stale Start never starts motion
             self.rig.arm()  # RigError (sensor, pressure, E-stop) refuses before motion
             self.cp[L.C_VALVE_ON] = 1.0
-            self._event("valve", "servovalve ON")
+            self.note("valve", "servovalve ON")
             return
         if self.cp[L.C_VALVE_ON] > 0.5 and self._defer_open("valve", "servovalve OFF"):
             return
@@ -394,7 +359,7 @@ class Controller:
         self._pending_open = None
         self.cp[L.C_GEN_RUN] = 0.0
         self.cp[L.C_VALVE_ON] = 0.0
-        self._event("valve", "servovalve OFF")
+        self.note("valve", "servovalve OFF")
 
     def set_manifold(self, on: bool) -> None:
         """Manifold switch (Fig. A-VI.4 item 2).
@@ -407,7 +372,7 @@ class Controller:
             if not self.running:
                 self.cp[L.C_GEN_RUN] = 0.0
             self.cp[L.C_MANIFOLD_ON] = 1.0
-            self._event("manifold", "manifold ON")
+            self.note("manifold", "manifold ON")
             return
         if self.cp[L.C_VALVE_ON] > 0.5 and self.cp[L.C_MODE] > 0.5:
             if self._defer_open("valve", "manifold OFF (servovalve OFF first)"):
@@ -415,22 +380,27 @@ class Controller:
                 return
             self._open_valve()
         self.cp[L.C_MANIFOLD_ON] = 0.0
-        self._event("manifold", "manifold OFF")
+        self.note("manifold", "manifold OFF")
 
     def set_compensator(self, on: bool) -> None:
         """Amplitude compensator switch (item 3)."""
         self.cp[L.C_COMP_ON] = 1.0 if on else 0.0
         self.compensator_on = on
-        self._event("compensator", "compensator ON" if on else "compensator OFF")
+        self.note("compensator", "compensator ON" if on else "compensator OFF")
 
     def reset_compensator(self) -> None:
         """R_c back to 1 (a new mode)."""
         self.cp[L.C_COMP_RESET_SEQ] += 1.0
 
+    def press_estop(self) -> None:
+        """The E-stop's settings word alone, safe to write from any thread: it acts in the
+        next tick; :meth:`estop` records the event."""
+        self.cp[L.C_ESTOP] = 1.0
+
     def estop(self, source: str = "operator") -> None:
         """Emergency stop: latched trip in the next tick (command 0 V, manifold off)."""
         self.cp[L.C_ESTOP] = 1.0
-        self._event("estop", f"emergency stop pressed ({source})")
+        self.note("estop", f"emergency stop pressed ({source})")
 
     def reset(self) -> None:
         """Release the E-stop and clear a latched trip (only in CONFIGURE)."""
@@ -442,7 +412,7 @@ class Controller:
         self.cp[L.C_VALVE_ON] = 0.0
         self.cp[L.C_MANIFOLD_ON] = 0.0
         self.cp[L.C_RESET_SEQ] += 1.0
-        self._event("reset", "trip reset, E-stop released")
+        self.note("reset", "trip reset, E-stop released")
 
     def validate_gains(self, kp: float, ti: float, td: float) -> None:
         """Refuse gains outside the configuration's limits (named)."""
@@ -456,14 +426,14 @@ class Controller:
         """New PID gains; applied bumplessly while moving."""
         self.validate_gains(kp, ti, td)
         set_gains(self.cp, kp, ti, td)
-        self._event("gains", f"gains Kp {kp:g}, Ti {ti:g} s, Td {td:g} s")
+        self.note("gains", f"gains Kp {kp:g}, Ti {ti:g} s, Td {td:g} s")
 
-    def reconfigure(self, cfg: RigConfig) -> None:
-        """Adopt a configuration that differs in sequencer and compensator settings only
-        (what the EMA's dwell plan changes); the rig, gains and limits stay."""
-        self.cfg = cfg
-        self.cp[L.C_COMP_MIN] = cfg.compensator.ratio_min
-        self.cp[L.C_COMP_MAX] = cfg.compensator.ratio_max
+    def set_compensator_range(self, ratio_min: float, ratio_max: float) -> None:
+        """Clamp of R_c (the thesis's 0.9 .. 1.1; the EMA's dwells widen it)."""
+        if not (0 < ratio_min <= 1.0 <= ratio_max < 100):
+            raise InputError(f"compensator range [{ratio_min:g}, {ratio_max:g}] must hold 1")
+        self.cp[L.C_COMP_MIN] = ratio_min
+        self.cp[L.C_COMP_MAX] = ratio_max
 
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""
@@ -473,13 +443,13 @@ class Controller:
             raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
         start = self.cp[L.C_GEN_T0]
         _write_signal(self.cp, sig)
-        self.waveform = (np.ascontiguousarray(sig.waveform, dtype=float)
-                         if sig.kind == "wave" else None)
+        self.runner.waveform = (np.ascontiguousarray(sig.waveform, dtype=float)
+                                if sig.kind == "wave" else None)
         self.cp[L.C_GEN_T0] = start
         if sig.kind == "step":
             # shaped to the limits: peak reference acceleration = limits.max_acceleration
             self.cp[L.C_STEP_RISE] = step_rise_s(self.cfg, sig.amplitude_m)
-        self._event("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
+        self.note("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
                     f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
 
     def start_signal(self) -> None:
@@ -489,12 +459,12 @@ class Controller:
             raise InputError(f"start refused: {why}")
         self.cp[L.C_GEN_T0] = self.time_s
         self.cp[L.C_GEN_RUN] = 1.0
-        self._event("signal", "signal started")
+        self.note("signal", "signal started")
 
     def stop_signal(self) -> None:
         """Stop the generator (a sine fades out over whole cycles)."""
         self.cp[L.C_GEN_RUN] = 0.0
-        self._event("signal", "signal stop requested")
+        self.note("signal", "signal stop requested")
 
     def start_motion(self) -> None:
         """CONTROL, manifold ON, servovalve ON — the usual start sequence (no motion yet)."""
@@ -533,41 +503,12 @@ class Controller:
         blocks, self._capture = self._capture or [], None
         return np.concatenate(blocks, axis=1) if blocks else np.empty((N_RECORD, 0))
 
-    def _apply_controller_faults(self) -> None:
-        t = self.time_s
-        for f in list(self._ctl_faults):
-            kind, when = f[0], f[1]
-            if t + 1e-12 < when:
-                continue
-            self._ctl_faults.remove(f)
-            if kind == "gain-jump":
-                kp = f[2] if len(f) > 2 and f[2] is not None else 400.0
-                self.cp[L.C_KP] = kp  # bypasses validation: an unstable gain typed in
-                self._event("fault", f"injected gain-jump: Kp {kp:g}")
-            elif kind == "heartbeat":
-                self._heartbeat_alive = False
-                self._event("fault", "injected heartbeat loss: supervisor stalls")
-
     def _one_block(self) -> np.ndarray:
         for fn in self._before:
             fn()
-        self._apply_controller_faults()
-        self.rig.service()
-        if self._heartbeat_alive:
-            self.cp[L.C_HEARTBEAT] += 1.0
-        n = self.block_ticks
-        w0 = time.perf_counter()
-        block = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n,
-                                                                  wave=self.waveform)
-        if block is None:
-            block = self._per_sample(n)
-        wall = time.perf_counter() - w0
-        tm = self.timing
-        tm.blocks += 1
-        tm.ticks += n
-        tm.block_wall_s.append(wall)
-        if len(tm.block_wall_s) > 20000:
-            del tm.block_wall_s[:10000]
+        block, said = self.runner.block()
+        for msg in said:
+            self.note("fault", msg)
         self._check_trip()
         if self._pending_open is not None:
             self._apply_pending_open()
@@ -575,7 +516,7 @@ class Controller:
                 self._then_manifold_off = False
                 if not self.tripped:
                     self.cp[L.C_MANIFOLD_ON] = 0.0
-                    self._event("manifold", "manifold OFF")
+                    self.note("manifold", "manifold OFF")
         self.last_block = block
         if self._capture is not None:
             self._capture.append(block)
@@ -585,52 +526,12 @@ class Controller:
             fn(block)
         return block
 
-    def _per_sample(self, n: int) -> np.ndarray:
-        """read -> tick -> write once per sample (the hardware path); paced if realtime.
-
-        Pacing busy-waits on ``perf_counter`` deadlines one period apart; the measured
-        period is what the tick receives as its cycle time (and trips on if too long).
-        """
-        # the rig's extra rows (load cell, accelerometers) are not read on this path
-        out = np.full((N_RECORD + len(self.rig.extra_fields), n), math.nan)
-        cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
-        clock = time.perf_counter
-        nan = math.nan  # plant truth is not measured on this path
-        for j in range(n):
-            period = dt
-            if self.realtime and not rig.clocked:
-                if self._deadline is None:
-                    self._deadline = clock()
-                    self._last_start = self._deadline - dt
-                while True:
-                    now = clock()
-                    if now >= self._deadline:
-                        break
-                period = now - self._last_start
-                self._last_start = now
-                late = now - self._deadline
-                if late > dt:
-                    tm.overruns += 1
-                    if late > 1.0:  # resynchronise after a long stall
-                        self._deadline = now
-                if late > tm.max_lateness_s:
-                    tm.max_lateness_s = late
-                self._deadline += dt
-                tm.add_period(period)
-            m = rig.read()
-            u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
-                     1.0 if m.estop_pressed else 0.0, self.waveform, m.valve_current_a)
-            rig.write(u, cs[L.S_MANIFOLD] > 0.5)
-            record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
-                          float(m.manifold_on), nan, nan, nan, nan)
-        return out
-
     def _check_trip(self) -> None:
         code = self.cs[L.S_TRIP]
         if code != 0.0 and self._last_trip == 0.0:
             name = L.TRIP_NAMES.get(int(code), f"trip-{int(code)}")
             v1, v2 = float(self.cs[L.S_TRIP_V1]), float(self.cs[L.S_TRIP_V2])
-            self._event(name, _trip_message(name, v1, v2), v1, v2, trip=True,
+            self.note(name, trip_message(name, v1, v2), v1, v2, trip=True,
                         t=float(self.cs[L.S_TRIP_T]))
             self.cp[L.C_MODE] = 0.0
             self.cp[L.C_GEN_RUN] = 0.0
@@ -642,25 +543,7 @@ class Controller:
         """Run the loop for ``seconds`` of controller time (paced if realtime)."""
         n_blocks = max(1, math.ceil(seconds / (self.block_ticks * self.dt) - 1e-9))
         for _ in range(n_blocks):
-            self._paced(self._one_block)
-
-    def _paced(self, fn: Callable[[], object]) -> None:
-        if not self.realtime or self.per_sample:
-            fn()  # unpaced, or paced sample by sample inside the block
-            return
-        if self._t_wall0 is None:
-            self._t_wall0 = time.perf_counter()
-            self._sim_t0 = self.time_s
-        fn()
-        due = self._t_wall0 + (self.time_s - self._sim_t0)
-        now = time.perf_counter()
-        if now < due:
-            time.sleep(due - now)
-        else:
-            late = now - due
-            if late > self.block_ticks * self.dt:
-                self.timing.overruns += 1
-            self.timing.max_lateness_s = max(self.timing.max_lateness_s, late)
+            self._one_block()
 
     def run_until(self, predicate: Callable[[Controller], bool], timeout_s: float) -> bool:
         """Advance block by block until ``predicate(self)`` or the timeout; True if met."""
@@ -671,31 +554,6 @@ class Controller:
             if self.tripped and not predicate(self):
                 # a trip ends any wait except one that waits for the trip
                 return False
-            self._paced(self._one_block)
+            self._one_block()
         return predicate(self)
 
-
-def _trip_message(name: str, v1: float, v2: float) -> str:
-    if name == "stroke":
-        return f"position {v1 * 1e3:.2f} mm beyond the soft limit {v2 * 1e3:.2f} mm"
-    if name == "following-error":
-        return f"following error {v1 * 1e3:.2f} mm beyond {v2 * 1e3:.2f} mm"
-    if name == "acceleration":
-        return f"acceleration {v1:.2f} m/s^2 beyond {v2:.2f} m/s^2"
-    if name == "supply-pressure":
-        return f"supply pressure {v1 * 1e-6:.2f} MPa outside the range (limit {v2 * 1e-6:.2f})"
-    if name == "lvdt-range":
-        return f"LVDT reading {v1:.3f} V at the conditioner rail ({v2:g} V): signal lost"
-    if name == "lvdt-nan":
-        return "LVDT reading is not a number: acquisition lost"
-    if name == "lvdt-stuck":
-        return f"LVDT reading frozen at {v1:.4f} V while the valve current is {v2 * 1e3:.2f} mA"
-    if name == "valve-saturation":
-        return f"valve current {v1 * 1e3:.1f} mA saturated (Isat {v2 * 1e3:.0f} mA) too long"
-    if name == "overrun":
-        return f"loop cycle {v1 * 1e3:.1f} ms beyond {v2 * 1e3:.1f} ms"
-    if name == "heartbeat":
-        return f"no supervisor heartbeat for {v1:.3f} s (limit {v2:.3f} s)"
-    if name == "estop":
-        return "emergency stop (hardware line)" if v2 > 0.5 else "emergency stop"
-    return name

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from hydromodal.analysis.harmonics import harmonics
-from hydromodal.control import layout as L
+from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
 from hydromodal.rig.base import R_RAW, R_X
 from hydromodal.runtime.controller import Controller
@@ -94,14 +94,18 @@ class Sequencer:
         Optional ``frequency_hz -> (kp, ti_s, td_s)`` applied bumplessly per mode.
     on_dwell
         Called with ``(mode, samples)`` of each dwell (all rows the rig records).
+    settings
+        Settle, dwell and timeout settings (the controller's configuration's by default).
     """
 
     def __init__(self, ctl: Controller, compensate: bool = True,
                  progress: Callable[[int, int, str, dict], None] | None = None,
                  on_mode: Callable[[ModeResult], None] | None = None,
                  schedule: Callable[[float], tuple[float, float, float]] | None = None,
-                 on_dwell: Callable[[Mode, np.ndarray], None] | None = None) -> None:
+                 on_dwell: Callable[[Mode, np.ndarray], None] | None = None,
+                 settings: SequencerConfig | None = None) -> None:
         self.ctl = ctl
+        self.settings = settings or ctl.cfg.sequencer
         self.compensate = compensate
         self.progress = progress or (lambda *a: None)
         self.on_mode = on_mode
@@ -151,7 +155,7 @@ class Sequencer:
         self.progress(r.index, self.n_modes, "done", r.to_json())
 
     def _run_mode(self, mode: Mode) -> ModeResult:
-        ctl, sq = self.ctl, self.ctl.cfg.sequencer
+        ctl, sq = self.ctl, self.settings
         f, a = mode.frequency_hz, mode.amplitude_m
         res = ModeResult(mode.index, f, a, "ok", start_s=ctl.time_s)
         info = {"frequency_hz": f, "amplitude_mm": a * 1e3}
@@ -162,9 +166,8 @@ class Sequencer:
         ctl.reset_compensator()
         self.progress(mode.index, self.n_modes, "fade-in", info)
         ctl.start_signal()
-        fade_s = ctl.cp[L.C_FADE_CYCLES] / f
-        ctl.run_until(lambda c: (c.cs[L.S_FADE] == 0.0 and c.cs[L.S_ENV] >= 1.0)
-                      or self._stopped(), timeout_s=fade_s + 1.0)
+        ctl.run_until(lambda c: c.signal_at_full_amplitude or self._stopped(),
+                      timeout_s=ctl.fade_s + 1.0)
         if not self._stopped():
             self.progress(mode.index, self.n_modes, "settle", info)
             ctl.run_until(lambda c: self._stopped(),
@@ -172,13 +175,14 @@ class Sequencer:
         if self.compensate and not self._stopped():
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
-                lambda c: c.cs[L.S_COMP_CONVERGED] > 0.5 or self._stopped(),
+                lambda c: c.compensator.converged or self._stopped(),
                 timeout_s=sq.compensate_timeout_s)
             if not ok and not self._stopped():
                 res.status = "timeout"
-                ctl._event("compensator", f"mode {mode.index}: compensator did not converge "
-                           f"in {sq.compensate_timeout_s:g} s (R_c {ctl.cs[L.S_RC]:.4f}, "
-                           f"error {ctl.cs[L.S_COMP_ERR] * 100:.4f} %)")
+                comp = ctl.compensator
+                ctl.note("compensator", f"mode {mode.index}: compensator did not converge "
+                         f"in {sq.compensate_timeout_s:g} s (R_c {comp.ratio:.4f}, "
+                         f"error {comp.error * 100:.4f} %)")
         if not self._stopped():
             cycles = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
@@ -192,8 +196,8 @@ class Sequencer:
                 self._analyse(res, data, mode, cycles)
                 if self.on_dwell is not None:
                     self.on_dwell(mode, data)
-        res.compensation_ratio = float(ctl.cs[L.S_RC])
-        res.compensator_updates = int(ctl.cs[L.S_COMP_UPDATES])
+        res.compensation_ratio = ctl.compensator.ratio
+        res.compensator_updates = ctl.compensator.updates
         if ctl.tripped:
             res.status = "tripped"
             ctl.advance(sq.post_trip_record_s)
@@ -201,10 +205,10 @@ class Sequencer:
             if self.abort_requested:
                 # interrupted (Abort, a lost client, Configure): never reported "ok"
                 res.status = "aborted"
-                ctl._event("modal", f"mode {mode.index} aborted")
+                ctl.note("modal", f"mode {mode.index} aborted")
             self.progress(mode.index, self.n_modes, "fade-out", info)
             ctl.stop_signal()
-            ctl.run_until(lambda c: not c.running, timeout_s=ctl.cp[L.C_FADE_CYCLES] / f + 2.0)
+            ctl.run_until(lambda c: not c.running, timeout_s=ctl.fade_s + 2.0)
             if ctl.tripped:
                 res.status = "tripped"
         res.end_s = ctl.time_s

@@ -12,12 +12,12 @@ import numpy as np
 
 from hydromodal.analysis.frf import FrfPoint, sine_frf
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.acquisition import lowpass_coefficients
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
 from hydromodal.rig.base import R_I, R_RAW, R_REF
+from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 
 
@@ -63,13 +63,13 @@ def measure(cfg: RigConfig, freqs_hz: list[float], amplitude_m: float, records: 
     out_cs, out_sh = [], []
     for k, f in enumerate(freqs_hz):
         amp = min(amplitude_m, cfg.limits.max_acceleration_m_s2 / (2 * math.pi * f) ** 2)
-        ctl = Controller(cfg, model=model)
+        ctl = Controller(cfg, SimulatedRig(cfg, model))
         ctl.advance(0.05)
         ctl.start_motion()
         ctl.advance(0.1)
         ctl.set_signal(Signal("sine", amp, f))
         ctl.start_signal()
-        ctl.advance(settle_s + ctl.cp[L.C_FADE_CYCLES] / f)
+        ctl.advance(settle_s + ctl.fade_s)
         if ctl.tripped:
             raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
         recs_cs, recs_sh = [], []

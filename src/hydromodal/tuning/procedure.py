@@ -407,12 +407,13 @@ def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
 def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
                       kp: float, td: float) -> dict:
     """Run the mode on the runtime (fades, compensator, dwell) at the given gains."""
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.plan import Mode, Plan
     from hydromodal.runtime.sequencer import Sequencer
 
     c = with_gains(cfg, kp=kp, ti=math.inf, td=td)
-    ctl = Controller(c, model=model)
+    ctl = Controller(c, SimulatedRig(c, model))
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from hydromodal.config import RigConfig, config_from_dict
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.errors import HydromodalError, InputError
 from hydromodal.rig.base import R_CMD, R_ERR, R_FB, R_I, R_REF, R_TIME
@@ -175,7 +174,7 @@ class Panel:
         try:
             self.sequencer.run(plan)
         except HydromodalError as exc:
-            self.ctl._event("modal", f"modal analysis stopped: {exc}")
+            self.ctl.note("modal", f"modal analysis stopped: {exc}")
         finally:
             self.sequencer = None
             self.modal_progress = {**self.modal_progress, "phase": "finished"}
@@ -200,7 +199,7 @@ class Panel:
 
     def estop(self, client: str) -> None:
         """Any client may press the E-stop; it acts in the next tick."""
-        self.ctl.cp[L.C_ESTOP] = 1.0
+        self.ctl.press_estop()
         self.call(lambda: self.ctl.estop(f"panel {client[:8]}"))
         if self.sequencer is not None:
             self.sequencer.abort()
@@ -220,7 +219,7 @@ class Panel:
             self.sequencer.abort()
         if self.ctl.running:
             self.ctl.stop_signal()
-        self.ctl._event("panel", "controlling client lost: signal faded out, holding position")
+        self.ctl.note("panel", "controlling client lost: signal faded out, holding position")
 
     def _safe_stop(self) -> None:
         if self.sequencer is not None:
@@ -333,7 +332,7 @@ class Panel:
 
     def _configure(self, values: dict) -> None:
         """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
-        if self.ctl.cp[L.C_MODE] > 0.5 or self.ctl.mode == "CONTROL":
+        if self.ctl.requested_mode == "CONTROL" or self.ctl.mode == "CONTROL":
             raise InputError("configuration can only change in the CONFIGURE state")
         fields = {
             "ao_min_v": ("daq", "ao_min_v", 1.0), "ao_max_v": ("daq", "ao_max_v", 1.0),
@@ -358,7 +357,7 @@ class Panel:
             ctl.events = old.events
             # the controller's settings change; the rig (its truth) stays as it is
             self._attach(ctl)
-            ctl._event("config", "configuration changed: " + ", ".join(
+            ctl.note("config", "configuration changed: " + ", ".join(
                 f"{k} = {v}" for k, v in values.items()))
             self.ctl = ctl
             self.cfg = new
@@ -372,7 +371,7 @@ class Panel:
             raise PanelPlanError(exc) from None
         self.plan = plan
         self.plan_name = name
-        self.ctl._event("plan", f"modal-analysis file {name}: {len(plan.modes)} modes")
+        self.ctl.note("plan", f"modal-analysis file {name}: {len(plan.modes)} modes")
         return {"modes": [m.to_json() for m in plan.modes]}
 
     def _modal_start(self) -> None:
@@ -389,7 +388,7 @@ class Panel:
             raise InputError("stop the running signal first")
         from hydromodal.runtime.preflight import plan_problems
 
-        gains = (float(ctl.cp[L.C_KP]), float(ctl.cp[L.C_TI]), float(ctl.cp[L.C_TD]))
+        gains = ctl.gains
         problems = plan_problems(self.cfg, self.plan, lambda f: gains)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
@@ -416,7 +415,7 @@ class Panel:
             self.recorder = rec
             self.recording_name = safe
             self._rec_event0 = len(self.ctl.events)  # the recording holds its own events
-            self.ctl._event("record", f"recording to {safe}")
+            self.ctl.note("record", f"recording to {safe}")
         self.call(start)
         return {"file": safe}
 
@@ -427,7 +426,7 @@ class Panel:
         def stop():
             rec = self.recorder
             self.ctl.on_block = None
-            self.ctl._event("record", f"recording {self.recording_name} stopped")
+            self.ctl.note("record", f"recording {self.recording_name} stopped")
             rec.add_events(self.ctl.events[self._rec_event0:])
             rec.close()
             self.recorder = None  # "not recording" only once the file is complete
