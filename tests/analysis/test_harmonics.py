@@ -40,3 +40,26 @@ def test_window_needs_a_whole_period():
         whole_periods_window(100, 5000.0, 2.0)
     w = whole_periods_window(10000, 5000.0, 3.0)
     assert (w.stop - w.start) == round(6 * 5000 / 3)
+
+
+@pytest.mark.parametrize("fs, f0, m", [(5000, 2.0, 60_000), (5000, 3.5, 60_000),
+                                       (5000, 7.3, 9_000), (1000, 0.37, 9_000),
+                                       (5000, 2.0, 2_600)])
+def test_fast_normal_equations_equal_lstsq_on_the_full_regressor_matrix(fs, f0, m):
+    """Folding (a whole number of samples per period) and the closed-form Gram matrix
+    (otherwise) give what an SVD least-squares fit on the explicit regressors gives."""
+    rng = np.random.default_rng(7)
+    t = np.arange(m) / fs
+    x = (0.3 + 1.2 * np.sin(2 * np.pi * f0 * t + 0.4) + 0.05 * np.cos(6 * np.pi * f0 * t)
+         + 0.01 * rng.standard_normal(m))
+    h = harmonics(x, fs, f0)
+    win = whole_periods_window(m, fs, f0)
+    tt = (win.start + np.arange(win.stop - win.start)) / fs
+    cols = [np.ones_like(tt)]
+    for n in range(1, h.amplitudes.size + 1):
+        cols += [np.sin(2 * np.pi * n * f0 * tt), np.cos(2 * np.pi * n * f0 * tt)]
+    ref = np.linalg.lstsq(np.column_stack(cols), x[win], rcond=None)[0]
+    assert h.static == pytest.approx(ref[0], abs=1e-12)
+    np.testing.assert_allclose(h.amplitudes, np.hypot(ref[1::2], ref[2::2]), atol=1e-12)
+    np.testing.assert_allclose(h.phases_rad[:3], np.arctan2(ref[2::2], ref[1::2])[:3],
+                               atol=1e-9)
