@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from hydromodal.cli.common import emit
 from hydromodal.errors import InputError
 
 
@@ -56,12 +57,6 @@ def add_parser(sub, number) -> None:
     ei.add_argument("--out", metavar="DIR", help="write report and UFF files here")
     ei.add_argument("--json", action="store_true")
     ei.set_defaults(func=cmd_ema_identify)
-
-
-def _emit(obj, as_json: bool, text: str) -> None:
-    from hydromodal.cli.main import _emit as emit
-
-    emit(obj, as_json, text)
 
 
 def _mode_lines(rows: list[dict], truth: bool) -> list[str]:
@@ -171,7 +166,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                  "residual terms of modes outside the range"]),
              *unexplained_text(result), *candidates_text(result.candidates),
              f"report: {out / 'report.md'}"]
-    _emit({"structure": st.name, "survey": args.survey, "modes": rows,
+    emit({"structure": st.name, "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
            "candidates": [m.to_json() for m in result.candidates],
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
@@ -228,7 +223,7 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     lines += [f"unexplained response near {u['f_center_hz']:.2f} Hz on "
               f"{', '.join(u['sensors'])}" for u in unexpl]
     lines += candidates_text(candidates)
-    _emit({"structure": data["structure_name"], "range_hz": [lo, hi], "modes": rows,
+    emit({"structure": data["structure_name"], "range_hz": [lo, hi], "modes": rows,
            "unexplained": unexpl, "candidates": [m.to_json() for m in candidates],
            "chi2_reduced": fit.chi2_reduced, "wall_s": wall,
            "files": files}, args.json, "\n".join(lines))

@@ -10,9 +10,12 @@ of the package's sources, so an edited source compiles afresh).
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
+
+from hydromodal.cli.common import emit
 
 
 def _dispatchers() -> list:
@@ -65,3 +68,18 @@ def warmup() -> dict:
             "entry_points": len(ds) - len(inlined), "functions": len(ds),
             # helpers only ever called from compiled code are compiled into their callers
             "inlined_helpers": inlined, "cache_dir": os.environ.get("NUMBA_CACHE_DIR", "")}
+
+
+def cmd_warmup(args: argparse.Namespace) -> int:
+    """Fill numba's compile cache (the install step runs this)."""
+    r = warmup()
+    emit(r, args.json, f"compiled code ready in {r['seconds']:.1f} s ({r['entry_points']} "
+          f"functions compiled or loaded; cache {r['cache_dir']})")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """Register ``hydromodal warmup``."""
+    w = sub.add_parser("warmup", help="compile the loop once (fills the cache; make does it)")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=cmd_warmup)
