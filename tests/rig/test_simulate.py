@@ -40,19 +40,49 @@ def test_table_4_1_shape_p_only(model):
 
 
 def _discrete_closed_loop(cfg):
-    """python-control model of the same sampled loop: ZOH plant, biquad in the feedback."""
+    """python-control model of the same sampled loop (runtime/loop_model.py)."""
+    from hydromodal.runtime.loop_model import sampled_loop
+
+    return sampled_loop(cfg).closed_loop
+
+
+def test_sampled_loop_p_only_is_the_textbook_feedback_loop():
+    """K G / (1 + K G F) with the ZOH plant and the biquad built here by hand."""
     import control as ct
 
     from hydromodal.control.acquisition import lowpass_coefficients
     from hydromodal.plant.linear import transfer_functions
 
+    cfg = with_gains(RigConfig(), kp=3.0, td=0.0)
     dt = 1.0 / cfg.controller.rate_hz
     gd = ct.c2d(transfer_functions(cfg)["G12"], dt, "zoh")
     c = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
                              cfg.transducer.filter_order)
     fd = ct.tf(c[:3], [1.0, c[3], c[4]], dt)
-    k = cfg.controller.kp * cfg.kw_v_m * cfg.ksa_a_v
-    return ct.feedback(k * gd, fd)
+    ref = ct.feedback(3.0 * cfg.kw_v_m * cfg.ksa_a_v * gd, fd)
+    w = 2 * math.pi * np.array([0.5, 2.0, 8.0, 30.0])
+    np.testing.assert_allclose(ct.frequency_response(_discrete_closed_loop(cfg), w).complex,
+                               ct.frequency_response(ref, w).complex, rtol=1e-6)
+
+
+@pytest.mark.parametrize("derivative_on", ["error", "measurement"])
+def test_pid_loop_model_predicts_the_linear_twin(derivative_on):
+    """Full PID (Ti, Td, filter) on either input: the model's X/R at 5 Hz is what the
+    linear twin does (the controlled-system FRF used to ignore ``derivative_on``)."""
+    import dataclasses
+
+    import control as ct
+
+    cfg = with_gains(RigConfig().with_load_mass(450.0), kp=2.0, ti=0.5, td=0.01)
+    cfg = dataclasses.replace(cfg, controller=dataclasses.replace(
+        cfg.controller, derivative_on=derivative_on))
+    res = simulate(cfg, Signal("sine", 0.005, 5.0), 6.0, "linear")
+    half = slice(res.time.size // 2, None)
+    e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 5.0)
+    h = complex(np.squeeze(ct.frequency_response(_discrete_closed_loop(cfg),
+                                                 [2 * math.pi * 5.0]).complex))
+    assert e.response.fundamental / e.reference.fundamental == pytest.approx(abs(h), rel=2e-4)
+    assert e.phase_lag_deg == pytest.approx(-math.degrees(np.angle(h)), abs=0.05)
 
 
 @pytest.mark.parametrize(("mass", "kp"), [(0.0, 2.0), (0.0, 8.0), (450.0, 1.0)])

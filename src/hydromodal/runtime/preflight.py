@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -28,55 +27,6 @@ from hydromodal.config import RigConfig
 #: the compensator must not need more than this share of its range (margin for the
 #: nonlinear plant the linear model leaves out)
 AUTHORITY_USE = 0.8
-
-
-@lru_cache(maxsize=32)
-def _plant(key: str, cfg_toml: str) -> tuple[np.ndarray, ...]:
-    import tomllib
-
-    import control as ct
-
-    from hydromodal.config import config_from_dict
-    from hydromodal.control.acquisition import lowpass_coefficients
-    from hydromodal.plant.linear import transfer_functions
-
-    cfg = config_from_dict(tomllib.loads(cfg_toml), key)
-    dt = 1.0 / cfg.controller.rate_hz
-    gd = ct.c2d(transfer_functions(cfg)["G12"], dt, "zoh")
-    ng, dg = (np.atleast_1d(np.squeeze(v)) for v in ct.tfdata(gd))
-    c = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
-                             cfg.transducer.filter_order)
-    nf, df = np.asarray(c[:3], float), np.array([1.0, c[3], c[4]])
-    k = cfg.kw_v_m * cfg.ksa_a_v
-    return ng * k, dg, nf, df
-
-
-def _plant_of(cfg: RigConfig):
-    # controller gains do not change the plant: leave them out of the cache key
-    d = cfg.to_dict()
-    d["controller"] = {k: v for k, v in d["controller"].items() if k not in ("kp", "ti_s",
-                                                                              "td_s")}
-    import tomli_w
-
-    text = tomli_w.dumps(d)
-    return _plant(str(hash(text)), text)
-
-
-def _pid(cfg: RigConfig, kp: float, ti: float, td: float) -> tuple[np.ndarray, np.ndarray]:
-    """The discrete PID of control/pid.py as N(z)/D(z) (positive powers)."""
-    h = 1.0 / cfg.controller.rate_hz
-    num, den = np.array([kp]), np.array([1.0])
-    if td > 0:
-        tf = td / cfg.controller.derivative_filter_n
-        a, g = tf / (tf + h), kp * td / (tf + h)
-        # kp + g (z - 1) / (z - a)
-        num, den = np.polyadd(np.polymul(num, [1.0, -a]), g * np.array([1.0, -1.0])), \
-            np.polymul(den, [1.0, -a])
-    if math.isfinite(ti):
-        # + kp h / ti / (z - 1)
-        num = np.polyadd(np.polymul(num, [1.0, -1.0]), kp * h / ti * den)
-        den = np.polymul(den, [1.0, -1.0])
-    return num, den
 
 
 @dataclass(frozen=True)
@@ -89,9 +39,9 @@ class LoopPrediction:
 
 
 def _char(cfg, kp, ti, td):
-    ng, dg, nf, df = _plant_of(cfg)
-    nc, dc = _pid(cfg, kp, ti, td)
-    return np.polyadd(np.polymul(np.polymul(dc, dg), df), np.polymul(np.polymul(nc, ng), nf))
+    from hydromodal.runtime.loop_model import sampled_loop
+
+    return sampled_loop(cfg, kp, ti, td).characteristic()
 
 
 def _max_pole(cfg, kp, ti, td) -> float:

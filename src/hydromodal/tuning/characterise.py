@@ -12,43 +12,19 @@ import numpy as np
 
 from hydromodal.analysis.frf import FrfPoint, sine_frf
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import lowpass_coefficients
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
 from hydromodal.rig.base import R_I, R_RAW, R_REF
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
-
-
-def controller_tf(cfg: RigConfig) -> ct.TransferFunction:
-    """The discrete PID of the tick as a transfer function E(z) -> U(z) (derivative on
-    the error with its filter; integral by forward Euler)."""
-    c = cfg.controller
-    h = 1.0 / c.rate_hz
-    z = ct.tf([1, 0], [1], h)
-    kp, ti, td = c.kp, c.ti_s, c.td_s
-    pid = ct.tf([kp], [1], h)
-    if td > 0:
-        tf_ = td / c.derivative_filter_n
-        a = tf_ / (tf_ + h)
-        b = kp * td / (tf_ + h)
-        pid = pid + b * (z - 1) / (z - a)
-    if math.isfinite(ti):
-        pid = pid + kp * h / ti / (z - 1)
-    return pid
+from hydromodal.runtime.loop_model import sampled_loop
 
 
 def closed_loop_tf(cfg: RigConfig) -> ct.TransferFunction:
-    """Linear model's controlled system X/R: ZOH plant, the tick's PID and filter."""
-    h = 1.0 / cfg.controller.rate_hz
-    g = ct.c2d(transfer_functions(cfg)["G12"], h, "zoh")
-    co = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
-                              cfg.transducer.filter_order)
-    f = ct.tf(co[:3], [1.0, co[3], co[4]], h)
-    k = cfg.kw_v_m * cfg.ksa_a_v
-    c = controller_tf(cfg)
-    return ct.feedback(k * c * g, f)
+    """Linear model's controlled system X/R: ZOH plant, the tick's PID and filter
+    (:func:`hydromodal.runtime.loop_model.sampled_loop`, ``derivative_on`` honoured)."""
+    return sampled_loop(cfg).closed_loop
 
 
 def model_response(sys: ct.LTI, freqs_hz: np.ndarray) -> np.ndarray:

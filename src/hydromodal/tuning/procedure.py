@@ -178,15 +178,9 @@ def linear_ultimate_gain(cfg: RigConfig) -> tuple[float, float]:
     """K_u and T_u from the gain margin of the sampled linear loop (ZOH plant + filter)."""
     import control as ct
 
-    from hydromodal.control.acquisition import lowpass_coefficients
-    from hydromodal.plant.linear import transfer_functions
+    from hydromodal.runtime.loop_model import sampled_loop
 
-    dt = 1.0 / cfg.controller.rate_hz
-    gd = ct.c2d(transfer_functions(cfg)["G12"], dt, "zoh")
-    c = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
-                             cfg.transducer.filter_order)
-    fd = ct.tf(c[:3], [1.0, c[3], c[4]], dt)
-    loop = cfg.kw_v_m * cfg.ksa_a_v * gd * fd
+    loop = sampled_loop(cfg, 1.0, math.inf, 0.0).open_loop
     import warnings
 
     with warnings.catch_warnings():
