@@ -30,6 +30,7 @@ SLOW_TESTS = (
     "test_bad_input_exit_2_without_traceback",
     "test_bad_config_names_file_and_field",
     "test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it",
+    "test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings",
 )
 
 

@@ -90,17 +90,55 @@ def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
     assert 0.07 < rise < 0.08 and abs(ref[-1]) < 1e-9
 
 
-def test_noise_settings_reach_0_05_pct_at_5_mv():
-    """docs/safety.md: longer compensator windows and dwells for a noisy LVDT."""
-    cfg = config_from_dict({"simulated_rig": {"lvdt_noise_v": 5e-3},
-                            "compensator": {"cycles_per_update": 20, "steady_tolerance": 0.05},
-                            "sequencer": {"dwell_min_s": 20.0, "compensate_timeout_s": 300.0}})
+def _noisy_plan(noise_v, plan_text):
+    cfg = _noisy(noise_v)
     ctl = Controller(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
-    res = Sequencer(ctl).run(parse_plan("2 31.66\n10 1.27\n", cfg))
+    seq = Sequencer(ctl)
+    res = seq.run(parse_plan(plan_text, cfg))
     assert ctl.tripped is None
+    return seq, res
+
+
+@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.01)])
+def test_default_settings_average_long_enough_for_the_measured_noise(noise_v, tol_pct):
+    """Issue 11: with 5 mV rms every mode within 0.05 %, with 1 mV within 0.01 % — with
+    the default settings: the sequencer measures the noise at rest and chooses the
+    compensator's and the dwell's averaging from it (Table 2.3's two extreme rows)."""
+    seq, res = _noisy_plan(noise_v, "2 31.66\n10 1.27\n")
+    assert seq.noise_m == pytest.approx(noise_v / RigConfig().kw_v_m, rel=0.1)
     for r in res:
-        assert r.status == "ok" and abs(r.main_harmonic_error_pct) <= 0.05, r
-        assert abs(r.true_main_harmonic_error_pct) <= 0.1, r
+        assert r.status == "ok", r
+        assert abs(r.main_harmonic_error_pct) <= tol_pct, r
+        assert abs(r.true_main_harmonic_error_pct) <= tol_pct, r
+    # the small 10 Hz row needs much more averaging than the large 2 Hz one
+    assert res[1].dwell_cycles > 10 * res[0].dwell_cycles / 5
+
+
+def test_without_noise_the_configured_averaging_stands():
+    cfg = RigConfig()
+    ctl = Controller(cfg)
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    seq = Sequencer(ctl)
+    res = seq.run(parse_plan("10 1.27\n", cfg))
+    assert seq.noise_m == 0.0 and res[0].status == "ok"
+    avg = seq.averaging(10.0, 1.27e-3)
+    assert avg["cycles_per_update"] == cfg.compensator.cycles_per_update
+    assert avg["dwell_cycles"] == max(cfg.sequencer.dwell_cycles,
+                                      math.ceil(cfg.sequencer.dwell_min_s * 10.0))
+
+
+@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.01)])
+def test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings(noise_v, tol_pct):
+    from importlib.resources import files
+
+    text = (files("hydromodal") / "data" / "plan-table-2-3.txt").read_text()
+    _, res = _noisy_plan(noise_v, text)
+    for r in res:
+        assert r.status == "ok", r
+        assert abs(r.true_main_harmonic_error_pct) <= tol_pct, r
+        assert abs(r.main_harmonic_error_pct) <= tol_pct, r

@@ -388,6 +388,19 @@ class Controller:
         self.compensator_on = on
         self.note("compensator", "compensator ON" if on else "compensator OFF")
 
+    def set_compensator_averaging(self, cycles: int, steady_tolerance: float,
+                                  converge_tolerance: float) -> None:
+        """Cycles averaged per R_c update, the spread of them that counts as steady and
+        the error that counts as converged (the configuration's until changed)."""
+        if not (1 <= cycles <= 1_000_000 and 0 < steady_tolerance <= 1
+                and 0 < converge_tolerance <= 0.1):
+            raise InputError(f"compensator averaging {cycles} cycles, steady "
+                             f"{steady_tolerance:g}, converged {converge_tolerance:g}: out "
+                             "of range")
+        self.cp[L.C_COMP_CYCLES] = float(cycles)
+        self.cp[L.C_COMP_STEADY_TOL] = steady_tolerance
+        self.cp[L.C_COMP_CONV_TOL] = converge_tolerance
+
     def reset_compensator(self) -> None:
         """R_c back to 1 (a new mode)."""
         self.cp[L.C_COMP_RESET_SEQ] += 1.0

@@ -115,6 +115,8 @@ class Sequencer:
         self.n_modes: int = 0
         self.results: list[ModeResult] = []
         self.abort_requested = False
+        #: LVDT noise measured at rest before the plan [m rms] (0: none seen)
+        self.noise_m = 0.0
 
     def abort(self) -> None:
         """Finish the current mode early and run no further mode."""
@@ -126,6 +128,80 @@ class Sequencer:
         self.n_modes = len(plan.modes)
         ctl.analysis = "modal"
         ctl.set_compensator(self.compensate)
+        self.noise_m = self._measure_noise()
+        try:
+            return self._run_plan(plan)
+        finally:
+            cm = ctl.cfg.compensator
+            ctl.set_compensator_averaging(cm.cycles_per_update, cm.steady_tolerance,
+                                          cm.converge_tolerance)
+
+    def _measure_noise(self, seconds: float = 0.5) -> float:
+        """LVDT noise [m rms]: the raw feedback's scatter about its trend while the loop
+        holds at rest (nothing measured unless the loop is closed and still)."""
+        ctl = self.ctl
+        if not (ctl.mode == "CONTROL" and ctl.valve_on and not ctl.moving) or ctl.tripped:
+            return 0.0
+        ctl.start_capture()
+        ctl.advance(seconds)
+        raw = ctl.stop_capture()[R_RAW]
+        raw = raw[np.isfinite(raw)]
+        if ctl.tripped or raw.size < 100:
+            return 0.0
+        t = np.arange(raw.size)
+        resid = raw - np.polyval(np.polyfit(t, raw, 1), t)
+        sigma = float(np.std(resid))
+        if sigma < 1e-9:  # a noise-free twin: round-off, not noise
+            return 0.0
+        if sigma > 0:
+            ctl.note("modal", f"LVDT noise {sigma * 1e6:.1f} um rms at rest: compensator "
+                     "and dwell averaging chosen per mode for a standard error of "
+                     f"{self.settings.noise_standard_error * 100:.4f} %")
+        return sigma
+
+    def averaging(self, f: float, a: float) -> dict:
+        """Cycles per R_c update, steady/converged tolerances, dwell cycles and the
+        compensation timeout for a mode of ``a`` [m] at ``f`` [Hz] under the measured
+        noise.
+
+        An amplitude fitted to ``N`` samples of white noise ``sigma`` has the relative
+        standard error ``(sigma / a) sqrt(2 / N)``; ``N`` is chosen for
+        ``sequencer.noise_standard_error``, at most ``sequencer.max_averaging_s`` long.
+        Without noise the configuration's values stand.
+        """
+        ctl, sq = self.ctl, self.settings
+        cm = ctl.cfg.compensator
+        fs = ctl.cfg.controller.rate_hz
+        per = fs / f
+        out = {"cycles_per_update": cm.cycles_per_update,
+               "steady_tolerance": cm.steady_tolerance,
+               "converge_tolerance": cm.converge_tolerance,
+               "dwell_cycles": max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f)),
+               "compensate_timeout_s": sq.compensate_timeout_s,
+               "standard_error": 0.0}
+        rel = self.noise_m / a
+        if rel <= 0:
+            return out
+        n = min(2.0 * (rel / sq.noise_standard_error) ** 2, sq.max_averaging_s * fs)
+        cycles = max(1, math.ceil(n / per))
+        n_used = max(cycles, out["cycles_per_update"]) * per
+        err = rel * math.sqrt(2.0 / n_used)
+        per_cycle = rel * math.sqrt(2.0 / per)
+        k = max(cycles, cm.cycles_per_update)
+        out["cycles_per_update"] = k
+        # max - min of k Gaussian estimates stays within ~2 sqrt(2 ln k) sigma (+ margin)
+        out["steady_tolerance"] = max(cm.steady_tolerance,
+                                      (2.0 * math.sqrt(2.0 * math.log(max(k, 2))) + 2.0)
+                                      * per_cycle)
+        out["converge_tolerance"] = max(cm.converge_tolerance, 2.5 * err)
+        out["dwell_cycles"] = max(out["dwell_cycles"], cycles)
+        out["compensate_timeout_s"] = max(sq.compensate_timeout_s,
+                                          6.0 * (k + cm.settle_cycles) / f)
+        out["standard_error"] = err
+        return out
+
+    def _run_plan(self, plan: Plan) -> list[ModeResult]:
+        ctl = self.ctl
         for mode in plan.modes:
             self.current = mode.index
             if ctl.tripped or self.abort_requested:
@@ -162,6 +238,9 @@ class Sequencer:
         if self.schedule is not None:
             kp, ti, td = self.schedule(f)
             ctl.set_gains(kp, ti, td)
+        avg = self.averaging(f, a)
+        ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
+                                      avg["converge_tolerance"])
         ctl.set_signal(Signal("sine", a, f))
         ctl.reset_compensator()
         self.progress(mode.index, self.n_modes, "fade-in", info)
@@ -176,15 +255,15 @@ class Sequencer:
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
                 lambda c: c.compensator.converged or self._stopped(),
-                timeout_s=sq.compensate_timeout_s)
+                timeout_s=avg["compensate_timeout_s"])
             if not ok and not self._stopped():
                 res.status = "timeout"
                 comp = ctl.compensator
                 ctl.note("compensator", f"mode {mode.index}: compensator did not converge "
-                         f"in {sq.compensate_timeout_s:g} s (R_c {comp.ratio:.4f}, "
+                         f"in {avg['compensate_timeout_s']:g} s (R_c {comp.ratio:.4f}, "
                          f"error {comp.error * 100:.4f} %)")
         if not self._stopped():
-            cycles = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
+            cycles = avg["dwell_cycles"]
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
             res.dwell_start_s = ctl.time_s
             ctl.start_capture()
