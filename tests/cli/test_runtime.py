@@ -271,3 +271,17 @@ def test_unwritable_folders_are_refused(tmp_path, monkeypatch):
         check_output(tmp_path / "r.h5")
     with pytest.raises(InputError, match="not writable"):
         check_output_dir(tmp_path / "new" / "sub")
+
+
+def test_a_mode_that_times_out_exits_3(capsys, tmp_path):
+    """The plan ran without a trip, but a mode's compensator did not converge in time:
+    the results are not all usable, so the exit status says so (0 only when all are ok)."""
+    cfg = tmp_path / "slow-comp.toml"
+    cfg.write_text("[compensator]\ncycles_per_update = 50\n"
+                   "[sequencer]\ncompensate_timeout_s = 1.0\n")
+    plan = tmp_path / "one.txt"
+    plan.write_text("2 10\n")
+    rc = main(["modal", "run", str(plan), "--config", str(cfg), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert [m["status"] for m in out["modes"]] == ["timeout"]
+    assert rc == 3

@@ -20,6 +20,9 @@ from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
 
 EXIT_TRIPPED = 1
+#: the plan ran to its end without a trip, but some mode did not finish "ok" (the
+#: compensator timed out, or the mode was aborted): the results are not all usable
+EXIT_INCOMPLETE = 3
 
 
 def estimate_mode_s(cfg: RigConfig, f: float) -> float:
@@ -255,7 +258,9 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     emit(out, "\n".join(lines))
     if interrupted:
         return 130
-    return EXIT_TRIPPED if trips else 0
+    if trips:
+        return EXIT_TRIPPED
+    return EXIT_INCOMPLETE if any(j["status"] != "ok" for j in out["modes"]) else 0
 
 
 def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
