@@ -46,6 +46,20 @@ def _discrete_closed_loop(cfg):
     return sampled_loop(cfg).closed_loop
 
 
+def _sine_matches_model(cfg, amp, f, duration, rel):
+    """Linear twin's sine response (second half) against the sampled loop's X/R."""
+    import control as ct
+
+    res = simulate(cfg, Signal("sine", amp, f), duration, "linear")
+    half = slice(res.time.size // 2, None)
+    e = harmonic_errors(res.reference[half], res.position[half], 5000.0, f)
+    h = complex(np.squeeze(ct.frequency_response(_discrete_closed_loop(cfg),
+                                                 [2 * math.pi * f]).complex))
+    assert e.response.fundamental / e.reference.fundamental == pytest.approx(abs(h), rel=rel)
+    assert e.phase_lag_deg == pytest.approx(-math.degrees(np.angle(h)), abs=0.05)
+    return e, res
+
+
 def test_sampled_loop_p_only_is_the_textbook_feedback_loop():
     """K G / (1 + K G F) with the ZOH plant and the biquad built here by hand."""
     import control as ct
@@ -71,18 +85,10 @@ def test_pid_loop_model_predicts_the_linear_twin(derivative_on):
     linear twin does (the controlled-system FRF used to ignore ``derivative_on``)."""
     import dataclasses
 
-    import control as ct
-
     cfg = with_gains(RigConfig().with_load_mass(450.0), kp=2.0, ti=0.5, td=0.01)
     cfg = dataclasses.replace(cfg, controller=dataclasses.replace(
         cfg.controller, derivative_on=derivative_on))
-    res = simulate(cfg, Signal("sine", 0.005, 5.0), 6.0, "linear")
-    half = slice(res.time.size // 2, None)
-    e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 5.0)
-    h = complex(np.squeeze(ct.frequency_response(_discrete_closed_loop(cfg),
-                                                 [2 * math.pi * 5.0]).complex))
-    assert e.response.fundamental / e.reference.fundamental == pytest.approx(abs(h), rel=2e-4)
-    assert e.phase_lag_deg == pytest.approx(-math.degrees(np.angle(h)), abs=0.05)
+    _sine_matches_model(cfg, 0.005, 5.0, 6.0, rel=2e-4)
 
 
 @pytest.mark.parametrize(("mass", "kp"), [(0.0, 2.0), (0.0, 8.0), (450.0, 1.0)])
@@ -96,16 +102,8 @@ def test_linear_loop_equals_python_control_discrete_closed_loop(mass, kp):
 
 
 def test_sine_gain_and_phase_match_closed_loop_frequency_response():
-    import control as ct
-
     cfg = with_gains(RigConfig().with_load_mass(450.0), kp=4.0, td=0.0)
-    res = simulate(cfg, Signal("sine", 0.01, 2.0), 8.0, "linear")
-    half = slice(res.time.size // 2, None)
-    e = harmonic_errors(res.reference[half], res.position[half], 5000.0, 2.0)
-    h = complex(np.squeeze(ct.frequency_response(_discrete_closed_loop(cfg),
-                                                 [2 * math.pi * 2.0]).complex))
-    assert e.response.fundamental / e.reference.fundamental == pytest.approx(abs(h), rel=1e-4)
-    assert e.phase_lag_deg == pytest.approx(-math.degrees(np.angle(h)), abs=0.05)
+    e, res = _sine_matches_model(cfg, 0.01, 2.0, 8.0, rel=1e-4)
     assert e.main_harmonic_error_pct < -5  # 450 kg amplifies at 2 Hz (cf. Table 2.6 signs)
     assert np.max(np.abs(res.position)) < cfg.stroke_max_m
 
