@@ -85,3 +85,26 @@ def test_modal_run_from_the_panel_fills_results(panel):
     dl = c.get(f"/api/recordings/{r['file']}")
     assert dl.status_code == 200 and dl.content[:8] == b"\x89HDF\r\n\x1a\n"
     assert c.get("/api/recordings/..%2Fetc").status_code == 404
+
+
+def test_configure_tab_changes_the_controller_not_the_rig(panel):
+    """A wrong LVDT range typed into the Configure tab reaches the controller's settings
+    only: the twin keeps measuring with its own truth, time and events go on."""
+    import time
+
+    from hydromodal.rig.simulated import T_LV_MAX
+
+    c = TestClient(create_app(panel))
+    h = {"X-Client": "me"}
+    assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
+    time.sleep(0.3)
+    t_before = panel.ctl.time_s
+    ctl_before = panel.ctl
+    truth = float(panel.ctl.rig.rp[T_LV_MAX])
+    r = c.post("/api/command", json={"cmd": "config", "values": {"lvdt_max_v": 4.0}},
+               headers=h)
+    assert r.json()["ok"], r.json()
+    assert panel.ctl is ctl_before and panel.ctl.cp[L.C_LV_MAX] == 4.0
+    assert float(panel.ctl.rig.rp[T_LV_MAX]) == truth != 4.0
+    assert panel.ctl.time_s >= t_before  # controller time was not reset
+    assert any(e.kind == "config" for e in panel.ctl.events)

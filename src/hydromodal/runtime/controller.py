@@ -441,6 +441,21 @@ class Controller:
         set_gains(self.cp, kp, ti, td)
         self.note("gains", f"gains Kp {kp:g}, Ti {ti:g} s, Td {td:g} s")
 
+    def apply_configuration(self, cfg: RigConfig) -> None:
+        """The controller's settings from a new validated configuration (the panel's
+        Configure tab): only in CONFIGURE with nothing moving.  The rig keeps its truth;
+        controller time, events and pending counters go on."""
+        if self.mode == "CONTROL" or self.requested_mode == "CONTROL" or self.moving:
+            raise InputError("configuration can only change in the CONFIGURE state")
+        if cfg.controller.rate_hz != self.cfg.controller.rate_hz:
+            raise InputError("controller.rate_hz is the rig's sample rate: it cannot change "
+                             "while the rig runs")
+        new = controller_params(cfg, runtime=True)
+        for k in (L.C_RESET_SEQ, L.C_COMP_RESET_SEQ, L.C_HEARTBEAT, L.C_ESTOP):
+            new[k] = self.cp[k]
+        self.cp[:] = new
+        self.cfg = cfg
+
     def set_compensator_range(self, ratio_min: float, ratio_max: float) -> None:
         """Clamp of R_c (the thesis's 0.9 .. 1.1; the EMA's dwells widen it)."""
         if not (0 < ratio_min <= 1.0 <= ratio_max < 100):

@@ -352,17 +352,12 @@ class Panel:
         new = config_from_dict(data, "configure tab")
 
         def apply():
-            old = self.ctl
-            ctl = Controller(new, rig=old.rig, realtime=old.realtime)
-            ctl.events = old.events
             # the controller's settings change; the rig (its truth) stays as it is
-            self._attach(ctl)
-            ctl.note("config", "configuration changed: " + ", ".join(
+            self.ctl.apply_configuration(new)
+            self.ctl.note("config", "configuration changed: " + ", ".join(
                 f"{k} = {v}" for k, v in values.items()))
-            self.ctl = ctl
             self.cfg = new
         self.call(apply)
-        # the old controller's hooks ran the command; the loop now advances the new one
 
     def _load_plan(self, name: str, text: str) -> dict:
         try:
