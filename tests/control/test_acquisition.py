@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.acquisition import (
     clamp_conditioner,
     lowpass,
@@ -48,4 +47,4 @@ def test_lowpass_starts_at_rest_on_first_sample():
     cs = controller_state()
     assert lowpass(2.5, cs, cp, True) == pytest.approx(2.5)
     assert lowpass(2.5, cs, cp, False) == pytest.approx(2.5)
-    assert cs[L.S_FY1] == pytest.approx(2.5)
+    assert cs.acq.lowpass[2] == pytest.approx(2.5)

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.generator import generate, reset_generator, smoothstep5
 from hydromodal.control.params import Signal, controller_params, controller_state
 from hydromodal.errors import InputError
@@ -15,12 +14,12 @@ FS = 5000.0
 def _run(cp, n, cs=None, amp=None):
     if cs is None:
         cs = controller_state()
-        reset_generator(cs, cp[L.C_GEN_OFFSET])  # as the tick does on entering CONTROL
+        reset_generator(cs.gen, cp.gen.offset)  # as the tick does on entering CONTROL
     out = []
     for _ in range(n):
-        a = cp[L.C_GEN_AMP] if amp is None else amp
-        out.append(generate(cs, cp, a)[0])
-        cs[L.S_T] += cp[L.C_DT]
+        a = cp.gen.amp if amp is None else amp
+        out.append(generate(cs.gen, cp.gen, cp.dt, cs.t, a)[0])
+        cs.t += cp.dt
     return np.array(out), cs
 
 
@@ -29,7 +28,7 @@ def _runtime(sig, **gen):
     for k, v in gen.items():
         setattr(cfg.generator, k, v)
     cp = controller_params(cfg, sig, runtime=True)
-    cp[L.C_GEN_RUN] = 1.0
+    cp.gen.run = True
     return cp
 
 
@@ -50,7 +49,7 @@ def test_fade_in_and_out_are_smooth_and_whole_cycles():
     cp = _runtime(Signal("sine", a, f), fade_cycles=2.0)
     cs = controller_state()
     r1, cs = _run(cp, int(FS * 2.1), cs)
-    cp[L.C_GEN_RUN] = 0.0
+    cp.gen.run = False
     r2, cs = _run(cp, int(FS * 1.0), cs)
     r = np.concatenate([r1, r2])
     v = np.diff(r) * FS
@@ -61,7 +60,7 @@ def test_fade_in_and_out_are_smooth_and_whole_cycles():
     assert np.max(np.abs(np.diff(acc))) < 0.01 * full_acc
     # full amplitude after the fade, zero after the stop, which lasted whole cycles
     assert np.max(np.abs(r1[-int(FS / f):])) == pytest.approx(a, rel=1e-4)
-    assert cs[L.S_RUNNING] == 0.0
+    assert not cs.gen.running
     nz = np.nonzero(np.abs(r) > 0)[0]
     run_s = (nz[-1] + 1) / FS
     assert run_s * f == pytest.approx(round(run_s * f), abs=0.01)
@@ -80,8 +79,8 @@ def test_amplitude_change_ramps_over_one_cycle():
 def test_offset_change_is_ramped():
     cp = _runtime(Signal("hold", offset_m=0.0))
     cs = controller_state()
-    reset_generator(cs, 0.0)
-    cp[L.C_GEN_OFFSET] = 0.01  # 10 mm at 10 mm/s: one second
+    reset_generator(cs.gen, 0.0)
+    cp.gen.offset = 0.01  # 10 mm at 10 mm/s: one second
     r, _ = _run(cp, int(FS * 1.5), cs)
     assert r[int(FS * 0.5)] == pytest.approx(0.005, rel=1e-3)
     assert r[-1] == pytest.approx(0.01)
@@ -91,7 +90,7 @@ def test_offset_change_is_ramped():
 def test_frequency_change_keeps_phase_continuous():
     cp = controller_params(RigConfig(), Signal("sine", 0.01, 2.0))
     r1, cs = _run(cp, 1234)
-    cp[L.C_GEN_FREQ] = 5.0
+    cp.gen.freq = 5.0
     r2, _ = _run(cp, 10, cs)
     assert abs(r2[0] - r1[-1]) < 0.01 * 2 * math.pi * 5.0 / FS * 1.01
 
@@ -133,7 +132,7 @@ def _wave_cp(fade_s=0.5, period_samples=500, amp=0.01):
     w = np.sin(2 * np.pi * np.arange(period_samples) / period_samples) ** 3
     sig = Signal("wave", amp, FS / period_samples, waveform=w)
     cp = controller_params(cfg, sig, runtime=True)
-    cp[L.C_GEN_RUN] = 1.0
+    cp.gen.run = True
     return cp, w
 
 
@@ -142,13 +141,13 @@ def test_wave_plays_its_table_after_the_fade():
 
     cp, w = _wave_cp()
     cs = controller_state()
-    reset_generator(cs, 0.0)
-    ref = np.array([generate_wave(cs, cp, 0.01, w) for _ in range(5000)])
+    reset_generator(cs.gen, 0.0)
+    ref = np.array([generate_wave(cs.gen, cp.gen, cp.dt, 0.01, w) for _ in range(5000)])
     # fade of 0.5 s = 2500 samples (smoothstep), then the table itself, period 500 samples
     assert abs(ref[0]) < 1e-12 and np.max(np.abs(np.diff(ref[:2600]))) < 0.01 * 0.02
     tail = ref[3000:3500]
     assert np.allclose(tail, 0.01 * w, atol=1e-12)
-    assert cs[L.S_CYCLES] >= 3
+    assert cs.gen.cycles >= 3
 
 
 def test_wave_stop_fades_out_at_once():
@@ -156,12 +155,12 @@ def test_wave_stop_fades_out_at_once():
 
     cp, w = _wave_cp(fade_s=0.2)
     cs = controller_state()
-    reset_generator(cs, 0.0)
+    reset_generator(cs.gen, 0.0)
     for _ in range(3000):
-        generate_wave(cs, cp, 0.01, w)
-    cp[L.C_GEN_RUN] = 0.0
-    ref = np.array([generate_wave(cs, cp, 0.01, w) for _ in range(1100)])
-    assert cs[L.S_RUNNING] == 0.0 and abs(ref[-1]) < 1e-12  # done within 0.2 s + 1 tick
+        generate_wave(cs.gen, cp.gen, cp.dt, 0.01, w)
+    cp.gen.run = False
+    ref = np.array([generate_wave(cs.gen, cp.gen, cp.dt, 0.01, w) for _ in range(1100)])
+    assert not cs.gen.running and abs(ref[-1]) < 1e-12  # done within 0.2 s + 1 tick
     assert np.max(np.abs(ref[1001:])) == 0.0
 
 

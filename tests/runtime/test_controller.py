@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
@@ -43,10 +42,10 @@ def test_entering_control_restores_default_gains_and_is_bumpless():
     ctl, blocks = _ctl()
     ctl.rig.z[1] = 0.02  # the piston rests 20 mm off centre at power-on
     ctl.advance(0.1)
-    ctl.cp[L.C_KP] = 3.0  # leftover gain from an earlier session
+    ctl.cp.pid.kp = 3.0  # leftover gain from an earlier session
     ctl.start_motion()
     ctl.advance(3.5)
-    assert ctl.cp[L.C_KP] == cfg.controller.kp
+    assert ctl.cp.pid.kp == cfg.controller.kp
     d = np.concatenate(blocks, axis=1)
     on = d[F["mode"]] > 0.5
     # the reference starts at the measured position: no jump of reference or command ...

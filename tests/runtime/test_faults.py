@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime.controller import Controller
@@ -88,10 +87,9 @@ def test_stroke_soft_limit_trip_never_reaches_end_stop():
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
-    from hydromodal.control import layout as L
 
-    ctl.cp[L.C_REF_MAX] = 0.2  # remove the reference clamp (a bug in a driver, say)
-    ctl.cp[L.C_GEN_OFFSET] = 0.15
+    ctl.cp.gen.ref_max = 0.2  # remove the reference clamp (a bug in a driver, say)
+    ctl.cp.gen.offset = 0.15
     ctl.advance(20.0)
     d = np.concatenate(blocks, axis=1)
     assert ctl.tripped == "stroke"
@@ -181,4 +179,4 @@ def test_hardware_estop_line_cannot_be_reset_while_pressed():
     ctl.reset()
     ctl.advance(0.1)
     assert ctl.tripped == "estop"  # the button is still pressed on the box
-    assert ctl.cp[L.C_ESTOP] == 0.0  # the rig no longer writes the settings array
+    assert not ctl.cp.safety.estop  # the rig no longer writes the settings array

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
@@ -41,7 +40,7 @@ def test_start_with_the_valve_off_is_refused_and_the_valve_never_starts_motion()
     ctl.set_signal(Signal("sine", 0.01, 2.0))
     with pytest.raises(InputError, match="servovalve is OFF"):
         ctl.start_signal()
-    assert ctl.cp[L.C_GEN_RUN] == 0.0
+    assert not ctl.cp.gen.run
     ctl.advance(0.5)
     blocks.clear()
     ctl.set_valve(True)  # the old behaviour: the sine started by itself ~1 s later
@@ -73,7 +72,7 @@ def test_valve_on_with_the_manifold_closed_says_open_the_manifold_first():
 def test_manifold_on_never_starts_motion():
     ctl, blocks = _ctl()
     ctl.enter_control()
-    ctl.cp[L.C_GEN_RUN] = 1.0  # a stale run request left in the settings
+    ctl.cp.gen.run = True  # a stale run request left in the settings
     ctl.set_manifold(True)
     ctl.set_valve(True)
     ctl.advance(2.0)
@@ -138,4 +137,4 @@ def test_estop_during_the_fade_out_acts_at_once():
     ctl.estop()
     ctl.advance(0.01)
     assert ctl.tripped == "estop" and ctl.opening is None
-    assert ctl.cs[L.S_U] == 0.0
+    assert ctl.cs.u == 0.0

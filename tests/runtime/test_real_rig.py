@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig, config_from_dict
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime.controller import Controller
@@ -31,7 +30,7 @@ def test_five_mv_of_lvdt_noise_cannot_trip_the_acceleration_estimate():
     est = []
     for _ in range(2000):
         ctl.advance(0.01)
-        est.append(ctl.cs[L.S_ACC_EST])
+        est.append(ctl.cs.safety.acc_est)
     assert ctl.tripped is None
     est = np.asarray(est[10:])
     trip = cfg.safety.acceleration_trip_factor * cfg.limits.max_acceleration_m_s2
@@ -77,7 +76,7 @@ def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
     ctl.set_signal(Signal("step", 0.005))
     ctl.start_signal()
     ctl.advance(1.0)
-    assert ctl.cs[L.S_REF] == pytest.approx(0.005)
+    assert ctl.cs.ref == pytest.approx(0.005)
     ctl.stop_signal()  # back to the offset, shaped too
     ctl.advance(1.0)
     assert ctl.tripped is None and not ctl.running

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from hydromodal.control import layout as L
+from hydromodal.control.tick import CONFIGURE
 
 
 def _open(browser, served):
@@ -48,7 +48,7 @@ def test_run_a_sine_see_it_move_then_estop(browser, served, tmp_path):
     page.wait_for_selector("#state-configure-led.on")
     page.wait_for_function("document.getElementById('command-value').textContent === '0.000'")
     assert "TRIP: estop" in page.text_content("#trip")
-    assert served.panel.ctl.cs[L.S_U] == 0.0 and served.panel.ctl.mode == "CONFIGURE"
+    assert served.panel.ctl.cs.u == 0.0 and served.panel.ctl.mode == "CONFIGURE"
     assert not page.locator("#manifold-led").get_attribute("class").endswith(" on")
     assert "emergency stop" in page.text_content("#events")
     ctx.close()
@@ -107,12 +107,12 @@ def test_out_of_range_gain_refused_with_limit_and_nothing_changes(browser, serve
     page.click("#take-control")
     page.wait_for_function("window.hm.status.you_control === true")
     page.click("#tab-control")
-    kp_before = served.panel.ctl.cp[L.C_KP]
+    kp_before = served.panel.ctl.cp.pid.kp
     page.fill("#kp", "-5")
     page.click("#apply-gains")
     page.wait_for_function("document.getElementById('message').textContent.includes('outside')")
     assert "kp: Kp = -5 outside (0, 1000]" in page.text_content("#message")
-    assert served.panel.ctl.cp[L.C_KP] == kp_before
+    assert served.panel.ctl.cp.pid.kp == kp_before
     ctx.close()
 
 
@@ -126,7 +126,7 @@ def test_second_browser_cannot_take_control(browser, served):
         "document.getElementById('message').textContent.includes('another client has control')")
     page2.check("#mode-control")
     page2.wait_for_function("document.getElementById('message').textContent.includes('read-only')")
-    assert served.panel.ctl.cp[L.C_MODE] == 0.0
+    assert served.panel.ctl.cp.mode == CONFIGURE
     assert "read-only" in page2.text_content("#control-owner")
     ctx1.close()
     ctx2.close()

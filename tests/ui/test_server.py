@@ -2,7 +2,6 @@ import pytest
 from fastapi.testclient import TestClient
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.ui.panel import Panel
 from hydromodal.ui.server import create_app, is_loopback
 
@@ -27,7 +26,7 @@ def test_token_required_on_every_request(panel):
     assert c.get("/").status_code == 403
     assert c.get("/api/status").status_code == 403
     r = c.post("/api/command", json={"cmd": "estop"}, headers={"X-Client": "a"})
-    assert r.status_code == 403 and panel.ctl.cp[L.C_ESTOP] == 0.0  # nothing pressed
+    assert r.status_code == 403 and not panel.ctl.cp.safety.estop  # nothing pressed
     assert TestClient(app).get("/api/status?token=s3cret").status_code == 200
     assert TestClient(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
     from starlette.websockets import WebSocketDisconnect

@@ -22,7 +22,7 @@ import tomli_w
 
 from hydromodal.errors import ConfigError
 
-#: length of the compiled acceleration-estimate ring buffer (control.layout.RING_LEN)
+#: length of the compiled acceleration-estimate ring buffer (control.safety.RING_LEN)
 N_ACC_RING = 64
 
 

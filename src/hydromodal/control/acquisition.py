@@ -1,4 +1,10 @@
-"""Acquisition stage: conditioner clamp, 100 Hz low-pass, volts to metres (§2.3.3, A-V)."""
+"""Acquisition stage: conditioner clamp, 100 Hz low-pass, volts to metres (§2.3.3, A-V).
+
+Its settings are ``cp.acq`` (:data:`ACQ_PARAMS`) and its memories ``cs.acq``
+(:data:`ACQ_STATE`).  :func:`biquad` is the one second-order section of the controller,
+also used by the safety's acceleration low-pass: coefficients ``[b0 b1 b2 a1 a2]``
+(``a0 = 1``), memories ``[x1 x2 y1 y2]``.
+"""
 
 from __future__ import annotations
 
@@ -6,21 +12,22 @@ import numpy as np
 from numba import njit
 from scipy import signal
 
-from hydromodal.control.layout import (
-    C_FA1,
-    C_FA2,
-    C_FB0,
-    C_FB1,
-    C_FB2,
-    C_KW,
-    C_LV_MAX,
-    C_LV_MIN,
-    C_XMIN,
-    S_FX1,
-    S_FX2,
-    S_FY1,
-    S_FY2,
-)
+#: a biquad's coefficients ``[b0 b1 b2 a1 a2]`` and memories ``[x1 x2 y1 y2]``
+BIQUAD_COEFFS = 5
+BIQUAD_MEMORY = 4
+
+ACQ_PARAMS = np.dtype([
+    ("kw", np.float64),  # transducer sensitivity [V/m], eq. 2.10
+    ("xmin", np.float64),  # stroke_min [m]
+    ("xmax", np.float64),  # stroke_max [m]
+    ("lv_min", np.float64),  # conditioner output range [V]
+    ("lv_max", np.float64),
+    ("lowpass", np.float64, BIQUAD_COEFFS),  # low-pass of the feedback (one biquad)
+], align=True)
+
+ACQ_STATE = np.dtype([
+    ("lowpass", np.float64, BIQUAD_MEMORY),  # its memories [V]
+], align=True)
 
 
 def lowpass_coefficients(cutoff_hz: float, rate_hz: float, order: int) -> np.ndarray:
@@ -37,42 +44,43 @@ def lowpass_coefficients(cutoff_hz: float, rate_hz: float, order: int) -> np.nda
 @njit(cache=True, error_model="numpy")
 def volts_to_position(v, cp):
     """Conditioner volts to piston position [m] (inverse of eq. 2.10)."""
-    return cp[C_XMIN] + (v - cp[C_LV_MIN]) / cp[C_KW]
+    acq = cp.acq
+    return acq.xmin + (v - acq.lv_min) / acq.kw
 
 
 @njit(cache=True, error_model="numpy")
 def position_to_volts(x, cp):
     """Piston position [m] to conditioner volts (eq. 2.10)."""
-    return cp[C_LV_MIN] + cp[C_KW] * (x - cp[C_XMIN])
+    acq = cp.acq
+    return acq.lv_min + acq.kw * (x - acq.xmin)
 
 
 @njit(cache=True, error_model="numpy")
 def clamp_conditioner(v, cp):
     """Clamp a raw LVDT reading to the conditioner output range."""
-    if v > cp[C_LV_MAX]:
-        return cp[C_LV_MAX]
-    if v < cp[C_LV_MIN]:
-        return cp[C_LV_MIN]
+    acq = cp.acq
+    if v > acq.lv_max:
+        return acq.lv_max
+    if v < acq.lv_min:
+        return acq.lv_min
     return v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def biquad(c, m, x):
+    """One step of a biquad (direct form I): coefficients ``c``, memories ``m``."""
+    y = c[0] * x + c[1] * m[0] + c[2] * m[1] - c[3] * m[2] - c[4] * m[3]
+    m[1] = m[0]
+    m[0] = x
+    m[3] = m[2]
+    m[2] = y
+    return y
 
 
 @njit(cache=True, error_model="numpy")
 def lowpass(v, cs, cp, first):
-    """One step of the biquad low-pass (direct form I); starts at rest on ``v``."""
+    """One step of the feedback low-pass; starts at rest on ``v``."""
+    m = cs.acq.lowpass
     if first:
-        cs[S_FX1] = v
-        cs[S_FX2] = v
-        cs[S_FY1] = v
-        cs[S_FY2] = v
-    y = (
-        cp[C_FB0] * v
-        + cp[C_FB1] * cs[S_FX1]
-        + cp[C_FB2] * cs[S_FX2]
-        - cp[C_FA1] * cs[S_FY1]
-        - cp[C_FA2] * cs[S_FY2]
-    )
-    cs[S_FX2] = cs[S_FX1]
-    cs[S_FX1] = v
-    cs[S_FY2] = cs[S_FY1]
-    cs[S_FY1] = y
-    return y
+        m[:] = v
+    return biquad(cp.acq.lowpass, m, v)

@@ -2,20 +2,20 @@
 
 * Sine: ``r = offset + s5(p) * A_act * sin(phi)`` with its own phase accumulator, so a
   frequency change never steps the reference.  It starts at phase 0 and fades in over
-  ``C_FADE_CYCLES`` whole cycles; a stop waits for the next cycle boundary and fades out
+  ``fade_cycles`` whole cycles; a stop waits for the next cycle boundary and fades out
   over as many cycles.  The envelope ``s5`` is the quintic smoothstep, so reference,
   velocity and acceleration are continuous at start and stop.
 * Amplitude changes (the user's or the compensator's R_c) ramp over one cycle, offset
-  changes at ``C_OFFSET_RATE`` (at least 0.1 s), both with the same smoothstep.
+  changes at ``offset_rate`` (at least 0.1 s), both with the same smoothstep.
 * Wave: ``r = offset + s5(env) * A * w(phase)`` with ``w`` one period of a normalised
   waveform (peak 1) sampled at the tick rate and read with linear interpolation; the
-  envelope fades in over ``C_FADE_CYCLES`` *seconds* and, on stop, fades out at once over
+  envelope fades in over ``fade_cycles`` *seconds* and, on stop, fades out at once over
   as long (a period may last a minute: whole periods would be far too slow).
-* Step: offset + amplitude from ``C_GEN_T0`` on while the signal runs.  With
-  ``C_STEP_RISE`` > 0 (the runtime) it rises and, on stop, falls along the quintic
+* Step: offset + amplitude from ``t0`` on while the signal runs.  With
+  ``step_rise`` > 0 (the runtime) it rises and, on stop, falls along the quintic
   smoothstep over that time, chosen so its peak acceleration is the configured maximum;
   0 (the thesis's simulation runs) is a true step.
-* The reference is clamped to ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the
+* The reference is clamped to ``[ref_min, ref_max]``: a command never leaves the
   stroke.
 """
 
@@ -23,45 +23,53 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from hydromodal.control.layout import (
-    C_DT,
-    C_FADE_CYCLES,
-    C_GEN_FREQ,
-    C_GEN_KIND,
-    C_GEN_OFFSET,
-    C_GEN_RUN,
-    C_GEN_T0,
-    C_OFFSET_RATE,
-    C_REF_MAX,
-    C_REF_MIN,
-    C_STEP_RISE,
-    GEN_SINE,
-    GEN_STEP,
-    S_AMP,
-    S_AMP_FROM,
-    S_AMP_TAU,
-    S_AMP_TO,
-    S_CYCLES,
-    S_ENV,
-    S_FADE,
-    S_OFF,
-    S_OFF_DUR,
-    S_OFF_FROM,
-    S_OFF_TAU,
-    S_OFF_TO,
-    S_PHASE,
-    S_RUNNING,
-    S_STEP_FROM,
-    S_STEP_LVL,
-    S_STEP_TAU,
-    S_STEP_TO,
-    S_T,
-)
+#: generator kinds (``cp.gen.kind``); ``GEN_WAVE`` plays one period of a waveform table
+#: (the ``wave`` argument of the tick, ``freq`` = 1 / period) -- the broadband multisine
+#: survey of ``ema``
+GEN_HOLD, GEN_STEP, GEN_SINE, GEN_WAVE = 0, 1, 2, 3
+
+#: envelope fade (``cs.gen.fade``): none, fading in, fading out, out at the next cycle end
+FADE_NONE, FADE_IN, FADE_OUT, FADE_PENDING_OUT = 0, 1, -1, -2
+
+GEN_PARAMS = np.dtype([
+    ("kind", np.int8),  # GEN_HOLD, GEN_STEP, GEN_SINE or GEN_WAVE
+    ("run", np.bool_),  # run the signal; False stops it (sine fades out over whole cycles)
+    ("amp", np.float64),  # target amplitude [m] (before compensation)
+    ("freq", np.float64),  # [Hz]
+    ("offset", np.float64),  # target offset [m]
+    ("t0", np.float64),  # step time [s] (simulation)
+    ("fade_cycles", np.float64),  # sine fade-in/out in cycles (0 = abrupt, as the thesis)
+    ("offset_rate", np.float64),  # offset ramp speed [m/s]
+    ("ref_min", np.float64),  # reference limits [m] (inside the soft stroke limits)
+    ("ref_max", np.float64),
+    ("step_rise", np.float64),  # rise time of a shaped step [s] (0: a true step)
+], align=True)
+
+#: a smoothstep ramp of ``value`` from ``start`` to ``target``, ``progress`` 0..1
+RAMP = np.dtype([
+    ("start", np.float64),
+    ("target", np.float64),
+    ("progress", np.float64),
+    ("value", np.float64),
+], align=True)
+
+GEN_STATE = np.dtype([
+    ("running", np.bool_),  # a signal is being generated
+    ("fade", np.int8),  # FADE_NONE, FADE_IN, FADE_OUT or FADE_PENDING_OUT
+    ("cycles", np.int64),  # whole cycles completed at full envelope
+    ("phase", np.float64),  # sine phase [rad]
+    ("env", np.float64),  # envelope 0..1
+    ("amp", RAMP),  # active amplitude (incl. R_c) [m]
+    ("off", RAMP),  # active offset [m] ...
+    ("off_dur", np.float64),  # ... and the duration of its ramp [s]
+    ("step", RAMP),  # shaped step level 0..1
+], align=True)
 
 TWO_PI = 2.0 * math.pi
-FADE_PENDING_OUT = -2.0
+
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -75,208 +83,205 @@ def smoothstep5(t):
 
 
 @njit(cache=True, error_model="numpy")
-def reset_generator(cs, offset):
-    """Stop the generator and hold ``offset`` (used on entering CONTROL: bumpless)."""
-    cs[S_RUNNING] = 0.0
-    cs[S_ENV] = 0.0
-    cs[S_FADE] = 0.0
-    cs[S_PHASE] = 0.0
-    cs[S_CYCLES] = 0.0
-    cs[S_OFF] = offset
-    cs[S_OFF_FROM] = offset
-    cs[S_OFF_TO] = offset
-    cs[S_OFF_TAU] = 1.0
-    cs[S_OFF_DUR] = 0.0
-    cs[S_STEP_LVL] = 0.0
-    cs[S_STEP_FROM] = 0.0
-    cs[S_STEP_TO] = 0.0
-    cs[S_STEP_TAU] = 1.0
+def reset_generator(g, offset):
+    """Stop the generator ``g = cs.gen`` and hold ``offset`` (on entering CONTROL:
+    bumpless)."""
+    g.running = False
+    g.env = 0.0
+    g.fade = FADE_NONE
+    g.phase = 0.0
+    g.cycles = 0
+    _hold(g.off, offset)
+    g.off_dur = 0.0
+    _hold(g.step, 0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _clamp(ref, cp):
-    """The reference inside ``[C_REF_MIN, C_REF_MAX]``: a command never leaves the stroke."""
-    if ref > cp[C_REF_MAX]:
-        return cp[C_REF_MAX]
-    if ref < cp[C_REF_MIN]:
-        return cp[C_REF_MIN]
+def _hold(r, value):
+    """A ramp at rest on ``value``."""
+    r.start = value
+    r.target = value
+    r.progress = 1.0
+    r.value = value
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _clamp(ref, p):
+    """The reference inside ``[ref_min, ref_max]``: a command never leaves the stroke."""
+    if ref > p.ref_max:
+        return p.ref_max
+    if ref < p.ref_min:
+        return p.ref_min
     return ref
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _ramp(cs, i_from, i_to, i_tau, i_val, target, dtau):
-    """Smoothstep ramp of ``cs[i_val]`` to ``target``: restarted from the present value
-    when the target changes, its progress ``cs[i_tau]`` (0..1) advancing ``dtau`` a tick."""
-    if target != cs[i_to]:
-        cs[i_from] = cs[i_val]
-        cs[i_to] = target
-        cs[i_tau] = 0.0
-    if cs[i_tau] < 1.0:
-        cs[i_tau] += dtau
-        cs[i_val] = cs[i_from] + (cs[i_to] - cs[i_from]) * smoothstep5(cs[i_tau])
+def _ramp(r, target, dtau):
+    """Smoothstep ramp ``r`` to ``target``: restarted from the present value when the
+    target changes, its progress (0..1) advancing ``dtau`` a tick."""
+    if target != r.target:
+        r.start = r.value
+        r.target = target
+        r.progress = 0.0
+    if r.progress < 1.0:
+        r.progress += dtau
+        r.value = r.start + (r.target - r.start) * smoothstep5(r.progress)
     else:
-        cs[i_val] = cs[i_to]
-    return cs[i_val]
+        r.value = r.target
+    return r.value
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _start(cs, nf):
+def _start(g, nf):
     """A sine or wave starts: phase 0, envelope fading in (at once when ``nf`` is 0)."""
-    cs[S_RUNNING] = 1.0
-    cs[S_PHASE] = 0.0
-    cs[S_CYCLES] = 0.0
-    cs[S_ENV] = 0.0 if nf > 0.0 else 1.0
-    cs[S_FADE] = 1.0 if nf > 0.0 else 0.0
+    g.running = True
+    g.phase = 0.0
+    g.cycles = 0
+    g.env = 0.0 if nf > 0.0 else 1.0
+    g.fade = FADE_IN if nf > 0.0 else FADE_NONE
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fade(cs, step):
+def _fade(g, step):
     """Envelope one tick on: up to 1 while fading in, down while fading out."""
-    if cs[S_FADE] == 1.0:
-        cs[S_ENV] += step
-        if cs[S_ENV] >= 1.0:
-            cs[S_ENV] = 1.0
-            cs[S_FADE] = 0.0
-    elif cs[S_FADE] == -1.0:
-        cs[S_ENV] -= step
+    if g.fade == FADE_IN:
+        g.env += step
+        if g.env >= 1.0:
+            g.env = 1.0
+            g.fade = FADE_NONE
+    elif g.fade == FADE_OUT:
+        g.env -= step
 
 
 @njit(cache=True, error_model="numpy")
-def _offset(cs, cp):
-    dt = cp[C_DT]
-    target = cp[C_GEN_OFFSET]
-    if target != cs[S_OFF_TO]:
-        cs[S_OFF_FROM] = cs[S_OFF]
-        cs[S_OFF_TO] = target
-        cs[S_OFF_TAU] = 0.0
-        rate = cp[C_OFFSET_RATE]
-        dur = abs(target - cs[S_OFF]) / rate if rate > 0.0 else 0.0
-        cs[S_OFF_DUR] = dur if dur > 0.1 else 0.1
-    if cs[S_OFF_TAU] < 1.0 and cs[S_OFF_DUR] > 0.0:
-        cs[S_OFF_TAU] += dt / cs[S_OFF_DUR]
-        cs[S_OFF] = cs[S_OFF_FROM] + (cs[S_OFF_TO] - cs[S_OFF_FROM]) * smoothstep5(cs[S_OFF_TAU])
+def _offset(g, p, dt):
+    o = g.off
+    target = p.offset
+    if target != o.target:
+        o.start = o.value
+        o.target = target
+        o.progress = 0.0
+        rate = p.offset_rate
+        dur = abs(target - o.value) / rate if rate > 0.0 else 0.0
+        g.off_dur = dur if dur > 0.1 else 0.1
+    if o.progress < 1.0 and g.off_dur > 0.0:
+        o.progress += dt / g.off_dur
+        o.value = o.start + (o.target - o.start) * smoothstep5(o.progress)
     else:
-        cs[S_OFF] = cs[S_OFF_TO]
-    return cs[S_OFF]
+        o.value = o.target
+    return o.value
 
 
 @njit(cache=True, error_model="numpy")
-def generate(cs, cp, amplitude):
-    """Reference [m] for this tick; ``amplitude`` is the target times R_c (if applied).
+def generate(g, p, dt, t, amplitude):
+    """Reference [m] for this tick (state ``g = cs.gen``, settings ``p = cp.gen``, tick
+    period ``dt``, controller time ``t``); ``amplitude`` is the target times R_c (if
+    applied).
 
     Returns ``(ref, phase, wrapped, steady)``: the sine phase used for this sample,
     whether a cycle ended with it, and whether the sine ran at full envelope with no
     ramp in progress (what the compensator may average).
     """
-    dt = cp[C_DT]
-    kind = cp[C_GEN_KIND]
-    run = cp[C_GEN_RUN] > 0.5
-    if (kind == GEN_SINE and run and cs[S_RUNNING] > 0.5 and cs[S_FADE] == 0.0
-            and cs[S_ENV] >= 1.0 and cs[S_AMP_TAU] >= 1.0 and cs[S_OFF_TAU] >= 1.0
-            and amplitude == cs[S_AMP_TO] and cp[C_GEN_OFFSET] == cs[S_OFF_TO]):
+    kind = p.kind
+    run = p.run
+    if (kind == GEN_SINE and run and g.running and g.fade == FADE_NONE
+            and g.env >= 1.0 and g.amp.progress >= 1.0 and g.off.progress >= 1.0
+            and amplitude == g.amp.target and p.offset == g.off.target):
         # steady sine, nothing ramping: the common case, kept short
-        phase = cs[S_PHASE]
-        ref = cs[S_OFF] + cs[S_AMP] * math.sin(phase)
-        ph = phase + TWO_PI * cp[C_GEN_FREQ] * dt
+        phase = g.phase
+        ref = g.off.value + g.amp.value * math.sin(phase)
+        ph = phase + TWO_PI * p.freq * dt
         wrapped = ph >= TWO_PI
         if wrapped:
             ph -= TWO_PI
-            cs[S_CYCLES] += 1.0
-        cs[S_PHASE] = ph
-        return _clamp(ref, cp), phase, wrapped, True
-    off = _offset(cs, cp)
+            g.cycles += 1
+        g.phase = ph
+        return _clamp(ref, p), phase, wrapped, True
+    off = _offset(g, p, dt)
     ref = off
     phase = 0.0
     wrapped = False
     steady = False
     if kind == GEN_SINE:
-        f = cp[C_GEN_FREQ]
-        nf = cp[C_FADE_CYCLES]
-        if run and cs[S_RUNNING] < 0.5:
-            _start(cs, nf)
-            cs[S_AMP] = amplitude
-            cs[S_AMP_FROM] = amplitude
-            cs[S_AMP_TO] = amplitude
-            cs[S_AMP_TAU] = 1.0
-        if cs[S_RUNNING] > 0.5:
-            if not run and cs[S_FADE] >= 0.0:
-                cs[S_FADE] = FADE_PENDING_OUT
-            _ramp(cs, S_AMP_FROM, S_AMP_TO, S_AMP_TAU, S_AMP, amplitude, f * dt)
-            phase = cs[S_PHASE]
-            env = smoothstep5(cs[S_ENV])
-            ref = off + env * cs[S_AMP] * math.sin(phase)
-            steady = cs[S_FADE] == 0.0 and cs[S_ENV] >= 1.0 and cs[S_AMP_TAU] >= 1.0 and (
-                cs[S_OFF_TAU] >= 1.0
-            )
+        f = p.freq
+        nf = p.fade_cycles
+        if run and not g.running:
+            _start(g, nf)
+            _hold(g.amp, amplitude)
+        if g.running:
+            if not run and g.fade >= FADE_NONE:
+                g.fade = FADE_PENDING_OUT
+            _ramp(g.amp, amplitude, f * dt)
+            phase = g.phase
+            env = smoothstep5(g.env)
+            ref = off + env * g.amp.value * math.sin(phase)
+            steady = (g.fade == FADE_NONE and g.env >= 1.0 and g.amp.progress >= 1.0
+                      and g.off.progress >= 1.0)
             # advance
-            _fade(cs, f * dt / nf if nf > 0.0 else 1.0)
+            _fade(g, f * dt / nf if nf > 0.0 else 1.0)
             ph = phase + TWO_PI * f * dt
             if ph >= TWO_PI:
                 ph -= TWO_PI
                 wrapped = True
                 if steady:
-                    cs[S_CYCLES] += 1.0
-                if cs[S_FADE] == FADE_PENDING_OUT:
-                    cs[S_FADE] = -1.0 if nf > 0.0 else 0.0
+                    g.cycles += 1
+                if g.fade == FADE_PENDING_OUT:
+                    g.fade = FADE_OUT if nf > 0.0 else FADE_NONE
                     if nf <= 0.0:
-                        cs[S_ENV] = 0.0
-            cs[S_PHASE] = ph
-            if cs[S_FADE] == -1.0 and cs[S_ENV] <= 0.0 or (
-                nf <= 0.0 and not run and cs[S_ENV] <= 0.0
-            ):
-                cs[S_ENV] = 0.0
-                cs[S_FADE] = 0.0
-                cs[S_RUNNING] = 0.0
+                        g.env = 0.0
+            g.phase = ph
+            if g.fade == FADE_OUT and g.env <= 0.0 or (nf <= 0.0 and not run and g.env <= 0.0):
+                g.env = 0.0
+                g.fade = FADE_NONE
+                g.running = False
     elif kind == GEN_STEP:
-        on = run and cs[S_T] >= cp[C_GEN_T0] - 0.5 * dt
-        rise = cp[C_STEP_RISE]
+        on = run and t >= p.t0 - 0.5 * dt
+        rise = p.step_rise
         if rise <= 0.0:  # a true step (the thesis's §2.3 runs)
-            cs[S_RUNNING] = 1.0 if run else 0.0
+            g.running = run
             if on:
                 ref = off + amplitude
         else:
             # shaped to the limits: quintic smoothstep up on start, down on stop
-            _ramp(cs, S_STEP_FROM, S_STEP_TO, S_STEP_TAU, S_STEP_LVL, 1.0 if on else 0.0,
-                  dt / rise)
-            cs[S_RUNNING] = 1.0 if (run or cs[S_STEP_LVL] > 0.0) else 0.0
-            ref = off + amplitude * cs[S_STEP_LVL]
-    return _clamp(ref, cp), phase, wrapped, steady
+            _ramp(g.step, 1.0 if on else 0.0, dt / rise)
+            g.running = run or g.step.value > 0.0
+            ref = off + amplitude * g.step.value
+    return _clamp(ref, p), phase, wrapped, steady
 
 
 @njit(cache=True, error_model="numpy")
-def generate_wave(cs, cp, amplitude, wave):
+def generate_wave(g, p, dt, amplitude, wave):
     """Reference [m] of a periodic waveform table (``GEN_WAVE``); see the module notes."""
-    dt = cp[C_DT]
-    run = cp[C_GEN_RUN] > 0.5
-    nf = cp[C_FADE_CYCLES]
-    f = cp[C_GEN_FREQ]
-    off = _offset(cs, cp)
+    run = p.run
+    nf = p.fade_cycles
+    f = p.freq
+    off = _offset(g, p, dt)
     n = wave.size
     if n == 0 or f <= 0.0:
-        cs[S_RUNNING] = 0.0
+        g.running = False
         return off
-    if run and cs[S_RUNNING] < 0.5:
-        _start(cs, nf)
-    if cs[S_RUNNING] < 0.5:
+    if run and not g.running:
+        _start(g, nf)
+    if not g.running:
         return off
-    if not run and cs[S_FADE] >= 0.0:
-        cs[S_FADE] = -1.0
-    pos = cs[S_PHASE] / TWO_PI * n
+    if not run and g.fade >= FADE_NONE:
+        g.fade = FADE_OUT
+    pos = g.phase / TWO_PI * n
     k = int(pos)
     frac = pos - k
     k = k % n
     w = wave[k] + frac * (wave[(k + 1) % n] - wave[k])
-    ref = off + smoothstep5(cs[S_ENV]) * amplitude * w
-    cs[S_AMP] = amplitude
-    _fade(cs, dt / nf if nf > 0.0 else 1.0)
-    if cs[S_FADE] == -1.0 and cs[S_ENV] <= 0.0:  # faded out
-        cs[S_ENV] = 0.0
-        cs[S_FADE] = 0.0
-        cs[S_RUNNING] = 0.0
-    ph = cs[S_PHASE] + TWO_PI * f * dt
+    ref = off + smoothstep5(g.env) * amplitude * w
+    g.amp.value = amplitude
+    _fade(g, dt / nf if nf > 0.0 else 1.0)
+    if g.fade == FADE_OUT and g.env <= 0.0:  # faded out
+        g.env = 0.0
+        g.fade = FADE_NONE
+        g.running = False
+    ph = g.phase + TWO_PI * f * dt
     if ph >= TWO_PI:
         ph -= TWO_PI
-        if cs[S_FADE] == 0.0 and cs[S_ENV] >= 1.0:
-            cs[S_CYCLES] += 1.0
-    cs[S_PHASE] = ph
-    return _clamp(ref, cp)
+        if g.fade == FADE_NONE and g.env >= 1.0:
+            g.cycles += 1
+    g.phase = ph
+    return _clamp(ref, p)

@@ -1,4 +1,4 @@
-"""Build the controller's parameter and state arrays from a configuration."""
+"""Build the controller's parameter and state records from a configuration."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.acquisition import lowpass_coefficients
+from hydromodal.control.generator import GEN_HOLD, GEN_SINE, GEN_STEP, GEN_WAVE
+from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE, new_record
+from hydromodal.control.safety import ACC_SECTIONS
+from hydromodal.control.tick import CONTROL
 from hydromodal.errors import InputError
 
 
@@ -64,42 +67,44 @@ class Signal:
             raise InputError("step start time must be >= 0 s")
 
 
-KIND_CODE = {"hold": L.GEN_HOLD, "step": L.GEN_STEP, "sine": L.GEN_SINE, "wave": L.GEN_WAVE}
+KIND_CODE = {"hold": GEN_HOLD, "step": GEN_STEP, "sine": GEN_SINE, "wave": GEN_WAVE}
+KIND_NAME = {v: k for k, v in KIND_CODE.items()}
 
 
-def set_signal(cp: np.ndarray, sig: Signal) -> None:
-    """Write generator settings into ``cp``."""
-    cp[L.C_GEN_KIND] = KIND_CODE[sig.kind]
-    cp[L.C_GEN_AMP] = sig.amplitude_m
-    cp[L.C_GEN_FREQ] = sig.frequency_hz
-    cp[L.C_GEN_OFFSET] = sig.offset_m
-    cp[L.C_GEN_T0] = sig.start_s
+def set_signal(cp: np.record, sig: Signal) -> None:
+    """Write generator settings into ``cp.gen``."""
+    g = cp.gen
+    g.kind = KIND_CODE[sig.kind]
+    g.amp = sig.amplitude_m
+    g.freq = sig.frequency_hz
+    g.offset = sig.offset_m
+    g.t0 = sig.start_s
 
 
-def set_gains(cp: np.ndarray, kp: float, ti: float, td: float) -> None:
-    """Write target PID gains into ``cp`` (the tick moves to them bumplessly)."""
-    cp[L.C_KP] = kp
-    cp[L.C_TI] = ti
-    cp[L.C_TD] = td
+def set_gains(cp: np.record, kp: float, ti: float, td: float) -> None:
+    """Write target PID gains into ``cp.pid`` (the tick moves to them bumplessly)."""
+    cp.pid.kp = kp
+    cp.pid.ti = ti
+    cp.pid.td = td
 
 
 def acceleration_filter(cutoff_hz: float, rate_hz: float) -> np.ndarray:
-    """4th-order Butterworth as two biquads ``[b0 b1 b2 a1 a2] x 2`` (zeros: no filter)."""
+    """4th-order Butterworth as two biquads ``[b0 b1 b2 a1 a2]`` (zeros: no filter)."""
     if cutoff_hz <= 0:
-        return np.zeros(10)
+        return np.zeros((ACC_SECTIONS, 5))
     from scipy import signal
 
-    sos = signal.butter(4, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+    sos = signal.butter(2 * ACC_SECTIONS, cutoff_hz, btype="low", fs=rate_hz, output="sos")
     out = []
     for r in sos:  # each section at unity DC gain: it starts at rest on the reading
         g = (r[0] + r[1] + r[2]) / (1.0 + r[4] + r[5])
-        out += [r[0] / g, r[1] / g, r[2] / g, r[4], r[5]]
+        out.append([r[0] / g, r[1] / g, r[2] / g, r[4], r[5]])
     return np.array(out)
 
 
 def controller_params(cfg: RigConfig, sig: Signal | None = None,
-                      runtime: bool = False) -> np.ndarray:
-    """Flat parameter array ``cp`` for the compiled tick.
+                      runtime: bool = False) -> np.record:
+    """Parameter record ``cp`` for the compiled tick (:data:`~.records.CONTROLLER_PARAMS`).
 
     ``runtime=False`` (pure simulation, as the thesis's §2.3 runs): CONTROL with valve
     and manifold on, the signal running from t = 0 with no fade, immediate gains, safety
@@ -110,64 +115,68 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None,
     c, t, amp, d = cfg.controller, cfg.transducer, cfg.amplifier, cfg.daq
     lim, sf, g, cm = cfg.limits, cfg.safety, cfg.generator, cfg.compensator
     rate = c.rate_hz
-    cp = np.zeros(L.N_CTRL_PARAMS)
-    cp[L.C_DT] = 1.0 / rate
-    cp[L.C_KW] = cfg.kw_v_m
-    cp[L.C_XMIN] = cfg.stroke_min_m
-    cp[L.C_XMAX] = cfg.stroke_max_m
-    cp[L.C_LV_MIN] = t.output_min_v
-    cp[L.C_LV_MAX] = t.output_max_v
-    cp[L.C_AO_MIN] = max(d.ao_min_v, amp.input_min_v)
-    cp[L.C_AO_MAX] = min(d.ao_max_v, amp.input_max_v)
-    cp[L.C_KSA] = cfg.ksa_a_v
-    cp[L.C_AMP_IN_MIN] = amp.input_min_v
-    cp[L.C_AMP_OUT_MIN] = amp.output_min_a
-    cp[L.C_AMP_OUT_MAX] = amp.output_max_a
+    cp = new_record(CONTROLLER_PARAMS)
+    cp.dt = 1.0 / rate
+    a = cp.acq
+    a.kw = cfg.kw_v_m
+    a.xmin = cfg.stroke_min_m
+    a.xmax = cfg.stroke_max_m
+    a.lv_min = t.output_min_v
+    a.lv_max = t.output_max_v
+    a.lowpass[:] = lowpass_coefficients(t.filter_cutoff_hz, rate, t.filter_order)
+    cp.amp.ksa = cfg.ksa_a_v
+    cp.amp.in_min = amp.input_min_v
+    cp.amp.out_min = amp.output_min_a
+    cp.amp.out_max = amp.output_max_a
+    p = cp.pid
     set_gains(cp, c.kp, c.ti_s, c.td_s)
-    cp[L.C_N] = c.derivative_filter_n
-    cp[L.C_D_ON_MEAS] = 1.0 if c.derivative_on == "measurement" else 0.0
-    cp[L.C_FB0 : L.C_FA2 + 1] = lowpass_coefficients(t.filter_cutoff_hz, rate, t.filter_order)
+    p.n = c.derivative_filter_n
+    p.d_on_meas = c.derivative_on == "measurement"
+    p.u_min = max(d.ao_min_v, amp.input_min_v)  # analog output ∩ amplifier input
+    p.u_max = min(d.ao_max_v, amp.input_max_v)
     set_signal(cp, sig)
-    cp[L.C_OFFSET_RATE] = g.offset_rate_m_s
-    cp[L.C_REF_MIN] = -cfg.usable_half_stroke_m
-    cp[L.C_REF_MAX] = cfg.usable_half_stroke_m
-    cp[L.C_COMP_MIN] = cm.ratio_min
-    cp[L.C_COMP_MAX] = cm.ratio_max
-    cp[L.C_COMP_CYCLES] = cm.cycles_per_update
-    cp[L.C_COMP_SETTLE] = cm.settle_cycles
-    cp[L.C_COMP_STEADY_TOL] = cm.steady_tolerance
-    cp[L.C_COMP_CONV_TOL] = cm.converge_tolerance
-    cp[L.C_SOFT_MIN] = cfg.soft_min_m
-    cp[L.C_SOFT_MAX] = cfg.soft_max_m
-    cp[L.C_FE_ABS] = sf.following_error_abs_m
-    cp[L.C_FE_REL] = sf.following_error_rel
-    cp[L.C_FE_TICKS] = max(1, round(sf.following_error_time_s * rate))
-    cp[L.C_ACC_MAX] = sf.acceleration_trip_factor * lim.max_acceleration_m_s2
-    cp[L.C_ACC_LAG] = max(1, round(sf.acceleration_lag_s * rate))
-    cp[L.C_ACC_TICKS] = max(1, round(sf.acceleration_time_s * rate))
-    cp[L.C_AF:L.C_AF + 10] = acceleration_filter(sf.acceleration_filter_hz, rate)
-    cp[L.C_SAT_TICKS] = max(1, round(sf.valve_saturation_time_s * rate))
-    cp[L.C_PS_MIN] = cfg.hydraulics.supply_pressure_min_pa
-    cp[L.C_PS_MAX] = cfg.hydraulics.supply_pressure_max_pa
-    cp[L.C_PS_TICKS] = max(1, round(sf.pressure_debounce_s * rate))
-    cp[L.C_OVERRUN_S] = sf.overrun_limit_s
-    cp[L.C_HB_TICKS] = max(1, round(sf.heartbeat_timeout_s * rate))
-    cp[L.C_STUCK_TICKS] = max(2, round(sf.lvdt_stuck_time_s * rate))
-    cp[L.C_STUCK_I] = sf.lvdt_stuck_current_a
-    cp[L.C_RAIL_MARGIN] = sf.lvdt_rail_margin_v
-    cp[L.C_ISAT] = cfg.servovalve.saturation_current_a
+    cp.gen.offset_rate = g.offset_rate_m_s
+    cp.gen.ref_min = -cfg.usable_half_stroke_m
+    cp.gen.ref_max = cfg.usable_half_stroke_m
+    k = cp.comp
+    k.rc_min = cm.ratio_min
+    k.rc_max = cm.ratio_max
+    k.cycles = cm.cycles_per_update
+    k.settle = cm.settle_cycles
+    k.steady_tol = cm.steady_tolerance
+    k.conv_tol = cm.converge_tolerance
+    s = cp.safety
+    s.soft_min = cfg.soft_min_m
+    s.soft_max = cfg.soft_max_m
+    s.fe_abs = sf.following_error_abs_m
+    s.fe_rel = sf.following_error_rel
+    s.fe_ticks = max(1, round(sf.following_error_time_s * rate))
+    s.acc_max = sf.acceleration_trip_factor * lim.max_acceleration_m_s2
+    s.acc_lag = max(1, round(sf.acceleration_lag_s * rate))
+    s.acc_ticks = max(1, round(sf.acceleration_time_s * rate))
+    s.af[:] = acceleration_filter(sf.acceleration_filter_hz, rate)
+    s.sat_ticks = max(1, round(sf.valve_saturation_time_s * rate))
+    s.ps_min = cfg.hydraulics.supply_pressure_min_pa
+    s.ps_max = cfg.hydraulics.supply_pressure_max_pa
+    s.ps_ticks = max(1, round(sf.pressure_debounce_s * rate))
+    s.overrun_s = sf.overrun_limit_s
+    s.hb_ticks = max(1, round(sf.heartbeat_timeout_s * rate))
+    s.stuck_ticks = max(2, round(sf.lvdt_stuck_time_s * rate))
+    s.stuck_i = sf.lvdt_stuck_current_a
+    s.rail_margin = sf.lvdt_rail_margin_v
+    s.isat = cfg.servovalve.saturation_current_a
     if runtime:
-        cp[L.C_FADE_CYCLES] = g.fade_cycles
-        cp[L.C_GAIN_TAU] = g.gain_transition_s
-        cp[L.C_SAFETY_ON] = 1.0
+        cp.gen.fade_cycles = g.fade_cycles
+        p.gain_tau = g.gain_transition_s
+        s.on = True
     else:
-        cp[L.C_MODE] = 1.0
-        cp[L.C_VALVE_ON] = 1.0
-        cp[L.C_MANIFOLD_ON] = 1.0
-        cp[L.C_GEN_RUN] = 1.0
+        cp.mode = CONTROL
+        cp.valve_on = True
+        cp.manifold_on = True
+        cp.gen.run = True
     return cp
 
 
-def controller_state() -> np.ndarray:
-    """A fresh controller state (power-on)."""
-    return np.zeros(L.N_CTRL_STATES)
+def controller_state() -> np.record:
+    """A fresh controller state record (power-on; :data:`~.records.CONTROLLER_STATE`)."""
+    return new_record(CONTROLLER_STATE)

@@ -1,22 +1,22 @@
 """Safety supervisor, evaluated every tick inside the compiled loop (§2.4, A-VI).
 
-A trip is latched in ``cs[S_TRIP]`` with its time and the two values that caused it;
+A trip is latched in ``cs.safety.trip`` with its time and the two values that caused it;
 the tick then sends 0 V to the valve, opens the manifold relay and returns to
 CONFIGURE in the same tick.  Checks (all configurable, docs/safety.md):
 
 ====================  ============================================================
 E-stop                button pressed (UI/CLI via ``cp``, or the hardware line ``estop_in``)
-LVDT NaN / range      reading is NaN, or within ``C_RAIL_MARGIN`` of a rail
-LVDT stuck            identical readings for ``C_STUCK_TICKS`` while ``|I| > C_STUCK_I``
+LVDT NaN / range      reading is NaN, or within ``rail_margin`` of a rail
+LVDT stuck            identical readings for ``stuck_ticks`` while ``|I| > stuck_i``
 stroke                raw LVDT position outside the soft limits
-following error       ``|ref - fb| > abs + rel * A`` for ``C_FE_TICKS``
-acceleration          second difference over ``C_ACC_LAG`` ticks of the raw position
-                      low-passed (4th order, ``C_AF``), beyond ``C_ACC_MAX`` for
-                      ``C_ACC_TICKS``
-valve saturation      ``|I| >= 0.98 Isat`` or command at the AO rail for ``C_SAT_TICKS``
-supply pressure       outside ``[C_PS_MIN, C_PS_MAX]`` for ``C_PS_TICKS``
-overrun               a cycle longer than ``C_OVERRUN_S``
-heartbeat             supervisor silent for ``C_HB_TICKS``
+following error       ``|ref - fb| > abs + rel * A`` for ``fe_ticks``
+acceleration          second difference over ``acc_lag`` ticks of the raw position
+                      low-passed (4th order, ``af``), beyond ``acc_max`` for
+                      ``acc_ticks``
+valve saturation      ``|I| >= 0.98 Isat`` or command at the AO rail for ``sat_ticks``
+supply pressure       outside ``[ps_min, ps_max]`` for ``ps_ticks``
+overrun               a cycle longer than ``overrun_s``
+heartbeat             supervisor silent for ``hb_ticks``
 ====================  ============================================================
 """
 
@@ -24,117 +24,128 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from hydromodal.control.layout import (
-    C_ACC_LAG,
-    C_ACC_MAX,
-    C_ACC_TICKS,
-    C_AF,
-    C_AO_MAX,
-    C_AO_MIN,
-    C_DT,
-    C_ESTOP,
-    C_FE_ABS,
-    C_FE_REL,
-    C_FE_TICKS,
-    C_HB_TICKS,
-    C_HEARTBEAT,
-    C_ISAT,
-    C_LV_MAX,
-    C_LV_MIN,
-    C_OVERRUN_S,
-    C_PS_MAX,
-    C_PS_MIN,
-    C_PS_TICKS,
-    C_RAIL_MARGIN,
-    C_SAT_TICKS,
-    C_SOFT_MAX,
-    C_SOFT_MIN,
-    C_STUCK_I,
-    C_STUCK_TICKS,
-    RING_LEN,
-    S_ACC_CNT,
-    S_ACC_EST,
-    S_AF,
-    S_AMP,
-    S_FE_CNT,
-    S_HB_CNT,
-    S_HB_LAST,
-    S_LAST_RAW_V,
-    S_PS_CNT,
-    S_RAIL_CNT,
-    S_RING,
-    S_RING_POS,
-    S_SAT_CNT,
-    S_STUCK_CNT,
-    TRIP_ACCEL,
-    TRIP_ESTOP,
-    TRIP_FOLLOWING,
-    TRIP_HEARTBEAT,
-    TRIP_LVDT_NAN,
-    TRIP_LVDT_RANGE,
-    TRIP_LVDT_STUCK,
-    TRIP_NONE,
-    TRIP_OVERRUN,
-    TRIP_PRESSURE,
-    TRIP_STROKE,
-    TRIP_VALVE_SAT,
-)
+from hydromodal.control.acquisition import BIQUAD_COEFFS, BIQUAD_MEMORY, biquad
+
+# ---- trip codes (``cs.safety.trip``) -------------------------------------------------
+TRIP_NONE = 0
+TRIP_ESTOP = 1
+TRIP_STROKE = 2
+TRIP_LVDT_RANGE = 3
+TRIP_LVDT_NAN = 4
+TRIP_LVDT_STUCK = 5
+TRIP_FOLLOWING = 6
+TRIP_ACCEL = 7
+TRIP_VALVE_SAT = 8
+TRIP_PRESSURE = 9
+TRIP_OVERRUN = 10
+TRIP_HEARTBEAT = 11
+TRIP_NAMES = {
+    TRIP_ESTOP: "estop",
+    TRIP_STROKE: "stroke",
+    TRIP_LVDT_RANGE: "lvdt-range",
+    TRIP_LVDT_NAN: "lvdt-nan",
+    TRIP_LVDT_STUCK: "lvdt-stuck",
+    TRIP_FOLLOWING: "following-error",
+    TRIP_ACCEL: "acceleration",
+    TRIP_VALVE_SAT: "valve-saturation",
+    TRIP_PRESSURE: "supply-pressure",
+    TRIP_OVERRUN: "overrun",
+    TRIP_HEARTBEAT: "heartbeat",
+}
+
+#: length of the ring buffer of filtered positions behind the acceleration estimate
+RING_LEN = 64
+#: sections of the acceleration low-pass (4th order)
+ACC_SECTIONS = 2
+
+SAFETY_PARAMS = np.dtype([
+    ("on", np.bool_),  # False only for pure simulation (tuning, `simulate`)
+    ("estop", np.bool_),  # emergency stop pressed (UI/CLI)
+    ("reset_seq", np.int64),  # a trip reset: incremented by the slow side (an event)
+    ("heartbeat", np.int64),  # incremented by the supervisor
+    ("soft_min", np.float64),  # stroke soft limits [m]
+    ("soft_max", np.float64),
+    ("fe_abs", np.float64),  # following error limit = abs + rel * amplitude [m]
+    ("fe_rel", np.float64),
+    ("fe_ticks", np.int64),
+    ("acc_max", np.float64),  # acceleration trip level [m/s^2]
+    ("acc_lag", np.int64),  # ticks between the three positions of the estimate
+    ("acc_ticks", np.int64),  # debounce of the acceleration trip
+    ("af", np.float64, (ACC_SECTIONS, BIQUAD_COEFFS)),  # its low-pass (zeros: none)
+    ("sat_ticks", np.int64),  # ticks of saturated valve current that trip
+    ("isat", np.float64),  # servovalve saturation current [A]
+    ("ps_min", np.float64),  # supply pressure range [Pa]
+    ("ps_max", np.float64),
+    ("ps_ticks", np.int64),  # debounce
+    ("overrun_s", np.float64),  # cycle time that trips [s]
+    ("hb_ticks", np.int64),  # ticks without heartbeat that trip
+    ("stuck_ticks", np.int64),  # identical LVDT readings that count as stuck ...
+    ("stuck_i", np.float64),  # ... while |I| exceeds this [A]
+    ("rail_margin", np.float64),  # [V] reading within this of a rail is a lost signal
+], align=True)
+
+SAFETY_STATE = np.dtype([
+    ("trip", np.int64),  # latched trip code (TRIP_*)
+    ("trip_t", np.float64),  # its time [s] ...
+    ("trip_v1", np.float64),  # ... and the values that caused it
+    ("trip_v2", np.float64),
+    ("reset_seen", np.int64),
+    ("fe_cnt", np.int64),  # debounce counters
+    ("sat_cnt", np.int64),
+    ("ps_cnt", np.int64),
+    ("acc_cnt", np.int64),
+    ("rail_cnt", np.int64),
+    ("stuck_cnt", np.int64),
+    ("hb_last", np.int64),
+    ("hb_cnt", np.int64),
+    ("last_raw_v", np.float64),
+    ("acc_est", np.float64),  # acceleration estimate [m/s^2]
+    ("ring_pos", np.int64),
+    ("ring", np.float64, RING_LEN),  # filtered positions of the acceleration estimate
+    ("af", np.float64, (ACC_SECTIONS, BIQUAD_MEMORY)),  # its low-pass memories
+], align=True)
 
 
 @njit(cache=True, error_model="numpy")
-def reset_monitors(cs):
-    """Clear the debounce counters and the acceleration history."""
-    cs[S_FE_CNT] = 0.0
-    cs[S_SAT_CNT] = 0.0
-    cs[S_PS_CNT] = 0.0
-    cs[S_HB_CNT] = 0.0
-    cs[S_STUCK_CNT] = 0.0
-    cs[S_RAIL_CNT] = 0.0
-    cs[S_RING_POS] = 0.0
-    cs[S_ACC_EST] = 0.0
-    cs[S_ACC_CNT] = 0.0
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _section(cs, cp, j, x):
-    """One biquad section (direct form I) of the acceleration low-pass."""
-    c = C_AF + 5 * j
-    s = S_AF + 4 * j
-    y = (cp[c] * x + cp[c + 1] * cs[s] + cp[c + 2] * cs[s + 1]
-         - cp[c + 3] * cs[s + 2] - cp[c + 4] * cs[s + 3])
-    cs[s + 1] = cs[s]
-    cs[s] = x
-    cs[s + 3] = cs[s + 2]
-    cs[s + 2] = y
-    return y
+def reset_monitors(s):
+    """Clear the debounce counters and the acceleration history of ``s = cs.safety``."""
+    s.fe_cnt = 0
+    s.sat_cnt = 0
+    s.ps_cnt = 0
+    s.hb_cnt = 0
+    s.stuck_cnt = 0
+    s.rail_cnt = 0
+    s.ring_pos = 0
+    s.acc_est = 0.0
+    s.acc_cnt = 0
 
 
 @njit(cache=True, error_model="numpy")
-def _acceleration(cs, cp, x_raw):
+def _acceleration(s, p, dt, x_raw):
     """Second difference over lag M of the low-passed raw position: a(t - M dt - delay).
 
     The 4th-order Butterworth low-pass (``safety.acceleration_filter_hz``) keeps LVDT
     noise from tripping (the bare second difference turns 0.1 mm of noise into
     ~10 m/s^2 rms); it starts at rest on the current reading.
     """
-    m = int(cp[C_ACC_LAG])
-    k = int(cs[S_RING_POS])
+    m = p.acc_lag
+    k = s.ring_pos
     if k == 0:
-        for j in range(8):
-            cs[S_AF + j] = x_raw
-    if cp[C_AF] != 0.0:
-        x = _section(cs, cp, 1, _section(cs, cp, 0, x_raw))
+        s.af[:, :] = x_raw
+    if p.af[0, 0] != 0.0:
+        x = biquad(p.af[1], s.af[1], biquad(p.af[0], s.af[0], x_raw))
     else:
         x = x_raw
-    cs[S_RING + k % RING_LEN] = x
-    cs[S_RING_POS] = k + 1.0
+    s.ring[k % RING_LEN] = x
+    s.ring_pos = k + 1
     if k < 2 * m:
         return 0.0
-    x1 = cs[S_RING + (k - m) % RING_LEN]
-    x2 = cs[S_RING + (k - 2 * m) % RING_LEN]
-    h = m * cp[C_DT]
+    x1 = s.ring[(k - m) % RING_LEN]
+    x2 = s.ring[(k - 2 * m) % RING_LEN]
+    h = m * dt
     return (x - 2.0 * x1 + x2) / (h * h)
 
 
@@ -143,68 +154,71 @@ def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active, es
     """Return ``(code, value1, value2)`` of the first trip condition met, else code 0.
 
     ``active`` is true in CONTROL; only the E-stop and a NaN reading trip outside it.
+    The safety reads every component's record; it writes only ``cs.safety``.
     """
-    if cp[C_ESTOP] > 0.5 or estop_in > 0.5:
-        return TRIP_ESTOP, cp[C_ESTOP], estop_in
+    s, p, dt = cs.safety, cp.safety, cp.dt
+    lv_min, lv_max = cp.acq.lv_min, cp.acq.lv_max
+    if p.estop or estop_in > 0.5:
+        return TRIP_ESTOP, 1.0 if p.estop else 0.0, estop_in
     if math.isnan(raw_v):
         if active:
             return TRIP_LVDT_NAN, raw_v, 0.0
         return TRIP_NONE, 0.0, 0.0
     # rails
-    margin = cp[C_RAIL_MARGIN]
-    if raw_v >= cp[C_LV_MAX] - margin or raw_v <= cp[C_LV_MIN] + margin:
-        cs[S_RAIL_CNT] += 1.0
+    margin = p.rail_margin
+    if raw_v >= lv_max - margin or raw_v <= lv_min + margin:
+        s.rail_cnt += 1
     else:
-        cs[S_RAIL_CNT] = 0.0
+        s.rail_cnt = 0
     # stuck
-    if raw_v == cs[S_LAST_RAW_V] and abs(current) > cp[C_STUCK_I]:
-        cs[S_STUCK_CNT] += 1.0
+    if raw_v == s.last_raw_v and abs(current) > p.stuck_i:
+        s.stuck_cnt += 1
     else:
-        cs[S_STUCK_CNT] = 0.0
-    cs[S_LAST_RAW_V] = raw_v
-    acc = _acceleration(cs, cp, raw_x)
-    cs[S_ACC_EST] = acc
+        s.stuck_cnt = 0
+    s.last_raw_v = raw_v
+    acc = _acceleration(s, p, dt, raw_x)
+    s.acc_est = acc
     # heartbeat
-    if cp[C_HEARTBEAT] != cs[S_HB_LAST]:
-        cs[S_HB_LAST] = cp[C_HEARTBEAT]
-        cs[S_HB_CNT] = 0.0
+    if p.heartbeat != s.hb_last:
+        s.hb_last = p.heartbeat
+        s.hb_cnt = 0
     else:
-        cs[S_HB_CNT] += 1.0
+        s.hb_cnt += 1
     if not active:
         return TRIP_NONE, 0.0, 0.0
-    if cs[S_RAIL_CNT] >= 1.0:
-        return TRIP_LVDT_RANGE, raw_v, cp[C_LV_MAX] if raw_v > 0 else cp[C_LV_MIN]
-    if raw_x > cp[C_SOFT_MAX] or raw_x < cp[C_SOFT_MIN]:
-        return TRIP_STROKE, raw_x, cp[C_SOFT_MAX] if raw_x > 0 else cp[C_SOFT_MIN]
-    if cs[S_STUCK_CNT] >= cp[C_STUCK_TICKS]:
+    if s.rail_cnt >= 1:
+        return TRIP_LVDT_RANGE, raw_v, lv_max if raw_v > 0 else lv_min
+    if raw_x > p.soft_max or raw_x < p.soft_min:
+        return TRIP_STROKE, raw_x, p.soft_max if raw_x > 0 else p.soft_min
+    if s.stuck_cnt >= p.stuck_ticks:
         return TRIP_LVDT_STUCK, raw_v, current
-    if cycle_s > cp[C_OVERRUN_S]:
-        return TRIP_OVERRUN, cycle_s, cp[C_OVERRUN_S]
-    if cs[S_HB_CNT] >= cp[C_HB_TICKS]:
-        return TRIP_HEARTBEAT, cs[S_HB_CNT] * cp[C_DT], cp[C_HB_TICKS] * cp[C_DT]
-    if supply < cp[C_PS_MIN] or supply > cp[C_PS_MAX] or math.isnan(supply):
-        cs[S_PS_CNT] += 1.0
-        if cs[S_PS_CNT] >= cp[C_PS_TICKS]:
-            return TRIP_PRESSURE, supply, cp[C_PS_MIN] if supply < cp[C_PS_MIN] else cp[C_PS_MAX]
+    if cycle_s > p.overrun_s:
+        return TRIP_OVERRUN, cycle_s, p.overrun_s
+    if s.hb_cnt >= p.hb_ticks:
+        return TRIP_HEARTBEAT, s.hb_cnt * dt, p.hb_ticks * dt
+    if supply < p.ps_min or supply > p.ps_max or math.isnan(supply):
+        s.ps_cnt += 1
+        if s.ps_cnt >= p.ps_ticks:
+            return TRIP_PRESSURE, supply, p.ps_min if supply < p.ps_min else p.ps_max
     else:
-        cs[S_PS_CNT] = 0.0
-    if abs(acc) > cp[C_ACC_MAX]:
-        cs[S_ACC_CNT] += 1.0
-        if cs[S_ACC_CNT] >= cp[C_ACC_TICKS]:
-            return TRIP_ACCEL, acc, cp[C_ACC_MAX]
+        s.ps_cnt = 0
+    if abs(acc) > p.acc_max:
+        s.acc_cnt += 1
+        if s.acc_cnt >= p.acc_ticks:
+            return TRIP_ACCEL, acc, p.acc_max
     else:
-        cs[S_ACC_CNT] = 0.0
-    limit = cp[C_FE_ABS] + cp[C_FE_REL] * abs(cs[S_AMP])
+        s.acc_cnt = 0
+    limit = p.fe_abs + p.fe_rel * abs(cs.gen.amp.value)
     if abs(ref - fb) > limit:
-        cs[S_FE_CNT] += 1.0
-        if cs[S_FE_CNT] >= cp[C_FE_TICKS]:
+        s.fe_cnt += 1
+        if s.fe_cnt >= p.fe_ticks:
             return TRIP_FOLLOWING, ref - fb, limit
     else:
-        cs[S_FE_CNT] = 0.0
-    if abs(current) >= 0.98 * cp[C_ISAT] or u >= cp[C_AO_MAX] or u <= cp[C_AO_MIN]:
-        cs[S_SAT_CNT] += 1.0
-        if cs[S_SAT_CNT] >= cp[C_SAT_TICKS]:
-            return TRIP_VALVE_SAT, current, cp[C_ISAT]
+        s.fe_cnt = 0
+    if abs(current) >= 0.98 * p.isat or u >= cp.pid.u_max or u <= cp.pid.u_min:
+        s.sat_cnt += 1
+        if s.sat_cnt >= p.sat_ticks:
+            return TRIP_VALVE_SAT, current, p.isat
     else:
-        cs[S_SAT_CNT] = 0.0
+        s.sat_cnt = 0
     return TRIP_NONE, 0.0, 0.0

@@ -11,12 +11,17 @@ servovalve is off.  Closing the loop (CONTROL with the valve on) is bumpless: th
 generator starts holding the measured position and ramps to the commanded offset; the
 PID starts from rest with the target gains.  A trip latches, zeroes the command and
 closes the manifold in the same tick, and forces CONFIGURE until it is reset.
+
+The tick's own settings and memories are the top-level fields of the controller's
+records (:data:`TICK_PARAM_FIELDS`, :data:`TICK_STATE_FIELDS`); each component's are a
+nested record (``cp.pid``, ``cs.gen`` ...), see :mod:`hydromodal.control.records`.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from hydromodal.control.acquisition import (
@@ -26,55 +31,58 @@ from hydromodal.control.acquisition import (
     volts_to_position,
 )
 from hydromodal.control.compensator import compensate, reset_compensator
-from hydromodal.control.generator import generate, generate_wave, reset_generator
-from hydromodal.control.layout import (
-    C_AMP_IN_MIN,
-    C_AMP_OUT_MAX,
-    C_AMP_OUT_MIN,
-    C_COMP_ON,
-    C_DT,
-    C_ESTOP,
-    C_GEN_AMP,
-    C_GEN_KIND,
-    C_KSA,
-    C_MANIFOLD_ON,
-    C_MODE,
-    C_RESET_SEQ,
-    C_SAFETY_ON,
-    C_VALVE_ON,
+from hydromodal.control.generator import (
     GEN_SINE,
     GEN_WAVE,
-    S_ERR,
-    S_FB,
-    S_INIT,
-    S_LAST_RAW_V,
-    S_LOOP_CLOSED,
-    S_MANIFOLD,
-    S_MODE,
-    S_RAW,
-    S_RC,
-    S_REF,
-    S_RESET_SEEN,
-    S_RUNNING,
-    S_T,
-    S_TRIP,
-    S_TRIP_T,
-    S_TRIP_V1,
-    S_TRIP_V2,
-    S_U,
+    generate,
+    generate_wave,
+    reset_generator,
 )
 from hydromodal.control.pid import follow_gains, pid_update, reset_pid, track
-from hydromodal.control.safety import check, reset_monitors
+from hydromodal.control.safety import TRIP_NONE, check, reset_monitors
+
+#: controller modes (``cp.mode`` requested, ``cs.mode`` active), Appendix A-VI
+CONFIGURE, CONTROL = 0, 1
+
+#: the servo amplifier (eq. 2.11)
+AMP_PARAMS = np.dtype([
+    ("ksa", np.float64),  # gain [A/V]
+    ("in_min", np.float64),  # input range start [V]
+    ("out_min", np.float64),  # output range [A]
+    ("out_max", np.float64),
+], align=True)
+
+TICK_PARAM_FIELDS = [
+    ("dt", np.float64),  # tick period [s]
+    ("mode", np.int8),  # requested state: CONFIGURE or CONTROL
+    ("valve_on", np.bool_),  # servovalve switch
+    ("manifold_on", np.bool_),  # manifold switch
+    ("amp", AMP_PARAMS),
+]
+
+TICK_STATE_FIELDS = [
+    ("t", np.float64),  # controller time [s]
+    ("init", np.bool_),  # False before the first tick
+    ("mode", np.int8),  # active state: CONFIGURE or CONTROL
+    ("manifold", np.bool_),  # manifold output
+    ("loop_closed", np.bool_),  # CONTROL with the servovalve on (the loop is closed)
+    ("ref", np.float64),  # reference [m]
+    ("fb", np.float64),  # feedback (filtered) [m]
+    ("err", np.float64),  # error [m]
+    ("u", np.float64),  # command [V]
+    ("raw", np.float64),  # unfiltered feedback [m]
+]
 
 
 @njit(cache=True, error_model="numpy")
 def amplifier(u, cp):
     """Servo amplifier: command volts to valve current [A] (eq. 2.11), output clamped."""
-    i = cp[C_AMP_OUT_MIN] + cp[C_KSA] * (u - cp[C_AMP_IN_MIN])
-    if i > cp[C_AMP_OUT_MAX]:
-        return cp[C_AMP_OUT_MAX]
-    if i < cp[C_AMP_OUT_MIN]:
-        return cp[C_AMP_OUT_MIN]
+    a = cp.amp
+    i = a.out_min + a.ksa * (u - a.in_min)
+    if i > a.out_max:
+        return a.out_max
+    if i < a.out_min:
+        return a.out_min
     return i
 
 
@@ -85,7 +93,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
     Parameters
     ----------
     cs, cp
-        Controller state and parameters (``hydromodal.control.layout``).
+        Controller state and parameters (records, :mod:`hydromodal.control.records`).
     lvdt_v
         Conditioner output [V] (NaN when the acquisition failed).
     supply_pa
@@ -101,89 +109,86 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
     Returns
     -------
     float
-        Command to the servo amplifier [V]; the manifold output is ``cs[S_MANIFOLD]``.
+        Command to the servo amplifier [V]; the manifold output is ``cs.manifold``.
     """
-    first = cs[S_INIT] < 0.5
+    first = not cs.init
     if first:
-        reset_compensator(cs, cp)
-        cs[S_LAST_RAW_V] = math.nan
+        reset_compensator(cs.comp, cp.comp)
+        cs.safety.last_raw_v = math.nan
     # ---- acquisition ------------------------------------------------------------
     good = not math.isnan(lvdt_v)
-    if good:
-        v = clamp_conditioner(lvdt_v, cp)
-    else:
-        v = position_to_volts(cs[S_RAW], cp)  # hold the last good reading
+    v = clamp_conditioner(lvdt_v, cp) if good else position_to_volts(cs.raw, cp)
     fb_v = lowpass(v, cs, cp, first)
     fb = volts_to_position(fb_v, cp)
     raw_x = volts_to_position(v, cp)
     # ---- state machine ------------------------------------------------------------
-    if cp[C_RESET_SEQ] != cs[S_RESET_SEEN]:
-        cs[S_RESET_SEEN] = cp[C_RESET_SEQ]
-        if cp[C_ESTOP] < 0.5 and estop_in < 0.5:
-            cs[S_TRIP] = 0.0
-    want_control = cp[C_MODE] > 0.5 and cs[S_TRIP] == 0.0
-    if want_control and cs[S_MODE] < 0.5:
-        cs[S_MODE] = 1.0
-        reset_monitors(cs)
+    trip = cs.safety
+    if cp.safety.reset_seq != trip.reset_seen:
+        trip.reset_seen = cp.safety.reset_seq
+        if not cp.safety.estop and estop_in < 0.5:
+            trip.trip = TRIP_NONE
+    want_control = cp.mode == CONTROL and trip.trip == TRIP_NONE
+    if want_control and cs.mode != CONTROL:
+        cs.mode = CONTROL
+        reset_monitors(cs.safety)
     elif not want_control:
-        cs[S_MODE] = 0.0
-    control = cs[S_MODE] > 0.5
-    closed = control and cp[C_VALVE_ON] > 0.5
-    if closed and cs[S_LOOP_CLOSED] < 0.5:
+        cs.mode = CONFIGURE
+    control = cs.mode == CONTROL
+    closed = control and cp.valve_on
+    if closed and not cs.loop_closed:
         # the loop closes: start from the measured position, PID at rest, gains immediate
-        cs[S_LOOP_CLOSED] = 1.0
-        reset_generator(cs, fb)
-        reset_compensator(cs, cp)
-        reset_pid(cs)
+        cs.loop_closed = True
+        reset_generator(cs.gen, fb)
+        reset_compensator(cs.comp, cp.comp)
+        reset_pid(cs.pid)
         first = True
     elif not closed:
-        cs[S_LOOP_CLOSED] = 0.0
+        cs.loop_closed = False
     # ---- generator and compensator --------------------------------------------------
+    g = cp.gen
     if closed:
-        amp = cp[C_GEN_AMP]
-        if cp[C_GEN_KIND] == GEN_SINE and cp[C_COMP_ON] > 0.5:
-            amp *= cs[S_RC]
-        if wave is not None and cp[C_GEN_KIND] == GEN_WAVE:
-            ref = generate_wave(cs, cp, amp, wave)
+        amp = g.amp * cs.comp.rc if g.kind == GEN_SINE and cp.comp.on else g.amp
+        if wave is not None and g.kind == GEN_WAVE:
+            ref = generate_wave(cs.gen, g, cp.dt, amp, wave)
             phase, wrapped, steady = 0.0, False, False
         else:
-            ref, phase, wrapped, steady = generate(cs, cp, amp)
-        if cp[C_GEN_KIND] == GEN_SINE:
-            compensate(cs, cp, raw_x, phase, wrapped, steady)
+            ref, phase, wrapped, steady = generate(cs.gen, g, cp.dt, cs.t, amp)
+        if g.kind == GEN_SINE:
+            compensate(cs.comp, cp.comp, g.amp, raw_x, phase, wrapped, steady)
     else:
         ref = fb  # open loop: nothing generated (closing the loop resets the generator)
-        cs[S_RUNNING] = 0.0
+        cs.gen.running = False
     # ---- PID ------------------------------------------------------------------------
-    follow_gains(cs, cp, first)
+    follow_gains(cs.pid, cp.pid, cp.dt, first)
     e_v = position_to_volts(ref, cp) - fb_v
     if closed:
-        u = pid_update(cs, cp, e_v, fb_v, first)
+        u = pid_update(cs.pid, cp.pid, cp.dt, e_v, fb_v, first)
     else:
         u = 0.0
-        track(cs, cp, e_v, fb_v)
+        track(cs.pid, cp.pid, e_v, fb_v)
     # ---- safety -----------------------------------------------------------------------
-    if cp[C_SAFETY_ON] > 0.5 and cs[S_TRIP] == 0.0:
+    if cp.safety.on and trip.trip == TRIP_NONE:
         current = amplifier(u, cp)
         code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
                              control, estop_in)
-        if code != 0:
-            cs[S_TRIP] = code
-            cs[S_TRIP_T] = cs[S_T]
-            cs[S_TRIP_V1] = v1
-            cs[S_TRIP_V2] = v2
-    if cs[S_TRIP] != 0.0:
+        if code != TRIP_NONE:
+            trip.trip = code
+            trip.trip_t = cs.t
+            trip.trip_v1 = v1
+            trip.trip_v2 = v2
+    if trip.trip != TRIP_NONE:
         u = 0.0
-        cs[S_MODE] = 0.0
-        cs[S_LOOP_CLOSED] = 0.0
-        reset_pid(cs)
-    cs[S_MANIFOLD] = 1.0 if (cs[S_MODE] > 0.5 and cp[C_MANIFOLD_ON] > 0.5) else 0.0
+        cs.mode = CONFIGURE
+        cs.loop_closed = False
+        reset_pid(cs.pid)
+    cs.manifold = cs.mode == CONTROL and cp.manifold_on
     # ---- outputs ------------------------------------------------------------------------
     if good:
-        cs[S_RAW] = raw_x
-    cs[S_REF] = ref
-    cs[S_FB] = fb
-    cs[S_ERR] = ref - fb
-    cs[S_U] = u
-    cs[S_INIT] = 1.0
-    cs[S_T] += cp[C_DT]
+        cs.raw = raw_x
+    cs.ref = ref
+    cs.fb = fb
+    cs.err = ref - fb
+    cs.u = u
+    cs.init = True
+    cs.t += cp.dt
     return u

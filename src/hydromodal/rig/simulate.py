@@ -16,7 +16,6 @@ from numba import njit
 
 from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.layout import C_DT, S_ERR, S_FB, S_REF, S_T
 from hydromodal.control.params import Signal, controller_params, controller_state
 from hydromodal.control.tick import amplifier, tick
 from hydromodal.errors import InputError
@@ -63,18 +62,18 @@ def run_block(cs, cp, z, pp, n_ticks, nsub, out, start):
     This is the pure-simulation loop (no supervisor, no faults): the rig's block loop in
     ``hydromodal.rig.simulated`` adds those around the same tick.
     """
-    dt = cp[C_DT]
+    dt = cp.dt
     ps = pp[P_PS]
     for k in range(n_ticks):
         j = start + k
-        t = cs[S_T]
+        t = cs.t
         lv = position_to_volts(z[Z_X], cp)
         u = tick(cs, cp, lv, ps, dt)
         i = clamp_current(amplifier(u, cp), pp)
         out[O_T, j] = t
-        out[O_REF, j] = cs[S_REF]
-        out[O_FB, j] = cs[S_FB]
-        out[O_ERR, j] = cs[S_ERR]
+        out[O_REF, j] = cs.ref
+        out[O_FB, j] = cs.fb
+        out[O_ERR, j] = cs.err
         out[O_U, j] = u
         out[O_I, j] = i
         out[O_PL, j] = z[Z_PL]

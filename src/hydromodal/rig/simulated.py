@@ -17,18 +17,6 @@ from numba import njit
 
 from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.layout import (
-    C_DT,
-    C_LV_MAX,
-    S_ERR,
-    S_FB,
-    S_MANIFOLD,
-    S_MODE,
-    S_RAW,
-    S_RC,
-    S_REF,
-    S_TRIP,
-)
 from hydromodal.control.tick import amplifier, tick
 from hydromodal.plant.compiled import (
     N_PLANT_STATES,
@@ -104,7 +92,7 @@ def rig_read(z, pp, rs, rp, cp):
     """Sample the simulated inputs: ``(lvdt_v, supply_pa, cycle_s, estop_in)``; applies
     faults (``estop`` presses the hardware E-stop line of the electrical box)."""
     t = rs[RS_T]
-    dt = cp[C_DT]
+    dt = cp.dt
     estop = 1.0 if t >= rp[F_ESTOP_T] - 0.5 * dt else 0.0
     if t >= rp[F_STUCK_T] - 0.5 * dt:
         pp[P_STUCK] = 1.0
@@ -118,7 +106,7 @@ def rig_read(z, pp, rs, rp, cp):
     if t >= rp[F_LVDT_T] - 0.5 * dt:
         mode = rp[F_LVDT_MODE]
         if mode == 1.0:
-            lv = cp[C_LV_MAX] + 0.5  # broken wire: conditioner output to its rail
+            lv = cp.acq.lv_max + 0.5  # broken wire: conditioner output to its rail
         elif mode == 2.0:
             if math.isnan(rs[RS_LV_HELD]):
                 rs[RS_LV_HELD] = lv
@@ -158,17 +146,17 @@ def apply_outputs(pp, rs, rp, cp, u, manifold_cmd, dt):
 def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
     """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
     out[R_TIME, j] = t
-    out[R_REF, j] = cs[S_REF]
-    out[R_FB, j] = cs[S_FB]
-    out[R_RAW, j] = cs[S_RAW]
-    out[R_ERR, j] = cs[S_ERR]
+    out[R_REF, j] = cs.ref
+    out[R_FB, j] = cs.fb
+    out[R_RAW, j] = cs.raw
+    out[R_ERR, j] = cs.err
     out[R_CMD, j] = u
     out[R_I, j] = i
     out[R_PS, j] = ps
     out[R_MAN, j] = man
-    out[R_MODE, j] = cs[S_MODE]
-    out[R_TRIP, j] = cs[S_TRIP]
-    out[R_RC, j] = cs[S_RC]
+    out[R_MODE, j] = cs.mode
+    out[R_TRIP, j] = cs.safety.trip
+    out[R_RC, j] = cs.comp.rc
     out[R_X, j] = x
     out[R_V, j] = v
     out[R_A, j] = acc
@@ -188,13 +176,13 @@ def rig_write(z, pp, rs, rp, u, manifold_cmd, dt, nsub, cp):
 @njit(cache=True, error_model="numpy")
 def run_rig_block(cs, cp, z, pp, rs, rp, n, nsub, out, wave=None):
     """``n`` ticks of read -> tick -> write on the twin, recorded into ``out``."""
-    dt = cp[C_DT]
+    dt = cp.dt
     for j in range(n):
         t = rs[RS_T]
         x, v, pl = z[Z_X], z[Z_V], z[Z_PL]
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
         u = tick(cs, cp, lv, ps, cycle, estop, wave)
-        acc = rig_write(z, pp, rs, rp, u, cs[S_MANIFOLD], dt, nsub, cp)
+        acc = rig_write(z, pp, rs, rp, u, cs.manifold, dt, nsub, cp)
         record_sample(out, j, t, cs, u, rs[RS_LAST_I], ps, rs[RS_MAN], x, v, acc, pl)
 
 

@@ -23,7 +23,6 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.layout import S_MANIFOLD
 from hydromodal.control.tick import tick
 from hydromodal.plant.compiled import (
     P_M,
@@ -96,7 +95,7 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
     ``out`` rows: the ``RECORD_FIELDS`` then the load-cell force [N] and one acceleration
     per sensor [m/s^2] (with white noise of standard deviation ``noise[k]``).
     """
-    dt = cp[0]
+    dt = cp.dt
     nr = modal.shape[0]
     ns = shapes.shape[0]
     dz = work[5]
@@ -106,7 +105,7 @@ def run_structure_block(cs, cp, z, pp, rs, rp, modal, shapes, noise, n, nsub, wo
         fa = actuator_force(v, x, pl, pp)
         lv, ps, cycle, estop = rig_read(z, pp, rs, rp, cp)
         u = tick(cs, cp, lv, ps, cycle, estop, wave)
-        i = apply_outputs(pp, rs, rp, cp, u, cs[S_MANIFOLD], dt)
+        i = apply_outputs(pp, rs, rp, cp, u, cs.manifold, dt)
         # accelerations at the tick instant (with this tick's current applied)
         coupled_rhs(z, i, pp, modal, dz)
         record_sample(out, j, t, cs, u, i, ps, pp[P_OIL], x, v, dz[0], pl)

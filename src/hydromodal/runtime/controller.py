@@ -18,16 +18,17 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.config.limits import step_rise_s
-from hydromodal.control import layout as L
+from hydromodal.control.generator import FADE_NONE
 from hydromodal.control.params import (
-    KIND_CODE,
+    KIND_NAME,
     Signal,
     controller_params,
     controller_state,
     set_gains,
 )
 from hydromodal.control.params import set_signal as _write_signal
-from hydromodal.control.tick import tick
+from hydromodal.control.safety import TRIP_NAMES, TRIP_NONE
+from hydromodal.control.tick import CONFIGURE, CONTROL, tick
 from hydromodal.errors import InputError
 from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import RIG_FAULTS, SimulatedRig, record_sample
@@ -173,7 +174,7 @@ class Controller:
         self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
         self._heartbeat_alive = True
-        self._last_trip = 0.0
+        self._last_trip = TRIP_NONE
         self._t_wall0: float | None = None
         self._deadline: float | None = None
         self._last_start = 0.0
@@ -189,49 +190,49 @@ class Controller:
     @property
     def time_s(self) -> float:
         """Controller time [s]."""
-        return float(self.cs[L.S_T])
+        return float(self.cs.t)
 
     @property
     def mode(self) -> str:
         """``"CONTROL"`` or ``"CONFIGURE"`` (the active state)."""
-        return "CONTROL" if self.cs[L.S_MODE] > 0.5 else "CONFIGURE"
+        return "CONTROL" if self.cs.mode == CONTROL else "CONFIGURE"
 
     @property
     def tripped(self) -> str | None:
         """Name of the latched trip, or ``None``."""
-        code = int(self.cs[L.S_TRIP])
-        return L.TRIP_NAMES.get(code) if code else None
+        code = int(self.cs.safety.trip)
+        return TRIP_NAMES.get(code) if code else None
 
     @property
     def manifold_on(self) -> bool:
         """Manifold output of the controller."""
-        return bool(self.cs[L.S_MANIFOLD] > 0.5)
+        return bool(self.cs.manifold)
 
     @property
     def valve_on(self) -> bool:
         """Servovalve switch."""
-        return bool(self.cp[L.C_VALVE_ON] > 0.5)
+        return bool(self.cp.valve_on)
 
     @property
     def running(self) -> bool:
         """A signal is being generated (including its fade-out)."""
-        return bool(self.cs[L.S_RUNNING] > 0.5)
+        return bool(self.cs.gen.running)
 
     @property
     def signal_frequency_hz(self) -> float:
         """Frequency of the generator's setting [Hz] (1 / period for a wave)."""
-        return float(self.cp[L.C_GEN_FREQ])
+        return float(self.cp.gen.freq)
 
     @property
     def signal_amplitude_m(self) -> float:
         """Amplitude of the generator's setting [m] (before compensation)."""
-        return float(self.cp[L.C_GEN_AMP])
+        return float(self.cp.gen.amp)
 
     @property
     def signal_at_full_amplitude(self) -> bool:
         """The signal runs with its fade-in finished (and no fade-out started)."""
-        return bool(self.cs[L.S_RUNNING] > 0.5 and self.cs[L.S_FADE] == 0.0
-                    and self.cs[L.S_ENV] >= 1.0)
+        return bool(self.cs.gen.running and self.cs.gen.fade == FADE_NONE
+                    and self.cs.gen.env >= 1.0)
 
     def status(self) -> dict:
         """Everything an operator panel shows (SI units)."""
@@ -239,7 +240,7 @@ class Controller:
         return {
             "time_s": self.time_s,
             "mode": self.mode,
-            "requested_mode": "CONTROL" if cp[L.C_MODE] > 0.5 else "CONFIGURE",
+            "requested_mode": "CONTROL" if cp.mode == CONTROL else "CONFIGURE",
             "trip": self.tripped,
             "valve_on": self.valve_on,
             "manifold_on": self.manifold_on,
@@ -248,22 +249,22 @@ class Controller:
             "running": self.running,
             "moving": self.moving,
             "opening": self.opening,
-            "reference_m": float(cs[L.S_REF]),
-            "feedback_m": float(cs[L.S_FB]),
-            "error_m": float(cs[L.S_ERR]),
-            "command_v": float(cs[L.S_U]),
-            "compensation_ratio": float(cs[L.S_RC]),
-            "compensator_converged": bool(cs[L.S_COMP_CONVERGED] > 0.5),
-            "compensator_error": float(cs[L.S_COMP_ERR]),
-            "cycles": int(cs[L.S_CYCLES]),
-            "kp": float(cp[L.C_KP]),
-            "ti_s": float(cp[L.C_TI]),
-            "td_s": float(cp[L.C_TD]),
+            "reference_m": float(cs.ref),
+            "feedback_m": float(cs.fb),
+            "error_m": float(cs.err),
+            "command_v": float(cs.u),
+            "compensation_ratio": float(cs.comp.rc),
+            "compensator_converged": bool(cs.comp.converged),
+            "compensator_error": float(cs.comp.err),
+            "cycles": int(cs.gen.cycles),
+            "kp": float(cp.pid.kp),
+            "ti_s": float(cp.pid.ti),
+            "td_s": float(cp.pid.td),
             "signal": {
-                "kind": {0: "hold", 1: "step", 2: "sine"}[int(cp[L.C_GEN_KIND])],
-                "amplitude_m": float(cp[L.C_GEN_AMP]),
-                "frequency_hz": float(cp[L.C_GEN_FREQ]),
-                "offset_m": float(cp[L.C_GEN_OFFSET]),
+                "kind": KIND_NAME[int(cp.gen.kind)],
+                "amplitude_m": float(cp.gen.amp),
+                "frequency_hz": float(cp.gen.freq),
+                "offset_m": float(cp.gen.offset),
             },
             "timing": self.timing.summary(),
         }
@@ -286,15 +287,15 @@ class Controller:
             return
         c = self.cfg.controller
         set_gains(self.cp, c.kp, c.ti_s, c.td_s)
-        self.cp[L.C_MODE] = 1.0
-        self.cp[L.C_GEN_RUN] = 0.0  # entering CONTROL never starts a signal
+        self.cp.mode = CONTROL
+        self.cp.gen.run = False  # entering CONTROL never starts a signal
         self._event("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
                     f"Td {c.td_s:g} s)")
 
     @property
     def moving(self) -> bool:
         """The generator is producing motion: a signal (or its fade) or an offset ramp."""
-        return self.running or bool(self.cs[L.S_LOOP_CLOSED] > 0.5 and self.cs[L.S_OFF_TAU] < 1.0)
+        return self.running or bool(self.cs.loop_closed and self.cs.gen.off.progress < 1.0)
 
     @property
     def opening(self) -> str | None:
@@ -303,9 +304,9 @@ class Controller:
 
     def _defer_open(self, action: str, what: str) -> bool:
         """If the piston moves, fade out first and open the loop when at rest (True)."""
-        if not (self.moving and self.cs[L.S_MODE] > 0.5 and not self.tripped):
+        if not (self.moving and self.cs.mode == CONTROL and not self.tripped):
             return False
-        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp.gen.run = False
         self._pending_open = action
         self._event("state", f"{what} requested while moving: the signal fades out first, "
                     "the loop opens when the piston is at rest")
@@ -339,29 +340,29 @@ class Controller:
 
     def _open_configure(self) -> None:
         self._pending_open = None
-        self.cp[L.C_MODE] = 0.0
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
-        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self.cp.mode = CONFIGURE
+        self.cp.gen.run = False
+        self.cp.valve_on = False
+        self.cp.manifold_on = False
         self._event("state", "CONFIGURE requested")
 
     def _require_control(self, what: str) -> None:
-        if self.cp[L.C_MODE] < 0.5:
+        if self.cp.mode != CONTROL:
             raise InputError(f"{what} needs the CONTROL state")
 
     def why_cannot_move(self) -> str | None:
         """Why a signal may not start now (``None``: the loop is closed and can move)."""
         if self.tripped:
             return f"trip '{self.tripped}' is latched: reset it in CONFIGURE first"
-        if self.cp[L.C_ESTOP] > 0.5:
+        if self.cp.safety.estop:
             return "the emergency stop is pressed: reset it in CONFIGURE first"
-        if self.cp[L.C_MODE] < 0.5:
+        if self.cp.mode != CONTROL:
             return "select CONTROL first, then switch the manifold and the servovalve ON"
         if self._pending_open is not None:
             return "the loop is being opened (a fade-out is in progress)"
-        if self.cp[L.C_MANIFOLD_ON] < 0.5:
+        if not self.cp.manifold_on:
             return "the manifold is OFF: switch the manifold ON, then the servovalve"
-        if self.cp[L.C_VALVE_ON] < 0.5:
+        if not self.cp.valve_on:
             return "the servovalve is OFF: switch it ON first"
         return None
 
@@ -376,7 +377,7 @@ class Controller:
             if self.tripped:
                 raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE "
                                  "first")
-            if self.cp[L.C_MANIFOLD_ON] < 0.5:
+            if not self.cp.manifold_on:
                 raise InputError("open the manifold first (Manifold ON), then switch the "
                                  "servovalve ON")
             if self._pending_open == "valve":
@@ -385,19 +386,19 @@ class Controller:
                 self._event("valve", "servovalve OFF request withdrawn: the valve stays ON")
                 return
             if not self.running:
-                self.cp[L.C_GEN_RUN] = 0.0  # a stale Start never starts motion
+                self.cp.gen.run = False  # a stale Start never starts motion
             self.rig.arm()  # RigError (sensor, pressure, E-stop) refuses before motion
-            self.cp[L.C_VALVE_ON] = 1.0
+            self.cp.valve_on = True
             self._event("valve", "servovalve ON")
             return
-        if self.cp[L.C_VALVE_ON] > 0.5 and self._defer_open("valve", "servovalve OFF"):
+        if self.cp.valve_on and self._defer_open("valve", "servovalve OFF"):
             return
         self._open_valve()
 
     def _open_valve(self) -> None:
         self._pending_open = None
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
+        self.cp.gen.run = False
+        self.cp.valve_on = False
         self._event("valve", "servovalve OFF")
 
     def set_manifold(self, on: bool) -> None:
@@ -409,43 +410,43 @@ class Controller:
         if on:
             self._require_control("manifold ON")
             if not self.running:
-                self.cp[L.C_GEN_RUN] = 0.0
-            self.cp[L.C_MANIFOLD_ON] = 1.0
+                self.cp.gen.run = False
+            self.cp.manifold_on = True
             self._event("manifold", "manifold ON")
             return
-        if self.cp[L.C_VALVE_ON] > 0.5 and self.cp[L.C_MODE] > 0.5:
+        if self.cp.valve_on and self.cp.mode == CONTROL:
             if self._defer_open("valve", "manifold OFF (servovalve OFF first)"):
                 self._then_manifold_off = True
                 return
             self._open_valve()
-        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self.cp.manifold_on = False
         self._event("manifold", "manifold OFF")
 
     def set_compensator(self, on: bool) -> None:
         """Amplitude compensator switch (item 3)."""
-        self.cp[L.C_COMP_ON] = 1.0 if on else 0.0
+        self.cp.comp.on = bool(on)
         self.compensator_on = on
         self._event("compensator", "compensator ON" if on else "compensator OFF")
 
     def reset_compensator(self) -> None:
         """R_c back to 1 (a new mode)."""
-        self.cp[L.C_COMP_RESET_SEQ] += 1.0
+        self.cp.comp.reset_seq += 1
 
     def estop(self, source: str = "operator") -> None:
         """Emergency stop: latched trip in the next tick (command 0 V, manifold off)."""
-        self.cp[L.C_ESTOP] = 1.0
+        self.cp.safety.estop = True
         self._event("estop", f"emergency stop pressed ({source})")
 
     def reset(self) -> None:
         """Release the E-stop and clear a latched trip (only in CONFIGURE)."""
         self._pending_open = None
         self._then_manifold_off = False
-        self.cp[L.C_ESTOP] = 0.0
-        self.cp[L.C_MODE] = 0.0
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
-        self.cp[L.C_MANIFOLD_ON] = 0.0
-        self.cp[L.C_RESET_SEQ] += 1.0
+        self.cp.safety.estop = False
+        self.cp.mode = CONFIGURE
+        self.cp.gen.run = False
+        self.cp.valve_on = False
+        self.cp.manifold_on = False
+        self.cp.safety.reset_seq += 1
         self._event("reset", "trip reset, E-stop released")
 
     def validate_gains(self, kp: float, ti: float, td: float) -> None:
@@ -466,23 +467,23 @@ class Controller:
         """Adopt a configuration that differs in sequencer and compensator settings only
         (what the EMA's dwell plan changes); the rig, gains and limits stay."""
         self.cfg = cfg
-        self.cp[L.C_COMP_MIN] = cfg.compensator.ratio_min
-        self.cp[L.C_COMP_MAX] = cfg.compensator.ratio_max
+        self.cp.comp.rc_min = cfg.compensator.ratio_min
+        self.cp.comp.rc_max = cfg.compensator.ratio_max
 
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""
         sig.validate(self.cfg)
-        kind = next(k for k, v in KIND_CODE.items() if v == self.cp[L.C_GEN_KIND])
+        kind = KIND_NAME[int(self.cp.gen.kind)]
         if self.running and sig.kind != kind:
             raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
-        start = self.cp[L.C_GEN_T0]
+        start = self.cp.gen.t0
         _write_signal(self.cp, sig)
         self.waveform = (np.ascontiguousarray(sig.waveform, dtype=float)
                          if sig.kind == "wave" else None)
-        self.cp[L.C_GEN_T0] = start
+        self.cp.gen.t0 = start
         if sig.kind == "step":
             # shaped to the limits: peak reference acceleration = limits.max_acceleration
-            self.cp[L.C_STEP_RISE] = step_rise_s(self.cfg, sig.amplitude_m)
+            self.cp.gen.step_rise = step_rise_s(self.cfg, sig.amplitude_m)
         self._event("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
                     f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
 
@@ -491,13 +492,13 @@ class Controller:
         why = self.why_cannot_move()
         if why is not None:
             raise InputError(f"start refused: {why}")
-        self.cp[L.C_GEN_T0] = self.time_s
-        self.cp[L.C_GEN_RUN] = 1.0
+        self.cp.gen.t0 = self.time_s
+        self.cp.gen.run = True
         self._event("signal", "signal started")
 
     def stop_signal(self) -> None:
         """Stop the generator (a sine fades out over whole cycles)."""
-        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp.gen.run = False
         self._event("signal", "signal stop requested")
 
     def start_motion(self) -> None:
@@ -546,7 +547,7 @@ class Controller:
             self._ctl_faults.remove(f)
             if kind == "gain-jump":
                 kp = f[2] if len(f) > 2 and f[2] is not None else 400.0
-                self.cp[L.C_KP] = kp  # bypasses validation: an unstable gain typed in
+                self.cp.pid.kp = kp  # bypasses validation: an unstable gain typed in
                 self._event("fault", f"injected gain-jump: Kp {kp:g}")
             elif kind == "heartbeat":
                 self._heartbeat_alive = False
@@ -558,7 +559,7 @@ class Controller:
         self._apply_controller_faults()
         self.rig.service()
         if self._heartbeat_alive:
-            self.cp[L.C_HEARTBEAT] += 1.0
+            self.cp.safety.heartbeat += 1
         n = self.block_ticks
         w0 = time.perf_counter()
         block = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n,
@@ -578,7 +579,7 @@ class Controller:
             if self._pending_open is None and self._then_manifold_off:
                 self._then_manifold_off = False
                 if not self.tripped:
-                    self.cp[L.C_MANIFOLD_ON] = 0.0
+                    self.cp.manifold_on = False
                     self._event("manifold", "manifold OFF")
         self.last_block = block
         if self._capture is not None:
@@ -623,22 +624,22 @@ class Controller:
             m = rig.read()
             u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
                      1.0 if m.estop_pressed else 0.0, self.waveform)
-            rig.write(u, cs[L.S_MANIFOLD] > 0.5)
+            rig.write(u, cs.manifold)
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)
         return out
 
     def _check_trip(self) -> None:
-        code = self.cs[L.S_TRIP]
-        if code != 0.0 and self._last_trip == 0.0:
-            name = L.TRIP_NAMES.get(int(code), f"trip-{int(code)}")
-            v1, v2 = float(self.cs[L.S_TRIP_V1]), float(self.cs[L.S_TRIP_V2])
+        code = self.cs.safety.trip
+        if code != TRIP_NONE and self._last_trip == TRIP_NONE:
+            name = TRIP_NAMES.get(int(code), f"trip-{int(code)}")
+            v1, v2 = float(self.cs.safety.trip_v1), float(self.cs.safety.trip_v2)
             self._event(name, _trip_message(name, v1, v2), v1, v2, trip=True,
-                        t=float(self.cs[L.S_TRIP_T]))
-            self.cp[L.C_MODE] = 0.0
-            self.cp[L.C_GEN_RUN] = 0.0
-            self.cp[L.C_VALVE_ON] = 0.0
-            self.cp[L.C_MANIFOLD_ON] = 0.0
+                        t=float(self.cs.safety.trip_t))
+            self.cp.mode = CONFIGURE
+            self.cp.gen.run = False
+            self.cp.valve_on = False
+            self.cp.manifold_on = False
         self._last_trip = code
 
     def advance(self, seconds: float) -> None:

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from hydromodal.analysis.harmonics import harmonics
-from hydromodal.control import layout as L
+from hydromodal.control.generator import FADE_NONE
 from hydromodal.control.params import Signal
 from hydromodal.rig.base import R_RAW, R_X
 from hydromodal.runtime.controller import Controller
@@ -162,8 +162,8 @@ class Sequencer:
         ctl.reset_compensator()
         self.progress(mode.index, self.n_modes, "fade-in", info)
         ctl.start_signal()
-        fade_s = ctl.cp[L.C_FADE_CYCLES] / f
-        ctl.run_until(lambda c: (c.cs[L.S_FADE] == 0.0 and c.cs[L.S_ENV] >= 1.0)
+        fade_s = ctl.cp.gen.fade_cycles / f
+        ctl.run_until(lambda c: (c.cs.gen.fade == FADE_NONE and c.cs.gen.env >= 1.0)
                       or self._stopped(), timeout_s=fade_s + 1.0)
         if not self._stopped():
             self.progress(mode.index, self.n_modes, "settle", info)
@@ -172,13 +172,13 @@ class Sequencer:
         if self.compensate and not self._stopped():
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
-                lambda c: c.cs[L.S_COMP_CONVERGED] > 0.5 or self._stopped(),
+                lambda c: c.cs.comp.converged or self._stopped(),
                 timeout_s=sq.compensate_timeout_s)
             if not ok and not self._stopped():
                 res.status = "timeout"
                 ctl._event("compensator", f"mode {mode.index}: compensator did not converge "
-                           f"in {sq.compensate_timeout_s:g} s (R_c {ctl.cs[L.S_RC]:.4f}, "
-                           f"error {ctl.cs[L.S_COMP_ERR] * 100:.4f} %)")
+                           f"in {sq.compensate_timeout_s:g} s (R_c {ctl.cs.comp.rc:.4f}, "
+                           f"error {ctl.cs.comp.err * 100:.4f} %)")
         if not self._stopped():
             cycles = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
@@ -192,8 +192,8 @@ class Sequencer:
                 self._analyse(res, data, mode, cycles)
                 if self.on_dwell is not None:
                     self.on_dwell(mode, data)
-        res.compensation_ratio = float(ctl.cs[L.S_RC])
-        res.compensator_updates = int(ctl.cs[L.S_COMP_UPDATES])
+        res.compensation_ratio = float(ctl.cs.comp.rc)
+        res.compensator_updates = int(ctl.cs.comp.updates)
         if ctl.tripped:
             res.status = "tripped"
             ctl.advance(sq.post_trip_record_s)
@@ -204,7 +204,7 @@ class Sequencer:
                 ctl._event("modal", f"mode {mode.index} aborted")
             self.progress(mode.index, self.n_modes, "fade-out", info)
             ctl.stop_signal()
-            ctl.run_until(lambda c: not c.running, timeout_s=ctl.cp[L.C_FADE_CYCLES] / f + 2.0)
+            ctl.run_until(lambda c: not c.running, timeout_s=ctl.cp.gen.fade_cycles / f + 2.0)
             if ctl.tripped:
                 res.status = "tripped"
         res.end_s = ctl.time_s

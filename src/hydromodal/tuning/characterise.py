@@ -12,7 +12,6 @@ import numpy as np
 
 from hydromodal.analysis.frf import FrfPoint, sine_frf
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.acquisition import lowpass_coefficients
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
@@ -69,7 +68,7 @@ def measure(cfg: RigConfig, freqs_hz: list[float], amplitude_m: float, records: 
         ctl.advance(0.1)
         ctl.set_signal(Signal("sine", amp, f))
         ctl.start_signal()
-        ctl.advance(settle_s + ctl.cp[L.C_FADE_CYCLES] / f)
+        ctl.advance(settle_s + ctl.cp.gen.fade_cycles / f)
         if ctl.tripped:
             raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
         recs_cs, recs_sh = [], []

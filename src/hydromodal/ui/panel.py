@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from hydromodal.config import RigConfig, config_from_dict
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
+from hydromodal.control.tick import CONTROL
 from hydromodal.errors import HydromodalError, InputError
 from hydromodal.rig.base import R_CMD, R_ERR, R_FB, R_I, R_REF, R_TIME
 from hydromodal.runtime.controller import Controller
@@ -200,7 +200,7 @@ class Panel:
 
     def estop(self, client: str) -> None:
         """Any client may press the E-stop; it acts in the next tick."""
-        self.ctl.cp[L.C_ESTOP] = 1.0
+        self.ctl.cp.safety.estop = True
         self.call(lambda: self.ctl.estop(f"panel {client[:8]}"))
         if self.sequencer is not None:
             self.sequencer.abort()
@@ -333,7 +333,7 @@ class Panel:
 
     def _configure(self, values: dict) -> None:
         """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
-        if self.ctl.cp[L.C_MODE] > 0.5 or self.ctl.mode == "CONTROL":
+        if self.ctl.cp.mode == CONTROL or self.ctl.mode == "CONTROL":
             raise InputError("configuration can only change in the CONFIGURE state")
         fields = {
             "ao_min_v": ("daq", "ao_min_v", 1.0), "ao_max_v": ("daq", "ao_max_v", 1.0),
@@ -394,7 +394,7 @@ class Panel:
             raise InputError("stop the running signal first")
         from hydromodal.runtime.preflight import plan_problems
 
-        gains = (float(ctl.cp[L.C_KP]), float(ctl.cp[L.C_TI]), float(ctl.cp[L.C_TD]))
+        gains = (float(ctl.cp.pid.kp), float(ctl.cp.pid.ti), float(ctl.cp.pid.td))
         problems = plan_problems(self.cfg, self.plan, lambda f: gains)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
