@@ -2,6 +2,8 @@
 typed (bool / int / float / sub-arrays) and the tick's writes reach the slow side."""
 
 import math
+import pickle
+import time
 
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ import pytest
 from hydromodal.config import RigConfig
 from hydromodal.control import acquisition, compensator, generator, pid, safety, tick
 from hydromodal.control.params import controller_params, controller_state
-from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE
+from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE, Record
 
 COMPONENTS = {
     "acq": (acquisition.ACQ_PARAMS, acquisition.ACQ_STATE),
@@ -41,11 +43,24 @@ def _all_names(dt, prefix=""):
             yield from _all_names(sub, prefix + n + ".")
 
 
-def test_no_field_is_shadowed_by_a_record_attribute():
-    # np.record looks its own attributes (min, max, size, T ...) up before the fields
-    for dt in (CONTROLLER_PARAMS, CONTROLLER_STATE):
-        for path, _ in _all_names(dt):
-            assert not hasattr(np.record, path.split(".")[-1]), path
+def test_every_field_is_an_attribute_and_typos_raise():
+    cp, cs = controller_params(RigConfig()), controller_state()
+    for rec, dt in ((cp, CONTROLLER_PARAMS), (cs, CONTROLLER_STATE)):
+        for path, sub in _all_names(dt):
+            *parents, leaf = path.split(".")
+            assert leaf not in Record.__slots__ + ("dtype", "copy"), path
+            r = rec
+            for p in parents:
+                r = getattr(r, p)
+            v = getattr(r, leaf)
+            if sub.names:
+                assert isinstance(v, Record) and v.dtype == sub
+            elif sub.subdtype is not None:
+                assert isinstance(v, np.ndarray) and v.shape == sub.shape
+            else:
+                assert type(v) is {"b": bool, "i": int, "f": float}[sub.kind], path
+    with pytest.raises(AttributeError):
+        cp.pid.kP = 3.0  # noqa: B010 (a typo)
 
 
 def test_flags_are_bool_counts_and_enums_are_int_buffers_are_subarrays():
@@ -101,3 +116,18 @@ def test_a_copied_record_is_independent():
     c2 = cp.copy()
     c2.pid.kp = 123.0
     assert cp.pid.kp != 123.0 and not math.isnan(cp.pid.kp)
+    assert pickle.loads(pickle.dumps(cp)).pid.kp == cp.pid.kp
+
+
+def test_a_record_argument_passes_by_reference_and_cheaply():
+    cp, cs = controller_params(RigConfig()), controller_state()
+    tick.tick(cs, cp, 0.1, 2e7, cp.dt)
+    n, per_call = 2000, math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            tick.tick(cs, cp, 0.1, 2e7, cp.dt)
+        per_call = min(per_call, (time.perf_counter() - t0) / n)
+    assert cs.t == pytest.approx((3 * n + 1) * cp.dt)
+    # ~2 us here; numpy records as arguments cost ~18 us a call (records.py)
+    assert per_call < 8e-6

@@ -81,7 +81,7 @@ def test_bad_gains_refused_and_nothing_changes():
                        (1, 0, 0), (1, math.inf, -0.1), (1, math.inf, math.inf)):
         with pytest.raises(InputError):
             ctl.set_gains(kp, ti, td)
-    np.testing.assert_array_equal(ctl.cp, before)
+    assert ctl.cp.array.tobytes() == before.array.tobytes()  # every field, bit for bit
 
 
 def test_signal_validation_and_kind_change_while_running():

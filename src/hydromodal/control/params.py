@@ -10,7 +10,7 @@ import numpy as np
 from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import lowpass_coefficients
 from hydromodal.control.generator import GEN_HOLD, GEN_SINE, GEN_STEP, GEN_WAVE
-from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE, new_record
+from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE, Record, new_record
 from hydromodal.control.safety import ACC_SECTIONS
 from hydromodal.control.tick import CONTROL
 from hydromodal.errors import InputError
@@ -71,7 +71,7 @@ KIND_CODE = {"hold": GEN_HOLD, "step": GEN_STEP, "sine": GEN_SINE, "wave": GEN_W
 KIND_NAME = {v: k for k, v in KIND_CODE.items()}
 
 
-def set_signal(cp: np.record, sig: Signal) -> None:
+def set_signal(cp: Record, sig: Signal) -> None:
     """Write generator settings into ``cp.gen``."""
     g = cp.gen
     g.kind = KIND_CODE[sig.kind]
@@ -81,7 +81,7 @@ def set_signal(cp: np.record, sig: Signal) -> None:
     g.t0 = sig.start_s
 
 
-def set_gains(cp: np.record, kp: float, ti: float, td: float) -> None:
+def set_gains(cp: Record, kp: float, ti: float, td: float) -> None:
     """Write target PID gains into ``cp.pid`` (the tick moves to them bumplessly)."""
     cp.pid.kp = kp
     cp.pid.ti = ti
@@ -103,7 +103,7 @@ def acceleration_filter(cutoff_hz: float, rate_hz: float) -> np.ndarray:
 
 
 def controller_params(cfg: RigConfig, sig: Signal | None = None,
-                      runtime: bool = False) -> np.record:
+                      runtime: bool = False) -> Record:
     """Parameter record ``cp`` for the compiled tick (:data:`~.records.CONTROLLER_PARAMS`).
 
     ``runtime=False`` (pure simulation, as the thesis's §2.3 runs): CONTROL with valve
@@ -177,6 +177,6 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None,
     return cp
 
 
-def controller_state() -> np.record:
+def controller_state() -> Record:
     """A fresh controller state record (power-on; :data:`~.records.CONTROLLER_STATE`)."""
     return new_record(CONTROLLER_STATE)
