@@ -122,12 +122,12 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
     fb = volts_to_position(fb_v, cp)
     raw_x = volts_to_position(v, cp)
     # ---- state machine ------------------------------------------------------------
-    trip = cs.safety
-    if cp.safety.reset_seq != trip.reset_seen:
-        trip.reset_seen = cp.safety.reset_seq
+    sf = cs.safety  # the trip latch
+    if cp.safety.reset_seq != sf.reset_seen:
+        sf.reset_seen = cp.safety.reset_seq
         if not cp.safety.estop and estop_in < 0.5:
-            trip.trip = TRIP_NONE
-    want_control = cp.mode == CONTROL and trip.trip == TRIP_NONE
+            sf.trip = TRIP_NONE
+    want_control = cp.mode == CONTROL and sf.trip == TRIP_NONE
     if want_control and cs.mode != CONTROL:
         cs.mode = CONTROL
         reset_monitors(cs.safety)
@@ -167,16 +167,16 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None):
         u = 0.0
         track(cs.pid, cp.pid, e_v, fb_v)
     # ---- safety -----------------------------------------------------------------------
-    if cp.safety.on and trip.trip == TRIP_NONE:
+    if cp.safety.on and sf.trip == TRIP_NONE:
         current = amplifier(u, cp)
         code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
                              control, estop_in)
         if code != TRIP_NONE:
-            trip.trip = code
-            trip.trip_t = cs.t
-            trip.trip_v1 = v1
-            trip.trip_v2 = v2
-    if trip.trip != TRIP_NONE:
+            sf.trip = code
+            sf.trip_t = cs.t
+            sf.trip_v1 = v1
+            sf.trip_v2 = v2
+    if sf.trip != TRIP_NONE:
         u = 0.0
         cs.mode = CONFIGURE
         cs.loop_closed = False
