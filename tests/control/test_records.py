@@ -114,6 +114,8 @@ def test_tick_writes_reach_the_record_and_a_reset_through_it_takes():
 def test_a_copied_record_is_independent():
     cp = controller_params(RigConfig())
     c2 = cp.copy()
+    for _ in range(20):  # byte for byte, padding included (numpy's copy skips it)
+        assert cp.copy().array.tobytes() == cp.array.tobytes()
     c2.pid.kp = 123.0
     assert cp.pid.kp != 123.0 and not math.isnan(cp.pid.kp)
     assert pickle.loads(pickle.dumps(cp)).pid.kp == cp.pid.kp

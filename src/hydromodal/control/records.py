@@ -89,11 +89,16 @@ class Record:
         return self.array.dtype
 
     def copy(self) -> Record:
-        """An independent copy (same dtype, so the same compiled code)."""
-        return _record(self.array.copy())
+        """An independent copy, byte for byte (same dtype, so the same compiled code)."""
+        return _record(self._copy_array())
+
+    def _copy_array(self) -> np.ndarray:
+        a = np.zeros(1, self.array.dtype)
+        a.view(np.uint8)[:] = self.data  # numpy's own copy skips the padding bytes
+        return a
 
     def __reduce__(self):
-        return _record, (self.array.copy(),)
+        return _record, (self._copy_array(),)
 
     def __repr__(self) -> str:
         return f"Record({self.array[0]!r})"
