@@ -16,10 +16,10 @@ def _numba_cache_dir() -> None:
     fails to recognize changes in symbols defined in a different file" and "Global
     variables are treated as constants" (numba developer docs, "Notes on Caching",
     Caching Limitations; the same in the user guide's jit.rst since numba PR #8359;
-    numba issue #1833, open; the fixes, PRs #8396 and #9563, not merged).  The tick is cached with its
-    callees (pid_update, generate, check ...) and the module constants it reads
-    (GEN_SINE, TRIP_NONE, CONTROL ...) compiled in, all from other files: edit pid.py and
-    a fixed cache hands back the old tick (measured).  A record *layout* change is safe
+    numba issue #1833, open; the fixes, PRs #8396 and #9563, not merged).  The tick is
+    cached with its callees (pid_update, generate, check ...) and the module constants
+    it reads (GEN_SINE, TRIP_NONE, CONTROL ...) compiled in, all from other files: edit
+    pid.py and a fixed cache hands back the old tick (measured).  A record *layout* change is safe
     on its own (the dtype is part of the signature numba keys its index on), a change
     of code or constant is not.  Keying the whole cache on a hash of every source file
     makes a stale compiled tick impossible; setting ``NUMBA_CACHE_DIR`` overrides it.
