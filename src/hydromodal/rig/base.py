@@ -26,12 +26,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
-from hydromodal.control.layout import S_ERR, S_FB, S_MODE, S_RAW, S_RC, S_REF, S_TRIP
 from hydromodal.errors import InputError
+
+if TYPE_CHECKING:
+    from hydromodal.control.records import Record
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,7 @@ class Rig(ABC):
     def write(self, command_v: float, manifold_on: bool) -> None:
         """Set the analog output and the manifold relay."""
 
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+    def run_block(self, cs: Record, cp: Record, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray | None:
         """Optional compiled fast path: run ``n`` ticks, return the recorded block.
 
@@ -160,17 +163,17 @@ N_RECORD = len(RECORD_FIELDS)
 def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
     """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
     out[R_TIME, j] = t
-    out[R_REF, j] = cs[S_REF]
-    out[R_FB, j] = cs[S_FB]
-    out[R_RAW, j] = cs[S_RAW]
-    out[R_ERR, j] = cs[S_ERR]
+    out[R_REF, j] = cs.ref
+    out[R_FB, j] = cs.fb
+    out[R_RAW, j] = cs.raw
+    out[R_ERR, j] = cs.err
     out[R_CMD, j] = u
     out[R_I, j] = i
     out[R_PS, j] = ps
     out[R_MAN, j] = man
-    out[R_MODE, j] = cs[S_MODE]
-    out[R_TRIP, j] = cs[S_TRIP]
-    out[R_RC, j] = cs[S_RC]
+    out[R_MODE, j] = cs.mode
+    out[R_TRIP, j] = cs.safety.trip
+    out[R_RC, j] = cs.comp.rc
     out[R_X, j] = x
     out[R_V, j] = v
     out[R_A, j] = acc

@@ -26,12 +26,12 @@ applied; the same on the block and on the per-sample path.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.layout import S_MANIFOLD
 from hydromodal.control.tick import tick
 from hydromodal.plant.compiled import (
     N_PLANT_STATES,
@@ -51,6 +51,9 @@ from hydromodal.plant.compiled import (
 )
 from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD, Measurement, Rig, record_sample
+
+if TYPE_CHECKING:
+    from hydromodal.control.records import Record
 
 # ---- twin parameters (rp): its own truth and the scheduled faults ----------------------
 F_ESTOP_T = 0
@@ -180,7 +183,7 @@ def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=Non
         lv, ps, cycle, estop, i_meas = rig_read(z, pp, rs, rp)
         man = rs[RS_MAN]  # the relay's read-back at t
         u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
-        i = apply_outputs(pp, rs, rp, u, cs[S_MANIFOLD])
+        i = apply_outputs(pp, rs, rp, u, 1.0 if cs.manifold else 0.0)
         if extra:
             fa = actuator_force(v, x, pl, pp)
         acc = plant_step(z, pp, modal, i, dt, nsub, work)
@@ -338,7 +341,7 @@ class SimulatedRig(Rig):
         self.armed = False
 
     # ---- compiled fast path ---------------------------------------------------------------
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+    def run_block(self, cs: Record, cp: Record, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray:
         out = np.empty((N_RECORD + len(self.extra_fields), n))
         run_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes, n,

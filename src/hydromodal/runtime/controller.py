@@ -18,15 +18,17 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.config.limits import step_rise_s
-from hydromodal.control import layout as L
+from hydromodal.control.generator import FADE_NONE
 from hydromodal.control.params import (
-    KIND_CODE,
+    KIND_NAME,
     Signal,
     controller_params,
     controller_state,
     set_gains,
 )
 from hydromodal.control.params import set_signal as _write_signal
+from hydromodal.control.safety import TRIP_NAMES, TRIP_NONE
+from hydromodal.control.tick import CONFIGURE, CONTROL
 from hydromodal.errors import InputError
 from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import SimulatedRig
@@ -89,7 +91,7 @@ class Controller:
         self._listeners: list[Callable[[np.ndarray], None]] = []
         self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
-        self._last_trip = 0.0
+        self._last_trip = TRIP_NONE
         self.compensator_on = False
         self._pending_open: str | None = None
         self._then_manifold_off = False
@@ -121,49 +123,49 @@ class Controller:
     @property
     def time_s(self) -> float:
         """Controller time [s]."""
-        return float(self.cs[L.S_T])
+        return float(self.cs.t)
 
     @property
     def mode(self) -> str:
         """``"CONTROL"`` or ``"CONFIGURE"`` (the active state)."""
-        return "CONTROL" if self.cs[L.S_MODE] > 0.5 else "CONFIGURE"
+        return "CONTROL" if self.cs.mode == CONTROL else "CONFIGURE"
 
     @property
     def tripped(self) -> str | None:
         """Name of the latched trip, or ``None``."""
-        code = int(self.cs[L.S_TRIP])
-        return L.TRIP_NAMES.get(code) if code else None
+        code = int(self.cs.safety.trip)
+        return TRIP_NAMES.get(code) if code else None
 
     @property
     def manifold_on(self) -> bool:
         """Manifold output of the controller."""
-        return bool(self.cs[L.S_MANIFOLD] > 0.5)
+        return bool(self.cs.manifold)
 
     @property
     def valve_on(self) -> bool:
         """Servovalve switch."""
-        return bool(self.cp[L.C_VALVE_ON] > 0.5)
+        return bool(self.cp.valve_on)
 
     @property
     def running(self) -> bool:
         """A signal is being generated (including its fade-out)."""
-        return bool(self.cs[L.S_RUNNING] > 0.5)
+        return bool(self.cs.gen.running)
 
     @property
     def signal_frequency_hz(self) -> float:
         """Frequency of the generator's setting [Hz] (1 / period for a wave)."""
-        return float(self.cp[L.C_GEN_FREQ])
+        return float(self.cp.gen.freq)
 
     @property
     def signal_amplitude_m(self) -> float:
         """Amplitude of the generator's setting [m] (before compensation)."""
-        return float(self.cp[L.C_GEN_AMP])
+        return float(self.cp.gen.amp)
 
     @property
     def signal_at_full_amplitude(self) -> bool:
         """The signal runs with its fade-in finished (and no fade-out started)."""
-        return bool(self.cs[L.S_RUNNING] > 0.5 and self.cs[L.S_FADE] == 0.0
-                    and self.cs[L.S_ENV] >= 1.0)
+        return bool(self.cs.gen.running and self.cs.gen.fade == FADE_NONE
+                    and self.cs.gen.env >= 1.0)
 
     def status(self) -> dict:
         """Everything an operator panel shows (SI units)."""
@@ -171,7 +173,7 @@ class Controller:
         return {
             "time_s": self.time_s,
             "mode": self.mode,
-            "requested_mode": "CONTROL" if cp[L.C_MODE] > 0.5 else "CONFIGURE",
+            "requested_mode": "CONTROL" if cp.mode == CONTROL else "CONFIGURE",
             "trip": self.tripped,
             "valve_on": self.valve_on,
             "manifold_on": self.manifold_on,
@@ -180,22 +182,22 @@ class Controller:
             "running": self.running,
             "moving": self.moving,
             "opening": self.opening,
-            "reference_m": float(cs[L.S_REF]),
-            "feedback_m": float(cs[L.S_FB]),
-            "error_m": float(cs[L.S_ERR]),
-            "command_v": float(cs[L.S_U]),
-            "compensation_ratio": float(cs[L.S_RC]),
-            "compensator_converged": bool(cs[L.S_COMP_CONVERGED] > 0.5),
-            "compensator_error": float(cs[L.S_COMP_ERR]),
-            "cycles": int(cs[L.S_CYCLES]),
-            "kp": float(cp[L.C_KP]),
-            "ti_s": float(cp[L.C_TI]),
-            "td_s": float(cp[L.C_TD]),
+            "reference_m": float(cs.ref),
+            "feedback_m": float(cs.fb),
+            "error_m": float(cs.err),
+            "command_v": float(cs.u),
+            "compensation_ratio": float(cs.comp.rc),
+            "compensator_converged": bool(cs.comp.converged),
+            "compensator_error": float(cs.comp.err),
+            "cycles": int(cs.gen.cycles),
+            "kp": float(cp.pid.kp),
+            "ti_s": float(cp.pid.ti),
+            "td_s": float(cp.pid.td),
             "signal": {
-                "kind": {0: "hold", 1: "step", 2: "sine"}[int(cp[L.C_GEN_KIND])],
-                "amplitude_m": float(cp[L.C_GEN_AMP]),
-                "frequency_hz": float(cp[L.C_GEN_FREQ]),
-                "offset_m": float(cp[L.C_GEN_OFFSET]),
+                "kind": KIND_NAME[int(cp.gen.kind)],
+                "amplitude_m": float(cp.gen.amp),
+                "frequency_hz": float(cp.gen.freq),
+                "offset_m": float(cp.gen.offset),
             },
             "timing": self.timing.summary(),
         }
@@ -210,30 +212,30 @@ class Controller:
     @property
     def requested_mode(self) -> str:
         """The state the operator asked for (the active one follows in the next tick)."""
-        return "CONTROL" if self.cp[L.C_MODE] > 0.5 else "CONFIGURE"
+        return "CONTROL" if self.cp.mode == CONTROL else "CONFIGURE"
 
     @property
     def estop_pressed(self) -> bool:
         """The operator's emergency stop is pressed (until reset)."""
-        return bool(self.cp[L.C_ESTOP] > 0.5)
+        return bool(self.cp.safety.estop)
 
     @property
     def gains(self) -> tuple[float, float, float]:
         """Target PID gains ``(Kp, Ti [s], Td [s])``."""
-        return float(self.cp[L.C_KP]), float(self.cp[L.C_TI]), float(self.cp[L.C_TD])
+        return float(self.cp.pid.kp), float(self.cp.pid.ti), float(self.cp.pid.td)
 
     @property
     def fade_s(self) -> float:
         """Length of the running sine's fade-in / fade-out [s]."""
         f = self.signal_frequency_hz
-        return float(self.cp[L.C_FADE_CYCLES]) / f if f > 0 else 0.0
+        return float(self.cp.gen.fade_cycles) / f if f > 0 else 0.0
 
     @property
     def compensator(self) -> CompensatorStatus:
         """R_c, its updates, convergence and last error (eq. 2.23)."""
         cs = self.cs
-        return CompensatorStatus(float(cs[L.S_RC]), int(cs[L.S_COMP_UPDATES]),
-                                 bool(cs[L.S_COMP_CONVERGED] > 0.5), float(cs[L.S_COMP_ERR]))
+        return CompensatorStatus(float(cs.comp.rc), int(cs.comp.updates),
+                                 bool(cs.comp.converged), float(cs.comp.err))
 
     # ---- operator commands (validated; nothing changes when refused) -----------------------
     def enter_control(self) -> None:
@@ -247,15 +249,15 @@ class Controller:
             return
         c = self.cfg.controller
         set_gains(self.cp, c.kp, c.ti_s, c.td_s)
-        self.cp[L.C_MODE] = 1.0
-        self.cp[L.C_GEN_RUN] = 0.0  # entering CONTROL never starts a signal
+        self.cp.mode = CONTROL
+        self.cp.gen.run = False  # entering CONTROL never starts a signal
         self.note("state", f"CONTROL requested (default gains Kp {c.kp:g}, Ti {c.ti_s:g} s, "
                     f"Td {c.td_s:g} s)")
 
     @property
     def moving(self) -> bool:
         """The generator is producing motion: a signal (or its fade) or an offset ramp."""
-        return self.running or bool(self.cs[L.S_LOOP_CLOSED] > 0.5 and self.cs[L.S_OFF_TAU] < 1.0)
+        return self.running or bool(self.cs.loop_closed and self.cs.gen.off.progress < 1.0)
 
     @property
     def opening(self) -> str | None:
@@ -264,9 +266,9 @@ class Controller:
 
     def _defer_open(self, action: str, what: str) -> bool:
         """If the piston moves, fade out first and open the loop when at rest (True)."""
-        if not (self.moving and self.cs[L.S_MODE] > 0.5 and not self.tripped):
+        if not (self.moving and self.cs.mode == CONTROL and not self.tripped):
             return False
-        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp.gen.run = False
         self._pending_open = action
         self.note("state", f"{what} requested while moving: the signal fades out first, "
                     "the loop opens when the piston is at rest")
@@ -300,29 +302,29 @@ class Controller:
 
     def _open_configure(self) -> None:
         self._pending_open = None
-        self.cp[L.C_MODE] = 0.0
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
-        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self.cp.mode = CONFIGURE
+        self.cp.gen.run = False
+        self.cp.valve_on = False
+        self.cp.manifold_on = False
         self.note("state", "CONFIGURE requested")
 
     def _require_control(self, what: str) -> None:
-        if self.cp[L.C_MODE] < 0.5:
+        if self.cp.mode != CONTROL:
             raise InputError(f"{what} needs the CONTROL state")
 
     def why_cannot_move(self) -> str | None:
         """Why a signal may not start now (``None``: the loop is closed and can move)."""
         if self.tripped:
             return f"trip '{self.tripped}' is latched: reset it in CONFIGURE first"
-        if self.cp[L.C_ESTOP] > 0.5:
+        if self.cp.safety.estop:
             return "the emergency stop is pressed: reset it in CONFIGURE first"
-        if self.cp[L.C_MODE] < 0.5:
+        if self.cp.mode != CONTROL:
             return "select CONTROL first, then switch the manifold and the servovalve ON"
         if self._pending_open is not None:
             return "the loop is being opened (a fade-out is in progress)"
-        if self.cp[L.C_MANIFOLD_ON] < 0.5:
+        if not self.cp.manifold_on:
             return "the manifold is OFF: switch the manifold ON, then the servovalve"
-        if self.cp[L.C_VALVE_ON] < 0.5:
+        if not self.cp.valve_on:
             return "the servovalve is OFF: switch it ON first"
         return None
 
@@ -337,7 +339,7 @@ class Controller:
             if self.tripped:
                 raise InputError(f"trip '{self.tripped}' is latched: reset it in CONFIGURE "
                                  "first")
-            if self.cp[L.C_MANIFOLD_ON] < 0.5:
+            if not self.cp.manifold_on:
                 raise InputError("open the manifold first (Manifold ON), then switch the "
                                  "servovalve ON")
             if self._pending_open == "valve":
@@ -346,19 +348,19 @@ class Controller:
                 self.note("valve", "servovalve OFF request withdrawn: the valve stays ON")
                 return
             if not self.running:
-                self.cp[L.C_GEN_RUN] = 0.0  # a stale Start never starts motion
+                self.cp.gen.run = False  # a stale Start never starts motion
             self.rig.arm()  # RigError (sensor, pressure, E-stop) refuses before motion
-            self.cp[L.C_VALVE_ON] = 1.0
+            self.cp.valve_on = True
             self.note("valve", "servovalve ON")
             return
-        if self.cp[L.C_VALVE_ON] > 0.5 and self._defer_open("valve", "servovalve OFF"):
+        if self.cp.valve_on and self._defer_open("valve", "servovalve OFF"):
             return
         self._open_valve()
 
     def _open_valve(self) -> None:
         self._pending_open = None
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
+        self.cp.gen.run = False
+        self.cp.valve_on = False
         self.note("valve", "servovalve OFF")
 
     def set_manifold(self, on: bool) -> None:
@@ -370,21 +372,21 @@ class Controller:
         if on:
             self._require_control("manifold ON")
             if not self.running:
-                self.cp[L.C_GEN_RUN] = 0.0
-            self.cp[L.C_MANIFOLD_ON] = 1.0
+                self.cp.gen.run = False
+            self.cp.manifold_on = True
             self.note("manifold", "manifold ON")
             return
-        if self.cp[L.C_VALVE_ON] > 0.5 and self.cp[L.C_MODE] > 0.5:
+        if self.cp.valve_on and self.cp.mode == CONTROL:
             if self._defer_open("valve", "manifold OFF (servovalve OFF first)"):
                 self._then_manifold_off = True
                 return
             self._open_valve()
-        self.cp[L.C_MANIFOLD_ON] = 0.0
+        self.cp.manifold_on = False
         self.note("manifold", "manifold OFF")
 
     def set_compensator(self, on: bool) -> None:
         """Amplitude compensator switch (item 3)."""
-        self.cp[L.C_COMP_ON] = 1.0 if on else 0.0
+        self.cp.comp.on = True if on else 0.0
         self.compensator_on = on
         self.note("compensator", "compensator ON" if on else "compensator OFF")
 
@@ -397,34 +399,34 @@ class Controller:
             raise InputError(f"compensator averaging {cycles} cycles, steady "
                              f"{steady_tolerance:g}, converged {converge_tolerance:g}: out "
                              "of range")
-        self.cp[L.C_COMP_CYCLES] = float(cycles)
-        self.cp[L.C_COMP_STEADY_TOL] = steady_tolerance
-        self.cp[L.C_COMP_CONV_TOL] = converge_tolerance
+        self.cp.comp.cycles = float(cycles)
+        self.cp.comp.steady_tol = steady_tolerance
+        self.cp.comp.conv_tol = converge_tolerance
 
     def reset_compensator(self) -> None:
         """R_c back to 1 (a new mode)."""
-        self.cp[L.C_COMP_RESET_SEQ] += 1.0
+        self.cp.comp.reset_seq += 1
 
     def press_estop(self) -> None:
         """The E-stop's settings word alone, safe to write from any thread: it acts in the
         next tick; :meth:`estop` records the event."""
-        self.cp[L.C_ESTOP] = 1.0
+        self.cp.safety.estop = True
 
     def estop(self, source: str = "operator") -> None:
         """Emergency stop: latched trip in the next tick (command 0 V, manifold off)."""
-        self.cp[L.C_ESTOP] = 1.0
+        self.cp.safety.estop = True
         self.note("estop", f"emergency stop pressed ({source})")
 
     def reset(self) -> None:
         """Release the E-stop and clear a latched trip (only in CONFIGURE)."""
         self._pending_open = None
         self._then_manifold_off = False
-        self.cp[L.C_ESTOP] = 0.0
-        self.cp[L.C_MODE] = 0.0
-        self.cp[L.C_GEN_RUN] = 0.0
-        self.cp[L.C_VALVE_ON] = 0.0
-        self.cp[L.C_MANIFOLD_ON] = 0.0
-        self.cp[L.C_RESET_SEQ] += 1.0
+        self.cp.safety.estop = False
+        self.cp.mode = CONFIGURE
+        self.cp.gen.run = False
+        self.cp.valve_on = False
+        self.cp.manifold_on = False
+        self.cp.safety.reset_seq += 1
         self.note("reset", "trip reset, E-stop released")
 
     def validate_gains(self, kp: float, ti: float, td: float) -> None:
@@ -451,32 +453,34 @@ class Controller:
             raise InputError("controller.rate_hz is the rig's sample rate: it cannot change "
                              "while the rig runs")
         new = controller_params(cfg, runtime=True)
-        for k in (L.C_RESET_SEQ, L.C_COMP_RESET_SEQ, L.C_HEARTBEAT, L.C_ESTOP):
-            new[k] = self.cp[k]
-        self.cp[:] = new
+        new.safety.reset_seq = self.cp.safety.reset_seq
+        new.safety.heartbeat = self.cp.safety.heartbeat
+        new.safety.estop = self.cp.safety.estop
+        new.comp.reset_seq = self.cp.comp.reset_seq
+        self.cp.data[:] = new.data  # in place: the runner and the tick hold this record
         self.cfg = cfg
 
     def set_compensator_range(self, ratio_min: float, ratio_max: float) -> None:
         """Clamp of R_c (the thesis's 0.9 .. 1.1; the EMA's dwells widen it)."""
         if not (0 < ratio_min <= 1.0 <= ratio_max < 100):
             raise InputError(f"compensator range [{ratio_min:g}, {ratio_max:g}] must hold 1")
-        self.cp[L.C_COMP_MIN] = ratio_min
-        self.cp[L.C_COMP_MAX] = ratio_max
+        self.cp.comp.rc_min = ratio_min
+        self.cp.comp.rc_max = ratio_max
 
     def set_signal(self, sig: Signal) -> None:
         """Generator settings; the kind may change only while no signal runs."""
         sig.validate(self.cfg)
-        kind = next(k for k, v in KIND_CODE.items() if v == self.cp[L.C_GEN_KIND])
+        kind = KIND_NAME[int(self.cp.gen.kind)]
         if self.running and sig.kind != kind:
             raise InputError(f"stop the {kind} signal before switching to {sig.kind}")
-        start = self.cp[L.C_GEN_T0]
+        start = self.cp.gen.t0
         _write_signal(self.cp, sig)
         self.runner.waveform = (np.ascontiguousarray(sig.waveform, dtype=float)
                                 if sig.kind == "wave" else None)
-        self.cp[L.C_GEN_T0] = start
+        self.cp.gen.t0 = start
         if sig.kind == "step":
             # shaped to the limits: peak reference acceleration = limits.max_acceleration
-            self.cp[L.C_STEP_RISE] = step_rise_s(self.cfg, sig.amplitude_m)
+            self.cp.gen.step_rise = step_rise_s(self.cfg, sig.amplitude_m)
         self.note("signal", f"signal {sig.kind}: amplitude {sig.amplitude_m * 1e3:g} mm, "
                     f"frequency {sig.frequency_hz:g} Hz, offset {sig.offset_m * 1e3:g} mm")
 
@@ -485,13 +489,13 @@ class Controller:
         why = self.why_cannot_move()
         if why is not None:
             raise InputError(f"start refused: {why}")
-        self.cp[L.C_GEN_T0] = self.time_s
-        self.cp[L.C_GEN_RUN] = 1.0
+        self.cp.gen.t0 = self.time_s
+        self.cp.gen.run = True
         self.note("signal", "signal started")
 
     def stop_signal(self) -> None:
         """Stop the generator (a sine fades out over whole cycles)."""
-        self.cp[L.C_GEN_RUN] = 0.0
+        self.cp.gen.run = False
         self.note("signal", "signal stop requested")
 
     def start_motion(self) -> None:
@@ -543,7 +547,7 @@ class Controller:
             if self._pending_open is None and self._then_manifold_off:
                 self._then_manifold_off = False
                 if not self.tripped:
-                    self.cp[L.C_MANIFOLD_ON] = 0.0
+                    self.cp.manifold_on = False
                     self.note("manifold", "manifold OFF")
         self.last_block = block
         if self._capture is not None:
@@ -555,16 +559,16 @@ class Controller:
         return block
 
     def _check_trip(self) -> None:
-        code = self.cs[L.S_TRIP]
-        if code != 0.0 and self._last_trip == 0.0:
-            name = L.TRIP_NAMES.get(int(code), f"trip-{int(code)}")
-            v1, v2 = float(self.cs[L.S_TRIP_V1]), float(self.cs[L.S_TRIP_V2])
+        code = self.cs.safety.trip
+        if code != TRIP_NONE and self._last_trip == TRIP_NONE:
+            name = TRIP_NAMES.get(int(code), f"trip-{int(code)}")
+            v1, v2 = float(self.cs.safety.trip_v1), float(self.cs.safety.trip_v2)
             self.note(name, trip_message(name, v1, v2), v1, v2, trip=True,
-                        t=float(self.cs[L.S_TRIP_T]))
-            self.cp[L.C_MODE] = 0.0
-            self.cp[L.C_GEN_RUN] = 0.0
-            self.cp[L.C_VALVE_ON] = 0.0
-            self.cp[L.C_MANIFOLD_ON] = 0.0
+                        t=float(self.cs.safety.trip_t))
+            self.cp.mode = CONFIGURE
+            self.cp.gen.run = False
+            self.cp.valve_on = False
+            self.cp.manifold_on = False
         self._last_trip = code
 
     def advance(self, seconds: float) -> None:

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from hydromodal.control import layout as L
+from hydromodal.control.records import Record
 from hydromodal.errors import InputError
 from hydromodal.rig.simulated import RIG_FAULTS
 
@@ -62,7 +60,7 @@ class HostFaults:
         self.pending = list(faults)
         self.heartbeat_alive = True
 
-    def apply(self, t: float, cp: np.ndarray) -> list[str]:
+    def apply(self, t: float, cp: Record) -> list[str]:
         """Apply what is due at controller time ``t``; returns the events' messages."""
         said = []
         for f in list(self.pending):
@@ -72,7 +70,7 @@ class HostFaults:
             self.pending.remove(f)
             if kind == "gain-jump":
                 kp = f[2] if len(f) > 2 and f[2] is not None else 400.0
-                cp[L.C_KP] = kp  # bypasses validation: an unstable gain typed in
+                cp.pid.kp = kp  # bypasses validation: an unstable gain typed in
                 said.append(f"injected gain-jump: Kp {kp:g}")
             else:
                 self.heartbeat_alive = False

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydromodal.control import layout as L
+from hydromodal.control.records import Record
 from hydromodal.control.tick import tick
 from hydromodal.rig.base import N_RECORD, Rig, record_sample
 from hydromodal.runtime.faults import HostFaults
@@ -101,12 +101,12 @@ class LoopRunner:
         Host faults to play (``gain-jump``, ``heartbeat``).
     """
 
-    def __init__(self, rig: Rig, cs: np.ndarray, cp: np.ndarray, block_ticks: int,
+    def __init__(self, rig: Rig, cs: Record, cp: Record, block_ticks: int,
                  realtime: bool = False, per_sample: bool = False,
                  host_faults: HostFaults | None = None) -> None:
         self.rig, self.cs, self.cp = rig, cs, cp
         self.block_ticks = block_ticks
-        self.dt = float(cp[L.C_DT])
+        self.dt = float(cp.dt)
         self.realtime = realtime
         self.per_sample = per_sample
         self.host_faults = host_faults or HostFaults()
@@ -120,15 +120,15 @@ class LoopRunner:
 
     def block(self) -> tuple[np.ndarray, list[str]]:
         """Run one block (paced if realtime): ``(recorded block, host-fault messages)``."""
-        said = self.host_faults.apply(float(self.cs[L.S_T]), self.cp)
+        said = self.host_faults.apply(float(self.cs.t), self.cp)
         self.rig.service()
         if self.host_faults.heartbeat_alive:
-            self.cp[L.C_HEARTBEAT] += 1.0
+            self.cp.safety.heartbeat += 1
         n = self.block_ticks
         sample_paced = self.per_sample or self.rig.clocked
         if self.realtime and not sample_paced and self._t_wall0 is None:
             self._t_wall0 = time.perf_counter()
-            self._sim_t0 = float(self.cs[L.S_T])
+            self._sim_t0 = float(self.cs.t)
         w0 = time.perf_counter()
         out = None if self.per_sample else self.rig.run_block(self.cs, self.cp, n,
                                                               wave=self.waveform)
@@ -140,7 +140,7 @@ class LoopRunner:
         return out, said
 
     def _sleep_until_due(self) -> None:
-        due = self._t_wall0 + (float(self.cs[L.S_T]) - self._sim_t0)
+        due = self._t_wall0 + (float(self.cs.t) - self._sim_t0)
         now = time.perf_counter()
         if now < due:
             time.sleep(due - now)
@@ -178,7 +178,7 @@ class LoopRunner:
             m = rig.read()
             u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
                      1.0 if m.estop_pressed else 0.0, self.waveform, m.valve_current_a)
-            rig.write(u, cs[L.S_MANIFOLD] > 0.5)
+            rig.write(u, bool(cs.manifold))
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)
         return out
