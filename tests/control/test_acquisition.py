@@ -48,3 +48,23 @@ def test_lowpass_starts_at_rest_on_first_sample():
     assert lowpass(2.5, cs, cp, True) == pytest.approx(2.5)
     assert lowpass(2.5, cs, cp, False) == pytest.approx(2.5)
     assert cs.acq.lowpass[2] == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("order, fc, fs", [(1, 100.0, 5000.0), (2, 100.0, 5000.0),
+                                           (4, 25.0, 5000.0), (2, 400.0, 1000.0),
+                                           (3, 60.0, 2000.0)])
+def test_butterworth_sections_are_scipys(order, fc, fs):
+    """The hand-written sections (no scipy.signal at start-up) have scipy's response."""
+    from scipy import signal
+
+    from hydromodal.control.acquisition import butterworth_sections
+
+    ours = butterworth_sections(order, fc, fs)
+    sos = np.array([[s[0], s[1], s[2], 1.0, s[3], s[4]] for s in ours])
+    ref = signal.butter(order, fc, btype="low", fs=fs, output="sos")
+    w = np.linspace(0, np.pi, 64)
+    _, h_ours = signal.sosfreqz(sos, worN=w)
+    _, h_ref = signal.sosfreqz(ref, worN=w)
+    np.testing.assert_allclose(h_ours, h_ref, rtol=1e-9, atol=1e-12)
+    for s in ours:  # each section at unity DC gain (starts at rest on the reading)
+        assert (s[0] + s[1] + s[2]) / (1 + s[3] + s[4]) == pytest.approx(1.0, rel=1e-12)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy import signal
 
 #: a biquad's coefficients ``[b0 b1 b2 a1 a2]`` and memories ``[x1 x2 y1 y2]``
 BIQUAD_COEFFS = 5
@@ -30,15 +29,43 @@ ACQ_STATE = np.dtype([
 ], align=True)
 
 
+def butterworth_sections(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    """Digital Butterworth low-pass as sections ``[b0, b1, b2, a1, a2]``, each at unity DC
+    gain: what ``scipy.signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")`` gives
+    (bilinear transform, pre-warped at the cutoff), written out because importing
+    ``scipy.signal`` costs every command ~0.4 s of start-up.
+
+    A second-order section of quality factor ``Q_k = 1 / (2 cos((2k + 1 + N mod 2) pi /
+    (2 N)))``
+    is the bilinear low-pass biquad (``w0 = 2 pi fc / fs``, ``alpha = sin w0 / (2 Q)``):
+    ``b = (1 - cos w0) / 2 [1, 2, 1]``, ``a = [1 + alpha, -2 cos w0, 1 - alpha]``; an odd
+    order adds the first-order section ``K = tan(w0 / 2)``, ``b = K / (1 + K) [1, 1]``,
+    ``a1 = (K - 1) / (K + 1)``.  ``tests/control/test_acquisition.py`` holds them equal
+    to scipy's.
+    """
+    w0 = 2.0 * np.pi * cutoff_hz / rate_hz
+    cw, sw = np.cos(w0), np.sin(w0)
+    out = []
+    for k in range(order // 2):
+        q = 1.0 / (2.0 * np.cos((2 * k + 1 + order % 2) * np.pi / (2 * order)))
+        alpha = sw / (2.0 * q)
+        a0 = 1.0 + alpha
+        b0 = (1.0 - cw) / 2.0 / a0
+        out.append([b0, 2.0 * b0, b0, -2.0 * cw / a0, (1.0 - alpha) / a0])
+    if order % 2:
+        kk = np.tan(w0 / 2.0)
+        out.append([kk / (1 + kk), kk / (1 + kk), 0.0, (kk - 1) / (kk + 1), 0.0])
+    return np.array(out)
+
+
 def lowpass_coefficients(cutoff_hz: float, rate_hz: float, order: int) -> np.ndarray:
-    """Butterworth low-pass as one biquad ``[b0, b1, b2, a1, a2]`` (scipy.signal.butter).
+    """Butterworth low-pass of order 1 or 2 as one biquad ``[b0, b1, b2, a1, a2]``.
 
     A first-order filter is returned with ``b2 = a2 = 0``.
     """
-    b, a = signal.butter(order, cutoff_hz, btype="low", fs=rate_hz)
-    b = np.pad(b / a[0], (0, 3 - len(b)))
-    a = np.pad(a / a[0], (0, 3 - len(a)))
-    return np.array([b[0], b[1], b[2], a[1], a[2]])
+    if order not in (1, 2):
+        raise ValueError(f"one biquad holds a filter of order 1 or 2, not {order}")
+    return butterworth_sections(order, cutoff_hz, rate_hz)[0]
 
 
 @njit(cache=True, error_model="numpy")

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hydromodal.config import RigConfig
-from hydromodal.control.acquisition import lowpass_coefficients
+from hydromodal.control.acquisition import butterworth_sections, lowpass_coefficients
 from hydromodal.control.generator import GEN_HOLD, GEN_SINE, GEN_STEP, GEN_WAVE
 from hydromodal.control.records import CONTROLLER_PARAMS, CONTROLLER_STATE, Record, new_record
 from hydromodal.control.safety import ACC_SECTIONS
@@ -92,14 +92,7 @@ def acceleration_filter(cutoff_hz: float, rate_hz: float) -> np.ndarray:
     """4th-order Butterworth as two biquads ``[b0 b1 b2 a1 a2]`` (zeros: no filter)."""
     if cutoff_hz <= 0:
         return np.zeros((ACC_SECTIONS, 5))
-    from scipy import signal
-
-    sos = signal.butter(2 * ACC_SECTIONS, cutoff_hz, btype="low", fs=rate_hz, output="sos")
-    out = []
-    for r in sos:  # each section at unity DC gain: it starts at rest on the reading
-        g = (r[0] + r[1] + r[2]) / (1.0 + r[4] + r[5])
-        out.append([r[0] / g, r[1] / g, r[2] / g, r[4], r[5]])
-    return np.array(out)
+    return butterworth_sections(2 * ACC_SECTIONS, cutoff_hz, rate_hz)
 
 
 def controller_params(cfg: RigConfig, sig: Signal | None = None,

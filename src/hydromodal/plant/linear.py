@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from hydromodal.config import RigConfig
+
+if TYPE_CHECKING:  # python-control imports matplotlib.pyplot: only where a model is built
+    import control as ct
 
 TWO_PI = 2.0 * math.pi
 
@@ -95,6 +98,8 @@ def matrices(cfg: RigConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
 
 def state_space(cfg: RigConfig) -> ct.StateSpace:
     """The linear model as a python-control object, inputs ``Ps, I, Qr``, output ``Xc``."""
+    import control as ct
+
     a, b, c, d = matrices(cfg)
     return ct.ss(
         a,
@@ -110,6 +115,8 @@ def state_space(cfg: RigConfig) -> ct.StateSpace:
 
 def transfer_functions(cfg: RigConfig) -> dict[str, ct.TransferFunction]:
     """``G11 = Xc/Ps``, ``G12 = Xc/I``, ``G13 = Xc/Qr`` (eq. 1.36-1.37)."""
+    import control as ct
+
     sys = state_space(cfg)
     out = {}
     for j, name in enumerate(("G11", "G12", "G13")):
@@ -126,6 +133,8 @@ def transfer_functions(cfg: RigConfig) -> dict[str, ct.TransferFunction]:
 
 def g12_eq_1_41(cfg: RigConfig) -> ct.TransferFunction:
     """Closed form of ``G12`` from eq. 1.41 (no load stiffness or damping)."""
+    import control as ct
+
     k = coefficients(cfg)
     wh, dh = omega_h(cfg), delta_h(cfg)
     ws, ds = k.omega_sv, k.delta_sv
@@ -243,5 +252,7 @@ def loop_gain(cfg: RigConfig, kp: float) -> float:
 
 def open_loop_pd(cfg: RigConfig, kp: float, td: float = 0.0) -> ct.TransferFunction:
     """Open-loop ``OL_cs(s) = Kw Ksa Kp (1 + Td s) G12(s)`` (eq. 2.20, filter excluded)."""
+    import control as ct
+
     g12 = transfer_functions(cfg)["G12"]
     return ct.tf([kp * td * cfg.kw_v_m * cfg.ksa_a_v, kp * cfg.kw_v_m * cfg.ksa_a_v], [1.0]) * g12
