@@ -4,5 +4,6 @@ The authoritative lists are ``rig.simulated.RIG_FAULTS`` and
 ``runtime.faults.HOST_FAULTS``; ``tests/cli/test_runtime.py`` holds them equal.
 """
 
-FAULT_KINDS = ("estop", "gain-jump", "heartbeat", "lvdt-loss", "lvdt-nan", "lvdt-rail",
-               "lvdt-stuck", "overrun", "pressure-drop", "valve-stuck")
+FAULT_KINDS = ("estop", "gain-jump", "heartbeat", "host-stall", "late", "lvdt-loss",
+               "lvdt-nan", "lvdt-rail", "lvdt-stuck", "overrun", "pressure-drop",
+               "valve-stuck")

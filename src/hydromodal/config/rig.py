@@ -493,6 +493,8 @@ def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
     cfg = RigConfig()
     known = {f.name: f for f in fields(RigConfig)}
     for sec_name, sec_val in data.items():
+        if sec_name == "daqmx":  # the channel map: validated by hydromodal.rig.daqmx
+            continue
         if sec_name not in known:
             raise ConfigError(
                 f"{source}: unknown section [{sec_name}] (known: {', '.join(known)})"

@@ -84,6 +84,11 @@ class Rig(ABC):
             self.open()
         self.armed = True
 
+    def pop_events(self) -> list[tuple[str, str, float]]:
+        """What the rig noticed since the last call (the supervisor records it as events):
+        ``(kind, message, time_s)`` — a watchdog expiry, late samples, a driver error."""
+        return []
+
     def service(self) -> None:  # noqa: B027 - optional hook, nothing to do by default
         """Called by the runner once per block (hardware: reset the watchdog)."""
 

@@ -541,6 +541,8 @@ class Controller:
         block, said = self.runner.block()
         for msg in said:
             self.note("fault", msg)
+        for kind, msg, t in self.rig.pop_events():
+            self.note(kind, msg, t=t)
         self._check_trip()
         if self._pending_open is not None:
             self._apply_pending_open()

@@ -16,7 +16,8 @@ from hydromodal.errors import InputError
 from hydromodal.rig.simulated import RIG_FAULTS
 
 HOST_FAULTS = ("gain-jump", "heartbeat")
-FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *HOST_FAULTS)))
+HW_FAULTS = ("host-stall", "late")  # of the fake NI-DAQmx hardware (rig.daqmx.HW_FAULTS)
+FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *HOST_FAULTS, *HW_FAULTS)))
 
 Fault = tuple  # (kind, time_s) or (kind, time_s, value)
 

@@ -1,0 +1,95 @@
+"""The NI-DAQmx code path on the fake driver (``--rig daqmx-twin``): speed and jitter.
+
+1. As fast as possible: microseconds per sample of the whole direct loop (wait for the
+   sample clock, AI read, E-stop read, compiled tick, AO write, fake + twin behind it)
+   and per sample of the outer loop (block of buffered AI, tick per sample, buffered AO).
+2. Paced to the wall clock (the fake's sample clock follows ``perf_counter``): the host's
+   period between successive sample returns at 1 kHz and 5 kHz, its jitter and the late
+   samples the fake reported.  This measures *this host running the fake*, not a real
+   device: a real HW-timed single-point loop's jitter is set by the driver and the OS.
+
+Run: ``.venv/bin/python benchmarks/bench_daqmx_twin.py [--seconds S]``.  Prints figures;
+asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+from hydromodal.config import load_config
+from hydromodal.control.params import Signal
+from hydromodal.rig.daqmx import channel_map_for, make_rig
+from hydromodal.runtime.controller import Controller
+
+
+def _moving(ctl: Controller) -> None:
+    ctl.advance(0.1)
+    ctl.start_motion()
+    ctl.advance(0.3)
+    ctl.set_signal(Signal("sine", 0.004, 4.0))
+    ctl.start_signal()
+    ctl.advance(0.5)
+
+
+def unpaced(topology: str, seconds: float) -> None:
+    cfg = load_config(None)
+    rig, hw = make_rig("daqmx-twin", cfg, channel_map_for(None, cfg, "daqmx-twin", topology))
+    ctl = Controller(cfg, rig=rig)
+    _moving(ctl)
+    n0, t0 = ctl.timing.ticks, time.perf_counter()
+    ctl.advance(seconds)
+    w = time.perf_counter() - t0
+    n = ctl.timing.ticks - n0
+    print(f"unpaced {topology:>6}: {n} samples in {w:.2f} s = {w / n * 1e6:.1f} us/sample "
+          f"({n / w / cfg.controller.rate_hz:.2f} x real time at "
+          f"{cfg.controller.rate_hz:g} Hz)")
+    rig.close()
+
+
+def paced(rate_hz: float, seconds: float) -> None:
+    base = load_config(None)
+    cfg = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
+                                                                   rate_hz=rate_hz))
+    rig, hw = make_rig("daqmx-twin", cfg, channel_map_for(None, cfg, "daqmx-twin",
+                                                          "direct"), pace=True)
+    ctl = Controller(cfg, rig=rig)
+    _moving(ctl)
+    stamps = []
+    orig = rig.read
+
+    def stamped():
+        m = orig()
+        stamps.append(time.perf_counter())
+        return m
+
+    rig.read = stamped
+    late0 = rig.late_total
+    ctl.advance(seconds)
+    p = np.diff(np.asarray(stamps)) * 1e6
+    nominal = 1e6 / rate_hz
+    q = np.percentile(p, [50, 99, 99.9])
+    print(f"paced {rate_hz:>6g} Hz: {p.size} periods, mean {p.mean():.1f} us (nominal "
+          f"{nominal:.0f}), p50 {q[0]:.1f}, p99 {q[1]:.1f}, p99.9 {q[2]:.1f}, max "
+          f"{p.max():.1f} us; p99 |jitter| "
+          f"{np.percentile(np.abs(p - nominal), 99):.1f} us; late samples "
+          f"{rig.late_total - late0}, max in a row {rig.max_late_run}, "
+          f"trips {[e.kind for e in ctl.events if e.trip]}")
+    rig.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0)
+    a = ap.parse_args()
+    for topo in ("direct", "outer"):
+        unpaced(topo, a.seconds)
+    for rate in (1000.0, 5000.0):
+        paced(rate, a.seconds)
+
+
+if __name__ == "__main__":
+    main()

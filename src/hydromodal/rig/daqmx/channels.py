@@ -1,0 +1,362 @@
+"""The channel map: which physical NI-DAQmx channel is which signal, read from the rig TOML.
+
+The map lives in the ``[daqmx]`` table of the rig configuration file (the rest of the
+file is the rig's :class:`~hydromodal.config.RigConfig`).  Example (direct loop on an X
+Series card, ``src/hydromodal/data/rig-daqmx-x-series.toml``)::
+
+    [daqmx]
+    topology = "direct"            # "direct" (hydromodal closes the loop) or "outer"
+    watchdog_device = "Dev1"       # device whose watchdog timer guards the outputs
+    watchdog_timeout_s = 0.1
+    late_trip_count = 5            # this many late samples in a row trip
+
+    [daqmx.lvdt]                   # role -> physical channel
+    channel = "Dev1/ai0"
+    terminal = "diff"              # diff | rse | nrse | pseudo_diff
+    min_v = -10.0                  # DAQ input range [V]
+    max_v = 10.0
+
+    [daqmx.supply_pressure]
+    channel = "Dev1/ai1"
+    terminal = "rse"
+    min_v = 0.0
+    max_v = 10.0
+    scale = 3.5e6                  # SI per volt (sign = polarity): Pa/V
+    offset_v = 0.0                 # volts at SI zero
+
+    [daqmx.command]                # AO: the servo-amplifier input
+    channel = "Dev1/ao0"
+    min_v = -10.0
+    max_v = 10.0
+
+    [daqmx.manifold]               # DO: manifold / HPU enable
+    line = "Dev1/port0/line0"
+
+    [daqmx.estop]                  # DI: the hardware emergency stop
+    line = "Dev1/port0/line1"
+    pressed_level = "low"          # a normally-closed loop reads low when pressed
+
+Analogue roles take ``channel``, ``terminal``, ``min_v``, ``max_v``, ``scale`` (SI per
+volt; negative reverses the polarity) and ``offset_v``; digital roles take ``line`` and
+(inputs) ``pressed_level`` / (outputs) ``active_level``.  Every mistake is a
+:class:`~hydromodal.errors.ConfigError` naming the file, the table and the key; device
+checks (unknown channel, range not supported by the module) are
+:meth:`ChannelMap.check_devices`, called before any task is created.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hydromodal.errors import ConfigError
+
+TERMINALS = ("diff", "rse", "nrse", "pseudo_diff", "default")
+TOPOLOGIES = ("direct", "outer")
+
+#: role -> (kind, required in direct, required in outer, SI unit of the scaled value)
+ROLES: dict[str, tuple[str, bool, bool, str]] = {
+    "lvdt": ("ai", True, True, "V"),
+    "supply_pressure": ("ai", True, False, "Pa"),
+    "load_cell": ("ai", False, False, "N"),
+    "valve_current": ("ai", False, False, "A"),
+    "command": ("ao", True, False, "V"),
+    "reference": ("ao", False, True, "V"),
+    "manifold": ("do", True, False, "1"),
+    "interlock": ("do", False, True, "1"),
+    "estop": ("di", True, True, "1"),
+}
+ACCEL_PREFIX = "accel"  #: ``[daqmx.accel1]``, ``[daqmx.accel2]``, ... (outer loop, m/s^2)
+
+_ANALOG_KEYS = {"channel", "terminal", "min_v", "max_v", "scale", "offset_v"}
+_DIGITAL_KEYS = {"line", "pressed_level", "active_level"}
+_TOP_KEYS = {"topology", "watchdog_device", "watchdog_timeout_s", "late_trip_count",
+             "wait_timeout_s", "block_samples", "buffer_blocks", "sample_rate_hz"}
+
+
+@dataclass(frozen=True)
+class AnalogChannel:
+    """One analogue channel: physical name, terminal configuration, range, scaling."""
+
+    role: str
+    channel: str
+    terminal: str = "default"
+    min_v: float = -10.0
+    max_v: float = 10.0
+    scale: float = 1.0  #: SI per volt (sign = polarity)
+    offset_v: float = 0.0  #: volts at SI zero
+    unit: str = "V"
+
+    def to_si(self, volts: float) -> float:
+        """Measured volts to SI."""
+        return (volts - self.offset_v) * self.scale
+
+    def to_volts(self, si: float) -> float:
+        """SI to output volts."""
+        return si / self.scale + self.offset_v
+
+
+@dataclass(frozen=True)
+class DigitalLine:
+    """One digital line and the level that means "on" (output) or "pressed" (input)."""
+
+    role: str
+    line: str
+    level_high: bool = True  #: True: high = on / pressed
+
+
+@dataclass(frozen=True)
+class ChannelMap:
+    """The validated ``[daqmx]`` table."""
+
+    source: str
+    topology: str
+    watchdog_device: str
+    watchdog_timeout_s: float
+    late_trip_count: int
+    wait_timeout_s: float
+    block_samples: int  #: outer loop: samples per block (0 = the controller's block)
+    buffer_blocks: int  #: outer loop: AO blocks written ahead of the generation
+    sample_rate_hz: float  #: 0 = the controller's rate
+    analog: dict[str, AnalogChannel] = field(default_factory=dict)
+    digital: dict[str, DigitalLine] = field(default_factory=dict)
+
+    @property
+    def accelerometers(self) -> list[AnalogChannel]:
+        """Accelerometer channels in their table order."""
+        return [c for r, c in self.analog.items() if r.startswith(ACCEL_PREFIX)]
+
+    def ai(self) -> list[AnalogChannel]:
+        """Analogue inputs in acquisition order."""
+        return [c for r, c in self.analog.items() if _kind(r) == "ai"]
+
+    def physical_names(self) -> dict[str, str]:
+        """role -> physical channel or line."""
+        out = {r: c.channel for r, c in self.analog.items()}
+        out.update({r: d.line for r, d in self.digital.items()})
+        return out
+
+    def check_devices(self, devices: dict[str, dict[str, Any]]) -> None:
+        """Check the map against the devices the driver sees (before any task exists).
+
+        Parameters
+        ----------
+        devices
+            ``name -> {"product_type", "ai", "ao", "do", "di", "ai_ranges", "ao_ranges"}``
+            (channel-name lists and ``(lo, hi)`` range lists), see
+            :func:`hydromodal.rig.daqmx.driver.device_table`.
+
+        Raises
+        ------
+        ConfigError
+            Unknown device or channel, or a range the module does not offer.
+        """
+        where = f"{self.source}: [daqmx]"
+        if self.watchdog_device not in devices:
+            raise ConfigError(f"{where} watchdog_device = {self.watchdog_device!r}: no such "
+                              f"device (seen: {', '.join(devices) or 'none'})")
+        for role, c in self.analog.items():
+            kind = _kind(role)
+            at = f"{self.source}: [daqmx.{role}]"
+            dev = _device_of(c.channel, devices, f"{at} channel")
+            if c.channel not in dev[kind]:
+                raise ConfigError(f"{at} channel = {c.channel!r}: not an {kind.upper()} "
+                                  f"channel of {dev['product_type']} "
+                                  f"(has {_span(dev[kind])})")
+            rngs = dev[f"{kind}_ranges"]
+            if rngs and not any(lo <= c.min_v + 1e-9 and c.max_v <= hi + 1e-9
+                                for lo, hi in rngs):
+                raise ConfigError(f"{at} min_v/max_v = [{c.min_v:g}, {c.max_v:g}] V: "
+                                  f"not inside a range of {dev['product_type']} "
+                                  f"({', '.join(f'[{lo:g}, {hi:g}]' for lo, hi in rngs)})")
+        for role, d in self.digital.items():
+            kind = _kind(role)
+            at = f"{self.source}: [daqmx.{role}]"
+            dev = _device_of(d.line, devices, f"{at} line")
+            if d.line not in dev[kind]:
+                raise ConfigError(f"{at} line = {d.line!r}: not a {kind.upper()} line "
+                                  f"of {dev['product_type']} (has {_span(dev[kind])})")
+
+
+def _span(names: list[str]) -> str:
+    if not names:
+        return "none"
+    return names[0] if len(names) == 1 else f"{names[0]} .. {names[-1]}"
+
+
+def _device_of(phys: str, devices: dict, where: str) -> dict:
+    dev = phys.split("/", 1)[0]
+    if dev not in devices:
+        raise ConfigError(f"{where} = {phys!r}: no device {dev!r} (seen: "
+                          f"{', '.join(devices) or 'none'})")
+    return devices[dev]
+
+
+def _kind(role: str) -> str:
+    return "ai" if role.startswith(ACCEL_PREFIX) else ROLES[role][0]
+
+
+def _num(tab: dict, key: str, where: str, default: float) -> float:
+    v = tab.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{where} {key} = {v!r} must be a number")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{where} {key} = {v!r} must be finite")
+    return v
+
+
+def _int(tab: dict, key: str, where: str, default: int, lo: int, hi: int) -> int:
+    v = tab.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{where} {key} = {v!r} must be an integer")
+    if not lo <= v <= hi:
+        raise ConfigError(f"{where} {key} = {v} breaks the limit [{lo}, {hi}]")
+    return v
+
+
+def _str(tab: dict, key: str, where: str, default: str | None = None) -> str:
+    v = tab.get(key, default)
+    if v is None:
+        raise ConfigError(f"{where} {key}: missing")
+    if not isinstance(v, str) or not v.strip():
+        raise ConfigError(f"{where} {key} = {v!r} must be a non-empty string")
+    return v.strip()
+
+
+def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
+    """Validate a ``[daqmx]`` table into a :class:`ChannelMap`.
+
+    Parameters
+    ----------
+    table
+        The parsed TOML table.
+    source
+        File name for the messages.
+    cfg
+        The rig configuration (optional): the LVDT input range must cover the
+        conditioner's output range.
+
+    Raises
+    ------
+    ConfigError
+        Naming file, table and key.
+    """
+    top = f"{source}: [daqmx]"
+    if not isinstance(table, dict):
+        raise ConfigError(f"{top} must be a table")
+    topology = _str(table, "topology", top, "direct")
+    if topology not in TOPOLOGIES:
+        raise ConfigError(f"{top} topology = {topology!r}: use one of {', '.join(TOPOLOGIES)}")
+    analog: dict[str, AnalogChannel] = {}
+    digital: dict[str, DigitalLine] = {}
+    for key, val in table.items():
+        if key in _TOP_KEYS:
+            continue
+        is_accel = key.startswith(ACCEL_PREFIX) and key[len(ACCEL_PREFIX):].isdigit()
+        if key not in ROLES and not is_accel:
+            raise ConfigError(f"{top} unknown key or role {key!r} (roles: "
+                              f"{', '.join(ROLES)}, {ACCEL_PREFIX}1..; keys: "
+                              f"{', '.join(sorted(_TOP_KEYS))})")
+        where = f"{source}: [daqmx.{key}]"
+        if not isinstance(val, dict):
+            raise ConfigError(f"{where} must be a table")
+        kind = _kind(key)
+        allowed = _ANALOG_KEYS if kind in ("ai", "ao") else _DIGITAL_KEYS
+        for k in val:
+            if k not in allowed:
+                raise ConfigError(f"{where} unknown key {k!r} (known: "
+                                  f"{', '.join(sorted(allowed))})")
+        if kind in ("ai", "ao"):
+            term = _str(val, "terminal", where, "default").lower()
+            if term not in TERMINALS:
+                raise ConfigError(f"{where} terminal = {term!r}: use one of "
+                                  f"{', '.join(TERMINALS)}")
+            if kind == "ao" and "terminal" in val:
+                raise ConfigError(f"{where} terminal: analogue outputs have none")
+            lo = _num(val, "min_v", where, -10.0)
+            hi = _num(val, "max_v", where, 10.0)
+            if not lo < hi:
+                raise ConfigError(f"{where} min_v = {lo:g} must be below max_v = {hi:g}")
+            scale = _num(val, "scale", where, 1.0)
+            if scale == 0.0:
+                raise ConfigError(f"{where} scale = 0: must be non-zero (SI per volt; "
+                                  "negative reverses the polarity)")
+            unit = "m/s^2" if is_accel else ROLES[key][3]
+            analog[key] = AnalogChannel(key, _str(val, "channel", where), term, lo, hi, scale,
+                                        _num(val, "offset_v", where, 0.0), unit)
+        else:
+            lvl_key = "pressed_level" if kind == "di" else "active_level"
+            other = "active_level" if kind == "di" else "pressed_level"
+            if other in val:
+                raise ConfigError(f"{where} {other}: a digital "
+                                  f"{'input' if kind == 'di' else 'output'} takes {lvl_key}")
+            level = _str(val, lvl_key, where, "high").lower()
+            if level not in ("high", "low"):
+                raise ConfigError(f"{where} {lvl_key} = {level!r}: use high or low")
+            digital[key] = DigitalLine(key, _str(val, "line", where), level == "high")
+    for role, (_k, need_direct, need_outer, _) in ROLES.items():
+        need = need_direct if topology == "direct" else need_outer
+        if need and role not in analog and role not in digital:
+            what = {"estop": "the hardware E-stop line is required",
+                    "lvdt": "the position feedback is required"}.get(role, "required")
+            raise ConfigError(f"{source}: [daqmx.{role}] missing: {what} with topology = "
+                              f"{topology!r}")
+    wrong = {"direct": ("reference", "interlock"), "outer": ("command", "manifold")}[topology]
+    for role in wrong:
+        if role in analog or role in digital:
+            raise ConfigError(f"{source}: [daqmx.{role}] is not used with topology = "
+                              f"{topology!r}")
+    if topology == "direct" and any(r.startswith(ACCEL_PREFIX) for r in analog):
+        raise ConfigError(f"{top} accelerometers are acquired by the outer loop only "
+                          "(topology = \"outer\")")
+    seen: dict[str, str] = {}
+    for role, phys in [(r, c.channel) for r, c in analog.items()] + \
+            [(r, d.line) for r, d in digital.items()]:
+        key = phys.lower()
+        if key in seen:
+            raise ConfigError(f"{source}: [daqmx.{role}] {phys!r} is already "
+                              f"[daqmx.{seen[key]}]: two roles on one line")
+        seen[key] = role
+    if cfg is not None and "lvdt" in analog:
+        lv, tr = analog["lvdt"], cfg.transducer
+        if lv.min_v > tr.output_min_v or lv.max_v < tr.output_max_v:
+            raise ConfigError(f"{source}: [daqmx.lvdt] min_v/max_v = [{lv.min_v:g}, "
+                              f"{lv.max_v:g}] V must cover the conditioner's output "
+                              f"[{tr.output_min_v:g}, {tr.output_max_v:g}] V "
+                              "([transducer] output_min_v/output_max_v)")
+    wd_default = digital["manifold" if topology == "direct" else "interlock"].line \
+        if ("manifold" in digital or "interlock" in digital) else ""
+    wd_dev = _str(table, "watchdog_device", top, wd_default.split("/", 1)[0] or None)
+    timeout = _num(table, "watchdog_timeout_s", top, 0.1)
+    if not 0.001 <= timeout <= 10.0:
+        raise ConfigError(f"{top} watchdog_timeout_s = {timeout:g} breaks the limit "
+                          "[0.001, 10] s")
+    wait = _num(table, "wait_timeout_s", top, 1.0)
+    if not 0.001 <= wait <= 60.0:
+        raise ConfigError(f"{top} wait_timeout_s = {wait:g} breaks the limit [0.001, 60] s")
+    rate = _num(table, "sample_rate_hz", top, 0.0)
+    if rate != 0.0 and not 100.0 <= rate <= 100_000.0:
+        raise ConfigError(f"{top} sample_rate_hz = {rate:g} breaks the limit 0 or "
+                          "[100, 100000] Hz")
+    return ChannelMap(source, topology, wd_dev, timeout,
+                      _int(table, "late_trip_count", top, 5, 1, 1000000), wait,
+                      _int(table, "block_samples", top, 0, 0, 1000000),
+                      _int(table, "buffer_blocks", top, 2, 1, 100), rate, analog, digital)
+
+
+def load_channel_map(path: str | Path, cfg=None) -> ChannelMap | None:
+    """The ``[daqmx]`` table of a rig TOML file, validated; ``None`` if it has none."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read configuration ({exc.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    if "daqmx" not in data:
+        return None
+    return parse_channel_map(data["daqmx"], str(p), cfg)

@@ -1,0 +1,697 @@
+"""A fake NI-DAQmx driver with the digital twin wired to its terminals (``--rig daqmx-twin``).
+
+It stands exactly where the ``nidaqmx`` library calls go (NI's own unit tests replace the
+library interpreter the same way): the backends receive a
+:class:`~hydromodal.rig.daqmx.driver.Driver` whose ``Task``, ``System``, ``WatchdogTask``
+and ``wait_for_next_sample_clock`` are the ones below, and run their real code path.
+
+What it models
+--------------
+* **devices**: a catalogue of products (PCIe-6363 X Series; cDAQ-9178 with NI 9205, 9263,
+  9472, 9234, 9421) with their channel and line names, voltage ranges, terminal
+  configurations, sample modes (no hardware-timed single point on C Series), maximum
+  rates and watchdog support; unknown channels, unsupported ranges, terminal
+  configurations and timing are refused with the NI-DAQmx error code;
+* **tasks**: channel creation, reservation of a line by one task, timing, start, stop,
+  close, on-demand and hardware-timed single-point reads/writes and buffered
+  (continuous) input/output without regeneration (an underflow is error -200290);
+  outputs keep their last value after a task stops, as real ones do;
+* **the sample clock**: hardware time advances one period per clock; the latched
+  outputs are applied to the twin at each clock and the twin's sensors read back;
+  run as fast as possible, or paced to the wall clock (``pace=True``: a host that
+  misses a clock is late, and the clocks it missed still happen);
+* **lateness and host stalls** (injected): ``late`` makes the next ``value`` (default 1)
+  waits late (each missed clock still steps the twin); ``host-stall`` makes the
+  hardware run ``value`` seconds (default 0.5 s) with nobody servicing it;
+* **the watchdog timer**: expiry when hardware time passes the last reset by the
+  timeout; the configured AO/DO expiration states are forced at that clock and the
+  outputs stay locked (writes fail with -200678) until ``clear_expiration``;
+* **the wiring**: each role of the channel map is a sensor or actuator of the twin;
+  volts on the wire follow the map's scaling so that the backend recovers the twin's
+  SI values; the E-stop line follows the twin's ``estop`` fault.  The outer loop's
+  external servo controller is a PD controller on the reference and LVDT volts.
+
+What it cannot model: electrical noise, ADC quantisation and settling, cross-talk,
+real driver latency and its jitter, DMA/FIFO timing, device-specific watchdog
+restrictions (e.g. which modules accept AO expiration states), the load cell (the
+twin has no force output: it reads 0 N), or anything about the real C library.
+Every call is appended to :attr:`FakeHardware.log` so that tests check the order.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque, namedtuple
+from enum import Enum
+from types import SimpleNamespace
+from typing import Any
+
+from hydromodal.rig.daqmx import HW_FAULTS
+from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.driver import Driver
+
+
+# ---- the constants the backends use (values as in nidaqmx.constants) -----------------
+class TerminalConfiguration(Enum):
+    RSE = 10083
+    NRSE = 10078
+    DIFF = 10106
+    PSEUDO_DIFF = 12529
+    DEFAULT = -1
+
+
+class AcquisitionType(Enum):
+    FINITE = 10178
+    CONTINUOUS = 10123
+    HW_TIMED_SINGLE_POINT = 12522
+
+
+class LineGrouping(Enum):
+    CHAN_PER_LINE = 0
+    CHAN_FOR_ALL_LINES = 1
+
+
+class Level(Enum):
+    HIGH = 10192
+    LOW = 10214
+
+
+class WatchdogAOExpirState(Enum):
+    VOLTAGE = 10322
+    CURRENT = 10134
+    NO_CHANGE = 10160
+
+
+class RegenerationMode(Enum):
+    ALLOW_REGENERATION = 10097
+    DONT_ALLOW_REGENERATION = 10158
+
+
+class VoltageUnits(Enum):
+    VOLTS = 10348
+
+
+class Edge(Enum):
+    RISING = 10280
+    FALLING = 10171
+
+
+constants = SimpleNamespace(
+    TerminalConfiguration=TerminalConfiguration, AcquisitionType=AcquisitionType,
+    LineGrouping=LineGrouping, Level=Level, WatchdogAOExpirState=WatchdogAOExpirState,
+    RegenerationMode=RegenerationMode, VoltageUnits=VoltageUnits, Edge=Edge)
+AOExpirationState = namedtuple("AOExpirationState",
+                               ["physical_channel", "expiration_state", "output_type"])
+DOExpirationState = namedtuple("DOExpirationState", ["physical_channel", "expiration_state"])
+
+
+class FakeDaqError(Exception):
+    """Like ``nidaqmx.errors.DaqError``: a message and the NI-DAQmx error code."""
+
+    def __init__(self, message: str, error_code: int, task_name: str = "") -> None:
+        super().__init__(f"{message}\nStatus Code: {error_code}")
+        self.error_code = error_code
+        self.task_name = task_name
+
+
+# NI-DAQmx error codes the fake raises (nidaqmx.error_codes.DAQmxErrors)
+E_NO_CHAN = -200170  # PHYSICAL_CHAN_DOES_NOT_EXIST
+E_BAD_VALUE = -200077  # INVALID_ATTRIBUTE_VALUE
+E_NO_HWTSP = -200821  # HW_TIMED_SINGLE_POINT_NOT_SUPPORTED_AI
+E_RESERVED = -50103  # resource reserved by another task
+E_UNDERFLOW = -200290  # GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES
+E_WD_EXPIRED = -200678  # WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED
+E_NO_WD = -200662  # WATCHDOG_TIMER_NOT_SUPPORTED
+E_MISSED = -209802  # WAIT_FOR_NEXT_SAMP_CLK_DETECTED_MISSED_SAMP_CLK
+E_NOT_RUNNING = -200479  # operation needs a running task
+E_TIMEOUT = -200284  # SAMPLES_NOT_YET_AVAILABLE
+
+_TERM = ("RSE", "NRSE", "DIFF")
+#: product -> channels and capabilities
+CATALOGUE: dict[str, dict[str, Any]] = {
+    "PCIe-6363": {"ai": 32, "ao": 4, "do": [("port0", 32), ("port1", 8), ("port2", 8)],
+                  "di": [("port0", 32), ("port1", 8), ("port2", 8)],
+                  "ai_ranges": [(-0.1, 0.1), (-0.2, 0.2), (-0.5, 0.5), (-1, 1), (-2, 2),
+                                (-5, 5), (-10, 10)],
+                  "ao_ranges": [(-5, 5), (-10, 10)], "terminals": _TERM, "hwtsp": True,
+                  "max_rate": 1.0e6, "watchdog": True},
+    "cDAQ-9178": {"watchdog": True},
+    "NI 9205": {"ai": 32, "ai_ranges": [(-0.2, 0.2), (-1, 1), (-5, 5), (-10, 10)],
+                "terminals": _TERM, "max_rate": 250e3},
+    "NI 9263": {"ao": 4, "ao_ranges": [(-10, 10)], "max_rate": 100e3},
+    "NI 9472": {"do": [("port0", 8)]},
+    "NI 9421": {"di": [("port0", 8)]},
+    "NI 9234": {"ai": 4, "ai_ranges": [(-5, 5)], "terminals": ("PSEUDO_DIFF",),
+                "max_rate": 51.2e3},
+}
+#: the devices a fresh fake system holds (both topologies)
+DEFAULT_DEVICES = (("Dev1", "PCIe-6363"), ("cDAQ1", "cDAQ-9178"), ("cDAQ1Mod1", "NI 9205"),
+                   ("cDAQ1Mod2", "NI 9263"), ("cDAQ1Mod3", "NI 9472"),
+                   ("cDAQ1Mod4", "NI 9234"), ("cDAQ1Mod5", "NI 9421"))
+
+
+class FakeDevice:
+    """One device of the fake system (the attributes ``nidaqmx.system.Device`` has)."""
+
+    def __init__(self, name: str, product: str) -> None:
+        spec = CATALOGUE[product]
+        self.name, self.product_type, self.spec = name, product, spec
+        self.is_simulated = True
+        ch = SimpleNamespace
+        self.ai_physical_chans = [ch(name=f"{name}/ai{i}") for i in range(spec.get("ai", 0))]
+        self.ao_physical_chans = [ch(name=f"{name}/ao{i}") for i in range(spec.get("ao", 0))]
+        self.do_lines = [ch(name=f"{name}/{p}/line{i}") for p, n in spec.get("do", [])
+                         for i in range(n)]
+        self.di_lines = [ch(name=f"{name}/{p}/line{i}") for p, n in spec.get("di", [])
+                         for i in range(n)]
+        self.ai_voltage_rngs = [v for r in spec.get("ai_ranges", []) for v in r]
+        self.ao_voltage_rngs = [v for r in spec.get("ao_ranges", []) for v in r]
+        modes = [AcquisitionType.FINITE, AcquisitionType.CONTINUOUS]
+        if spec.get("hwtsp"):
+            modes.append(AcquisitionType.HW_TIMED_SINGLE_POINT)
+        self.ai_samp_modes = modes if self.ai_physical_chans else []
+        self.ao_samp_modes = modes if self.ao_physical_chans else []
+
+
+class FakeHardware:
+    """The fake devices, their outputs, the sample clock and the twin behind the wiring.
+
+    Parameters
+    ----------
+    cfg
+        Rig configuration (the twin's plant, and the outer loop's external controller).
+    chmap
+        The channel map: it is also the wiring of the twin to the terminals.
+    model, faults
+        Passed to the twin (``SimulatedRig``); hardware faults (:data:`HW_FAULTS`) go
+        to :meth:`inject`.
+    devices
+        ``(name, product)`` pairs (:data:`DEFAULT_DEVICES`).
+    pace
+        Pace the sample clock to the wall clock (lateness then comes from the host).
+    """
+
+    def __init__(self, cfg, chmap: ChannelMap, model: str = "nonlinear", faults=(),
+                 devices=DEFAULT_DEVICES, pace: bool = False) -> None:
+        from hydromodal.rig.simulated import SimulatedRig
+
+        self.cfg, self.chmap, self.pace = cfg, chmap, pace
+        self.devices = {n: FakeDevice(n, p) for n, p in devices}
+        twin_faults = [f for f in faults if f[0] not in HW_FAULTS]
+        self.twin = SimulatedRig(cfg, model, twin_faults)
+        self.rate = chmap.sample_rate_hz or cfg.controller.rate_hz
+        self.dt = 1.0 / self.rate
+        self.log: list[tuple] = []  #: every call but the per-sample reads/writes
+        self.counts = {"read": 0, "write": 0, "wait": 0}
+        self.outputs: dict[str, float] = {}  #: physical AO channel/DO line -> value
+        for r, c in chmap.analog.items():
+            if r in ("command", "reference"):
+                self.outputs[c.channel] = 0.0
+        for d in chmap.digital.values():
+            if d.role != "estop":
+                self.outputs[d.line] = 0.0
+        self.reserved: dict[str, str] = {}
+        self.k = 0  #: sample clocks since the clock started
+        self.clock_running = False
+        self._t_wall0 = 0.0
+        self.watchdogs: list[FakeWatchdogTask] = []
+        self.expirations: list[dict] = []  #: hardware time and outputs at each expiry
+        self.m = self.twin.read()
+        self._x_prev = [self.twin.position_m] * 2
+        self._late_pending = 0
+        self._stalls: list[tuple[float, float]] = []
+        self._lates: list[tuple[float, int]] = []
+        self.ao_fifo: deque = deque()
+        self.underflow = False
+        self._ext = {"d": 0.0, "e_prev": 0.0}
+        for f in faults:
+            if f[0] in HW_FAULTS:
+                self.inject(*f)
+
+    # ---- faults ---------------------------------------------------------------------
+    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
+        """``host-stall`` (value: seconds, default 0.5) or ``late`` (value: count)."""
+        if kind == "host-stall":
+            self._stalls.append((time_s, 0.5 if value is None else float(value)))
+        elif kind == "late":
+            self._lates.append((time_s, 1 if value is None else max(1, int(value))))
+        else:
+            self.twin.inject(kind, time_s, value)
+
+    @property
+    def time_s(self) -> float:
+        """Hardware time [s] (sample clocks x period)."""
+        return self.k * self.dt
+
+    # ---- the wire -------------------------------------------------------------------
+    def find_device(self, phys: str, kind: str) -> FakeDevice:
+        dev = self.devices.get(phys.split("/", 1)[0])
+        names = [] if dev is None else [c.name for c in getattr(dev, {
+            "ai": "ai_physical_chans", "ao": "ao_physical_chans", "do": "do_lines",
+            "di": "di_lines"}[kind])]
+        if dev is None or phys not in names:
+            raise FakeDaqError(f"Physical channel specified does not exist on this device: "
+                               f"{phys}", E_NO_CHAN)
+        return dev
+
+    def _role_of(self, phys: str) -> str | None:
+        for r, c in self.chmap.analog.items():
+            if c.channel == phys:
+                return r
+        for r, d in self.chmap.digital.items():
+            if d.line == phys:
+                return r
+        return None
+
+    def input_volts(self, phys: str) -> float:
+        """What the twin puts on an analogue input terminal now [V]."""
+        role = self._role_of(phys)
+        if role is None:
+            return 0.0  # an unwired input
+        c, m = self.chmap.analog[role], self.m
+        si = {"lvdt": m.lvdt_v, "supply_pressure": m.supply_pa,
+              "valve_current": m.valve_current_a, "load_cell": 0.0}.get(role)
+        if si is None:  # accelerometer on the load: d2x/dt2 of the twin's position
+            x0, x1 = self._x_prev
+            si = (self.twin.position_m - 2 * x1 + x0) / (self.dt * self.dt)
+        v = c.to_volts(si)
+        return min(max(v, c.min_v), c.max_v) if math.isfinite(v) else v
+
+    def input_line(self, phys: str) -> bool:
+        """Digital input level (True = high)."""
+        d = self.chmap.digital.get(self._role_of(phys) or "")
+        if d is None or d.role != "estop":
+            return False
+        pressed = bool(self.m.estop_pressed)
+        return pressed == d.level_high
+
+    def _output_si(self, role: str) -> float:
+        c = self.chmap.analog.get(role)
+        return 0.0 if c is None else c.to_si(self.outputs.get(c.channel, 0.0))
+
+    def _output_on(self, role: str) -> bool:
+        d = self.chmap.digital.get(role)
+        return False if d is None else (self.outputs.get(d.line, 0.0) > 0.5) == d.level_high
+
+    def _external_controller(self) -> float:
+        """The outer loop's servo controller: PD on reference and LVDT volts [V]."""
+        if not self._output_on("interlock"):
+            self._ext["d"] = 0.0
+            return 0.0
+        c = self.cfg.controller
+        e = self._output_si("reference") - self.m.lvdt_v
+        tf = c.td_s / c.derivative_filter_n
+        a = self.dt / (tf + self.dt) if tf > 0 else 1.0
+        de = (e - self._ext["e_prev"]) / self.dt
+        self._ext["e_prev"] = e
+        self._ext["d"] += a * (de - self._ext["d"])
+        u = c.kp * (e + c.td_s * self._ext["d"])
+        return min(max(u, self.cfg.daq.ao_min_v), self.cfg.daq.ao_max_v)
+
+    # ---- the sample clock -------------------------------------------------------------
+    def start_clock(self) -> None:
+        if not self.clock_running:
+            self.clock_running = True
+            self._t_wall0 = time.perf_counter()
+
+    def step(self) -> None:
+        """One sample clock: outputs to the twin, twin one period on, sensors read."""
+        if self.chmap.topology == "outer":
+            if self.ao_fifo:
+                ch = self.chmap.analog["reference"].channel
+                if not self._locked(ch):
+                    self.outputs[ch] = self.ao_fifo.popleft()
+                else:
+                    self.ao_fifo.popleft()
+            elif self.clock_running and self._buffered_ao:
+                self.underflow = True
+            u, man = self._external_controller(), self._output_on("interlock")
+        else:
+            u, man = self._output_si("command"), self._output_on("manifold")
+        self._x_prev = [self._x_prev[1], self.twin.position_m]
+        self.twin.write(u, man)
+        self.k += 1
+        self.m = self.twin.read()
+        for wd in self.watchdogs:
+            wd.check(self)
+
+    _buffered_ao = False
+
+    def _locked(self, phys: str) -> bool:
+        return any(wd.expired and phys in wd.states for wd in self.watchdogs)
+
+    def stall_if_due(self) -> bool:
+        """Run an injected host stall that is due: the hardware alone for its length."""
+        t = self.time_s
+        for s in list(self._stalls):
+            if t >= s[0] - 0.5 * self.dt:
+                self._stalls.remove(s)
+                self.log.append(("host-stall", t, s[1]))
+                for _ in range(max(1, round(s[1] / self.dt))):
+                    self.step()
+                return True
+        return False
+
+    def wait_for_next_sample_clock(self, task, timeout_s: float) -> bool:
+        """The fake ``DAQmxWaitForNextSampleClock``: True when the host was late."""
+        self.counts["wait"] += 1
+        if not (task.running and task.mode is AcquisitionType.HW_TIMED_SINGLE_POINT):
+            raise FakeDaqError("Wait for next sample clock needs a running hardware-timed "
+                               "single-point task", E_NOT_RUNNING, task.name)
+        if task.first_wait:
+            task.first_wait = False
+            return False
+        t = self.time_s
+        if self.stall_if_due():
+            self.step()
+            return True
+        for lt in list(self._lates):
+            if t >= lt[0] - 0.5 * self.dt:
+                self._lates.remove(lt)
+                self._late_pending += lt[1]
+        if self._late_pending > 0:
+            self._late_pending -= 1
+            self.step()  # the clock the host missed
+            self.step()
+            return True
+        if self.pace:
+            due = self._t_wall0 + (self.k + 1) * self.dt
+            now = time.perf_counter()
+            if now > due + self.dt:  # at least one clock missed
+                while self._t_wall0 + (self.k + 1) * self.dt <= now:
+                    self.step()
+                return True
+            while True:  # as the driver's wait does, let other threads run meanwhile
+                left = due - time.perf_counter()
+                if left <= 0:
+                    break
+                time.sleep(left - 3e-4 if left > 1e-3 else 0)
+        self.step()
+        return False
+
+
+class _Channels:
+    def __init__(self, task: FakeTask, kind: str) -> None:
+        self.task, self.kind = task, kind
+
+    def _add(self, phys: str, name: str, **kw) -> None:
+        t, hw = self.task, self.task.hw
+        for p in [x.strip() for x in phys.split(",") if x.strip()]:
+            dev = hw.find_device(p, self.kind)
+            if self.kind in ("ai", "ao"):
+                lo, hi = kw["min_val"], kw["max_val"]
+                rngs = dev.spec.get(f"{self.kind}_ranges", [])
+                if not any(a <= lo + 1e-9 and hi <= b + 1e-9 for a, b in rngs):
+                    raise FakeDaqError(f"Requested range [{lo}, {hi}] V not supported by "
+                                       f"{dev.product_type} ({p})", E_BAD_VALUE, t.name)
+            term = kw.get("terminal_config")
+            if term is not None and term is not TerminalConfiguration.DEFAULT \
+                    and term.name not in dev.spec.get("terminals", ()):
+                raise FakeDaqError(f"Terminal configuration {term.name} not supported by "
+                                   f"{dev.product_type} ({p})", E_BAD_VALUE, t.name)
+            t.channels.append((self.kind, p, name, kw))
+        hw.log.append(("add_chan", t.name, self.kind, phys))
+
+
+class _AIChannels(_Channels):
+    def add_ai_voltage_chan(self, physical_channel, name_to_assign_to_channel="",
+                            terminal_config=TerminalConfiguration.DEFAULT, min_val=-5.0,
+                            max_val=5.0, units=VoltageUnits.VOLTS, custom_scale_name=""):
+        self._add(physical_channel, name_to_assign_to_channel,
+                  terminal_config=terminal_config, min_val=min_val, max_val=max_val)
+
+
+class _AOChannels(_Channels):
+    def add_ao_voltage_chan(self, physical_channel, name_to_assign_to_channel="",
+                            min_val=-10.0, max_val=10.0, units=VoltageUnits.VOLTS,
+                            custom_scale_name=""):
+        self._add(physical_channel, name_to_assign_to_channel, min_val=min_val,
+                  max_val=max_val)
+
+
+class _DOChannels(_Channels):
+    def add_do_chan(self, lines, name_to_assign_to_lines="",
+                    line_grouping=LineGrouping.CHAN_FOR_ALL_LINES):
+        self._add(lines, name_to_assign_to_lines)
+
+
+class _DIChannels(_Channels):
+    def add_di_chan(self, lines, name_to_assign_to_lines="",
+                    line_grouping=LineGrouping.CHAN_FOR_ALL_LINES):
+        self._add(lines, name_to_assign_to_lines)
+
+
+class _Timing:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+
+    def cfg_samp_clk_timing(self, rate, source="", active_edge=Edge.RISING,
+                            sample_mode=AcquisitionType.FINITE, samps_per_chan=1000):
+        t, hw = self.task, self.task.hw
+        for kind, p, _, _ in t.channels:
+            dev = hw.find_device(p, kind)
+            if sample_mode is AcquisitionType.HW_TIMED_SINGLE_POINT and \
+                    not dev.spec.get("hwtsp"):
+                raise FakeDaqError(f"Hardware-timed single-point sample mode is not "
+                                   f"supported by {dev.product_type} ({p})", E_NO_HWTSP,
+                                   t.name)
+            if rate > dev.spec.get("max_rate", 1e7):
+                raise FakeDaqError(f"Sample clock rate {rate:g} above the maximum of "
+                                   f"{dev.product_type}", E_BAD_VALUE, t.name)
+        if abs(rate - hw.rate) > 1e-9 * hw.rate:
+            raise FakeDaqError(f"the fake runs its clock at {hw.rate:g} Hz (the twin's "
+                               f"rate), not {rate:g}", E_BAD_VALUE, t.name)
+        t.mode, t.rate, t.buffer = sample_mode, rate, samps_per_chan
+        hw.log.append(("timing", t.name, sample_mode.name, rate, source))
+
+
+class _Stream:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+        self.regen_mode = RegenerationMode.ALLOW_REGENERATION
+
+    @property
+    def total_samp_per_chan_acquired(self) -> int:
+        return self.task.hw.k + 1 if self.task.running else 0
+
+
+class _StartTrigger:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+
+    def cfg_dig_edge_start_trig(self, trigger_source, trigger_edge=Edge.RISING):
+        self.task.hw.log.append(("start_trigger", self.task.name, trigger_source))
+
+
+class FakeTask:
+    """The subset of ``nidaqmx.Task`` the backends use."""
+
+    _hw: FakeHardware | None = None  # set on the per-hardware subclass
+
+    def __init__(self, new_task_name: str = "") -> None:
+        self.hw = self._hw
+        self.name = new_task_name or f"_unnamedTask<{len(self.hw.log)}>"
+        self.channels: list[tuple] = []
+        self.mode: AcquisitionType | None = None
+        self.rate = 0.0
+        self.buffer = 0
+        self.running = False
+        self.closed = False
+        self.first_wait = True
+        self.ai_channels, self.ao_channels = _AIChannels(self, "ai"), _AOChannels(self, "ao")
+        self.do_channels, self.di_channels = _DOChannels(self, "do"), _DIChannels(self, "di")
+        self.timing = _Timing(self)
+        self.in_stream = self.out_stream = _Stream(self)
+        self.triggers = SimpleNamespace(start_trigger=_StartTrigger(self))
+        self.hw.log.append(("task", self.name))
+
+    @property
+    def channel_names(self) -> list[str]:
+        return [c[2] or c[1] for c in self.channels]
+
+    def start(self) -> None:
+        hw = self.hw
+        for _, p, _, _ in self.channels:
+            if hw.reserved.get(p, self.name) != self.name:
+                raise FakeDaqError(f"{p} is reserved by task {hw.reserved[p]}", E_RESERVED,
+                                   self.name)
+        for _, p, _, _ in self.channels:
+            hw.reserved[p] = self.name
+        self.running = True
+        self.first_wait = True
+        kinds = {c[0] for c in self.channels}
+        if self.mode is not None and kinds & {"ai"}:
+            hw.start_clock()
+        if self.mode is AcquisitionType.CONTINUOUS and "ao" in kinds:
+            hw._buffered_ao = True
+        hw.log.append(("start", self.name))
+
+    def stop(self) -> None:
+        self.running = False
+        self.hw.log.append(("stop", self.name))
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.running = False
+        self.closed = True
+        for _, p, _, _ in self.channels:
+            if self.hw.reserved.get(p) == self.name:
+                del self.hw.reserved[p]
+        self.hw.log.append(("close", self.name))
+
+    def __enter__(self) -> FakeTask:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _values_now(self) -> list:
+        hw = self.hw
+        return [hw.input_volts(p) if k == "ai" else hw.input_line(p)
+                for k, p, _, _ in self.channels]
+
+    def read(self, number_of_samples_per_channel=None, timeout=10.0):
+        hw = self.hw
+        hw.counts["read"] += 1
+        if self.closed:
+            raise FakeDaqError("task closed", E_NOT_RUNNING, self.name)
+        if self.mode is AcquisitionType.CONTINUOUS and self.running:
+            n = 1 if number_of_samples_per_channel is None else number_of_samples_per_channel
+            cols = []
+            hw.stall_if_due()
+            if hw.underflow:
+                raise FakeDaqError("Generation stopped to prevent regeneration of old "
+                                   "samples (AO underflow)", E_UNDERFLOW, self.name)
+            for _ in range(n):
+                hw.step()
+                if hw.underflow:
+                    raise FakeDaqError("Generation stopped to prevent regeneration of old "
+                                       "samples (AO underflow)", E_UNDERFLOW, self.name)
+                cols.append(self._values_now())
+            rows = [list(r) for r in zip(*cols, strict=True)] if cols else \
+                [[] for _ in self.channels]
+            return rows if len(rows) > 1 else rows[0]
+        vals = self._values_now()
+        if number_of_samples_per_channel is not None:
+            vals = [[v] for v in vals]
+        return vals if len(vals) > 1 else vals[0]
+
+    def write(self, data, auto_start=None, timeout=10.0) -> int:
+        hw = self.hw
+        hw.counts["write"] += 1
+        if self.closed:
+            raise FakeDaqError("task closed", E_NOT_RUNNING, self.name)
+        chans = [c[1] for c in self.channels]
+        if self.mode is AcquisitionType.CONTINUOUS:
+            if self.out_stream.regen_mode is not RegenerationMode.DONT_ALLOW_REGENERATION:
+                raise FakeDaqError("the fake models buffered output without regeneration "
+                                   "only", E_BAD_VALUE, self.name)
+            samples = list(data)
+            if any(hw._locked(p) for p in chans):
+                raise FakeDaqError("Write failed because the watchdog timer expired",
+                                   E_WD_EXPIRED, self.name)
+            hw.ao_fifo.extend(float(v) for v in samples)
+            return len(samples)
+        vals = data if isinstance(data, list | tuple) else [data]
+        if len(vals) != len(chans):
+            raise FakeDaqError(f"{len(vals)} values for {len(chans)} channels", E_BAD_VALUE,
+                               self.name)
+        for p, v in zip(chans, vals, strict=True):
+            if hw._locked(p):
+                raise FakeDaqError("Write failed because the watchdog timer expired",
+                                   E_WD_EXPIRED, self.name)
+            if hw.outputs.get(p) != float(v):
+                hw.log.append(("write", self.name, p, float(v)))  # changes only
+            hw.outputs[p] = float(v)
+        return 1
+
+
+class FakeWatchdogTask:
+    """The subset of ``nidaqmx.system.watchdog.WatchdogTask`` the backends use."""
+
+    _hw: FakeHardware | None = None
+
+    def __init__(self, device_name: str, task_name: str = "", timeout: float = 10) -> None:
+        hw = self.hw = self._hw
+        dev = hw.devices.get(device_name)
+        if dev is None or not dev.spec.get("watchdog"):
+            raise FakeDaqError(f"Watchdog timer not supported by {device_name}", E_NO_WD)
+        self.device, self.name, self.timeout = device_name, task_name or "watchdog", timeout
+        self.states: dict[str, float] = {}
+        self.running = False
+        self._expired = False
+        self.last_reset = 0.0
+        hw.log.append(("watchdog", self.name, device_name, timeout))
+
+    def _own(self, phys: str) -> None:
+        dev = phys.split("/", 1)[0]
+        if not (dev == self.device or dev.startswith(self.device + "Mod")):
+            raise FakeDaqError(f"{phys} is not on the watchdog's device {self.device}",
+                               E_BAD_VALUE, self.name)
+
+    def cfg_watchdog_ao_expir_states(self, expiration_states) -> None:
+        for e in expiration_states:
+            self._own(e.physical_channel)
+            self.hw.find_device(e.physical_channel, "ao")
+            self.states[e.physical_channel] = float(e.expiration_state)
+        self.hw.log.append(("watchdog_ao_states", self.name,
+                            tuple(e.physical_channel for e in expiration_states)))
+
+    def cfg_watchdog_do_expir_states(self, expiration_states) -> None:
+        for e in expiration_states:
+            self._own(e.physical_channel)
+            self.hw.find_device(e.physical_channel, "do")
+            self.states[e.physical_channel] = 1.0 if e.expiration_state is Level.HIGH else 0.0
+        self.hw.log.append(("watchdog_do_states", self.name,
+                            tuple(e.physical_channel for e in expiration_states)))
+
+    def start(self) -> None:
+        self.running = True
+        self.last_reset = self.hw.time_s
+        self.hw.watchdogs.append(self)
+        self.hw.log.append(("start", self.name))
+
+    def reset_timer(self) -> None:
+        self.last_reset = self.hw.time_s
+
+    @property
+    def expired(self) -> bool:
+        return self._expired
+
+    def clear_expiration(self) -> None:
+        self._expired = False
+        self.last_reset = self.hw.time_s
+        self.hw.log.append(("clear_expiration", self.name))
+
+    def check(self, hw: FakeHardware) -> None:
+        """At each sample clock: expire when the timer ran out."""
+        if self.running and not self._expired and \
+                hw.time_s - self.last_reset > self.timeout + 1e-12:
+            self._expired = True
+            for p, v in self.states.items():
+                hw.outputs[p] = v
+            hw.expirations.append({"time_s": hw.time_s, "last_reset_s": self.last_reset,
+                                   "outputs": dict(hw.outputs)})
+            hw.log.append(("watchdog_expired", self.name, hw.time_s))
+
+    def stop(self) -> None:
+        self.running = False
+        self.hw.log.append(("stop", self.name))
+
+    def close(self) -> None:
+        self.running = False
+        if self in self.hw.watchdogs:
+            self.hw.watchdogs.remove(self)
+        self.hw.log.append(("close", self.name))
+
+
+def fake_driver(hw: FakeHardware) -> Driver:
+    """A :class:`Driver` whose calls land on ``hw``."""
+    task_cls = type("Task", (FakeTask,), {"_hw": hw})
+    wd_cls = type("WatchdogTask", (FakeWatchdogTask,), {"_hw": hw})
+    system = SimpleNamespace(local=lambda: SimpleNamespace(
+        devices=list(hw.devices.values()), driver_version="fake (hydromodal daqmx-twin)"))
+    return Driver("fake NI-DAQmx (daqmx-twin)", task_cls, system, wd_cls, AOExpirationState,
+                  DOExpirationState, constants, FakeDaqError, hw.wait_for_next_sample_clock)

@@ -1,0 +1,269 @@
+"""Outer loop: an external servo controller closes the position loop; hydromodal streams
+its reference and runs generator, compensator, sequencer and limits per block.
+
+On a cDAQ chassis (C Series modules support no hardware-timed single point): the
+reference is buffered analogue output without regeneration, started by the analogue
+input's start trigger so both share the sample clock; LVDT, supply pressure, load cell
+and accelerometers are buffered analogue input.  Each block (:meth:`OuterLoopRig.run_block`):
+read the block just acquired, run the compiled tick over it (the same tick as the
+direct loop: reference generation, amplitude compensation, the limits on the measured
+position; its PID output is not used), and queue the block of references it produced.
+The queue holds ``buffer_blocks`` blocks, so the generated reference *lags* the recorded
+``reference`` row by ``buffer_blocks x block`` (the following-error limit is relative,
+2 x amplitude, and allows this lag; docs/hardware.md).  The interlock DO enables the
+external controller; the watchdog forces the reference to 0 V and the interlock low.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hydromodal.control.acquisition import position_to_volts
+from hydromodal.control.layout import S_MANIFOLD
+from hydromodal.control.params import controller_params
+from hydromodal.control.tick import tick
+from hydromodal.errors import RigError
+from hydromodal.rig.base import N_RECORD, R_CMD, R_REF, Measurement, Rig, record_sample
+from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.direct import WD_WRITE_CODES, arm_problem
+from hydromodal.rig.daqmx.driver import Driver, device_table
+from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+
+
+class OuterLoopRig(Rig):
+    """Block rig streaming the position reference to an external servo controller.
+
+    Parameters are those of :class:`~hydromodal.rig.daqmx.direct.DirectRig` (with
+    ``topology = "outer"``).
+    """
+
+    clocked = True
+
+    def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
+                 fault_kinds: tuple[str, ...] = ()) -> None:
+        if chmap.topology != "outer":
+            raise RigError(f"{chmap.source}: [daqmx] topology = {chmap.topology!r}: the "
+                           "outer-loop rig needs \"outer\"")
+        self.cfg, self.map, self.ni = cfg, chmap, driver
+        self.rate_hz = chmap.sample_rate_hz or cfg.controller.rate_hz
+        if abs(self.rate_hz - cfg.controller.rate_hz) > 1e-9:
+            raise RigError(f"{chmap.source}: [daqmx] sample_rate_hz = {self.rate_hz:g} must "
+                           f"equal [controller] rate_hz = {cfg.controller.rate_hz:g}")
+        self.dt = 1.0 / self.rate_hz
+        self.block = chmap.block_samples or max(1, round(0.01 * self.rate_hz))
+        self._sink, self.fault_kinds = fault_sink, fault_kinds
+        self.hw = HardwareTasks(driver, chmap)
+        self._scale_cp = controller_params(cfg, runtime=True)  # eq. 2.10 for the reference
+        ai = chmap.ai()
+        self._ai = ai
+        self._idx = {c.role: i for i, c in enumerate(ai)}
+        self.extra_fields = (*(("force",) if "load_cell" in self._idx else ()),
+                             *[f"acc_{c.role}" for c in chmap.accelerometers])
+        self.extra_units = tuple("N" if f == "force" else "m/s^2" for f in self.extra_fields)
+        self.k = 0  #: samples acquired
+        self._interlock = False
+        self._events: list[tuple[str, str, float]] = []
+        self._trip_pending: str | None = None
+        self.watchdog_expired = False
+        self.lag_samples = chmap.buffer_blocks * self.block
+        self.stopped: str | None = None  #: why the streams stopped (a driver error)
+
+    # ---- lifecycle ----------------------------------------------------------------------
+    def open(self) -> None:
+        """Check the map, then watchdog, DO, DI, the reference stream and the inputs."""
+        if self.is_open:
+            return
+        self.map.check_devices(device_table(self.ni))
+        try:
+            hold = self._hold_volts()
+            self.hw.open_outer(self.rate_hz, self.block, hold, self.lag_samples)
+        except self.ni.DaqError as exc:
+            self.hw.close()
+            raise RigError(f"NI-DAQmx refused the outer-loop tasks: "
+                           f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
+        self.is_open = True
+
+    def _hold_volts(self) -> float:
+        """Reference volts holding the position measured now (read on demand)."""
+        probe = self.ni.Task("hydromodal-probe")
+        try:
+            c = self.ni.constants
+            ch = self.map.analog["lvdt"]
+            probe.ai_channels.add_ai_voltage_chan(
+                ch.channel, "lvdt", terminal_config=getattr(
+                    c.TerminalConfiguration, ch.terminal.upper()),
+                min_val=ch.min_v, max_val=ch.max_v)
+            v = ch.to_si(float(probe.read()))
+        finally:
+            probe.close()
+        return v if math.isfinite(v) else 0.0
+
+    def _measure_now(self) -> Measurement:
+        vals = self.hw.read_ai(1)
+        return self._measurement([v[0] for v in vals], self.hw.read_estop(), self.k * self.dt)
+
+    def _measurement(self, vals, estop: bool, t: float) -> Measurement:
+        mp = self.map.analog
+        lv = mp["lvdt"].to_si(vals[self._idx["lvdt"]])
+        ps = (mp["supply_pressure"].to_si(vals[self._idx["supply_pressure"]])
+              if "supply_pressure" in self._idx else self.cfg.hydraulics.supply_pressure_pa)
+        return Measurement(t, lv, ps, self.dt, math.nan, self._interlock, estop)
+
+    def arm(self) -> None:
+        """Refuse unless LVDT, supply pressure and E-stop are sound (one block read)."""
+        if not self.is_open:
+            self.open()
+        if self.watchdog_expired or self.hw.watchdog_expired():
+            self.hw.clear_watchdog()
+            self.watchdog_expired = False
+        self.armed = False
+        problem = arm_problem(self.cfg, self._last if hasattr(self, "_last")
+                              else self._measure_now())
+        if problem:
+            raise RigError(f"servovalve ON refused: {problem}")
+        self.armed = True
+
+    def service(self) -> None:
+        """Once per block: reset the watchdog; notice an expiry."""
+        if not self.is_open:
+            return
+        if self.hw.watchdog_expired():
+            self._watchdog_tripped()
+        else:
+            self.hw.reset_watchdog()
+
+    def safe(self) -> None:
+        """Interlock low and the reference queue ended at the held position."""
+        if self.is_open:
+            try:
+                self.hw.write_safe()
+            except self.ni.DaqError:
+                pass
+            self._interlock = False
+        self.armed = False
+
+    def close(self) -> None:
+        """Safe outputs, every task stopped and closed (watchdog last), then 0 V."""
+        try:
+            if self.is_open:
+                self.safe()
+        finally:
+            self.hw.close()
+            self.is_open = False
+        self._zero_reference()
+
+    def _zero_reference(self) -> None:
+        """An on-demand 0 V on the reference once its stream is closed."""
+        try:
+            t = self.ni.Task("hydromodal-ao-zero")
+        except Exception:  # noqa: BLE001 (no driver: nothing to zero)
+            return
+        try:
+            ch = self.map.analog["reference"]
+            t.ao_channels.add_ao_voltage_chan(ch.channel, "reference", min_val=ch.min_v,
+                                              max_val=ch.max_v)
+            t.write(ch.to_volts(0.0))
+        except self.ni.DaqError:
+            pass
+        finally:
+            t.close()
+
+    # ---- samples ----------------------------------------------------------------------------
+    def read(self) -> Measurement:  # pragma: no cover (a block rig)
+        raise RigError("the outer-loop rig runs whole blocks (run_block)")
+
+    def write(self, command_v: float, manifold_on: bool) -> None:
+        """Only the interlock (the reference is streamed per block)."""
+        if manifold_on != self._interlock:
+            self.hw.write_manifold(manifold_on)
+            self._interlock = manifold_on
+
+    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+                  wave: np.ndarray | None = None) -> np.ndarray:
+        """Acquire ``n`` samples, run the tick over them, queue ``n`` references."""
+        ne = len(self.extra_fields)
+        out = np.full((N_RECORD + ne, n), math.nan)
+        vals, estop = None, True
+        if self.stopped is None:
+            try:
+                vals = self.hw.read_ai(n)
+                estop = self.hw.read_estop()
+            except self.ni.DaqError as exc:
+                self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
+                self._trip("daq-error", f"acquisition stopped: {self.stopped}; the streams "
+                           "stay stopped until the rig is opened again")
+        if self._trip_pending is not None:
+            estop = True
+            self._trip_pending = None
+        refs = np.empty(n)
+        for j in range(n):
+            t = (self.k + j) * self.dt
+            if vals is None:
+                m = Measurement(t, math.nan, math.nan, self.dt, math.nan, False, True)
+            else:
+                m = self._measurement([v[j] for v in vals], estop, t)
+            self._last = m
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s, 1.0 if m.estop_pressed else 0.0,
+                     wave, m.valve_current_a)
+            record_sample(out, j, t, cs, u, m.valve_current_a, m.supply_pa,
+                          float(self._interlock), math.nan, math.nan, math.nan, math.nan)
+            refs[j] = position_to_volts(out[R_REF, j], self._scale_cp)
+        out[R_CMD] = refs
+        if vals is not None and ne:
+            rows = ([vals[self._idx["load_cell"]]] if "load_cell" in self._idx else []) + \
+                [vals[self._idx[c.role]] for c in self.map.accelerometers]
+            roles = (["load_cell"] if "load_cell" in self._idx else []) + \
+                [c.role for c in self.map.accelerometers]
+            for i, (r, row) in enumerate(zip(roles, rows, strict=True)):
+                ch = self.map.analog[r]
+                out[N_RECORD + i] = [ch.to_si(v) for v in row]
+        self.k += n
+        if self.stopped is not None:
+            return out
+        try:
+            self.hw.write_reference(list(refs))
+            self.write(0.0, cs[S_MANIFOLD] > 0.5)
+        except self.ni.DaqError as exc:
+            if exc.error_code in WD_WRITE_CODES:
+                self._watchdog_tripped()
+            else:
+                self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
+                self._trip("daq-error", f"reference stream stopped: {self.stopped}")
+        return out
+
+    # ---- trips and events -------------------------------------------------------------------
+    def _watchdog_tripped(self) -> None:
+        if self.watchdog_expired:
+            return
+        if not self.armed and not self._interlock:  # nothing was driven: clear, no trip
+            self.hw.clear_watchdog()
+            self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
+                                 "already 0 V and off): cleared", self.k * self.dt))
+            return
+        self.watchdog_expired = True
+        self._trip("watchdog", f"DAQmx watchdog expired (timeout "
+                   f"{self.map.watchdog_timeout_s * 1e3:g} ms without a reset): the device "
+                   "forced the reference to 0 V and the interlock low")
+
+    def _trip(self, kind: str, message: str) -> None:
+        self._trip_pending = kind
+        self._events.append((kind, message, self.k * self.dt))
+        self.safe()
+
+    def pop_events(self) -> list[tuple[str, str, float]]:
+        """Events since the last call: ``(kind, message, hardware time)``."""
+        ev, self._events = self._events, []
+        return ev
+
+    def timing_summary(self) -> dict:
+        """Samples and the reference lag."""
+        return {"samples": self.k, "block": self.block,
+                "reference_lag_ms": self.lag_samples * self.dt * 1e3}
+
+    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
+        """Schedule a fault on the fake hardware (``--rig daqmx-twin``)."""
+        if self._sink is None or kind not in self.fault_kinds:
+            return super().inject(kind, time_s, value)
+        self._sink.inject(kind, time_s, value)

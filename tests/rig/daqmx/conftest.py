@@ -1,0 +1,17 @@
+"""Fixtures: a rig on the fake NI-DAQmx driver, the twin behind it."""
+
+import pytest
+
+from hydromodal.config import load_config
+from hydromodal.rig.daqmx import channel_map_for, make_rig
+
+
+@pytest.fixture
+def cfg():
+    return load_config(None)
+
+
+def twin_rig(cfg, topology="direct", faults=(), chmap=None, **kw):
+    """``(rig, fake_hardware)`` on the bundled example map of ``topology``."""
+    chmap = chmap or channel_map_for(None, cfg, "daqmx-twin", topology)
+    return make_rig("daqmx-twin", cfg, chmap, faults=faults, **kw)

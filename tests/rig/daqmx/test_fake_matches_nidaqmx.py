@@ -1,0 +1,83 @@
+"""The fake offers what the backends call with the names and values of the real
+``nidaqmx`` package (skipped where the package is not installed)."""
+
+import inspect
+
+import pytest
+
+from hydromodal.rig.daqmx import fake
+
+nidaqmx = pytest.importorskip("nidaqmx")
+from nidaqmx import constants as real_constants  # noqa: E402
+from nidaqmx.system import Device  # noqa: E402
+from nidaqmx.system.watchdog import WatchdogTask  # noqa: E402
+
+
+@pytest.mark.parametrize("name", sorted(vars(fake.constants)))
+def test_constants_have_the_real_names_and_values(name):
+    mine, real = getattr(fake.constants, name), getattr(real_constants, name)
+    for member in mine:
+        assert real[member.name].value == member.value
+
+
+def _params(fn):
+    return list(inspect.signature(fn).parameters)
+
+
+@pytest.mark.parametrize("path", [
+    "ai_channels.add_ai_voltage_chan", "ao_channels.add_ao_voltage_chan",
+    "do_channels.add_do_chan", "di_channels.add_di_chan", "timing.cfg_samp_clk_timing",
+    "triggers.start_trigger.cfg_dig_edge_start_trig", "read", "write", "start", "stop",
+    "close"])
+def test_task_methods_take_the_real_parameters(path):
+    from nidaqmx.task import Timing
+    from nidaqmx.task.collections import (
+        AIChannelCollection,
+        AOChannelCollection,
+        DIChannelCollection,
+        DOChannelCollection,
+    )
+    from nidaqmx.task.triggering import StartTrigger
+
+    real_owner = {"ai_channels": AIChannelCollection, "ao_channels": AOChannelCollection,
+                  "do_channels": DOChannelCollection, "di_channels": DIChannelCollection,
+                  "timing": Timing, "triggers.start_trigger": StartTrigger}
+    owner, _, meth = path.rpartition(".")
+    real = getattr(real_owner.get(owner, nidaqmx.Task), meth)
+    mine = {"ai_channels": fake._AIChannels, "ao_channels": fake._AOChannels,
+            "do_channels": fake._DOChannels, "di_channels": fake._DIChannels,
+            "timing": fake._Timing, "triggers.start_trigger": fake._StartTrigger
+            }.get(owner, fake.FakeTask)
+    mp, rp = _params(getattr(mine, meth))[1:], _params(real)[1:]
+    assert mp == rp[:len(mp)], f"{path}: fake {mp} vs nidaqmx {rp}"
+
+
+def test_watchdog_and_device_and_streams_exist_in_nidaqmx():
+    for m in ("cfg_watchdog_ao_expir_states", "cfg_watchdog_do_expir_states", "start",
+              "reset_timer", "expired", "clear_expiration", "stop", "close"):
+        assert hasattr(WatchdogTask, m)
+    assert _params(fake.FakeWatchdogTask.__init__)[1:] == \
+        _params(WatchdogTask.__init__)[1:4]
+    dev = fake.FakeDevice("Dev1", "PCIe-6363")
+    for a in ("name", "product_type", "ai_physical_chans", "ao_physical_chans", "do_lines",
+              "di_lines", "ai_voltage_rngs", "ao_voltage_rngs", "ai_samp_modes",
+              "is_simulated"):
+        assert hasattr(dev, a) and hasattr(Device, a)
+    from nidaqmx.system.watchdog import AOExpirationState, DOExpirationState
+    from nidaqmx.task._in_stream import InStream
+    from nidaqmx.task._out_stream import OutStream
+
+    assert AOExpirationState._fields == fake.AOExpirationState._fields
+    assert DOExpirationState._fields == fake.DOExpirationState._fields
+    assert hasattr(InStream, "total_samp_per_chan_acquired")
+    assert hasattr(OutStream, "regen_mode")
+
+
+def test_real_driver_wraps_nidaqmx_and_the_ctypes_wait():
+    from hydromodal.rig.daqmx.driver import real_driver
+    from hydromodal.rig.daqmx.timing import wait_for_next_sample_clock
+
+    d = real_driver()
+    assert d.Task is nidaqmx.Task and d.wait_for_next_sample_clock is \
+        wait_for_next_sample_clock
+    assert d.DaqError is nidaqmx.errors.DaqError
