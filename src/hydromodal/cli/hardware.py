@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
 
 def cmd_hardware_check(args: argparse.Namespace) -> int:
     """Report devices, the map check and one reading of every input; 0 if all is well."""
-    from hydromodal.cli.main import _emit
+    from hydromodal.cli.common import emit as _emit
     from hydromodal.config import load_config
     from hydromodal.rig.daqmx import channel_map_for
     from hydromodal.rig.daqmx.check import hardware_check

@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     frf.add_parsers(sub)
     ema.add_parser(sub, number)
     warmup.add_parsers(sub)
+    from hydromodal.cli import hardware
+
+    hardware.add_parser(sub)
     return p
 
 

@@ -129,7 +129,6 @@ def _check_out(args: argparse.Namespace) -> None:
 def _open_run(args, cfg, plan_text: str, meta: dict):
     """Controller (faults validated) first, then the recording: nothing is opened for
     writing until everything the command was given has been accepted."""
-    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.faults import split_faults
     from hydromodal.runtime.recorder import Recorder
@@ -137,14 +136,50 @@ def _open_run(args, cfg, plan_text: str, meta: dict):
     faults = _faults(args)
     _check_out(args)
     rig_faults, host_faults = split_faults(faults)
-    rig = SimulatedRig(cfg, args.model, rig_faults)
-    ctl = Controller(cfg, rig, host_faults=host_faults, realtime=args.realtime)
-    rec = Recorder(args.out, cfg, plan_text, meta=meta, overwrite=args.overwrite) \
-        if args.out else None
+    rig = make_cli_rig(args, cfg, rig_faults)
+    try:
+        ctl = Controller(cfg, rig, host_faults=host_faults, realtime=args.realtime)
+        extra = {"extra_fields": rig.extra_fields} if rig.extra_fields else {}
+        rec = Recorder(args.out, cfg, plan_text, meta={**meta, "rig": args.rig},
+                       overwrite=args.overwrite, **extra) if args.out else None
+    except BaseException:
+        rig.close()
+        raise
     if rec is not None:
         rec.watch_events(ctl.events)
         ctl.on_block = rec.append
     return ctl, rec
+
+
+def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None):
+    """The rig of ``--rig``: the embedded twin (``sim``) or an NI-DAQmx rig on the real
+    driver or the fake (``daqmx-twin``, paced to the wall clock with ``--realtime`` or
+    ``pace``).  On a DAQmx rig SIGTERM ends the run like Ctrl-C (AO 0 V, DO low, tasks
+    closed)."""
+    from hydromodal.runtime.faults import HW_FAULTS
+
+    kind = getattr(args, "rig", "sim")
+    if kind == "sim":
+        from hydromodal.rig.simulated import SimulatedRig
+
+        if any(f[0] in HW_FAULTS for f in rig_faults):
+            raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
+                             "only (--rig daqmx-twin)")
+        return SimulatedRig(cfg, getattr(args, "model", "nonlinear"), rig_faults)
+    import signal
+
+    from hydromodal.rig.daqmx import channel_map_for, make_rig
+
+    chmap = channel_map_for(args.config, cfg, kind, args.topology)
+    rig, _ = make_rig(kind, cfg, chmap, model=getattr(args, "model", "nonlinear"),
+                      faults=rig_faults,
+                      pace=getattr(args, "realtime", False) if pace is None else pace)
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt("SIGTERM")
+
+    signal.signal(signal.SIGTERM, _term)
+    return rig
 
 
 def _record_after_trip(ctl, max_s: float = 5.0) -> None:
@@ -171,9 +206,12 @@ def _close_run(ctl, rec) -> None:
             ctl.shutdown()
         _record_after_trip(ctl)
     finally:
-        if rec is not None:
-            rec.add_events(ctl.events)
-            rec.close()
+        try:
+            ctl.rig.close()
+        finally:
+            if rec is not None:
+                rec.add_events(ctl.events)
+                rec.close()
 
 
 def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
@@ -230,6 +268,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "simulated_s": ctl.time_s,
         "wall_s": wall,
         "timing": ctl.timing.summary(),
+        "rig": {"kind": args.rig, **getattr(ctl.rig, "timing_summary", dict)()},
         "recording": args.out,
         "config": cfg.to_json_dict(),
     }
@@ -307,7 +346,9 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                            "load_mass_kg": cfg.load.mass_kg, "wall_s": wall,
                            "events": [e.to_json() for e in ctl.events],
                            "trips": [e.to_json() for e in trips], "recording": args.out,
-                           "timing": ctl.timing.summary()}
+                           "timing": ctl.timing.summary(),
+                           "rig": {"kind": args.rig,
+                                   **getattr(ctl.rig, "timing_summary", dict)()}}
     text = f"free {args.kind}: {args.duration:g} s, load {cfg.load.mass_kg:g} kg"
     if not trips and data.shape[1] > 10:
         if args.kind == "sine":
@@ -365,6 +406,16 @@ def cmd_recover(args: argparse.Namespace, emit) -> int:
     return 0
 
 
+def add_rig_options(p) -> None:
+    """``--rig`` and ``--topology`` (docs/hardware.md)."""
+    p.add_argument("--rig", choices=("sim", "daqmx", "daqmx-twin"), default="sim",
+                   help="sim: the embedded twin; daqmx: NI-DAQmx hardware; daqmx-twin: the "
+                        "DAQmx code path on the fake driver (docs/hardware.md)")
+    p.add_argument("--topology", choices=("direct", "outer"),
+                   help="must match [daqmx] topology; daqmx-twin without a map: which "
+                        "bundled example map (default direct)")
+
+
 def add_parsers(sub, number, mass) -> None:
     """Register the runtime commands on the main parser."""
     from hydromodal.config.limits import GAIN_RANGES
@@ -380,6 +431,7 @@ def add_parsers(sub, number, mass) -> None:
                        help=f"inject a fault ({', '.join(FAULT_KINDS)})")
         p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
         p.add_argument("--model", choices=("linear", "nonlinear"), default="nonlinear")
+        add_rig_options(p)
         p.add_argument("--max-accel", type=number(0, 1000, lo_open=True), metavar="M_S2",
                        help="override limits.max_acceleration_m_s2 (trip at x1.25)")
         p.add_argument("--json", action="store_true")

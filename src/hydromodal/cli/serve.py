@@ -17,7 +17,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from hydromodal.paths import check_output_dir
 
     runs = check_output_dir(args.runs_dir, "--runs-dir")
-    panel = Panel(cfg, runs_dir=runs)
+    controller = None
+    if args.rig != "sim":  # an NI-DAQmx rig (the fake paced to the wall clock)
+        from hydromodal.cli.runtime import make_cli_rig
+        from hydromodal.runtime.controller import Controller
+
+        controller = Controller(cfg, make_cli_rig(args, cfg, pace=True), realtime=True)
+    panel = Panel(cfg, runs_dir=runs, controller=controller)
     q = f"?token={token}" if token else ""
     if token:
         print(f"access token (required for every request): {token}", flush=True)
@@ -29,6 +35,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         serve(args.host, args.port, panel, token)
     except KeyboardInterrupt:
         pass
+    finally:
+        panel.ctl.rig.close()
     return 0
 
 
@@ -41,4 +49,7 @@ def add_parsers(sub) -> None:
     sv.add_argument("--config", metavar="F")
     sv.add_argument("--load-mass", type=mass, metavar="KG")
     sv.add_argument("--runs-dir", default="runs", metavar="DIR", help="where recordings go")
+    from hydromodal.cli.runtime import add_rig_options
+
+    add_rig_options(sv)
     sv.set_defaults(func=cmd_serve)
