@@ -23,6 +23,7 @@ SLOW_FILES = (
     "tests/test_envelope_and_gains.py",
     "tests/ema/test_validation_subset.py",
     "tests/runtime/test_recorder.py",
+    "tests/rig/daqmx/test_table_2_3.py",  # three whole Table 2.3 runs
 )
 SLOW_TESTS = (
     "test_ema_run_finds_every_mode",
