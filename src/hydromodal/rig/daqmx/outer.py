@@ -20,8 +20,6 @@ import math
 
 import numpy as np
 
-from hydromodal.control.acquisition import position_to_volts
-from hydromodal.control.layout import S_MANIFOLD
 from hydromodal.control.params import controller_params
 from hydromodal.control.tick import tick
 from hydromodal.errors import RigError
@@ -197,7 +195,6 @@ class OuterLoopRig(Rig):
         if self._trip_pending is not None:
             estop = True
             self._trip_pending = None
-        refs = np.empty(n)
         for j in range(n):
             t = (self.k + j) * self.dt
             if vals is None:
@@ -209,7 +206,8 @@ class OuterLoopRig(Rig):
                      wave, m.valve_current_a)
             record_sample(out, j, t, cs, u, m.valve_current_a, m.supply_pa,
                           float(self._interlock), math.nan, math.nan, math.nan, math.nan)
-            refs[j] = position_to_volts(out[R_REF, j], self._scale_cp)
+        acq = self._scale_cp.acq  # eq. 2.10: the reference in conditioner volts
+        refs = acq.lv_min + acq.kw * (out[R_REF] - acq.xmin)
         out[R_CMD] = refs
         if vals is not None and ne:
             rows = ([vals[self._idx["load_cell"]]] if "load_cell" in self._idx else []) + \
@@ -224,7 +222,7 @@ class OuterLoopRig(Rig):
             return out
         try:
             self.hw.write_reference(list(refs))
-            self.write(0.0, cs[S_MANIFOLD] > 0.5)
+            self.write(0.0, bool(cs.manifold))
         except self.ni.DaqError as exc:
             if exc.error_code in WD_WRITE_CODES:
                 self._watchdog_tripped()
