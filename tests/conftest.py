@@ -23,6 +23,7 @@ SLOW_FILES = (
     "tests/test_envelope_and_gains.py",
     "tests/ema/test_validation_subset.py",
     "tests/runtime/test_recorder.py",
+    "tests/rig/daqmx/test_table_2_3.py",  # three whole Table 2.3 runs
 )
 SLOW_TESTS = (
     "test_ema_run_finds_every_mode",
@@ -30,6 +31,7 @@ SLOW_TESTS = (
     "test_bad_input_exit_2_without_traceback",
     "test_bad_config_names_file_and_field",
     "test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it",
+    "test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings",
 )
 
 

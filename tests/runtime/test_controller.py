@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
-from hydromodal.runtime.controller import Controller, parse_fault
+from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.faults import parse_fault
 
 F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 
@@ -43,10 +43,10 @@ def test_entering_control_restores_default_gains_and_is_bumpless():
     ctl, blocks = _ctl()
     ctl.rig.z[1] = 0.02  # the piston rests 20 mm off centre at power-on
     ctl.advance(0.1)
-    ctl.cp[L.C_KP] = 3.0  # leftover gain from an earlier session
+    ctl.cp.pid.kp = 3.0  # leftover gain from an earlier session
     ctl.start_motion()
     ctl.advance(3.5)
-    assert ctl.cp[L.C_KP] == cfg.controller.kp
+    assert ctl.cp.pid.kp == cfg.controller.kp
     d = np.concatenate(blocks, axis=1)
     on = d[F["mode"]] > 0.5
     # the reference starts at the measured position: no jump of reference or command ...
@@ -82,7 +82,7 @@ def test_bad_gains_refused_and_nothing_changes():
                        (1, 0, 0), (1, math.inf, -0.1), (1, math.inf, math.inf)):
         with pytest.raises(InputError):
             ctl.set_gains(kp, ti, td)
-    np.testing.assert_array_equal(ctl.cp, before)
+    assert ctl.cp.array.tobytes() == before.array.tobytes()  # every field, bit for bit
 
 
 def test_signal_validation_and_kind_change_while_running():
@@ -120,7 +120,8 @@ def test_status_and_timing():
 
 
 def test_per_sample_path_matches_block_path():
-    """The hardware-like path (read -> tick -> write per sample) equals the compiled one."""
+    """The hardware-like path (read -> tick -> write per sample) equals the compiled one,
+    column for column: every recorded value belongs to the same instant on both."""
     res = []
     for per_sample in (False, True):
         ctl, blocks = _ctl(per_sample=per_sample)
@@ -132,11 +133,10 @@ def test_per_sample_path_matches_block_path():
         ctl.advance(0.5)
         res.append(np.concatenate(blocks, axis=1))
     a, b = res
-    for name in ("reference", "feedback", "feedback_raw", "error", "command", "mode"):
-        np.testing.assert_allclose(a[F[name]], b[F[name]], rtol=0, atol=1e-12)
-    # read-backs (shunt current, manifold relay) arrive with the next sample
-    for name in ("valve_current", "manifold"):
-        np.testing.assert_allclose(a[F[name]][:-1], b[F[name]][1:], rtol=0, atol=1e-12)
+    assert np.max(np.abs(a[F["reference"]])) > 4e-3  # it moved
+    for name in ("time", "reference", "feedback", "feedback_raw", "error", "command", "mode",
+                 "valve_current", "manifold", "supply_pressure", "trip"):
+        np.testing.assert_allclose(a[F[name]], b[F[name]], rtol=0, atol=1e-12, err_msg=name)
 
 
 def test_switching_the_valve_on_off_centre_is_bumpless():

@@ -2,7 +2,6 @@ import pytest
 from fastapi.testclient import TestClient
 
 from hydromodal.config import RigConfig
-from hydromodal.control import layout as L
 from hydromodal.ui.panel import Panel
 from hydromodal.ui.server import create_app, is_loopback
 
@@ -27,7 +26,7 @@ def test_token_required_on_every_request(panel):
     assert c.get("/").status_code == 403
     assert c.get("/api/status").status_code == 403
     r = c.post("/api/command", json={"cmd": "estop"}, headers={"X-Client": "a"})
-    assert r.status_code == 403 and panel.ctl.cp[L.C_ESTOP] == 0.0  # nothing pressed
+    assert r.status_code == 403 and not panel.ctl.cp.safety.estop  # nothing pressed
     assert TestClient(app).get("/api/status?token=s3cret").status_code == 200
     assert TestClient(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
     from starlette.websockets import WebSocketDisconnect
@@ -85,3 +84,26 @@ def test_modal_run_from_the_panel_fills_results(panel):
     dl = c.get(f"/api/recordings/{r['file']}")
     assert dl.status_code == 200 and dl.content[:8] == b"\x89HDF\r\n\x1a\n"
     assert c.get("/api/recordings/..%2Fetc").status_code == 404
+
+
+def test_configure_tab_changes_the_controller_not_the_rig(panel):
+    """A wrong LVDT range typed into the Configure tab reaches the controller's settings
+    only: the twin keeps measuring with its own truth, time and events go on."""
+    import time
+
+    from hydromodal.rig.simulated import T_LV_MAX
+
+    c = TestClient(create_app(panel))
+    h = {"X-Client": "me"}
+    assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
+    time.sleep(0.3)
+    t_before = panel.ctl.time_s
+    ctl_before = panel.ctl
+    truth = float(panel.ctl.rig.rp[T_LV_MAX])
+    r = c.post("/api/command", json={"cmd": "config", "values": {"lvdt_max_v": 4.0}},
+               headers=h)
+    assert r.json()["ok"], r.json()
+    assert panel.ctl is ctl_before and panel.ctl.cp.acq.lv_max == 4.0
+    assert float(panel.ctl.rig.rp[T_LV_MAX]) == truth != 4.0
+    assert panel.ctl.time_s >= t_before  # controller time was not reset
+    assert any(e.kind == "config" for e in panel.ctl.events)

@@ -10,9 +10,12 @@ of the package's sources, so an edited source compiles afresh).
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
+
+from hydromodal.cli.common import emit
 
 
 def _dispatchers() -> list:
@@ -35,13 +38,13 @@ def warmup() -> dict:
     from hydromodal.control.params import Signal
     from hydromodal.plant.structure import load_structure
     from hydromodal.rig.simulate import simulate, simulate_solve_ivp
-    from hydromodal.rig.structure import StructureRig
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
 
     t_import = time.perf_counter() - t0
     cfg = RigConfig()
     for model in ("nonlinear", "linear"):
-        ctl = Controller(cfg, model=model)
+        ctl = Controller(cfg, SimulatedRig(cfg, model))
         ctl.advance(0.02)
         ctl.start_motion()
         ctl.advance(0.02)
@@ -50,7 +53,7 @@ def warmup() -> dict:
         simulate_solve_ivp(cfg, Signal("step", 1e-3), 4e-4, model)
     Controller(cfg, per_sample=True).advance(0.002)
     st = load_structure(None)
-    ctl = Controller(cfg, rig=StructureRig(cfg, st))
+    ctl = Controller(cfg, rig=SimulatedRig(cfg, structure=st))
     ctl.advance(0.02)
     # the EMA's broadband survey: the tick compiled with a waveform table
     import numpy as np
@@ -65,3 +68,18 @@ def warmup() -> dict:
             "entry_points": len(ds) - len(inlined), "functions": len(ds),
             # helpers only ever called from compiled code are compiled into their callers
             "inlined_helpers": inlined, "cache_dir": os.environ.get("NUMBA_CACHE_DIR", "")}
+
+
+def cmd_warmup(args: argparse.Namespace) -> int:
+    """Fill numba's compile cache (the install step runs this)."""
+    r = warmup()
+    emit(r, args.json, f"compiled code ready in {r['seconds']:.1f} s ({r['entry_points']} "
+          f"functions compiled or loaded; cache {r['cache_dir']})")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """Register ``hydromodal warmup``."""
+    w = sub.add_parser("warmup", help="compile the loop once (fills the cache; make does it)")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=cmd_warmup)

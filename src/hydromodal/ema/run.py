@@ -50,7 +50,7 @@ from hydromodal.ema.survey import (
 )
 from hydromodal.plant.compiled import P_M, plant_params
 from hydromodal.plant.structure import Structure
-from hydromodal.rig.structure import StructureRig
+from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
 from hydromodal.runtime.sequencer import Sequencer
@@ -251,7 +251,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     st.validate()
     check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
-    rig = StructureRig(cfg, structure)
+    rig = SimulatedRig(cfg, structure=structure)
     ctl = Controller(cfg, rig=rig)
     names = structure.sensor_names
     ns = len(names)
@@ -349,7 +349,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         compensator=dataclasses.replace(cfg.compensator, ratio_min=0.5,
                                         ratio_max=1.0 / st.dwell_share))
     plan = parse_plan(plan_text, dcfg, "ema-dwell-plan.txt")
-    ctl.reconfigure(dcfg)
+    ctl.set_compensator_range(dcfg.compensator.ratio_min, dcfg.compensator.ratio_max)
     fs = cfg.controller.rate_hz
 
     def on_dwell(mode, data):
@@ -368,7 +368,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         if recorder is not None:
             recorder.append(data)
 
-    seq = Sequencer(ctl, compensate=True, on_dwell=on_dwell,
+    seq = Sequencer(ctl, compensate=True, on_dwell=on_dwell, settings=dcfg.sequencer,
                     progress=lambda i, n, ph, info: say(f"dwell {ph}", i, n,
                                                         info.get("frequency_hz", 0.0)),
                     on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder else None)

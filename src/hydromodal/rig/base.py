@@ -26,10 +26,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from hydromodal.errors import InputError
+
+if TYPE_CHECKING:
+    from hydromodal.control.records import Record
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,12 @@ class Rig(ABC):
             self.open()
         self.armed = True
 
-    def service(self) -> None:
+    def pop_events(self) -> list[tuple[str, str, float]]:
+        """What the rig noticed since the last call (the supervisor records it as events):
+        ``(kind, message, time_s)`` — a watchdog expiry, late samples, a driver error."""
+        return []
+
+    def service(self) -> None:  # noqa: B027 - optional hook, nothing to do by default
         """Called by the runner once per block (hardware: reset the watchdog)."""
 
     def safe(self) -> None:
@@ -110,7 +120,7 @@ class Rig(ABC):
     def write(self, command_v: float, manifold_on: bool) -> None:
         """Set the analog output and the manifold relay."""
 
-    def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
+    def run_block(self, cs: Record, cp: Record, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray | None:
         """Optional compiled fast path: run ``n`` ticks, return the recorded block.
 
@@ -152,3 +162,24 @@ RECORD_UNITS = ("s", "m", "m", "m", "m", "V", "A", "Pa", "1", "1", "1", "1", "m"
 (R_TIME, R_REF, R_FB, R_RAW, R_ERR, R_CMD, R_I, R_PS, R_MAN, R_MODE, R_TRIP, R_RC, R_X, R_V,
  R_A, R_PL) = range(len(RECORD_FIELDS))
 N_RECORD = len(RECORD_FIELDS)
+
+
+@njit(cache=True, error_model="numpy")
+def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
+    """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
+    out[R_TIME, j] = t
+    out[R_REF, j] = cs.ref
+    out[R_FB, j] = cs.fb
+    out[R_RAW, j] = cs.raw
+    out[R_ERR, j] = cs.err
+    out[R_CMD, j] = u
+    out[R_I, j] = i
+    out[R_PS, j] = ps
+    out[R_MAN, j] = man
+    out[R_MODE, j] = cs.mode
+    out[R_TRIP, j] = cs.safety.trip
+    out[R_RC, j] = cs.comp.rc
+    out[R_X, j] = x
+    out[R_V, j] = v
+    out[R_A, j] = acc
+    out[R_PL, j] = pl

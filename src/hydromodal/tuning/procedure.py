@@ -181,15 +181,9 @@ def linear_ultimate_gain(cfg: RigConfig) -> tuple[float, float]:
     """K_u and T_u from the gain margin of the sampled linear loop (ZOH plant + filter)."""
     import control as ct
 
-    from hydromodal.control.acquisition import lowpass_coefficients
-    from hydromodal.plant.linear import transfer_functions
+    from hydromodal.runtime.loop_model import sampled_loop
 
-    dt = 1.0 / cfg.controller.rate_hz
-    gd = ct.c2d(transfer_functions(cfg)["G12"], dt, "zoh")
-    c = lowpass_coefficients(cfg.transducer.filter_cutoff_hz, cfg.controller.rate_hz,
-                             cfg.transducer.filter_order)
-    fd = ct.tf(c[:3], [1.0, c[3], c[4]], dt)
-    loop = cfg.kw_v_m * cfg.ksa_a_v * gd * fd
+    loop = sampled_loop(cfg, 1.0, math.inf, 0.0).open_loop
     import warnings
 
     with warnings.catch_warnings():
@@ -443,12 +437,13 @@ def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
 def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
                       kp: float, td: float) -> dict:
     """Run the mode on the runtime (fades, compensator, dwell) at the given gains."""
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.plan import Mode, Plan
     from hydromodal.runtime.sequencer import Sequencer
 
     c = with_gains(cfg, kp=kp, ti=math.inf, td=td)
-    ctl = Controller(c, model=model)
+    ctl = Controller(c, SimulatedRig(c, model))
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)
