@@ -160,6 +160,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     the record) on the runtime controller, after the loop has closed at the offset.
     """
     from hydromodal.rig.base import R_FB, R_RAW, R_REF
+    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
 
     rate = cfg.controller.rate_hz
@@ -167,7 +168,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     dev = rec.reference - rec.offset_m
     w = np.concatenate([np.zeros(pad), dev / rec.amplitude_m])
     n = w.size
-    ctl = Controller(cfg, model=model)
+    ctl = Controller(cfg, rig=SimulatedRig(cfg, model=model))
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(max(0.3, 2 * cfg.simulated_rig.manifold_delay_s))
