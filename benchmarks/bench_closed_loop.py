@@ -56,10 +56,12 @@ def main() -> None:
     # model, 6 modes, 6 accelerometers and the load cell recorded): one plant, coupling on.
     st = load_structure(None)
 
-    def on(structure):
+    def on(structure, sensor_noise=True):
         best = []
         for _ in range(args.repeat):
             rig = SimulatedRig(cfg, manifold_open=True, structure=structure)
+            if not sensor_noise:
+                rig.noise[:] = 0.0
             cp, cs = controller_params(cfg, sig), controller_state()
             t0 = time.perf_counter()
             rig.run_block(cs, cp, int(duration * 5000))
@@ -69,9 +71,11 @@ def main() -> None:
     on(st)
     plain, n0 = on(None)
     coupled, n1 = on(st)
+    quiet, _ = on(st, sensor_noise=False)
     print(f"structure-coupled twin ({len(st.modes)} modes, {len(st.sensors)} sensors, "
           f"{n1} plant sub-steps vs {n0}): {duration / coupled:.0f}x real time vs "
-          f"{duration / plain:.0f}x plain -> {coupled / plain:.2f}x the plain loop's cost")
+          f"{duration / plain:.0f}x plain -> {coupled / plain:.2f}x the plain loop's cost; "
+          f"without the accelerometers' noise draws {quiet / plain:.2f}x")
 
     # Accuracy of both against a tight DOP853 reference on the peer window.
     T = args.peer_seconds
