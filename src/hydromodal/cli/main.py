@@ -10,8 +10,8 @@ runtime are imported by the commands that need them): ``--help``, ``plan check``
 ``config`` answer in a fraction of a second.
 
 Command groups, one module each: ``model`` (model, limits, config), ``simulate``,
-``tune``, ``runtime`` (plan, modal, free, export, recover), ``serve``, ``frf``, ``ema``,
-``warmup``.
+``tune``, ``calibrate``, ``runtime`` (plan, modal, free, export, recover), ``serve``,
+``frf``, ``ema``, ``hardware``, ``warmup``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,18 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from hydromodal.cli import ema, frf, model, runtime, serve, simulate, tune, warmup
+from hydromodal.cli import (
+    calibrate,
+    ema,
+    frf,
+    hardware,
+    model,
+    runtime,
+    serve,
+    simulate,
+    tune,
+    warmup,
+)
 from hydromodal.cli.common import EXIT_USAGE, emit, number
 from hydromodal.errors import HydromodalError
 
@@ -39,13 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_parsers(sub)
     frf.add_parsers(sub)
     ema.add_parser(sub, number)
-    warmup.add_parsers(sub)
-    from hydromodal.cli import hardware
-
+    calibrate.add_parser(sub)
     hardware.add_parser(sub)
-    from hydromodal.cli import calibrate as cli_calibrate  # issue 13
-
-    cli_calibrate.add_parser(sub)
+    warmup.add_parsers(sub)
     return p
 
 
