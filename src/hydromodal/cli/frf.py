@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hydromodal.cli.common import args_config, check_plot_path, emit, number
+from hydromodal.cli.runtime import add_rig_options
 from hydromodal.errors import InputError
 
 
@@ -24,8 +25,16 @@ def cmd_frf(args: argparse.Namespace) -> int:
         if max(freqs) > cfg.limits.max_frequency_hz:
             raise InputError(f"--freqs: above limits.max_frequency_hz "
                              f"{cfg.limits.max_frequency_hz:g} Hz")
+        from hydromodal.cli.runtime import make_cli_rig
+
+        first = make_cli_rig(args, cfg)  # a bad --rig / channel map is refused up front
+        rigs = [first]
+
+        def rig_factory():
+            return rigs.pop() if rigs else make_cli_rig(args, cfg)
+
         res = ch.measure(cfg, freqs, args.amplitude * 1e-3, args.records, args.record_s,
-                         model=args.model)
+                         model=args.model, rig_factory=rig_factory)
     rows = ch.compare(cfg, res["controlled"])
     sh = [{"frequency_hz": p.frequency_hz, "magnitude_db": p.magnitude_db,
            "phase_deg": p.phase_deg, "coherence": p.coherence} for p in res["servo_hydraulic"]]
@@ -66,4 +75,5 @@ def add_parsers(sub) -> None:
     fr.add_argument("--config", metavar="F")
     fr.add_argument("--json", action="store_true")
     fr.add_argument("--plot", metavar="F.png")
+    add_rig_options(fr)
     fr.set_defaults(func=cmd_frf)

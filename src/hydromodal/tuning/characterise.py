@@ -5,6 +5,7 @@ from repeated sine records, and the linear model's predictions for comparison.""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import control as ct
@@ -15,7 +16,7 @@ from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
-from hydromodal.rig.base import R_I, R_RAW, R_REF
+from hydromodal.rig.base import R_I, R_RAW, R_REF, Rig
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.loop_model import sampled_loop
@@ -34,33 +35,56 @@ def model_response(sys: ct.LTI, freqs_hz: np.ndarray) -> np.ndarray:
 
 def measure(cfg: RigConfig, freqs_hz: list[float], amplitude_m: float, records: int = 6,
             record_s: float = 10.0, settle_s: float = 2.0, model: str = "nonlinear",
-            progress=None) -> dict:
-    """Run the sine tests on the simulated rig and estimate both FRFs per frequency."""
+            progress=None, rig_factory: Callable[[], Rig] | None = None) -> dict:
+    """Run the sine tests and estimate both FRFs per frequency.
+
+    Each frequency runs on a fresh rig from ``rig_factory`` (default: the digital twin of
+    ``cfg``), which is made safe and closed whatever happens.
+    """
     out_cs, out_sh = [], []
+    factory = rig_factory or (lambda: SimulatedRig(cfg, model))
     for k, f in enumerate(freqs_hz):
-        amp = min(amplitude_m, cfg.limits.max_acceleration_m_s2 / (2 * math.pi * f) ** 2)
-        ctl = Controller(cfg, SimulatedRig(cfg, model))
-        ctl.advance(0.05)
-        ctl.start_motion()
-        ctl.advance(0.1)
-        ctl.set_signal(Signal("sine", amp, f))
-        ctl.start_signal()
-        ctl.advance(settle_s + ctl.fade_s)
-        if ctl.tripped:
-            raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
-        recs_cs, recs_sh = [], []
-        for _ in range(records):
-            ctl.start_capture()
-            ctl.advance(record_s)
-            d = ctl.stop_capture()
-            recs_cs.append((d[R_REF], d[R_RAW]))
-            recs_sh.append((d[R_I], d[R_RAW]))
+        rig = factory()
+        try:
+            recs_cs, recs_sh = _sine_records(cfg, rig, f, amplitude_m, records, record_s,
+                                             settle_s)
+        finally:
+            rig.close()
         fs = cfg.controller.rate_hz
         out_cs.append(sine_frf(recs_cs, fs, f))
         out_sh.append(sine_frf(recs_sh, fs, f))
         if progress:
             progress(k + 1, len(freqs_hz))
     return {"controlled": out_cs, "servo_hydraulic": out_sh}
+
+
+def _sine_records(cfg: RigConfig, rig: Rig, f: float, amplitude_m: float, records: int,
+                  record_s: float, settle_s: float):
+    """``records`` captures of a settled sine at ``f`` on ``rig``: (reference, position)
+    and (valve current, position) pairs; the controller is shut down whatever happens."""
+    amp = min(amplitude_m, cfg.limits.max_acceleration_m_s2 / (2 * math.pi * f) ** 2)
+    ctl = Controller(cfg, rig)
+    try:
+        ctl.advance(0.05)
+        ctl.start_motion()
+        ctl.advance(0.1)
+        ctl.set_signal(Signal("sine", amp, f))
+        ctl.start_signal()
+        ctl.advance(settle_s + ctl.fade_s)
+        recs_cs, recs_sh = [], []
+        for _ in range(records):
+            if ctl.tripped:
+                break
+            ctl.start_capture()
+            ctl.advance(record_s)
+            d = ctl.stop_capture()
+            recs_cs.append((d[R_REF], d[R_RAW]))
+            recs_sh.append((d[R_I], d[R_RAW]))
+        if ctl.tripped:
+            raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
+        return recs_cs, recs_sh
+    finally:
+        ctl.shutdown()
 
 
 def from_recordings(paths: list[str | Path], frequency_hz: float) -> dict:
