@@ -15,75 +15,45 @@ from __future__ import annotations
 import math
 
 from hydromodal.errors import RigError
-from hydromodal.rig.base import Measurement, Rig
+from hydromodal.rig.base import Measurement
 from hydromodal.rig.daqmx.channels import ChannelMap
-from hydromodal.rig.daqmx.driver import Driver, device_table
-from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+from hydromodal.rig.daqmx.common import DaqmxRig
+from hydromodal.rig.daqmx.driver import Driver
 
 #: error code of a write refused because the watchdog expired
 WD_WRITE_CODES = frozenset({-200678, -201434, -201478})
 
 
-class DirectRig(Rig):
-    """Rig on an NI-DAQmx device with hardware-timed single-point I/O.
+class DirectRig(DaqmxRig):
+    """Rig on an NI-DAQmx device with hardware-timed single-point I/O (parameters of
+    :class:`~hydromodal.rig.daqmx.common.DaqmxRig`, ``topology = "direct"``)."""
 
-    Parameters
-    ----------
-    cfg
-        Rig configuration (controller rate, conditioner range, supply window).
-    chmap
-        Validated channel map with ``topology = "direct"``.
-    driver
-        :func:`~hydromodal.rig.daqmx.driver.real_driver` or the fake's.
-    fault_sink
-        Where :meth:`inject` sends faults (the fake hardware); ``None`` on hardware.
-    fault_kinds
-        The kinds ``fault_sink`` accepts.
-    """
-
-    clocked = True
+    topology = "direct"
+    expiry_outputs = "AO 0 V and DO low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
                  fault_kinds: tuple[str, ...] = ()) -> None:
-        if chmap.topology != "direct":
-            raise RigError(f"{chmap.source}: [daqmx] topology = {chmap.topology!r}: the "
-                           "direct-loop rig needs \"direct\"")
-        self.cfg, self.map, self.ni = cfg, chmap, driver
-        self.rate_hz = chmap.sample_rate_hz or cfg.controller.rate_hz
-        if abs(self.rate_hz - cfg.controller.rate_hz) > 1e-9:
-            raise RigError(f"{chmap.source}: [daqmx] sample_rate_hz = {self.rate_hz:g} must "
-                           f"equal [controller] rate_hz = {cfg.controller.rate_hz:g}")
-        self.dt = 1.0 / self.rate_hz
-        self._sink = fault_sink
-        self.fault_kinds = fault_kinds
-        self.hw = HardwareTasks(driver, chmap)
+        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds)
         self.late_total = 0  #: late samples since open
         self.late_run = 0  #: late samples in a row now
         self.max_late_run = 0
         self.samples = 0
         self._k = -1  # hardware sample index of the last read
-        self._trip_pending: str | None = None
-        self._events: list[tuple[str, str, float]] = []
         self._last_u = 0.0
         self._manifold = False
-        self.watchdog_expired = False
         ai = chmap.ai()
         self._idx = {c.role: i for i, c in enumerate(ai)}
         self._ai_map = ai
 
     # ---- lifecycle ----------------------------------------------------------------------
-    def open(self) -> None:
-        """Check the map against the devices, then watchdog first, then the I/O tasks."""
-        if self.is_open:
-            return
-        self.map.check_devices(device_table(self.ni))
-        try:
-            self.hw.open_direct(self.rate_hz)
-        except self.ni.DaqError as exc:
-            self.hw.close()
-            raise RigError(f"NI-DAQmx refused the direct-loop tasks: "
-                           f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
-        self.is_open = True
+    def _open_tasks(self) -> None:
+        self.hw.open_direct(self.rate_hz)
+
+    def _driven(self) -> bool:
+        return self.armed or self._manifold
+
+    def _now_s(self) -> float:
+        return max(self._k, 0) * self.dt
 
     def arm(self) -> None:
         """Refuse to close the loop unless LVDT, supply pressure and E-stop are sound."""
@@ -99,15 +69,6 @@ class DirectRig(Rig):
             raise RigError(f"servovalve ON refused: {problem}")
         self.late_run = 0
         self.armed = True
-
-    def service(self) -> None:
-        """Once per block: reset the watchdog timer; notice an expiry."""
-        if not self.is_open:
-            return
-        if self.hw.watchdog_expired():
-            self._watchdog_tripped()
-        else:
-            self.hw.reset_watchdog()
 
     def safe(self) -> None:
         """AO 0 V and manifold DO low now (also when the watchdog locked the outputs)."""
@@ -194,19 +155,6 @@ class DirectRig(Rig):
             self._trip("late-samples", f"{n} late samples in a row (sample clock "
                        f"{self.rate_hz:g} Hz): loop stopped, AO 0 V, manifold closed")
 
-    def _watchdog_tripped(self) -> None:
-        if self.watchdog_expired:
-            return
-        if not self.armed and not self._manifold:  # nothing was driven: clear, no trip
-            self.hw.clear_watchdog()
-            self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
-                                 "already 0 V and off): cleared", max(self._k, 0) * self.dt))
-            return
-        self.watchdog_expired = True
-        self._trip("watchdog", f"DAQmx watchdog expired (timeout "
-                   f"{self.map.watchdog_timeout_s * 1e3:g} ms without a reset): the device "
-                   "forced AO 0 V and DO low")
-
     def _trip(self, kind: str, message: str) -> None:
         self._trip_pending = kind
         self._event(kind, message)
@@ -216,27 +164,11 @@ class DirectRig(Rig):
             pass  # locked by the watchdog: the expiration states hold the outputs safe
         self._manifold = False
 
-    def _event(self, kind: str, message: str) -> None:
-        self._events.append((kind, message, max(self._k, 0) * self.dt))
-
-    def pop_events(self) -> list[tuple[str, str, float]]:
-        """Events since the last call: ``(kind, message, hardware time)``."""
-        ev, self._events = self._events, []
-        return ev
-
     def timing_summary(self) -> dict:
         """Late-sample counters."""
         return {"samples": self.samples, "late_samples": self.late_total,
                 "max_late_in_a_row": self.max_late_run,
                 "late_trip_count": self.map.late_trip_count}
-
-    # ---- faults (the fake only) -----------------------------------------------------------
-    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
-        """Schedule a fault on the fake hardware (``--rig daqmx-twin``)."""
-        if self._sink is None or kind not in self.fault_kinds:
-            return super().inject(kind, time_s, value)
-        self._sink.inject(kind, time_s, value)
-
 
 def arm_problem(cfg, m: Measurement) -> str | None:
     """Why the loop must not close with this reading, or ``None``."""

@@ -23,36 +23,25 @@ import numpy as np
 from hydromodal.control.params import controller_params
 from hydromodal.control.tick import tick
 from hydromodal.errors import RigError
-from hydromodal.rig.base import N_RECORD, R_CMD, R_REF, Measurement, Rig, record_sample
+from hydromodal.rig.base import N_RECORD, R_CMD, R_REF, Measurement, record_sample
 from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.common import DaqmxRig
 from hydromodal.rig.daqmx.direct import WD_WRITE_CODES, arm_problem
-from hydromodal.rig.daqmx.driver import Driver, device_table
-from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+from hydromodal.rig.daqmx.driver import Driver
 
 
-class OuterLoopRig(Rig):
-    """Block rig streaming the position reference to an external servo controller.
+class OuterLoopRig(DaqmxRig):
+    """Block rig streaming the position reference to an external servo controller
+    (parameters of :class:`~hydromodal.rig.daqmx.common.DaqmxRig`, ``topology =
+    "outer"``)."""
 
-    Parameters are those of :class:`~hydromodal.rig.daqmx.direct.DirectRig` (with
-    ``topology = "outer"``).
-    """
-
-    clocked = True
+    topology = "outer"
+    expiry_outputs = "the reference to 0 V and the interlock low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
                  fault_kinds: tuple[str, ...] = ()) -> None:
-        if chmap.topology != "outer":
-            raise RigError(f"{chmap.source}: [daqmx] topology = {chmap.topology!r}: the "
-                           "outer-loop rig needs \"outer\"")
-        self.cfg, self.map, self.ni = cfg, chmap, driver
-        self.rate_hz = chmap.sample_rate_hz or cfg.controller.rate_hz
-        if abs(self.rate_hz - cfg.controller.rate_hz) > 1e-9:
-            raise RigError(f"{chmap.source}: [daqmx] sample_rate_hz = {self.rate_hz:g} must "
-                           f"equal [controller] rate_hz = {cfg.controller.rate_hz:g}")
-        self.dt = 1.0 / self.rate_hz
+        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds)
         self.block = chmap.block_samples or max(1, round(0.01 * self.rate_hz))
-        self._sink, self.fault_kinds = fault_sink, fault_kinds
-        self.hw = HardwareTasks(driver, chmap)
         self._scale_cp = controller_params(cfg, runtime=True)  # eq. 2.10 for the reference
         ai = chmap.ai()
         self._ai = ai
@@ -62,26 +51,18 @@ class OuterLoopRig(Rig):
         self.extra_units = tuple("N" if f == "force" else "m/s^2" for f in self.extra_fields)
         self.k = 0  #: samples acquired
         self._interlock = False
-        self._events: list[tuple[str, str, float]] = []
-        self._trip_pending: str | None = None
-        self.watchdog_expired = False
         self.lag_samples = chmap.buffer_blocks * self.block
         self.stopped: str | None = None  #: why the streams stopped (a driver error)
 
     # ---- lifecycle ----------------------------------------------------------------------
-    def open(self) -> None:
-        """Check the map, then watchdog, DO, DI, the reference stream and the inputs."""
-        if self.is_open:
-            return
-        self.map.check_devices(device_table(self.ni))
-        try:
-            hold = self._hold_volts()
-            self.hw.open_outer(self.rate_hz, self.block, hold, self.lag_samples)
-        except self.ni.DaqError as exc:
-            self.hw.close()
-            raise RigError(f"NI-DAQmx refused the outer-loop tasks: "
-                           f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
-        self.is_open = True
+    def _open_tasks(self) -> None:
+        self.hw.open_outer(self.rate_hz, self.block, self._hold_volts(), self.lag_samples)
+
+    def _driven(self) -> bool:
+        return self.armed or self._interlock
+
+    def _now_s(self) -> float:
+        return self.k * self.dt
 
     def _hold_volts(self) -> float:
         """Reference volts holding the position measured now (read on demand)."""
@@ -122,15 +103,6 @@ class OuterLoopRig(Rig):
         if problem:
             raise RigError(f"servovalve ON refused: {problem}")
         self.armed = True
-
-    def service(self) -> None:
-        """Once per block: reset the watchdog; notice an expiry."""
-        if not self.is_open:
-            return
-        if self.hw.watchdog_expired():
-            self._watchdog_tripped()
-        else:
-            self.hw.reset_watchdog()
 
     def safe(self) -> None:
         """Interlock low and the reference queue ended at the held position."""
@@ -232,36 +204,12 @@ class OuterLoopRig(Rig):
         return out
 
     # ---- trips and events -------------------------------------------------------------------
-    def _watchdog_tripped(self) -> None:
-        if self.watchdog_expired:
-            return
-        if not self.armed and not self._interlock:  # nothing was driven: clear, no trip
-            self.hw.clear_watchdog()
-            self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
-                                 "already 0 V and off): cleared", self.k * self.dt))
-            return
-        self.watchdog_expired = True
-        self._trip("watchdog", f"DAQmx watchdog expired (timeout "
-                   f"{self.map.watchdog_timeout_s * 1e3:g} ms without a reset): the device "
-                   "forced the reference to 0 V and the interlock low")
-
     def _trip(self, kind: str, message: str) -> None:
         self._trip_pending = kind
-        self._events.append((kind, message, self.k * self.dt))
+        self._event(kind, message)
         self.safe()
-
-    def pop_events(self) -> list[tuple[str, str, float]]:
-        """Events since the last call: ``(kind, message, hardware time)``."""
-        ev, self._events = self._events, []
-        return ev
 
     def timing_summary(self) -> dict:
         """Samples and the reference lag."""
         return {"samples": self.k, "block": self.block,
                 "reference_lag_ms": self.lag_samples * self.dt * 1e3}
-
-    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
-        """Schedule a fault on the fake hardware (``--rig daqmx-twin``)."""
-        if self._sink is None or kind not in self.fault_kinds:
-            return super().inject(kind, time_s, value)
-        self._sink.inject(kind, time_s, value)

@@ -1,0 +1,121 @@
+"""What both NI-DAQmx rigs share: the channel map and driver, opening the tasks behind the
+device check, the watchdog serviced once per block, events and injected faults."""
+
+from __future__ import annotations
+
+from hydromodal.errors import RigError
+from hydromodal.rig.base import Rig
+from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.driver import Driver, device_table
+from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+
+
+class DaqmxRig(Rig):
+    """Base of :class:`~hydromodal.rig.daqmx.direct.DirectRig` and
+    :class:`~hydromodal.rig.daqmx.outer.OuterLoopRig`.
+
+    Parameters
+    ----------
+    cfg
+        Rig configuration (controller rate, conditioner range, supply window).
+    chmap
+        Validated channel map whose ``topology`` is the subclass's :attr:`topology`.
+    driver
+        :func:`~hydromodal.rig.daqmx.driver.real_driver` or the fake's.
+    fault_sink
+        Where :meth:`inject` sends faults (the fake hardware); ``None`` on hardware.
+    fault_kinds
+        The kinds ``fault_sink`` accepts.
+    """
+
+    clocked = True
+    #: ``[daqmx] topology`` this rig runs
+    topology = ""
+    #: what the watchdog's expiration states do, for the trip message
+    expiry_outputs = ""
+
+    def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
+                 fault_kinds: tuple[str, ...] = ()) -> None:
+        if chmap.topology != self.topology:
+            raise RigError(f"{chmap.source}: [daqmx] topology = {chmap.topology!r}: the "
+                           f"{self.topology}-loop rig needs \"{self.topology}\"")
+        self.cfg, self.map, self.ni = cfg, chmap, driver
+        self.rate_hz = chmap.sample_rate_hz or cfg.controller.rate_hz
+        if abs(self.rate_hz - cfg.controller.rate_hz) > 1e-9:
+            raise RigError(f"{chmap.source}: [daqmx] sample_rate_hz = {self.rate_hz:g} must "
+                           f"equal [controller] rate_hz = {cfg.controller.rate_hz:g}")
+        self.dt = 1.0 / self.rate_hz
+        self._sink, self.fault_kinds = fault_sink, fault_kinds
+        self.hw = HardwareTasks(driver, chmap)
+        self._events: list[tuple[str, str, float]] = []
+        self._trip_pending: str | None = None
+        self.watchdog_expired = False
+
+    # ---- to be provided by the topology ----------------------------------------------------
+    def _open_tasks(self) -> None:
+        """Create and start the tasks (watchdog first)."""
+        raise NotImplementedError
+
+    def _driven(self) -> bool:
+        """Is anything being driven (armed, or the manifold/interlock on)?"""
+        raise NotImplementedError
+
+    def _now_s(self) -> float:
+        """Hardware time of the last sample [s]."""
+        raise NotImplementedError
+
+    def _trip(self, kind: str, message: str) -> None:
+        """Stop the loop: outputs safe, the trip pending for the tick."""
+        raise NotImplementedError
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+    def open(self) -> None:
+        """Check the map against the devices, then the tasks (watchdog first)."""
+        if self.is_open:
+            return
+        self.map.check_devices(device_table(self.ni))
+        try:
+            self._open_tasks()
+        except self.ni.DaqError as exc:
+            self.hw.close()
+            raise RigError(f"NI-DAQmx refused the {self.topology}-loop tasks: "
+                           f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
+        self.is_open = True
+
+    def service(self) -> None:
+        """Once per block: reset the watchdog timer; notice an expiry."""
+        if not self.is_open:
+            return
+        if self.hw.watchdog_expired():
+            self._watchdog_tripped()
+        else:
+            self.hw.reset_watchdog()
+
+    # ---- trips and events --------------------------------------------------------------------
+    def _watchdog_tripped(self) -> None:
+        if self.watchdog_expired:
+            return
+        if not self._driven():  # nothing was driven: clear, no trip
+            self.hw.clear_watchdog()
+            self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
+                                 "already 0 V and off): cleared", self._now_s()))
+            return
+        self.watchdog_expired = True
+        self._trip("watchdog", f"DAQmx watchdog expired (timeout "
+                   f"{self.map.watchdog_timeout_s * 1e3:g} ms without a reset): the device "
+                   f"forced {self.expiry_outputs}")
+
+    def _event(self, kind: str, message: str) -> None:
+        self._events.append((kind, message, self._now_s()))
+
+    def pop_events(self) -> list[tuple[str, str, float]]:
+        """Events since the last call: ``(kind, message, hardware time)``."""
+        ev, self._events = self._events, []
+        return ev
+
+    # ---- faults (the fake only) ----------------------------------------------------------------
+    def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
+        """Schedule a fault on the fake hardware (``--rig daqmx-twin``)."""
+        if self._sink is None or kind not in self.fault_kinds:
+            return super().inject(kind, time_s, value)
+        self._sink.inject(kind, time_s, value)
