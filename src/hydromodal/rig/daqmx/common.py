@@ -82,6 +82,15 @@ class DaqmxRig(Rig):
                            f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
         self.is_open = True
 
+    def close(self) -> None:
+        """Safe outputs, then every task stopped and closed (watchdog last)."""
+        try:
+            if self.is_open:
+                self.safe()
+        finally:
+            self.hw.close()
+            self.is_open = False
+
     def service(self) -> None:
         """Once per block: reset the watchdog timer; notice an expiry."""
         if not self.is_open:

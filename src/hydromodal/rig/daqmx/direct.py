@@ -82,15 +82,6 @@ class DirectRig(DaqmxRig):
             self._last_u, self._manifold = 0.0, False
         self.armed = False
 
-    def close(self) -> None:
-        """Safe outputs, then every task stopped and closed (watchdog last)."""
-        try:
-            if self.is_open:
-                self.safe()
-        finally:
-            self.hw.close()
-            self.is_open = False
-
     # ---- samples --------------------------------------------------------------------------
     def _sample(self, wait: bool) -> Measurement:
         """Read every input; ``wait``: first wait for the next sample clock (counted)."""

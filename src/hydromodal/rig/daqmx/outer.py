@@ -116,12 +116,7 @@ class OuterLoopRig(DaqmxRig):
 
     def close(self) -> None:
         """Safe outputs, every task stopped and closed (watchdog last), then 0 V."""
-        try:
-            if self.is_open:
-                self.safe()
-        finally:
-            self.hw.close()
-            self.is_open = False
+        super().close()
         self._zero_reference()
 
     def _zero_reference(self) -> None:
