@@ -135,7 +135,7 @@ class LoopRunner:
         if out is None:
             out = self._per_sample(n)
         self.timing.add_block(n, time.perf_counter() - w0)
-        if self.realtime and out is not None and not (self.per_sample or self.rig.clocked):
+        if self.realtime and not sample_paced:
             self._sleep_until_due()
         return out, said
 
