@@ -27,14 +27,9 @@ def cmd_frf(args: argparse.Namespace) -> int:
                              f"{cfg.limits.max_frequency_hz:g} Hz")
         from hydromodal.cli.runtime import make_cli_rig
 
-        first = make_cli_rig(args, cfg)  # a bad --rig / channel map is refused up front
-        rigs = [first]
-
-        def rig_factory():
-            return rigs.pop() if rigs else make_cli_rig(args, cfg)
-
+        make_cli_rig(args, cfg)  # a bad --rig / channel map is refused before any motion
         res = ch.measure(cfg, freqs, args.amplitude * 1e-3, args.records, args.record_s,
-                         model=args.model, rig_factory=rig_factory)
+                         model=args.model, rig_factory=lambda: make_cli_rig(args, cfg))
     rows = ch.compare(cfg, res["controlled"])
     sh = [{"frequency_hz": p.frequency_hz, "magnitude_db": p.magnitude_db,
            "phase_deg": p.phase_deg, "coherence": p.coherence} for p in res["servo_hydraulic"]]

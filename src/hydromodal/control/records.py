@@ -1,5 +1,5 @@
-"""The controller's two records: settings ``cp`` and memories ``cs`` (DESIGN.md: state
-is data).
+"""The controller's two records: settings ``cp`` and memories ``cs`` (state is data,
+docs/architecture.md).
 
 Each component declares its own numpy structured dtypes next to the code that uses them
 (``PID_PARAMS`` / ``PID_STATE`` in :mod:`~hydromodal.control.pid` ...); here they are

@@ -1,4 +1,4 @@
-"""The one loop body (DESIGN.md): acquisition -> safety -> generator -> compensator ->
+"""The one loop body (docs/architecture.md): acquisition -> safety -> generator -> compensator ->
 PID -> output.
 
 :func:`tick` is compiled once and used by the simulator's block loop, by the simulated

@@ -104,9 +104,16 @@ def simulate(
     return SimResult(out, cfg, sig, model, wall, {"plant_substeps": rig.nsub})
 
 
+_WARM: set[str] = set()
+
+
 def _warm_up(cfg: RigConfig, cp: np.ndarray, model: str) -> None:
-    """Compile (or load from cache) before timing."""
+    """Compile (or load from cache) before timing, once per process: the compiled loop
+    depends on the argument types only, which every plain simulation shares."""
+    if model in _WARM:
+        return
     SimulatedRig(cfg, model, manifold_open=True).run_block(controller_state(), cp.copy(), 1)
+    _WARM.add(model)
 
 
 def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,

@@ -82,9 +82,8 @@ class Controller:
         self.cp = controller_params(cfg, runtime=True)
         self.cs = controller_state()
         self.rig.open()
-        self.dt = 1.0 / cfg.controller.rate_hz
-        self.block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
-        self.runner = LoopRunner(self.rig, self.cs, self.cp, self.block_ticks, realtime,
+        block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
+        self.runner = LoopRunner(self.rig, self.cs, self.cp, block_ticks, realtime,
                                  per_sample, HostFaults(host_faults))
         self.events: list[Event] = []
         self.on_block = on_block
@@ -108,6 +107,16 @@ class Controller:
         rig_faults, host_faults = split_faults(faults)
         return cls(cfg, SimulatedRig(cfg, model, rig_faults), host_faults=host_faults,
                    **kwargs)
+
+    @property
+    def dt(self) -> float:
+        """Tick period [s]."""
+        return self.runner.dt
+
+    @property
+    def block_ticks(self) -> int:
+        """Ticks per block."""
+        return self.runner.block_ticks
 
     @property
     def realtime(self) -> bool:

@@ -112,7 +112,7 @@ class DirectRig(DaqmxRig):
         if wait and self._trip_pending is not None:
             estop = True  # the rig's own trip enters the tick through the E-stop input
             self._trip_pending = None
-        return Measurement(max(self._k, 0) * self.dt, lv, ps, cycle, cur, self._manifold,
+        return Measurement(self._now_s(), lv, ps, cycle, cur, self._manifold,
                            estop)
 
     force_n = math.nan  #: last load-cell reading [N] (not recorded on this path)
