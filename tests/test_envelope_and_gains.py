@@ -10,6 +10,7 @@ import pytest
 from hydromodal.config import RigConfig, load_config
 from hydromodal.config.limits import GAIN_RANGES, sine_problems
 from hydromodal.errors import InputError
+from hydromodal.rig.simulate import with_gains
 from hydromodal.runtime.plan import default_plan_path, load_plan
 from hydromodal.runtime.preflight import gain_problem, loop_prediction, plan_problems
 from hydromodal.ui.panel import Panel
@@ -85,19 +86,30 @@ def test_panel_refuses_unstable_gains_and_free_sines_beyond_the_envelope(tmp_pat
                              "frequency_hz": 5})
 
 
-def test_preflight_load_mass_with_default_gains_refused_with_shortfall_and_remedy():
-    cfg = RigConfig().with_load_mass(450)
+def test_preflight_load_mass_with_fixed_0kg_gains_refused_with_shortfall_and_remedy(tmp_path):
+    cfg = with_gains(RigConfig(), kp=2.9, td=0.002).with_load_mass(450)
+    assert cfg.controller.gain_set == "fixed" and cfg.controller.kp == 2.9
     problems = plan_problems(cfg, load_plan(default_plan_path(), cfg))
     assert problems and all("short" in p or "ultimate" in p for p in problems)
-    assert "--config 450kg" in problems[0]
-    r = cli("modal", "run", "--load-mass", "450", "--quiet")
+    assert "450 kg gives Kp 1.2, Td 2 ms" in problems[0]
+    fixed = tmp_path / "rig.toml"
+    fixed.write_text("[controller]\nkp = 2.9\n")  # gains written: they stay fixed
+    r = cli("modal", "run", "--config", str(fixed), "--load-mass", "450", "--quiet")
     assert r.returncode == 2 and "pre-flight" in r.stderr and "R_c" in r.stderr
     assert "Traceback" not in r.stderr
 
 
-@pytest.mark.parametrize("preset", ["default", "450kg"])
-def test_preflight_passes_the_tuned_presets(preset):
-    cfg = load_config(preset)
+@pytest.mark.parametrize("mass", [0.0, 75.0, 250.0, 375.0, 450.0])
+def test_preflight_passes_with_the_mass_choosing_the_gains(mass):
+    """Issue 13: the load mass alone chooses gains that run the Table 2.3 plan, at the
+    table's rows and between them (config/gains.py, interpolated)."""
+    cfg = load_config(None).with_load_mass(mass)
+    assert cfg.controller.gain_set == "load-mass"
+    assert plan_problems(cfg, load_plan(default_plan_path(), cfg)) == []
+
+
+def test_preflight_passes_the_450kg_preset():
+    cfg = load_config("450kg")
     assert plan_problems(cfg, load_plan(default_plan_path(), cfg)) == []
 
 

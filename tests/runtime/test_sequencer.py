@@ -17,9 +17,10 @@ def _run(cfg, plan, compensate=True):
     return ctl, res, phases
 
 
-@pytest.mark.parametrize("preset", ["default", "450kg"])
-def test_default_plan_every_mode_within_0_05_pct(preset):
-    cfg = load_config(preset)
+@pytest.mark.parametrize("mass", [0.0, 450.0])
+def test_default_plan_every_mode_within_0_05_pct(mass):
+    """Table 2.3 at 0 and 450 kg with the mass alone choosing the gains (issue 13)."""
+    cfg = load_config("default").with_load_mass(mass)
     plan = load_plan(default_plan_path(), cfg)
     ctl, res, phases = _run(cfg, plan)
     assert ctl.tripped is None

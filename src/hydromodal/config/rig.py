@@ -20,6 +20,7 @@ from typing import Any
 
 import tomli_w
 
+from hydromodal.config.gains import GAIN_SETS, gains_for_load_mass
 from hydromodal.errors import ConfigError
 
 #: length of the compiled acceleration-estimate ring buffer (control.safety.RING_LEN)
@@ -123,11 +124,14 @@ class ControllerConfig:
     """PID of eq. 2.2 and its execution rate."""
 
     rate_hz: float = 5000.0
+    #: where the gains come from: ``"load-mass"`` (the table of config/gains.py for
+    #: ``load.mass_kg``; the default when a configuration gives no gains) or ``"fixed"``
+    #: (kp, ti_s, td_s as written; the default when a configuration gives any of them).
+    gain_set: str = "load-mass"
     #: default gains (restored on entering CONTROL), in the thesis's units (the measured
-    #: loop gain, servovalve.flow_gain_scale; docs/model-notes.md §7).  Kp 3.6 / Td 2 ms
-    #: keeps every Table 2.3 row within 1 % at 0 kg before compensation; the 450 kg
-    #: preset (``--config 450kg``) uses Kp 1.2 / Td 2 ms.
-    kp: float = 3.6
+    #: loop gain, servovalve.flow_gain_scale; docs/model-notes.md §2a/§2b): the 0 kg row of
+    #: config/gains.py, Kp 2.9 / Td 2 ms (5 % step overshoot, half-way to K_OS).
+    kp: float = 2.9
     ti_s: float = math.inf
     td_s: float = 0.002
     #: not in thesis: derivative filter, time constant Td/N (Astrom & Hagglund, N = 10).
@@ -302,10 +306,18 @@ class RigConfig:
         return self.servovalve.rated_flow_m3_s / (a_h1 * math.sqrt(3.0))
 
     def with_load_mass(self, mass_kg: float) -> RigConfig:
-        """Copy with another attached load mass (validated)."""
+        """Copy with another attached load mass (validated); with ``controller.gain_set =
+        "load-mass"`` the gains follow the mass (config/gains.py)."""
         new = dataclasses.replace(self, load=dataclasses.replace(self.load, mass_kg=mass_kg))
         new.validate()
-        return new
+        return new.with_mass_gains() if new.controller.gain_set == "load-mass" else new
+
+    def with_mass_gains(self) -> RigConfig:
+        """Copy whose PID gains are those :func:`gains_for_load_mass` gives its load."""
+        kp, ti, td = gains_for_load_mass(self.load.mass_kg)
+        c = dataclasses.replace(self.controller, gain_set="load-mass", kp=kp, ti_s=ti,
+                                td_s=td)
+        return dataclasses.replace(self, controller=c)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (TOML/JSON ready; infinities kept as float)."""
@@ -426,6 +438,8 @@ class RigConfig:
                                if key == "ti_s" else ""))
         need(1 <= c.derivative_filter_n <= 1000, "controller", "derivative_filter_n", "[1, 1000]")
         need(
+            c.gain_set in GAIN_SETS, "controller", "gain_set", f"one of {GAIN_SETS}")
+        need(
             c.derivative_on in ("error", "measurement"),
             "controller",
             "derivative_on",
@@ -543,7 +557,13 @@ def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
                     raise ConfigError(f"{where} = {val!r} must be a number")
                 val = float(val)
             setattr(obj, key, val)
+    ctl = data.get("controller", {})
+    gains_given = any(k in ctl for k in ("kp", "ti_s", "td_s"))
+    if gains_given and "gain_set" not in ctl:
+        cfg.controller.gain_set = "fixed"
     cfg.validate(source)
+    if cfg.controller.gain_set == "load-mass" and not gains_given:
+        cfg = cfg.with_mass_gains()
     return cfg
 
 

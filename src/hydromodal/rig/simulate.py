@@ -150,10 +150,12 @@ def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,
 
 def with_gains(cfg: RigConfig, kp: float | None = None, ti: float | None = None,
                td: float | None = None) -> RigConfig:
-    """Copy of ``cfg`` with other PID gains (validated)."""
+    """Copy of ``cfg`` with other PID gains (validated); they are then ``"fixed"``:
+    another load mass no longer changes them."""
     c = cfg.controller
     new_c = dataclasses.replace(
         c,
+        gain_set="fixed",
         kp=c.kp if kp is None else kp,
         ti_s=c.ti_s if ti is None else ti,
         td_s=c.td_s if td is None else td,

@@ -114,6 +114,13 @@ def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
     return ModePrediction(ratio, rc, cur, acc, True)
 
 
+def _mass_gains_text(mass_kg: float) -> str:
+    from hydromodal.config.gains import gains_for_load_mass
+
+    kp, ti, td = gains_for_load_mass(mass_kg)
+    return f"Kp {kp:g}, Td {td * 1e3:g} ms" + ("" if math.isinf(ti) else f", Ti {ti:g} s")
+
+
 def plan_problems(cfg: RigConfig, plan, gains_for=None, compensate: bool = True,
                   model: str = "nonlinear") -> list[str]:
     """Rows predicted not to be reached, each with the shortfall and the remedy; empty
@@ -128,7 +135,9 @@ def plan_problems(cfg: RigConfig, plan, gains_for=None, compensate: bool = True,
     cm = cfg.compensator
     out: list[str] = []
     checked: dict[tuple, str | None] = {}
-    remedy = ("pick gains for this load: --config 450kg (Kp 1.2, Td 2 ms, for 450 kg), a gain "
+    remedy = ("pick gains for this load: let the load mass choose them (a configuration "
+              "without kp/ti_s/td_s, or controller.gain_set = \"load-mass\"; "
+              f"{cfg.load.mass_kg:g} kg gives {_mass_gains_text(cfg.load.mass_kg)}), a gain "
               "schedule from `hydromodal tune` (--schedule), or --kp/--td")
     lo = 1 - AUTHORITY_USE * (1 - cm.ratio_min)
     hi = 1 + AUTHORITY_USE * (cm.ratio_max - 1)
