@@ -126,3 +126,32 @@ def test_thesis_a1_preset_keeps_appendix_a1():
     a1.controller.td_s = 0.0
     m, _ = Evaluator(a1, "nonlinear", 1.0, 0.01).step(1.0)
     assert m.rise_time_s == pytest.approx(0.28, rel=0.05)  # model-notes §7
+
+
+def _off_fundamental_rms(cfg: RigConfig, kp: float) -> float:
+    """rms of the piston position besides offset and fundamental, 10 Hz / 20 mm, last 1 s,
+    with §4.2's Ti 0.01 s and Td 0.003 s."""
+    import numpy as np
+
+    from hydromodal.control.params import Signal
+    from hydromodal.rig.simulate import simulate, with_gains
+
+    res = simulate(with_gains(cfg, kp=kp, ti=0.01, td=0.003), Signal("sine", 0.02, 10.0), 4.0,
+                   "nonlinear")
+    sel = res.time > 3.0
+    w = 2 * np.pi * 10.0 * res.time[sel]
+    a = np.column_stack([np.ones(w.size), np.sin(w), np.cos(w)])
+    coef, *_ = np.linalg.lstsq(a, res.position[sel], rcond=None)
+    return float(np.sqrt(np.mean((res.position[sel] - a @ coef) ** 2)))
+
+
+def test_section_4_2_measured_stability_limit():
+    """§4.2 (measured, 0 kg): Kp 6 with Ti 0.01 s, Td 0.003 s is "the maximum gain at 10 Hz
+    and 20 mm that assures a stable response".  The default twin puts its limit there
+    (stable at 6, oscillating at 8); the lag-free ``thesis-sim`` loop of the simulated
+    tables is still stable at 12, which is why the default keeps the rig's filter and valve
+    lags (docs/model-notes.md §2a)."""
+    cfg = _p_only(0.0)
+    assert _off_fundamental_rms(cfg, 6.0) < 0.3e-3
+    assert _off_fundamental_rms(cfg, 8.0) > 5e-3
+    assert _off_fundamental_rms(_p_only(0.0, "thesis-sim"), 12.0) < 1.5e-3
