@@ -89,6 +89,18 @@ class Rig(ABC):
         ``(kind, message, time_s)`` — a watchdog expiry, late samples, a driver error."""
         return []
 
+    def trip_cause(self) -> tuple[str, str, float] | None:
+        """Why the rig stopped the loop itself, once, in the block it did so.
+
+        A rig that trips on its own (a hardware watchdog, late samples, a driver error)
+        makes the tick latch the trip through its E-stop input
+        (:attr:`Measurement.estop_pressed`); the tick then knows only "emergency stop".
+        This returns the real cause ``(kind, message, time_s)`` in the block whose samples
+        carried it into the tick, so the supervisor names the trip after it; ``None`` when
+        the rig did not trip itself (the default: a pressed E-stop is an E-stop).
+        """
+        return None
+
     def service(self) -> None:  # noqa: B027 - optional hook, nothing to do by default
         """Called by the runner once per block (hardware: reset the watchdog)."""
 

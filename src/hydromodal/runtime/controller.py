@@ -91,6 +91,7 @@ class Controller:
         self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
         self._last_trip = TRIP_NONE
+        self._trip_kind: str | None = None  # the latched trip's name (the rig's cause)
         self.compensator_on = False
         self._pending_open: str | None = None
         self._then_manifold_off = False
@@ -143,7 +144,9 @@ class Controller:
     def tripped(self) -> str | None:
         """Name of the latched trip, or ``None``."""
         code = int(self.cs.safety.trip)
-        return TRIP_NAMES.get(code) if code else None
+        if not code:
+            return None
+        return self._trip_kind or TRIP_NAMES.get(code)
 
     @property
     def manifold_on(self) -> bool:
@@ -552,7 +555,7 @@ class Controller:
             self.note("fault", msg)
         for kind, msg, t in self.rig.pop_events():
             self.note(kind, msg, t=t)
-        self._check_trip()
+        self._check_trip(self.rig.trip_cause())
         if self._pending_open is not None:
             self._apply_pending_open()
             if self._pending_open is None and self._then_manifold_off:
@@ -569,17 +572,27 @@ class Controller:
             fn(block)
         return block
 
-    def _check_trip(self) -> None:
+    def _check_trip(self, cause: tuple[str, str, float] | None = None) -> None:
+        """Note a newly latched trip; ``cause`` is the rig's own trip of this block
+        (:meth:`~hydromodal.rig.base.Rig.trip_cause`): it reached the tick as the E-stop
+        line, so a hardware-line E-stop latched now is named after it."""
         code = self.cs.safety.trip
+        if code == TRIP_NONE:
+            self._trip_kind = None
         if code != TRIP_NONE and self._last_trip == TRIP_NONE:
             name = TRIP_NAMES.get(int(code), f"trip-{int(code)}")
             v1, v2 = float(self.cs.safety.trip_v1), float(self.cs.safety.trip_v2)
-            self.note(name, trip_message(name, v1, v2), v1, v2, trip=True,
-                        t=float(self.cs.safety.trip_t))
+            msg = trip_message(name, v1, v2)
+            if cause is not None and name == "estop" and v1 < 0.5:  # the line, not the UI
+                name, msg, cause = cause[0], cause[1], None
+            self._trip_kind = name
+            self.note(name, msg, v1, v2, trip=True, t=float(self.cs.safety.trip_t))
             self.cp.mode = CONFIGURE
             self.cp.gen.run = False
             self.cp.valve_on = False
             self.cp.manifold_on = False
+        if cause is not None:  # a trip was latched already: the rig's cause is an event
+            self.note(cause[0], cause[1], t=cause[2])
         self._last_trip = code
 
     def advance(self, seconds: float) -> None:

@@ -97,7 +97,11 @@ def test_late_samples_are_counted_and_n_in_a_row_trip(cfg):
     assert rig.late_total == 5
     ev = [e for e in ctl.events if e.kind == "late-samples"]
     assert len(ev) == 1 and "5 late samples in a row" in ev[0].message
-    assert ctl.tripped == "estop"  # the rig's trip enters the tick's latch
+    # the rig's trip enters the tick's latch through the E-stop input and is named
+    # after its real cause: one trip event, no "emergency stop"
+    assert ev[0].trip and ctl.tripped == "late-samples"
+    assert [e.kind for e in ctl.events if e.trip] == ["late-samples"]
+    assert not any("emergency stop" in e.message for e in ctl.events)
     assert hw.outputs["Dev1/ao0"] == 0.0 and hw.outputs["Dev1/port0/line0"] == 0.0
     rig.close()
 
@@ -111,8 +115,9 @@ def test_watchdog_catches_a_host_stall_mid_dwell(cfg):
     assert x["time_s"] - x["last_reset_s"] <= timeout + hw.dt + 1e-9
     assert x["time_s"] < 1.0 + timeout + 0.01 + hw.dt  # well inside the stall
     assert x["outputs"]["Dev1/ao0"] == 0.0 and x["outputs"]["Dev1/port0/line0"] == 0.0
-    assert any(e.kind == "watchdog" for e in ctl.events)
-    assert ctl.tripped is not None
+    (trip,) = [e for e in ctl.events if e.trip]
+    assert trip.kind == "watchdog" and "DAQmx watchdog expired" in trip.message
+    assert ctl.tripped == "watchdog"
     assert not hw.twin.manifold_open
     ctl.shutdown()
     rig.close()

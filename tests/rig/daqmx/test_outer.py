@@ -45,6 +45,8 @@ def test_a_host_stall_underflows_the_stream_and_the_watchdog_zeroes_it(cfg):
     assert x["outputs"]["cDAQ1Mod2/ao0"] == 0.0 and x["outputs"]["cDAQ1Mod3/port0/line0"] == 0
     kinds = [e.kind for e in ctl.events]
     assert "watchdog" in kinds and kinds.count("daq-error") == 1  # reported once
-    assert ctl.tripped is not None and not hw.twin.manifold_open
+    assert ctl.tripped in ("watchdog", "daq-error") and not hw.twin.manifold_open
+    (trip,) = [e for e in ctl.events if e.trip]
+    assert trip.kind == ctl.tripped and "emergency stop" not in trip.message
     rig.close()
     assert hw.outputs["cDAQ1Mod2/ao0"] == 0.0 and not hw.reserved

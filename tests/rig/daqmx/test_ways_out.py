@@ -146,6 +146,23 @@ def test_stall_event_is_in_the_recording(captured, tmp_path, capsys):
     assert_safe_then_closed(captured["hw"])
 
 
+@pytest.mark.parametrize("fault, kind, needle", [
+    ("late@0.9=5", "late-samples", "5 late samples in a row"),
+    ("host-stall@0.9=0.5", "watchdog", "DAQmx watchdog expired"),
+])
+def test_a_self_tripping_rig_names_its_real_cause(captured, capsys, fault, kind, needle):
+    """The rig's own trip reaches the tick through the E-stop input, but the trip that
+    ends the run, its event and the exit message name the real cause."""
+    args = [a for a in FREE if a != "--json"]
+    assert main([*args, "--fault", fault]) == EXIT_TRIPPED
+    text = capsys.readouterr().out
+    assert f"TRIP {kind} at" in text and needle in text and "emergency stop" not in text
+    assert main([*FREE, "--fault", fault]) == EXIT_TRIPPED
+    (trip,) = json.loads(capsys.readouterr().out)["trips"]
+    assert trip["kind"] == kind and needle in trip["message"]
+    assert_safe_then_closed(captured["hw"])
+
+
 def test_hardware_faults_refused_on_the_embedded_twin(capsys):
     assert main(["free", "sine", "--frequency", "4", "--amplitude", "4", "--duration", "1",
                  "--fault", "host-stall@0.5"]) == 2

@@ -48,7 +48,9 @@ class DaqmxRig(Rig):
         self._sink, self.fault_kinds = fault_sink, fault_kinds
         self.hw = HardwareTasks(driver, chmap)
         self._events: list[tuple[str, str, float]] = []
-        self._trip_pending: str | None = None
+        #: the rig's own trip, waiting for the next sample to carry it into the tick
+        self._trip_pending: tuple[str, str, float] | None = None
+        self._trip_delivered: tuple[str, str, float] | None = None
         self.watchdog_expired = False
 
     # ---- to be provided by the topology ----------------------------------------------------
@@ -116,6 +118,34 @@ class DaqmxRig(Rig):
 
     def _event(self, kind: str, message: str) -> None:
         self._events.append((kind, message, self._now_s()))
+
+    def _hold_trip(self, kind: str, message: str) -> None:
+        """The rig stops the loop itself: the cause is an event and waits for the next
+        sample, which enters the tick with the E-stop input set (the tick's latch, like
+        every trip); the trip is then named after it (:meth:`trip_cause`)."""
+        ev = (kind, message, self._now_s())
+        self._events.append(ev)
+        if self._trip_pending is None:
+            self._trip_pending = ev
+
+    def _deliver_trip(self) -> bool:
+        """Called as a sample is read: True (set the E-stop input) when a trip is pending.
+        Its cause becomes :meth:`trip_cause` of this block instead of an event (unless the
+        event was reported already: the trip came after the last sample of a block)."""
+        ev, self._trip_pending = self._trip_pending, None
+        if ev is None:
+            return False
+        if self._trip_delivered is None:
+            self._trip_delivered = ev
+            if ev in self._events:
+                self._events.remove(ev)
+        return True
+
+    def trip_cause(self) -> tuple[str, str, float] | None:
+        """The rig's own trip carried into the tick during the last block (see
+        :meth:`hydromodal.rig.base.Rig.trip_cause`)."""
+        cause, self._trip_delivered = self._trip_delivered, None
+        return cause
 
     def pop_events(self) -> list[tuple[str, str, float]]:
         """Events since the last call: ``(kind, message, hardware time)``."""

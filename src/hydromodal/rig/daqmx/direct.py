@@ -97,6 +97,8 @@ class DirectRig(DaqmxRig):
                 k_hw = int(self.hw.ai.in_stream.total_samp_per_chan_acquired) - 1
                 self._k = max(k_hw, k_prev + 2)
                 self._late()
+                if self.hw.watchdog_expired():  # the host was away longer than its timeout
+                    self._watchdog_tripped()
             else:
                 self._k = k_prev + 1
                 self.late_run = 0
@@ -109,9 +111,8 @@ class DirectRig(DaqmxRig):
                if "valve_current" in self._idx else math.nan)
         if "load_cell" in self._idx:
             self.force_n = mp["load_cell"].to_si(vals[self._idx["load_cell"]])
-        if wait and self._trip_pending is not None:
+        if wait and self._deliver_trip():
             estop = True  # the rig's own trip enters the tick through the E-stop input
-            self._trip_pending = None
         return Measurement(self._now_s(), lv, ps, cycle, cur, self._manifold,
                            estop)
 
@@ -147,8 +148,7 @@ class DirectRig(DaqmxRig):
                        f"{self.rate_hz:g} Hz): loop stopped, AO 0 V, manifold closed")
 
     def _trip(self, kind: str, message: str) -> None:
-        self._trip_pending = kind
-        self._event(kind, message)
+        self._hold_trip(kind, message)
         try:
             self.hw.write_safe()
         except self.ni.DaqError:

@@ -159,9 +159,8 @@ class OuterLoopRig(DaqmxRig):
                 self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
                 self._trip("daq-error", f"acquisition stopped: {self.stopped}; the streams "
                            "stay stopped until the rig is opened again")
-        if self._trip_pending is not None:
-            estop = True
-            self._trip_pending = None
+        if self._deliver_trip():
+            estop = True  # the rig's own trip enters the tick through the E-stop input
         for j in range(n):
             t = (self.k + j) * self.dt
             if vals is None:
@@ -200,8 +199,7 @@ class OuterLoopRig(DaqmxRig):
 
     # ---- trips and events -------------------------------------------------------------------
     def _trip(self, kind: str, message: str) -> None:
-        self._trip_pending = kind
-        self._event(kind, message)
+        self._hold_trip(kind, message)
         self.safe()
 
     def timing_summary(self) -> dict:
