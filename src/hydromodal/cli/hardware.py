@@ -45,7 +45,10 @@ def cmd_hardware_check(args: argparse.Namespace) -> int:
     lines.append(f"channel map {r['map']} ({r['topology']} loop): matches the devices")
     lines.append("inputs (read once, on demand; no output driven):")
     for i in r["inputs"]:
-        if "volts" in i:
+        if "iepe_current_ma" in i:
+            lines.append(f"  {i['role']:<16} {i['channel']:<22} {'IEPE':>9} "
+                         f"{i['iepe_current_ma']:g} mA = {i['value']:.6g} {i['unit']}")
+        elif "volts" in i:
             lines.append(f"  {i['role']:<16} {i['channel']:<22} {i['volts']:9.4f} V  "
                          f"= {i['value']:.6g} {i['unit']}")
         else:

@@ -48,6 +48,9 @@ class Measurement:
     valve_current_a: float  #: shunt measurement of the servovalve current [A] (NaN: none)
     manifold_on: bool  #: manifold relay state as fed back
     estop_pressed: bool = False  #: hardware emergency-stop line
+    #: the rig's :attr:`Rig.extra_fields` at this sample (load cell [N], accelerometers
+    #: [m/s^2]); empty when the rig has none
+    extra: tuple[float, ...] = ()
 
 
 class Rig(ABC):

@@ -151,7 +151,7 @@ class LoopRunner:
         """read -> tick -> write once per sample; busy-wait paced if realtime and the rig
         has no clock of its own.  The measured period is the tick's cycle time (and trips
         it if too long)."""
-        # the rig's extra rows (load cell, accelerometers) are not read on this path
+        # the rig's extra rows (load cell, accelerometers) come with each measurement
         out = np.full((N_RECORD + len(self.rig.extra_fields), n), math.nan)
         cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
         clock = time.perf_counter
@@ -181,4 +181,6 @@ class LoopRunner:
             rig.write(u, bool(cs.manifold))
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)
+            if m.extra:
+                out[N_RECORD:, j] = m.extra
         return out

@@ -44,7 +44,7 @@ def test_same_samples_as_the_embedded_twin(cfg):
     rig, hw = twin_rig(cfg)
     a = _sine(Controller(cfg, rig=rig), 1.0)
     b = _sine(Controller(cfg), 1.0)
-    assert a.shape == b.shape
+    assert a.shape == (b.shape[0] + 1, b.shape[1]) and rig.extra_fields == ("force",)
     np.testing.assert_allclose(a[R_FB], b[R_FB], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a[R_REF], b[R_REF], rtol=0, atol=1e-15)
     assert hw.counts["wait"] == hw.k + 1 and rig.late_total == 0

@@ -25,7 +25,8 @@ def _params(fn):
 
 
 @pytest.mark.parametrize("path", [
-    "ai_channels.add_ai_voltage_chan", "ao_channels.add_ao_voltage_chan",
+    "ai_channels.add_ai_voltage_chan", "ai_channels.add_ai_accel_chan",
+    "ao_channels.add_ao_voltage_chan",
     "do_channels.add_do_chan", "di_channels.add_di_chan", "timing.cfg_samp_clk_timing",
     "triggers.start_trigger.cfg_dig_edge_start_trig", "read", "write", "start", "stop",
     "close"])
@@ -52,6 +53,20 @@ def test_task_methods_take_the_real_parameters(path):
     assert mp == rp[:len(mp)], f"{path}: fake {mp} vs nidaqmx {rp}"
 
 
+def test_iepe_channel_defaults_are_the_real_ones():
+    """The fake's add_ai_accel_chan defaults (units, sensitivity units, excitation) are
+    nidaqmx's, member for member (so a call that relies on one behaves alike)."""
+    from nidaqmx.task.collections import AIChannelCollection
+
+    real = inspect.signature(AIChannelCollection.add_ai_accel_chan).parameters
+    mine = inspect.signature(fake._AIChannels.add_ai_accel_chan).parameters
+    for name in ("units", "sensitivity_units", "current_excit_source", "terminal_config"):
+        assert mine[name].default.name == real[name].default.name
+        assert mine[name].default.value == real[name].default.value
+    for name in ("min_val", "max_val", "sensitivity", "current_excit_val"):
+        assert mine[name].default == real[name].default
+
+
 def test_watchdog_and_device_and_streams_exist_in_nidaqmx():
     for m in ("cfg_watchdog_ao_expir_states", "cfg_watchdog_do_expir_states", "start",
               "reset_timer", "expired", "clear_expiration", "stop", "close"):
@@ -61,7 +76,7 @@ def test_watchdog_and_device_and_streams_exist_in_nidaqmx():
     dev = fake.FakeDevice("Dev1", "PCIe-6363")
     for a in ("name", "product_type", "ai_physical_chans", "ao_physical_chans", "do_lines",
               "di_lines", "ai_voltage_rngs", "ao_voltage_rngs", "ai_samp_modes",
-              "is_simulated"):
+              "ai_meas_types", "is_simulated"):
         assert hasattr(dev, a) and hasattr(Device, a)
     from nidaqmx.system.watchdog import AOExpirationState, DOExpirationState
     from nidaqmx.task._in_stream import InStream

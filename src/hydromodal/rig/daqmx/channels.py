@@ -36,6 +36,19 @@ Series card, ``src/hydromodal/data/rig-daqmx-x-series.toml``)::
     line = "Dev1/port0/line1"
     pressed_level = "low"          # a normally-closed loop reads low when pressed
 
+Accelerometers are a list, one table per sensor (``sensor`` is the structure's sensor
+name; the recorded column is ``acc_<sensor>``)::
+
+    [[daqmx.accelerometers]]
+    sensor = "A1"
+    channel = "cDAQ1Mod4/ai0"      # NI 9234: IEPE
+    sensitivity_mv_per_g = 100.0   # calibration sheet
+    iepe_current_ma = 2.0          # IEPE excitation from the module; 0 = an external
+                                   # conditioner, read as volts (X Series)
+    range_g = 50.0                 # +/- full scale [g] (default: 5 V of output)
+    terminal = "pseudo_diff"
+    polarity = 1                   # -1: sensor axis against the structure's
+
 Analogue roles take ``channel``, ``terminal``, ``min_v``, ``max_v``, ``scale`` (SI per
 volt; negative reverses the polarity) and ``offset_v``; digital roles take ``line`` and
 (inputs) ``pressed_level`` / (outputs) ``active_level``.  Every mistake is a
@@ -69,12 +82,15 @@ ROLES: dict[str, tuple[str, bool, bool, str]] = {
     "interlock": ("do", False, True, "1"),
     "estop": ("di", True, True, "1"),
 }
-ACCEL_PREFIX = "accel"  #: ``[daqmx.accel1]``, ``[daqmx.accel2]``, ... (outer loop, m/s^2)
+G = 9.80665  #: standard gravity [m/s^2] (accelerometer sensitivities are per g)
+_ACCEL_KEYS = {"sensor", "channel", "sensitivity_mv_per_g", "iepe_current_ma", "range_g",
+               "terminal", "polarity"}
 
 _ANALOG_KEYS = {"channel", "terminal", "min_v", "max_v", "scale", "offset_v"}
 _DIGITAL_KEYS = {"line", "pressed_level", "active_level"}
 _TOP_KEYS = {"topology", "watchdog_device", "watchdog_timeout_s", "late_trip_count",
-             "wait_timeout_s", "block_samples", "buffer_blocks", "sample_rate_hz"}
+             "wait_timeout_s", "block_samples", "buffer_blocks", "sample_rate_hz",
+             "accelerometers"}
 
 
 @dataclass(frozen=True)
@@ -97,6 +113,64 @@ class AnalogChannel:
     def to_volts(self, si: float) -> float:
         """SI to output volts."""
         return si / self.scale + self.offset_v
+
+
+@dataclass(frozen=True)
+class Accelerometer:
+    """One accelerometer channel of ``[[daqmx.accelerometers]]``.
+
+    With ``iepe_current_ma > 0`` the module excites the sensor (IEPE, constant current)
+    and NI-DAQmx scales it (``add_ai_accel_chan``, m/s^2); with 0 the sensor has an
+    external conditioner and its volts are read and scaled here.
+    """
+
+    index: int  #: 1-based position in the list (for the messages)
+    sensor: str
+    channel: str
+    sensitivity_mv_per_g: float
+    iepe_current_ma: float = 0.0
+    range_g: float = 50.0
+    terminal: str = "default"
+    polarity: float = 1.0  #: +1 or -1
+    source: str = ""
+    unit: str = "m/s^2"
+
+    @property
+    def role(self) -> str:
+        """The recorded column (``acc_<sensor>``)."""
+        return f"acc_{self.sensor}"
+
+    @property
+    def where(self) -> str:
+        """Where the entry is, for messages."""
+        return f"{self.source}: [[daqmx.accelerometers]] #{self.index} (sensor {self.sensor!r})"
+
+    @property
+    def iepe(self) -> bool:
+        """Excited by the module (an ``add_ai_accel_chan`` channel)."""
+        return self.iepe_current_ma > 0.0
+
+    @property
+    def volts_per_m_s2(self) -> float:
+        """Sensor output per acceleration [V/(m/s^2)]."""
+        return self.sensitivity_mv_per_g * 1e-3 / G
+
+    @property
+    def min_v(self) -> float:
+        """Lower end of the sensor's output over ``range_g`` [V]."""
+        return -self.max_v
+
+    @property
+    def max_v(self) -> float:
+        """Upper end of the sensor's output over ``range_g`` [V]."""
+        return self.range_g * self.sensitivity_mv_per_g * 1e-3
+
+    def to_si(self, value):
+        """What the driver returns (m/s^2 for IEPE, volts otherwise) to the structure's
+        acceleration [m/s^2] along its axis (polarity applied)."""
+        if self.iepe:
+            return self.polarity * value
+        return self.polarity * value / self.volts_per_m_s2
 
 
 @dataclass(frozen=True)
@@ -123,21 +197,53 @@ class ChannelMap:
     sample_rate_hz: float  #: 0 = the controller's rate
     analog: dict[str, AnalogChannel] = field(default_factory=dict)
     digital: dict[str, DigitalLine] = field(default_factory=dict)
+    accelerometers: tuple[Accelerometer, ...] = ()
 
-    @property
-    def accelerometers(self) -> list[AnalogChannel]:
-        """Accelerometer channels in their table order."""
-        return [c for r, c in self.analog.items() if r.startswith(ACCEL_PREFIX)]
-
-    def ai(self) -> list[AnalogChannel]:
-        """Analogue inputs in acquisition order."""
-        return [c for r, c in self.analog.items() if _kind(r) == "ai"]
+    def ai(self) -> list[AnalogChannel | Accelerometer]:
+        """Analogue inputs in acquisition order (the roles, then the accelerometers)."""
+        return [c for r, c in self.analog.items() if _kind(r) == "ai"] + \
+            list(self.accelerometers)
 
     def physical_names(self) -> dict[str, str]:
         """role -> physical channel or line."""
         out = {r: c.channel for r, c in self.analog.items()}
+        out.update({a.role: a.channel for a in self.accelerometers})
         out.update({r: d.line for r, d in self.digital.items()})
         return out
+
+    def extra_roles(self, structure=None) -> list[str]:
+        """The recorded rows after ``RECORD_FIELDS``, as input roles: the load cell
+        (``force``), then one accelerometer per sensor — in the structure's sensor order
+        when a structure is given (see :meth:`check_structure`), else the map's."""
+        roles = ["load_cell"] if "load_cell" in self.analog else []
+        if structure is None:
+            return roles + [a.role for a in self.accelerometers]
+        return roles + [f"acc_{n}" for n in structure.sensor_names]
+
+    def check_structure(self, structure, what: str = "the EMA") -> None:
+        """The map measures what an EMA of ``structure`` needs: the load cell and one
+        accelerometer per sensor of the structure, and no other sensor.
+
+        Raises
+        ------
+        ConfigError
+            Naming the entry or the missing role.
+        """
+        names = list(structure.sensor_names)
+        for a in self.accelerometers:
+            if a.sensor not in names:
+                raise ConfigError(f"{a.where} sensor = {a.sensor!r}: not a sensor of "
+                                  f"structure {structure.name!r} (sensors: "
+                                  f"{', '.join(names)})")
+        have = {a.sensor for a in self.accelerometers}
+        missing = [n for n in names if n not in have]
+        if missing:
+            raise ConfigError(f"{self.source}: [[daqmx.accelerometers]] has no entry for "
+                              f"sensor(s) {', '.join(missing)} of structure "
+                              f"{structure.name!r}: {what} needs one per sensor")
+        if "load_cell" not in self.analog:
+            raise ConfigError(f"{self.source}: [daqmx.load_cell] missing: {what} needs the "
+                              "force into the structure")
 
     def check_devices(self, devices: dict[str, dict[str, Any]]) -> None:
         """Check the map against the devices the driver sees (before any task exists).
@@ -172,6 +278,24 @@ class ChannelMap:
                 raise ConfigError(f"{at} min_v/max_v = [{c.min_v:g}, {c.max_v:g}] V: "
                                   f"not inside a range of {dev['product_type']} "
                                   f"({', '.join(f'[{lo:g}, {hi:g}]' for lo, hi in rngs)})")
+        for a in self.accelerometers:
+            dev = _device_of(a.channel, devices, f"{a.where} channel")
+            if a.channel not in dev["ai"]:
+                raise ConfigError(f"{a.where} channel = {a.channel!r}: not an AI channel "
+                                  f"of {dev['product_type']} (has {_span(dev['ai'])})")
+            if a.iepe and "ACCELERATION_ACCELEROMETER_CURRENT_INPUT" not in \
+                    dev.get("ai_meas_types", ()):
+                raise ConfigError(f"{a.where} iepe_current_ma = {a.iepe_current_ma:g}: "
+                                  f"{dev['product_type']} has no IEPE excitation (use an "
+                                  "IEPE module such as the NI 9234, or an external "
+                                  "conditioner with iepe_current_ma = 0)")
+            rngs = dev["ai_ranges"]
+            if rngs and not any(lo <= a.min_v + 1e-9 and a.max_v <= hi + 1e-9
+                                for lo, hi in rngs):
+                raise ConfigError(f"{a.where} range_g = {a.range_g:g}: the sensor's output "
+                                  f"[{a.min_v:g}, {a.max_v:g}] V is not inside a range of "
+                                  f"{dev['product_type']} ("
+                                  f"{', '.join(f'[{lo:g}, {hi:g}]' for lo, hi in rngs)})")
         for role, d in self.digital.items():
             kind = _kind(role)
             at = f"{self.source}: [daqmx.{role}]"
@@ -196,7 +320,53 @@ def _device_of(phys: str, devices: dict, where: str) -> dict:
 
 
 def _kind(role: str) -> str:
-    return "ai" if role.startswith(ACCEL_PREFIX) else ROLES[role][0]
+    return ROLES[role][0]
+
+
+def _accelerometers(entries: Any, source: str) -> tuple[Accelerometer, ...]:
+    """Validate ``[[daqmx.accelerometers]]``."""
+    top = f"{source}: [[daqmx.accelerometers]]"
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise ConfigError(f"{top} must be a list of tables ([[daqmx.accelerometers]], "
+                          "one per sensor)")
+    out: list[Accelerometer] = []
+    seen: dict[str, int] = {}
+    for i, e in enumerate(entries, 1):
+        where = f"{top} #{i}"
+        for k in e:
+            if k not in _ACCEL_KEYS:
+                raise ConfigError(f"{where} unknown key {k!r} (known: "
+                                  f"{', '.join(sorted(_ACCEL_KEYS))})")
+        sensor = _str(e, "sensor", where)
+        where = f"{where} (sensor {sensor!r})"
+        if sensor in seen:
+            raise ConfigError(f"{where} sensor = {sensor!r} is already entry "
+                              f"#{seen[sensor]}: one channel per sensor")
+        seen[sensor] = i
+        if "sensitivity_mv_per_g" not in e:
+            raise ConfigError(f"{where} sensitivity_mv_per_g: missing (the calibration "
+                              "sheet's sensitivity, mV/g)")
+        sens = _num(e, "sensitivity_mv_per_g", where, 0.0)
+        if not 0.01 <= sens <= 100_000.0:
+            raise ConfigError(f"{where} sensitivity_mv_per_g = {sens:g} breaks the limit "
+                              "[0.01, 100000] mV/g")
+        iepe = _num(e, "iepe_current_ma", where, 0.0)
+        if iepe != 0.0 and not 0.5 <= iepe <= 20.0:
+            raise ConfigError(f"{where} iepe_current_ma = {iepe:g} breaks the limit 0 "
+                              "(external conditioner) or [0.5, 20] mA")
+        rng = _num(e, "range_g", where, 5000.0 / sens)
+        if not rng > 0.0:
+            raise ConfigError(f"{where} range_g = {rng:g} must be above 0")
+        term = _str(e, "terminal", where, "default").lower()
+        if term not in TERMINALS:
+            raise ConfigError(f"{where} terminal = {term!r}: use one of "
+                              f"{', '.join(TERMINALS)}")
+        pol = e.get("polarity", 1)
+        if isinstance(pol, bool) or pol not in (1, -1):
+            raise ConfigError(f"{where} polarity = {pol!r}: use 1 or -1")
+        out.append(Accelerometer(i, sensor, _str(e, "channel", where), sens, iepe, rng, term,
+                                 float(pol), source))
+    return tuple(out)
 
 
 def _num(tab: dict, key: str, where: str, default: float) -> float:
@@ -256,11 +426,9 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
     for key, val in table.items():
         if key in _TOP_KEYS:
             continue
-        is_accel = key.startswith(ACCEL_PREFIX) and key[len(ACCEL_PREFIX):].isdigit()
-        if key not in ROLES and not is_accel:
+        if key not in ROLES:
             raise ConfigError(f"{top} unknown key or role {key!r} (roles: "
-                              f"{', '.join(ROLES)}, {ACCEL_PREFIX}1..; keys: "
-                              f"{', '.join(sorted(_TOP_KEYS))})")
+                              f"{', '.join(ROLES)}; keys: {', '.join(sorted(_TOP_KEYS))})")
         where = f"{source}: [daqmx.{key}]"
         if not isinstance(val, dict):
             raise ConfigError(f"{where} must be a table")
@@ -285,7 +453,7 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
             if scale == 0.0:
                 raise ConfigError(f"{where} scale = 0: must be non-zero (SI per volt; "
                                   "negative reverses the polarity)")
-            unit = "m/s^2" if is_accel else ROLES[key][3]
+            unit = ROLES[key][3]
             analog[key] = AnalogChannel(key, _str(val, "channel", where), term, lo, hi, scale,
                                         _num(val, "offset_v", where, 0.0), unit)
         else:
@@ -310,16 +478,15 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
         if role in analog or role in digital:
             raise ConfigError(f"{source}: [daqmx.{role}] is not used with topology = "
                               f"{topology!r}")
-    if topology == "direct" and any(r.startswith(ACCEL_PREFIX) for r in analog):
-        raise ConfigError(f"{top} accelerometers are acquired by the outer loop only "
-                          "(topology = \"outer\")")
+    accels = _accelerometers(table.get("accelerometers", []), source)
     seen: dict[str, str] = {}
-    for role, phys in [(r, c.channel) for r, c in analog.items()] + \
-            [(r, d.line) for r, d in digital.items()]:
+    for role, phys in [(f"[daqmx.{r}]", c.channel) for r, c in analog.items()] + \
+            [(f"[[daqmx.accelerometers]] #{a.index} (sensor {a.sensor!r})", a.channel)
+             for a in accels] + [(f"[daqmx.{r}]", d.line) for r, d in digital.items()]:
         key = phys.lower()
         if key in seen:
-            raise ConfigError(f"{source}: [daqmx.{role}] {phys!r} is already "
-                              f"[daqmx.{seen[key]}]: two roles on one line")
+            raise ConfigError(f"{source}: {role} {phys!r} is already "
+                              f"{seen[key]}: two roles on one line")
         seen[key] = role
     if cfg is not None and "lvdt" in analog:
         lv, tr = analog["lvdt"], cfg.transducer
@@ -345,7 +512,8 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
     return ChannelMap(source, topology, wd_dev, timeout,
                       _int(table, "late_trip_count", top, 5, 1, 1000000), wait,
                       _int(table, "block_samples", top, 0, 0, 1000000),
-                      _int(table, "buffer_blocks", top, 2, 1, 100), rate, analog, digital)
+                      _int(table, "buffer_blocks", top, 2, 1, 100), rate, analog, digital,
+                      accels)
 
 
 def load_channel_map(path: str | Path, cfg=None) -> ChannelMap | None:

@@ -10,7 +10,7 @@ from typing import Any
 
 from hydromodal.rig.daqmx.channels import ChannelMap
 from hydromodal.rig.daqmx.driver import Driver, device_table
-from hydromodal.rig.daqmx.hwtasks import _TERM
+from hydromodal.rig.daqmx.hwtasks import add_inputs
 
 
 def hardware_check(driver: Driver, chmap: ChannelMap, cfg=None) -> dict[str, Any]:
@@ -30,16 +30,15 @@ def hardware_check(driver: Driver, chmap: ChannelMap, cfg=None) -> dict[str, Any
     task = driver.Task("hydromodal-check-ai")
     try:
         ais = chmap.ai()
-        for ch in ais:
-            task.ai_channels.add_ai_voltage_chan(
-                ch.channel, ch.role,
-                terminal_config=getattr(c.TerminalConfiguration, _TERM[ch.terminal]),
-                min_val=ch.min_v, max_val=ch.max_v)
+        add_inputs(driver, task, chmap)
         vals = task.read()
         vals = vals if len(ais) > 1 else [vals]
         for ch, v in zip(ais, vals, strict=True):
-            inputs.append({"role": ch.role, "channel": ch.channel, "volts": float(v),
-                           "value": ch.to_si(float(v)), "unit": ch.unit})
+            iepe = getattr(ch, "iepe", False)  # NI-DAQmx scales an IEPE channel itself
+            inputs.append({"role": ch.role, "channel": ch.channel,
+                           "volts": None if iepe else float(v),
+                           "value": ch.to_si(float(v)), "unit": ch.unit,
+                           **({"iepe_current_ma": ch.iepe_current_ma} if iepe else {})})
     finally:
         task.close()
     d = chmap.digital["estop"]

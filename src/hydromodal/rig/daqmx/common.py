@@ -26,6 +26,11 @@ class DaqmxRig(Rig):
         Where :meth:`inject` sends faults (the fake hardware); ``None`` on hardware.
     fault_kinds
         The kinds ``fault_sink`` accepts.
+    structure
+        The structure under test (``ema run``): the map must measure its force and every
+        sensor (:meth:`~hydromodal.rig.daqmx.channels.ChannelMap.check_structure`); the
+        recorded rows after ``RECORD_FIELDS`` are then ``force`` and ``acc_<sensor>`` in
+        the structure's sensor order, as on the simulated structure rig.
     """
 
     clocked = True
@@ -35,7 +40,7 @@ class DaqmxRig(Rig):
     expiry_outputs = ""
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
-                 fault_kinds: tuple[str, ...] = ()) -> None:
+                 fault_kinds: tuple[str, ...] = (), structure=None) -> None:
         if chmap.topology != self.topology:
             raise RigError(f"{chmap.source}: [daqmx] topology = {chmap.topology!r}: the "
                            f"{self.topology}-loop rig needs \"{self.topology}\"")
@@ -52,6 +57,17 @@ class DaqmxRig(Rig):
         self._trip_pending: tuple[str, str, float] | None = None
         self._trip_delivered: tuple[str, str, float] | None = None
         self.watchdog_expired = False
+        if structure is not None:
+            chmap.check_structure(structure)
+        self.structure = structure
+        ai = chmap.ai()
+        self._idx = {c.role: i for i, c in enumerate(ai)}  # role -> AI task channel
+        by_role = {c.role: c for c in ai}
+        roles = chmap.extra_roles(structure)
+        #: ``(AI channel index, map entry)`` of each recorded extra row
+        self._extra = [(self._idx[r], by_role[r]) for r in roles]
+        self.extra_fields = tuple("force" if r == "load_cell" else r for r in roles)
+        self.extra_units = tuple("N" if r == "load_cell" else "m/s^2" for r in roles)
 
     # ---- to be provided by the topology ----------------------------------------------------
     def _open_tasks(self) -> None:

@@ -1,7 +1,8 @@
 """Direct loop: hydromodal closes the position loop on hardware-timed single-point I/O.
 
 One X Series device (e.g. PCIe-6363) samples the LVDT conditioner, the supply pressure
-(and optionally a load cell and the valve-current shunt) and updates the servo-amplifier
+(and optionally the valve-current shunt, a load cell and accelerometers behind external
+IEPE conditioners — recorded as ``force`` and ``acc_<sensor>``) and updates the servo-amplifier
 command on the same sample clock (``HW_TIMED_SINGLE_POINT``); the manifold/HPU enable is
 a digital output, the hardware E-stop a digital input.  Each sample: wait for the next
 sample clock (``DAQmxWaitForNextSampleClock``), read, the compiled tick (in the runner),
@@ -32,8 +33,8 @@ class DirectRig(DaqmxRig):
     expiry_outputs = "AO 0 V and DO low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
-                 fault_kinds: tuple[str, ...] = ()) -> None:
-        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds)
+                 fault_kinds: tuple[str, ...] = (), structure=None) -> None:
+        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds, structure)
         self.late_total = 0  #: late samples since open
         self.late_run = 0  #: late samples in a row now
         self.max_late_run = 0
@@ -41,9 +42,6 @@ class DirectRig(DaqmxRig):
         self._k = -1  # hardware sample index of the last read
         self._last_u = 0.0
         self._manifold = False
-        ai = chmap.ai()
-        self._idx = {c.role: i for i, c in enumerate(ai)}
-        self._ai_map = ai
 
     # ---- lifecycle ----------------------------------------------------------------------
     def _open_tasks(self) -> None:
@@ -109,14 +107,11 @@ class DirectRig(DaqmxRig):
         ps = mp["supply_pressure"].to_si(vals[self._idx["supply_pressure"]])
         cur = (mp["valve_current"].to_si(vals[self._idx["valve_current"]])
                if "valve_current" in self._idx else math.nan)
-        if "load_cell" in self._idx:
-            self.force_n = mp["load_cell"].to_si(vals[self._idx["load_cell"]])
+        extra = tuple([ch.to_si(vals[i]) for i, ch in self._extra])
         if wait and self._deliver_trip():
             estop = True  # the rig's own trip enters the tick through the E-stop input
         return Measurement(self._now_s(), lv, ps, cycle, cur, self._manifold,
-                           estop)
-
-    force_n = math.nan  #: last load-cell reading [N] (not recorded on this path)
+                           estop, extra)
 
     def read(self) -> Measurement:
         """Wait for the next sample clock and read every input."""

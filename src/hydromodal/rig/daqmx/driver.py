@@ -84,6 +84,8 @@ def device_table(driver: Driver) -> dict[str, dict[str, Any]]:
                 "ao_ranges": _pairs(d.ao_voltage_rngs),
                 "ai_samp_modes": [getattr(m, "name", str(m)) for m in d.ai_samp_modes]
                 if d.ai_physical_chans else [],
+                "ai_meas_types": [getattr(m, "name", str(m)) for m in d.ai_meas_types]
+                if d.ai_physical_chans else [],
                 "simulated": bool(getattr(d, "is_simulated", False)),
             }
         return out

@@ -28,13 +28,20 @@ What it models
   outputs stay locked (writes fail with -200678) until ``clear_expiration``;
 * **the wiring**: each role of the channel map is a sensor or actuator of the twin;
   volts on the wire follow the map's scaling so that the backend recovers the twin's
-  SI values; the E-stop line follows the twin's ``estop`` fault.  The outer loop's
-  external servo controller is a PD controller on the reference and LVDT volts.
+  SI values; the E-stop line follows the twin's ``estop`` fault.  The load cell reads
+  the actuator's force into what it stands on; given a ``structure``, the twin is the
+  exciter on that structure and each accelerometer reads its sensor's acceleration
+  (with the sensor's noise), else the load's.  An IEPE channel
+  (``add_ai_accel_chan``) is refused by modules without IEPE and with an excitation
+  current the module does not supply; its settings are kept in
+  :attr:`FakeHardware.iepe`, its readings come back in the units asked for, clipped
+  at the module's range.  The outer loop's external servo controller is a PD
+  controller on the reference and LVDT volts.
 
 What it cannot model: electrical noise, ADC quantisation and settling, cross-talk,
 real driver latency and its jitter, DMA/FIFO timing, device-specific watchdog
-restrictions (e.g. which modules accept AO expiration states), the load cell (the
-twin has no force output: it reads 0 N), or anything about the real C library.
+restrictions (e.g. which modules accept AO expiration states), the IEPE's AC coupling
+and settling, the sensors' own dynamics, or anything about the real C library.
 Every call is appended to :attr:`FakeHardware.log` so that tests check the order.
 """
 
@@ -47,8 +54,12 @@ from enum import Enum
 from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
+from numba import njit
+
+from hydromodal.plant.compiled import N_PLANT_STATES, Z_PL, Z_V, Z_X, actuator_force
 from hydromodal.rig.daqmx import HW_FAULTS
-from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.channels import Accelerometer, ChannelMap, G
 from hydromodal.rig.daqmx.driver import Driver
 
 
@@ -97,10 +108,33 @@ class Edge(Enum):
     FALLING = 10171
 
 
+class AccelUnits(Enum):
+    G = 10186
+    METERS_PER_SECOND_SQUARED = 12470
+
+
+class AccelSensitivityUnits(Enum):
+    MILLIVOLTS_PER_G = 12509
+    VOLTS_PER_G = 12510
+
+
+class ExcitationSource(Enum):
+    INTERNAL = 10200
+    EXTERNAL = 10167
+    NONE = 10230
+
+
+class UsageTypeAI(Enum):
+    VOLTAGE = 10322
+    ACCELERATION_ACCELEROMETER_CURRENT_INPUT = 10356
+
+
 constants = SimpleNamespace(
     TerminalConfiguration=TerminalConfiguration, AcquisitionType=AcquisitionType,
     LineGrouping=LineGrouping, Level=Level, WatchdogAOExpirState=WatchdogAOExpirState,
-    RegenerationMode=RegenerationMode, VoltageUnits=VoltageUnits, Edge=Edge)
+    RegenerationMode=RegenerationMode, VoltageUnits=VoltageUnits, Edge=Edge,
+    AccelUnits=AccelUnits, AccelSensitivityUnits=AccelSensitivityUnits,
+    ExcitationSource=ExcitationSource, UsageTypeAI=UsageTypeAI)
 AOExpirationState = namedtuple("AOExpirationState",
                                ["physical_channel", "expiration_state", "output_type"])
 DOExpirationState = namedtuple("DOExpirationState", ["physical_channel", "expiration_state"])
@@ -126,6 +160,7 @@ E_NO_WD = -200662  # WATCHDOG_TIMER_NOT_SUPPORTED
 E_MISSED = -209802  # WAIT_FOR_NEXT_SAMP_CLK_DETECTED_MISSED_SAMP_CLK
 E_NOT_RUNNING = -200479  # operation needs a running task
 E_TIMEOUT = -200284  # SAMPLES_NOT_YET_AVAILABLE
+E_NO_MEAS = -200431  # PHYS_CHAN_MEAS_TYPE (measurement type not supported here)
 
 _TERM = ("RSE", "NRSE", "DIFF")
 #: product -> channels and capabilities
@@ -142,13 +177,34 @@ CATALOGUE: dict[str, dict[str, Any]] = {
     "NI 9263": {"ao": 4, "ao_ranges": [(-10, 10)], "max_rate": 100e3},
     "NI 9472": {"do": [("port0", 8)]},
     "NI 9421": {"di": [("port0", 8)]},
+    # IEPE: 2 mA from the module (or none), pseudo-differential, +/-5 V
     "NI 9234": {"ai": 4, "ai_ranges": [(-5, 5)], "terminals": ("PSEUDO_DIFF",),
-                "max_rate": 51.2e3},
+                "max_rate": 51.2e3, "iepe_a": (0.002,)},
 }
-#: the devices a fresh fake system holds (both topologies)
+#: the devices a fresh fake system holds (both topologies; 16 IEPE channels in all)
 DEFAULT_DEVICES = (("Dev1", "PCIe-6363"), ("cDAQ1", "cDAQ-9178"), ("cDAQ1Mod1", "NI 9205"),
                    ("cDAQ1Mod2", "NI 9263"), ("cDAQ1Mod3", "NI 9472"),
-                   ("cDAQ1Mod4", "NI 9234"), ("cDAQ1Mod5", "NI 9421"))
+                   ("cDAQ1Mod4", "NI 9234"), ("cDAQ1Mod5", "NI 9421"),
+                   ("cDAQ1Mod6", "NI 9234"), ("cDAQ1Mod7", "NI 9234"),
+                   ("cDAQ1Mod8", "NI 9234"))
+
+
+@njit(cache=True, error_model="numpy")
+def structure_outputs(z, pp, modal, shapes, acc):
+    """Force into the structure [N] (returned) and each sensor's acceleration [m/s^2]
+    (into ``acc``) at the twin's state now — the rows ``SimulatedRig.run_block`` records
+    at the same instant (the modal accelerations depend on the state only)."""
+    fa = actuator_force(z[Z_V], z[Z_X], z[Z_PL], pp)
+    nr = modal.shape[0]
+    for k in range(shapes.shape[0]):
+        a = 0.0
+        for r in range(nr):
+            w, zeta, phi = modal[r, 0], modal[r, 1], modal[r, 3]
+            q = z[N_PLANT_STATES + 2 * r]
+            qd = z[N_PLANT_STATES + 2 * r + 1]
+            a += shapes[k, r] * (-phi * fa / modal[r, 2] - 2.0 * zeta * w * qd - w * w * q)
+        acc[k] = a
+    return -fa
 
 
 class FakeDevice:
@@ -171,6 +227,9 @@ class FakeDevice:
         if spec.get("hwtsp"):
             modes.append(AcquisitionType.HW_TIMED_SINGLE_POINT)
         self.ai_samp_modes = modes if self.ai_physical_chans else []
+        self.ai_meas_types = ([UsageTypeAI.VOLTAGE] + (
+            [UsageTypeAI.ACCELERATION_ACCELEROMETER_CURRENT_INPUT] if spec.get("iepe_a")
+            else [])) if self.ai_physical_chans else []
         self.ao_samp_modes = modes if self.ao_physical_chans else []
 
 
@@ -190,16 +249,33 @@ class FakeHardware:
         ``(name, product)`` pairs (:data:`DEFAULT_DEVICES`).
     pace
         Pace the sample clock to the wall clock (lateness then comes from the host).
+    structure
+        Stand the twin's exciter on this structure (``SimulatedRig(structure=)``): the
+        load cell and the accelerometers of the map read its force and its sensors.
     """
 
     def __init__(self, cfg, chmap: ChannelMap, model: str = "nonlinear", faults=(),
-                 devices=DEFAULT_DEVICES, pace: bool = False) -> None:
+                 devices=DEFAULT_DEVICES, pace: bool = False, structure=None) -> None:
         from hydromodal.rig.simulated import SimulatedRig
 
         self.cfg, self.chmap, self.pace = cfg, chmap, pace
         self.devices = {n: FakeDevice(n, p) for n, p in devices}
         twin_faults = [f for f in faults if f[0] not in HW_FAULTS]
-        self.twin = SimulatedRig(cfg, model, twin_faults)
+        self.twin = SimulatedRig(cfg, model, twin_faults, structure=structure)
+        self.structure = structure
+        #: IEPE channel settings as created: physical channel -> excitation, sensitivity
+        self.iepe: dict[str, dict[str, Any]] = {}
+        # the wiring: physical input -> role and its channel-map entry
+        self._wire: dict[str, tuple[str, Any]] = {c.channel: (r, c)
+                                                  for r, c in chmap.analog.items()}
+        self._wire.update({a.channel: (a.role, a) for a in chmap.accelerometers})
+        names = structure.sensor_names if structure is not None else []
+        self._sensor = {a.channel: names.index(a.sensor) for a in chmap.accelerometers
+                        if a.sensor in names}
+        self._measure_structure = "load_cell" in chmap.analog or bool(chmap.accelerometers)
+        self.acc = np.zeros(len(names))
+        self.force_n = 0.0
+        self._noise_rng = np.random.default_rng(cfg.simulated_rig.seed + 1)
         self.rate = chmap.sample_rate_hz or cfg.controller.rate_hz
         self.dt = 1.0 / self.rate
         self.log: list[tuple] = []  #: every call but the per-sample reads/writes
@@ -218,6 +294,7 @@ class FakeHardware:
         self.watchdogs: list[FakeWatchdogTask] = []
         self.expirations: list[dict] = []  #: hardware time and outputs at each expiry
         self.m = self.twin.read()
+        self._sense()
         self._x_prev = [self.twin.position_m] * 2
         self._late_pending = 0
         self._stalls: list[tuple[float, float]] = []
@@ -255,28 +332,64 @@ class FakeHardware:
                                f"{phys}", E_NO_CHAN)
         return dev
 
+    def _sense(self) -> None:
+        """Load cell and accelerometers at the twin's state now (one clock)."""
+        if not self._measure_structure:
+            return
+        t = self.twin
+        self.force_n = structure_outputs(t.z, t.pp, t.modal, t.shapes, self.acc)
+        if t.noise.size and t.noise.any():
+            self.acc += t.noise * self._noise_rng.standard_normal(t.noise.size)
+
     def _role_of(self, phys: str) -> str | None:
-        for r, c in self.chmap.analog.items():
-            if c.channel == phys:
-                return r
+        if phys in self._wire:
+            return self._wire[phys][0]
         for r, d in self.chmap.digital.items():
             if d.line == phys:
                 return r
         return None
 
+    def _acceleration(self, phys: str) -> float:
+        """The acceleration an accelerometer's sensor sees now [m/s^2]: its sensor on the
+        structure, or (no structure) the load: d2x/dt2 of the twin's position."""
+        k = self._sensor.get(phys)
+        if k is not None:
+            return float(self.acc[k])
+        x0, x1 = self._x_prev
+        return (self.twin.position_m - 2 * x1 + x0) / (self.dt * self.dt)
+
     def input_volts(self, phys: str) -> float:
         """What the twin puts on an analogue input terminal now [V]."""
-        role = self._role_of(phys)
-        if role is None:
+        wire = self._wire.get(phys)
+        if wire is None:
             return 0.0  # an unwired input
-        c, m = self.chmap.analog[role], self.m
-        si = {"lvdt": m.lvdt_v, "supply_pressure": m.supply_pa,
-              "valve_current": m.valve_current_a, "load_cell": 0.0}.get(role)
-        if si is None:  # accelerometer on the load: d2x/dt2 of the twin's position
-            x0, x1 = self._x_prev
-            si = (self.twin.position_m - 2 * x1 + x0) / (self.dt * self.dt)
-        v = c.to_volts(si)
-        return min(max(v, c.min_v), c.max_v) if math.isfinite(v) else v
+        role, c = wire
+        if isinstance(c, Accelerometer):  # the sensor's output, polarity of its axis
+            v = c.polarity * self._acceleration(phys) * c.volts_per_m_s2
+            lo, hi = c.min_v, c.max_v
+        else:
+            m = self.m
+            si = {"lvdt": m.lvdt_v, "supply_pressure": m.supply_pa,
+                  "valve_current": m.valve_current_a, "load_cell": self.force_n}[role]
+            v = c.to_volts(si)
+            lo, hi = c.min_v, c.max_v
+        return min(max(v, lo), hi) if math.isfinite(v) else v
+
+    def input_accel(self, phys: str, kw: dict) -> float:
+        """An IEPE channel's reading: the sensor's volts on the module's input (clipped at
+        its range), scaled by the driver with the channel's sensitivity to its units."""
+        wire = self._wire.get(phys)
+        if wire is None:
+            a = 0.0  # an unwired input
+        else:
+            pol = wire[1].polarity if isinstance(wire[1], Accelerometer) else 1.0
+            a = pol * self._acceleration(phys)
+        v_per_g = kw["sensitivity"] * (1e-3 if kw["sensitivity_units"] is
+                                       AccelSensitivityUnits.MILLIVOLTS_PER_G else 1.0)
+        lo, hi = kw["module_range_v"]
+        volts = min(max(a / G * v_per_g, lo), hi)
+        g = volts / v_per_g
+        return g * G if kw["units"] is AccelUnits.METERS_PER_SECOND_SQUARED else g
 
     def input_line(self, phys: str) -> bool:
         """Digital input level (True = high)."""
@@ -333,6 +446,7 @@ class FakeHardware:
         self.twin.write(u, man)
         self.k += 1
         self.m = self.twin.read()
+        self._sense()
         for wd in self.watchdogs:
             wd.check(self)
 
@@ -420,6 +534,54 @@ class _AIChannels(_Channels):
                             max_val=5.0, units=VoltageUnits.VOLTS, custom_scale_name=""):
         self._add(physical_channel, name_to_assign_to_channel,
                   terminal_config=terminal_config, min_val=min_val, max_val=max_val)
+
+    def add_ai_accel_chan(self, physical_channel, name_to_assign_to_channel="",
+                          terminal_config=TerminalConfiguration.DEFAULT, min_val=-5.0,
+                          max_val=5.0, units=AccelUnits.G, sensitivity=1000.0,
+                          sensitivity_units=AccelSensitivityUnits.MILLIVOLTS_PER_G,
+                          current_excit_source=ExcitationSource.INTERNAL,
+                          current_excit_val=0.004, custom_scale_name=""):
+        """An accelerometer channel (IEPE when the excitation is internal)."""
+        t, hw = self.task, self.task.hw
+        v_per_g = sensitivity * (1e-3 if sensitivity_units is
+                                 AccelSensitivityUnits.MILLIVOLTS_PER_G else 1.0)
+        if not v_per_g > 0:
+            raise FakeDaqError(f"sensitivity {sensitivity} must be above 0", E_BAD_VALUE,
+                               t.name)
+        to_g = 1.0 / G if units is AccelUnits.METERS_PER_SECOND_SQUARED else 1.0
+        for p in [x.strip() for x in physical_channel.split(",") if x.strip()]:
+            dev = hw.find_device(p, "ai")
+            if UsageTypeAI.ACCELERATION_ACCELEROMETER_CURRENT_INPUT not in dev.ai_meas_types:
+                raise FakeDaqError(f"Measurement type not supported by {dev.product_type} "
+                                   f"({p}): acceleration with an accelerometer", E_NO_MEAS,
+                                   t.name)
+            if current_excit_source is ExcitationSource.INTERNAL and not any(
+                    abs(current_excit_val - a) < 1e-9 for a in dev.spec.get("iepe_a", ())):
+                raise FakeDaqError(f"Excitation current {current_excit_val} A not supported "
+                                   f"by {dev.product_type} ({p}; offers "
+                                   f"{dev.spec.get('iepe_a', ())} A)", E_BAD_VALUE, t.name)
+            rngs = dev.spec.get("ai_ranges", [])
+            lo, hi = min_val * to_g * v_per_g, max_val * to_g * v_per_g  # volts
+            rng = next(((a, b) for a, b in rngs if a <= lo + 1e-9 and hi <= b + 1e-9), None)
+            if rng is None:
+                raise FakeDaqError(f"Requested range [{min_val}, {max_val}] {units.name} "
+                                   f"({lo:g}..{hi:g} V) not supported by {dev.product_type} "
+                                   f"({p})", E_BAD_VALUE, t.name)
+            if terminal_config is not TerminalConfiguration.DEFAULT and \
+                    terminal_config.name not in dev.spec.get("terminals", ()):
+                raise FakeDaqError(f"Terminal configuration {terminal_config.name} not "
+                                   f"supported by {dev.product_type} ({p})", E_BAD_VALUE,
+                                   t.name)
+            kw = {"accel": True, "units": units, "sensitivity": sensitivity,
+                  "sensitivity_units": sensitivity_units, "module_range_v": rng,
+                  "min_val": min_val, "max_val": max_val}
+            t.channels.append(("ai", p, name_to_assign_to_channel, kw))
+            hw.iepe[p] = {"excitation_source": current_excit_source.name,
+                          "current_a": current_excit_val, "sensitivity": sensitivity,
+                          "sensitivity_units": sensitivity_units.name, "units": units.name,
+                          "terminal": terminal_config.name, "min_val": min_val,
+                          "max_val": max_val}
+        hw.log.append(("add_chan", t.name, "ai-accel", physical_channel))
 
 
 class _AOChannels(_Channels):
@@ -549,8 +711,8 @@ class FakeTask:
 
     def _values_now(self) -> list:
         hw = self.hw
-        return [hw.input_volts(p) if k == "ai" else hw.input_line(p)
-                for k, p, _, _ in self.channels]
+        return [(hw.input_accel(p, kw) if "accel" in kw else hw.input_volts(p)) if k == "ai"
+                else hw.input_line(p) for k, p, _, kw in self.channels]
 
     def read(self, number_of_samples_per_channel=None, timeout=10.0):
         hw = self.hw

@@ -12,11 +12,35 @@ from __future__ import annotations
 
 from typing import Any
 
-from hydromodal.rig.daqmx.channels import ChannelMap
+from hydromodal.rig.daqmx.channels import Accelerometer, ChannelMap, G
 from hydromodal.rig.daqmx.driver import Driver
 
 _TERM = {"diff": "DIFF", "rse": "RSE", "nrse": "NRSE", "pseudo_diff": "PSEUDO_DIFF",
          "default": "DEFAULT"}
+
+
+def add_inputs(ni: Driver, task, chmap: ChannelMap) -> None:
+    """Every analogue input of the map on ``task``, in :meth:`ChannelMap.ai` order.
+
+    Roles and accelerometers behind an external conditioner are voltage channels; an IEPE
+    accelerometer is an ``add_ai_accel_chan`` channel with the module's constant-current
+    excitation (``ExcitationSource.INTERNAL``, ``iepe_current_ma``), its sensitivity in
+    mV/g and the values in m/s^2.
+    """
+    c = ni.constants
+    for ch in chmap.ai():
+        term = getattr(c.TerminalConfiguration, _TERM[ch.terminal])
+        if isinstance(ch, Accelerometer) and ch.iepe:
+            task.ai_channels.add_ai_accel_chan(
+                ch.channel, ch.role, terminal_config=term, min_val=-ch.range_g * G,
+                max_val=ch.range_g * G, units=c.AccelUnits.METERS_PER_SECOND_SQUARED,
+                sensitivity=ch.sensitivity_mv_per_g,
+                sensitivity_units=c.AccelSensitivityUnits.MILLIVOLTS_PER_G,
+                current_excit_source=c.ExcitationSource.INTERNAL,
+                current_excit_val=ch.iepe_current_ma * 1e-3)
+        else:
+            task.ai_channels.add_ai_voltage_chan(ch.channel, ch.role, terminal_config=term,
+                                                 min_val=ch.min_v, max_val=ch.max_v)
 
 
 class HardwareTasks:
@@ -64,12 +88,7 @@ class HardwareTasks:
         self.di.start()
 
     def _add_ai(self, task) -> None:
-        c = self.ni.constants
-        for ch in self.map.ai():
-            task.ai_channels.add_ai_voltage_chan(
-                ch.channel, ch.role,
-                terminal_config=getattr(c.TerminalConfiguration, _TERM[ch.terminal]),
-                min_val=ch.min_v, max_val=ch.max_v)
+        add_inputs(self.ni, task, self.map)
 
     def _add_ao(self, task) -> None:
         ch = self.map.analog[self.ao_role]

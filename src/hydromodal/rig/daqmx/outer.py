@@ -39,16 +39,10 @@ class OuterLoopRig(DaqmxRig):
     expiry_outputs = "the reference to 0 V and the interlock low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
-                 fault_kinds: tuple[str, ...] = ()) -> None:
-        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds)
+                 fault_kinds: tuple[str, ...] = (), structure=None) -> None:
+        super().__init__(cfg, chmap, driver, fault_sink, fault_kinds, structure)
         self.block = chmap.block_samples or max(1, round(0.01 * self.rate_hz))
         self._scale_cp = controller_params(cfg, runtime=True)  # eq. 2.10 for the reference
-        ai = chmap.ai()
-        self._ai = ai
-        self._idx = {c.role: i for i, c in enumerate(ai)}
-        self.extra_fields = (*(("force",) if "load_cell" in self._idx else ()),
-                             *[f"acc_{c.role}" for c in chmap.accelerometers])
-        self.extra_units = tuple("N" if f == "force" else "m/s^2" for f in self.extra_fields)
         self.k = 0  #: samples acquired
         self._interlock = False
         self.lag_samples = chmap.buffer_blocks * self.block
@@ -175,14 +169,9 @@ class OuterLoopRig(DaqmxRig):
         acq = self._scale_cp.acq  # eq. 2.10: the reference in conditioner volts
         refs = acq.lv_min + acq.kw * (out[R_REF] - acq.xmin)
         out[R_CMD] = refs
-        if vals is not None and ne:
-            rows = ([vals[self._idx["load_cell"]]] if "load_cell" in self._idx else []) + \
-                [vals[self._idx[c.role]] for c in self.map.accelerometers]
-            roles = (["load_cell"] if "load_cell" in self._idx else []) + \
-                [c.role for c in self.map.accelerometers]
-            for i, (r, row) in enumerate(zip(roles, rows, strict=True)):
-                ch = self.map.analog[r]
-                out[N_RECORD + i] = [ch.to_si(v) for v in row]
+        if vals is not None:
+            for r, (i, ch) in enumerate(self._extra):  # load cell, accelerometers
+                out[N_RECORD + r] = ch.to_si(np.asarray(vals[i], float))
         self.k += n
         if self.stopped is not None:
             return out
