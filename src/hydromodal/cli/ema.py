@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from hydromodal.cli.common import emit
+from hydromodal.cli.runtime import add_rig_options, make_cli_rig
 from hydromodal.errors import InputError
 
 
@@ -28,7 +29,8 @@ def _range(text: str) -> tuple[float, float]:
 
 def add_parser(sub, number) -> None:
     """Register ``ema run`` and ``ema identify`` on the top-level subparsers."""
-    em = sub.add_parser("ema", help="automatic modal test of a simulated structure")
+    em = sub.add_parser("ema", help="automatic modal test of a structure (simulated, or "
+                                    "through the NI-DAQmx rig: --rig)")
     esub = em.add_subparsers(dest="ema_cmd", required=True)
     er = esub.add_parser("run", help="survey, identify, refine, tuned dwells, report")
     er.add_argument("--structure", metavar="F.toml", help="default: the shipped footbridge")
@@ -49,6 +51,7 @@ def add_parser(sub, number) -> None:
                     help="replace the results of an earlier run in --out")
     er.add_argument("--quiet", action="store_true")
     er.add_argument("--json", action="store_true")
+    add_rig_options(er)
     er.set_defaults(func=cmd_ema_run)
     ei = esub.add_parser("identify", help="identify again from a run's recorded survey")
     ei.add_argument("run", metavar="RUN", help="the --out folder of `ema run` (or its ema.h5)")
@@ -93,7 +96,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     """Automatic modal test of a simulated structure: survey, identification, dwells."""
     from hydromodal.config import load_config
     from hydromodal.ema.run import EmaSettings
-    from hydromodal.plant.structure import default_structure_path, load_structure, read_text_file
+    from hydromodal.plant.structure import default_structure_path, load_structure
 
     cfg = load_config(args.config or "450kg")
     spath = Path(args.structure) if args.structure else default_structure_path()
@@ -109,6 +112,18 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     from hydromodal.ema.run import check_range
 
     check_range(settings, lo, hi)
+    # the rig of --rig on the structure: a bad map is refused before any output exists
+    rig = make_cli_rig(args, cfg, structure=st)
+    try:
+        return _ema_run(args, cfg, st, spath, lo, hi, settings, rig)
+    finally:
+        rig.close()  # every way out: AO 0 V, DO low, every task closed (DAQmx)
+
+
+def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
+    """``ema run`` once everything is validated and the rig built."""
+    from hydromodal.plant.structure import read_text_file
+
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
     # everything is validated: now the heavy part
@@ -116,14 +131,13 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
-    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.recorder import Recorder
 
-    extra = SimulatedRig(cfg, structure=st).extra_fields
+    extra = rig.extra_fields
     for n in ("ema.h5", "dwells.h5"):
         if (out / n).exists():
             (out / n).unlink()
-    rec = Recorder(out / "dwells.h5", cfg, "", meta={"command": "ema run",
+    rec = Recorder(out / "dwells.h5", cfg, "", meta={"command": "ema run", "rig": args.rig,
                                                     "structure": st.name}, extra_fields=extra)
     store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
                         settings=settings, f_range=(lo, hi))
@@ -141,7 +155,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
 
     try:
         result = run_ema(cfg, st, lo, hi, settings, recorder=rec, survey_recorder=store,
-                         progress=progress)
+                         progress=progress, rig=rig)
         store.write_frf(result.survey, st.sensor_names)
         store.write_fit(result.fit.to_json())
     except RuntimeError as exc:  # a trip during the survey: what was measured stays on disk
@@ -166,7 +180,9 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                  "residual terms of modes outside the range"]),
              *unexplained_text(result), *candidates_text(result.candidates),
              f"report: {out / 'report.md'}"]
-    emit({"structure": st.name, "survey": args.survey, "modes": rows,
+    emit({"structure": st.name, "rig": {"kind": args.rig,
+                                        **getattr(rig, "timing_summary", dict)()},
+          "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
            "candidates": [m.to_json() for m in result.candidates],
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,

@@ -151,11 +151,13 @@ def _open_run(args, cfg, plan_text: str, meta: dict):
     return ctl, rec
 
 
-def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None):
+def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None, structure=None):
     """The rig of ``--rig``: the embedded twin (``sim``) or an NI-DAQmx rig on the real
     driver or the fake (``daqmx-twin``, paced to the wall clock with ``--realtime`` or
-    ``pace``).  On a DAQmx rig SIGTERM ends the run like Ctrl-C (AO 0 V, DO low, tasks
-    closed)."""
+    ``pace``).  With ``structure`` (``ema run``) the exciter stands on it: the twin's
+    plant is coupled to it, and a DAQmx map must measure its force and every sensor
+    (``daqmx-twin`` without a map: the example map with one accelerometer per sensor).
+    On a DAQmx rig SIGTERM ends the run like Ctrl-C (AO 0 V, DO low, tasks closed)."""
     from hydromodal.runtime.faults import HW_FAULTS
 
     kind = getattr(args, "rig", "sim")
@@ -165,15 +167,17 @@ def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None):
         if any(f[0] in HW_FAULTS for f in rig_faults):
             raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
                              "only (--rig daqmx-twin)")
-        return SimulatedRig(cfg, getattr(args, "model", "nonlinear"), rig_faults)
+        return SimulatedRig(cfg, getattr(args, "model", "nonlinear"), rig_faults,
+                            structure=structure)
     import signal
 
     from hydromodal.rig.daqmx import channel_map_for, make_rig
 
-    chmap = channel_map_for(args.config, cfg, kind, args.topology)
+    chmap = channel_map_for(args.config, cfg, kind, args.topology, structure=structure)
     rig, _ = make_rig(kind, cfg, chmap, model=getattr(args, "model", "nonlinear"),
                       faults=rig_faults,
-                      pace=getattr(args, "realtime", False) if pace is None else pace)
+                      pace=getattr(args, "realtime", False) if pace is None else pace,
+                      structure=structure)
 
     def _term(signum, frame):
         raise KeyboardInterrupt("SIGTERM")

@@ -48,8 +48,10 @@ from hydromodal.ema.survey import (
     stepped_sine,
     window_frf,
 )
+from hydromodal.errors import RigError
 from hydromodal.plant.compiled import P_M, plant_params
 from hydromodal.plant.structure import Structure
+from hydromodal.rig.base import Rig
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
@@ -245,13 +247,26 @@ def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: f
 
 def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float = 10.0,
             settings: EmaSettings | None = None, recorder=None, survey_recorder=None,
-            progress=None) -> EmaResult:
-    """The whole automatic test: survey, identification, refinement, tuned dwells."""
+            progress=None, rig: Rig | None = None) -> EmaResult:
+    """The whole automatic test: survey, identification, refinement, tuned dwells.
+
+    ``rig`` is the exciter on ``structure`` — any rig whose :attr:`~Rig.extra_fields`
+    are ``force`` and one ``acc_<sensor>`` per sensor of the structure, in its order
+    (the simulated structure rig, or a DAQmx rig built for the structure: ``ema run
+    --rig``); a fresh ``SimulatedRig(cfg, structure=structure)`` when omitted.  Its
+    lifecycle is the caller's.
+    """
     st = settings or EmaSettings()
     st.validate()
     check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
-    rig = SimulatedRig(cfg, structure=structure)
+    if rig is None:
+        rig = SimulatedRig(cfg, structure=structure)
+    want = ("force", *[f"acc_{n}" for n in structure.sensor_names])
+    if tuple(rig.extra_fields) != want:
+        raise RigError(f"{type(rig).__name__} records {', '.join(rig.extra_fields) or 'no'} "
+                       f"extra rows; the EMA of {structure.name!r} needs "
+                       f"{', '.join(want)}")
     ctl = Controller(cfg, rig=rig)
     names = structure.sensor_names
     ns = len(names)
