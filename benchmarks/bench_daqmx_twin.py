@@ -2,7 +2,9 @@
 
 1. As fast as possible: microseconds per sample of the whole direct loop (wait for the
    sample clock, AI read, E-stop read, compiled tick, AO write, fake + twin behind it)
-   and per sample of the outer loop (block of buffered AI, tick per sample, buffered AO).
+   and per sample of the outer loop (block of buffered AI, tick per sample, buffered AO);
+   then both again with the twin standing on the footbridge structure (``ema run
+   --rig daqmx-twin``: load cell and six accelerometers, IEPE on the outer loop).
 2. Paced to the wall clock (the fake's sample clock follows ``perf_counter``): the host's
    period between successive sample returns at 1 kHz and 5 kHz, its jitter and the late
    samples the fake reported.  This measures *this host running the fake*, not a real
@@ -35,16 +37,18 @@ def _moving(ctl: Controller) -> None:
     ctl.advance(0.5)
 
 
-def unpaced(topology: str, seconds: float) -> None:
+def unpaced(topology: str, seconds: float, structure=None) -> None:
     cfg = load_config(None)
-    rig, hw = make_rig("daqmx-twin", cfg, channel_map_for(None, cfg, "daqmx-twin", topology))
+    chmap = channel_map_for(None, cfg, "daqmx-twin", topology, structure=structure)
+    rig, hw = make_rig("daqmx-twin", cfg, chmap, structure=structure)
     ctl = Controller(cfg, rig=rig)
     _moving(ctl)
     n0, t0 = ctl.timing.ticks, time.perf_counter()
     ctl.advance(seconds)
     w = time.perf_counter() - t0
     n = ctl.timing.ticks - n0
-    print(f"unpaced {topology:>6}: {n} samples in {w:.2f} s = {w / n * 1e6:.1f} us/sample "
+    on = f" on {structure.name} ({len(rig.extra_fields)} extra AI)" if structure else ""
+    print(f"unpaced {topology:>6}{on}: {n} samples in {w:.2f} s = {w / n * 1e6:.1f} us/sample "
           f"({n / w / cfg.controller.rate_hz:.2f} x real time at "
           f"{cfg.controller.rate_hz:g} Hz)")
     rig.close()
@@ -85,8 +89,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     a = ap.parse_args()
+    from hydromodal.plant.structure import load_structure
+
     for topo in ("direct", "outer"):
         unpaced(topo, a.seconds)
+    for topo in ("direct", "outer"):
+        unpaced(topo, a.seconds, load_structure())
     for rate in (1000.0, 5000.0):
         paced(rate, a.seconds)
 
