@@ -108,3 +108,20 @@ def test_calibrate_recovers_leakage_stiffness_and_loop_gain_issue_13(tmp_path, c
         assert m[0].final_value_m == pytest.approx(m[1].final_value_m, rel=0.02)
         assert m[0].steady_state_error_pct == pytest.approx(m[1].steady_state_error_pct,
                                                             rel=0.02)
+
+
+def test_calibrate_recovers_a_servovalve_null_bias(tmp_path):
+    """Table 4.1's Test-row error (model-notes §2a) is a null bias: found from one step
+    within 5 % together with the loop gain (1 mV of LVDT noise on the record)."""
+    bias = -2.14e-5
+    rec = _record(tmp_path, "b", f"[servovalve]\nnull_bias_a = {bias}\n"
+                  "[controller]\nkp = 1.0\ntd_s = 0.0\n"
+                  "[simulated_rig]\nlvdt_noise_v = 0.001\n",  # the intervals mean something
+                  "step", "--amplitude", "5", "--duration", "0.6")
+    r = cal.calibrate([cal.load_record(rec)], RigConfig(),
+                      ["servovalve.null_bias_a", "servovalve.flow_gain_scale"], max_nfev=12)
+    p = r.parameters["servovalve.null_bias_a"]
+    assert p["identified"] and p["value"] == pytest.approx(bias, rel=0.05)
+    lo, hi = p["ci95"]
+    assert lo < p["value"] < hi and hi - lo < 0.1 * abs(bias)
+    assert r.parameters["servovalve.flow_gain_scale"]["value"] == pytest.approx(5.53, rel=0.01)

@@ -155,3 +155,33 @@ def test_section_4_2_measured_stability_limit():
     assert _off_fundamental_rms(cfg, 6.0) < 0.3e-3
     assert _off_fundamental_rms(cfg, 8.0) > 5e-3
     assert _off_fundamental_rms(_p_only(0.0, "thesis-sim"), 12.0) < 1.5e-3
+
+
+#: Table 4.1, Test rows: mean steady-state error [%] at 5, 10, 20, 50 mm (Kp 1, 0 kg)
+TABLE_4_1_TEST_ESS = {5: 1.793, 10: 0.794, 20: 0.519, 50: 0.097}
+#: the null bias whose constant error -bias / (K_w K_sa) fits those rows best (0.088 mm)
+TABLE_4_1_NULL_BIAS_A = -2.14e-5
+
+
+def _ess(cfg: RigConfig, a_mm: float) -> float:
+    m, _ = Evaluator(cfg, "nonlinear", 1.0, a_mm * 1e-3).step(1.0)
+    return m.steady_state_error_pct
+
+
+def test_table_4_1_test_rows_shape_from_a_servovalve_null_bias():
+    """Table 4.1's Test rows: a mean steady-state error falling with the amplitude
+    (1.79 … 0.10 %), i.e. a nearly constant *absolute* error.  A servovalve null bias gives
+    exactly that (within 0.1 point per row); a piston stiffness alone gives a relative
+    error that does not fall (constant for a linear valve, rising as the load pressure
+    nears Ps on the square-root law): docs/model-notes.md §2a."""
+    cfg = _p_only(0.0)
+    cfg.servovalve.null_bias_a = TABLE_4_1_NULL_BIAS_A
+    got = {a: _ess(cfg, a) for a in TABLE_4_1_TEST_ESS}
+    assert list(got.values()) == sorted(got.values(), reverse=True)
+    for a, e in TABLE_4_1_TEST_ESS.items():
+        assert got[a] == pytest.approx(e, abs=0.1), (a, got)
+    stiff = _p_only(0.0)
+    stiff.actuator.piston_stiffness_n_m = 3e5
+    e5, e50 = _ess(stiff, 5), _ess(stiff, 50)
+    assert e5 > 5.0 and e50 > e5  # 9 % at 5 mm, rising: the valve nears Ps at 50 mm
+    assert abs(_ess(_p_only(0.0), 5)) < 0.01  # the default twin: the simulated rows' 0 %

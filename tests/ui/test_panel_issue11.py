@@ -172,10 +172,12 @@ def test_unstable_gains_need_an_explicit_confirmation(browser, served):
 def test_panel_modal_start_runs_the_preflight(tmp_path):
     from hydromodal.config import RigConfig
     from hydromodal.errors import InputError
+    from hydromodal.rig.simulate import with_gains
     from hydromodal.ui.panel import Panel
 
-    panel = Panel(RigConfig().with_load_mass(450), runs_dir=tmp_path, realtime=False)
-    # 10 Hz at 450 kg with the 0 kg default gains: 23 % over before compensation
+    # 10 Hz at 450 kg with the 0 kg gains fixed: far over before compensation
+    panel = Panel(with_gains(RigConfig(), kp=2.9).with_load_mass(450), runs_dir=tmp_path,
+                  realtime=False)
     for m in ({"cmd": "take_control"}, {"cmd": "plan", "name": "p.txt", "text": "10 1.27\n"},
               {"cmd": "mode", "value": "control"}, {"cmd": "manifold", "on": True},
               {"cmd": "valve", "on": True}, {"cmd": "analysis", "value": "modal"}):

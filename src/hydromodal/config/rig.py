@@ -86,6 +86,11 @@ class ServovalveConfig:
     #: gain K_SV = Qr / Isat of eq. 1.18.  It lumps the conditioner, amplifier and valve
     #: gains the thesis does not report; Table 4.1 (Tr = 0.039 s at Kp = 1) needs 7.6.
     flow_gain_scale: float = 5.53
+    #: not in thesis: null bias [A], the current the spool adds to the command (ISO 10770-1
+    #: "null bias"; a few % of rated current at most).  At rest it leaves the constant
+    #: *absolute* error -bias / (Kp K_w K_sa) of Table 4.1's Test rows (model-notes §2a);
+    #: 0 on the default twin, a rig's own is found by `hydromodal calibrate`.
+    null_bias_a: float = 0.0
 
 
 @dataclass
@@ -400,6 +405,8 @@ class RigConfig:
         need(sv.natural_frequency_hz > 0, "servovalve", "natural_frequency_hz", "> 0")
         need(0 < sv.damping_ratio <= 5, "servovalve", "damping_ratio", "(0, 5]")
         need(0.01 <= sv.flow_gain_scale <= 100, "servovalve", "flow_gain_scale", "[0.01, 100]")
+        need(abs(sv.null_bias_a) <= 0.1 * sv.saturation_current_a, "servovalve", "null_bias_a",
+             "|bias| <= 10 % of servovalve.saturation_current_a")
         need(
             t.output_max_v > t.output_min_v, "transducer", "output_max_v", "> output_min_v"
         )

@@ -44,7 +44,8 @@ P_XMAX = 15
 P_NONLIN = 16  # 1.0 non-linear flow law, 0.0 linear
 P_OIL = 17  # 1.0 manifold open (oil supplied), 0.0 closed
 P_STUCK = 18  # 1.0 servovalve spool stuck (fault): Q_NL frozen
-N_PLANT_PARAMS = 19
+P_IBIAS = 19  # servovalve null bias [A] (the current the spool adds to the command)
+N_PLANT_PARAMS = 20
 
 # ---- state layout (eq. 1.25 state vector) ----------------------------------------
 Z_V, Z_X, Z_PL, Z_DQ, Z_Q = 0, 1, 2, 3, 4
@@ -95,6 +96,7 @@ def plant_params(cfg: RigConfig, model: str = "nonlinear") -> np.ndarray:
     p[P_XMAX] = cfg.stroke_max_m
     p[P_NONLIN] = 1.0 if model == "nonlinear" else 0.0
     p[P_OIL] = 1.0
+    p[P_IBIAS] = cfg.servovalve.null_bias_a
     return p
 
 
@@ -121,11 +123,12 @@ def chamber_dpl(v, pl, q, p):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def valve_dynamics(dq, q, current, p):
-    """(d2Q_NL/dt2, dQ_NL/dt) of eq. 1.30-1.31; a stuck spool (fault) freezes Q_NL."""
+    """(d2Q_NL/dt2, dQ_NL/dt) of eq. 1.30-1.31 driven by the command plus the valve's
+    null bias; a stuck spool (fault) freezes Q_NL."""
     if p[P_STUCK] > 0.5:
         return 0.0, 0.0
     w = p[P_WSV]
-    return -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * current, dq
+    return -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * (current + p[P_IBIAS]), dq
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -45,6 +45,7 @@ class Parameter:
     log: bool  #: strictly positive in the configuration (False: may be 0)
     scale: float = 1.0  #: typical size of a parameter that may be 0 (its fit starts at 1 %)
     what: str = ""
+    signed: bool = False  #: either sign: fitted as start + scale x (not in log)
 
 
 #: The uncertain parameters (issue 13): loop gain, leakages, piston stiffness and damping
@@ -57,6 +58,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("actuator.piston_damping_n_s_m", False, 1.0e3, "piston damping (§4.1)"),
     Parameter("servovalve.natural_frequency_hz", True, what="omega_sv, eq. 1.17"),
     Parameter("servovalve.damping_ratio", True, what="delta_sv, eq. 1.17"),
+    Parameter("servovalve.null_bias_a", False, 1.0e-4, "servovalve null bias (Table 4.1 Test)",
+              signed=True),
 )}
 
 DEFAULT_FIT = tuple(PARAMETERS)
@@ -120,7 +123,9 @@ def load_record(path: str | Path) -> Record:
     p = Path(path)
     head = read_run(p, samples=slice(0, 0))
     has_raw = "feedback_raw" in head["storage"]
-    run = read_run(p, channels=["time", "reference", "feedback_raw" if has_raw else "feedback"])
+    chans = ["time", "reference", "feedback_raw" if has_raw else "feedback"]
+    has_mode = "mode" in head["storage"]
+    run = read_run(p, channels=chans + (["mode"] if has_mode else []))
     attrs, data = run["attrs"], run["data"]
     try:
         rec_cfg = config_from_dict(tomllib.loads(str(attrs["config"])), f"{p} (config)")
@@ -134,13 +139,28 @@ def load_record(path: str | Path) -> Record:
                          ">= 100 samples")
     if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(fb))):
         raise InputError(f"{p}: recording holds non-finite samples")
-    moving = np.nonzero(np.abs(ref - ref[0]) > REST_TOL_M)[0]
+    # the closed loop: the CONTROL segment (before it, in CONFIGURE, the reference tracks
+    # the measured position; after it the valve is off and the piston stops following)
+    lo, hi = 0, ref.size
+    if has_mode:
+        from hydromodal.control.tick import CONTROL
+
+        in_control = data["mode"] == CONTROL
+        on = np.nonzero(in_control)[0]
+        if on.size:
+            lo = int(on[0])
+            off = np.nonzero(~in_control[lo:])[0]
+            hi = lo + int(off[0]) if off.size else ref.size
+    moving = np.nonzero(np.abs(ref[lo:hi] - ref[lo]) > REST_TOL_M)[0]
     if moving.size == 0:
         raise InputError(f"{p}: the reference never moves: nothing to calibrate on")
-    start = max(int(moving[0]) - 1, 0)
-    r0 = float(ref[0])
-    amp = float(np.max(np.abs(ref[start:] - r0)))
-    return Record(str(p), rec_cfg, ref[start:].copy(), fb[start:].copy(), r0, amp, has_raw)
+    start, end = lo + max(int(moving[0]) - 1, 0), hi
+    if end - start < 100:
+        raise InputError(f"{p}: fewer than 100 samples of closed-loop motion")
+    r0 = float(ref[start])
+    amp = float(np.max(np.abs(ref[start:end] - r0)))
+    return Record(str(p), rec_cfg, ref[start:end].copy(), fb[start:end].copy(), r0, amp,
+                  has_raw)
 
 
 def experiment_config(start: RigConfig, rec: Record) -> RigConfig:
@@ -258,7 +278,10 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
 
     def to_values(x: np.ndarray) -> dict[str, float]:
         out = {}
-        for s, xi, v in zip(specs, x, base, strict=True):
+        for s, xi, v, v_start in zip(specs, x, base, v0, strict=True):
+            if s.signed:
+                out[s.name] = float(v_start + s.scale * xi)
+                continue
             out[s.name] = float(v * math.exp(min(max(xi, -30.0), 30.0)))
             if tied_leak and s.name == INTERNAL:
                 out[EXTERNAL] = float(v_ext0 * math.exp(xi))
@@ -344,7 +367,9 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
         ident = s.name not in not_id
         e = math.exp(min(1.96 * float(sd[i]), 700.0))
         lo95, hi95 = v / e, v * e
-        if not s.log and ident and 1.96 * sd[i] >= 1.0:
+        if s.signed:
+            lo95, hi95 = v - 1.96 * s.scale * float(sd[i]), v + 1.96 * s.scale * float(sd[i])
+        elif not s.log and ident and 1.96 * sd[i] >= 1.0:
             # the linearised interval v (1 +- 1.96 sd) reaches 0: the records allow none
             lo95 = 0.0
             notes.append(f"{s.name}: consistent with 0 (95 % interval [0, {hi95:.3g}])")
