@@ -125,3 +125,31 @@ def test_calibrate_recovers_a_servovalve_null_bias(tmp_path):
     lo, hi = p["ci95"]
     assert lo < p["value"] < hi and hi - lo < 0.1 * abs(bias)
     assert r.parameters["servovalve.flow_gain_scale"]["value"] == pytest.approx(5.53, rel=0.01)
+
+
+@pytest.mark.slow  # ~10 s
+def test_calibrate_from_an_frf_file(tmp_path, capsys):
+    """Issue 13: "fits … to recorded steps, sines or FRFs".  An FRF of a twin with loop
+    gain x1.3 and a 49 Hz servovalve, written by ``frf --out``, gives both back within 2 %."""
+    d = RigConfig()
+    true = {"servovalve.flow_gain_scale": 1.3 * d.servovalve.flow_gain_scale,
+            "servovalve.natural_frequency_hz": 49.0}
+    cfg = tmp_path / "true.toml"
+    cfg.write_text("\n".join(f"{k} = {v!r}" for k, v in true.items()) + "\n")
+    frf = tmp_path / "frf.json"
+    assert main(["frf", "--config", str(cfg), "--freqs", "2,5,10,15,20", "--records", "1",
+                 "--record-s", "1", "--out", str(frf), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["calibrate", str(frf), "--fit", *true, "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for name, v in true.items():
+        assert res["parameters"][name]["value"] == pytest.approx(v, rel=0.02), name
+    assert res["residual_pct"] < 0.5
+
+
+def test_malformed_frf_file_is_a_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "frf.json"
+    bad.write_text('{"controlled": [{"frequency_hz": 2}]}')
+    assert main(["calibrate", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "frf.json" in err[0] and "Traceback" not in err[0]

@@ -12,7 +12,8 @@ from pathlib import Path
 def add_parser(sub) -> None:
     """Register the ``calibrate`` command."""
     c = sub.add_parser("calibrate", help="fit the twin's plant parameters to recorded runs")
-    c.add_argument("runs", nargs="+", metavar="RUN.h5")
+    c.add_argument("runs", nargs="+", metavar="RUN.h5|FRF.json",
+                   help="recorded runs (steps, sines) or FRF files of `hydromodal frf --out`")
     c.add_argument("--config", metavar="START", help="starting configuration (default: the "
                    "default twin)")
     c.add_argument("--fit", nargs="+", metavar="NAME", help="dotted parameter names "
@@ -29,7 +30,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     names = cal.check_fit_names(args.fit) if args.fit else None
     start = load_config(args.config)
-    records = [cal.load_record(p) for p in args.runs]
+    records = [cal.load_any(p) for p in args.runs]
     result = cal.calibrate(records, start, names)
     if args.out:
         Path(args.out).write_text(cal.calibrated_toml(result, start))

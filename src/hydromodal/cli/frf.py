@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 from hydromodal.cli.common import args_config, check_plot_path, emit, number
 from hydromodal.cli.runtime import add_rig_options
@@ -15,6 +17,13 @@ def cmd_frf(args: argparse.Namespace) -> int:
     from hydromodal.tuning import characterise as ch
 
     check_plot_path(args.plot)
+    if args.out is not None:
+        from hydromodal.paths import check_output
+
+        args.out = Path(args.out)
+        check_output(args.out, "--out", suffixes=(".json",), overwrite=True)
+        if args.recordings:
+            raise InputError("--out writes the FRF of a measurement; not with --from")
     cfg = args_config(args)
     if args.recordings:
         if args.frequency is None:
@@ -45,6 +54,14 @@ def cmd_frf(args: argparse.Namespace) -> int:
         lines.append(f"{r['frequency_hz']:7.2f} {r['magnitude_db']:9.3f} {r['phase_deg']:8.2f} "
                      f"{r['coherence']:6.3f}")
     out = {"controlled": rows, "servo_hydraulic": sh, "load_mass_kg": cfg.load.mass_kg}
+    if not args.recordings:  # what `calibrate` needs to run the same tests on a twin
+        out["amplitude_mm"] = args.amplitude
+        out["config"] = cfg.to_toml()
+    if args.out:
+        from hydromodal.jsonsafe import json_safe
+
+        args.out.write_text(json.dumps(json_safe(out), indent=2), encoding="utf-8")
+        lines.append(f"FRF file: {args.out} (`hydromodal calibrate {args.out}` fits the twin)")
     if args.plot:
         ch.plot(cfg, res, args.plot)
         out["plot"] = args.plot
@@ -70,5 +87,7 @@ def add_parsers(sub) -> None:
     fr.add_argument("--config", metavar="F")
     fr.add_argument("--json", action="store_true")
     fr.add_argument("--plot", metavar="F.png")
+    fr.add_argument("--out", metavar="FRF.json", help="write the FRF with its configuration "
+                    "(`hydromodal calibrate FRF.json` fits the twin to it)")
     add_rig_options(fr)
     fr.set_defaults(func=cmd_frf)

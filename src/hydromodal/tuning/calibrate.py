@@ -163,7 +163,76 @@ def load_record(path: str | Path) -> Record:
                   has_raw)
 
 
-def experiment_config(start: RigConfig, rec: Record) -> RigConfig:
+@dataclass
+class FrfRecord:
+    """A controlled-system FRF (position / reference) that ``hydromodal frf --out`` wrote:
+    the twin is fitted to it by running the same sine tests."""
+
+    path: str
+    config: RigConfig  #: the measurement's configuration (experiment sections used)
+    frequency_hz: np.ndarray
+    h: np.ndarray  #: complex FRF, one point per frequency
+    amplitude_m: float  #: the commanded amplitude (capped per frequency as ``frf`` does)
+
+    @property
+    def size(self) -> int:
+        """Residuals it contributes: real and imaginary part per point."""
+        return 2 * self.h.size
+
+
+def load_frf_record(path: str | Path) -> FrfRecord:
+    """Read an FRF file of ``hydromodal frf --out``; a one-line :class:`InputError` names
+    the file and what is wrong."""
+    import json
+    import tomllib
+
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+        rows = data["controlled"]
+        f = np.array([float(r["frequency_hz"]) for r in rows])
+        mag = np.array([float(r["magnitude_db"]) for r in rows])
+        ph = np.array([float(r["phase_deg"]) for r in rows])
+        amp = float(data["amplitude_mm"]) * 1e-3
+        cfg = config_from_dict(tomllib.loads(str(data["config"])), f"{p} (config)")
+    except ConfigError as exc:
+        raise InputError(str(exc)) from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{p}: not an FRF file of `hydromodal frf --out` ({exc!s})") from None
+    if f.size == 0 or not (np.all(np.isfinite(f)) and np.all(np.isfinite(mag))
+                           and np.all(np.isfinite(ph)) and np.all(f > 0) and amp > 0):
+        raise InputError(f"{p}: FRF file needs finite points at positive frequencies and "
+                         "a positive amplitude_mm")
+    h = 10 ** (mag / 20) * np.exp(1j * np.radians(ph))
+    return FrfRecord(str(p), cfg, f, h, amp)
+
+
+def load_any(path: str | Path) -> Record | FrfRecord:
+    """A recording (``*.h5``) or an FRF file (``*.json``)."""
+    return load_frf_record(path) if str(path).lower().endswith(".json") else load_record(path)
+
+
+def frf_residuals(cfg: RigConfig, rec: FrfRecord, model: str = "nonlinear") -> np.ndarray:
+    """Twin minus record, per unit of the record's |H|, real and imaginary parts: the same
+    sine tests (1 s settle, one record of whole cycles) on the twin of ``cfg``."""
+    from hydromodal.tuning.characterise import measure
+
+    c = experiment_config(cfg, rec)
+    out = []
+    for f, h in zip(rec.frequency_hz, rec.h, strict=True):
+        n = max(2, math.ceil(f))
+        res = measure(c, [float(f)], rec.amplitude_m, records=1, record_s=n / f, settle_s=1.0,
+                      model=model)
+        d = (res["controlled"][0].h - h) / abs(h)
+        out.append((d.real, d.imag) if np.isfinite(d) else (10.0, 10.0))
+    return np.array(out).T.ravel()
+
+
+def _size(rec: Record | FrfRecord) -> int:
+    return rec.size if isinstance(rec, FrfRecord) else rec.feedback.size
+
+
+def experiment_config(start: RigConfig, rec: Record | FrfRecord) -> RigConfig:
     """The start's plant with the recording's experiment (controller, conditioner, load)."""
     new = dataclasses.replace(start, **{s: getattr(rec.config, s) for s in
                                         EXPERIMENT_SECTIONS})
@@ -214,9 +283,12 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     return ref[k_best:k_best + m], fb[k_best:k_best + m]
 
 
-def residuals_for(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> np.ndarray:
+def residuals_for(cfg: RigConfig, rec: Record | FrfRecord,
+                  model: str = "nonlinear") -> np.ndarray:
     """Twin minus record, raw LVDT position (white noise on a rig, so the intervals hold),
-    per unit of the record's amplitude."""
+    per unit of the record's amplitude; for an FRF file :func:`frf_residuals`."""
+    if isinstance(rec, FrfRecord):
+        return frf_residuals(cfg, rec, model)
     _, fb = replay(experiment_config(cfg, rec), rec, model)
     n = min(fb.size, rec.feedback.size)
     r = (fb[:n] - rec.feedback[:n]) / rec.amplitude_m
@@ -291,7 +363,7 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
         try:
             cfg = with_values(start, to_values(x))
         except ConfigError:
-            return np.full(sum(r.feedback.size for r in records), 10.0)
+            return np.full(sum(_size(r) for r in records), 10.0)
         return np.concatenate([residuals_for(cfg, r, model) for r in records])
 
     for s, v in zip(specs, v0, strict=True):
@@ -420,6 +492,7 @@ def dumps(result: CalibrationResult) -> str:
     return json.dumps(result.to_json(), indent=2)
 
 
-__all__ = ["PARAMETERS", "DEFAULT_FIT", "Record", "load_record", "calibrate",
+__all__ = ["PARAMETERS", "DEFAULT_FIT", "Record", "FrfRecord", "load_record",
+           "load_frf_record", "load_any", "calibrate",
            "calibrated_toml", "report_text", "with_values", "get_value", "check_fit_names",
            "CalibrationResult"]
