@@ -15,6 +15,7 @@ def _frf(capsys, *extra):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow  # ~1.5 s
 def test_frf_through_the_fake_driver_equals_the_twins(capsys):
     sim = _frf(capsys)
     hw = _frf(capsys, "--rig", "daqmx-twin")

@@ -63,6 +63,7 @@ def test_outer_loop_accelerometers_are_iepe_channels_with_the_map_settings(cfg, 
     rig.close()
 
 
+@pytest.mark.slow  # ~4 s
 def test_outer_loop_on_a_structure_measures_its_accelerance(cfg, st):
     """Force and accelerations through the IEPE channels: the structure's FRF."""
     from hydromodal.analysis.frf import fourier_coefficient
