@@ -59,3 +59,17 @@ def test_unknown_gain_set_is_refused(tmp_path):
     p.write_text('[controller]\ngain_set = "auto"\n')
     with pytest.raises(ConfigError, match=r"\[controller\] gain_set"):
         load_config(p)
+
+
+def test_partial_gains_take_the_rest_from_the_row_of_the_mass(tmp_path):
+    p = tmp_path / "rig.toml"
+    p.write_text("[load]\nmass_kg = 450\n[controller]\ntd_s = 0.001\n")
+    c = load_config(p).controller
+    assert (c.gain_set, c.kp, c.td_s) == ("fixed", 1.2, 0.001)
+
+
+def test_a_saved_load_mass_file_follows_an_edited_mass(tmp_path):
+    p = tmp_path / "rig.toml"
+    RigConfig().with_load_mass(250.0).save(p)
+    p.write_text(p.read_text().replace("mass_kg = 250.0", "mass_kg = 450.0"))
+    assert load_config(p).controller.kp == pytest.approx(1.2)

@@ -71,7 +71,7 @@ def test_gain_change_while_moving_is_bumpless():
     ctl.set_gains(2.0 * ctl.cfg.controller.kp, math.inf, 0.002)
     ctl.advance(0.5)
     u = np.concatenate(blocks, axis=1)[F["command"]]
-    # a jump of Kp x2 (3.6 -> 7.2) on a ~mm error would step the command by volts; it is smooth
+    # a jump of Kp x2 (2.9 -> 5.8) on a ~mm error would step the command by volts; it is smooth
     assert np.max(np.abs(np.diff(u))) < 0.05
 
 

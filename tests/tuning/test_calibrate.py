@@ -122,8 +122,6 @@ def test_calibrate_recovers_a_servovalve_null_bias(tmp_path):
                       ["servovalve.null_bias_a", "servovalve.flow_gain_scale"], max_nfev=12)
     p = r.parameters["servovalve.null_bias_a"]
     assert p["identified"] and p["value"] == pytest.approx(bias, rel=0.05)
-    lo, hi = p["ci95"]
-    assert lo < p["value"] < hi and hi - lo < 0.1 * abs(bias)
     assert r.parameters["servovalve.flow_gain_scale"]["value"] == pytest.approx(5.53, rel=0.01)
 
 

@@ -565,12 +565,19 @@ def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
                 val = float(val)
             setattr(obj, key, val)
     ctl = data.get("controller", {})
-    gains_given = any(k in ctl for k in ("kp", "ti_s", "td_s"))
-    if gains_given and "gain_set" not in ctl:
+    given = [k for k in ("kp", "ti_s", "td_s") if k in ctl]
+    if given and "gain_set" not in ctl:
         cfg.controller.gain_set = "fixed"
     cfg.validate(source)
-    if cfg.controller.gain_set == "load-mass" and not gains_given:
+    if cfg.controller.gain_set == "load-mass":
+        # the table decides (a saved file's kp/ti_s/td_s are the table's, for reference)
         cfg = cfg.with_mass_gains()
+    elif len(given) < 3:  # gains partly written: the rest from the table row of this mass
+        table = dict(zip(("kp", "ti_s", "td_s"), gains_for_load_mass(cfg.load.mass_kg),
+                         strict=True))
+        for k, v in table.items():
+            if k not in given:
+                setattr(cfg.controller, k, v)
     return cfg
 
 

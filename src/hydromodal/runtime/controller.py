@@ -91,7 +91,8 @@ class Controller:
         self._before: list[Callable[[], None]] = []
         self._capture: list[np.ndarray] | None = None
         self._last_trip = TRIP_NONE
-        self._trip_kind: str | None = None  # the latched trip's name (the rig's cause)
+        #: (code, time, name) of the latched trip when named after the rig's cause
+        self._trip_named: tuple[int, float, str] | None = None
         self.compensator_on = False
         self._pending_open: str | None = None
         self._then_manifold_off = False
@@ -146,7 +147,10 @@ class Controller:
         code = int(self.cs.safety.trip)
         if not code:
             return None
-        return self._trip_kind or TRIP_NAMES.get(code)
+        named = self._trip_named
+        if named and named[:2] == (code, float(self.cs.safety.trip_t)):
+            return named[2]
+        return TRIP_NAMES.get(code)
 
     @property
     def manifold_on(self) -> bool:
@@ -577,16 +581,16 @@ class Controller:
         (:meth:`~hydromodal.rig.base.Rig.trip_cause`): it reached the tick as the E-stop
         line, so a hardware-line E-stop latched now is named after it."""
         code = self.cs.safety.trip
-        if code == TRIP_NONE:
-            self._trip_kind = None
         if code != TRIP_NONE and self._last_trip == TRIP_NONE:
             name = TRIP_NAMES.get(int(code), f"trip-{int(code)}")
             v1, v2 = float(self.cs.safety.trip_v1), float(self.cs.safety.trip_v2)
+            t_trip = float(self.cs.safety.trip_t)
             msg = trip_message(name, v1, v2)
-            if cause is not None and name == "estop" and v1 < 0.5:  # the line, not the UI
+            # the line (not the UI's button), raised by the rig's own cause
+            if cause is not None and name == "estop" and v1 < 0.5:
                 name, msg, cause = cause[0], cause[1], None
-            self._trip_kind = name
-            self.note(name, msg, v1, v2, trip=True, t=float(self.cs.safety.trip_t))
+                self._trip_named = (int(code), t_trip, name)
+            self.note(name, msg, v1, v2, trip=True, t=t_trip)
             self.cp.mode = CONFIGURE
             self.cp.gen.run = False
             self.cp.valve_on = False

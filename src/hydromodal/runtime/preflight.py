@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydromodal.config import RigConfig
+from hydromodal.config.gains import LOAD_MASS_GAINS, gains_for_load_mass
 
 #: the compensator must not need more than this share of its range (margin for the
 #: nonlinear plant the linear model leaves out)
@@ -115,7 +116,6 @@ def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
 
 
 def _mass_gains_text(mass_kg: float) -> str:
-    from hydromodal.config.gains import gains_for_load_mass
 
     kp, ti, td = gains_for_load_mass(mass_kg)
     return f"Kp {kp:g}, Td {td * 1e3:g} ms" + ("" if math.isinf(ti) else f", Ti {ti:g} s")
@@ -135,10 +135,16 @@ def plan_problems(cfg: RigConfig, plan, gains_for=None, compensate: bool = True,
     cm = cfg.compensator
     out: list[str] = []
     checked: dict[tuple, str | None] = {}
-    remedy = ("pick gains for this load: let the load mass choose them (a configuration "
-              "without kp/ti_s/td_s, or controller.gain_set = \"load-mass\"; "
-              f"{cfg.load.mass_kg:g} kg gives {_mass_gains_text(cfg.load.mass_kg)}), a gain "
-              "schedule from `hydromodal tune` (--schedule), or --kp/--td")
+    if c.gain_set == "load-mass":  # the table's gains are what failed
+        remedy = (f"the load-mass gains ({_mass_gains_text(cfg.load.mass_kg)} at "
+                  f"{cfg.load.mass_kg:g} kg; config/gains.py ends at {LOAD_MASS_GAINS[-1][0]:g}"
+                  " kg) do not reach it: tune for this load (`hydromodal tune --load-mass "
+                  f"{cfg.load.mass_kg:g}`, then --schedule), or --kp/--td")
+    else:
+        remedy = ("pick gains for this load: let the load mass choose them (a configuration "
+                  "without kp/ti_s/td_s, or controller.gain_set = \"load-mass\"; "
+                  f"{cfg.load.mass_kg:g} kg gives {_mass_gains_text(cfg.load.mass_kg)}), a "
+                  "gain schedule from `hydromodal tune` (--schedule), or --kp/--td")
     lo = 1 - AUTHORITY_USE * (1 - cm.ratio_min)
     hi = 1 + AUTHORITY_USE * (cm.ratio_max - 1)
     isat = cfg.servovalve.saturation_current_a

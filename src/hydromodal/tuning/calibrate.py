@@ -65,7 +65,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
 DEFAULT_FIT = tuple(PARAMETERS)
 INTERNAL, EXTERNAL = "hydraulics.internal_leakage_m5_n_s", "hydraulics.external_leakage_m5_n_s"
 #: sections the experiment fixes (taken from the recording, not from the start)
-EXPERIMENT_SECTIONS = ("controller", "transducer", "amplifier", "daq", "generator", "load")
+EXPERIMENT_SECTIONS = ("controller", "transducer", "amplifier", "daq", "generator", "load",
+                       "limits", "safety")
 REST_TOL_M = 1e-7
 SHIFT_SEARCH = 20  #: ticks searched to align the replayed reference
 
@@ -110,6 +111,13 @@ def check_fit_names(names: list[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def _as_run(data: dict, source: str) -> RigConfig:
+    """The configuration a run was made with: its gains as recorded (``fixed``), whatever
+    the load-mass table of this version says."""
+    data.setdefault("controller", {})["gain_set"] = "fixed"
+    return config_from_dict(data, source)
+
+
 def load_record(path: str | Path) -> Record:
     """Read a recording: its configuration, reference and feedback from the start of motion.
 
@@ -125,10 +133,11 @@ def load_record(path: str | Path) -> Record:
     has_raw = "feedback_raw" in head["storage"]
     chans = ["time", "reference", "feedback_raw" if has_raw else "feedback"]
     has_mode = "mode" in head["storage"]
-    run = read_run(p, channels=chans + (["mode"] if has_mode else []))
+    extra = ["mode"] + (["manifold"] if "manifold" in head["storage"] else [])
+    run = read_run(p, channels=chans + (extra if has_mode else []))
     attrs, data = run["attrs"], run["data"]
     try:
-        rec_cfg = config_from_dict(tomllib.loads(str(attrs["config"])), f"{p} (config)")
+        rec_cfg = _as_run(tomllib.loads(str(attrs["config"])), f"{p} (config)")
     except (KeyError, ValueError) as exc:
         raise InputError(f"{p}: recording has no readable configuration ({exc})") from None
     except ConfigError as exc:
@@ -139,18 +148,23 @@ def load_record(path: str | Path) -> Record:
                          ">= 100 samples")
     if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(fb))):
         raise InputError(f"{p}: recording holds non-finite samples")
-    # the closed loop: the CONTROL segment (before it, in CONFIGURE, the reference tracks
-    # the measured position; after it the valve is off and the piston stops following)
+    # the closed loop: a CONTROL segment with the manifold open (before it, in CONFIGURE,
+    # the reference tracks the measured position; after it the piston stops following);
+    # of several, the one whose reference moves most
     lo, hi = 0, ref.size
     if has_mode:
         from hydromodal.control.tick import CONTROL
 
-        in_control = data["mode"] == CONTROL
-        on = np.nonzero(in_control)[0]
-        if on.size:
-            lo = int(on[0])
-            off = np.nonzero(~in_control[lo:])[0]
-            hi = lo + int(off[0]) if off.size else ref.size
+        loop = data["mode"] == CONTROL
+        if "manifold" in data:
+            loop &= data["manifold"] > 0.5
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], loop.astype(np.int8), [0]])))
+        segments = list(zip(edges[::2], edges[1::2], strict=True))
+        if not segments:
+            raise InputError(f"{p}: the loop was never closed (no CONTROL samples with the "
+                             "manifold open): nothing to calibrate on")
+        lo, hi = max(segments, key=lambda ab: float(np.ptp(ref[ab[0]:ab[1]])))
+        lo, hi = int(lo), int(hi)
     moving = np.nonzero(np.abs(ref[lo:hi] - ref[lo]) > REST_TOL_M)[0]
     if moving.size == 0:
         raise InputError(f"{p}: the reference never moves: nothing to calibrate on")
@@ -194,15 +208,22 @@ def load_frf_record(path: str | Path) -> FrfRecord:
         mag = np.array([float(r["magnitude_db"]) for r in rows])
         ph = np.array([float(r["phase_deg"]) for r in rows])
         amp = float(data["amplitude_mm"]) * 1e-3
-        cfg = config_from_dict(tomllib.loads(str(data["config"])), f"{p} (config)")
+        cfg = _as_run(tomllib.loads(str(data["config"])), f"{p} (config)")
     except ConfigError as exc:
         raise InputError(str(exc)) from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{p}: not an FRF file of `hydromodal frf --out` ({exc!s})") from None
     if f.size == 0 or not (np.all(np.isfinite(f)) and np.all(np.isfinite(mag))
-                           and np.all(np.isfinite(ph)) and np.all(f > 0) and amp > 0):
-        raise InputError(f"{p}: FRF file needs finite points at positive frequencies and "
-                         "a positive amplitude_mm")
+                           and np.all(np.isfinite(ph)) and np.all(f > 0)):
+        raise InputError(f"{p}: FRF file needs finite points at positive frequencies")
+    if not 0 < amp <= 0.1:
+        raise InputError(f"{p}: amplitude_mm = {amp * 1e3:g} outside (0, 100] mm")
+    if np.max(f) > cfg.limits.max_frequency_hz:
+        raise InputError(f"{p}: {np.max(f):g} Hz above its limits.max_frequency_hz "
+                         f"{cfg.limits.max_frequency_hz:g}")
+    if np.min(mag) < -60.0:
+        raise InputError(f"{p}: |H| = {np.min(mag):.1f} dB below -60 dB: not a controlled-"
+                         "system FRF (position / reference)")
     h = 10 ** (mag / 20) * np.exp(1j * np.radians(ph))
     return FrfRecord(str(p), cfg, f, h, amp)
 

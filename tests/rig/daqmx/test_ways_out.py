@@ -167,3 +167,13 @@ def test_hardware_faults_refused_on_the_embedded_twin(capsys):
     assert main(["free", "sine", "--frequency", "4", "--amplitude", "4", "--duration", "1",
                  "--fault", "host-stall@0.5"]) == 2
     assert "--rig daqmx-twin" in capsys.readouterr().err
+
+
+def test_an_operator_estop_is_not_renamed_after_a_cause_in_the_same_block(captured, capsys):
+    """The E-stop line pressed while the rig also trips itself (late samples in the same
+    block): the trip is the operator's E-stop, the rig's cause stays an event."""
+    args = [a for a in FREE if a != "--json"]
+    assert main([*args, "--fault", "estop@0.9", "--fault", "late@0.9=5"]) == EXIT_TRIPPED
+    text = capsys.readouterr().out
+    assert "TRIP estop at" in text and "TRIP late-samples" not in text
+    assert_safe_then_closed(captured["hw"])

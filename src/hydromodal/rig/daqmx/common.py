@@ -144,14 +144,16 @@ class DaqmxRig(Rig):
         if self._trip_pending is None:
             self._trip_pending = ev
 
-    def _deliver_trip(self) -> bool:
+    def _deliver_trip(self, line_pressed: bool = False) -> bool:
         """Called as a sample is read: True (set the E-stop input) when a trip is pending.
         Its cause becomes :meth:`trip_cause` of this block instead of an event (unless the
-        event was reported already: the trip came after the last sample of a block)."""
+        event was reported already: the trip came after the last sample of a block), and
+        unless the operator's E-stop line reads pressed on that sample too: the trip is
+        then the E-stop, and the cause stays an event."""
         ev, self._trip_pending = self._trip_pending, None
         if ev is None:
             return False
-        if self._trip_delivered is None:
+        if self._trip_delivered is None and not line_pressed:
             self._trip_delivered = ev
             if ev in self._events:
                 self._events.remove(ev)

@@ -108,7 +108,7 @@ class DirectRig(DaqmxRig):
         cur = (mp["valve_current"].to_si(vals[self._idx["valve_current"]])
                if "valve_current" in self._idx else math.nan)
         extra = tuple([ch.to_si(vals[i]) for i, ch in self._extra])
-        if wait and self._deliver_trip():
+        if wait and self._deliver_trip(line_pressed=estop):
             estop = True  # the rig's own trip enters the tick through the E-stop input
         return Measurement(self._now_s(), lv, ps, cycle, cur, self._manifold,
                            estop, extra)

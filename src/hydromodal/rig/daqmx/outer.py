@@ -144,16 +144,16 @@ class OuterLoopRig(DaqmxRig):
         """Acquire ``n`` samples, run the tick over them, queue ``n`` references."""
         ne = len(self.extra_fields)
         out = np.full((N_RECORD + ne, n), math.nan)
-        vals, estop = None, True
+        vals, estop, line = None, True, False
         if self.stopped is None:
             try:
                 vals = self.hw.read_ai(n)
-                estop = self.hw.read_estop()
+                estop = line = self.hw.read_estop()
             except self.ni.DaqError as exc:
                 self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
                 self._trip("daq-error", f"acquisition stopped: {self.stopped}; the streams "
                            "stay stopped until the rig is opened again")
-        if self._deliver_trip():
+        if self._deliver_trip(line_pressed=line):
             estop = True  # the rig's own trip enters the tick through the E-stop input
         for j in range(n):
             t = (self.k + j) * self.dt
