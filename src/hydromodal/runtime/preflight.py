@@ -116,7 +116,6 @@ def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
 
 
 def _mass_gains_text(mass_kg: float) -> str:
-
     kp, ti, td = gains_for_load_mass(mass_kg)
     return f"Kp {kp:g}, Td {td * 1e3:g} ms" + ("" if math.isinf(ti) else f", Ti {ti:g} s")
 
