@@ -120,3 +120,18 @@ def test_gain_margin_of_p_loop_is_finite_and_positive():
     ol = linear.open_loop_pd(cfg, kp=1.0)
     gm, pm, wcg, wcp = ct.margin(ol)
     assert gm > 1 and 0 < pm < 180
+
+
+def test_hydraulic_damping_at_the_valve_null():
+    """ζ_h with the leakage alone (the non-linear law at null, issue 13): at 450 kg
+    (4.5e-12 / 5.9e-4) sqrt(459 * 1.8e9 / (2 * 5.9e-5)) = 0.638 — the order of the ~1.1
+    the thesis's loaded tables imply — where eq. 1.32's slope gives 9.9."""
+    import math
+
+    from hydromodal.config import RigConfig
+    from hydromodal.plant.linear import pole_summary
+
+    ps = pole_summary(RigConfig().with_load_mass(450.0))
+    want = 4.5e-12 / 5.9e-4 * math.sqrt(459.0 * 1.8e9 / (2 * 5.9e-5))
+    assert ps.delta_h_null == pytest.approx(want, rel=1e-6)
+    assert ps.delta_h == pytest.approx(9.888, rel=1e-3)

@@ -22,6 +22,7 @@ def cmd_model(args: argparse.Namespace) -> int:
         "load_mass_kg": cfg.load.mass_kg,
         "omega_h_hz": ps.omega_h / two_pi,
         "zeta_h": ps.delta_h,
+        "zeta_h_null": ps.delta_h_null,
         "omega_h1_hz": ps.omega_h1 / two_pi,
         "omega_h2_hz": ps.omega_h2 / two_pi,
         "omega_sv_hz": cfg.servovalve.natural_frequency_hz,
@@ -41,7 +42,8 @@ def cmd_model(args: argparse.Namespace) -> int:
         [
             f"servo-hydraulic model, load mass {cfg.load.mass_kg:g} kg "
             f"(M = {cfg.load.mass_kg + cfg.actuator.piston_mass_kg:g} kg)",
-            f"  omega_h   {out['omega_h_hz']:10.2f} Hz   zeta_h {ps.delta_h:.3f}",
+            f"  omega_h   {out['omega_h_hz']:10.2f} Hz   zeta_h {ps.delta_h:.3f} (eq. 1.32), "
+            f"{ps.delta_h_null:.3f} at the valve's null",
             f"  omega_h1  {out['omega_h1_hz']:10.2f} Hz   omega_h2 {out['omega_h2_hz']:.2f} Hz",
             f"  omega_sv  {out['omega_sv_hz']:10.2f} Hz   zeta_sv {cfg.servovalve.damping_ratio:g}",
             f"  Td limits 1/omega_sv = {ps.td_limit_sv:.5f} s, 1/omega_h1 = {ps.td_limit_h1:.5f} s",

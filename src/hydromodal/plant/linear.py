@@ -161,13 +161,21 @@ def omega_h(cfg: RigConfig) -> float:
     return math.sqrt(k.a_h1**2 * k.beta2_v0 / k.m_total)
 
 
-def delta_h(cfg: RigConfig) -> float:
-    """Hydraulic damping ratio of eq. 1.40 (consistent with the state matrix eq. 1.32)."""
+def delta_h(cfg: RigConfig, at_null: bool = False) -> float:
+    """Hydraulic damping ratio of eq. 1.40 (consistent with the state matrix eq. 1.32).
+
+    ``at_null``: with the leakage coefficient C°_1 alone in place of C°_H — the
+    non-linear flow law (eq. 1.54) linearised at the valve's null, where its
+    flow-pressure slope vanishes: the damping the twin has for small motions, which is
+    what the thesis's loaded-case tables reflect (ζ_h ≈ 1.1 at 450 kg; docs/model-notes.md
+    §2a), where eq. 1.32's slope 3Q_r/(2P_s0) belongs to a working point far from null.
+    """
     k = coefficients(cfg)
     beta = cfg.hydraulics.bulk_modulus_pa
     v0 = cfg.actuator.chamber_volume_m3
     cl = load_damping(cfg)
-    return k.c_h / k.a_h1 * math.sqrt(k.m_total * beta / (2.0 * v0)) + cl / (
+    c = k.c_1 if at_null else k.c_h
+    return c / k.a_h1 * math.sqrt(k.m_total * beta / (2.0 * v0)) + cl / (
         2.0 * k.a_h1
     ) * math.sqrt(v0 / (2.0 * beta * k.m_total))
 
@@ -180,7 +188,8 @@ class PoleSummary:
     hydraulic_poles: np.ndarray  #: the actuator/load poles (zero pole included)
     valve_poles: np.ndarray
     omega_h: float  #: rad/s
-    delta_h: float
+    delta_h: float  #: eq. 1.40 with eq. 1.32's slope (the thesis's Table 2.4)
+    delta_h_null: float  #: the same at the valve's null (leakage only; the twin near rest)
     omega_h1: float  #: smaller non-zero hydraulic pole magnitude [rad/s]
     omega_h2: float  #: larger non-zero hydraulic pole magnitude [rad/s]
     omega_sv1: float
@@ -235,6 +244,7 @@ def pole_summary(cfg: RigConfig) -> PoleSummary:
         valve_poles=val,
         omega_h=omega_h(cfg),
         delta_h=delta_h(cfg),
+        delta_h_null=delta_h(cfg, at_null=True),
         omega_h1=wh1,
         omega_h2=wh2,
         omega_sv1=float(vmag[0]),
