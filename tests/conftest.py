@@ -40,3 +40,12 @@ def pytest_collection_modifyitems(config, items):
         path = item.nodeid.split("::")[0]
         if path.startswith(SLOW_FILES) or item.name.split("[")[0] in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child the test will Ctrl-C: a shell's background job (a CI
+    script run with ``&``) starts with SIGINT ignored, and a child inherits that, so
+    Python would install no KeyboardInterrupt handler and the signal would be lost."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

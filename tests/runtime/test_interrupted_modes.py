@@ -96,11 +96,13 @@ def test_ctrl_c_during_a_modal_run_reports_the_mode_aborted(tmp_path):
     import subprocess
     import sys
 
+    from tests.conftest import default_sigint
+
     plan = tmp_path / "p.txt"
     plan.write_text("3 5\n5 2\n")
     p = subprocess.Popen([sys.executable, "-m", "hydromodal.cli", "modal", "run", str(plan),
                           "--realtime", "--json"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 120:  # wait for the first mode's compensation
         line = p.stderr.readline()

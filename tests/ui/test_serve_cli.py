@@ -9,12 +9,14 @@ import time
 import urllib.error
 import urllib.request
 
+from tests.conftest import default_sigint
 from tests.ui.conftest import _free_port
 
 
 def _start(*args):
     p = subprocess.Popen([sys.executable, "-m", "hydromodal.cli", "serve", *args],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=default_sigint)
     lines = []
     t0 = time.monotonic()
     while time.monotonic() - t0 < 60:
