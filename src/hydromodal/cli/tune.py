@@ -20,6 +20,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from hydromodal.tuning.schedule import Schedule
 
     base = load_config(args.config)
+    if args.mass_gains:
+        return _mass_gains(args, base)
     masses = args.load_mass or [base.load.mass_kg]
     models = ("linear", "nonlinear") if args.model == "both" else (args.model,)
     freqs = parse_range(args.freqs)
@@ -85,6 +87,29 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mass_gains(args: argparse.Namespace, base) -> int:
+    """``tune --mass-gains``: the load-mass gain rule (config/gains.py, model-notes §2b)
+    run on this configuration's twin, beside the shipped table."""
+    from hydromodal.config.gains import LOAD_MASS_GAINS, gains_for_load_mass
+    from hydromodal.runtime.plan import default_plan_path, load_plan
+    from hydromodal.tuning.mass_gains import derive_mass_gains
+
+    masses = args.load_mass or [row[0] for row in LOAD_MASS_GAINS]
+    t0 = time.perf_counter()
+    derived = derive_mass_gains(base, load_plan(default_plan_path(), base), masses)
+    rows = [{"load_mass_kg": m, "kp": kp, "td_s": 0.002,
+             "shipped_kp": gains_for_load_mass(m)[0]} for m, kp in derived]
+    lines = ["load-mass gains by the rule of model-notes §2b on this twin "
+             "(Td 2 ms; Kp: 10 mm step <= 5 % overshoot, Table 2.3 within the compensator)",
+             f"{'M [kg]':>8} {'Kp':>6} {'shipped':>8}"]
+    lines += [f"{r['load_mass_kg']:8g} {fmt(r['kp'], '.1f'):>6} {r['shipped_kp']:8.3g}"
+              for r in rows]
+    lines.append("write them as [controller] kp / td_s for a rig whose twin differs "
+                 f"({time.perf_counter() - t0:.1f} s)")
+    emit({"mass_gains": rows}, args.json, "\n".join(lines))
+    return 0
+
+
 def add_parsers(sub) -> None:
     """Register this group's commands."""
     mass = number(0.0, 1e5)
@@ -99,6 +124,9 @@ def add_parsers(sub) -> None:
     tu.add_argument("--out", metavar="DIR", help="write tables, figures and gain schedules")
     tu.add_argument("--workers", type=int, metavar="N", help="processes (default: all cores)")
     tu.add_argument("--no-compensation", action="store_true")
+    tu.add_argument("--mass-gains", action="store_true",
+                    help="derive the load-mass gains (config/gains.py's rule) on this twin "
+                         "for --load-mass (default: the shipped table's masses)")
     tu.add_argument("--quiet", action="store_true")
     tu.add_argument("--json", action="store_true")
     tu.set_defaults(func=cmd_tune)
