@@ -191,6 +191,8 @@ def load_structure(path: str | Path | None = None) -> Structure:
 def _sensor(where: str, s: dict) -> Sensor:
     if not isinstance(s.get("name"), str) or not s["name"]:
         raise ConfigError(f"{where}: name is required")
+    if not s["name"].isprintable():  # it names channels, datasets and UFF records
+        raise ConfigError(f"{where}: name = {s['name']!r} must be printable text on one line")
     where = f"{where} ({s['name']})"
     _unknown(where, s, SENSOR_KEYS)
     nd = _number(where, s, "noise_density_m_s2_rthz", 0.0)
@@ -207,6 +209,8 @@ def _mode(p: Path, i: int, m: dict, point: str, names: list[str]) -> StructureMo
     name = m.get("name", f"mode {i}")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{p}: mode {i}: name must be a text")
+    if not name.isprintable():
+        raise ConfigError(f"{p}: mode {i}: name = {name!r} must be printable text on one line")
     where = f"{p}: mode {i} ({name})"
     _unknown(where, m, MODE_KEYS)
     f = _number(where, m, "frequency_hz")
