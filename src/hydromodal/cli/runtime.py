@@ -246,9 +246,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     w0 = time.perf_counter()
     interrupted = False
     try:
-        ctl.advance(0.1)
-        ctl.start_motion()
-        ctl.advance(max(0.3, 2 * cfg.simulated_rig.manifold_delay_s))
+        ctl.close_loop()
         results = seq.run(plan)
     except KeyboardInterrupt:
         interrupted = True
@@ -328,12 +326,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     ctl, rec = _open_run(args, cfg, "", {"command": f"free {args.kind}"})
     w0 = time.perf_counter()
     try:
-        ctl.advance(0.1)
-        ctl.start_motion()
-        ctl.advance(max(0.3, 2 * cfg.simulated_rig.manifold_delay_s))
-        if sig.offset_m:
-            ctl.set_signal(Signal("hold", offset_m=sig.offset_m))
-            ctl.advance(abs(sig.offset_m) / cfg.generator.offset_rate_m_s + 0.2)
+        ctl.close_loop(sig.offset_m)
         ctl.set_signal(sig)
         if args.compensator:
             ctl.set_compensator(True)

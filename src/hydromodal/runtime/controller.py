@@ -520,6 +520,17 @@ class Controller:
         self.set_manifold(True)
         self.set_valve(True)
 
+    def close_loop(self, offset_m: float = 0.0) -> None:
+        """The start of a run: 0.1 s at rest, :meth:`start_motion`, the manifold's delay
+        (at least 0.3 s), then the offset approached at the generator's offset rate and
+        held (``free``, ``modal run``, the calibration's replay)."""
+        self.advance(0.1)
+        self.start_motion()
+        self.advance(max(0.3, 2 * self.cfg.simulated_rig.manifold_delay_s))
+        if offset_m:
+            self.set_signal(Signal("hold", offset_m=offset_m))
+            self.advance(abs(offset_m) / self.cfg.generator.offset_rate_m_s + 0.2)
+
     def shutdown(self) -> None:
         """Stop the signal, wait for it to end, go to CONFIGURE, leave the rig safe."""
         if self.running and not self.tripped:

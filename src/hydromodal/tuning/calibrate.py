@@ -279,12 +279,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     w = np.concatenate([np.zeros(pad), dev / rec.amplitude_m])
     n = w.size
     ctl = Controller(cfg, rig=SimulatedRig(cfg, model=model))
-    ctl.advance(0.1)
-    ctl.start_motion()
-    ctl.advance(max(0.3, 2 * cfg.simulated_rig.manifold_delay_s))
-    if rec.offset_m:
-        ctl.set_signal(Signal("hold", offset_m=rec.offset_m))
-        ctl.advance(abs(rec.offset_m) / cfg.generator.offset_rate_m_s + 0.2)
+    ctl.close_loop(rec.offset_m)
     ctl.set_signal(Signal("wave", rec.amplitude_m, rate / n, offset_m=rec.offset_m,
                           waveform=w))
     ctl.start_signal()

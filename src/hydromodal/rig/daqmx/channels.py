@@ -273,11 +273,10 @@ class ChannelMap:
                                   f"channel of {dev['product_type']} "
                                   f"(has {_span(dev[kind])})")
             rngs = dev[f"{kind}_ranges"]
-            if rngs and not any(lo <= c.min_v + 1e-9 and c.max_v <= hi + 1e-9
-                                for lo, hi in rngs):
+            if not _fits(rngs, c.min_v, c.max_v):
                 raise ConfigError(f"{at} min_v/max_v = [{c.min_v:g}, {c.max_v:g}] V: "
                                   f"not inside a range of {dev['product_type']} "
-                                  f"({', '.join(f'[{lo:g}, {hi:g}]' for lo, hi in rngs)})")
+                                  f"({_ranges_text(rngs)})")
         for a in self.accelerometers:
             dev = _device_of(a.channel, devices, f"{a.where} channel")
             if a.channel not in dev["ai"]:
@@ -290,12 +289,10 @@ class ChannelMap:
                                   "IEPE module such as the NI 9234, or an external "
                                   "conditioner with iepe_current_ma = 0)")
             rngs = dev["ai_ranges"]
-            if rngs and not any(lo <= a.min_v + 1e-9 and a.max_v <= hi + 1e-9
-                                for lo, hi in rngs):
+            if not _fits(rngs, a.min_v, a.max_v):
                 raise ConfigError(f"{a.where} range_g = {a.range_g:g}: the sensor's output "
                                   f"[{a.min_v:g}, {a.max_v:g}] V is not inside a range of "
-                                  f"{dev['product_type']} ("
-                                  f"{', '.join(f'[{lo:g}, {hi:g}]' for lo, hi in rngs)})")
+                                  f"{dev['product_type']} ({_ranges_text(rngs)})")
         for role, d in self.digital.items():
             kind = _kind(role)
             at = f"{self.source}: [daqmx.{role}]"
@@ -303,6 +300,15 @@ class ChannelMap:
             if d.line not in dev[kind]:
                 raise ConfigError(f"{at} line = {d.line!r}: not a {kind.upper()} line "
                                   f"of {dev['product_type']} (has {_span(dev[kind])})")
+
+
+def _fits(ranges, lo_v: float, hi_v: float) -> bool:
+    """``[lo_v, hi_v]`` inside one of a module's ranges (any, when it lists none)."""
+    return not ranges or any(lo <= lo_v + 1e-9 and hi_v <= hi + 1e-9 for lo, hi in ranges)
+
+
+def _ranges_text(ranges) -> str:
+    return ", ".join(f"[{lo:g}, {hi:g}]" for lo, hi in ranges)
 
 
 def _span(names: list[str]) -> str:

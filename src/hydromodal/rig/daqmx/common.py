@@ -132,6 +132,15 @@ class DaqmxRig(Rig):
                    f"{self.map.watchdog_timeout_s * 1e3:g} ms without a reset): the device "
                    f"forced {self.expiry_outputs}")
 
+    def _open_for_arming(self) -> None:
+        """Open if need be, and clear a watchdog expiration left from before (an event)."""
+        if not self.is_open:
+            self.open()
+        if self.watchdog_expired or self.hw.watchdog_expired():
+            self.hw.clear_watchdog()
+            self.watchdog_expired = False
+            self._event("watchdog", "watchdog expiration cleared on arming")
+
     def _event(self, kind: str, message: str) -> None:
         self._events.append((kind, message, self._now_s()))
 

@@ -55,12 +55,7 @@ class DirectRig(DaqmxRig):
 
     def arm(self) -> None:
         """Refuse to close the loop unless LVDT, supply pressure and E-stop are sound."""
-        if not self.is_open:
-            self.open()
-        if self.watchdog_expired or self.hw.watchdog_expired():
-            self.hw.clear_watchdog()
-            self.watchdog_expired = False
-            self._event("watchdog", "watchdog expiration cleared on arming")
+        self._open_for_arming()
         m = self._sample(wait=False)
         problem = arm_problem(self.cfg, m)
         if problem:

@@ -86,11 +86,7 @@ class OuterLoopRig(DaqmxRig):
 
     def arm(self) -> None:
         """Refuse unless LVDT, supply pressure and E-stop are sound (one block read)."""
-        if not self.is_open:
-            self.open()
-        if self.watchdog_expired or self.hw.watchdog_expired():
-            self.hw.clear_watchdog()
-            self.watchdog_expired = False
+        self._open_for_arming()
         self.armed = False
         problem = arm_problem(self.cfg, self._last if hasattr(self, "_last")
                               else self._measure_now())
