@@ -125,6 +125,80 @@ class MultisineSurvey:
     rig_time_s: float
     design: MultisineDesign
     transient_ratio: list[float] = field(default_factory=list)
+    #: (P, F) force and (P, S, F) acceleration coefficients of the averaged periods, in
+    #: time order (the drift check compares their halves)
+    period_force: np.ndarray | None = None
+    period_acc: np.ndarray | None = None
+    #: rig time [s] at the middle of each averaged period, from the survey's start
+    period_t_s: np.ndarray | None = None
+    #: per channel: what the sensor checks look at (:class:`ChannelStats`)
+    channels: ChannelStats | None = None
+
+
+@dataclass
+class ChannelStats:
+    """What each accelerometer channel did over the survey (sensor sanity, before the fit).
+
+    ``peak`` is the largest |sample| [m/s^2]; ``flat_share`` the share of samples within
+    0.2 % of their block's peak (a clipped channel sits there; a multisine response or
+    noise almost never does); ``hum`` the largest mains line (50 or 60 Hz and its
+    harmonics up to 180 Hz, below Nyquist) over the median of the bins around it;
+    ``hum_m_s2`` that line's amplitude; ``rms`` the channel's rms; ``std_zero`` whether
+    the channel never moved (a flat zero).
+    """
+
+    peak: np.ndarray
+    flat_share: np.ndarray
+    hum: np.ndarray
+    hum_m_s2: np.ndarray
+    rms: np.ndarray
+    std_zero: np.ndarray
+
+
+MAINS_HZ = (50.0, 60.0, 100.0, 120.0, 150.0, 180.0)
+
+
+class ChannelMonitor:
+    """Accumulates :class:`ChannelStats` period by period (no samples kept)."""
+
+    def __init__(self, n_sensors: int, df_bin: float, fs: float) -> None:
+        self.peak = np.zeros(n_sensors)
+        self.near = np.zeros(n_sensors)
+        self.sq = np.zeros(n_sensors)
+        self.moved = np.zeros(n_sensors, bool)
+        self.n = 0
+        self.lines = [(fm, int(round(fm / df_bin))) for fm in MAINS_HZ if fm < 0.45 * fs]
+        self.amp: dict[float, np.ndarray] = {}
+        self.periods = 0
+
+    def add(self, y: np.ndarray, spectrum: np.ndarray) -> None:
+        """One period: samples ``y`` (S, n) and their amplitude DFT (S, n/2 + 1)."""
+        a = np.abs(y)
+        bp = np.max(a, axis=1)
+        self.peak = np.maximum(self.peak, bp)
+        self.near += np.sum(a >= 0.998 * bp[:, None], axis=1) * (bp > 0)
+        self.sq += np.sum(y**2, axis=1)
+        self.moved |= np.ptp(y, axis=1) > 0
+        self.n += y.shape[1]
+        for fm, k in self.lines:
+            if k + 61 < spectrum.shape[1]:
+                seg = np.abs(spectrum[:, k - 60:k + 61])
+                self.amp[fm] = self.amp.get(fm, 0.0) + seg
+        self.periods += 1
+
+    def stats(self) -> ChannelStats:
+        ns = self.peak.size
+        hum, hum_a = np.zeros(ns), np.zeros(ns)
+        for seg in self.amp.values():
+            seg = seg / max(self.periods, 1)
+            floor = np.median(np.hstack([seg[:, :55], seg[:, 66:]]), axis=1)
+            line = np.max(seg[:, 58:63], axis=1)
+            r = line / np.maximum(floor, 1e-300)
+            better = r > hum
+            hum = np.where(better, r, hum)
+            hum_a = np.where(better, line, hum_a)
+        return ChannelStats(self.peak, self.near / max(self.n, 1), hum, hum_a,
+                            np.sqrt(self.sq / max(self.n, 1)), ~self.moved)
 
 
 def _period_spectra(seg: np.ndarray, ns: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -134,12 +208,18 @@ def _period_spectra(seg: np.ndarray, ns: int, samples: int) -> tuple[np.ndarray,
 
 
 def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int = 3,
-                  max_periods: int = 40, max_time_s: float = 1500.0) -> MultisineSurvey:
+                  max_periods: int = 40, max_time_s: float = 1500.0,
+                  enough=None) -> MultisineSurvey:
     """Play ``design`` on a running controller (CONTROL, valve and manifold on).
 
     Periods are discarded while the difference between consecutive periods is still
     falling faster than the noise allows (a decaying transient), then ``min_average``
     or more periods are averaged.
+
+    ``enough`` (optional): called with the survey of the periods averaged so far once
+    ``min_average`` are in; averaging goes on (within ``max_periods`` and
+    ``max_time_s``) until it returns True -- the EMA's uncertainty target under the
+    ambient load the survey meets.
     """
     m, t0 = design.samples, ctl.time_s
     ctl.set_signal(Signal("wave", design.peak_m, design.fs / m, waveform=design.waveform))
@@ -153,6 +233,8 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
     f_list, y_list, ratio = [], [], []
     steady_from = None
     buf = np.empty((N_RECORD + 1 + n_sensors, 0))
+    t_mid: list[float] = []
+    monitor = ChannelMonitor(n_sensors, design.fs / m, design.fs)
     while len(f_list) < max_periods and ctl.time_s - t0 < max_time_s:
         ctl.start_capture()
         ctl.advance(design.period_s)
@@ -162,9 +244,11 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
         buf = np.hstack([buf, blk])
         while buf.shape[1] >= m:
             fk, yk = _period_spectra(buf[:, :m], n_sensors, m)
+            monitor.add(buf[N_RECORD + 1:N_RECORD + 1 + n_sensors, :m], yk)
             buf = buf[:, m:]
             f_list.append(fk[bins])
             y_list.append(yk)
+            t_mid.append(ctl.time_s - t0 - (buf.shape[1] + 0.5 * m) / design.fs)
         p = len(f_list)
         if p < 2:
             continue
@@ -177,12 +261,24 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
         ratio.append(float(d / max(nz, 1e-300)))
         if steady_from is None and ratio[-1] < 2.0:
             steady_from = p - 2
-        if steady_from is not None and p - steady_from >= min_average:
+        if steady_from is not None and p - steady_from >= min_average and (
+                enough is None or enough(_average(f_list, y_list, steady_from, bins,
+                                                  odd_noise, n_sensors, design, ratio,
+                                                  ctl.time_s - t0, t_mid))):
             break
     if steady_from is None:
         steady_from = max(0, len(f_list) - min_average)
     ctl.stop_signal()
     ctl.run_until(lambda c: not c.running, 30.0)
+    out = _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ratio,
+                   ctl.time_s - t0, t_mid)
+    out.channels = monitor.stats()
+    return out
+
+
+def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ratio,
+             rig_time_s, t_mid) -> MultisineSurvey:
+    """H1, noise and coherence over the periods from ``steady_from`` on."""
     fa = np.array(f_list[steady_from:])  # (P, F)
     ya = np.array([y[:, bins] for y in y_list[steady_from:]])  # (P, S, F)
     p_avg = fa.shape[0]
@@ -198,7 +294,9 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
     yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])  # (P, S, N)
     if odd_noise.size:
         pn = np.mean(np.abs(yn) ** 2, axis=0)  # (S, N)
-        pn = _running_mean(pn, 51)
+        # +-25 bins, or +-2 where the floor has a peak (an ambient load's response at
+        # a mode is as narrow as the mode: the wide mean would hide it)
+        pn = np.maximum(_running_mean(pn, 51), _running_mean(pn, 5))
         var_y = np.array([np.interp(bins, odd_noise, pn[k]) for k in range(n_sensors)])
         noise = np.sqrt(var_y / p_avg) / np.abs(fa).mean(axis=0)
         floor = np.sqrt(np.mean(np.abs(yn) ** 2, axis=(0, 2)))
@@ -208,7 +306,8 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
         noise = np.sqrt(var)
         floor = np.zeros(n_sensors)
     return MultisineSurvey(design.lines_hz, h, noise, np.abs(fa).mean(axis=0), coh, floor,
-                           steady_from, p_avg, ctl.time_s - t0, design, ratio)
+                           steady_from, p_avg, rig_time_s, design, list(ratio), fa, ya,
+                           np.array(t_mid[steady_from:]))
 
 
 def _running_mean(v: np.ndarray, width: int) -> np.ndarray:

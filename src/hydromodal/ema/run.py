@@ -40,6 +40,8 @@ import numpy as np
 
 from hydromodal.analysis.modal import FitMode, ModalFit, identify, mac
 from hydromodal.config import RigConfig
+from hydromodal.ema import checks
+from hydromodal.ema.checks import Flag
 from hydromodal.ema.multisine import MultisineSurvey, design_multisine, run_multisine
 from hydromodal.ema.survey import (
     Survey,
@@ -51,7 +53,7 @@ from hydromodal.ema.survey import (
 from hydromodal.errors import RigError
 from hydromodal.plant.compiled import P_M, plant_params
 from hydromodal.plant.structure import Structure
-from hydromodal.rig.base import Rig
+from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
@@ -72,6 +74,12 @@ class EmaSettings:
     dwell: bool = True
     dwell_share: float = 0.6  #: dwell amplitude / exciter envelope (before the cap)
     max_refine_s: float = 1800.0  #: rig time the refinement rounds may use in all
+    #: uncertainty target (2 sigma, relative): the multisine averages until every mode
+    #: that can reach it in ``max_survey_s`` does (docs/model-notes.md §26)
+    sigma_target_f_pct: float = 0.1
+    sigma_target_zeta_pct: float = 10.0
+    max_survey_s: float = 1500.0  #: rig time the multisine survey may use
+    rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
 
     def validate(self) -> None:
         from hydromodal.errors import InputError
@@ -84,6 +92,16 @@ class EmaSettings:
         if not 0.001 <= self.stepped_rel_step <= 0.2:
             raise InputError(f"stepped relative step {self.stepped_rel_step:g} outside "
                              "[0.001, 0.2]")
+        if not 0.001 <= self.sigma_target_f_pct <= 10:
+            raise InputError(f"--sigma-target frequency {self.sigma_target_f_pct:g} % "
+                             "outside [0.001, 10] %")
+        if not 0.1 <= self.sigma_target_zeta_pct <= 100:
+            raise InputError(f"--sigma-target damping {self.sigma_target_zeta_pct:g} % "
+                             "outside [0.1, 100] %")
+        if not 60 <= self.max_survey_s <= 36000:
+            raise InputError(f"--max-survey {self.max_survey_s:g} s outside [60, 36000] s")
+        if not 0 <= self.rest_s <= 600:
+            raise InputError(f"--rest {self.rest_s:g} s outside [0, 600] s")
         if not 0.01 <= self.max_response_m_s2 <= 100:
             raise InputError(f"--max-response {self.max_response_m_s2:g} m/s² outside "
                              "[0.01, 100] m/s²")
@@ -112,6 +130,12 @@ class EmaResult:
     lscf: dict = field(default_factory=dict)
     #: poles the fit needed but could not vouch for (confidence "low"): not modes
     candidates: list[FitMode] = field(default_factory=list)
+    #: what the field checks found (:mod:`hydromodal.ema.checks`)
+    flags: list[Flag] = field(default_factory=list)
+    #: the figures behind them: ambient, drift, linearity, the uncertainty target
+    checks: dict = field(default_factory=dict)
+    #: sensors left out of the fit (dead, clipped)
+    excluded: list[str] = field(default_factory=list)
 
     @property
     def stages(self) -> list[dict]:
@@ -279,20 +303,58 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     survey = Survey()
     ms: MultisineSurvey | None = None
     lscf: dict = {}
+    flags: list[Flag] = []
+    info: dict = {}
+    fs = cfg.controller.rate_hz
+    # ---- 0. at rest: what the structure does without the exciter (ambient) ---------
+    rest_rms = np.zeros(ns)
+    if st.rest_s > 0:
+        t0, w0 = ctl.time_s, time.perf_counter()
+        say("at rest", 0, 1, f_lo)
+        ctl.start_capture()
+        ctl.advance(st.rest_s)
+        blk = ctl.stop_capture()
+        rest_rms = checks.band_rms(blk[N_RECORD + 1:N_RECORD + 1 + ns], fs, f_lo, f_hi)
+        _stage(survey, "at rest", ctl, t0, 0, w0)
+    keep = list(range(ns))
+
+    def fit_kept(f, h, noise):
+        """Identify on the sensors kept; shapes given back at every sensor (0 where
+        a sensor was left out)."""
+        fit = identify(f, h[keep], noise=noise[keep], f_lo=f_lo, f_hi=f_hi,
+                       sensor_names=[names[k] for k in keep])
+        if len(keep) < ns:
+            fit.modes = [_widen_to(m, keep, ns) for m in fit.modes]
+        return fit
+
     # ---- 1. survey ------------------------------------------------------------------
-    t0, n0, w0 = ctl.time_s, 0, time.perf_counter()
+    t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
     if st.survey in ("auto", "multisine"):
         say("multisine", 0, 1, f_lo)
         design = design_multisine(cfg, f_lo, f_hi, st.line_spacing_hz)
         if survey_recorder is not None:
             survey_recorder.mark("multisine", f_lo, f_hi, design=design)
-        ms = run_multisine(ctl, design, ns)
+        target = _SigmaTarget(st, design.period_s, lambda f, h, n: identify(
+            f, h, noise=n, f_lo=f_lo, f_hi=f_hi))
+        ms = run_multisine(ctl, design, ns, max_time_s=st.max_survey_s, enough=target)
         for j, f in enumerate(ms.freqs):
             survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
                 np.min(ms.coherence[:, j])), 0.0, "multisine")
         _stage(survey, "multisine", ctl, t0, n0, w0)
         say("multisine", 1, 1, f_hi)
-        lscf = lscf_check(ms.freqs, ms.h)
+        # sensors first: a dead or clipped channel is left out of every fit
+        flags += checks.sensor_flags(names, [s.range_m_s2 for s in structure.sensors],
+                                     ms.channels, ms.coherence)
+        bad = {fl.subject for fl in flags if fl.kind in checks.EXCLUDING}
+        keep = [k for k in range(ns) if names[k] not in bad]
+        if not keep:
+            raise RigError("every accelerometer channel is dead or clipped: "
+                           + "; ".join(fl.message for fl in flags))
+        amb, info["ambient"] = checks.ambient_flags(names, rest_rms, ms, keep)
+        flags += amb
+        info["sigma_target"] = target.summary(ms)
+        flags += target.flags
+        lscf = lscf_check(ms.freqs, ms.h[keep])
     else:
         grid = coarse_grid(f_lo, f_hi, st.stepped_rel_step)
         if survey_recorder is not None:
@@ -301,7 +363,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                      progress=lambda i, n, f: say("stepped", i, n, f))
         _stage(survey, "stepped", ctl, t0, n0, w0)
     f, h, noise = survey.arrays()
-    fit = identify(f, h, noise=noise, f_lo=f_lo, f_hi=f_hi, sensor_names=names)
+    fit = fit_kept(f, h, noise)
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
         t_refine = ctl.time_s
@@ -323,11 +385,13 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                 say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
             _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
             f, h, noise = survey.arrays()
-            fit = identify(f, h, noise=noise, f_lo=f_lo, f_hi=f_hi, sensor_names=names)
+            fit = fit_kept(f, h, noise)
     if ctl.running:
         ctl.stop_signal()
         ctl.run_until(lambda c: not c.running, 30.0)
     modes, candidates = split_confident(fit.modes)
+    flags += checks.shape_flags(modes, structure, keep)
+    flags += checks.driving_point_flags(modes, structure, keep)
     # ---- 3. tuned dwells ----------------------------------------------------------------
     dwells: list[dict] = [{} for _ in modes]
     dwell_results: list[dict] = []
@@ -337,13 +401,107 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         plan_text, dwell_results = _tuned_dwells(ctl, cfg, fit, modes, dwells, ns, st,
                                                  recorder, say)
         _stage(survey, "dwells", ctl, t0, n0, w0)
+    test_s = ctl.time_s
+    # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
+    if ms is not None and modes:
+        dr, info["drift"] = checks.drift_flags(
+            ms, modes, lambda f_, h_, n_: identify(f_, h_, noise=n_, f_lo=f_lo, f_hi=f_hi),
+            test_s, keep)
+        flags += dr
+        fl, info["linearity"] = checks.linearity_flags(
+            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n)
+        flags += fl
+        modes = checks.widen(modes, info["drift"])
     ctl.shutdown()
     if recorder is not None:
         recorder.add_events(ctl.events)
     return EmaResult(structure.name, names, f_lo, f_hi, st, survey, fit, modes, dwells,
                      dwell_results, plan_text, [e.to_json() for e in ctl.events],
                      [e.to_json() for e in ctl.events if e.trip], ctl.time_s,
-                     time.perf_counter() - t_wall, ms, lscf, candidates)
+                     time.perf_counter() - t_wall, ms, lscf, candidates, flags, info,
+                     [n for k, n in enumerate(names) if k not in keep])
+
+
+def _widen_to(m: FitMode, keep: list[int], ns: int) -> FitMode:
+    """``m`` with its per-sensor arrays at every one of ``ns`` sensors (0 where not
+    kept)."""
+    def full(v, dtype):
+        out = np.zeros(ns, dtype)
+        out[keep] = v
+        return out
+
+    return dataclasses.replace(m, shape=full(m.shape, float),
+                               residues=full(m.residues, complex),
+                               modal_constants=full(m.modal_constants, float))
+
+
+def _kept_dwell(d: dict, keep: list[int]) -> dict:
+    """A dwell's FRF and noise at the kept sensors only (what the fit was made on)."""
+    if not d or "accelerance" not in d:
+        return d
+    out = dict(d)
+    out["accelerance"] = np.asarray(d["accelerance"])[keep]
+    if d.get("noise") is not None:
+        out["noise"] = np.asarray(d["noise"])[keep]
+    return out
+
+
+class _SigmaTarget:
+    """The multisine's stopping rule under ambient load: average until every mode that
+    can reach the 2-sigma target within the survey's rig time does.
+
+    After each period (once the minimum is averaged) the periods so far are identified;
+    a mode's sigma falls as ``1 / sqrt(P)``, so the periods it needs are
+    ``P (2 sigma / target)^2``.  Modes that cannot reach the target within
+    ``max_survey_s`` do not hold the survey up; they are named in :attr:`flags` with
+    the rig time (or the force, at the time allowed) they would need.
+    """
+
+    def __init__(self, st: EmaSettings, period_s: float, identify_fn) -> None:
+        self.st, self.period_s, self.identify_fn = st, period_s, identify_fn
+        self.flags: list[Flag] = []
+        self.need: dict = {}
+
+    def _needs(self, ms: MultisineSurvey) -> list[tuple[FitMode, float]]:
+        fit = self.identify_fn(ms.freqs, ms.h, ms.noise)
+        out = []
+        for m in fit.modes:
+            if m.confidence == "low":
+                continue
+            rf = 2 * m.frequency_std_hz / m.frequency_hz / (self.st.sigma_target_f_pct / 100)
+            rz = 2 * m.damping_std / m.damping_ratio / (self.st.sigma_target_zeta_pct / 100)
+            out.append((m, ms.periods_averaged * max(rf, rz, 0.0) ** 2))
+        return out
+
+    def __call__(self, ms: MultisineSurvey) -> bool:
+        left = (self.st.max_survey_s - ms.rig_time_s) / self.period_s
+        go_on = False
+        self.need = {}
+        for m, p_need in self._needs(ms):
+            self.need[round(m.frequency_hz, 6)] = p_need
+            more = p_need - ms.periods_averaged
+            if 0 < more <= left:
+                go_on = True
+        return not go_on
+
+    def summary(self, ms: MultisineSurvey) -> dict:
+        """What the survey reached; flags for the modes that could not."""
+        p = ms.periods_averaged
+        for f, p_need in sorted(self.need.items()):
+            if p_need > p * 1.05:
+                t_need = p_need * self.period_s
+                self.flags.append(Flag(
+                    "sigma-target", f"{f:.4g} Hz",
+                    f"the mode at {f:.4g} Hz misses the uncertainty target "
+                    f"(2σ {self.st.sigma_target_f_pct:g} % in f, "
+                    f"{self.st.sigma_target_zeta_pct:g} % in ζ) after {p} periods: it "
+                    f"needs ≈{t_need:.0f} s of averaging (allowed {self.st.max_survey_s:g} "
+                    f"s), or {math.sqrt(p_need / p):.1f}x the force in the time used",
+                    t_need))
+        return {"periods_averaged": p, "period_s": self.period_s,
+                "target_2sigma_f_pct": self.st.sigma_target_f_pct,
+                "target_2sigma_zeta_pct": self.st.sigma_target_zeta_pct,
+                "periods_needed": {str(k): v for k, v in self.need.items()}}
 
 
 def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[FitMode],
@@ -376,6 +534,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         ph = math.degrees(np.angle(-hk[k] * np.sign(m.modal_constants[k] or 1.0)))
         ph = (ph + 180) % 360 - 180
         dwells[mode.index - 1] = {
+            "frequency_hz": mode.frequency_hz, "noise": _noise,
             "phase_deg": ph,
             "refined_frequency_hz": mode.frequency_hz * (
                 1 + m.damping_ratio * math.radians(ph + 90.0)),

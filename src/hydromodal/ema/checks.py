@@ -1,0 +1,417 @@
+"""What the automatic EMA checks before and after the fit in field conditions.
+
+A real structure is driven by wind, traffic and people as well as by the exciter, its
+modes move with amplitude and drift with temperature, and its sensors fail.  Each check
+here looks at what the test measured (never at the twin's truth) and returns
+:class:`Flag` objects that the report, ``--json`` and ``ema.h5`` carry
+(docs/model-notes.md §26):
+
+* **sensors, before the fit** (:func:`sensor_flags`): a dead channel (it never moved,
+  or it shows neither coherence with the force nor a level of its own), a clipped one
+  (flat tops at its peak, or its declared range reached), mains hum;
+* **sensors, after the fit** (:func:`shape_flags`): against the structure file's model
+  shapes (the pre-test model), a sensor whose sign is opposite in every well-paired mode
+  (polarity) or whose scale is off (sensitivity); the driving point's modal constants
+  must be positive (:func:`driving_point_flags`);
+* **ambient** (:func:`ambient_flags`): the response measured at rest and in the
+  survey's unexcited bins against the exciter's response;
+* **time variance** (:func:`drift_flags`): the survey's averaged periods split in two
+  halves, identified apart; a frequency or damping change beyond its uncertainty is
+  a drift, extrapolated to the whole test;
+* **linearity** (:func:`dwell_pole`, :func:`linearity_flags`): each tuned dwell is a
+  second, much larger response of its mode; the mode's pole at the dwell amplitude is
+  solved from the dwell's FRF (the other modes and residual terms of the fit taken
+  out) and compared with the survey's;
+* **uncertainty** (:func:`widen`): what drift and amplitude dependence do to an
+  estimate is added to its standard deviation, so the interval means what it says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydromodal.analysis.modal import FitMode, ModalFit, lsfd, mac
+
+#: every kind of flag the EMA raises
+FLAG_KINDS = ("sensor-dead", "sensor-clipped", "sensor-hum", "sensor-polarity",
+              "sensor-sensitivity", "ambient", "sigma-target", "drift",
+              "amplitude-dependent")
+#: flags that take a sensor out of the fit
+EXCLUDING = ("sensor-dead", "sensor-clipped")
+
+
+@dataclass
+class Flag:
+    """One finding: ``kind`` of :data:`FLAG_KINDS`, about ``subject`` (a sensor name or
+    ``"mode N"``), in words, with the figure it rests on."""
+
+    kind: str
+    subject: str
+    message: str
+    value: float = math.nan
+
+    def to_json(self) -> dict:
+        return {"kind": self.kind, "subject": self.subject, "message": self.message,
+                "value": None if not math.isfinite(self.value) else float(self.value)}
+
+
+# ---- sensors --------------------------------------------------------------------------
+#: a channel is clipped when this share of its samples sits within 0.2 % of its peak
+CLIP_SHARE = 1e-3
+#: mains hum: the line's amplitude over the median of the bins around it, and over the
+#: median channel's such ratio (the exciter's own distortion reaches 50 Hz on every
+#: channel alike; hum picked up by a cable is one channel's)
+HUM_RATIO = 30.0
+
+
+def sensor_flags(names: list[str], ranges_m_s2: list[float], stats, coherence: np.ndarray,
+                 ) -> list[Flag]:
+    """Dead, clipped and hum-laden channels from the survey's :class:`ChannelStats`.
+
+    ``coherence`` is the survey's (S, F) coherence with the force.  A channel is dead
+    when it never moved, or when its coherence stays below 0.2 on 95 % of the lines and
+    its rms is below a tenth of the median channel's (it shows neither the exciter nor
+    the ambient response the others see).
+    """
+    out: list[Flag] = []
+    rms = np.asarray(stats.rms, float)
+    med = float(np.median(rms)) if rms.size else 0.0
+    for k, name in enumerate(names):
+        c95 = float(np.percentile(coherence[k], 95)) if coherence.size else 1.0
+        if stats.std_zero[k]:
+            out.append(Flag("sensor-dead", name, f"sensor {name}: the channel never moved "
+                            "(a flat line): a broken cable or a dead sensor", 0.0))
+        elif c95 < 0.2 and rms[k] < 0.1 * med:
+            out.append(Flag("sensor-dead", name, f"sensor {name}: no coherence with the "
+                            f"force (95th percentile {c95:.2f}) and an rms of "
+                            f"{rms[k]:.2g} m/s² against the median channel's {med:.2g}: "
+                            "dead or disconnected", float(rms[k] / max(med, 1e-300))))
+        if stats.flat_share[k] > CLIP_SHARE or stats.peak[k] >= 0.99 * ranges_m_s2[k]:
+            out.append(Flag("sensor-clipped", name, f"sensor {name}: clipped "
+                            f"({100 * stats.flat_share[k]:.2g} % of the samples at its peak "
+                            f"{stats.peak[k]:.3g} m/s², declared range "
+                            f"{ranges_m_s2[k]:g} m/s²)", float(stats.peak[k])))
+        if stats.hum[k] > HUM_RATIO and stats.hum[k] > 5 * float(np.median(stats.hum)):
+            out.append(Flag("sensor-hum", name, f"sensor {name}: mains hum, a line "
+                            f"{stats.hum[k]:.0f}x its neighbouring bins "
+                            f"({stats.hum_m_s2[k]:.2g} m/s²)", float(stats.hum[k])))
+    return out
+
+
+def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
+    """Polarity and sensitivity suspects from the model shapes of the structure file.
+
+    Each identified mode is paired with the model mode of highest MAC (kept if the MAC
+    is at least 0.8 and the pairing is one to one); its scale to the model is the
+    median over the sensors of the ratio (robust to one bad sensor).  A sensor whose
+    ratio, over every paired mode where the model shape is at least 30 % of the mode's
+    largest, is negative in all of them is polarity-suspect; one whose ratio is off by
+    more than 25 % (the median over those modes) is sensitivity-suspect.  Needs two
+    paired modes (one mode cannot tell a sensor's fault from the mode's own scale).
+    """
+    names = [structure.sensor_names[k] for k in keep]
+    model = structure.shape_matrix()[keep]  # (S, R)
+    pairs = []
+    used: set[int] = set()
+    for m in modes:
+        macs = [mac(m.shape[keep], model[:, r]) for r in range(model.shape[1])]
+        r = int(np.argmax(macs)) if macs else -1
+        if r >= 0 and macs[r] >= 0.8 and r not in used:
+            used.add(r)
+            pairs.append((m, model[:, r]))
+    if len(pairs) < 2:
+        return []
+    ratios: list[list[float]] = [[] for _ in names]
+    for m, phi in pairs:
+        shape = m.shape[keep]
+        big = np.abs(phi) >= 0.3 * np.max(np.abs(phi))
+        rr = shape[big] / phi[big]
+        scale = float(np.median(rr))
+        if scale == 0:
+            continue
+        for k in np.flatnonzero(big):
+            ratios[k].append(float(shape[k] / phi[k] / scale))
+    out = []
+    for k, name in enumerate(names):
+        r = np.array(ratios[k])
+        if r.size < 2:
+            continue
+        if np.all(r < 0):
+            out.append(Flag("sensor-polarity", name, f"sensor {name}: opposite in sign to "
+                            f"the model shape in all {r.size} paired modes (ratio "
+                            f"{np.median(r):+.2f}): mounted upside down or wired reversed?",
+                            float(np.median(r))))
+        elif abs(np.median(np.abs(r)) - 1.0) > 0.25:
+            out.append(Flag("sensor-sensitivity", name, f"sensor {name}: its amplitude is "
+                            f"{np.median(np.abs(r)):.2f}x the model shape's in {r.size} "
+                            "paired modes: check the sensitivity typed for it",
+                            float(np.median(np.abs(r)))))
+    return out
+
+
+def driving_point_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
+    """The driving point's modal constants ``phi_d^2 / m`` must be positive."""
+    d = structure.driving_point_sensor
+    if d is None or not modes or structure.sensor_names.index(d) not in keep:
+        return []
+    k = structure.sensor_names.index(d)
+    c = np.array([m.modal_constants[k] for m in modes])
+    strong = np.abs(c) >= 0.05 * np.max(np.abs(c))
+    neg = int(np.sum(c[strong] < 0))
+    if neg == 0:
+        return []
+    what = "all" if neg == int(strong.sum()) else f"{neg} of {int(strong.sum())}"
+    return [Flag("sensor-polarity", d, f"driving-point sensor {d}: negative modal "
+                 f"constants in {what} modes (a driving point has only positive ones): "
+                 "its polarity or the load cell's is reversed", float(neg))]
+
+
+# ---- ambient --------------------------------------------------------------------------
+def band_rms(y: np.ndarray, fs: float, f_lo: float, f_hi: float) -> np.ndarray:
+    """rms per row of ``y`` (S, n) inside ``[f_lo, f_hi]`` (a rectangular FFT band)."""
+    n = y.shape[1]
+    sp = np.fft.rfft(y - y.mean(axis=1, keepdims=True), axis=1)
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    band = (f >= f_lo) & (f <= f_hi)
+    return np.sqrt(2.0 * np.sum(np.abs(sp[:, band]) ** 2, axis=1)) / n
+
+
+def ambient_flags(names: list[str], rest_rms: np.ndarray, survey, keep: list[int]
+                  ) -> tuple[list[Flag], dict]:
+    """Ambient response at rest and in the unexcited bins against the exciter's.
+
+    The exciter's response per sensor is the rms of ``H F`` over the lines; the ambient
+    one in the survey is the unexcited bins' level per bin times the square root of the
+    line count (the same bandwidth).  Flagged (for information) where the ambient
+    reaches 10 % of the exciter's response.
+    """
+    h, force = survey.h, survey.force_n
+    exc = np.sqrt(0.5 * np.sum(np.abs(h * force[None, :]) ** 2, axis=1))
+    amb = np.asarray(survey.noise_floor) * math.sqrt(0.5 * h.shape[1])
+    ratio = amb / np.maximum(exc, 1e-300)
+    info = {"at_rest_rms_m_s2": {n: float(v) for n, v in zip(names, rest_rms, strict=True)},
+            "survey_ambient_rms_m_s2": {n: float(v) for n, v in zip(names, amb, strict=True)},
+            "exciter_rms_m_s2": {n: float(v) for n, v in zip(names, exc, strict=True)},
+            "ratio": {n: float(v) for n, v in zip(names, ratio, strict=True)}}
+    live = [k for k in keep]
+    if not live:
+        return [], info
+    worst = max(live, key=lambda k: ratio[k])
+    if ratio[worst] < 0.1:
+        return [], info
+    return [Flag("ambient", names[worst], f"ambient response {100 * ratio[worst]:.0f} % of "
+                 f"the exciter's at sensor {names[worst]} ({amb[worst]:.2g} against "
+                 f"{exc[worst]:.2g} m/s² rms; {rest_rms[worst]:.2g} m/s² at rest): "
+                 "averaging set by the uncertainty target", float(ratio[worst]))], info
+
+
+# ---- drift ------------------------------------------------------------------------------
+def _match(modes: list[FitMode], f: float, zeta: float) -> FitMode | None:
+    best = None
+    for m in modes:
+        if abs(m.frequency_hz - f) <= 3 * max(zeta, 1e-3) * f and (
+                best is None or abs(m.frequency_hz - f) < abs(best.frequency_hz - f)):
+            best = m
+    return best
+
+
+def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: list[int],
+                ) -> tuple[list[Flag], dict]:
+    """Frequency and damping of each mode in the first and the second half of the
+    averaged periods; a change beyond 3 sigma is a drift, extrapolated at its rate to
+    ``test_s`` (the whole test) and flagged when that exceeds 0.1 %.
+
+    Needs two or more averaged periods.  Returns the flags and, per mode index, the
+    estimated drift over the survey (``df_hz``, ``dzeta``) used by :func:`widen`.
+    """
+    p = 0 if survey.period_acc is None else survey.period_acc.shape[0]
+    if p < 2 or not modes:
+        return [], {}
+    halves = [slice(0, p // 2), slice(p - p // 2, p)]
+    fits = []
+    for sl in halves:
+        fa, ya = survey.period_force[sl], survey.period_acc[sl][:, keep]
+        h = np.sum(ya * np.conj(fa)[:, None, :], axis=0) / np.sum(np.abs(fa) ** 2, axis=0)
+        scale = math.sqrt(p / fa.shape[0])
+        fits.append(identify_fn(survey.freqs, h, survey.noise[keep] * scale))
+    dt = float(np.mean(survey.period_t_s[halves[1]]) - np.mean(survey.period_t_s[halves[0]]))
+    span = float(survey.period_t_s[-1] - survey.period_t_s[0]) + survey.design.period_s
+    flags, info = [], {}
+    for i, m in enumerate(modes):
+        a = _match(fits[0].modes, m.frequency_hz, m.damping_ratio)
+        b = _match(fits[1].modes, m.frequency_hz, m.damping_ratio)
+        if a is None or b is None or dt <= 0:
+            continue
+        df = b.frequency_hz - a.frequency_hz
+        sdf = math.hypot(a.frequency_std_hz, b.frequency_std_hz)
+        dz = b.damping_ratio - a.damping_ratio
+        sdz = math.hypot(a.damping_std, b.damping_std)
+        info[i] = {"df_hz": df * span / dt if abs(df) > 2 * sdf else 0.0,
+                   "dzeta": dz * span / dt if abs(dz) > 2 * sdz else 0.0,
+                   "df_sigma_hz": sdf, "rate_pct_per_h": 100 * df / dt * 3600 /
+                   m.frequency_hz}
+        whole = 100 * df / dt * test_s / m.frequency_hz
+        if abs(df) > 3 * sdf and abs(whole) >= 0.1:
+            flags.append(Flag("drift", f"mode {i + 1}", f"mode {i + 1} "
+                              f"({m.frequency_hz:.4g} Hz): its frequency moved "
+                              f"{100 * df / m.frequency_hz:+.3f} % between the survey's "
+                              f"halves ({dt:.0f} s apart; {df / sdf:+.1f} sigma): "
+                              f"{whole:+.2f} % over the {test_s / 60:.0f} min test",
+                              whole))
+    return flags, info
+
+
+# ---- linearity --------------------------------------------------------------------------
+def _mode_index(fit: ModalFit, m: FitMode) -> int:
+    p = np.asarray(fit.poles)
+    fz = np.abs(p) / (2 * math.pi)
+    return int(np.argmin(np.abs(fz - m.frequency_hz)))
+
+
+def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.ndarray
+               ) -> dict | None:
+    """The mode's pole at a dwell's amplitude, from the dwell's FRF ``h`` (S,) at ``f_hz``.
+
+    The fit's other poles and residual terms are taken out of ``h``; what is left is the
+    mode alone, ``(jw)^2 [A / (jw - l) + conj(A) / (jw - conj(l))]`` with the survey's
+    residues ``A`` (a mode's shape and modal mass do not change with amplitude to first
+    order); ``l`` is solved by weighted least squares over the sensors.  Its 1-sigma
+    from the dwell's noise through the Jacobian.  None when the dwell does not pin the
+    pole (a residual at several sigma: the neighbours or a transient spoil it).
+    """
+    from scipy import optimize
+
+    w = 2 * math.pi * f_hz
+    r = _mode_index(fit, m)
+    coef = fit.coef.copy()
+    a = coef[:, 2 * r] + 1j * coef[:, 2 * r + 1]
+    coef[:, 2 * r:2 * r + 2] = 0.0
+    others = lsfd.synthesise(np.array([w]), fit.poles, coef, fit.w_ref)[:, 0]
+    y = np.asarray(h, complex) - others
+    sig = np.maximum(np.asarray(noise, float), 1e-12 * np.max(np.abs(y)))
+    jw = 1j * w
+
+    def model(x):
+        lam = complex(x[0], x[1])
+        return jw**2 * (a / (jw - lam) + np.conj(a) / (jw - np.conj(lam)))
+
+    def res(x):
+        d = (y - model(x)) / sig
+        return np.r_[d.real, d.imag]
+
+    lam0 = fit.poles[r]
+    sol = optimize.least_squares(res, [lam0.real, lam0.imag], x_scale=[abs(lam0.real),
+                                                                       abs(lam0.imag)])
+    lam = complex(*sol.x)
+    if lam.real >= 0:
+        return None
+    j = sol.jac
+    try:
+        cov = np.linalg.inv(j.T @ j) * 0.5  # complex noise: each part sigma / sqrt(2)
+    except np.linalg.LinAlgError:
+        return None
+    wn = abs(lam)
+    f, zeta = wn / (2 * math.pi), -lam.real / wn
+    # gradients of (f, zeta) with respect to (Re l, Im l)
+    gf = np.array([lam.real, lam.imag]) / (wn * 2 * math.pi)
+    gz = np.array([-1.0 / wn + lam.real**2 / wn**3, lam.real * lam.imag / wn**3])
+    chi2 = float(np.sum(sol.fun**2)) / max(2 * y.size - 2, 1)
+    return {"frequency_hz": f, "damping_ratio": zeta,
+            "frequency_std_hz": math.sqrt(max(gf @ cov @ gf, 0.0) * max(chi2, 1.0)),
+            "damping_std": math.sqrt(max(gz @ cov @ gz, 0.0) * max(chi2, 1.0)),
+            "chi2_reduced": chi2}
+
+
+def strongest_sensor(fit: ModalFit, m: FitMode) -> int:
+    """Row of the fit (kept sensors) where mode ``m``'s residue is largest."""
+    r = _mode_index(fit, m)
+    return int(np.argmax(np.abs(fit.coef[:, 2 * r] + 1j * fit.coef[:, 2 * r + 1])))
+
+
+def mode_response_rms(fit: ModalFit, m: FitMode, freqs: np.ndarray, force: np.ndarray,
+                      k: int) -> float:
+    """rms acceleration [m/s^2] of mode ``m`` alone at sensor ``k`` under a force of
+    amplitudes ``force`` at ``freqs`` (sum over lines of ``|H_m F|^2 / 2``)."""
+    r = _mode_index(fit, m)
+    coef = np.zeros_like(fit.coef)
+    coef[:, 2 * r:2 * r + 2] = fit.coef[:, 2 * r:2 * r + 2]
+    hm = lsfd.synthesise(2 * np.pi * np.asarray(freqs, float), fit.poles, coef, fit.w_ref)
+    return float(math.sqrt(0.5 * np.sum(np.abs(hm[k] * np.asarray(force)) ** 2)))
+
+
+def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
+                    survey_freqs: np.ndarray, survey_force: np.ndarray,
+                    min_shift: float = 0.003) -> tuple[list[Flag], dict]:
+    """Each mode's survey pole against its pole at the dwell's amplitude.
+
+    Flagged "amplitude-dependent" where the frequency (or damping) changes by more than
+    3 sigma of the difference and by more than ``min_shift`` of itself (a smaller change
+    matters to no test engineer and model error in the dwell solution reaches it).  The
+    slope is per rms response of the mode at its strongest sensor.  Returns the flags
+    and per mode index what :func:`widen` and the report need.
+    """
+    flags, info = [], {}
+    for i, (m, d) in enumerate(zip(modes, dwells, strict=True)):
+        if not d or "accelerance" not in d or d.get("noise") is None:
+            continue
+        sol = dwell_pole(fit, m, d["frequency_hz"], np.asarray(d["accelerance"]),
+                         np.asarray(d["noise"]))
+        if sol is None:
+            continue
+        k = strongest_sensor(fit, m)
+        a_s = mode_response_rms(fit, m, survey_freqs, survey_force, k)
+        a_d = abs(np.asarray(d["accelerance"])[k]) * d["force_n"] / math.sqrt(2)
+        df = sol["frequency_hz"] - m.frequency_hz
+        sdf = math.hypot(sol["frequency_std_hz"], m.frequency_std_hz)
+        dz = sol["damping_ratio"] - m.damping_ratio
+        sdz = math.hypot(sol["damping_std"], m.damping_std)
+        da = a_d - a_s
+        info[i] = {"survey_response_rms_m_s2": a_s, "dwell_response_rms_m_s2": a_d,
+                   "dwell_frequency_hz": sol["frequency_hz"],
+                   "dwell_frequency_std_hz": sol["frequency_std_hz"],
+                   "dwell_damping_ratio": sol["damping_ratio"],
+                   "dwell_damping_std": sol["damping_std"],
+                   "frequency_slope_pct_per_m_s2": 100 * df / m.frequency_hz / da
+                   if da else math.nan,
+                   "damping_slope_pct_per_m_s2": 100 * dz / m.damping_ratio / da
+                   if da else math.nan}
+        f_sig = abs(df) > 3 * sdf and abs(df) > min_shift * m.frequency_hz
+        z_sig = abs(dz) > 3 * sdz and abs(dz) > 0.1 * m.damping_ratio
+        if f_sig or z_sig:
+            flags.append(Flag("amplitude-dependent", f"mode {i + 1}", f"mode {i + 1} "
+                              f"({m.frequency_hz:.4g} Hz at {a_s:.3g} m/s² rms): "
+                              f"{sol['frequency_hz']:.4g} Hz "
+                              f"({100 * df / m.frequency_hz:+.2f} %), damping "
+                              f"{100 * sol['damping_ratio']:.3g} % "
+                              f"({100 * dz / m.damping_ratio:+.0f} %) at the dwell's "
+                              f"{a_d:.3g} m/s²: "
+                              f"{info[i]['frequency_slope_pct_per_m_s2']:+.3g} %/(m/s²); "
+                              "the table gives the survey's amplitude", 100 * df /
+                              m.frequency_hz))
+    return flags, info
+
+
+# ---- uncertainty ------------------------------------------------------------------------
+def widen(modes: list[FitMode], drift: dict) -> list[FitMode]:
+    """Standard deviations that include the drift seen over the survey.
+
+    A drift of ``d`` over the survey spreads the truth uniformly over ``d``: its
+    standard deviation ``|d| / sqrt(12)`` is added in quadrature.  (Amplitude
+    dependence is not added: the result is given at the survey's amplitude, where it
+    was measured, and flagged.)
+    """
+    import dataclasses
+
+    out = []
+    for i, m in enumerate(modes):
+        d = drift.get(i)
+        if not d:
+            out.append(m)
+            continue
+        out.append(dataclasses.replace(
+            m, frequency_std_hz=math.hypot(m.frequency_std_hz, d["df_hz"] / math.sqrt(12)),
+            damping_std=math.hypot(m.damping_std, d["dzeta"] / math.sqrt(12))))
+    return out
