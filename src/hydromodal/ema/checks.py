@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydromodal.analysis.modal import FitMode, ModalFit, lsfd, mac
+from hydromodal.analysis.modal import FitMode, ModalFit, lsfd
 
 #: every kind of flag the EMA raises
 FLAG_KINDS = ("sensor-dead", "sensor-clipped", "sensor-hum", "sensor-polarity",
@@ -59,8 +59,9 @@ class Flag:
 
 
 # ---- sensors --------------------------------------------------------------------------
-#: a channel is clipped when this share of its samples sits within 0.2 % of its peak
-CLIP_SHARE = 1e-3
+#: a channel is clipped when this share of its samples sits within 0.2 % of its peak (a
+#: sine whose envelope lingers at its top reaches 0.2 %; a clipped one tens of per cent)
+CLIP_SHARE = 5e-3
 #: mains hum: the line's amplitude over the median of the bins around it, and over the
 #: median channel's such ratio (the exciter's own distortion reaches 50 Hz on every
 #: channel alike; hum picked up by a cable is one channel's)
@@ -104,32 +105,31 @@ def sensor_flags(names: list[str], ranges_m_s2: list[float], stats, coherence: n
 def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     """Polarity and sensitivity suspects from the model shapes of the structure file.
 
-    Each identified mode is paired with the model mode of highest MAC (kept if the MAC
-    is at least 0.8 and the pairing is one to one); its scale to the model is the
-    median over the sensors of the ratio (robust to one bad sensor).  A sensor whose
-    ratio, over every paired mode where the model shape is at least 30 % of the mode's
-    largest, is negative in all of them is polarity-suspect; one whose ratio is off by
-    more than 25 % (the median over those modes) is sensitivity-suspect.  Needs two
-    paired modes (one mode cannot tell a sensor's fault from the mode's own scale).
+    Each identified mode is paired with the model mode nearest in frequency (within
+    15 %, one to one: a bad sensor spoils a MAC, not a frequency).  Its scale to the
+    model is the median, over the sensors where the model shape is at least 30 % of
+    its largest, of the ratio identified / model -- robust to a bad sensor or two among
+    three or more.  A sensor whose ratio to that scale is negative in every paired mode
+    where it is large is polarity-suspect; one whose ratio is off by more than 25 %
+    (median over those modes) is sensitivity-suspect.  Needs two such modes for a
+    sensor (one mode cannot tell a sensor's fault from the mode's own shape).
     """
     names = [structure.sensor_names[k] for k in keep]
     model = structure.shape_matrix()[keep]  # (S, R)
-    pairs = []
+    mf = np.array([m.frequency_hz for m in structure.modes])
     used: set[int] = set()
-    for m in modes:
-        macs = [mac(m.shape[keep], model[:, r]) for r in range(model.shape[1])]
-        r = int(np.argmax(macs)) if macs else -1
-        if r >= 0 and macs[r] >= 0.8 and r not in used:
-            used.add(r)
-            pairs.append((m, model[:, r]))
-    if len(pairs) < 2:
-        return []
     ratios: list[list[float]] = [[] for _ in names]
-    for m, phi in pairs:
-        shape = m.shape[keep]
+    for m in modes:
+        d = np.abs(mf - m.frequency_hz) / m.frequency_hz
+        r = int(np.argmin(d))
+        if d[r] > 0.15 or r in used:
+            continue
+        used.add(r)
+        phi, shape = model[:, r], m.shape[keep]
         big = np.abs(phi) >= 0.3 * np.max(np.abs(phi))
-        rr = shape[big] / phi[big]
-        scale = float(np.median(rr))
+        if big.sum() < 3:
+            continue
+        scale = float(np.median(shape[big] / phi[big]))
         if scale == 0:
             continue
         for k in np.flatnonzero(big):

@@ -1,0 +1,188 @@
+"""The EMA's field checks on synthetic data whose answer is known."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hydromodal.analysis.modal import identify
+from hydromodal.ema import checks
+from hydromodal.ema import generator as gen
+from hydromodal.ema.multisine import ChannelMonitor, ChannelStats
+from hydromodal.plant.structure import load_structure
+
+
+@pytest.fixture(scope="module")
+def bridge():
+    return load_structure()
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return np.arange(1.01, 10.0, 0.02)
+
+
+@pytest.fixture(scope="module")
+def fitted(bridge, grid):
+    rng = np.random.default_rng(3)
+    h, sig = gen.synthetic_survey(bridge, grid, rng)
+    fit = identify(grid, h, noise=sig, f_lo=1.0, f_hi=10.0, sensor_names=bridge.sensor_names)
+    assert len(fit.modes) == 4
+    return fit, h, sig
+
+
+def _stats(ns, **over):
+    base = dict(peak=np.full(ns, 1.0), flat_share=np.full(ns, 1e-5), hum=np.full(ns, 2.0),
+                hum_m_s2=np.full(ns, 1e-5), rms=np.full(ns, 0.2), std_zero=np.zeros(ns, bool))
+    base.update(over)
+    return ChannelStats(**base)
+
+
+def test_sensor_flags_name_dead_clipped_and_hum_channels():
+    names = ["a", "b", "c", "d", "e"]
+    coh = np.full((5, 100), 0.99)
+    coh[1] = 0.01  # b: noise only
+    st = _stats(5, rms=np.array([0.2, 0.001, 0.2, 0.2, 0.0]),
+                flat_share=np.array([1e-5, 1e-5, 0.02, 1e-5, 0.0]),
+                hum=np.array([2.0, 2.0, 2.0, 300.0, 2.0]),
+                std_zero=np.array([False, False, False, False, True]))
+    flags = checks.sensor_flags(names, [50.0] * 5, st, coh)
+    got = {(f.kind, f.subject) for f in flags}
+    assert got == {("sensor-dead", "b"), ("sensor-clipped", "c"), ("sensor-hum", "d"),
+                   ("sensor-dead", "e")}
+
+
+def test_sensor_flags_quiet_on_healthy_channels_and_common_distortion():
+    coh = np.full((4, 50), 0.9)
+    # the exciter's distortion at 50 Hz on every channel alike is not hum
+    st = _stats(4, hum=np.full(4, 60.0))
+    assert checks.sensor_flags(list("abcd"), [50.0] * 4, st, coh) == []
+    # a channel reaching its declared range is clipped, whatever its shape
+    st = _stats(4, peak=np.array([1.0, 49.8, 1.0, 1.0]))
+    assert [f.subject for f in checks.sensor_flags(list("abcd"), [50.0] * 4, st, coh)] == ["b"]
+
+
+def test_channel_monitor_sees_flat_tops_and_a_hum_line():
+    fs, n = 1000.0, 20000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(0)
+    y = np.vstack([np.sin(2 * math.pi * 2.0 * t) * (1 + 0.3 * np.sin(0.7 * t)),
+                   np.clip(3 * np.sin(2 * math.pi * 2.0 * t), -1.5, 1.5),
+                   0.01 * rng.standard_normal(n) + 0.05 * np.sin(2 * math.pi * 50.0 * t)])
+    sp = np.fft.rfft(y, axis=1) * 2 / n
+    mon = ChannelMonitor(3, fs / n, fs)
+    mon.add(y, sp)
+    st = mon.stats()
+    assert st.flat_share[0] < CLIP and st.flat_share[1] > 0.1
+    assert st.hum[2] > 100 and st.hum[0] < 30
+    assert st.hum_m_s2[2] == pytest.approx(0.05, rel=0.05)
+
+
+CLIP = checks.CLIP_SHARE
+
+
+def test_shape_flags_find_a_flipped_and_a_mis_scaled_sensor(bridge, grid, fitted):
+    fit, h, sig = fitted
+    h2 = h.copy()
+    h2[1] *= -1  # A2 upside down
+    h2[4] *= 1.6  # B2's sensitivity typed wrong
+    fit2 = identify(grid, h2, noise=sig * np.array([1, 1, 1, 1, 1.6, 1])[:, None],
+                    f_lo=1.0, f_hi=10.0)
+    flags = checks.shape_flags(fit2.modes, bridge, list(range(6)))
+    assert {(f.kind, f.subject) for f in flags} == {("sensor-polarity", "A2"),
+                                                    ("sensor-sensitivity", "B2")}
+    assert [f for f in flags if f.subject == "B2"][0].value == pytest.approx(1.6, rel=0.05)
+    assert checks.shape_flags(fit.modes, bridge, list(range(6))) == []
+
+
+def test_driving_point_polarity(bridge, grid):
+    st = dataclasses.replace(bridge, driving_point_sensor="A1")
+    rng = np.random.default_rng(1)
+    h, sig = gen.synthetic_survey(st, grid, rng)
+    fit = identify(grid, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    assert checks.driving_point_flags(fit.modes, st, list(range(6))) == []
+    h[0] *= -1
+    fit = identify(grid, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    (fl,) = checks.driving_point_flags(fit.modes, st, list(range(6)))
+    assert fl.subject == "A1" and "all" in fl.message
+
+
+def _shifted(structure, r, rel_f, rel_z=0.0):
+    modes = list(structure.modes)
+    m = modes[r]
+    modes[r] = dataclasses.replace(m, frequency_hz=m.frequency_hz * (1 + rel_f),
+                                   damping_ratio=m.damping_ratio * (1 + rel_z))
+    return dataclasses.replace(structure, modes=tuple(modes))
+
+
+def test_dwell_pole_recovers_the_pole_at_the_dwell_amplitude(bridge, fitted):
+    fit, _, _ = fitted
+    m = fit.modes[0]
+    f0 = m.frequency_hz
+    # the same mode 1.5 % lower and 30 % more damped at the dwell's amplitude
+    moved = _shifted(bridge, 0, -0.015, 0.3)
+    h = moved.accelerance(np.array([f0]))[:, 0]
+    sol = checks.dwell_pole(fit, m, f0, h, np.full(6, 1e-9))
+    # (the residue of a mode moves a little with its pole: 1.5 % of the shift here)
+    assert sol["frequency_hz"] == pytest.approx(f0 * 0.985, rel=5e-4)
+    assert sol["damping_ratio"] == pytest.approx(0.008 * 1.3, rel=0.02)
+    # unchanged: the survey's pole again
+    h = bridge.accelerance(np.array([f0]))[:, 0]
+    sol = checks.dwell_pole(fit, m, f0, h, np.full(6, 1e-9))
+    assert sol["frequency_hz"] == pytest.approx(f0, rel=2e-5)
+
+
+def test_linearity_flags_only_the_mode_that_moved(bridge, fitted, grid):
+    fit, _, _ = fitted
+    moved = _shifted(bridge, 1, -0.02)
+    dwells = []
+    for i, m in enumerate(fit.modes):
+        s = moved if i == 1 else bridge
+        dwells.append({"frequency_hz": m.frequency_hz, "force_n": 2000.0,
+                       "accelerance": s.accelerance(np.array([m.frequency_hz]))[:, 0],
+                       "noise": np.full(6, 1e-8)})
+    flags, info = checks.linearity_flags(fit, fit.modes, dwells, grid, np.full(grid.size,
+                                                                               50.0))
+    assert [f.subject for f in flags] == ["mode 2"]
+    assert flags[0].value == pytest.approx(-2.0, abs=0.05)
+    assert info[1]["dwell_response_rms_m_s2"] > info[1]["survey_response_rms_m_s2"]
+
+
+class _Design:
+    period_s = 100.0
+
+
+def _periods(structures, grid, rng, noise=1e-7):
+    fa = np.full((len(structures), grid.size), 100.0 + 0j)
+    ya = np.array([s.accelerance(grid) * 100.0 for s in structures])
+    ya = ya + noise * (rng.standard_normal(ya.shape) + 1j * rng.standard_normal(ya.shape))
+    return fa, ya
+
+
+def test_drift_between_the_survey_halves_is_flagged_and_widens_sigma(bridge, grid):
+    rng = np.random.default_rng(5)
+    drifted = _shifted(bridge, 0, 0.001)
+    fa, ya = _periods([bridge, bridge, drifted, drifted], grid, rng)
+    noise = np.full((6, grid.size), 1e-7 / 100 / 2)
+    ms = type("MS", (), dict(freqs=grid, h=np.mean(ya, 0) / 100, noise=noise,
+                             period_force=fa, period_acc=ya, design=_Design,
+                             period_t_s=np.array([50.0, 150.0, 250.0, 350.0])))()
+
+    def fit_fn(f, h, n):
+        return identify(f, h, noise=n, f_lo=1.0, f_hi=10.0)
+
+    # (the modes of the whole survey: a step between the halves would split a lightly
+    # noisy peak in two, which a continuous drift does not)
+    main = fit_fn(grid, bridge.accelerance(grid), noise)
+    flags, info = checks.drift_flags(ms, main.modes, fit_fn, 1200.0, list(range(6)))
+    assert [f.subject for f in flags] == ["mode 1"]
+    # 0.1 % between the halves (centres 200 s apart): 0.6 % over 1200 s
+    assert flags[0].value == pytest.approx(0.6, rel=0.05)
+    wide = checks.widen(main.modes, info)
+    assert wide[0].frequency_std_hz > 10 * main.modes[0].frequency_std_hz
+    assert wide[1].frequency_std_hz == main.modes[1].frequency_std_hz
+    # no drift: no flag
+    fa, ya = _periods([bridge] * 4, grid, rng)
+    ms.period_acc, ms.period_force = ya, fa
+    assert checks.drift_flags(ms, main.modes, fit_fn, 1200.0, list(range(6)))[0] == []
