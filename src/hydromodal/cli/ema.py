@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,18 @@ def _range(text: str) -> tuple[float, float]:
     if not (0 < lo < hi) or hi != hi or lo != lo:
         raise InputError(f"--range {text!r}: need 0 < START < STOP (Hz)")
     return lo, hi
+
+
+def _pair(text: str, flag: str) -> tuple[float, float]:
+    """``"A,B"`` as two finite numbers (refused with the flag named)."""
+    parts = text.split(",")
+    try:
+        a, b = (float(v) for v in parts)
+    except ValueError:
+        raise InputError(f"{flag} {text!r}: give two numbers, e.g. 0.1,10") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise InputError(f"{flag} {text!r}: give two finite numbers")
+    return a, b
 
 
 def add_parser(sub, number) -> None:
@@ -45,6 +58,14 @@ def add_parser(sub, number) -> None:
     er.add_argument("--max-response", type=number(0.01, 100), default=2.0, metavar="M/S2",
                     help="structure response kept below this in zooms and dwells")
     er.add_argument("--no-dwell", action="store_true", help="skip the tuned dwells")
+    er.add_argument("--sigma-target", default="0.1,10", metavar="F%,Z%",
+                    help="2-sigma uncertainty target, relative, of frequency and damping: "
+                         "the survey averages under ambient load until it is reached "
+                         "(default 0.1,10)")
+    er.add_argument("--max-survey", type=number(60, 36000), default=1500.0, metavar="S",
+                    help="rig time the multisine survey may use [s]")
+    er.add_argument("--rest", type=number(0, 600), default=20.0, metavar="S",
+                    help="ambient response measured at rest before the survey [s]")
     er.add_argument("--config", metavar="F", help="rig configuration (default: 450kg preset)")
     er.add_argument("--out", default="ema", metavar="DIR")
     er.add_argument("--overwrite", action="store_true",
@@ -107,7 +128,10 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                          f"{cfg.limits.max_frequency_hz:g}")
     settings = EmaSettings(survey=args.survey, line_spacing_hz=args.line_spacing,
                            stepped_rel_step=args.step, max_response_m_s2=args.max_response,
-                           dwell=not args.no_dwell)
+                           dwell=not args.no_dwell, max_survey_s=args.max_survey,
+                           rest_s=args.rest)
+    settings.sigma_target_f_pct, settings.sigma_target_zeta_pct = _pair(
+        args.sigma_target, "--sigma-target")
     settings.validate()
     from hydromodal.ema.run import check_range
 
@@ -127,6 +151,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
     # everything is validated: now the heavy part
+    from hydromodal.ema.checks import field_json, field_text
     from hydromodal.ema.report import candidates_text, mode_rows, unexplained_text, write_report
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
@@ -158,6 +183,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
                          progress=progress, rig=rig)
         store.write_frf(result.survey, st.sensor_names)
         store.write_fit(result.fit.to_json())
+        store.write_field_checks(field_json(result))
     except RuntimeError as exc:  # a trip during the survey: what was measured stays on disk
         print(f"hydromodal: {exc}; the data measured so far is in {out / 'ema.h5'}",
               file=sys.stderr)
@@ -179,7 +205,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
                  f"no mode in {lo:g}-{hi:g} Hz: the response there is explained by the "
                  "residual terms of modes outside the range"]),
              *unexplained_text(result), *candidates_text(result.candidates),
-             f"report: {out / 'report.md'}"]
+             *field_text(result), f"report: {out / 'report.md'}"]
     emit({"structure": st.name, "rig": {"kind": args.rig,
                                         **getattr(rig, "timing_summary", dict)()},
           "survey": args.survey, "modes": rows,
@@ -188,7 +214,8 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
            "trips": result.trips, "frf_points": len(f), "survey_rig_time_s": survey_s,
            "simulated_s": result.simulated_s, "wall_s": result.wall_s,
-           "chi2_reduced": result.fit.chi2_reduced, "files": files},
+           "chi2_reduced": result.fit.chi2_reduced, "field": field_json(result),
+           "files": files},
           args.json, "\n".join(lines))
     return 1 if result.trips else 0
 

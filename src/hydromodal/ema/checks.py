@@ -415,3 +415,26 @@ def widen(modes: list[FitMode], drift: dict) -> list[FitMode]:
             m, frequency_std_hz=math.hypot(m.frequency_std_hz, d["df_hz"] / math.sqrt(12)),
             damping_std=math.hypot(m.damping_std, d["dzeta"] / math.sqrt(12))))
     return out
+
+
+# ---- what the report, --json and ema.h5 carry ------------------------------------------
+def field_json(result) -> dict:
+    """The field checks of an :class:`~hydromodal.ema.run.EmaResult` as JSON."""
+    from hydromodal.jsonsafe import json_safe
+
+    checks_ = {k: ({str(i): v for i, v in d.items()} if isinstance(d, dict) else d)
+               for k, d in result.checks.items()}
+    return json_safe({"flags": [f.to_json() for f in result.flags],
+                      "excluded_sensors": list(result.excluded), "checks": checks_})
+
+
+def field_text(result) -> list[str]:
+    """One line per flag (none: a line saying what was checked)."""
+    if not result.flags:
+        what = ["sensors", "ambient"] + (["drift", "linearity"] if result.checks.get(
+            "linearity") is not None else ["drift"])
+        return [f"field checks ({', '.join(what)}): nothing to flag"]
+    out = [f"[{f.kind}] {f.message}" for f in result.flags]
+    if result.excluded:
+        out.append(f"left out of the fit: {', '.join(result.excluded)}")
+    return out

@@ -179,6 +179,9 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
     unexpl = unexplained_text(result) + candidates_text(result.candidates)
     md += ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
         ["The fit explains every channel to its noise over the whole range.", ""]
+    from hydromodal.ema.checks import field_text
+
+    md += ["## Field checks", ""] + [f"- {t}" for t in field_text(result)] + [""]
     md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | "
            "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | true mode | Δf [%] | Δζ [%] | MAC |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

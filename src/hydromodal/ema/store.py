@@ -147,6 +147,10 @@ class SurveyStore:
     def write_fit(self, fit_json: dict) -> None:
         self.f.attrs["fit"] = json.dumps(fit_json)
 
+    def write_field_checks(self, checks_json: dict) -> None:
+        """What the field checks found (:func:`hydromodal.ema.checks.field_json`)."""
+        self.f.attrs["field_checks"] = json.dumps(checks_json)
+
     def close(self) -> None:
         if self.f:
             self.flush()
