@@ -4,7 +4,7 @@ A real structure is driven by wind, traffic and people as well as by the exciter
 modes move with amplitude and drift with temperature, and its sensors fail.  Each check
 here looks at what the test measured (never at the twin's truth) and returns
 :class:`Flag` objects that the report, ``--json`` and ``ema.h5`` carry
-(docs/model-notes.md §26):
+(docs/model-notes.md §30):
 
 * **sensors, before the fit** (:func:`sensor_flags`): a dead channel (it never moved,
   or it shows neither coherence with the force nor a level of its own), a clipped one

@@ -75,7 +75,7 @@ class EmaSettings:
     dwell_share: float = 0.6  #: dwell amplitude / exciter envelope (before the cap)
     max_refine_s: float = 1800.0  #: rig time the refinement rounds may use in all
     #: uncertainty target (2 sigma, relative): the multisine averages until every mode
-    #: that can reach it in ``max_survey_s`` does (docs/model-notes.md §26)
+    #: that can reach it in ``max_survey_s`` does (docs/model-notes.md §30)
     sigma_target_f_pct: float = 0.1
     sigma_target_zeta_pct: float = 10.0
     max_survey_s: float = 1500.0  #: rig time the multisine survey may use
