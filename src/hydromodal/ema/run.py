@@ -394,6 +394,16 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
 def lscf_check(freqs: np.ndarray, h: np.ndarray, order: int = 40) -> dict:
     """sdypy-EMA's LSCF on the uniform multisine grid: the independent cross-check.
 
+    sdypy-EMA models the FRF on the grid ``k df`` from 0 (it pads the band below the
+    first line with zeros at that spacing and maps the points to ``z = exp(j w dt)`` by
+    their index).  The odd-bin multisine lines sit at ``(k + 1/2) df`` instead, so the
+    library was given a grid shifted by half a line: a pole biased by up to +0.9 % at
+    the bottom of a 1-10 Hz range (issue 19).  The lines are therefore handed over on
+    the grid ``k df`` it models (each frequency lowered by the offset ``f_0 - k_0 df``),
+    and the offset is added back to the damped frequency of every pole it returns: a
+    shift of the frequency axis moves a pole ``lambda`` to ``lambda - j w_0`` and leaves
+    its decay rate alone (docs/model-notes.md §26).
+
     The poles come from the library at its highest order; those with a physical damping
     ratio (0 < zeta < 0.2) inside the band are kept for the report's comparison.
     sdypy-EMA's own pole picking needs an interactive or tolerance-tuned selection, which
@@ -401,26 +411,38 @@ def lscf_check(freqs: np.ndarray, h: np.ndarray, order: int = 40) -> dict:
     """
     import warnings
 
+    freqs = np.asarray(freqs, float)
+    df = float(np.median(np.diff(freqs))) if freqs.size > 1 else 1.0
+    offset = float(freqs[0] - math.floor(freqs[0] / df + 1e-6) * df)
+    if offset > 0.5 * df:  # the nearer grid point is above
+        offset -= df
+    grid = freqs - offset
     try:
         import sdypy.EMA as sdy
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            model = sdy.Model(frf=h, freq=freqs, lower=float(freqs[0]),
-                              upper=float(freqs[-1]), pol_order_high=order,
+            model = sdy.Model(frf=h, freq=grid, lower=float(grid[0]),
+                              upper=float(grid[-1]), pol_order_high=order,
                               frf_type="accelerance")
             model.get_poles(show_progress=False)
-        poles = np.asarray(model.all_poles[-1])
+        all_poles = [np.asarray(p) for p in model.all_poles]
     except Exception as exc:  # noqa: BLE001 - a failed cross-check is reported, not fatal
         return {"error": str(exc), "poles": []}
+
+    def unshift(p: np.ndarray) -> np.ndarray:
+        # poles of either sign of imaginary part: move each away from 0 by w_0
+        return p + 1j * 2 * math.pi * offset * np.sign(p.imag)
+
+    poles = unshift(all_poles[-1])
     fn = np.abs(poles) / (2 * math.pi)
     zeta = -poles.real / np.abs(poles)
     ok = (zeta > 0) & (zeta < 0.2) & (fn >= freqs[0]) & (fn <= freqs[-1])
     pairs = sorted({(round(float(a), 6), round(float(b), 6)) for a, b in zip(fn[ok], zeta[ok],
                                                                            strict=True)})
-    stab = [(i + 1, np.abs(np.asarray(p)) / (2 * math.pi)) for i, p in
-            enumerate(model.all_poles)]
-    return {"poles": pairs, "stabilisation": stab, "order": order}
+    stab = [(i + 1, np.abs(unshift(p)) / (2 * math.pi)) for i, p in enumerate(all_poles)]
+    return {"poles": pairs, "stabilisation": stab, "order": order,
+            "grid_offset_hz": offset}
 
 
 def lscf_nearest(lscf: dict, f: float) -> tuple[float, float]:

@@ -187,3 +187,37 @@ def test_settling_error_not_in_the_given_noise_is_estimated_not_fitted_as_modes(
     check(fit, st)
     assert fit.relative_error == pytest.approx(0.003, rel=0.3)
     assert fit.chi2_reduced < 1.5
+
+
+def test_complex_modes_fitted_with_complex_residues_and_their_complexity_reported():
+    """Non-proportional damping: modal constants with a phase spread (issue 19).
+
+    The FRFs are synthesised from a pole-residue model whose second mode's constants
+    carry phases of 0, 25 and -15 degrees; the fit returns the residues, MPC and MPD of
+    that model, and a normal mode beside it stays real."""
+    from hydromodal.analysis.modal import lsfd, mpc, mpd
+
+    f = np.round(np.arange(1.0, 10.0 + 1e-9, 0.02), 6)
+    w = 2 * np.pi * f
+    modes = [(2.5, 0.01, np.array([2.0, 1.0, -1.5]) * 1e-5),
+             (5.0, 0.015, np.array([1.0, 2.0 * np.exp(0.436j), -1.2 * np.exp(-0.262j)])
+              * 1e-5)]
+    poles = np.array([complex(-z * 2 * np.pi * fr, 2 * np.pi * fr * np.sqrt(1 - z * z))
+                      for fr, z, _ in modes])
+    coef = np.zeros((3, 2 * len(modes) + 2))
+    for r, (_, _, v) in enumerate(modes):
+        a = v / (2j * poles[r].imag)  # receptance residue of the modal constant v
+        coef[:, 2 * r], coef[:, 2 * r + 1] = a.real, a.imag
+    h = lsfd.synthesise(w, poles, coef, w[-1])
+    sig = np.full(h.shape, 1e-6 * np.abs(h).max())
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    assert len(fit.modes) == 2
+    normal, cplx = fit.modes
+    assert normal.mpc == pytest.approx(1.0, abs=1e-6)
+    assert normal.mpd_deg == pytest.approx(0.0, abs=0.01)
+    v = modes[1][2]
+    assert mpd(v) > 10.0  # a clearly complex mode
+    assert cplx.mpc == pytest.approx(mpc(v), abs=1e-4)
+    assert cplx.mpd_deg == pytest.approx(mpd(v), abs=0.05)
+    assert cplx.residues == pytest.approx(coef[:, 2] + 1j * coef[:, 3], rel=1e-4)
+    assert cplx.to_json()["mpd_deg"] == pytest.approx(mpd(v), abs=0.05)

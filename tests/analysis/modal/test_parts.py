@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from hydromodal.analysis.modal import lsfd, mac, mac_matrix, mpc, real_shape
+from hydromodal.analysis.modal import lsfd, mac, mac_matrix, mpc, mpd, real_shape
 from hydromodal.analysis.modal.lscf import lscf
 from hydromodal.analysis.modal.residual import unexplained_regions
 from hydromodal.analysis.modal.stabilisation import StabilityCriteria, diagram, select
@@ -108,3 +108,14 @@ def test_solve_linear_when_channels_equal_points():
     lin = lsfd.solve_linear(w, st.accelerance(f), np.ones((5, 5)) * 1e6, pole, w[-1])
     assert lin.coef.shape == (5, 4)
     assert lin.chi2 < 1e-12
+
+
+def test_mpd_mean_phase_deviation():
+    # two equal components 40 degrees apart: the best line bisects them, 20 degrees each
+    assert mpd(np.array([1.0, np.exp(1j * math.radians(40))])) == pytest.approx(20.0)
+    # a real (normal) mode, also rotated and with opposite signs: no deviation
+    assert mpd(np.array([0.4, -1.0, 0.7]) * np.exp(0.9j)) == pytest.approx(0.0, abs=1e-9)
+    # weighted by magnitude: a small component 90 degrees off counts by its share
+    v = np.array([1.0, 1.0, 0.1j])
+    assert mpd(v) == pytest.approx(90.0 * 0.1 / 2.1, rel=1e-6)
+    assert mpd(np.array([1.0, 1j])) == pytest.approx(45.0)

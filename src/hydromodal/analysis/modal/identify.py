@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 from hydromodal.analysis.modal import lsfd
 from hydromodal.analysis.modal.lscf import lscf
 from hydromodal.analysis.modal.residual import Unexplained, unexplained_regions
-from hydromodal.analysis.modal.shapes import real_shape
+from hydromodal.analysis.modal.shapes import mpd, real_shape
 from hydromodal.analysis.modal.stabilisation import (
     Candidate,
     StabilityCriteria,
@@ -61,6 +61,8 @@ class FitMode:
     significance: float  #: chi^2 increase without the mode / BIC penalty
     confidence: str  #: "high", "medium" or "low"
     source: str  #: "stabilisation" or "residual"
+    #: mean phase deviation of the modal constants [deg] (0: normal mode; :func:`.mpd`)
+    mpd_deg: float = 0.0
 
     def to_json(self) -> dict:
         return {
@@ -72,7 +74,7 @@ class FitMode:
             "modal_constants_per_kg": [float(v) for v in self.modal_constants],
             "residues_re": [float(v) for v in self.residues.real],
             "residues_im": [float(v) for v in self.residues.imag],
-            "stable_orders": self.stable_orders, "mpc": self.mpc,
+            "stable_orders": self.stable_orders, "mpc": self.mpc, "mpd_deg": self.mpd_deg,
             "significance": self.significance, "confidence": self.confidence,
             "source": self.source,
         }
@@ -524,7 +526,8 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
         modes.append(FitMode(fr, zr, shape, res[:, r], consts, fstd, zstd,
                              c.frequency_std_hz if c else math.nan,
                              c.damping_std if c else math.nan, n_st, m, float(sig[r]), conf,
-                             "stabilisation" if c else "residual"))
+                             "stabilisation" if c else "residual",
+                             mpd(2j * p.imag * res[:, r])))
     q = prob.q(fit)
     regions = unexplained_regions(prob.f, q, names)
     n_par = fit.linear.coef.size + 2 * poles.size

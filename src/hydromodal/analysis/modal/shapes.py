@@ -1,4 +1,4 @@
-"""Mode shapes from residues: real shapes, modal constants, phase collinearity, MAC."""
+"""Mode shapes from residues: real shapes, modal constants, complexity (MPC, MPD), MAC."""
 
 from __future__ import annotations
 
@@ -28,6 +28,26 @@ def mpc(v: np.ndarray) -> float:
     if sxx + syy == 0:
         return 0.0
     return float(((sxx - syy) ** 2 + 4 * sxy**2) / (sxx + syy) ** 2)
+
+
+def mpd(v: np.ndarray) -> float:
+    """Mean phase deviation [deg] (0: a real/normal mode, up to 90: fully complex).
+
+    The magnitude-weighted mean angle between each component of ``v`` and the
+    best-fitting straight line through the origin of the complex plane (the principal
+    direction of ``[Re, Im]``, as in :func:`real_shape`): Reynders, Houbrechts and De
+    Roeck (2012), "Fully automated (operational) modal analysis", eq. 21; the line's
+    direction being undirected, each deviation lies in [0, 90] degrees.
+    """
+    v = np.asarray(v, complex)
+    a = np.abs(v)
+    if not np.any(a > 0):
+        return 0.0
+    _, _, vt = np.linalg.svd(np.column_stack([v.real, v.imag]), full_matrices=False)
+    theta = float(np.arctan2(vt[0, 1], vt[0, 0]))
+    dev = np.angle(v * np.exp(-1j * theta))  # (-pi, pi]
+    dev = np.abs((dev + np.pi / 2) % np.pi - np.pi / 2)  # to the undirected line: [0, pi/2]
+    return float(np.degrees(np.sum(a * dev) / np.sum(a)))
 
 
 def real_shape(residues: np.ndarray, pole: complex) -> tuple[np.ndarray, np.ndarray, float]:
