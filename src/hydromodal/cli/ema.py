@@ -53,8 +53,11 @@ def add_parser(sub, number) -> None:
     er.add_argument("--json", action="store_true")
     add_rig_options(er)
     er.set_defaults(func=cmd_ema_run)
-    ei = esub.add_parser("identify", help="identify again from a run's recorded survey")
-    ei.add_argument("run", metavar="RUN", help="the --out folder of `ema run` (or its ema.h5)")
+    ei = esub.add_parser("identify", help="identify again from a run's recorded survey, or "
+                                          "from a UFF file of FRFs (any system's)")
+    ei.add_argument("run", metavar="RUN", help="the --out folder of `ema run`, its ema.h5, "
+                                               "or a UFF file of type-58 FRFs (ema.uff or "
+                                               "another system's export)")
     ei.add_argument("--range", metavar="START:STOP", help="default: the run's range")
     ei.add_argument("--max-modes", type=int, metavar="N")
     ei.add_argument("--out", metavar="DIR", help="write report and UFF files here")
@@ -63,13 +66,15 @@ def add_parser(sub, number) -> None:
 
 
 def _mode_lines(rows: list[dict], truth: bool) -> list[str]:
-    head = f"{'mode':>4} {'f [Hz]':>9} {'±σ':>8} {'ζ [%]':>7} {'±σ':>6} {'conf':>6}"
+    head = (f"{'mode':>4} {'f [Hz]':>9} {'±σ':>8} {'ζ [%]':>7} {'±σ':>6} {'conf':>6} "
+            f"{'MPC':>6} {'MPD°':>5}")
     if truth:
         head += f" {'Δf [%]':>8} {'Δζ [%]':>7} {'MAC':>7}"
     lines = [head]
     for r in rows:
         s = (f"{r['mode']:4d} {r['frequency_hz']:9.4f} {r['frequency_std_hz']:8.2g} "
-             f"{r['damping_pct']:7.3f} {r['damping_std_pct']:6.2g} {r['confidence']:>6}")
+             f"{r['damping_pct']:7.3f} {r['damping_std_pct']:6.2g} {r['confidence']:>6} "
+             f"{r['mpc']:6.3f} {r['mpd_deg']:5.1f}")
         if truth:
             s += (f" {r['frequency_error_pct']:+8.3f} {r['damping_error_pct']:+7.2f} "
                   f"{r['mac_vs_truth']:7.4f}")
@@ -127,7 +132,15 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
     # everything is validated: now the heavy part
-    from hydromodal.ema.report import candidates_text, mode_rows, unexplained_text, write_report
+    from hydromodal.ema.report import (
+        candidates_text,
+        dwell_text,
+        mode_rows,
+        outside_modes,
+        outside_text,
+        unexplained_text,
+        write_report,
+    )
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
@@ -167,7 +180,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
         store.close()
     truth = compare_with_truth(result, st)
     f, h, _ = result.survey.arrays()
-    uff = write_uff(out / "ema.uff", st, f, h, result.modes)
+    uff = write_uff(out / "ema.uff", st, f, h, result.modes, f_range=(lo, hi))
     files = [str(p) for p in write_report(result, st, out, truth)] + [
         str(out / "ema.h5"), str(out / "dwells.h5"), str(uff)]
     rows = mode_rows(result, truth)
@@ -178,12 +191,14 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
              *(_mode_lines(rows, True) if rows else [
                  f"no mode in {lo:g}-{hi:g} Hz: the response there is explained by the "
                  "residual terms of modes outside the range"]),
-             *unexplained_text(result), *candidates_text(result.candidates),
+             *unexplained_text(result), *outside_text(outside_modes(result.fit), lo, hi),
+             *candidates_text(result.candidates), *dwell_text(result),
              f"report: {out / 'report.md'}"]
     emit({"structure": st.name, "rig": {"kind": args.rig,
                                         **getattr(rig, "timing_summary", dict)()},
           "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
+           "outside_range": outside_modes(result.fit),
            "candidates": [m.to_json() for m in result.candidates],
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
            "trips": result.trips, "frf_points": len(f), "survey_rig_time_s": survey_s,
@@ -194,10 +209,13 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
 
 
 def cmd_ema_identify(args: argparse.Namespace) -> int:
-    """Identify again from the FRFs an ``ema run`` recorded (no rig needed)."""
+    """Identify again from the FRFs an ``ema run`` recorded, or from a UFF file of FRFs
+    (no rig needed)."""
     from hydromodal.ema.store import load_frf
+    from hydromodal.ema.uff import is_uff, read_uff_frf
 
-    data = load_frf(args.run)
+    uff_in = is_uff(args.run)
+    data = read_uff_frf(args.run) if uff_in else load_frf(args.run)
     lo, hi = _range(args.range) if args.range else data["range_hz"]
     f = data["frequency_hz"]
     if not (f.min() <= hi and f.max() >= lo) or ((f >= lo) & (f <= hi)).sum() < 8:
@@ -213,34 +231,43 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     fit = identify(f, data["h"], noise=data["noise"], f_lo=lo, f_hi=hi,
                    sensor_names=data["sensor_names"], max_modes=args.max_modes)
     wall = time.perf_counter() - t
-    from hydromodal.ema.report import candidates_text
+    from hydromodal.ema.report import candidates_text, outside_modes, outside_text
     from hydromodal.ema.run import split_confident
 
     modes, candidates = split_confident(fit.modes)
     rows = [{"mode": i + 1, **m.to_json(), "damping_pct": m.damping_ratio * 100,
              "damping_std_pct": m.damping_std * 100} for i, m in enumerate(modes)]
     unexpl = [u.to_json() for u in fit.unexplained]
+    outside = outside_modes(fit)
     files = []
     if args.out:
-        from hydromodal.ema.uff import write_uff
-        from hydromodal.plant.structure import load_structure
-
         out = Path(args.out)
-        tmp = out / "structure.toml"
-        tmp.write_text(data["structure"])
-        st = load_structure(tmp)
-        sel = (f >= lo) & (f <= hi)
-        files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel], modes)))
+        if not uff_in:  # a UFF file from elsewhere has no structure file for the nodes
+            from hydromodal.ema.uff import write_uff
+            from hydromodal.plant.structure import load_structure
+
+            tmp = out / "structure.toml"
+            tmp.write_text(data["structure"])
+            st = load_structure(tmp)
+            sel = (f >= lo) & (f <= hi)
+            files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel],
+                                       modes, f_range=(lo, hi))))
         (out / "fit.json").write_text(json.dumps(fit.to_json(), indent=1))
         files.append(str(out / "fit.json"))
+    n_pts = int(((f >= lo) & (f <= hi)).sum())
+    what = (f"UFF FRFs ({', '.join(data['kinds'])}, reference {data['reference']}, "
+            f"{len(data['sensor_names'])} channels)" if uff_in else "recorded FRF points")
     lines = [f"{data['structure_name']}: {len(rows)} modes in {lo:g}-{hi:g} Hz from "
-             f"{int(((f >= lo) & (f <= hi)).sum())} recorded FRF points ({wall:.1f} s)",
-             *_mode_lines(rows, False)]
+             f"{n_pts} {what} ({wall:.1f} s)", *_mode_lines(rows, False)]
     lines += [f"unexplained response near {u['f_center_hz']:.2f} Hz on "
               f"{', '.join(u['sensors'])}" for u in unexpl]
+    lines += outside_text(outside, lo, hi)
     lines += candidates_text(candidates)
-    emit({"structure": data["structure_name"], "range_hz": [lo, hi], "modes": rows,
-           "unexplained": unexpl, "candidates": [m.to_json() for m in candidates],
-           "chi2_reduced": fit.chi2_reduced, "wall_s": wall,
-           "files": files}, args.json, "\n".join(lines))
+    lines += [f"note: {n}" for n in data.get("notes", [])]
+    emit({"structure": data["structure_name"], "source": "uff" if uff_in else "ema.h5",
+          "range_hz": [lo, hi], "modes": rows, "unexplained": unexpl,
+          "outside_range": outside,
+          "candidates": [m.to_json() for m in candidates],
+          "chi2_reduced": fit.chi2_reduced, "wall_s": wall, "notes": data.get("notes", []),
+          "files": files}, args.json, "\n".join(lines))
     return 0

@@ -24,9 +24,10 @@ def mode_rows(result, truth: list[dict] | None) -> list[dict]:
                "frequency_std_hz": m.frequency_std_hz,
                "damping_std_pct": m.damping_std * 100,
                "confidence": m.confidence, "stable_orders": m.stable_orders,
-               "mpc": m.mpc, "source": m.source,
+               "mpc": m.mpc, "mpd_deg": m.mpd_deg, "source": m.source,
                "shape": [float(v) for v in m.shape],
                "dwell_phase_deg": d.get("phase_deg"),
+               "dwell_status": d.get("status"), "dwell_reason": d.get("reason"),
                "refined_frequency_hz": d.get("refined_frequency_hz"),
                "lscf_frequency_hz": None if math.isnan(lf) else lf,
                "lscf_damping_pct": None if math.isnan(lz) else lz * 100}
@@ -50,6 +51,40 @@ def unexplained_text(result) -> list[str]:
         out.append(f"unexplained response near {u['f_center_hz']:.2f} Hz "
                    f"({u['f_lo_hz']:.2f}-{u['f_hi_hz']:.2f} Hz) on "
                    f"{', '.join(u['sensors'])}: residual {u['excess']:.1f}x the noise")
+    return out
+
+
+def outside_modes(fit) -> list[dict]:
+    """Modes the fit found just outside the range (lightly damped out-of-band poles, not
+    residual terms: ``ModalFit.outside_modes``), JSON-able with % damping."""
+    return [{"frequency_hz": p["frequency_hz"], "damping_pct": p["damping_ratio"] * 100,
+             "frequency_std_hz": p.get("frequency_std_hz"),
+             "damping_std_pct": (p["damping_std"] * 100
+                                 if p.get("damping_std") is not None else None)}
+            for p in fit.outside_modes]
+
+
+def outside_text(outside: list[dict], f_lo: float, f_hi: float) -> list[str]:
+    """One sentence per mode just outside the range (issue 19: named, not only in the
+    file)."""
+    out = []
+    for p in outside:
+        f = p["frequency_hz"]
+        side = f"below {f_lo:g} Hz" if f < f_lo else f"above {f_hi:g} Hz"
+        lo, hi = (round(0.8 * f, 2), f_hi) if f < f_lo else (f_lo, round(1.2 * f, 2))
+        out.append(f"a mode at {f:.2f} Hz (ζ {p['damping_pct']:.2f} %) lies outside the "
+                   f"range ({side}; the fit carries it as a residual pole); widen it to "
+                   f"identify it (--range {lo:g}:{hi:g})")
+    return out
+
+
+def dwell_text(result) -> list[str]:
+    """One sentence per flagged dwell (empty when every phase-resonance check passed)."""
+    out = []
+    for i, d in enumerate(result.dwells):
+        if d and d.get("status") not in (None, "ok"):
+            out.append(f"dwell on mode {i + 1} ({result.modes[i].frequency_hz:.4f} Hz) "
+                       f"flagged {d['status']}: {d.get('reason', '')}")
     return out
 
 
@@ -176,18 +211,23 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
     md += [f"| {s['stage']} | {s['rig_time_s']:.0f} | {s['points']} |" for s in result.stages]
     md += ["", f"Fit: reduced χ² {result.fit.chi2_reduced:.2f} (1 = the data explained to its "
            "noise).", ""]
-    unexpl = unexplained_text(result) + candidates_text(result.candidates)
+    unexpl = (unexplained_text(result)
+              + outside_text(outside_modes(result.fit), result.f_lo_hz, result.f_hi_hz)
+              + candidates_text(result.candidates) + dwell_text(result))
     md += ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
         ["The fit explains every channel to its noise over the whole range.", ""]
-    md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | "
-           "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | true mode | Δf [%] | Δζ [%] | MAC |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | MPD [°] | "
+           "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | dwell | true mode | Δf [%] | Δζ [%] | "
+           "MAC |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['frequency_std_hz']:.2g} | "
                   f"{r['damping_pct']:.3f} | {r['damping_std_pct']:.2g} | {r['confidence']} | "
-                  f"{r['mpc']:.3f} | {_fmt(r['lscf_frequency_hz'], '.4f')} | "
+                  f"{r['mpc']:.3f} | {r['mpd_deg']:.2f} | "
+                  f"{_fmt(r['lscf_frequency_hz'], '.4f')} | "
                   f"{_fmt(r['lscf_damping_pct'], '.3f')} | "
-                  f"{_fmt(r['dwell_phase_deg'], '.1f')} | {r.get('true_mode', '—')} | "
+                  f"{_fmt(r['dwell_phase_deg'], '.1f')} | {r['dwell_status'] or '—'} | "
+                  f"{r.get('true_mode', '—')} | "
                   f"{_fmt(r.get('frequency_error_pct'), '+.3f')} | "
                   f"{_fmt(r.get('damping_error_pct'), '+.2f')} | "
                   f"{_fmt(r.get('mac_vs_truth'), '.4f')} |")
@@ -210,10 +250,14 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
            "![mode shapes](mode-shapes.png)", "",
            "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable over "
            "many model orders and its σ are small, 'low' when it rests on few orders or its "
-           "residues are barely significant.  Phase resonance: at a mode the displacement at "
-           "the sensor of largest modal constant lags the force by 90°; with one exciter, "
-           "neighbouring modes shift that by a few degrees, so the fitted frequency is the "
-           "result."]
+           "residues are barely significant.  Complexity: MPC 1 and MPD 0° for a normal "
+           "(real) mode; a lower MPC and a larger MPD (the magnitude-weighted mean phase "
+           "deviation of the modal constants from their best straight line) for a complex "
+           "one (non-proportional damping).  Phase resonance: at a mode the displacement "
+           "at the sensor of largest modal constant lags the force by 90°; a dwell whose "
+           "phase is more than the tolerance from -90° is flagged, and its refined "
+           "frequency is published only when it agrees with the fit (docs/model-notes.md "
+           "§26); the fitted frequency is the result."]
     p = out / "report.md"
     p.write_text("\n".join(md) + "\n")
     files.append(p)

@@ -105,9 +105,17 @@ class ModalFit:
     noise_estimated: bool
     #: relative error of |H| added to the noise (0: the given noise explained the data)
     relative_error: float
-    #: out-of-band poles kept as residual terms (frequency_hz, damping_ratio, significance)
+    #: out-of-band poles kept as residual terms (frequency_hz, damping_ratio, significance,
+    #: their std, and ``mode_like``: a mode just outside the range, see :attr:`outside_modes`)
     residual_poles: list[dict] = field(default_factory=list)
     log: list[str] = field(default_factory=list)
+
+    @property
+    def outside_modes(self) -> list[dict]:
+        """Out-of-band poles that are modes just outside the range (lightly damped and
+        localised: :data:`OUTSIDE_ZETA_MAX`), not residual terms; the range should be
+        widened to identify them."""
+        return [dict(p) for p in self.residual_poles if p.get("mode_like")]
 
     @property
     def chi2_reduced(self) -> float:
@@ -135,6 +143,7 @@ class ModalFit:
             "noise_estimated": self.noise_estimated, "points": int(self.freqs_hz.size),
             "relative_error": self.relative_error,
             "residual_poles": list(self.residual_poles),
+            "outside_range_modes": self.outside_modes,
             "stabilisation": {k: np.asarray(st[k]).tolist() for k in
                               ("order", "frequency_hz", "damping_ratio", "stable_f",
                                "stable_zeta", "stable_shape", "stable")},
@@ -219,6 +228,13 @@ class _Problem:
         self.sigma = np.sqrt(self.sigma0**2 + (eps * np.abs(self.model(fit))) ** 2)
         self.weight = 1.0 / self.sigma
 
+    def spacing(self, f: float) -> float:
+        """Local spacing of the measured grid at ``f`` [Hz] (0 on a single point)."""
+        if self.f.size < 2:
+            return 0.0
+        i = int(np.clip(np.searchsorted(self.f, f), 1, self.f.size - 1))
+        return float(self.f[i] - self.f[i - 1])
+
     def in_band(self, p: complex) -> bool:
         return self.f_lo <= _fz(p)[0] <= self.f_hi
 
@@ -247,9 +263,11 @@ class _Problem:
                 fit = self.refine(np.delete(fit.poles, bad[0]))
                 continue
             # a mode the data do not localise: frequency std above half a half-power
-            # half-width (zeta f / 2)
-            loose = [(_f_std(fit, r) / (z * f), r) for r, (f, z) in enumerate(fz)
-                     if self.f_lo <= f <= self.f_hi]
+            # half-width (zeta f / 2), or above half the local point spacing where the
+            # half-power band is narrower than the grid (an under-resolved peak of a
+            # file measured elsewhere: the grid, not the mode, bounds what is knowable)
+            loose = [(_f_std(fit, r) / max(z * f, self.spacing(f)), r)
+                     for r, (f, z) in enumerate(fz) if self.f_lo <= f <= self.f_hi]
             worst = max(loose, default=(0.0, -1))
             if worst[0] > 0.5:
                 r = worst[1]
@@ -352,6 +370,24 @@ class _Problem:
             else:
                 tried.append(reg.f_center_hz)
         return fit
+
+
+#: an out-of-band pole is reported as a mode outside the range (not a residual term's
+#: pseudo-pole) when its damping ratio is at most this and the data localise it
+OUTSIDE_ZETA_MAX = 0.05
+
+
+def _mode_like(f: float, z: float, fstd: float, zstd: float, prob: _Problem) -> bool:
+    """Whether an out-of-band pole is a structural mode just outside the range.
+
+    A residual term's pseudo-pole is broad (it stands for the mass or stiffness line of
+    many modes) or undetermined; a mode outside the range shows as a lightly damped
+    pole (``zeta <= OUTSIDE_ZETA_MAX``) that the data localise as the in-band rule asks
+    (frequency std at most ``zeta f / 2``, damping std at most half the damping) and
+    that lies within the fit's pole bounds (0.3 f_lo ... 3 f_hi).
+    """
+    return bool(0 < z <= OUTSIDE_ZETA_MAX and fstd <= 0.5 * z * f and zstd <= 0.5 * z
+                and prob.f_bounds[0] < f < prob.f_bounds[1])
 
 
 def _d2(r: np.ndarray) -> np.ndarray:
@@ -502,15 +538,17 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
     modes, residual_poles = [], []
     for r, p in enumerate(poles):
         fr, zr = (float(v) for v in _fz(p))
-        if not prob.in_band(p):
-            residual_poles.append({"frequency_hz": float(fr), "damping_ratio": float(zr),
-                                   "significance": float(sig[r])})
-            continue
         a, b = -p.real / (2 * math.pi), p.imag / (2 * math.pi)
         wn = math.hypot(a, b)
         jac = np.array([[a / wn, b / wn], [b * b / wn**3, -a * b / wn**3]])
         cov = jac @ fit.cov_x[2 * r:2 * r + 2, 2 * r:2 * r + 2] @ jac.T
         fstd, zstd = float(np.sqrt(max(cov[0, 0], 0))), float(np.sqrt(max(cov[1, 1], 0)))
+        if not prob.in_band(p):
+            residual_poles.append({"frequency_hz": float(fr), "damping_ratio": float(zr),
+                                   "significance": float(sig[r]),
+                                   "frequency_std_hz": fstd, "damping_std": zstd,
+                                   "mode_like": _mode_like(fr, zr, fstd, zstd, prob)})
+            continue
         near = [c for c in cands if abs(c.frequency_hz - fr) <= prob.crit.cluster_bw
                 * max(zr, 1e-3) * fr]
         c = min(near, key=lambda c: abs(c.frequency_hz - fr)) if near else None
