@@ -430,11 +430,14 @@ def field_json(result) -> dict:
 
 def field_text(result) -> list[str]:
     """One line per flag (none: a line saying what was checked)."""
+    lin = result.checks.get("linearity") is not None and bool(result.dwells) and any(
+        result.dwells)
+    out = [] if lin else ["linearity not checked: it compares the survey with the tuned "
+                          "dwells (run without --no-dwell)"]
     if not result.flags:
-        what = ["sensors", "ambient"] + (["drift", "linearity"] if result.checks.get(
-            "linearity") is not None else ["drift"])
-        return [f"field checks ({', '.join(what)}): nothing to flag"]
-    out = [f"[{f.kind}] {f.message}" for f in result.flags]
+        what = ["sensors", "ambient", "drift"] + (["linearity"] if lin else [])
+        return [f"field checks ({', '.join(what)}): nothing to flag", *out]
+    out += [f"[{f.kind}] {f.message}" for f in result.flags]
     if result.excluded:
         out.append(f"left out of the fit: {', '.join(result.excluded)}")
     return out
