@@ -10,12 +10,26 @@ fit asks for it; no dwells unless ``--dwell``).  Scored against the truth with
   spurious modes, frequency / damping / MAC error distributions;
 * rig time (test time on the twin) and wall time per structure.
 
-Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_ema_suite.py [--n 50] [--jobs 2]``
+``--field``: each structure also gets field conditions drawn by the generator (ambient
+load at 0-1 of the exciter's response, amplitude-dependent modes, damping coupling,
+drift, 0-2 sensor faults; :func:`hydromodal.ema.generator.random_field_structure`) and is
+tested with the default settings (dwells on: they are the linearity check), scored by
+:mod:`hydromodal.ema.field_score`: found / spurious against the detectable modes (10 dB
+over ambient and sensor noise), the coverage of the reported 95 % intervals of frequency
+and damping, every flag's detections and false alarms, and the rig time against the same
+structure without field conditions (run as well, same settings).  ``--json`` prints one
+object: ``detectable``, ``found``, ``spurious``, ``coverage_frequency``,
+``coverage_damping``, ``flags`` = {kind: {injected, detected, false}} and the clean-world
+figures beside them.
+
+Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_ema_suite.py [--n 50] [--jobs 2]
+[--field] [--json]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -46,6 +60,118 @@ def one(args):
             "unexplained": r.unexplained, "trips": r.trips}
 
 
+def one_field(seed):
+    """One structure in field conditions and the same one in the clean world."""
+    from hydromodal.config import load_config
+    from hydromodal.ema import generator as gen
+    from hydromodal.ema.field_score import score_field
+    from hydromodal.ema.run import EmaSettings, run_ema
+    from hydromodal.ema.validation import score
+
+    cfg = load_config("450kg")
+    out = {"seed": seed}
+    for world, st in (("field", gen.random_field_structure(seed)),
+                      ("clean", gen.random_structure(seed))):
+        t = time.perf_counter()
+        try:
+            r = run_ema(cfg, st, 1.0, 10.0, EmaSettings())
+        except Exception as exc:  # noqa: BLE001 - a failed structure is a result
+            out[world] = {"error": repr(exc)}
+            continue
+        sc = score_field(st, r, seed=cfg.simulated_rig.seed) if world == "field" else \
+            _clean(score(st, r.modes))
+        out[world] = {**sc, "rig_s": r.simulated_s, "wall_s": time.perf_counter() - t,
+                      "flags_raised": [f.to_json() for f in r.flags], "name": st.name,
+                      "stages": [(s["stage"], round(s["rig_time_s"])) for s in r.stages]}
+        out[world].pop("injected", None)
+        if world == "field":
+            out["injected"] = sc.get("injected")
+    return out
+
+
+def _clean(sc):
+    return {"detectable": sc.detectable, "found": sc.found, "spurious": sc.spurious,
+            "rows": sc.rows, "missed": sc.missed, "flags": {}}
+
+
+def field_main(a) -> None:
+    jobs = [a.seed + k for k in range(a.n)]
+    t0 = time.perf_counter()
+    res = []
+    with ProcessPoolExecutor(a.jobs) as ex:
+        for r in ex.map(one_field, jobs):
+            res.append(r)
+            if a.verbose:
+                f = r.get("field", {})
+                print(f"  seed {r['seed']}: found {f.get('found')}/{f.get('detectable')} "
+                      f"spurious {f.get('spurious')} rig {f.get('rig_s', 0):.0f} s "
+                      f"(clean {r.get('clean', {}).get('rig_s', 0):.0f} s) flags "
+                      f"{[x['kind'] + ':' + x['subject'] for x in f.get('flags_raised', [])]}"
+                      f" injected {r.get('injected')}", flush=True)
+    summary = {}
+    for world in ("field", "clean"):
+        ok = [r[world] for r in res if "error" not in r.get(world, {"error": 1})]
+        rows = [x for r in ok for x in r["rows"]]
+        flags: dict = {}
+        for r in ok:
+            for k, v in r["flags"].items():
+                d = flags.setdefault(k, {"injected": 0, "detected": 0, "false": 0})
+                for q in d:
+                    d[q] += v[q]
+        summary[world] = {
+            "structures": len(res), "failed": len(res) - len(ok),
+            "detectable": sum(r["detectable"] for r in ok),
+            "found": sum(r["found"] for r in ok),
+            "spurious": sum(r["spurious"] for r in ok),
+            "coverage_frequency": float(np.mean([x["cover_f"] for x in rows]))
+            if rows and "cover_f" in rows[0] else None,
+            "coverage_damping": float(np.mean([x["cover_z"] for x in rows]))
+            if rows and "cover_z" in rows[0] else None,
+            "frequency_error_pct_max": float(np.max(np.abs([x["df_pct"] for x in rows])))
+            if rows else None,
+            "frequency_error_pct_median": float(np.median(np.abs([x["df_pct"] for x in rows])))
+            if rows else None,
+            "damping_error_pct_median": float(np.median(np.abs([x["dz_pct"] for x in rows])))
+            if rows else None,
+            "rig_time_s_median": float(np.median([r["rig_s"] for r in ok])) if ok else None,
+            "flags": flags}
+    ratio = [r["field"]["rig_s"] / r["clean"]["rig_s"] for r in res
+             if "rig_s" in r.get("field", {}) and "rig_s" in r.get("clean", {})]
+    summary["field"]["rig_time_ratio_max"] = float(np.max(ratio)) if ratio else None
+    summary["field"]["rig_time_ratio_median"] = float(np.median(ratio)) if ratio else None
+    summary["wall_s"] = time.perf_counter() - t0
+    if a.json:
+        print(json.dumps({**summary["field"], "clean": summary["clean"],
+                          "wall_s": summary["wall_s"]}))
+        return
+    for r in res:
+        for world in ("field", "clean"):
+            w = r.get(world, {})
+            if "error" in w:
+                print(f"seed {r['seed']} {world}: ERROR {w['error']}")
+            elif w.get("missed") or w.get("spurious"):
+                print(f"seed {r['seed']} {world}: found {w['found']}/{w['detectable']}, "
+                      f"spurious {w['spurious']}, missed {w['missed']}")
+    for world in ("field", "clean"):
+        s = summary[world]
+        print(f"[{world}] structures {s['structures']} ({s['failed']} failed), detectable "
+              f"{s['detectable']}, found {s['found']} "
+              f"({100 * s['found'] / max(s['detectable'], 1):.1f} %), spurious "
+              f"{s['spurious']}; |Δf| median {s['frequency_error_pct_median']:.3g} % max "
+              f"{s['frequency_error_pct_max']:.3g} %; |Δζ| median "
+              f"{s['damping_error_pct_median']:.3g} %; rig time median "
+              f"{s['rig_time_s_median']:.0f} s")
+        if world == "field":
+            print(f"[field] 95 % interval coverage: frequency "
+                  f"{100 * s['coverage_frequency']:.1f} %, damping "
+                  f"{100 * s['coverage_damping']:.1f} %; rig time field/clean median "
+                  f"{s['rig_time_ratio_median']:.2f} max {s['rig_time_ratio_max']:.2f}")
+            for k, v in sorted(s["flags"].items()):
+                print(f"[field] flag {k:20s} injected {v['injected']:3d}  detected "
+                      f"{v['detected']:3d}  false {v['false']:3d}")
+    print(f"suite wall time: {summary['wall_s']:.0f} s on {a.jobs} process(es)")
+
+
 def stats(v):
     v = np.abs(np.asarray(v, float))
     if v.size == 0:
@@ -61,7 +187,13 @@ def main() -> None:
     ap.add_argument("--dwell", action="store_true")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--field", action="store_true",
+                    help="field conditions drawn per structure, scored beside the clean world")
+    ap.add_argument("--json", action="store_true", help="with --field: one JSON object")
     a = ap.parse_args()
+    if a.field:
+        field_main(a)
+        return
     jobs = [(a.seed + k, a.survey, a.dwell) for k in range(a.n)]
     t0 = time.perf_counter()
     res = []

@@ -1,0 +1,172 @@
+"""Scoring an EMA run in field conditions against the twin's truth (issue 19).
+
+Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth is:
+
+* **modes**: the true poles of the structure with its fixture mass and damping coupling
+  (:func:`hydromodal.plant.field.true_modes`), each mode's frequency and damping
+  averaged over the survey's time under the structure's drift, and for an
+  amplitude-dependent mode taken at the amplitude the survey tested it at (the
+  equivalent-linear values of :func:`~hydromodal.plant.field.equivalent_linear` for the
+  rms modal acceleration of the mode's survey response, estimated from the fit: the
+  EMA's ``checks["linearity"]`` figure divided by the true shape at that sensor);
+* **detectable**: a mode whose resonant response at the survey's force on its best
+  sensor stands 10 dB above the ambient and sensor noise of one survey period there;
+* **flags**: a sensor fault of kind dead / clipped / flipped / gain / hum injected on a
+  sensor expects a flag of the matching kind naming it; an amplitude-dependent mode
+  whose frequency moves by 1 % or more between the survey's and the dwell's amplitudes
+  expects an ``amplitude-dependent`` flag on the identified mode matched to it; a drift
+  of 0.2 % or more of any mode's frequency over the test expects a ``drift`` flag.  A
+  flag is false when nothing of its kind was injected there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hydromodal.plant import field as fld
+
+#: flag kind expected for each injected sensor fault
+SENSOR_KINDS = {"dead": "sensor-dead", "clipped": "sensor-clipped",
+                "flipped": "sensor-polarity", "gain": "sensor-sensitivity",
+                "hum": "sensor-hum"}
+#: faults that must be flagged (the others: flagged or not, never false)
+MUST = ("dead", "clipped", "flipped")
+
+
+def _survey_window(result) -> tuple[float, float]:
+    t = 0.0
+    for s in result.stages:
+        if s["stage"] == "multisine":
+            return t, t + s["rig_time_s"]
+        t += s["rig_time_s"]
+    return 0.0, t
+
+
+def true_table(structure, result, seed: int) -> list[dict]:
+    """Per true mode: frequency, damping at the survey (drift-averaged, at the tested
+    amplitude) and its complex shape at the sensors."""
+    tm = fld.true_modes(structure)
+    lo, hi = _survey_window(result)
+    drift = structure.field.drift if structure.field is not None else None
+    if drift is not None:
+        ts = np.linspace(lo, hi, 21)
+        fac = np.array([drift.factors(t, seed) for t in ts]).mean(axis=0)
+    else:
+        fac = np.ones(2)
+    rows = []
+    for r, m in enumerate(structure.modes):
+        j = int(np.argmin(np.abs(tm.frequency_hz - m.frequency_hz)))
+        f, z = float(tm.frequency_hz[j]) * fac[0], float(tm.damping_ratio[j]) * fac[1]
+        rows.append({"r": r, "name": m.name, "frequency_hz": f, "damping_ratio": z,
+                     "shape": tm.shapes[:, j], "nonlinear": bool(
+                         m.cubic_stiffness_per_m2 or m.damping_per_m_s)})
+    return rows
+
+
+def _match(truth: list[dict], modes) -> dict[int, int]:
+    """identified index -> true index, nearest first, within 1 % of frequency."""
+    pairs = sorted((abs(m.frequency_hz - t["frequency_hz"]) / t["frequency_hz"], i, t["r"])
+                   for i, m in enumerate(modes) for t in truth)
+    used_i, used_r, out = set(), set(), {}
+    for d, i, r in pairs:
+        if d <= 0.01 and i not in used_i and r not in used_r:
+            used_i.add(i)
+            used_r.add(r)
+            out[i] = r
+    return out
+
+
+def detectable(structure, result) -> np.ndarray:
+    """``(R,)`` bool: resonant response 10 dB above ambient + sensor noise (one period)."""
+    ms = result.multisine
+    phis = structure.shape_matrix()
+    period = ms.design.period_s if ms is not None else 100.0
+    out = []
+    for r, m in enumerate(structure.modes):
+        fr = m.frequency_hz
+        force = float(np.interp(fr, ms.freqs, ms.force_n)) if ms is not None else 0.0
+        phix = m.shape[structure.exciter_point]
+        resp = np.abs(phis[:, r] * phix) / (2 * m.damping_ratio * m.modal_mass_kg) * force
+        amb = fld.ambient_response_psd(structure, np.array([fr]), ms.design.fs)[:, 0] \
+            if structure.field is not None and structure.field.ambient else 0.0
+        nd = np.array([s.noise_density for s in structure.sensors]) ** 2
+        noise = np.sqrt(2 * (amb + nd) / period)
+        out.append(bool(np.max(resp / np.maximum(noise, 1e-300)) >= 10 ** 0.5))
+    return np.array(out)
+
+
+def score_field(structure, result, seed: int = 1) -> dict:
+    """Found, spurious, interval coverage and flags of one run (see the module text)."""
+    truth = true_table(structure, result, seed)
+    names = structure.sensor_names
+    lin = result.checks.get("linearity") or {}
+    # nonlinear modes: the truth at the survey's amplitude
+    match = _match(truth, result.modes)
+    for i, r in match.items():
+        t = truth[r]
+        if not t["nonlinear"] or i not in lin:
+            continue
+        m = structure.modes[r]
+        k = int(np.argmax(np.abs(result.modes[i].shape)))
+        phik = abs(structure.shape_matrix()[k, r]) or 1.0
+        a = lin[i]["survey_response_rms_m_s2"] / phik
+        t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(m, a, "random",
+                                                                      "acceleration")
+        a_d = lin[i]["dwell_response_rms_m_s2"] * math.sqrt(2) / phik
+        f_d, _ = fld.equivalent_linear(m, a_d, "sine", "acceleration")
+        t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]
+    match = _match(truth, result.modes)
+    det = detectable(structure, result)
+    rows = []
+    for i, r in match.items():
+        m, t = result.modes[i], truth[r]
+        rows.append({
+            "r": r, "df_pct": 100 * (m.frequency_hz / t["frequency_hz"] - 1),
+            "dz_pct": 100 * (m.damping_ratio / t["damping_ratio"] - 1),
+            "cover_f": abs(m.frequency_hz - t["frequency_hz"]) <= 1.96 * m.frequency_std_hz,
+            "cover_z": abs(m.damping_ratio - t["damping_ratio"]) <= 1.96 * m.damping_std,
+            "f_sigmas": (m.frequency_hz - t["frequency_hz"]) / max(m.frequency_std_hz,
+                                                                   1e-300),
+            "z_sigmas": (m.damping_ratio - t["damping_ratio"]) / max(m.damping_std, 1e-300),
+        })
+    found = sum(1 for r in match.values() if det[r])
+    # ---- flags ----
+    inj = fld.injected_truth(structure, duration_s=result.simulated_s, seed=seed)
+    raised = [(f.kind, f.subject) for f in result.flags]
+    flags: dict[str, dict] = {}
+
+    def tally(kind, injected, detected, false):
+        d = flags.setdefault(kind, {"injected": 0, "detected": 0, "false": 0})
+        d["injected"] += injected
+        d["detected"] += detected
+        d["false"] += false
+
+    sensor_faults = inj.get("sensors", {})
+    for fk, kind in SENSOR_KINDS.items():
+        for n in names:
+            has = n in sensor_faults and fk in sensor_faults[n]["kinds"]
+            got = (kind, n) in raised
+            if has and fk == "gain" and abs(math.log(sensor_faults[n]["gain_factor"])) < \
+                    math.log(1.25):
+                tally(kind, 0, 0, 0)  # within the check's tolerance: neither way
+                continue
+            tally(kind, int(has), int(has and got), int(got and not has and not (
+                fk in ("gain", "flipped") and n in sensor_faults)))
+    inv = {r: i for i, r in match.items()}
+    for t in truth:
+        i = inv.get(t["r"])
+        got = i is not None and ("amplitude-dependent", f"mode {i + 1}") in raised
+        has = abs(t.get("shift_pct", 0.0)) >= 1.0
+        tally("amplitude-dependent", int(has), int(has and got),
+              int(got and not t["nonlinear"]))
+    dr = inj.get("drift", {})
+    has = abs(dr.get("frequency_change_percent", 0.0)) >= 0.2
+    got = any(k == "drift" for k, _ in raised)
+    tally("drift", int(has), int(has and got), int(got and not dr))
+    return {"detectable": int(det.sum()), "found": found,
+            "spurious": len(result.modes) - len(match), "rows": rows, "flags": flags,
+            "missed": [t["frequency_hz"] for t in truth
+                       if det[t["r"]] and t["r"] not in match.values()],
+            "injected": inj}
