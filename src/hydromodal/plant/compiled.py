@@ -263,3 +263,126 @@ def plant_step(z, p, modal, current, dt, nsub, work):
     z[3] = dq
     z[4] = q
     return acc0
+
+
+# ---- the structure in field conditions (issue 19, docs/model-notes.md §26) -------------
+#: per-mode field terms (rows of ``nl``): cubic stiffness gamma [1/m^2], velocity damping
+#: beta [s/m]
+NL_GAMMA, NL_BETA = 0, 1
+#: floor of the softening stiffness factor (as plant.field.STIFFNESS_FLOOR)
+K_FLOOR = 0.25
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _deriv_field(v, x, pl, dq, q, qm, current, p, modal, nl, cmat, gfix, fam, dqm):
+    """:func:`_deriv` with the field conditions of the structure.
+
+    Modal equations ``(D + m_f phi phi^T) q'' = -phi F_a + f_amb - C q' - K(q) q`` with
+    ``D = diag(m_r)``; ``C = diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + cmat``
+    (``cmat`` the off-diagonal damping coupling [N s/m]); ``K(q)_r = m_r w_r^2
+    max(1 + gamma_r q_r^2, 0.25)``; ``fam`` the ambient modal forces [N] of this tick.  The
+    fixture mass ``m_f`` at the mount enters by Sherman-Morrison with ``gfix = m_f / (1 +
+    m_f sum phi_r^2 / m_r)``: ``q'' = y - gfix (phi . y) phi / m`` with ``y = rhs / m``.
+    """
+    fa = actuator_force(v, x, pl, p)
+    nr = modal.shape[0]
+    sm = 0.0
+    for r in range(nr):
+        w, zeta, m, phi = modal[r, 0], modal[r, 1], modal[r, 2], modal[r, 3]
+        qq = qm[2 * r]
+        qd = qm[2 * r + 1]
+        kf = 1.0 + nl[r, NL_GAMMA] * qq * qq
+        if kf < K_FLOOR:
+            kf = K_FLOOR
+        b = -phi * fa + fam[r] - m * (2.0 * zeta * w * qd * (1.0 + nl[r, NL_BETA] * abs(qd))
+                                      + w * w * qq * kf)
+        for s in range(nr):
+            b -= cmat[r, s] * qm[2 * s + 1]
+        y = b / m
+        dqm[2 * r] = qd
+        dqm[2 * r + 1] = y
+        sm += phi * y
+    ys_acc = 0.0
+    for r in range(nr):
+        phi = modal[r, 3]
+        if gfix != 0.0:
+            dqm[2 * r + 1] -= gfix * sm * phi / modal[r, 2]
+        ys_acc += phi * dqm[2 * r + 1]
+    ddq, dqq = valve_dynamics(dq, q, current, p)
+    return fa / p[P_M] - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_field(z, current, p, modal, nl, cmat, gfix, fam, dz):
+    """:func:`rhs` with the field conditions (:func:`_deriv_field`)."""
+    a, b, c, d, e = _deriv_field(z[0], z[1], z[2], z[3], z[4], z[5:], current, p, modal,
+                                 nl, cmat, gfix, fam, dz[5:])
+    dz[0] = a
+    dz[1] = b
+    dz[2] = c
+    dz[3] = d
+    dz[4] = e
+
+
+@njit(cache=True, error_model="numpy")
+def plant_step_field(z, p, modal, nl, cmat, gfix, fam, current, dt, nsub, work):
+    """:func:`plant_step` with the structure's field conditions (:func:`_deriv_field`);
+    the ambient modal forces ``fam`` are held over the step."""
+    i = clamp_current(current, p)
+    h = dt / nsub
+    v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
+    qm = z[5:]
+    nm = qm.size
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    acc0 = 0.0
+    for n in range(nsub):
+        a1 = _deriv_field(v, x, pl, dq, q, qm, i, p, modal, nl, cmat, gfix, fam, k1)
+        if n == 0:
+            acc0 = a1[0]
+            for j in range(nm):
+                work[5, j] = k1[j]
+        for j in range(nm):
+            tmp[j] = qm[j] + 0.5 * h * k1[j]
+        a2 = _deriv_field(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
+                          dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], tmp, i, p, modal, nl,
+                          cmat, gfix, fam, k2)
+        for j in range(nm):
+            tmp[j] = qm[j] + 0.5 * h * k2[j]
+        a3 = _deriv_field(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
+                          dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], tmp, i, p, modal, nl,
+                          cmat, gfix, fam, k3)
+        for j in range(nm):
+            tmp[j] = qm[j] + h * k3[j]
+        a4 = _deriv_field(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
+                          q + h * a3[4], tmp, i, p, modal, nl, cmat, gfix, fam, k4)
+        s = h / 6.0
+        v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+        x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+        pl += s * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2])
+        dq += s * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3])
+        q += s * (a1[4] + 2.0 * a2[4] + 2.0 * a3[4] + a4[4])
+        for j in range(nm):
+            qm[j] += s * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        v, x, pl = saturate(v, x, pl, p)
+    z[0] = v
+    z[1] = x
+    z[2] = pl
+    z[3] = dq
+    z[4] = q
+    return acc0
+
+
+def field_arrays(structure) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(nl, cmat, gfix)`` of a structure for :func:`plant_step_field` (all zero when it
+    has no field conditions)."""
+    from hydromodal.plant.field import coupling_matrix
+
+    nl = np.array([[m.cubic_stiffness_per_m2, m.damping_per_m_s] for m in structure.modes])
+    cmat = coupling_matrix(structure)
+    fc = structure.field
+    mf = fc.fixture_mass_kg if fc is not None else 0.0
+    gfix = 0.0
+    if mf > 0:
+        md = structure.modal_array()
+        gfix = mf / (1.0 + mf * float(np.sum(md[:, 3] ** 2 / md[:, 2])))
+    return nl.reshape(len(structure.modes), 2), cmat, gfix

@@ -3,6 +3,14 @@ real mode shapes at the exciter mount and at named accelerometer points.
 
 The default (``data/structure-footbridge.toml``) is a 40 m footbridge with four modes in
 1-10 Hz.  Invalid files are refused with the file, mode/sensor and field named.
+
+Optional *field conditions* (issue 19; :mod:`hydromodal.plant.field`, docs/model-notes.md
+§26), all off by default: unmeasured points (``unmeasured_points``) that mode shapes may
+name, unmeasured random forces (``[[ambient]]``), amplitude-dependent modes
+(``cubic_stiffness_per_m2``, ``damping_per_m_s`` of a mode), non-proportional damping
+(``[[damping_coupling]]``), slow drift (``[drift]``), the exciter's fixture mass
+(``fixture_mass_kg``) and sensor faults (keys of a ``[[sensor]]``, see
+:class:`~hydromodal.plant.field.SensorFault`).
 """
 
 from __future__ import annotations
@@ -15,6 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from hydromodal.errors import ConfigError
+from hydromodal.plant.field import (
+    FAULT_KEYS,
+    FieldConditions,
+    SensorFault,
+    parse_ambient,
+    parse_coupling,
+    parse_drift,
+    parse_sensor_fault,
+)
 
 
 @dataclass(frozen=True)
@@ -24,6 +41,11 @@ class StructureMode:
     damping_ratio: float
     modal_mass_kg: float
     shape: dict[str, float]
+    #: softening (< 0) cubic stiffness ``gamma`` [1/m^2]: restoring force
+    #: ``m w^2 q max(1 + gamma q^2, 0.25)`` (q the modal coordinate, see plant.field)
+    cubic_stiffness_per_m2: float = 0.0
+    #: damping rising with modal velocity ``beta`` [s/m]: ``2 m zeta w q' (1 + beta |q'|)``
+    damping_per_m_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -33,6 +55,7 @@ class Sensor:
     range_m_s2: float
     node: int | None = None  #: node number in exchange files (UFF); default its index + 1
     direction: int = 3  #: UFF direction code (1..3 = +X, +Y, +Z; negative for -)
+    fault: SensorFault | None = None  #: what is wrong with the channel (field condition)
 
 
 @dataclass(frozen=True)
@@ -46,6 +69,16 @@ class Structure:
     driving_point_sensor: str | None = None
     exciter_node: int | None = None  #: node of the exciter point in exchange files
     exciter_direction: int = 3
+    #: points a mode shape may name besides the mount and the sensors (ambient forces)
+    unmeasured_points: tuple[str, ...] = ()
+    #: structure-level field conditions (ambient, coupling, drift, fixture); None: none
+    field: FieldConditions | None = None
+
+    @property
+    def has_field(self) -> bool:
+        """True when any field condition is on (the twin then takes its field path)."""
+        return (self.field is not None or any(s.fault is not None for s in self.sensors)
+                or any(m.cubic_stiffness_per_m2 or m.damping_per_m_s for m in self.modes))
 
     @property
     def sensor_names(self) -> list[str]:
@@ -79,9 +112,12 @@ def default_structure_path() -> Path:
 
 
 TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "exciter_node",
-            "exciter_direction", "mode", "sensor"}
-MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape"}
-SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction"}
+            "exciter_direction", "mode", "sensor", "unmeasured_points", "ambient",
+            "damping_coupling", "drift", "fixture_mass_kg"}
+MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape",
+             "cubic_stiffness_per_m2", "damping_per_m_s"}
+SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction",
+               *FAULT_KEYS}
 
 
 def read_text_file(p: Path, what: str) -> str:
@@ -176,16 +212,51 @@ def load_structure(path: str | Path | None = None) -> Structure:
     if driving is not None and driving not in names:
         raise ConfigError(f"{p}: driving_point_sensor {driving!r} is not one of the sensors "
                           f"({', '.join(names)})")
-    modes = [_mode(p, i, m, point, names) for i, m in _tables(p, data, "mode")]
+    extra_pts = data.get("unmeasured_points", [])
+    if not (isinstance(extra_pts, list) and all(isinstance(x, str) and x and x.isprintable()
+                                                for x in extra_pts)):
+        raise ConfigError(f"{p}: unmeasured_points must be a list of point names")
+    _unique(p, "point", [point, *names, *extra_pts])
+    modes = [_mode(p, i, m, point, names, extra_pts) for i, m in _tables(p, data, "mode")]
     if not modes:
         raise ConfigError(f"{p}: at least one [[mode]] is required")
-    _unique(p, "mode", [m.name for m in modes])
+    mode_names = [m.name for m in modes]
+    _unique(p, "mode", mode_names)
+    fc = _field(p, data, [point, *names, *extra_pts], modes)
     xnode, xdir = _node(str(p), data, "exciter_node", "exciter_direction")
     nodes = [s.node for s in sensors if s.node is not None] + ([xnode] if xnode else [])
     if len(set(nodes)) != len(nodes):
         raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node)")
     return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
-                     driving, xnode, xdir)
+                     driving, xnode, xdir, tuple(extra_pts), fc)
+
+
+def _field(p: Path, data: dict, points: list[str], modes: list[StructureMode]
+           ) -> FieldConditions | None:
+    """The structure-level field conditions of a file (None when it has none)."""
+    if not {"ambient", "damping_coupling", "drift", "fixture_mass_kg"} & set(data):
+        return None
+    names = [m.name for m in modes]
+    amb = tuple(parse_ambient(f"{p}: ambient {i}", t, points)
+                for i, t in _tables(p, data, "ambient"))
+    cpl = tuple(parse_coupling(f"{p}: damping_coupling {i}", t, names)
+                for i, t in _tables(p, data, "damping_coupling"))
+    drift = parse_drift(f"{p}: drift", data["drift"]) if "drift" in data else None
+    mf = _number(str(p), data, "fixture_mass_kg", 0.0)
+    if mf < 0:
+        raise ConfigError(f"{p}: fixture_mass_kg = {mf:g} must be >= 0")
+    fc = FieldConditions(amb, cpl, drift, mf)
+    if cpl:
+        from hydromodal.plant.field import coupling_matrix
+
+        st = Structure("", points[0], tuple(modes), (), field=fc)
+        c = np.diag([2 * m.damping_ratio * 2 * math.pi * m.frequency_hz * m.modal_mass_kg
+                     for m in modes]) + coupling_matrix(st)
+        if np.min(np.linalg.eigvalsh(c)) <= 0:
+            raise ConfigError(f"{p}: damping_coupling: the modal damping matrix is not "
+                              "positive definite (|damping_ratio| of a pair must stay below "
+                              "sqrt(zeta_r zeta_s))")
+    return fc
 
 
 def _sensor(where: str, s: dict) -> Sensor:
@@ -202,10 +273,11 @@ def _sensor(where: str, s: dict) -> Sensor:
     if not rng > 0:
         raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
     node, direction = _node(where, s, "node", "direction")
-    return Sensor(s["name"], nd, rng, node, direction)
+    return Sensor(s["name"], nd, rng, node, direction, parse_sensor_fault(where, s))
 
 
-def _mode(p: Path, i: int, m: dict, point: str, names: list[str]) -> StructureMode:
+def _mode(p: Path, i: int, m: dict, point: str, names: list[str],
+          extra_pts: list[str] = ()) -> StructureMode:
     name = m.get("name", f"mode {i}")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{p}: mode {i}: name must be a text")
@@ -226,16 +298,20 @@ def _mode(p: Path, i: int, m: dict, point: str, names: list[str]) -> StructureMo
     if not isinstance(raw_shape, dict):
         raise ConfigError(f"{where}: shape (a table of point = value) is required")
     shape = {str(k): _number(f"{where}: shape", raw_shape, k) for k in raw_shape}
-    missing = [n for n in [point, *names] if n not in shape]
+    missing = [n for n in [point, *names, *extra_pts] if n not in shape]
     if missing:
         raise ConfigError(f"{where}: shape lacks {', '.join(missing)}")
-    unknown = [k for k in shape if k != point and k not in names]
+    unknown = [k for k in shape if k != point and k not in names and k not in extra_pts]
     if unknown:
         raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither the "
-                          "exciter point nor a sensor")
+                          "exciter point, a sensor nor an unmeasured point")
     if shape[point] == 0.0:
         raise ConfigError(f"{where}: shape is 0 at the exciter point {point!r}: the "
                           "exciter cannot excite this mode")
     if all(shape[n] == 0.0 for n in names):
         raise ConfigError(f"{where}: shape is 0 at every sensor: no sensor can see it")
-    return StructureMode(name, f, zeta, mass, shape)
+    gamma = _number(where, m, "cubic_stiffness_per_m2", 0.0)
+    beta = _number(where, m, "damping_per_m_s", 0.0)
+    if beta < 0:
+        raise ConfigError(f"{where}: damping_per_m_s = {beta:g} must be >= 0")
+    return StructureMode(name, f, zeta, mass, shape, gamma, beta)

@@ -44,9 +44,13 @@ from hydromodal.plant.compiled import (
     Z_X,
     actuator_force,
     clamp_current,
+    field_arrays,
     plant_params,
     plant_step,
+    plant_step_field,
     plant_work,
+    rhs,
+    rhs_field,
     substeps,
 )
 from hydromodal.plant.structure import Structure
@@ -198,6 +202,34 @@ def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=Non
         rs[RS_T] = t + dt
 
 
+@njit(cache=True, error_model="numpy")
+def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cmat, gfix, fam, shapes, n, nsub,
+                    work, out, wave=None):
+    """:func:`run_block` on a structure in field conditions (``plant_step_field``):
+    ``fam`` ``(n, R)`` are the ambient modal forces of the ticks [N]; ``out`` always has
+    the structure's rows (noise-free, fault-free true accelerations)."""
+    dt = rp[T_DT]
+    ns = shapes.shape[0]
+    nr = modal.shape[0]
+    for j in range(n):
+        t = rs[RS_T]
+        v, x, pl = z[Z_V], z[Z_X], z[Z_PL]
+        lv, ps, cycle, estop, i_meas = rig_read(z, pp, rs, rp)
+        man = rs[RS_MAN]
+        u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
+        i = apply_outputs(pp, rs, rp, u, 1.0 if cs.manifold else 0.0)
+        fa = actuator_force(v, x, pl, pp)
+        acc = plant_step_field(z, pp, modal, nl, cmat, gfix, fam[j], i, dt, nsub, work)
+        record_sample(out, j, t, cs, u, i_meas, ps, man, x, v, acc, pl)
+        out[N_RECORD, j] = -fa
+        for k in range(ns):
+            a = 0.0
+            for r in range(nr):
+                a += shapes[k, r] * work[5, 2 * r + 1]
+            out[N_RECORD + 1 + k, j] = a
+        rs[RS_T] = t + dt
+
+
 def twin_params(cfg: RigConfig) -> np.ndarray:
     """The twin's truth (sensor, amplifier, rate) and no scheduled fault."""
     rp = np.full(N_RIG_PARAMS, math.inf)
@@ -236,7 +268,10 @@ class SimulatedRig(Rig):
         (default 0.2 s).
     structure
         Stand the exciter on this structure (reaction-mass exciter): the record gains
-        the load cell and one accelerometer per sensor (:attr:`extra_fields`).
+        the load cell and one accelerometer per sensor (:attr:`extra_fields`).  Its
+        field conditions (``structure.has_field``: ambient forces, amplitude-dependent
+        modes, damping coupling, fixture mass, drift, sensor faults) are simulated,
+        seeded by ``cfg.simulated_rig.seed`` (docs/model-notes.md §26).
     manifold_open
         Start with oil supplied (pure simulation); otherwise the manifold is closed until
         the controller opens it.
@@ -256,6 +291,7 @@ class SimulatedRig(Rig):
         self.pp = plant_params(cfg, model)
         self.nsub = substeps(cfg)
         self.structure = structure
+        self.field_on = structure is not None and structure.has_field
         if structure is None:
             self.modal, self.shapes, self.noise = NO_MODES, np.zeros((0, 0)), np.zeros(0)
         else:
@@ -283,6 +319,92 @@ class SimulatedRig(Rig):
             self.inject(*f)
         _seed(cfg.simulated_rig.seed)
         self._rng = np.random.default_rng(cfg.simulated_rig.seed)
+        if structure is not None:
+            seed = cfg.simulated_rig.seed
+            # the per-sample path draws its sensor noise apart, so that reading one sample
+            # (arming) leaves the block path's noise as it was
+            self._rng_ps = np.random.default_rng([seed, 19, 3])
+            self._dz = np.zeros_like(self.z)
+            self._read_cache: tuple[float, tuple] | None = None
+            self.chain = None
+        if self.field_on:
+            self._init_field(structure, cfg.simulated_rig.seed)
+
+    # ---- field conditions (issue 19) -------------------------------------------------------
+    #: the drift updates the modal parameters on this grid of twin time [s]
+    DRIFT_UPDATE_S = 1.0
+
+    def _init_field(self, st: Structure, seed: int) -> None:
+        from hydromodal.plant.field import AmbientStream, SensorChain, stationary_modal_state
+
+        self.seed = seed
+        self.nl, self.cmat, self.gfix = field_arrays(st)
+        self.modal0 = self.modal.copy()
+        fc = st.field
+        self.drift = fc.drift if fc is not None else None
+        self.ambient = None
+        if fc is not None and fc.ambient:
+            phi = np.array([[m.shape[a.point] for a in fc.ambient] for m in st.modes])
+            self.ambient = AmbientStream(fc.ambient, phi, self.rate_hz, seed)
+            self.z[N_PLANT_STATES:] = stationary_modal_state(st, self.rate_hz, seed)
+        faults = [s.fault for s in st.sensors]
+        self.chain = SensorChain(faults, self.rate_hz, seed) if any(faults) else None
+        self._fam1 = np.zeros(self.modal.shape[0])
+        self._drift_t = math.nan
+        self._apply_drift()
+
+    def _apply_drift(self) -> None:
+        """Modal frequencies and damping at the drift grid point at or before now."""
+        if self.drift is None:
+            return
+        tg = math.floor(self.time_s / self.DRIFT_UPDATE_S + 1e-9) * self.DRIFT_UPDATE_S
+        if tg == self._drift_t:
+            return
+        self._drift_t = tg
+        ff, fz = self.drift.factors(tg, self.seed)
+        self.modal[:, 0] = self.modal0[:, 0] * ff
+        self.modal[:, 1] = self.modal0[:, 1] * fz
+        if self.cmat.any():
+            from hydromodal.plant.field import coupling_matrix
+
+            self.cmat[:] = coupling_matrix(self.structure, self.modal[:, 0])
+
+    def _ticks_to_drift_update(self) -> int:
+        if self.drift is None:
+            return 1 << 62
+        nxt = (math.floor(self.time_s / self.DRIFT_UPDATE_S + 1e-9) + 1) * self.DRIFT_UPDATE_S
+        return max(1, round((nxt - self.time_s) / self.dt))
+
+    def _measure(self, acc: np.ndarray, t0: float, draws: np.ndarray | None) -> None:
+        """Sensor noise and faults on the true accelerations ``(S, n)`` (in place)."""
+        noise = None if draws is None else self.noise[:, None] * draws
+        if self.chain is not None:
+            self.chain.apply(acc, t0, noise)
+        elif noise is not None:
+            acc += noise
+
+    def structure_reading(self) -> tuple[float, ...]:
+        """The load cell [N] and the accelerometers [m/s^2] at the twin's state now (the
+        per-sample path: what :meth:`run_block` records for the tick at this instant,
+        with the sensors' noise drawn from a generator of its own)."""
+        t = self.time_s
+        if self._read_cache is not None and self._read_cache[0] == t:
+            return self._read_cache[1]
+        dz = self._dz
+        if self.field_on:
+            self._apply_drift()  # the parameters the tick at this instant runs with
+            fam = self.ambient.peek() if self.ambient is not None else self._fam1
+            rhs_field(self.z, 0.0, self.pp, self.modal, self.nl, self.cmat, self.gfix,
+                      np.ascontiguousarray(fam), dz)
+        else:
+            rhs(self.z, 0.0, self.pp, self.modal, dz)
+        acc = (self.shapes @ dz[N_PLANT_STATES + 1::2])[:, None]
+        draws = self._rng_ps.standard_normal((acc.shape[0], 1)) if self.noise.any() else None
+        self._measure(acc, t, draws)
+        fa = actuator_force(self.z[Z_V], self.z[Z_X], self.z[Z_PL], self.pp)
+        out = (float(-fa), *map(float, acc[:, 0]))
+        self._read_cache = (t, out)
+        return out
 
     def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
         """Schedule a fault on the twin."""
@@ -324,13 +446,20 @@ class SimulatedRig(Rig):
     # ---- per-sample interface (hardware-like) --------------------------------------------
     def read(self) -> Measurement:
         lv, ps, cycle, estop, i_meas = rig_read(self.z, self.pp, self.rs, self.rp)
+        extra = self.structure_reading() if self.structure is not None else ()
         return Measurement(self.time_s, lv, ps, cycle, i_meas, self.manifold_open,
-                           estop > 0.5)
+                           estop > 0.5, extra)
 
     def write(self, command_v: float, manifold_on: bool) -> None:
         """Apply the command and the manifold, advance the plant by one period."""
         i = apply_outputs(self.pp, self.rs, self.rp, command_v, 1.0 if manifold_on else 0.0)
-        plant_step(self.z, self.pp, self.modal, i, self.dt, self.nsub, self.work)
+        if self.field_on:
+            self._apply_drift()
+            fam = self.ambient.take(1)[:, 0] if self.ambient is not None else self._fam1
+            plant_step_field(self.z, self.pp, self.modal, self.nl, self.cmat, self.gfix,
+                             np.ascontiguousarray(fam), i, self.dt, self.nsub, self.work)
+        else:
+            plant_step(self.z, self.pp, self.modal, i, self.dt, self.nsub, self.work)
         self.rs[RS_T] += self.dt
 
     def safe(self) -> None:
@@ -344,6 +473,8 @@ class SimulatedRig(Rig):
     def run_block(self, cs: Record, cp: Record, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray:
         out = np.empty((N_RECORD + len(self.extra_fields), n))
+        if self.field_on:
+            return self._run_block_field(cs, cp, n, wave, out)
         run_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes, n,
                   self.nsub, self.work, out, wave)
         if self.noise.any():
@@ -351,4 +482,27 @@ class SimulatedRig(Rig):
             # numpy's ziggurat is ~4x cheaper than numba's generator inside the loop
             out[N_RECORD + 1:] += self.noise[:, None] * self._rng.standard_normal(
                 (self.noise.size, n))
+        return out
+
+    def _run_block_field(self, cs: Record, cp: Record, n: int, wave: np.ndarray | None,
+                         out: np.ndarray) -> np.ndarray:
+        """:meth:`run_block` in field conditions: the compiled loop in pieces that end on
+        the drift grid, the ambient modal forces per tick, then the sensors' noise (the
+        same draws as the plain path) and faults, vectorised."""
+        t0 = self.time_s
+        j = 0
+        nr = self.modal.shape[0]
+        while j < n:
+            self._apply_drift()
+            m = min(n - j, self._ticks_to_drift_update())
+            fam = (np.ascontiguousarray(self.ambient.take(m).T) if self.ambient is not None
+                   else np.zeros((m, nr)))
+            piece = out[:, j:j + m] if m < n else out
+            run_block_field(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.nl,
+                            self.cmat, self.gfix, fam, self.shapes, m, self.nsub, self.work,
+                            piece, wave)
+            j += m
+        draws = (self._rng.standard_normal((self.noise.size, n)) if self.noise.any()
+                 else None)
+        self._measure(out[N_RECORD + 1:], t0, draws)
         return out
