@@ -208,3 +208,62 @@ def test_default_twin_has_no_field_path():
     st = load_structure(None)
     rig = SimulatedRig(RigConfig(), structure=st)
     assert not rig.field_on
+
+
+def _decay(rig, n, q0):
+    from hydromodal.rig.simulated import N_PLANT_STATES
+
+    rig.z[N_PLANT_STATES] = q0
+    out = rig.run_block(controller_state(), controller_params(CFG, runtime=True), n)
+    return out[N_RECORD + 1]
+
+
+def _damped_sine_fit(t, y, f0, z0):
+    from scipy.optimize import curve_fit
+
+    def model(t, a, f, z, ph):
+        w = 2 * math.pi * f
+        return a * np.exp(-z * w * t) * np.cos(w * math.sqrt(1 - z * z) * t + ph)
+
+    a0 = float(np.max(np.abs(y)))
+    p, _ = curve_fit(model, t, y, p0=[a0, f0, z0, 0.0], maxfev=20000)
+    if p[0] < 0:
+        p[0], p[3] = -p[0], p[3] + math.pi
+    return p[1], p[2]
+
+
+def test_drift_of_the_free_decay_frequency(tmp_path):
+    """A linear drift of -2 %/h in frequency and +20 %/h in damping: the free decay of
+    mode 1 (exciter at rest) measured at t = 0 and at t = 30 min gives the drift's
+    factors, frequency within 0.02 % and damping within 2 %, as injected_truth states."""
+    from hydromodal.plant.field import injected_truth
+    from hydromodal.rig.simulated import RS_T
+
+    st = _st(tmp_path, tail="[drift]\nfrequency_percent_per_hour = -2.0\n"
+                            "damping_percent_per_hour = 20.0\n", z=0.02)
+    rate = CFG.controller.rate_hz
+    n = int(15 * rate)
+    t = np.arange(n) / rate
+    fits = []
+    for start in (0.0, 1800.0):
+        rig = SimulatedRig(CFG, structure=st)
+        rig.rs[RS_T] = start
+        y = _decay(rig, n, 0.01)
+        fits.append(_damped_sine_fit(t, y, 3.0, 0.02))
+    (f0, z0), (f1, z1) = fits
+    assert f0 == pytest.approx(3.0, rel=0.01)
+    assert f1 / f0 == pytest.approx(1 - 0.01, rel=2e-4)
+    assert z1 / z0 == pytest.approx(1.10, rel=0.02)
+    inj = injected_truth(st, duration_s=1800.0)["drift"]
+    assert inj["frequency_change_percent"] == pytest.approx(-1.0, rel=1e-9)
+    assert inj["damping_change_percent"] == pytest.approx(10.0, rel=1e-9)
+
+
+def test_random_walk_drift_is_seeded_and_scaled():
+    from hydromodal.plant.field import Drift
+
+    d = Drift(frequency_walk_percent_rthour=1.0, damping_walk_percent_rthour=10.0)
+    ends = np.array([d.factors(3600.0, s) for s in range(400)])
+    assert np.std(ends[:, 0] - 1) == pytest.approx(0.01, rel=0.15)  # 1 % rms after 1 h
+    assert np.std(ends[:, 1] - 1) == pytest.approx(0.10, rel=0.15)
+    assert d.factors(1234.5, 3) == d.factors(1234.5, 3) and d.factors(0.0, 3) == (1.0, 1.0)

@@ -468,21 +468,19 @@ class Drift:
         return max(ff, DRIFT_FLOOR), max(fz, DRIFT_FLOOR)
 
     def _walk(self, seed: int) -> np.ndarray:
-        key = (seed, self.frequency_walk_percent_rthour, self.damping_walk_percent_rthour)
-        cache = _WALKS.get(key)
-        if cache is None:
-            n = int(self.HORIZON_S / self.STEP_S) + 2
-            rng = np.random.default_rng([seed, 19, 1000])
-            steps = rng.standard_normal((2, n)) * math.sqrt(self.STEP_S / 3600.0)
-            steps[:, 0] = 0.0
-            sig = np.array([[self.frequency_walk_percent_rthour],
-                            [self.damping_walk_percent_rthour]]) / 100
-            cache = sig * np.cumsum(steps, axis=1)
-            _WALKS[key] = cache
-        return cache
+        return _walk(seed, self.frequency_walk_percent_rthour,
+                     self.damping_walk_percent_rthour, self.STEP_S, self.HORIZON_S)
 
 
-_WALKS: dict = {}
+@functools.lru_cache(maxsize=8)
+def _walk(seed: int, sf: float, sz: float, step_s: float, horizon_s: float) -> np.ndarray:
+    """``(2, N)`` random walks of frequency and damping on the ``step_s`` grid."""
+    n = int(horizon_s / step_s) + 2
+    rng = np.random.default_rng([seed, 19, 1000])
+    steps = rng.standard_normal((2, n)) * math.sqrt(step_s / 3600.0)
+    steps[:, 0] = 0.0
+    return np.array([[sf], [sz]]) / 100 * np.cumsum(steps, axis=1)
+
 DRIFT_KEYS = {"frequency_percent_per_hour", "damping_percent_per_hour",
               "frequency_walk_percent_rthour", "damping_walk_percent_rthour"}
 
