@@ -395,25 +395,57 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
 
 
 # ---- uncertainty ------------------------------------------------------------------------
-def widen(modes: list[FitMode], drift: dict) -> list[FitMode]:
-    """Standard deviations that include the drift seen over the survey.
+def coherent_noise_factor(survey, keep: list[int], f_hz: float, zeta: float) -> float:
+    """How much a pole's sigma is too small because the noise is the same on every channel.
 
-    A drift of ``d`` over the survey spreads the truth uniformly over ``d``: its
-    standard deviation ``|d| / sqrt(12)`` is added in quadrature.  (Amplitude
-    dependence is not added: the result is given at the survey's amplitude, where it
-    was measured, and flagged.)
+    The fit weighs its channels as independent.  Sensor noise is; the response to an
+    unmeasured ambient force is not: near a mode it is the mode's own shape times one
+    random number per line, and S channels then carry the information of one.  From
+    the unexcited bins within ``3 zeta f`` of the mode (at least five) the channels'
+    noise is whitened to a correlation matrix ``R``; the effective number of
+    independent channels is ``S^2 / ||R||_F^2`` (``||R||_F^2`` less its expectation
+    ``S (S - 1) / n`` for independent noise in ``n`` samples), and the factor is
+    ``sqrt(S / n_eff)``: 1 for independent noise, ``sqrt(S)`` for fully coherent.
+    """
+    y = getattr(survey, "period_noise", None)
+    if y is None or y.size == 0 or len(keep) < 2:
+        return 1.0
+    fb = survey.noise_bins_hz
+    d = np.abs(fb - f_hz)
+    sel = d <= max(3 * zeta * f_hz, float(np.sort(d)[min(4, d.size - 1)]))
+    yy = y[:, keep][:, :, sel]  # (P, S, N)
+    x = np.moveaxis(yy, 1, -1).reshape(-1, len(keep))  # (P N, S)
+    n, s = x.shape
+    p = np.sqrt(np.mean(np.abs(x) ** 2, axis=0))
+    if n < 3 or not np.all(p > 0):
+        return 1.0
+    xw = x / p
+    r = (xw.conj().T @ xw) / n
+    fro2 = float(np.sum(np.abs(r) ** 2)) - s * (s - 1) / n
+    return math.sqrt(max(fro2, s) / s)
+
+
+def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
+          ) -> list[FitMode]:
+    """Standard deviations that mean what they say.
+
+    * ``coherent`` (per mode, :func:`coherent_noise_factor`): the fit's sigma times the
+      factor by which channel-coherent noise (an ambient load) made it too small;
+    * a drift of ``d`` over the survey spreads the truth uniformly over ``d``: its
+      standard deviation ``|d| / sqrt(12)`` is added in quadrature.
+
+    Amplitude dependence is not added: the result is given at the survey's amplitude,
+    where it was measured, and flagged.
     """
     import dataclasses
 
     out = []
     for i, m in enumerate(modes):
-        d = drift.get(i)
-        if not d:
-            out.append(m)
-            continue
+        c = coherent[i] if coherent else 1.0
+        d = drift.get(i) or {"df_hz": 0.0, "dzeta": 0.0}
         out.append(dataclasses.replace(
-            m, frequency_std_hz=math.hypot(m.frequency_std_hz, d["df_hz"] / math.sqrt(12)),
-            damping_std=math.hypot(m.damping_std, d["dzeta"] / math.sqrt(12))))
+            m, frequency_std_hz=math.hypot(c * m.frequency_std_hz, d["df_hz"] / math.sqrt(12)),
+            damping_std=math.hypot(c * m.damping_std, d["dzeta"] / math.sqrt(12))))
     return out
 
 

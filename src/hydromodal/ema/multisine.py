@@ -133,6 +133,10 @@ class MultisineSurvey:
     period_t_s: np.ndarray | None = None
     #: per channel: what the sensor checks look at (:class:`ChannelStats`)
     channels: ChannelStats | None = None
+    #: the unexcited bins between the lines [Hz] and their (P, S, N) coefficients in
+    #: the averaged periods: the noise as it is, correlated across channels or not
+    noise_bins_hz: np.ndarray | None = None
+    period_noise: np.ndarray | None = None
 
 
 @dataclass
@@ -246,7 +250,7 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
             fk, yk = _period_spectra(buf[:, :m], n_sensors, m)
             monitor.add(buf[N_RECORD + 1:N_RECORD + 1 + n_sensors, :m], yk)
             buf = buf[:, m:]
-            f_list.append(fk[bins])
+            f_list.append(fk)
             y_list.append(yk)
             t_mid.append(ctl.time_s - t0 - (buf.shape[1] + 0.5 * m) / design.fs)
         p = len(f_list)
@@ -278,13 +282,23 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
 
 def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ratio,
              rig_time_s, t_mid) -> MultisineSurvey:
-    """H1, noise and coherence over the periods from ``steady_from`` on."""
-    fa = np.array(f_list[steady_from:])  # (P, F)
+    """FRF, noise and coherence over the periods from ``steady_from`` on.
+
+    The FRF is the ratio of the averaged spectra ``mean(Y) / mean(F)`` (the periodic
+    excitation's errors-in-variables estimator, Pintelon & Schoukens ch. 2), not
+    H1 = ``sum Y F* / sum |F|^2``: on a structure under ambient load the load cell also
+    measures the exciter riding on the ambient motion, a force noise correlated with the
+    response noise, which biases H1 by their cross-spectrum whatever the number of
+    periods; averaging the spectra first divides that bias by the periods averaged.
+    """
+    fall = np.array(f_list[steady_from:])
+    fa = fall[:, bins]  # (P, F)
+    fn = fall[:, odd_noise]  # (P, N): force noise in the unexcited bins
     ya = np.array([y[:, bins] for y in y_list[steady_from:]])  # (P, S, F)
     p_avg = fa.shape[0]
     sff = np.sum(np.abs(fa) ** 2, axis=0)
     syf = np.sum(ya * np.conj(fa)[:, None, :], axis=0)
-    h = syf / sff
+    h = np.mean(ya, axis=0) / np.mean(fa, axis=0)[None, :]
     syy = np.sum(np.abs(ya) ** 2, axis=0)
     coh = np.abs(syf) ** 2 / np.maximum(sff * syy, 1e-300)
     # noise of H from the unexcited (even) bins of the averaged periods: per channel the
@@ -293,6 +307,11 @@ def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ra
     # per line), at the line's frequency, divided by the force there and by sqrt(P)
     yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])  # (P, S, N)
     if odd_noise.size:
+        # the output noise less what the force noise explains there (Y - H F at the
+        # unexcited bins, H interpolated between the lines): the error of mean(Y)/mean(F)
+        hn = np.array([np.interp(odd_noise, bins, h[k].real) + 1j * np.interp(
+            odd_noise, bins, h[k].imag) for k in range(n_sensors)])
+        yn = yn - hn[None, :, :] * fn[:, None, :]
         pn = np.mean(np.abs(yn) ** 2, axis=0)  # (S, N)
         # +-25 bins, or +-2 where the floor has a peak (an ambient load's response at
         # a mode is as narrow as the mode: the wide mean would hide it)
@@ -307,7 +326,8 @@ def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ra
         floor = np.zeros(n_sensors)
     return MultisineSurvey(design.lines_hz, h, noise, np.abs(fa).mean(axis=0), coh, floor,
                            steady_from, p_avg, rig_time_s, design, list(ratio), fa, ya,
-                           np.array(t_mid[steady_from:]))
+                           np.array(t_mid[steady_from:]), None,
+                           odd_noise * design.fs / design.samples, yn)
 
 
 def _running_mean(v: np.ndarray, width: int) -> np.ndarray:

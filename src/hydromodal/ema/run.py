@@ -411,7 +411,10 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         fl, info["linearity"] = checks.linearity_flags(
             fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n)
         flags += fl
-        modes = checks.widen(modes, info["drift"])
+        coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
+               for m in modes]
+        info["coherent_noise_factor"] = coh
+        modes = checks.widen(modes, info["drift"], coh)
     ctl.shutdown()
     if recorder is not None:
         recorder.add_events(ctl.events)
