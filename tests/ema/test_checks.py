@@ -47,10 +47,18 @@ def test_sensor_flags_name_dead_clipped_and_hum_channels():
                 flat_share=np.array([1e-5, 1e-5, 0.02, 1e-5, 0.0]),
                 hum=np.array([2.0, 2.0, 2.0, 300.0, 2.0]),
                 std_zero=np.array([False, False, False, False, True]))
-    flags = checks.sensor_flags(names, [50.0] * 5, st, coh)
+    snr = np.array([1e4, 1.1, 1e4, 1e4, 1.0])
+    flags = checks.sensor_flags(names, [50.0] * 5, st, coh, snr)
     got = {(f.kind, f.subject) for f in flags}
     assert got == {("sensor-dead", "b"), ("sensor-clipped", "c"), ("sensor-hum", "d"),
                    ("sensor-dead", "e")}
+    # a quiet but live channel (its lines well above its noise bins) is not dead
+    snr[1] = 50.0
+    assert ("sensor-dead", "b") not in {(f.kind, f.subject) for f in checks.sensor_flags(
+        names, [50.0] * 5, st, coh, snr)}
+    # a channel at its own electrical noise is dead, whatever the others do
+    flags = checks.sensor_flags(names, [50.0] * 5, st, coh, snr, [5e-4] * 5)
+    assert ("sensor-dead", "b") in {(f.kind, f.subject) for f in flags}
 
 
 def test_sensor_flags_quiet_on_healthy_channels_and_common_distortion():

@@ -68,28 +68,49 @@ CLIP_SHARE = 5e-3
 HUM_RATIO = 30.0
 
 
+def line_snr(survey) -> np.ndarray:
+    """(S,) mean power at the excited lines over the mean power in the unexcited bins."""
+    if survey.period_acc is None or survey.period_noise is None or \
+            survey.period_noise.size == 0:
+        return np.full(survey.h.shape[0], np.inf)
+    sig = np.mean(np.abs(survey.period_acc) ** 2, axis=(0, 2))
+    noi = np.mean(np.abs(survey.period_noise) ** 2, axis=(0, 2))
+    return sig / np.maximum(noi, 1e-300)
+
+
 def sensor_flags(names: list[str], ranges_m_s2: list[float], stats, coherence: np.ndarray,
+                 snr: np.ndarray | None = None, noise_rms: list[float] | None = None,
                  ) -> list[Flag]:
     """Dead, clipped and hum-laden channels from the survey's :class:`ChannelStats`.
 
-    ``coherence`` is the survey's (S, F) coherence with the force.  A channel is dead
-    when it never moved, or when its coherence stays below 0.2 on 95 % of the lines and
-    its rms is below a tenth of the median channel's (it shows neither the exciter nor
-    the ambient response the others see).
+    A channel is dead when it never moved, when its rms is within 3x of its own
+    electrical noise (``noise_rms``: the declared noise density over the recorded band;
+    a live accelerometer on a structure shows the ambient response above it), or when
+    its excited lines stand less than 1.5x above its unexcited bins (``snr``,
+    :func:`line_snr`) and its rms is below a tenth of the median channel's (it shows
+    neither the exciter nor the ambient response the others see).  (The coherence of
+    three averaged periods is no test: pure noise reaches 0.8 on 5 % of the lines.)
     """
     out: list[Flag] = []
     rms = np.asarray(stats.rms, float)
     med = float(np.median(rms)) if rms.size else 0.0
+    snr = np.full(len(names), np.inf) if snr is None else np.asarray(snr)
     for k, name in enumerate(names):
-        c95 = float(np.percentile(coherence[k], 95)) if coherence.size else 1.0
+        own = noise_rms[k] if noise_rms is not None else 0.0
         if stats.std_zero[k]:
             out.append(Flag("sensor-dead", name, f"sensor {name}: the channel never moved "
                             "(a flat line): a broken cable or a dead sensor", 0.0))
-        elif c95 < 0.2 and rms[k] < 0.1 * med:
-            out.append(Flag("sensor-dead", name, f"sensor {name}: no coherence with the "
-                            f"force (95th percentile {c95:.2f}) and an rms of "
-                            f"{rms[k]:.2g} m/s² against the median channel's {med:.2g}: "
-                            "dead or disconnected", float(rms[k] / max(med, 1e-300))))
+        elif own > 0 and rms[k] <= 3 * own:
+            out.append(Flag("sensor-dead", name, f"sensor {name}: an rms of {rms[k]:.2g} "
+                            f"m/s², its own electrical noise ({own:.2g}): it measures "
+                            "nothing of the structure (signal lost, cable broken?)",
+                            float(rms[k] / own)))
+        elif snr[k] < 1.5 and rms[k] < 0.1 * med:
+            out.append(Flag("sensor-dead", name, f"sensor {name}: its excited lines stand "
+                            f"only {snr[k]:.2f}x above its noise bins and its rms "
+                            f"{rms[k]:.2g} m/s² is below a tenth of the median channel's "
+                            f"({med:.2g}): dead or disconnected",
+                            float(rms[k] / max(med, 1e-300))))
         if stats.flat_share[k] > CLIP_SHARE or stats.peak[k] >= 0.99 * ranges_m_s2[k]:
             out.append(Flag("sensor-clipped", name, f"sensor {name}: clipped "
                             f"({100 * stats.flat_share[k]:.2g} % of the samples at its peak "
@@ -139,7 +160,12 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
         r = np.array(ratios[k])
         if r.size < 2:
             continue
-        if np.all(r < 0):
+        if np.median(np.abs(r)) < 0.1:
+            out.append(Flag("sensor-dead", name, f"sensor {name}: {np.median(np.abs(r)):.2f}"
+                            f"x the model shape in {r.size} paired modes: it does not see "
+                            "the modes (dead, disconnected, or not where the file says)",
+                            float(np.median(np.abs(r)))))
+        elif np.all(r < 0):
             out.append(Flag("sensor-polarity", name, f"sensor {name}: opposite in sign to "
                             f"the model shape in all {r.size} paired modes (ratio "
                             f"{np.median(r):+.2f}): mounted upside down or wired reversed?",
@@ -252,7 +278,7 @@ def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: 
         info[i] = {"df_hz": df * span / dt if abs(df) > 2 * sdf else 0.0,
                    "dzeta": dz * span / dt if abs(dz) > 2 * sdz else 0.0,
                    "df_sigma_hz": sdf, "rate_pct_per_h": 100 * df / dt * 3600 /
-                   m.frequency_hz}
+                   m.frequency_hz, "rate_hz_per_s": df / dt, "rate_sigma_hz_per_s": sdf / dt}
         whole = 100 * df / dt * test_s / m.frequency_hz
         if abs(df) > 3 * sdf and abs(whole) >= 0.1:
             flags.append(Flag("drift", f"mode {i + 1}", f"mode {i + 1} "
@@ -344,8 +370,15 @@ def mode_response_rms(fit: ModalFit, m: FitMode, freqs: np.ndarray, force: np.nd
 
 def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                     survey_freqs: np.ndarray, survey_force: np.ndarray,
+                    drift: dict | None = None, survey_mid_s: float = math.nan,
                     min_shift: float = 0.003) -> tuple[list[Flag], dict]:
     """Each mode's survey pole against its pole at the dwell's amplitude.
+
+    A dwell comes later than the survey: where the survey's halves show a drift
+    (``drift``, :func:`drift_flags`), the survey's frequency is carried forward at that
+    rate to the dwell's time (``dwell["time_s"]`` against ``survey_mid_s``) before the
+    comparison, the rate's uncertainty with it -- a drifting linear structure is not
+    amplitude-dependent.
 
     Flagged "amplitude-dependent" where the frequency (or damping) changes by more than
     3 sigma of the difference and by more than ``min_shift`` of itself (a smaller change
@@ -364,8 +397,14 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
         k = strongest_sensor(fit, m)
         a_s = mode_response_rms(fit, m, survey_freqs, survey_force, k)
         a_d = abs(np.asarray(d["accelerance"])[k]) * d["force_n"] / math.sqrt(2)
-        df = sol["frequency_hz"] - m.frequency_hz
-        sdf = math.hypot(sol["frequency_std_hz"], m.frequency_std_hz)
+        f_ref, s_ref = m.frequency_hz, m.frequency_std_hz
+        dr = (drift or {}).get(i)
+        if dr and math.isfinite(survey_mid_s) and "time_s" in d:
+            lag = d["time_s"] - survey_mid_s
+            f_ref += dr["rate_hz_per_s"] * lag
+            s_ref = math.hypot(s_ref, dr["rate_sigma_hz_per_s"] * lag)
+        df = sol["frequency_hz"] - f_ref
+        sdf = math.hypot(sol["frequency_std_hz"], s_ref)
         dz = sol["damping_ratio"] - m.damping_ratio
         sdz = math.hypot(sol["damping_std"], m.damping_std)
         da = a_d - a_s
@@ -384,7 +423,8 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
             flags.append(Flag("amplitude-dependent", f"mode {i + 1}", f"mode {i + 1} "
                               f"({m.frequency_hz:.4g} Hz at {a_s:.3g} m/s² rms): "
                               f"{sol['frequency_hz']:.4g} Hz "
-                              f"({100 * df / m.frequency_hz:+.2f} %), damping "
+                              f"({100 * df / m.frequency_hz:+.2f} %"
+                              f"{', drift removed' if f_ref != m.frequency_hz else ''}), damping "
                               f"{100 * sol['damping_ratio']:.3g} % "
                               f"({100 * dz / m.damping_ratio:+.0f} %) at the dwell's "
                               f"{a_d:.3g} m/s²: "

@@ -336,7 +336,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             survey_recorder.mark("multisine", f_lo, f_hi, design=design)
         target = _SigmaTarget(st, design.period_s, lambda f, h, n: identify(
             f, h, noise=n, f_lo=f_lo, f_hi=f_hi))
+        t_ms0 = ctl.time_s
         ms = run_multisine(ctl, design, ns, max_time_s=st.max_survey_s, enough=target)
+        info["survey_mid_s"] = t_ms0 + float(np.mean(ms.period_t_s))
         for j, f in enumerate(ms.freqs):
             survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
                 np.min(ms.coherence[:, j])), 0.0, "multisine")
@@ -344,7 +346,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         say("multisine", 1, 1, f_hi)
         # sensors first: a dead or clipped channel is left out of every fit
         flags += checks.sensor_flags(names, [s.range_m_s2 for s in structure.sensors],
-                                     ms.channels, ms.coherence)
+                                     ms.channels, ms.coherence, checks.line_snr(ms),
+                                     [s.noise_density * math.sqrt(fs / 2)
+                                      for s in structure.sensors])
         bad = {fl.subject for fl in flags if fl.kind in checks.EXCLUDING}
         keep = [k for k in range(ns) if names[k] not in bad]
         if not keep:
@@ -409,7 +413,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             test_s, keep)
         flags += dr
         fl, info["linearity"] = checks.linearity_flags(
-            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n)
+            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
+            info["drift"], info["survey_mid_s"])
         flags += fl
         coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
                for m in modes]
@@ -537,7 +542,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         ph = math.degrees(np.angle(-hk[k] * np.sign(m.modal_constants[k] or 1.0)))
         ph = (ph + 180) % 360 - 180
         dwells[mode.index - 1] = {
-            "frequency_hz": mode.frequency_hz, "noise": _noise,
+            "frequency_hz": mode.frequency_hz, "noise": _noise, "time_s": ctl.time_s,
             "phase_deg": ph,
             "refined_frequency_hz": mode.frequency_hz * (
                 1 + m.damping_ratio * math.radians(ph + 90.0)),
