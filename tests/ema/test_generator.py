@@ -94,3 +94,91 @@ def test_generated_structures_are_identified(seed):
         assert abs(m.damping_ratio / t.damping_ratio - 1) < 0.05
         assert mac(m.shape, sh[:, r]) >= 0.98
     assert fit.unexplained == []
+
+
+# ---- field conditions (issue 19) ------------------------------------------------------
+@pytest.fixture(scope="module")
+def field_suite():
+    return [gen.random_structure(s, field=True) for s in range(50)]
+
+
+def test_field_draws_keep_the_structure_and_are_seeded(field_suite):
+    from dataclasses import replace
+
+    for seed in (0, 13):
+        clean, fld = gen.random_structure(seed), field_suite[seed]
+        assert gen.random_structure(seed, field=False) == clean
+        assert fld.field is not None and fld.has_field and not clean.has_field
+        # the same modes and sensors, field terms aside
+        assert [replace(m, cubic_stiffness_per_m2=0.0, damping_per_m_s=0.0)
+                for m in fld.modes] == list(clean.modes)
+        assert [replace(s, fault=None) for s in fld.sensors] == list(clean.sensors)
+    assert gen.random_structure(5, field=True) == field_suite[5]
+    assert gen.random_structure(6, field=True) != field_suite[5]
+    assert gen.random_structures(3, seed=4, field=True) == field_suite[4:7]
+
+
+def test_field_draws_cover_the_issue_ranges(field_suite):
+    from hydromodal.plant.field import equivalent_linear, injected_truth
+
+    ratios, kinds, n_faults, drifts, nl, cx = [], set(), [], [], 0, 0
+    for st in field_suite:
+        ratios.append(float(np.max(gen.ambient_ratio(st))))
+        inj = injected_truth(st)
+        faults = inj.get("sensors", {})
+        n_faults.append(len(faults))
+        for name, f in faults.items():
+            kinds.update(f["kinds"])
+            if "clipped" in f["kinds"]:  # clips the sensor's resonant response
+                k = st.sensor_names.index(name)
+                amp = gen.resonant_amplitudes(st) * np.abs(st.shape_matrix()[k])
+                assert f["clip_m_s2"] < 0.61 * amp.max()
+        amp = gen.resonant_amplitudes(st)
+        for r, m in enumerate(st.modes):
+            if m.cubic_stiffness_per_m2:
+                nl += 1
+                f_nl, z_nl = equivalent_linear(m, amp[r], "sine", "acceleration")
+                drop = 1 - f_nl / m.frequency_hz
+                assert 0.005 - 1e-9 <= drop <= 0.04 + 1e-9
+                assert 1.0 - 1e-9 <= z_nl * f_nl / (m.damping_ratio * m.frequency_hz) <= 1.5
+        if "drift" in inj:
+            drifts.append(abs(inj["drift"]["frequency_change_percent"]))
+        cx += "complex" in inj
+    ratios = np.array(ratios)
+    assert np.all(ratios <= 1.0 + 1e-9) and ratios.min() < 0.1 and ratios.max() > 0.9
+    assert kinds == set(gen.FAULT_KINDS)
+    assert max(n_faults) == 2 and min(n_faults) == 0 and 0.5 < np.mean(n_faults) < 1.2
+    assert nl >= 10 and 10 <= len(drifts) <= 40 and max(drifts) > 0.2 and 10 <= cx <= 35
+
+
+def test_ambient_ratio_against_the_response_psd():
+    """One mode: the ratio's numerator is the band-integrated ambient response PSD of
+    plant.field (which the twin reproduces, tests/rig/test_field_twin.py) within 1e-3."""
+    from dataclasses import replace
+
+    from hydromodal.plant.field import AmbientSource, FieldConditions, ambient_response_psd
+    from hydromodal.plant.structure import Structure
+
+    st = gen.random_structure(3)
+    one = Structure("one", "X", st.modes[:1], st.sensors)
+    one = replace(one, field=FieldConditions((AmbientSource("S1", "pink", 80.0),
+                                              AmbientSource("X", "crowd", 30.0))))
+    m = one.modes[0]
+    f = m.frequency_hz * (1 + m.damping_ratio * np.linspace(-10, 10, 4001))
+    psd = ambient_response_psd(one, f, gen.FIELD_RATE_HZ)
+    k = int(np.argmax(np.abs(one.shape_matrix()[:, 0])))
+    rms = np.sqrt(np.trapezoid(psd[k], f))
+    res = gen.resonant_amplitudes(one)[0] * abs(one.shape_matrix()[k, 0]) / math.sqrt(2)
+    assert gen.ambient_ratio(one)[0] == pytest.approx(rms / res, rel=1e-3)
+
+
+def test_a_field_structure_runs_on_the_twin(field_suite):
+    from hydromodal.config import RigConfig
+    from hydromodal.control.params import controller_params, controller_state
+    from hydromodal.rig.simulated import SimulatedRig
+
+    st = next(s for s in field_suite if s.field.drift and any(x.fault for x in s.sensors))
+    cfg = RigConfig()
+    rig = SimulatedRig(cfg, structure=st)
+    out = rig.run_block(controller_state(), controller_params(cfg, runtime=True), 2000)
+    assert np.all(np.isfinite(out)) and np.std(out[-len(st.sensors):], axis=1).max() > 0

@@ -22,10 +22,15 @@
 * :func:`detectable` -- a mode is detectable when its own resonant response on its best
   sensor, ``max_k |phi_k phi_mount| / (2 zeta m) * F(f_r)`` [m/s^2], is at least 20 dB
   (a factor 10) above that sensor's noise on one survey point, ``N_d sqrt(2 / T(f_r))``.
+* ``random_structure(seed, field=True)`` -- the same structure (the same draws) with
+  field conditions drawn per seed (:func:`draw_field`, issue 19): ambient forces at an
+  ambient-to-exciter response ratio 0-1 (:func:`ambient_ratio`), amplitude-dependent
+  modes, damping coupling (complex modes), drift and 0-2 sensor faults.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -90,8 +95,21 @@ def _frequencies(rng: np.random.Generator, n: int, zetas: np.ndarray,
     raise RuntimeError("could not place the frequencies")
 
 
-def random_structure(seed: int) -> Structure:
-    """One random modal structure (deterministic for a seed)."""
+def random_structure(seed: int, field: bool = False, exciter: Exciter | None = None
+                     ) -> Structure:
+    """One random modal structure (deterministic for a seed).
+
+    ``field=True``: the same structure with field conditions drawn by
+    :func:`draw_field` from a generator of their own (``default_rng([seed, 19])``), so
+    the clean and the field version of a seed share their modes and sensors; ``exciter``
+    (default: the 450 kg preset) sets the force the ambient ratio and the nonlinearity
+    are scaled to.
+    """
+    st = _ideal_structure(seed)
+    return draw_field(st, seed, exciter) if field else st
+
+
+def _ideal_structure(seed: int) -> Structure:
     rng = np.random.default_rng(seed)
     n_modes = int(rng.integers(2, 9))
     n_sens = int(rng.integers(3, 13))
@@ -149,9 +167,154 @@ def random_structure(seed: int) -> Structure:
     return Structure(f"random-{seed}", "X", modes, sensors)
 
 
-def random_structures(n: int = 50, seed: int = 0) -> list[Structure]:
+def random_structures(n: int = 50, seed: int = 0, field: bool = False) -> list[Structure]:
     """``n`` structures from consecutive seeds ``seed, seed + 1, ...``."""
-    return [random_structure(seed + i) for i in range(n)]
+    return [random_structure(seed + i, field) for i in range(n)]
+
+
+# ---- field conditions (issue 19) --------------------------------------------------------
+#: the controller rate the ambient filters are designed at (the twin's default) [Hz]
+FIELD_RATE_HZ = 5000.0
+FAULT_KINDS = ("dead", "clipped", "flipped", "gain", "hum")
+
+
+def resonant_amplitudes(structure: Structure, exciter: Exciter | None = None) -> np.ndarray:
+    """``(R,)`` peak modal acceleration at unit shape [m/s^2] of each mode at resonance
+    under the exciter's force at its envelope: ``|phi_mount| F(f_r) / (2 zeta m)`` (a
+    sensor ``k`` sees ``|phi_k|`` times it)."""
+    ex = exciter or default_exciter()
+    return np.array([abs(m.shape[structure.exciter_point]) * ex.force([m.frequency_hz])[0]
+                     / (2 * m.damping_ratio * m.modal_mass_kg) for m in structure.modes])
+
+
+def ambient_ratio(structure: Structure, exciter: Exciter | None = None,
+                  fs: float = FIELD_RATE_HZ) -> np.ndarray:
+    """``(R,)`` ambient-to-exciter response ratio of each mode.
+
+    The rms of the mode's own acceleration response to the structure's ambient forces in
+    its band ``f_r (1 +- 10 zeta_r)`` (94 % of a resonance's power under a flat force),
+    ``sqrt(int |w^2 H_r|^2 S_fr df)`` with ``H_r = 1 / (m_r (w_r^2 - w^2 + 2 j zeta_r w_r
+    w))`` and ``S_fr`` the PSD of its ambient modal force
+    (:func:`hydromodal.plant.field.modal_force_psd`), over the rms of its resonant
+    response to the exciter's force at the envelope (:func:`resonant_amplitudes` / sqrt
+    2).  Both scale with the same shape value, so the ratio is the same at every sensor.
+    Linear, proportional modes (the file's nominal ones); ``fs`` the twin's rate.
+    """
+    from hydromodal.plant.field import modal_force_psd
+
+    amp = resonant_amplitudes(structure, exciter)
+    u = np.linspace(-10, 10, 2001)
+    bands = [m.frequency_hz * (1 + m.damping_ratio * u) for m in structure.modes]
+    sf = modal_force_psd(structure, np.concatenate(bands), fs)
+    out = np.zeros(len(structure.modes))
+    for r, m in enumerate(structure.modes):
+        f = bands[r]
+        s = sf[r, r, r * u.size:(r + 1) * u.size]
+        w, wr, z = 2 * math.pi * f, 2 * math.pi * m.frequency_hz, m.damping_ratio
+        h2 = w**4 / np.abs(m.modal_mass_kg * (wr**2 - w**2 + 2j * z * wr * w)) ** 2
+        out[r] = math.sqrt(float(np.trapezoid(h2 * s, f))) / (amp[r] / math.sqrt(2))
+    return out
+
+
+def draw_field(structure: Structure, seed: int, exciter: Exciter | None = None
+               ) -> Structure:
+    """The structure with field conditions drawn for ``seed`` (``default_rng([seed,
+    19])``; docs/model-notes.md §26.8):
+
+    * ambient: pink force at a random sensor or the mount, plus with probability 0.3
+      each a walking crowd (pacing 1.5-2.5 Hz) and traffic (1-20 Hz) at other points,
+      scaled so that the largest :func:`ambient_ratio` over the modes is a ratio drawn
+      uniformly in 0-1;
+    * nonlinearity (probability 0.5, 1-2 modes): a frequency drop of 0.5-4 % and a
+      damping rise of 0-50 % at the mode's resonant amplitude under the exciter's
+      envelope force (:func:`resonant_amplitudes`), by harmonic balance
+      (:func:`hydromodal.plant.field.equivalent_linear`);
+    * complexity (probability 0.4): a damping coupling of the closest pair of modes,
+      ``zeta_rs = +-(0.3-0.8) sqrt(zeta_r zeta_s)``;
+    * drift (probability 0.5): -1..1 %/h of frequency, -10..10 %/h of damping, with
+      probability 0.5 a random walk of 0-0.3 %/sqrt(h) (frequency) and 0-3 %/sqrt(h);
+    * 0, 1 or 2 sensor faults (probability 0.4, 0.4, 0.2) on distinct sensors, kinds
+      drawn from :data:`FAULT_KINDS`: dead (noise or zero), clipped at 0.2-0.6 of the
+      sensor's largest resonant response, flipped, gain x1.3-3 or /1.3-3, 50/60 Hz hum of
+      1e-4-1e-2 m/s^2 (3rd harmonic 0.3).
+
+    The truth of what was drawn: :func:`hydromodal.plant.field.injected_truth`.
+    """
+    from hydromodal.plant.field import AmbientSource, Drift, FieldConditions, SensorFault
+
+    rng = np.random.default_rng([seed, 19])
+    modes, sensors = list(structure.modes), list(structure.sensors)
+    names = [s.name for s in sensors]
+    points = [structure.exciter_point, *names]
+    amp = resonant_amplitudes(structure, exciter)
+    # ambient
+    target = float(rng.uniform(0.0, 1.0))
+    pts = list(rng.permutation(points))
+    srcs = [AmbientSource(str(pts[0]), "pink", 1.0, band_hz=(0.5, 50.0))]
+    if rng.random() < 0.3:
+        srcs.append(AmbientSource(str(pts[1 % len(pts)]), "crowd", float(rng.uniform(0.3, 1)),
+                                  pacing_hz=float(rng.uniform(1.5, 2.5))))
+    if rng.random() < 0.3:
+        srcs.append(AmbientSource(str(pts[2 % len(pts)]), "traffic",
+                                  float(rng.uniform(0.3, 1))))
+    probe = dataclasses.replace(structure, field=FieldConditions(tuple(srcs)))
+    ratio = float(np.max(ambient_ratio(probe, exciter)))
+    k = target / ratio if ratio > 0 else 0.0
+    srcs = tuple(dataclasses.replace(s, rms_n=s.rms_n * k) for s in srcs)
+    # nonlinearity
+    if rng.random() < 0.5:
+        for r in rng.choice(len(modes), min(len(modes), int(rng.integers(1, 3))),
+                            replace=False):
+            m = modes[r]
+            d = rng.uniform(0.005, 0.04)
+            e = rng.uniform(0.0, 0.5)
+            weq = 2 * math.pi * m.frequency_hz * (1 - d)
+            q = amp[r] / weq**2
+            gamma = ((1 - d) ** 2 - 1) / (0.75 * q * q)
+            beta = e / (8 / (3 * math.pi) * weq * q)
+            modes[r] = dataclasses.replace(m, cubic_stiffness_per_m2=float(gamma),
+                                           damping_per_m_s=float(beta))
+    # complexity
+    coupling = ()
+    if rng.random() < 0.4 and len(modes) >= 2:
+        from hydromodal.plant.field import DampingCoupling
+
+        f = np.array([m.frequency_hz for m in modes])
+        i = int(np.argmin(np.diff(f) / f[:-1]))
+        zr = math.sqrt(modes[i].damping_ratio * modes[i + 1].damping_ratio)
+        zrs = float(rng.uniform(0.3, 0.8) * zr * rng.choice([-1.0, 1.0]))
+        coupling = (DampingCoupling((modes[i].name, modes[i + 1].name), zrs),)
+    # drift
+    drift = None
+    if rng.random() < 0.5:
+        walk = rng.random() < 0.5
+        drift = Drift(float(rng.uniform(-1, 1)), float(rng.uniform(-10, 10)),
+                      float(rng.uniform(0, 0.3)) if walk else 0.0,
+                      float(rng.uniform(0, 3)) if walk else 0.0)
+    # sensor faults
+    n_faults = min(len(sensors), int(rng.choice(3, p=[0.4, 0.4, 0.2])))
+    for k_s in rng.choice(len(sensors), n_faults, replace=False):
+        s = sensors[k_s]
+        kind = str(rng.choice(FAULT_KINDS))
+        peak = float(max(abs(m.shape[s.name]) * a for m, a in zip(modes, amp, strict=True)))
+        if kind == "dead":
+            fault = SensorFault(dead=str(rng.choice(["noise", "zero"])))
+        elif kind == "clipped":
+            fault = SensorFault(clip_m_s2=float(rng.uniform(0.2, 0.6) * peak))
+        elif kind == "flipped":
+            fault = SensorFault(flipped=True)
+        elif kind == "gain":
+            g = float(rng.uniform(1.3, 3.0))
+            fault = SensorFault(gain_factor=g if rng.random() < 0.5 else 1 / g)
+        else:
+            fault = SensorFault(hum_m_s2=float(math.exp(rng.uniform(math.log(1e-4),
+                                                                     math.log(1e-2)))),
+                                hum_hz=float(rng.choice([50.0, 60.0])),
+                                hum_harmonics=(1.0, 0.0, 0.3))
+        sensors[k_s] = dataclasses.replace(s, fault=fault)
+    fc = FieldConditions(srcs, coupling, drift, 0.0)
+    return dataclasses.replace(structure, modes=tuple(modes), sensors=tuple(sensors),
+                               field=fc)
 
 
 def stepped_sine_sigma(f_hz: np.ndarray, force_n: np.ndarray,

@@ -311,12 +311,18 @@ def _pink_zpk(f_lo: float, f_hi: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(zeros), np.array(poles)
 
 
-@functools.lru_cache(maxsize=256)
 def component_filters(src: AmbientSource, fs: float) -> list[tuple[np.ndarray, float]]:
     """``[(sos, weight), ...]``: each component is unit-variance white noise through
     ``sos`` scaled to unit rms, times ``weight``; the weights' squares sum to 1."""
+    return _component_filters(src.point, src.spectrum, src.band_hz, src.pacing_hz,
+                              src.spread_hz, src.harmonics, fs)
+
+
+@functools.lru_cache(maxsize=256)
+def _component_filters(point, spectrum, band_hz, pacing_hz, spread_hz, harmonics, fs):
     from scipy import signal
 
+    src = AmbientSource(point, spectrum, 1.0, band_hz, pacing_hz, spread_hz, harmonics)
     hi_lim = AA_PASSBAND * fs
     if src.spectrum in ("white", "pink", "traffic") and src.band_hz[1] >= hi_lim:
         raise ConfigError(f"ambient at {src.point}: band_hz upper edge {src.band_hz[1]:g} "
@@ -345,7 +351,7 @@ def component_filters(src: AmbientSource, fs: float) -> list[tuple[np.ndarray, f
 
 
 def _power_grid(fs: float) -> np.ndarray:
-    return np.concatenate([[0.0], np.geomspace(1e-3, 0.5 * fs, 200_000)])
+    return np.concatenate([[0.0], np.geomspace(1e-3, 0.5 * fs, 50_000)])
 
 
 def _rms_gain(sos: np.ndarray, fs: float) -> float:
@@ -789,12 +795,15 @@ def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.nda
     if structure.field is None or not structure.field.ambient:
         return out
     rng = np.random.default_rng([seed, 19, 2000])
-    base = np.geomspace(1e-3, AA_PASSBAND * fs, 20000)
+    base = np.geomspace(1e-3, AA_PASSBAND * fs, 4000)
+    f = np.unique(np.concatenate(
+        [base, *[m.frequency_hz * (1 + m.damping_ratio * np.linspace(-30, 30, 3001))
+                 for m in modes]]))
+    f = f[f > 0]
+    sf = modal_force_psd(structure, f, fs)
     for r, m in enumerate(modes):
         fr, z = m.frequency_hz, m.damping_ratio
-        f = np.unique(np.concatenate([base, fr * (1 + z * np.linspace(-30, 30, 3001))]))
-        f = f[f > 0]
-        s = modal_force_psd(structure, f, fs)[r, r]
+        s = sf[r, r]
         w, wr = 2 * math.pi * f, 2 * math.pi * fr
         h2 = 1.0 / np.abs(m.modal_mass_kg * (wr**2 - w**2 + 2j * z * wr * w)) ** 2
         sq = math.sqrt(float(np.trapezoid(h2 * s, f)))
