@@ -12,7 +12,7 @@ fit asks for it; no dwells unless ``--dwell``).  Scored against the truth with
 
 ``--field``: each structure also gets field conditions drawn by the generator (ambient
 load at 0-1 of the exciter's response, amplitude-dependent modes, damping coupling,
-drift, 0-2 sensor faults; :func:`hydromodal.ema.generator.random_field_structure`) and is
+drift, 0-2 sensor faults; ``random_structure(seed, field=True)``) and is
 tested with the default settings (dwells on: they are the linearity check), scored by
 :mod:`hydromodal.ema.field_score`: found / spurious against the detectable modes (10 dB
 over ambient and sensor noise), the coverage of the reported 95 % intervals of frequency
@@ -70,7 +70,7 @@ def one_field(seed):
 
     cfg = load_config("450kg")
     out = {"seed": seed}
-    for world, st in (("field", gen.random_field_structure(seed)),
+    for world, st in (("field", gen.random_structure(seed, field=True)),
                       ("clean", gen.random_structure(seed))):
         t = time.perf_counter()
         try:
