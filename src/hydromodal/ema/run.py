@@ -78,7 +78,7 @@ class EmaSettings:
     #: that can reach it in ``max_survey_s`` does (docs/model-notes.md §30)
     sigma_target_f_pct: float = 0.1
     sigma_target_zeta_pct: float = 10.0
-    max_survey_s: float = 1500.0  #: rig time the multisine survey may use
+    max_survey_s: float = 800.0  #: rig time the multisine survey may use
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
 
     def validate(self) -> None:
@@ -462,13 +462,16 @@ class _SigmaTarget:
     a mode's sigma falls as ``1 / sqrt(P)``, so the periods it needs are
     ``P (2 sigma / target)^2``.  Modes that cannot reach the target within
     ``max_survey_s`` do not hold the survey up; they are named in :attr:`flags` with
-    the rig time (or the force, at the time allowed) they would need.
+    the rig time (or the force, at the time allowed) they would need.  Nor does a mode
+    whose need grew by more than a third since the last period: its sigma does not fall
+    as the noise's would (a drift or a nonlinearity, which averaging cannot remove).
     """
 
     def __init__(self, st: EmaSettings, period_s: float, identify_fn) -> None:
         self.st, self.period_s, self.identify_fn = st, period_s, identify_fn
         self.flags: list[Flag] = []
         self.need: dict = {}
+        self.futile: set[float] = set()
 
     def _needs(self, ms: MultisineSurvey) -> list[tuple[FitMode, float]]:
         fit = self.identify_fn(ms.freqs, ms.h, ms.noise)
@@ -484,9 +487,17 @@ class _SigmaTarget:
     def __call__(self, ms: MultisineSurvey) -> bool:
         left = (self.st.max_survey_s - ms.rig_time_s) / self.period_s
         go_on = False
-        self.need = {}
+        last, self.need = self.need, {}
         for m, p_need in self._needs(ms):
-            self.need[round(m.frequency_hz, 6)] = p_need
+            f = round(m.frequency_hz, 6)
+            prev = [v for k, v in last.items()
+                    if abs(k - f) <= 3 * max(m.damping_ratio, 1e-3) * f]
+            if prev and p_need > 1.33 * prev[0]:
+                self.futile.add(f)
+            if any(abs(k - f) <= 3 * max(m.damping_ratio, 1e-3) * f for k in self.futile):
+                self.need[f] = p_need
+                continue
+            self.need[f] = p_need
             more = p_need - ms.periods_averaged
             if 0 < more <= left:
                 go_on = True
@@ -496,7 +507,14 @@ class _SigmaTarget:
         """What the survey reached; flags for the modes that could not."""
         p = ms.periods_averaged
         for f, p_need in sorted(self.need.items()):
-            if p_need > p * 1.05:
+            if p_need > p * 1.05 and f in self.futile:
+                self.flags.append(Flag(
+                    "sigma-target", f"{f:.4g} Hz",
+                    f"the mode at {f:.4g} Hz misses the uncertainty target after {p} "
+                    "periods and more averaging did not help: its estimate moves more "
+                    "than the noise explains (see the drift and linearity checks)",
+                    p_need * self.period_s))
+            elif p_need > p * 1.05:
                 t_need = p_need * self.period_s
                 self.flags.append(Flag(
                     "sigma-target", f"{f:.4g} Hz",
