@@ -32,6 +32,7 @@ SLOW_TESTS = (
     "test_bad_config_names_file_and_field",
     "test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it",
     "test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings",
+    "test_published_uff_from_another_system_free_free_beam",  # a 1000-point hammer set
 )
 
 
