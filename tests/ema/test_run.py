@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,3 +110,29 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     # a second run into the same folder is refused without --overwrite
     assert main(["ema", "run", "--out", str(out), "--quiet"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_mode_just_outside_the_range_is_named_in_report_json_and_file(capsys, tmp_path):
+    """Issue 19: a 0.92 Hz lateral mode below the 1-10 Hz range appeared only inside
+    ema.h5 (as a residual pole); the report and --json now name it."""
+    out = tmp_path / "ema"
+    st = Path(__file__).resolve().parents[1] / "data" / "structure-footbridge-lateral.toml"
+    code = main(["ema", "run", "--structure", str(st), "--survey", "multisine",
+                 "--no-dwell", "--out", str(out), "--json", "--quiet"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert [round(m["frequency_hz"], 2) for m in d["modes"]] == [1.85, 3.4, 6.9, 8.7]
+    (o,) = d["outside_range"]
+    assert o["frequency_hz"] == pytest.approx(0.92, rel=2e-3)
+    assert o["damping_pct"] == pytest.approx(0.43, rel=0.05)
+    report = (out / "report.md").read_text()
+    assert "a mode at 0.92 Hz" in report and "lies outside the range" in report
+    assert "widen it to identify it" in report
+    import h5py
+
+    with h5py.File(out / "ema.h5", "r") as f:
+        fit = json.loads(f.attrs["fit"])
+    assert [round(p["frequency_hz"], 2) for p in fit["outside_range_modes"]] == [0.92]
+    # and the text output says so too
+    code = main(["ema", "identify", str(out)])
+    assert code == 0 and "a mode at 0.92 Hz" in capsys.readouterr().out

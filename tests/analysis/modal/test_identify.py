@@ -221,3 +221,27 @@ def test_complex_modes_fitted_with_complex_residues_and_their_complexity_reporte
     assert cplx.mpd_deg == pytest.approx(mpd(v), abs=0.05)
     assert cplx.residues == pytest.approx(coef[:, 2] + 1j * coef[:, 3], rel=1e-4)
     assert cplx.to_json()["mpd_deg"] == pytest.approx(mpd(v), abs=0.05)
+
+
+def test_mode_just_below_the_range_is_named_not_only_a_residual_term():
+    """A 0.92 Hz lateral mode with 0.43 % damping below a 1-10 Hz range (issue 19): the
+    fit carries it as an out-of-band pole and says that it is a mode; the broad
+    pseudo-poles of residual terms are not."""
+    st = structure([(0.92, 0.0043, 4e4, [0.5, 0.3, 1.0, 0.3]),
+                    (1.85, 0.008, 3e4, [0.8, 0.7, 1.0, 0.7]),
+                    (3.4, 0.012, 2.2e4, [0.8, 0.7, 1.0, -0.7]),
+                    (6.9, 0.015, 3e4, [0.95, 1.0, 0.0, -1.0])])
+    f = (np.arange(50, 500) + 0.5) * 0.02  # the multisine's odd-bin lines
+    h, sig = survey(st, f, seed=1)
+    fit = identify(f, h, noise=sig, f_lo=1.0, f_hi=10.0)
+    assert [round(m.frequency_hz, 3) for m in fit.modes] == [1.85, 3.4, 6.9]
+    (out,) = fit.outside_modes
+    assert out["frequency_hz"] == pytest.approx(0.92, rel=2e-3)
+    assert out["damping_ratio"] == pytest.approx(0.0043, rel=0.05)
+    assert fit.to_json()["outside_range_modes"] == [out]
+    # without the mode below the range nothing is named
+    st2 = structure([(m.frequency_hz, m.damping_ratio, m.modal_mass_kg,
+                      [m.shape["X"], *[m.shape[f"S{k}"] for k in (1, 2, 3)]])
+                     for m in st.modes[1:]])
+    h2, sig2 = survey(st2, f, seed=1)
+    assert identify(f, h2, noise=sig2, f_lo=1.0, f_hi=10.0).outside_modes == []
