@@ -84,8 +84,18 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     assert d["survey_rig_time_s"] <= 900
     off = np.array(d["mac_matrix"]) - np.eye(len(d["modes"]))
     assert np.max(np.abs(off)) < 0.1
-    assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 0.05
+    # the dwells run uncompensated (docs/model-notes.md §26): the plan's amplitude
+    # within 20 %, the phase-resonance check passed, the refined frequency agrees
+    assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 20.0
                for x in d["dwells"])
+    for m in d["modes"]:
+        assert m["dwell_status"] == "ok", m["dwell_reason"]
+        if m["refined_frequency_hz"] is not None:
+            assert m["refined_frequency_hz"] == pytest.approx(m["frequency_hz"], rel=5e-4)
+        assert m["mpd_deg"] < 1.0  # proportional damping: normal modes
+    # issue 19: dwells settled from the identified poles (261 s of dwells before)
+    dwell_s = sum(s["rig_time_s"] for s in d["stages"] if s["stage"] == "dwells")
+    assert dwell_s <= 90.0
     for name in ("report.md", "frf.png", "mode-shapes.png", "frf.csv", "stabilisation.png",
                  "dwell-plan.txt", "dwells.h5", "ema.h5", "ema.uff"):
         assert (out / name).stat().st_size > 100
@@ -100,6 +110,13 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     for a, b in zip(again["modes"], d["modes"], strict=True):
         assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-6)
         assert a["damping_ratio"] == pytest.approx(b["damping_pct"] / 100, rel=1e-4)
+    # ... and from the UFF export alone (no noise in it: estimated), issue 19
+    code = main(["ema", "identify", str(out / "ema.uff"), "--json"])
+    uff = json.loads(capsys.readouterr().out)
+    assert code == 0 and uff["source"] == "uff" and len(uff["modes"]) == 4
+    for a, b in zip(uff["modes"], d["modes"], strict=True):
+        assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-4)
+        assert a["damping_ratio"] == pytest.approx(b["damping_pct"] / 100, rel=0.01)
     import h5py
 
     with h5py.File(out / "ema.h5", "r") as f:

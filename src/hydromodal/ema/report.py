@@ -27,6 +27,8 @@ def mode_rows(result, truth: list[dict] | None) -> list[dict]:
                "mpc": m.mpc, "mpd_deg": m.mpd_deg, "source": m.source,
                "shape": [float(v) for v in m.shape],
                "dwell_phase_deg": d.get("phase_deg"),
+               "dwell_mode_phase_deg": d.get("mode_phase_deg"),
+               "dwell_phase_std_deg": d.get("phase_std_deg"),
                "dwell_status": d.get("status"), "dwell_reason": d.get("reason"),
                "refined_frequency_hz": d.get("refined_frequency_hz"),
                "lscf_frequency_hz": None if math.isnan(lf) else lf,
@@ -238,14 +240,22 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
         for i, line in enumerate(result.mac_matrix):
             md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
     if result.dwell_results:
-        md += ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, amplitude compensator "
-               "on):", "", "| mode | f [Hz] | A [mm] | achieved [mm] | MH error [%] | R_c | "
-               "status |", "|---|---|---|---|---|---|---|"]
-        for d in result.dwell_results:
+        md += ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, one short dwell per mode "
+               "settled from the identified poles, amplitude compensator off; phase "
+               "tolerance ±10° about -90°):", "",
+               "| mode | f [Hz] | A [mm] | achieved [mm] | rig time [s] | phase [°] | "
+               "mode alone [°] | ±σ [°] | check | refined f [Hz] | note |",
+               "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for i, d in enumerate(result.dwell_results):
+            c = result.dwells[i] if i < len(result.dwells) else {}
+            note = c.get("reason") or c.get("refined_note") or ""
             md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
                       f"{_fmt(d['achieved_amplitude_mm'], '.4f')} | "
-                      f"{_fmt(d['main_harmonic_error_pct'], '.5f')} | "
-                      f"{_fmt(d['compensation_ratio'], '.4f')} | {d['status']} |")
+                      f"{_fmt(d['duration_s'], '.1f')} | {_fmt(c.get('phase_deg'), '.1f')} | "
+                      f"{_fmt(c.get('mode_phase_deg'), '.1f')} | "
+                      f"{_fmt(c.get('phase_std_deg'), '.2f')} | "
+                      f"{c.get('status') or d['status']} | "
+                      f"{_fmt(c.get('refined_frequency_hz'), '.5f')} | {note} |")
     md += ["", "![FRFs](frf.png)", "", "![stabilisation](stabilisation.png)", "",
            "![mode shapes](mode-shapes.png)", "",
            "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable over "

@@ -46,7 +46,6 @@ from hydromodal.ema.survey import (
     coarse_grid,
     envelope_amplitude,
     stepped_sine,
-    window_frf,
 )
 from hydromodal.errors import RigError
 from hydromodal.plant.compiled import P_M, plant_params
@@ -335,7 +334,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     if st.dwell and modes:
         t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
         plan_text, dwell_results = _tuned_dwells(ctl, cfg, fit, modes, dwells, ns, st,
-                                                 recorder, say)
+                                                 recorder, say, ms)
         _stage(survey, "dwells", ctl, t0, n0, w0)
     ctl.shutdown()
     if recorder is not None:
@@ -346,9 +345,244 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                      time.perf_counter() - t_wall, ms, lscf, candidates)
 
 
+#: a dwell's displacement-to-force phase may lie this far from -90 degrees and still
+#: pass the phase-resonance check (docs/model-notes.md §26)
+PHASE_TOLERANCE_DEG = 10.0
+#: the dwell is made long enough for this 1-sigma phase from the survey's noise [deg]
+DWELL_PHASE_SIGMA_DEG = 0.5
+#: each of the dwell's windows lasts at least this share of the mode's time
+#: constant 1 / (zeta omega) (the transient's window-to-window ratio is then <= e^-1/2)
+WINDOW_TAU_SHARE = 0.5
+#: windows per dwell: the settled phasor is extrapolated from this many (two decaying
+#: components: the dwelled mode's own and its strongest neighbour's)
+DWELL_WINDOWS = 5
+
+
+def mode_index(fit: ModalFit, m: FitMode) -> int:
+    """Index of ``m``'s pole in ``fit.poles`` (and its columns in ``fit.coef``)."""
+    return int(np.argmin(np.abs(np.abs(fit.poles) / (2 * math.pi) - m.frequency_hz)))
+
+
+def mode_contribution(fit: ModalFit, r: int, f: float) -> np.ndarray:
+    """``(S,)`` accelerance of the fit's pole ``r`` alone at ``f`` [Hz]."""
+    from hydromodal.analysis.modal import lsfd
+
+    w = np.array([2 * math.pi * f])
+    cols = lsfd.mode_columns(w, fit.poles[r:r + 1])  # (1, 2)
+    return (fit.coef[:, 2 * r:2 * r + 2] @ cols.T)[:, 0]
+
+
+def neighbour_settle(fit: ModalFit, m: FitMode, f: float) -> float:
+    """Settle time [s] at ``f`` for the other modes' transients (the dwelled mode's own is
+    extrapolated, :func:`settled_phasor`): each mode ``q`` starts with a free vibration
+    about as large as its forced response at ``f`` -- in acceleration ``(f_q / f)^2``
+    times it -- and decays with ``tau_q = 1 / (zeta_q omega_q)``; it is waited for until
+    that is below the phase-sigma target's share of the response at the reference
+    sensor: ``tau_q ln(a_q / tan sigma)``, the longest over the other modes."""
+    k = int(np.argmax(np.abs(m.shape)))
+    r = mode_index(fit, m)
+    total = abs(fit.synthesise(np.array([f]))[k, 0])
+    eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
+    t = 0.0
+    for q, p in enumerate(fit.poles):
+        if q == r:
+            continue
+        fq, zq = abs(p) / (2 * math.pi), -p.real / abs(p)
+        if not 0 < zq < 0.5:
+            continue
+        a = abs(mode_contribution(fit, q, f)[k]) * (fq / f) ** 2 / max(total, 1e-300)
+        if a > eps:
+            t = max(t, math.log(a / eps) / (zq * 2 * math.pi * fq))
+    return t
+
+
+def dwell_windows(m: FitMode, f: float, noise_s: float = 0.0) -> int:
+    """Whole cycles per window of a dwell on ``m`` at ``f``: :data:`WINDOW_TAU_SHARE` of
+    the mode's time constant (the settled value is extrapolated from
+    :data:`DWELL_WINDOWS` windows), at least two cycles, and at least the share of
+    ``noise_s`` (what the phase-sigma target needs) one window must carry."""
+    tau = 1.0 / (2 * math.pi * m.frequency_hz * max(m.damping_ratio, 1e-4))
+    return max(2, math.ceil(f * max(WINDOW_TAU_SHARE * tau, noise_s / DWELL_WINDOWS)))
+
+
+def window_phasors(seg: np.ndarray, ns: int, fs: float, f: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Complex amplitude phasors ``(1 + S,)`` of force and accelerations over one window
+    (``y = Re(c e^{j w t})``, least squares with a mean) and their standard deviations
+    from the window's residual (complex: ``E|n|^2 = 4 var / N``)."""
+    from hydromodal.rig.base import N_RECORD
+
+    n = seg.shape[1]
+    t = np.arange(n) / fs
+    basis = np.column_stack([np.cos(2 * math.pi * f * t), np.sin(2 * math.pi * f * t),
+                             np.ones(n)])
+    ys = seg[N_RECORD:N_RECORD + 1 + ns].T
+    coef, *_ = np.linalg.lstsq(basis, ys, rcond=None)
+    res = ys - basis @ coef
+    var = np.sum(res**2, axis=0) / max(n - 3, 1)
+    return coef[0] - 1j * coef[1], np.sqrt(4.0 * var / n)
+
+
+def settled_phasor(windows: list[np.ndarray], noise: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, complex]:
+    """The settled phasors from consecutive windows' phasors ``c_0 ... c_N``.
+
+    After the fade-in, force and responses are each a steady sinusoid plus free decays
+    of the coupled exciter-structure system; on windows of whole cycles each decay's
+    phasor falls geometrically with one ratio for every channel (force included: the
+    FRF, a ratio, is not geometric, so the phasors are extrapolated before they are
+    divided).  The differences ``d_n = c_(n+1) - c_n`` then obey a linear recursion
+    whose roots are the ratios (Prony): with five windows, two components
+    (``d_(n+2) = a_1 d_(n+1) + a_2 d_n``, least squares over the channels, each weighted
+    by its noise), with three one (Aitken).  The differences still to come are summed,
+    ``c = c_N + sum_i A_i q_i^N / (1 - q_i)``.  When the differences are within the noise
+    the last window stands; a ratio ``|q| >= 0.95`` (nothing geometric to extrapolate)
+    falls back to one component, then to the last window.  Returns ``(c, sigma, q)``
+    with ``q`` the slowest ratio; sigma grows with the extrapolation's gain.
+    """
+    c = np.array(windows)  # (N+1, C)
+    wt = 1.0 / np.maximum(noise, 1e-300)
+    d = np.diff(c, axis=0)  # (N, C)
+    last = c[-1]
+    if np.all(np.abs(d[0] * wt) <= 3.0 * math.sqrt(2.0)):
+        return last, noise, 0j
+    for order in (2, 1):
+        n = d.shape[0]
+        if n < 2 * order:
+            continue
+        dn = d[n - 2 * order:]  # the last 2K differences
+        rows = [np.column_stack([dn[i + order - 1 - j] * wt for j in range(order)])
+                for i in range(order)]
+        a_mat = np.vstack(rows)
+        rhs = np.concatenate([dn[i + order] * wt for i in range(order)])
+        coef = np.linalg.lstsq(a_mat, rhs, rcond=None)[0]
+        q = np.roots(np.concatenate([[1.0], -coef]))
+        if np.any(np.abs(q) >= 0.95) or np.any(np.abs(np.diff(q)) < 1e-9):
+            continue
+        # amplitudes of each component in the first of those differences
+        vand = q[None, :] ** np.arange(order)[:, None]  # (K, K)
+        amp = np.linalg.solve(vand, dn[:order])  # (K, C)
+        k_last = dn.shape[0]  # differences from index k_last on are still to come
+        tail = np.sum(amp * (q ** k_last / (1 - q))[:, None], axis=0)
+        gain = 1.0 + float(np.sum(np.abs(q ** k_last / (1 - q)) * 2.0))
+        slow = complex(q[np.argmax(np.abs(q))])
+        return last + tail, noise * gain, slow
+    return last, noise, 0j
+
+
+def dwell_check(data: np.ndarray, ns: int, fs: float, f: float, fit: ModalFit, m: FitMode,
+                cycles: int) -> dict:
+    """Phase-resonance check of one dwell at ``f`` on mode ``m`` (``cycles`` per window).
+
+    The settled FRF (:func:`settled_phasor` over the last three windows) at the sensor
+    of largest modal constant gives the displacement-to-force phase (``-H``: the
+    displacement is ``-a / w^2``; the sign of that sensor's modal constant removed, so a
+    mode at phase resonance reads -90 degrees).  Neighbouring modes and the residual
+    terms add to that sensor's response with their own phases; the fit knows them, and
+    ``mode_phase_deg`` is the phase with their fitted contribution removed.
+
+    Status: ``ok`` when the phase is within :data:`PHASE_TOLERANCE_DEG` of -90;
+    ``off-resonance`` when it is not but the mode alone is (the neighbours shift it);
+    ``phase-mismatch`` when even the mode alone is not.  The refined frequency (the
+    single-mode relation ``tan(phi + 90) = (w_n^2 - w^2) / (2 zeta w_n w)`` solved for
+    ``w_n`` with the mode alone) is published only when the status is not
+    ``phase-mismatch`` and it agrees with the identified frequency within three
+    combined sigma; otherwise ``refined_frequency_hz`` is None and the reason is given.
+    """
+    n_cyc = int(round(fs / f * cycles))
+    n_have = data.shape[1]
+    nw = min(DWELL_WINDOWS, n_have // max(n_cyc, 1))
+    if nw >= 3:
+        wins, noises = zip(*[window_phasors(
+            data[:, n_have - (nw - i) * n_cyc:n_have - (nw - 1 - i) * n_cyc], ns, fs, f)
+            for i in range(nw)], strict=True)
+        c, sc, q = settled_phasor(list(wins), noises[-1])
+    else:  # too short to split: one window
+        c, sc = window_phasors(data[:, -n_cyc:] if n_have >= n_cyc else data, ns, fs, f)
+        q = 0j
+    fa = float(abs(c[0]))
+    h = c[1:] / c[0]
+    sig = np.sqrt(sc[1:] ** 2 + (np.abs(h) * sc[0]) ** 2) / max(fa, 1e-300)
+    r = mode_index(fit, m)
+    h_mode = mode_contribution(fit, r, f)
+    h_model = fit.synthesise(np.array([f]))[:, 0]
+    h_alone = h - (h_model - h_mode)  # the measured response less the others' fitted part
+    k = int(np.argmax(np.abs(m.shape)))
+    sgn = np.sign(m.modal_constants[k] or 1.0)
+
+    def phase(v: complex) -> float:
+        return (math.degrees(np.angle(-v * sgn)) + 180.0) % 360.0 - 180.0
+
+    ph, ph_alone = phase(h[k]), phase(h_alone[k])
+    sig_ph = math.degrees(float(sig[k]) / max(abs(h[k]), 1e-300))
+    others = float(abs(h_model[k] - h_mode[k]) / max(abs(h[k]), 1e-300))
+    dev, dev_alone = ph + 90.0, ph_alone + 90.0
+    tol = PHASE_TOLERANCE_DEG
+    name = fit.sensor_names[k] if k < len(fit.sensor_names) else str(k)
+    if abs(dev) <= tol:
+        status, reason = "ok", ""
+    elif abs(dev_alone) <= tol:
+        status = "off-resonance"
+        reason = (f"phase {ph:.1f}° at {name} is {abs(dev):.1f}° from -90° (tolerance "
+                  f"{tol:g}°): the other modes and residual terms make up {others:.0%} of "
+                  f"the response there; the mode alone is at {ph_alone:.1f}°")
+    else:
+        status = "phase-mismatch"
+        reason = (f"phase {ph:.1f}° at {name} is {abs(dev):.1f}° from -90° (tolerance "
+                  f"{tol:g}°), and {ph_alone:.1f}° with the other modes' fitted part "
+                  "removed: the dwell does not confirm the identified mode here (an "
+                  "amplitude-dependent or drifting mode, or a fit that is off)")
+    z = m.damping_ratio
+    t = z * math.tan(math.radians(max(min(dev_alone, 89.0), -89.0)))
+    f_ref = f * (t + math.sqrt(1.0 + t * t))
+    sig_ref = f * z * math.radians(sig_ph) * (1.0 + t * t)
+    comb = math.sqrt(m.frequency_std_hz ** 2 + sig_ref ** 2)
+    published = None
+    note = ""
+    if status == "phase-mismatch":
+        note = "not published: the phase check failed"
+    elif abs(f_ref - m.frequency_hz) > 3.0 * comb:
+        note = (f"not published: {f_ref:.5f} Hz differs from the identified "
+                f"{m.frequency_hz:.5f} Hz by more than 3 sigma ({3 * comb:.2g} Hz)")
+    else:
+        published = f_ref
+    return {"phase_deg": ph, "mode_phase_deg": ph_alone, "phase_std_deg": sig_ph,
+            "others_share": others, "status": status, "reason": reason,
+            "refined_frequency_hz": published, "refined_note": note,
+            "window_cycles": cycles, "transient_ratio": abs(q),
+            "force_n": fa, "accelerance": [complex(v) for v in h]}
+
+
+def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
+                amp_m: float) -> float:
+    """Dwell time [s] for :data:`DWELL_PHASE_SIGMA_DEG` from the multisine's noise at the
+    mode: its relative sigma there, scaled by the force ratio and the square root of the
+    averaging times (0 without a multisine survey)."""
+    if ms is None or not ms.freqs.size:
+        return 0.0
+    j = int(np.argmin(np.abs(ms.freqs - m.frequency_hz)))
+    rel = float(ms.noise[k, j] / max(abs(ms.h[k, j]), 1e-300))
+    w = 2 * math.pi * m.frequency_hz
+    f_dwell = float(plant_params(cfg)[P_M]) * w * w * amp_m
+    t_ms = ms.periods_averaged * ms.design.period_s
+    ratio = rel * float(ms.force_n[j]) / max(f_dwell, 1e-300) / math.radians(
+        DWELL_PHASE_SIGMA_DEG)
+    return float(t_ms * ratio * ratio)
+
+
 def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[FitMode],
-                  dwells: list[dict], ns: int, st: EmaSettings, recorder, say):
-    """Run the identified modes as a plan of compensated sine dwells."""
+                  dwells: list[dict], ns: int, st: EmaSettings, recorder, say,
+                  ms: MultisineSurvey | None = None):
+    """Run the identified modes as a plan of sine dwells, one short dwell per mode.
+
+    Each mode is run by the sequencer on its own settings: no amplitude compensator
+    (its steps would start the mode's transient again; the dwell measures accelerance
+    and phase, for which the plan's amplitude need not be met), the fade-in and two
+    cycles of settling, then three windows of whole cycles (:func:`dwell_windows`: a
+    quarter of the mode's own time constant each, or what the phase-sigma target needs)
+    from which the settled response is extrapolated (:func:`settled_phasor`).  The
+    phase-resonance check is :func:`dwell_check` (docs/model-notes.md §26).
+    """
     rows = []
     for m in modes:
         share = response_share(fit, cfg, m.frequency_hz, st.max_response_m_s2,
@@ -357,37 +591,32 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         rows.append((m.frequency_hz, max(amp * 1e3, 0.01)))
     plan_text = plan_from_table(rows, "hydromodal ema: tuned-sinusoidal dwells on the "
                                       "identified modes")
-    slow = max(1.0 / (2 * math.pi * m.frequency_hz * m.damping_ratio) for m in modes)
-    dcfg = dataclasses.replace(
-        cfg, sequencer=dataclasses.replace(cfg.sequencer, settle_min_s=min(5 * slow, 300.0),
-                                           dwell_min_s=10.0),
-        compensator=dataclasses.replace(cfg.compensator, ratio_min=0.5,
-                                        ratio_max=1.0 / st.dwell_share))
-    plan = parse_plan(plan_text, dcfg, "ema-dwell-plan.txt")
-    ctl.set_compensator_range(dcfg.compensator.ratio_min, dcfg.compensator.ratio_max)
+    plan = parse_plan(plan_text, cfg, "ema-dwell-plan.txt")
     fs = cfg.controller.rate_hz
-
-    def on_dwell(mode, data):
-        hk, _noise, fa = window_frf(data, ns, fs, mode.frequency_hz)
-        m = modes[mode.index - 1]
+    results = []
+    for mode, m in zip(plan.modes, modes, strict=True):
         k = int(np.argmax(np.abs(m.shape)))
-        # displacement = -accel / w^2: its phase to the force, the sign of phi_k phi_mount
-        # (this sensor's modal constant) removed
-        ph = math.degrees(np.angle(-hk[k] * np.sign(m.modal_constants[k] or 1.0)))
-        ph = (ph + 180) % 360 - 180
-        dwells[mode.index - 1] = {
-            "phase_deg": ph,
-            "refined_frequency_hz": mode.frequency_hz * (
-                1 + m.damping_ratio * math.radians(ph + 90.0)),
-            "force_n": fa, "accelerance": [complex(v) for v in hk]}
-        if recorder is not None:
-            recorder.append(data)
+        cyc = dwell_windows(m, mode.frequency_hz,
+                            _noise_time(ms, cfg, m, k, mode.amplitude_m))
+        # the sequencer's own LVDT-noise averaging (for a displacement amplitude to
+        # 3.3e-5) is not what these dwells measure: one second at most
+        settle = min(neighbour_settle(fit, m, mode.frequency_hz), 300.0)
+        seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
+                                      dwell_cycles=DWELL_WINDOWS * cyc, dwell_min_s=0.0,
+                                      noise_standard_error=0.01, max_averaging_s=1.0)
 
-    seq = Sequencer(ctl, compensate=True, on_dwell=on_dwell, settings=dcfg.sequencer,
-                    progress=lambda i, n, ph, info: say(f"dwell {ph}", i, n,
-                                                        info.get("frequency_hz", 0.0)),
-                    on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder else None)
-    results = seq.run(plan)
+        def on_dwell(md, data, m=m, cyc=cyc):
+            dwells[md.index - 1] = dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc)
+            if recorder is not None:
+                recorder.append(data)
+
+        seq = Sequencer(ctl, compensate=False, on_dwell=on_dwell, settings=seq_cfg,
+                        progress=lambda i, n, ph, info: say(f"dwell {ph}", i, len(modes),
+                                                            info.get("frequency_hz", 0.0)),
+                        on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder
+                        else None)
+        # after a trip the sequencer marks the remaining modes not-run
+        results += seq.run(dataclasses.replace(plan, modes=[mode]))
     return plan_text, [r.to_json() for r in results]
 
 
