@@ -97,7 +97,7 @@ def test_dwell_length_and_settle_from_the_identified_poles():
     m = fit.modes[0]
     tau = 1.0 / (2 * math.pi * m.frequency_hz * m.damping_ratio)
     cyc = dwell_windows(m, m.frequency_hz)
-    assert cyc == math.ceil(0.5 * tau * m.frequency_hz)  # half a time constant a window
+    assert cyc == math.ceil(0.25 * tau * m.frequency_hz)  # a quarter of tau a window
     # a noisier survey asks for longer windows
     assert dwell_windows(m, m.frequency_hz, noise_s=50 * tau) > cyc
     # the neighbour's transient is waited for (its tau times the log of its share)

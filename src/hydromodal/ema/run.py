@@ -351,8 +351,8 @@ PHASE_TOLERANCE_DEG = 10.0
 #: the dwell is made long enough for this 1-sigma phase from the survey's noise [deg]
 DWELL_PHASE_SIGMA_DEG = 0.5
 #: each of the dwell's windows lasts at least this share of the mode's time
-#: constant 1 / (zeta omega) (the transient's window-to-window ratio is then <= e^-1/2)
-WINDOW_TAU_SHARE = 0.5
+#: constant 1 / (zeta omega) (the transient's window-to-window ratio is then <= e^-1/4)
+WINDOW_TAU_SHARE = 0.25
 #: windows per dwell: the settled phasor is extrapolated from this many (two decaying
 #: components: the dwelled mode's own and its strongest neighbour's)
 DWELL_WINDOWS = 5
@@ -372,13 +372,22 @@ def mode_contribution(fit: ModalFit, r: int, f: float) -> np.ndarray:
     return (fit.coef[:, 2 * r:2 * r + 2] @ cols.T)[:, 0]
 
 
-def neighbour_settle(fit: ModalFit, m: FitMode, f: float) -> float:
+def window_leakage(f_other: float, f: float, cycles: int) -> float:
+    """How much of a sinusoid at ``f_other`` a phasor fitted at ``f`` over ``cycles``
+    whole cycles picks up: the Dirichlet kernel's envelope ``1 / (pi N |f'/f - 1|)``,
+    at most 1."""
+    x = math.pi * max(cycles, 1) * abs(f_other / f - 1.0)
+    return 1.0 if x <= 1.0 else 1.0 / x
+
+
+def neighbour_settle(fit: ModalFit, m: FitMode, f: float, cycles: int = 1) -> float:
     """Settle time [s] at ``f`` for the other modes' transients (the dwelled mode's own is
     extrapolated, :func:`settled_phasor`): each mode ``q`` starts with a free vibration
     about as large as its forced response at ``f`` -- in acceleration ``(f_q / f)^2``
     times it -- and decays with ``tau_q = 1 / (zeta_q omega_q)``; it is waited for until
     that is below the phase-sigma target's share of the response at the reference
-    sensor: ``tau_q ln(a_q / tan sigma)``, the longest over the other modes."""
+    sensor: ``tau_q ln(a_q / tan sigma)``, the longest over the other modes, ``a_q``
+    scaled by the windows' leakage (:func:`window_leakage`, ``cycles`` a window)."""
     k = int(np.argmax(np.abs(m.shape)))
     r = mode_index(fit, m)
     total = abs(fit.synthesise(np.array([f]))[k, 0])
@@ -390,7 +399,8 @@ def neighbour_settle(fit: ModalFit, m: FitMode, f: float) -> float:
         fq, zq = abs(p) / (2 * math.pi), -p.real / abs(p)
         if not 0 < zq < 0.5:
             continue
-        a = abs(mode_contribution(fit, q, f)[k]) * (fq / f) ** 2 / max(total, 1e-300)
+        a = abs(mode_contribution(fit, q, f)[k]) * (fq / f) ** 2 / max(total, 1e-300) \
+            * window_leakage(fq, f, cycles)
         if a > eps:
             t = max(t, math.log(a / eps) / (zq * 2 * math.pi * fq))
     return t
@@ -578,10 +588,12 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     Each mode is run by the sequencer on its own settings: no amplitude compensator
     (its steps would start the mode's transient again; the dwell measures accelerance
     and phase, for which the plan's amplitude need not be met), the fade-in and two
-    cycles of settling, then three windows of whole cycles (:func:`dwell_windows`: a
-    quarter of the mode's own time constant each, or what the phase-sigma target needs)
-    from which the settled response is extrapolated (:func:`settled_phasor`).  The
-    phase-resonance check is :func:`dwell_check` (docs/model-notes.md §26).
+    cycles, the settle the other modes need (:func:`neighbour_settle`, and the previous
+    dwell's mode ringing on; the modes are dwelled on from the highest down, whose
+    ringing is the shortest), then :data:`DWELL_WINDOWS` windows of whole cycles
+    (:func:`dwell_windows`) from which the settled response is extrapolated
+    (:func:`settled_phasor`).  The phase-resonance check is :func:`dwell_check`
+    (docs/model-notes.md §26).
     """
     rows = []
     for m in modes:
@@ -593,14 +605,34 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                                       "identified modes")
     plan = parse_plan(plan_text, cfg, "ema-dwell-plan.txt")
     fs = cfg.controller.rate_hz
+    m_moving = float(plant_params(cfg)[P_M])
+
+    def response(f: float, amp: float) -> np.ndarray:
+        w = 2 * math.pi * f
+        return np.abs(fit.synthesise(np.array([f]))[:, 0]) * m_moving * w * w * amp
+
     results = []
-    for mode, m in zip(plan.modes, modes, strict=True):
+    prev = None  # (mode, its response at every sensor, when its dwell ended)
+    # highest mode first: a dwelled mode rings on after its fade-out with its own time
+    # constant, and the higher the mode the shorter that is
+    for mode, m in sorted(zip(plan.modes, modes, strict=True),
+                          key=lambda p: -p[0].frequency_hz):
         k = int(np.argmax(np.abs(m.shape)))
         cyc = dwell_windows(m, mode.frequency_hz,
                             _noise_time(ms, cfg, m, k, mode.amplitude_m))
+        settle = neighbour_settle(fit, m, mode.frequency_hz, cyc)
+        if prev is not None:  # the previous dwell's mode, still ringing
+            pm, resp_prev, t_end = prev
+            eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
+            a = resp_prev[k] / max(response(mode.frequency_hz, mode.amplitude_m)[k],
+                                   1e-300) * window_leakage(pm.frequency_hz,
+                                                            mode.frequency_hz, cyc)
+            tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
+            if a > eps:
+                settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
+        settle = min(max(settle, 0.0), 300.0)
         # the sequencer's own LVDT-noise averaging (for a displacement amplitude to
         # 3.3e-5) is not what these dwells measure: one second at most
-        settle = min(neighbour_settle(fit, m, mode.frequency_hz), 300.0)
         seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
                                       dwell_cycles=DWELL_WINDOWS * cyc, dwell_min_s=0.0,
                                       noise_standard_error=0.01, max_averaging_s=1.0)
@@ -617,6 +649,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                         else None)
         # after a trip the sequencer marks the remaining modes not-run
         results += seq.run(dataclasses.replace(plan, modes=[mode]))
+        prev = (m, response(mode.frequency_hz, mode.amplitude_m), ctl.time_s)
+    results.sort(key=lambda r: r.index)
     return plan_text, [r.to_json() for r in results]
 
 
