@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -83,8 +84,18 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     assert d["survey_rig_time_s"] <= 900
     off = np.array(d["mac_matrix"]) - np.eye(len(d["modes"]))
     assert np.max(np.abs(off)) < 0.1
-    assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 0.05
+    # the dwells run uncompensated (docs/model-notes.md §26): the plan's amplitude
+    # within 20 %, the phase-resonance check passed, the refined frequency agrees
+    assert all(x["status"] == "ok" and abs(x["main_harmonic_error_pct"]) <= 20.0
                for x in d["dwells"])
+    for m in d["modes"]:
+        assert m["dwell_status"] == "ok", m["dwell_reason"]
+        if m["refined_frequency_hz"] is not None:
+            assert m["refined_frequency_hz"] == pytest.approx(m["frequency_hz"], rel=5e-4)
+        assert m["mpd_deg"] < 1.0  # proportional damping: normal modes
+    # issue 19: dwells settled from the identified poles (261 s of dwells before)
+    dwell_s = sum(s["rig_time_s"] for s in d["stages"] if s["stage"] == "dwells")
+    assert dwell_s <= 90.0
     for name in ("report.md", "frf.png", "mode-shapes.png", "frf.csv", "stabilisation.png",
                  "dwell-plan.txt", "dwells.h5", "ema.h5", "ema.uff"):
         assert (out / name).stat().st_size > 100
@@ -99,6 +110,13 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     for a, b in zip(again["modes"], d["modes"], strict=True):
         assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-6)
         assert a["damping_ratio"] == pytest.approx(b["damping_pct"] / 100, rel=1e-4)
+    # ... and from the UFF export alone (no noise in it: estimated), issue 19
+    code = main(["ema", "identify", str(out / "ema.uff"), "--json"])
+    uff = json.loads(capsys.readouterr().out)
+    assert code == 0 and uff["source"] == "uff" and len(uff["modes"]) == 4
+    for a, b in zip(uff["modes"], d["modes"], strict=True):
+        assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-4)
+        assert a["damping_ratio"] == pytest.approx(b["damping_pct"] / 100, rel=0.01)
     import h5py
 
     with h5py.File(out / "ema.h5", "r") as f:
@@ -109,3 +127,29 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     # a second run into the same folder is refused without --overwrite
     assert main(["ema", "run", "--out", str(out), "--quiet"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_mode_just_outside_the_range_is_named_in_report_json_and_file(capsys, tmp_path):
+    """Issue 19: a 0.92 Hz lateral mode below the 1-10 Hz range appeared only inside
+    ema.h5 (as a residual pole); the report and --json now name it."""
+    out = tmp_path / "ema"
+    st = Path(__file__).resolve().parents[1] / "data" / "structure-footbridge-lateral.toml"
+    code = main(["ema", "run", "--structure", str(st), "--survey", "multisine",
+                 "--no-dwell", "--out", str(out), "--json", "--quiet"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert [round(m["frequency_hz"], 2) for m in d["modes"]] == [1.85, 3.4, 6.9, 8.7]
+    (o,) = d["outside_range"]
+    assert o["frequency_hz"] == pytest.approx(0.92, rel=2e-3)
+    assert o["damping_pct"] == pytest.approx(0.43, rel=0.05)
+    report = (out / "report.md").read_text()
+    assert "a mode at 0.92 Hz" in report and "lies outside the range" in report
+    assert "widen it to identify it" in report
+    import h5py
+
+    with h5py.File(out / "ema.h5", "r") as f:
+        fit = json.loads(f.attrs["fit"])
+    assert [round(p["frequency_hz"], 2) for p in fit["outside_range_modes"]] == [0.92]
+    # and the text output says so too
+    code = main(["ema", "identify", str(out)])
+    assert code == 0 and "a mode at 0.92 Hz" in capsys.readouterr().out

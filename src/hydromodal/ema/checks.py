@@ -126,6 +126,8 @@ def sensor_flags(names: list[str], ranges_m_s2: list[float], stats, coherence: n
 def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     """Polarity and sensitivity suspects from the model shapes of the structure file.
 
+    ``modes`` are the fit's, over the sensors ``keep`` (indices into the file's).
+
     Each identified mode is paired with the model mode nearest in frequency (within
     15 %, one to one: a bad sensor spoils a MAC, not a frequency).  Its scale to the
     model is the median, over the sensors where the model shape is at least 30 % of
@@ -146,7 +148,7 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
         if d[r] > 0.15 or r in used:
             continue
         used.add(r)
-        phi, shape = model[:, r], m.shape[keep]
+        phi, shape = model[:, r], m.shape
         big = np.abs(phi) >= 0.3 * np.max(np.abs(phi))
         if big.sum() < 3:
             continue
@@ -183,7 +185,7 @@ def driving_point_flags(modes: list[FitMode], structure, keep: list[int]) -> lis
     d = structure.driving_point_sensor
     if d is None or not modes or structure.sensor_names.index(d) not in keep:
         return []
-    k = structure.sensor_names.index(d)
+    k = keep.index(structure.sensor_names.index(d))  # the modes are the fit's (kept)
     c = np.array([m.modal_constants[k] for m in modes])
     strong = np.abs(c) >= 0.05 * np.max(np.abs(c))
     neg = int(np.sum(c[strong] < 0))
