@@ -70,6 +70,13 @@ class Rig(ABC):
     is_open: bool = False
     armed: bool = False
 
+    def input_delay_s(self) -> tuple[float, ...]:
+        """The acquisition's own delay of each :attr:`extra_fields` row [s]: a row holds
+        the signal of this long ago (a delta-sigma ADC's filter, e.g. the NI 9234's
+        38.4 / fs + 3 us).  An FRF between two rows is corrected by
+        ``exp(j 2 pi f (delay_out - delay_in))``.  0 for every row by default."""
+        return (0.0,) * len(self.extra_fields)
+
     # ---- lifecycle ----------------------------------------------------------------------
     def open(self) -> None:
         """Acquire the rig (idempotent)."""

@@ -3,12 +3,18 @@
 import pytest
 
 from hydromodal.config import load_config
-from hydromodal.rig.daqmx import channel_map_for, make_rig
+from hydromodal.rig.daqmx import EXAMPLE_MAPS, channel_map_for, make_rig
 
 
 @pytest.fixture
 def cfg():
     return load_config(None)
+
+
+@pytest.fixture
+def ocfg():
+    """The bundled cDAQ example's configuration: 5120 S/s, a rate the NI 9234 runs at."""
+    return load_config(str(EXAMPLE_MAPS["outer"]))
 
 
 def twin_rig(cfg, topology="direct", faults=(), chmap=None, **kw):

@@ -94,7 +94,7 @@ def test_rig_toml_with_a_map_still_loads_as_a_config():
     from hydromodal.config import load_config
 
     cfg = load_config(str(EXAMPLE_MAPS["outer"]))
-    assert cfg.controller.rate_hz == 5000.0
+    assert cfg.controller.rate_hz == 5120.0  # the NI 9234 runs at 51.2 kS/s / n
 
 
 def test_real_driver_without_a_map_is_refused(capsys):

@@ -22,21 +22,25 @@ def _sine(ctl, seconds, amp=0.004, f=4.0):
     return ctl.stop_capture()
 
 
-def test_watchdog_starts_before_any_other_task_and_the_clock_is_hw_single_point(cfg):
+def test_watchdog_starts_before_any_task_commits_and_the_clock_is_hw_single_point(cfg):
+    """The watchdog task is created first and started before any I/O task is committed
+    or started; on an X Series it guards the amplifier enable and the manifold DO (its
+    watchdog has no AO expiration states); the AI starts last."""
     rig, hw = twin_rig(cfg)
     rig.open()
     kinds = [e[0] for e in hw.log]
     assert kinds.index("watchdog") == 0
-    first_task = kinds.index("task")
     wd_start = hw.log.index(("start", "hydromodal-watchdog"))
-    assert wd_start < first_task
+    commits = [i for i, e in enumerate(hw.log) if e[0] == "control" and e[2] == "TASK_COMMIT"]
+    starts = [i for i, e in enumerate(hw.log) if e[0] == "start"]
+    assert len(commits) == 4 and wd_start < min(commits) and wd_start == min(starts)
     timing = [e for e in hw.log if e[0] == "timing"]
     assert {e[2] for e in timing} == {"HW_TIMED_SINGLE_POINT"}
-    assert ("watchdog_ao_states", "hydromodal-watchdog", ("Dev1/ao0",)) in hw.log
-    assert ("watchdog_do_states", "hydromodal-watchdog", ("Dev1/port0/line0",)) in hw.log
+    assert not [e for e in hw.log if e[0] == "watchdog_ao_states"]
+    assert ("watchdog_do_states", "hydromodal-watchdog",
+            ("Dev1/port0/line0", "Dev1/port0/line2")) in hw.log
     # the AI task starts last: its clock drives the outputs
-    starts = [e[1] for e in hw.log if e[0] == "start"]
-    assert starts[-1] == "hydromodal-ai"
+    assert [e[1] for e in hw.log if e[0] == "start"][-1] == "hydromodal-ai"
     rig.close()
 
 
@@ -114,7 +118,8 @@ def test_watchdog_catches_a_host_stall_mid_dwell(cfg):
     timeout = rig.map.watchdog_timeout_s
     assert x["time_s"] - x["last_reset_s"] <= timeout + hw.dt + 1e-9
     assert x["time_s"] < 1.0 + timeout + 0.01 + hw.dt  # well inside the stall
-    assert x["outputs"]["Dev1/ao0"] == 0.0 and x["outputs"]["Dev1/port0/line0"] == 0.0
+    # the amplifier enable and the manifold forced low (the X Series AO is not guarded)
+    assert x["outputs"]["Dev1/port0/line2"] == 0.0 and x["outputs"]["Dev1/port0/line0"] == 0.0
     (trip,) = [e for e in ctl.events if e.trip]
     assert trip.kind == "watchdog" and "DAQmx watchdog expired" in trip.message
     assert ctl.tripped == "watchdog"

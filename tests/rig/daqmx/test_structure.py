@@ -48,7 +48,8 @@ def test_direct_loop_on_a_structure_records_what_the_simulated_rig_records(cfg, 
     rig.close()
 
 
-def test_outer_loop_accelerometers_are_iepe_channels_with_the_map_settings(cfg, st):
+def test_outer_loop_accelerometers_are_iepe_channels_with_the_map_settings(ocfg, st):
+    cfg = ocfg
     chmap = channel_map_for(None, cfg, "daqmx-twin", "outer", structure=st)
     rig, hw = make_rig("daqmx-twin", cfg, chmap, structure=st)
     rig.open()
@@ -64,19 +65,25 @@ def test_outer_loop_accelerometers_are_iepe_channels_with_the_map_settings(cfg, 
 
 
 @pytest.mark.slow  # ~4 s
-def test_outer_loop_on_a_structure_measures_its_accelerance(cfg, st):
-    """Force and accelerations through the IEPE channels: the structure's FRF."""
+def test_outer_loop_on_a_structure_measures_its_accelerance(ocfg, st):
+    """Force and accelerations through the IEPE channels: the structure's FRF, once the
+    NI 9234's input delay the rig reports is taken out of the phase."""
     from hydromodal.analysis.frf import fourier_coefficient
 
+    cfg = ocfg
+    fs = cfg.controller.rate_hz
     chmap = channel_map_for(None, cfg, "daqmx-twin", "outer", structure=st)
     rig, hw = make_rig("daqmx-twin", cfg, chmap, structure=st)
     ctl = Controller(cfg, rig=rig)
     f = 2.6
-    d = _sine(ctl, 30.0, amp=0.004, f=f)[:, -5 * 5000:]
+    d = _sine(ctl, 30.0, amp=0.004, f=f)[:, -5 * 5120:]
     assert not ctl.tripped
-    force = fourier_coefficient(d[N_RECORD], 5000.0, f)
-    h = np.array([fourier_coefficient(d[N_RECORD + 1 + k], 5000.0, f) / force
+    force = fourier_coefficient(d[N_RECORD], fs, f)
+    h = np.array([fourier_coefficient(d[N_RECORD + 1 + k], fs, f) / force
                   for k in range(len(st.sensors))])
+    delay = np.asarray(rig.input_delay_s())
+    assert delay[0] == 0.0 and np.allclose(delay[1:], 38.4 / 5120 + 3e-6)
+    h = h * np.exp(2j * np.pi * f * (delay[1:] - delay[0]))
     truth = st.accelerance([f])[:, 0]  # (the slowest mode's transient is not quite gone)
     np.testing.assert_allclose(h, truth, rtol=0, atol=0.03 * np.max(np.abs(truth)))
     rig.close()
@@ -148,7 +155,8 @@ def test_accelerometers_must_be_a_list(cfg):
     (lambda t: t["accelerometers"].pop(), "has no entry for sensor(s) B3"),
     (lambda t: t.pop("load_cell"), "[daqmx.load_cell] missing: the EMA needs the force"),
 ])
-def test_a_map_for_a_structure_measures_every_sensor(cfg, st, edit, needle):
+def test_a_map_for_a_structure_measures_every_sensor(ocfg, st, edit, needle):
+    cfg = ocfg
     t = _outer_table()
     t["accelerometers"] = [_accel(sensor=n, channel=f"cDAQ1Mod{4 + 2 * (i // 4)}/ai{i % 4}")
                            for i, n in enumerate(st.sensor_names)]
@@ -166,7 +174,8 @@ def test_a_map_for_a_structure_measures_every_sensor(cfg, st, edit, needle):
                            "range of NI 9234"),
     (_accel(channel="cDAQ1Mod4/ai9"), "channel = 'cDAQ1Mod4/ai9': not an AI channel"),
 ])
-def test_accelerometer_device_mismatch_refused_before_any_task(cfg, entry, needle):
+def test_accelerometer_device_mismatch_refused_before_any_task(ocfg, entry, needle):
+    cfg = ocfg
     t = _outer_table()
     t["accelerometers"] = [entry]
     m = parse_channel_map(t, "rig.toml", cfg)

@@ -73,7 +73,7 @@ def assert_outer_safe_then_closed(hw):
     log = hw.log
     first_close = _first_close(log)
     last = {e[2]: e[3] for e in log[:first_close] if e[0] == "write"}
-    assert last[do] == 0.0
+    assert last.get(do, 0.0) == 0.0  # (never written on: still at its power-up low)
     closes = [e[1] for e in log if e[0] == "close"]
     assert set(TASKS) <= set(closes)
     i_wd = log.index(("close", "hydromodal-watchdog"))
@@ -121,14 +121,15 @@ def test_sigterm(captured, monkeypatch, capsys):
 
 
 def test_outer_loop_normal_end_and_ctrl_c(captured, monkeypatch, capsys):
-    assert main([*FREE, "--topology", "outer"]) == 0
+    outer = [*FREE, "--topology", "outer", "--config", str(daqmx.EXAMPLE_MAPS["outer"])]
+    assert main(outer) == 0
     assert_outer_safe_then_closed(captured["hw"])
 
     def interrupt():
         raise KeyboardInterrupt
 
-    _once_at(monkeypatch, 4000, interrupt)
-    assert main([*FREE, "--topology", "outer"]) == 130
+    _once_at(monkeypatch, 28000, interrupt)  # in the run, after the IEPE settling (4.8 s)
+    assert main(outer) == 130
     assert_outer_safe_then_closed(captured["hw"])
 
 
@@ -142,7 +143,7 @@ def test_stall_event_is_in_the_recording(captured, tmp_path, capsys):
     wd = [e for e in events if e["kind"] == "watchdog"]
     assert wd and "watchdog expired" in wd[0]["message"]
     (x,) = captured["hw"].expirations
-    assert x["outputs"]["Dev1/ao0"] == 0.0 and x["outputs"]["Dev1/port0/line0"] == 0.0
+    assert x["outputs"]["Dev1/port0/line2"] == 0.0 and x["outputs"]["Dev1/port0/line0"] == 0.0
     assert_safe_then_closed(captured["hw"])
 
 

@@ -32,6 +32,9 @@ Series card, ``src/hydromodal/data/rig-daqmx-x-series.toml``)::
     [daqmx.manifold]               # DO: manifold / HPU enable
     line = "Dev1/port0/line0"
 
+    [daqmx.amp_enable]             # DO: servo-amplifier enable / command relay (the
+    line = "Dev1/port0/line2"      # watchdog's guard of the command on X Series)
+
     [daqmx.estop]                  # DI: the hardware emergency stop
     line = "Dev1/port0/line1"
     pressed_level = "low"          # a normally-closed loop reads low when pressed
@@ -80,6 +83,9 @@ ROLES: dict[str, tuple[str, bool, bool, str]] = {
     "reference": ("ao", False, True, "V"),
     "manifold": ("do", True, False, "1"),
     "interlock": ("do", False, True, "1"),
+    # the servo-amplifier enable, or a relay that cuts the valve command: the guard of
+    # the command where the watchdog cannot set AO expiration states (X Series)
+    "amp_enable": ("do", False, False, "1"),
     "estop": ("di", True, True, "1"),
 }
 G = 9.80665  #: standard gravity [m/s^2] (accelerometer sensitivities are per g)

@@ -1,13 +1,48 @@
 """What both NI-DAQmx rigs share: the channel map and driver, opening the tasks behind the
-device check, the watchdog serviced once per block, events and injected faults."""
+device and capability checks, the watchdog serviced once per block (and a cDAQ chassis
+reset after an expiry), the modules' input delays, events and injected faults."""
 
 from __future__ import annotations
 
-from hydromodal.errors import RigError
+from hydromodal.errors import ConfigError, RigError
 from hydromodal.rig.base import Rig
 from hydromodal.rig.daqmx.channels import ChannelMap
 from hydromodal.rig.daqmx.driver import Driver, device_table
+from hydromodal.rig.daqmx.guard import Guard, watchdog_guard
 from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+from hydromodal.rig.daqmx.products import coerced_rate, iepe_settle_s, input_delay_s, product
+
+
+def check_capabilities(chmap: ChannelMap, devices: dict) -> Guard:
+    """What the loop needs of the devices, beyond the channel names (the map's
+    :meth:`~ChannelMap.check_devices`): hardware-timed single point on the direct loop's
+    AI and AO devices, a watchdog on the watchdog device, and how it guards the command
+    (:func:`~hydromodal.rig.daqmx.guard.watchdog_guard`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the map entry and the device.
+    """
+    if chmap.topology == "direct":
+        ins = {c.channel.split("/", 1)[0] for c in chmap.ai()}
+        out = chmap.analog["command"].channel.split("/", 1)[0]
+        for dev, kind, what in [(d, "hwtsp_ai", "AI") for d in sorted(ins)] + \
+                [(out, "hwtsp_ao", "AO")]:
+            if not devices[dev].get(kind, True):
+                modes = devices[dev].get(f"{kind[6:]}_samp_modes", [])
+                raise ConfigError(f"{chmap.source}: [daqmx] topology = \"direct\" needs "
+                                  f"hardware-timed single point on the {what} of {dev} "
+                                  f"({devices[dev]['product_type']} offers "
+                                  f"{', '.join(modes) or 'none'}): use an X Series "
+                                  "device, or topology = \"outer\"")
+    wd = devices[chmap.watchdog_device]
+    p = product(wd["product_type"])
+    if p is not None and not p.watchdog:
+        raise ConfigError(f"{chmap.source}: [daqmx] watchdog_device = "
+                          f"{chmap.watchdog_device!r}: a {wd['product_type']} has no "
+                          "watchdog timer (name the X Series card or the cDAQ chassis)")
+    return watchdog_guard(chmap, wd["product_type"])
 
 
 class DaqmxRig(Rig):
@@ -57,6 +92,9 @@ class DaqmxRig(Rig):
         self._trip_pending: tuple[str, str, float] | None = None
         self._trip_delivered: tuple[str, str, float] | None = None
         self.watchdog_expired = False
+        self._needs_reset = False  #: a cDAQ chassis locked by an expiry waits for a reset
+        self.devices: dict = {}
+        self.guard: Guard | None = None
         if structure is not None:
             chmap.check_structure(structure)
         self.structure = structure
@@ -70,7 +108,7 @@ class DaqmxRig(Rig):
         self.extra_units = tuple("N" if r == "load_cell" else "m/s^2" for r in roles)
 
     # ---- to be provided by the topology ----------------------------------------------------
-    def _open_tasks(self) -> None:
+    def _open_tasks(self, guard: Guard) -> None:
         """Create and start the tasks (watchdog first)."""
         raise NotImplementedError
 
@@ -88,26 +126,72 @@ class DaqmxRig(Rig):
 
     # ---- lifecycle ---------------------------------------------------------------------------
     def open(self) -> None:
-        """Check the map against the devices, then the tasks (watchdog first)."""
+        """Check the map and the capabilities against the devices, then the tasks."""
         if self.is_open:
             return
-        self.map.check_devices(device_table(self.ni))
+        self.devices = device_table(self.ni)
+        self.map.check_devices(self.devices)
+        self.guard = check_capabilities(self.map, self.devices)
         try:
-            self._open_tasks()
+            self._open_tasks(self.guard)
         except self.ni.DaqError as exc:
             self.hw.close()
             raise RigError(f"NI-DAQmx refused the {self.topology}-loop tasks: "
                            f"{str(exc).splitlines()[0]} (code {exc.error_code})") from None
+        except BaseException:
+            self.hw.close()
+            raise
         self.is_open = True
 
     def close(self) -> None:
-        """Safe outputs, then every task stopped and closed (watchdog last)."""
+        """Safe outputs, then every task stopped and closed (watchdog last); a Ctrl-C
+        during the safe writes does not skip the closing (it is raised after).  A cDAQ
+        chassis locked by an expiry is reset last (its outputs to their power-up 0 V /
+        low): nothing else reaches them until then."""
+        locked = False
         try:
             if self.is_open:
+                locked = self._locks() and (self.watchdog_expired or self._needs_reset
+                                            or self.hw.watchdog_expired())
                 self.safe()
         finally:
-            self.hw.close()
-            self.is_open = False
+            try:
+                self.hw.close()
+            finally:
+                self.is_open = False
+                if locked:
+                    self.ni.Device(self.map.watchdog_device).reset_device()
+                    self._needs_reset = self.watchdog_expired = False
+                    self._after_reset()
+
+    # ---- what the modules do to the signals ---------------------------------------------------
+    def _product_of(self, phys: str) -> str:
+        dev = phys.split("/", 1)[0]
+        d = self.devices.get(dev)
+        if d is None:
+            try:
+                d = device_table(self.ni).get(dev)
+            except RigError:
+                d = None
+        return d["product_type"] if d else ""
+
+    def input_delay_s(self) -> tuple[float, ...]:
+        """The documented input delay of each :attr:`extra_fields` row at the committed
+        rate [s] (NI 9234: 38.4 / fs + 3 us; 0 for SAR modules such as the NI 9205 and the
+        X Series; see :mod:`hydromodal.rig.daqmx.products`)."""
+        rate = self.hw.rates.get("ai", self.rate_hz)
+        out = []
+        for _, ch in self._extra:
+            p = self._product_of(ch.channel)
+            out.append(input_delay_s(p, coerced_rate(p, rate)))
+        return tuple(out)
+
+    def iepe_settle_s(self) -> float:
+        """How long the IEPE inputs need after their excitation comes on (the AC
+        coupling's settling, :data:`~hydromodal.rig.daqmx.products.IEPE_SETTLE_TAU` time
+        constants) [s]; 0 without IEPE channels."""
+        return max([iepe_settle_s(self._product_of(a.channel))
+                    for a in self.map.accelerometers if a.iepe], default=0.0)
 
     def service(self) -> None:
         """Once per block: reset the watchdog timer; notice an expiry."""
@@ -119,10 +203,22 @@ class DaqmxRig(Rig):
             self.hw.reset_watchdog()
 
     # ---- trips and events --------------------------------------------------------------------
+    def _locks(self) -> bool:
+        """The watchdog device stays locked after an expiry until reset (cDAQ)."""
+        p = product(self.devices.get(self.map.watchdog_device, {}).get("product_type", ""))
+        return bool(p is not None and p.locks_on_expiry)
+
     def _watchdog_tripped(self) -> None:
-        if self.watchdog_expired:
+        if self.watchdog_expired or self._needs_reset:
             return
-        if not self._driven():  # nothing was driven: clear, no trip
+        if not self._driven():  # nothing was driven: clear (or reset at arming), no trip
+            if self._locks():
+                self._needs_reset = True
+                self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
+                                     f"already safe): {self.map.watchdog_device} stays "
+                                     "locked until a device reset, done at the next "
+                                     "arming", self._now_s()))
+                return
             self.hw.clear_watchdog()
             self._events.append(("watchdog", "watchdog expired while disarmed (outputs "
                                  "already 0 V and off): cleared", self._now_s()))
@@ -133,13 +229,36 @@ class DaqmxRig(Rig):
                    f"forced {self.expiry_outputs}")
 
     def _open_for_arming(self) -> None:
-        """Open if need be, and clear a watchdog expiration left from before (an event)."""
+        """Open if need be, and recover from a watchdog expiration left from before (an
+        event): clear it, or — a cDAQ chassis, locked until reset — close every task,
+        reset the chassis (``Device.reset_device``: outputs to their power-up 0 V / low)
+        and open the tasks again."""
         if not self.is_open:
             self.open()
-        if self.watchdog_expired or self.hw.watchdog_expired():
-            self.hw.clear_watchdog()
+        if self._needs_reset or self.watchdog_expired or self.hw.watchdog_expired():
+            if self._locks():
+                self._reset_and_reopen()
+            else:
+                self.hw.clear_watchdog()
+                self._event("watchdog", "watchdog expiration cleared on arming")
             self.watchdog_expired = False
-            self._event("watchdog", "watchdog expiration cleared on arming")
+            self._needs_reset = False
+
+    def _reset_and_reopen(self) -> None:
+        dev = self.map.watchdog_device
+        try:
+            self.hw.close()
+        except self.ni.DaqError:
+            pass  # tasks on a locked chassis may refuse to stop; the reset aborts them
+        self.is_open = False
+        self.ni.Device(dev).reset_device()
+        self._after_reset()
+        self.open()
+        self._event("watchdog", f"watchdog expiration: {dev} reset (a cDAQ chassis stays "
+                    "locked until reset) and the tasks opened again")
+
+    def _after_reset(self) -> None:
+        """The topology's state after a device reset (nothing driven)."""
 
     def _event(self, kind: str, message: str) -> None:
         self._events.append((kind, message, self._now_s()))

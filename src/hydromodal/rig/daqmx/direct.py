@@ -6,20 +6,27 @@ IEPE conditioners — recorded as ``force`` and ``acc_<sensor>``) and updates th
 command on the same sample clock (``HW_TIMED_SINGLE_POINT``); the manifold/HPU enable is
 a digital output, the hardware E-stop a digital input.  Each sample: wait for the next
 sample clock (``DAQmxWaitForNextSampleClock``), read, the compiled tick (in the runner),
-write.  Late samples are counted; ``late_trip_count`` in a row trip.  A DAQmx watchdog
-task, started before any other task, forces AO 0 V and DO low if the host stops
-resetting it (once per block, in :meth:`DirectRig.service`).
+write.  Late samples are counted; ``late_trip_count`` in a row trip (late errors are
+converted to warnings on the AI task; a late code that still comes back from Read or
+Write is counted, not raised).  A DAQmx watchdog task forces the command safe if the
+host stops resetting it (once per block, in :meth:`DirectRig.service`): AO 0 V where
+the device sets AO expiration states, else the servo-amplifier enable DO
+(``[daqmx.amp_enable]``) low — an X Series watchdog sets DIO lines only — and the
+manifold DO low.  The per-sample calls use NI's stream reader and writer.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 from hydromodal.errors import RigError
 from hydromodal.rig.base import Measurement
 from hydromodal.rig.daqmx.channels import ChannelMap
 from hydromodal.rig.daqmx.common import DaqmxRig
 from hydromodal.rig.daqmx.driver import Driver
+from hydromodal.rig.daqmx.guard import Guard
+from hydromodal.rig.daqmx.timing import LATE_CODES
 
 #: error code of a write refused because the watchdog expired
 WD_WRITE_CODES = frozenset({-200678, -201434, -201478})
@@ -30,7 +37,11 @@ class DirectRig(DaqmxRig):
     :class:`~hydromodal.rig.daqmx.common.DaqmxRig`, ``topology = "direct"``)."""
 
     topology = "direct"
-    expiry_outputs = "AO 0 V and DO low"
+
+    @property
+    def expiry_outputs(self) -> str:
+        """What the watchdog's expiration states do (the guard of this map and device)."""
+        return self.guard.text(self.map) if self.guard else "AO 0 V and DO low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
                  fault_kinds: tuple[str, ...] = (), structure=None) -> None:
@@ -42,10 +53,16 @@ class DirectRig(DaqmxRig):
         self._k = -1  # hardware sample index of the last read
         self._last_u = 0.0
         self._manifold = False
+        self._vals = None  # the last AI values (held over a late read that failed)
 
     # ---- lifecycle ----------------------------------------------------------------------
-    def _open_tasks(self) -> None:
-        self.hw.open_direct(self.rate_hz)
+    def _open_tasks(self, guard: Guard) -> None:
+        self.hw.open_direct(self.rate_hz, guard)
+        self._k0 = self._k
+
+    def _after_reset(self) -> None:
+        self._manifold = False
+        self._last_u = 0.0
 
     def _driven(self) -> bool:
         return self.armed or self._manifold
@@ -60,8 +77,18 @@ class DirectRig(DaqmxRig):
         problem = arm_problem(self.cfg, m)
         if problem:
             raise RigError(f"servovalve ON refused: {problem}")
+        self._settle_iepe()
+        self.hw.write_amp_enable(True)
         self.late_run = 0
         self.armed = True
+
+    def _settle_iepe(self) -> None:
+        """Wait out the IEPE inputs' AC-coupling settling (none on an X Series, whose
+        accelerometers have external conditioners): clocked samples, command 0 V."""
+        settle = self.iepe_settle_s()
+        while settle > 0 and (self._k - getattr(self, "_k0", -1)) * self.dt < settle:
+            self._sample(wait=True)
+            self.hw.write_command(0.0)
 
     def safe(self) -> None:
         """AO 0 V and manifold DO low now (also when the watchdog locked the outputs)."""
@@ -81,7 +108,19 @@ class DirectRig(DaqmxRig):
         late = False
         if wait:
             late = self.ni.wait_for_next_sample_clock(self.hw.ai, self.map.wait_timeout_s)
-        vals = self.hw.read_ai()
+        try:
+            if late:  # a late warning (converted late error) comes with this read
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", self.ni.DaqWarning)
+                    vals = self.hw.read_ai()
+            else:
+                vals = self.hw.read_ai()
+            self._vals = vals
+        except self.ni.DaqError as exc:
+            if exc.error_code not in LATE_CODES or self._vals is None:
+                raise
+            late = wait  # the read reported the missed clocks: hold the last inputs
+            vals = self._vals
         estop = self.hw.read_estop()
         cycle = self.dt
         if wait:
@@ -123,6 +162,9 @@ class DirectRig(DaqmxRig):
         except self.ni.DaqError as exc:
             if exc.error_code in WD_WRITE_CODES:
                 self._watchdog_tripped()
+                return
+            if exc.error_code in LATE_CODES:  # counted by the wait; the value is written
+                self._last_u = command_v
                 return
             raise
         self._last_u = command_v

@@ -27,6 +27,16 @@ class Driver:
     constants: Any
     DaqError: type
     wait_for_next_sample_clock: Any  #: ``(task, timeout_s) -> is_late``
+    Device: Any = None  #: ``nidaqmx.system.Device`` (by name: ``reset_device``)
+    #: ``nidaqmx.stream_readers`` / ``stream_writers``: preallocated arrays, no channel
+    #: attribute queried per call (``Task.read``/``write`` query several)
+    AnalogMultiChannelReader: Any = None
+    AnalogSingleChannelWriter: Any = None
+    DigitalSingleChannelReader: Any = None
+    DigitalSingleChannelWriter: Any = None
+    #: ``(task) -> None``: DAQmxSetRealTimeConvLateErrorsToWarnings(task, True)
+    convert_late_errors_to_warnings: Any = None
+    DaqWarning: type = Warning  #: ``nidaqmx.errors.DaqWarning``
 
 
 def real_driver() -> Driver:
@@ -41,7 +51,15 @@ def real_driver() -> Driver:
         import nidaqmx
         import nidaqmx.constants
         import nidaqmx.errors
-        from nidaqmx.system import System
+        from nidaqmx.stream_readers import (
+            AnalogMultiChannelReader,
+            DigitalSingleChannelReader,
+        )
+        from nidaqmx.stream_writers import (
+            AnalogSingleChannelWriter,
+            DigitalSingleChannelWriter,
+        )
+        from nidaqmx.system import Device, System
         from nidaqmx.system.watchdog import (
             AOExpirationState,
             DOExpirationState,
@@ -50,11 +68,20 @@ def real_driver() -> Driver:
     except ImportError as exc:
         raise RigError(f"--rig daqmx needs the nidaqmx package ({exc}): pip install "
                        "nidaqmx, and NI-DAQmx from ni.com") from None
-    from hydromodal.rig.daqmx.timing import wait_for_next_sample_clock
+    from hydromodal.rig.daqmx.timing import (
+        convert_late_errors_to_warnings,
+        wait_for_next_sample_clock,
+    )
 
     return Driver("nidaqmx " + getattr(nidaqmx, "__version__", "?"), nidaqmx.Task, System,
                   WatchdogTask, AOExpirationState, DOExpirationState, nidaqmx.constants,
-                  nidaqmx.errors.DaqError, wait_for_next_sample_clock)
+                  nidaqmx.errors.DaqError, wait_for_next_sample_clock, Device=Device,
+                  AnalogMultiChannelReader=AnalogMultiChannelReader,
+                  AnalogSingleChannelWriter=AnalogSingleChannelWriter,
+                  DigitalSingleChannelReader=DigitalSingleChannelReader,
+                  DigitalSingleChannelWriter=DigitalSingleChannelWriter,
+                  convert_late_errors_to_warnings=convert_late_errors_to_warnings,
+                  DaqWarning=nidaqmx.errors.DaqWarning)
 
 
 def _pairs(flat) -> list[tuple[float, float]]:
@@ -62,8 +89,21 @@ def _pairs(flat) -> list[tuple[float, float]]:
     return [(float(flat[i]), float(flat[i + 1])) for i in range(0, len(flat) - 1, 2)]
 
 
+def _query(d, attr: str, default):
+    """One device property; ``default`` where the device does not support it (NI-DAQmx
+    refuses, e.g. -200197, the AI ranges of a chassis or a DIO module)."""
+    try:
+        return getattr(d, attr)
+    except Exception:  # noqa: BLE001 (DaqError of the driver: attribute not supported)
+        return default
+
+
 def device_table(driver: Driver) -> dict[str, dict[str, Any]]:
     """Every device the driver sees: channels, lines, voltage ranges, sample modes.
+
+    Each capability is queried only where the device has such channels, and a property
+    the device refuses reads as none (a chassis has no AI ranges; a DIO module none
+    either).  ``hwtsp_ai``/``hwtsp_ao``: hardware-timed single point offered.
 
     Raises
     ------
@@ -74,19 +114,27 @@ def device_table(driver: Driver) -> dict[str, dict[str, Any]]:
         devices = list(driver.System.local().devices)
         out = {}
         for d in devices:
+            ai = [c.name for c in _query(d, "ai_physical_chans", [])]
+            ao = [c.name for c in _query(d, "ao_physical_chans", [])]
+
+            def names(modes):
+                return [getattr(m, "name", str(m)) for m in modes]
+
+            ai_modes = names(_query(d, "ai_samp_modes", [])) if ai else []
+            ao_modes = names(_query(d, "ao_samp_modes", [])) if ao else []
             out[d.name] = {
-                "product_type": d.product_type,
-                "ai": [c.name for c in d.ai_physical_chans],
-                "ao": [c.name for c in d.ao_physical_chans],
-                "do": [c.name for c in d.do_lines],
-                "di": [c.name for c in d.di_lines],
-                "ai_ranges": _pairs(d.ai_voltage_rngs),
-                "ao_ranges": _pairs(d.ao_voltage_rngs),
-                "ai_samp_modes": [getattr(m, "name", str(m)) for m in d.ai_samp_modes]
-                if d.ai_physical_chans else [],
-                "ai_meas_types": [getattr(m, "name", str(m)) for m in d.ai_meas_types]
-                if d.ai_physical_chans else [],
-                "simulated": bool(getattr(d, "is_simulated", False)),
+                "product_type": _query(d, "product_type", "?"),
+                "ai": ai, "ao": ao,
+                "do": [c.name for c in _query(d, "do_lines", [])],
+                "di": [c.name for c in _query(d, "di_lines", [])],
+                "ai_ranges": _pairs(_query(d, "ai_voltage_rngs", [])) if ai else [],
+                "ao_ranges": _pairs(_query(d, "ao_voltage_rngs", [])) if ao else [],
+                "ai_samp_modes": ai_modes,
+                "ao_samp_modes": ao_modes,
+                "hwtsp_ai": "HW_TIMED_SINGLE_POINT" in ai_modes,
+                "hwtsp_ao": "HW_TIMED_SINGLE_POINT" in ao_modes,
+                "ai_meas_types": names(_query(d, "ai_meas_types", [])) if ai else [],
+                "simulated": bool(_query(d, "is_simulated", False)),
             }
         return out
     except RigError:

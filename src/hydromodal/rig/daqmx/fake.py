@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections import deque, namedtuple
 from enum import Enum
 from types import SimpleNamespace
@@ -61,6 +62,11 @@ from hydromodal.plant.compiled import N_PLANT_STATES, Z_PL, Z_V, Z_X, actuator_f
 from hydromodal.rig.daqmx import HW_FAULTS
 from hydromodal.rig.daqmx.channels import Accelerometer, ChannelMap, G
 from hydromodal.rig.daqmx.driver import Driver
+from hydromodal.rig.daqmx.products import (
+    coerced_rate,
+    input_delay_s,
+    product,
+)
 
 
 # ---- the constants the backends use (values as in nidaqmx.constants) -----------------
@@ -129,12 +135,22 @@ class UsageTypeAI(Enum):
     ACCELERATION_ACCELEROMETER_CURRENT_INPUT = 10356
 
 
+class TaskMode(Enum):
+    TASK_START = 0
+    TASK_STOP = 1
+    TASK_VERIFY = 2
+    TASK_COMMIT = 3
+    TASK_RESERVE = 4
+    TASK_UNRESERVE = 5
+    TASK_ABORT = 6
+
+
 constants = SimpleNamespace(
     TerminalConfiguration=TerminalConfiguration, AcquisitionType=AcquisitionType,
     LineGrouping=LineGrouping, Level=Level, WatchdogAOExpirState=WatchdogAOExpirState,
     RegenerationMode=RegenerationMode, VoltageUnits=VoltageUnits, Edge=Edge,
     AccelUnits=AccelUnits, AccelSensitivityUnits=AccelSensitivityUnits,
-    ExcitationSource=ExcitationSource, UsageTypeAI=UsageTypeAI)
+    ExcitationSource=ExcitationSource, UsageTypeAI=UsageTypeAI, TaskMode=TaskMode)
 AOExpirationState = namedtuple("AOExpirationState",
                                ["physical_channel", "expiration_state", "output_type"])
 DOExpirationState = namedtuple("DOExpirationState", ["physical_channel", "expiration_state"])
@@ -149,6 +165,15 @@ class FakeDaqError(Exception):
         self.task_name = task_name
 
 
+class FakeDaqWarning(Warning):
+    """Like ``nidaqmx.errors.DaqWarning`` (a positive status code, sent through
+    :func:`warnings.warn`): e.g. a late sample once late errors are warnings."""
+
+    def __init__(self, message: str, error_code: int) -> None:
+        super().__init__(f"{message}\nStatus Code: {error_code}")
+        self.error_code = error_code
+
+
 # NI-DAQmx error codes the fake raises (nidaqmx.error_codes.DAQmxErrors)
 E_NO_CHAN = -200170  # PHYSICAL_CHAN_DOES_NOT_EXIST
 E_BAD_VALUE = -200077  # INVALID_ATTRIBUTE_VALUE
@@ -161,6 +186,14 @@ E_MISSED = -209802  # WAIT_FOR_NEXT_SAMP_CLK_DETECTED_MISSED_SAMP_CLK
 E_NOT_RUNNING = -200479  # operation needs a running task
 E_TIMEOUT = -200284  # SAMPLES_NOT_YET_AVAILABLE
 E_NO_MEAS = -200431  # PHYS_CHAN_MEAS_TYPE (measurement type not supported here)
+E_ATTR = -200197  # ATTR_NOT_SUPPORTED
+E_CHASSIS_WD = -201478  # CHASSIS_WATCHDOG_TIMER_EXPIRED
+E_WD_RESERVE = -201477  # CANT_RESERVE_WATCHDOG_TASK_WHILE_OTHER_TASKS_RESERVED
+E_MISSED_3 = -201027  # WAIT_FOR_NEXT_SAMPLE_CLOCK_OR_READ_DETECTED_3_OR_MORE_MISSED_...
+E_READ_LATE = -200843  # READ_NOT_COMPLETE_BEFORE_3_SAMP_CLK_EDGES
+#: volts of an IEPE sensor's bias step on the AC-coupled input when the excitation
+#: comes on (it decays with the coupling's time constant, clipped at the range)
+IEPE_BIAS_V = 10.0
 
 _TERM = ("RSE", "NRSE", "DIFF")
 #: product -> channels and capabilities
@@ -208,7 +241,13 @@ def structure_outputs(z, pp, modal, shapes, acc):
 
 
 class FakeDevice:
-    """One device of the fake system (the attributes ``nidaqmx.system.Device`` has)."""
+    """One device of the fake system (the attributes ``nidaqmx.system.Device`` has).
+
+    As on NI-DAQmx, the AI/AO range and sample-mode properties of a device without such
+    channels (a chassis, a DIO module) are refused with -200197 (attribute not
+    supported), not answered with an empty list."""
+
+    _hw: FakeHardware | None = None
 
     def __init__(self, name: str, product: str) -> None:
         spec = CATALOGUE[product]
@@ -221,16 +260,55 @@ class FakeDevice:
                          for i in range(n)]
         self.di_lines = [ch(name=f"{name}/{p}/line{i}") for p, n in spec.get("di", [])
                          for i in range(n)]
-        self.ai_voltage_rngs = [v for r in spec.get("ai_ranges", []) for v in r]
-        self.ao_voltage_rngs = [v for r in spec.get("ao_ranges", []) for v in r]
+        self._ai_rngs = [v for r in spec.get("ai_ranges", []) for v in r]
+        self._ao_rngs = [v for r in spec.get("ao_ranges", []) for v in r]
         modes = [AcquisitionType.FINITE, AcquisitionType.CONTINUOUS]
         if spec.get("hwtsp"):
             modes.append(AcquisitionType.HW_TIMED_SINGLE_POINT)
-        self.ai_samp_modes = modes if self.ai_physical_chans else []
-        self.ai_meas_types = ([UsageTypeAI.VOLTAGE] + (
+        self._modes = modes
+        self._meas = [UsageTypeAI.VOLTAGE] + (
             [UsageTypeAI.ACCELERATION_ACCELEROMETER_CURRENT_INPUT] if spec.get("iepe_a")
-            else [])) if self.ai_physical_chans else []
-        self.ao_samp_modes = modes if self.ao_physical_chans else []
+            else [])
+        self.hw: FakeHardware | None = None
+        self.resets = 0
+
+    def _need(self, kind: str, what: str) -> None:
+        if not getattr(self, f"{kind}_physical_chans"):
+            raise FakeDaqError(f"Specified property is not supported by the device or is "
+                               f"not applicable to the task: {what} ({self.name}, "
+                               f"{self.product_type})", E_ATTR)
+
+    @property
+    def ai_voltage_rngs(self):
+        self._need("ai", "AI.VoltageRngs")
+        return list(self._ai_rngs)
+
+    @property
+    def ao_voltage_rngs(self):
+        self._need("ao", "AO.VoltageRngs")
+        return list(self._ao_rngs)
+
+    @property
+    def ai_samp_modes(self):
+        self._need("ai", "AI.SampModes")
+        return list(self._modes)
+
+    @property
+    def ao_samp_modes(self):
+        self._need("ao", "AO.SampModes")
+        return list(self._modes)
+
+    @property
+    def ai_meas_types(self):
+        self._need("ai", "AI.SupportedMeasTypes")
+        return list(self._meas)
+
+    def reset_device(self) -> None:
+        """``Device.reset_device``: aborts its (and its modules') tasks, outputs to their
+        power-up state (0 V, low), a chassis watchdog expiry cleared."""
+        self.resets += 1
+        if self.hw is not None:
+            self.hw.reset(self.name)
 
 
 class FakeHardware:
@@ -252,14 +330,32 @@ class FakeHardware:
     structure
         Stand the twin's exciter on this structure (``SimulatedRig(structure=)``): the
         load cell and the accelerometers of the map read its force and its sensors.
+    clock
+        ``"samples"`` (default): hardware time advances only when the host waits or
+        reads (fast, deterministic).  ``"wall"``: as on a device, the sample clock of the
+        buffered streams runs on ``perf_counter`` from the AI start (the AO drains its
+        queue and underflows whether the host reads or not), the watchdog timer counts
+        wall-clock seconds from its start/reset (also while tasks are being created),
+        and hardware-timed single point is paced (``pace``).
+    commit_s
+        Wall-clock seconds each task's commit takes (explicit, or implied by its start):
+        creating tasks on a real cDAQ takes tens of milliseconds each.
     """
 
     def __init__(self, cfg, chmap: ChannelMap, model: str = "nonlinear", faults=(),
-                 devices=DEFAULT_DEVICES, pace: bool = False, structure=None) -> None:
+                 devices=DEFAULT_DEVICES, pace: bool = False, structure=None,
+                 clock: str = "samples", commit_s: float = 0.0) -> None:
         from hydromodal.rig.simulated import SimulatedRig
 
-        self.cfg, self.chmap, self.pace = cfg, chmap, pace
+        if clock not in ("samples", "wall"):
+            raise ValueError(f"clock {clock!r}: samples or wall")
+        self.cfg, self.chmap = cfg, chmap
+        self.wall = clock == "wall"
+        self.pace = pace or self.wall
+        self.commit_s = float(commit_s)
         self.devices = {n: FakeDevice(n, p) for n, p in devices}
+        for d in self.devices.values():
+            d.hw = self
         twin_faults = [f for f in faults if f[0] not in HW_FAULTS]
         self.twin = SimulatedRig(cfg, model, twin_faults, structure=structure)
         self.structure = structure
@@ -279,7 +375,7 @@ class FakeHardware:
         self.rate = chmap.sample_rate_hz or cfg.controller.rate_hz
         self.dt = 1.0 / self.rate
         self.log: list[tuple] = []  #: every call but the per-sample reads/writes
-        self.counts = {"read": 0, "write": 0, "wait": 0}
+        self.counts = {"read": 0, "write": 0, "wait": 0, "attr_queries": 0}
         self.outputs: dict[str, float] = {}  #: physical AO channel/DO line -> value
         for r, c in chmap.analog.items():
             if r in ("command", "reference"):
@@ -301,7 +397,29 @@ class FakeHardware:
         self._lates: list[tuple[float, int]] = []
         self.ao_fifo: deque = deque()
         self.underflow = False
+        self.ao_generated = 0  #: samples the buffered AO has generated
+        self._ai_buffer: deque = deque()  #: wall clock: AI columns acquired, not yet read
+        self._ai_task: FakeTask | None = None  #: the running buffered AI task
+        self.locked_devices: set[str] = set()  #: chassis locked by a watchdog expiry
         self._ext = {"d": 0.0, "e_prev": 0.0}
+        # delta-sigma input delay (NI 9234: 38.4 / fs + 3 us) of each accelerometer on
+        # such a module, at the rate the module commits for the fake's clock
+        self.input_delay_s: dict[str, float] = {}
+        for a in chmap.accelerometers:
+            dev = self.devices.get(a.channel.split("/", 1)[0])
+            if dev is not None:
+                d = input_delay_s(dev.product_type, coerced_rate(dev.product_type,
+                                                                 self.rate))
+                if d > 0.0:
+                    self.input_delay_s[a.channel] = d
+        depth = 2 + max([math.ceil(d / self.dt) for d in self.input_delay_s.values()],
+                        default=0)
+        self._history = {p: deque(maxlen=depth) for p in self.input_delay_s}
+        for p, h in self._history.items():
+            h.extend([self._acceleration(p)] * h.maxlen)
+        #: IEPE channel -> hardware sample index at which its excitation came on
+        self._iepe_on: dict[str, int] = {}
+        self.tasks: list[FakeTask] = []  #: every task created (for resets)
         for f in faults:
             if f[0] in HW_FAULTS:
                 self.inject(*f)
@@ -365,7 +483,7 @@ class FakeHardware:
             return 0.0  # an unwired input
         role, c = wire
         if isinstance(c, Accelerometer):  # the sensor's output, polarity of its axis
-            v = c.polarity * self._acceleration(phys) * c.volts_per_m_s2
+            v = c.polarity * self._delayed_acceleration(phys) * c.volts_per_m_s2
             lo, hi = c.min_v, c.max_v
         else:
             m = self.m
@@ -383,13 +501,38 @@ class FakeHardware:
             a = 0.0  # an unwired input
         else:
             pol = wire[1].polarity if isinstance(wire[1], Accelerometer) else 1.0
-            a = pol * self._acceleration(phys)
+            a = pol * self._delayed_acceleration(phys)
         v_per_g = kw["sensitivity"] * (1e-3 if kw["sensitivity_units"] is
                                        AccelSensitivityUnits.MILLIVOLTS_PER_G else 1.0)
         lo, hi = kw["module_range_v"]
-        volts = min(max(a / G * v_per_g, lo), hi)
+        volts = min(max(a / G * v_per_g + self._iepe_bias(phys), lo), hi)
         g = volts / v_per_g
         return g * G if kw["units"] is AccelUnits.METERS_PER_SECOND_SQUARED else g
+
+    def _delayed_acceleration(self, phys: str) -> float:
+        """The acceleration as a delta-sigma module returns it: ``input_delay_s`` late
+        (linear interpolation between the clocks; its error at 10 Hz and 5 kS/s is
+        below 1e-5 of the amplitude)."""
+        h = self._history.get(phys)
+        if h is None:
+            return self._acceleration(phys)
+        d = self.input_delay_s[phys] / self.dt
+        i = int(d)
+        f = d - i
+        return h[-1 - i] + f * (h[-2 - i] - h[-1 - i])
+
+    def _iepe_bias(self, phys: str) -> float:
+        """What is left of the IEPE bias step on an AC-coupled input [V]: it decays with
+        the coupling's time constant from the clock at which the excitation came on
+        (hardware time; on-demand reads of an untimed task see none)."""
+        k_on = self._iepe_on.get(phys)
+        if k_on is None:
+            return 0.0
+        p = product(self.devices[phys.split("/", 1)[0]].product_type)
+        if p is None or not p.iepe_ac_cutoff_hz:
+            return 0.0
+        t = (self.k - k_on) * self.dt
+        return IEPE_BIAS_V * math.exp(-t * 2.0 * math.pi * p.iepe_ac_cutoff_hz)
 
     def input_line(self, phys: str) -> bool:
         """Digital input level (True = high)."""
@@ -409,7 +552,8 @@ class FakeHardware:
 
     def _external_controller(self) -> float:
         """The outer loop's servo controller: PD on reference and LVDT volts [V]."""
-        if not self._output_on("interlock"):
+        if not self._output_on("interlock") or (
+                "amp_enable" in self.chmap.digital and not self._output_on("amp_enable")):
             self._ext["d"] = 0.0
             return 0.0
         c = self.cfg.controller
@@ -426,7 +570,7 @@ class FakeHardware:
     def start_clock(self) -> None:
         if not self.clock_running:
             self.clock_running = True
-            self._t_wall0 = time.perf_counter()
+            self._t_wall0 = time.perf_counter() - self.k * self.dt
 
     def step(self) -> None:
         """One sample clock: outputs to the twin, twin one period on, sensors read."""
@@ -438,22 +582,84 @@ class FakeHardware:
                 else:
                     self.ao_fifo.popleft()
             elif self.clock_running and self._buffered_ao:
-                self.underflow = True
+                self.underflow = True  # reported on the AO task (its next write)
             u, man = self._external_controller(), self._output_on("interlock")
         else:
             u, man = self._output_si("command"), self._output_on("manifold")
+            if "amp_enable" in self.chmap.digital and not self._output_on("amp_enable"):
+                u = 0.0  # the amplifier is disabled (or the relay cuts the command)
         self._x_prev = [self._x_prev[1], self.twin.position_m]
         self.twin.write(u, man)
         self.k += 1
         self.m = self.twin.read()
         self._sense()
-        for wd in self.watchdogs:
-            wd.check(self)
+        for p, h in self._history.items():
+            h.append(self._acceleration(p))
+        if self.chmap.topology == "outer" and self.ao_fifo is not None and \
+                self._buffered_ao and not self.underflow:
+            self.ao_generated += 1
+        if not self.wall:
+            for wd in self.watchdogs:
+                wd.check(self)
 
     _buffered_ao = False
 
+    def chassis_of(self, phys: str) -> str:
+        """The device that owns ``phys`` (a module's chassis, else the device)."""
+        dev = phys.split("/", 1)[0]
+        return dev.split("Mod", 1)[0] if "Mod" in dev else dev
+
     def _locked(self, phys: str) -> bool:
-        return any(wd.expired and phys in wd.states for wd in self.watchdogs)
+        return self.chassis_of(phys) in self.locked_devices or any(
+            wd.expired and phys in wd.states for wd in self.watchdogs)
+
+    def check_chassis(self, phys_list, name: str) -> None:
+        """Any operation on a chassis locked by its expired watchdog is refused."""
+        for p in phys_list:
+            if self.chassis_of(p) in self.locked_devices:
+                raise FakeDaqError(f"The chassis watchdog timer expired: reset "
+                                   f"{self.chassis_of(p)} (Device.reset_device) before any "
+                                   "other operation", E_CHASSIS_WD, name)
+
+    def poll(self) -> None:
+        """Wall clock (``clock="wall"``): the watchdog timers and the buffered streams
+        catch up with ``perf_counter`` (called at every driver call)."""
+        if not self.wall:
+            return
+        now = time.perf_counter()
+        for wd in list(self.watchdogs):
+            wd.check_wall(self, now)
+        t = self._ai_task
+        if t is not None and t.running and self.clock_running:
+            due = int((now - self._t_wall0) / self.dt)
+            while self.k < due:
+                self.step()
+                self._ai_buffer.append(t._values_now())
+
+    def reset(self, name: str) -> None:
+        """``Device.reset_device`` of ``name``: tasks on it aborted, outputs to 0 V/low,
+        its watchdog disarmed and a chassis lock released."""
+        self.log.append(("reset_device", name))
+        for t in self.tasks:
+            if any(self.chassis_of(p) == name or p.split("/", 1)[0] == name
+                   for _, p, _, _ in t.channels):
+                t.running = t.committed = False
+                for _, p, _, _ in t.channels:
+                    self.reserved.pop(p, None)
+                    self._iepe_on.pop(p, None)
+        for p in self.outputs:
+            if self.chassis_of(p) == name or p.split("/", 1)[0] == name:
+                self.outputs[p] = 0.0
+        for wd in list(self.watchdogs):
+            if wd.device == name:
+                wd.running = wd._expired = False
+                self.watchdogs.remove(wd)
+        self.locked_devices.discard(name)
+        self.ao_fifo.clear()
+        self.underflow = False
+        self._buffered_ao = False
+        self._ai_task = None
+        self.clock_running = False
 
     def stall_if_due(self) -> bool:
         """Run an injected host stall that is due: the hardware alone for its length."""
@@ -470,6 +676,8 @@ class FakeHardware:
     def wait_for_next_sample_clock(self, task, timeout_s: float) -> bool:
         """The fake ``DAQmxWaitForNextSampleClock``: True when the host was late."""
         self.counts["wait"] += 1
+        self.poll()
+        task.missed = 0
         if not (task.running and task.mode is AcquisitionType.HW_TIMED_SINGLE_POINT):
             raise FakeDaqError("Wait for next sample clock needs a running hardware-timed "
                                "single-point task", E_NOT_RUNNING, task.name)
@@ -477,8 +685,10 @@ class FakeHardware:
             task.first_wait = False
             return False
         t = self.time_s
+        k0 = self.k
         if self.stall_if_due():
             self.step()
+            task.missed = self.k - k0 - 1
             return True
         for lt in list(self._lates):
             if t >= lt[0] - 0.5 * self.dt:
@@ -488,6 +698,7 @@ class FakeHardware:
             self._late_pending -= 1
             self.step()  # the clock the host missed
             self.step()
+            task.missed = 1
             return True
         if self.pace:
             due = self._t_wall0 + (self.k + 1) * self.dt
@@ -495,6 +706,7 @@ class FakeHardware:
             if now > due + self.dt:  # at least one clock missed
                 while self._t_wall0 + (self.k + 1) * self.dt <= now:
                     self.step()
+                task.missed = max(self.k - k0 - 1, 1)
                 return True
             while True:  # as the driver's wait does, let other threads run meanwhile
                 left = due - time.perf_counter()
@@ -610,7 +822,11 @@ class _Timing:
 
     def cfg_samp_clk_timing(self, rate, source="", active_edge=Edge.RISING,
                             sample_mode=AcquisitionType.FINITE, samps_per_chan=1000):
+        """Timing as NI-DAQmx takes it: a delta-sigma module's rate is coerced to its
+        next rate at or above the request (NI 9234: 51.2 kS/s / n), read back through
+        :attr:`samp_clk_rate`."""
         t, hw = self.task, self.task.hw
+        committed = float(rate)
         for kind, p, _, _ in t.channels:
             dev = hw.find_device(p, kind)
             if sample_mode is AcquisitionType.HW_TIMED_SINGLE_POINT and \
@@ -621,11 +837,14 @@ class _Timing:
             if rate > dev.spec.get("max_rate", 1e7):
                 raise FakeDaqError(f"Sample clock rate {rate:g} above the maximum of "
                                    f"{dev.product_type}", E_BAD_VALUE, t.name)
-        if abs(rate - hw.rate) > 1e-9 * hw.rate:
-            raise FakeDaqError(f"the fake runs its clock at {hw.rate:g} Hz (the twin's "
-                               f"rate), not {rate:g}", E_BAD_VALUE, t.name)
-        t.mode, t.rate, t.buffer = sample_mode, rate, samps_per_chan
+            committed = max(committed, coerced_rate(dev.product_type, rate))
+        t.mode, t.rate, t.buffer = sample_mode, committed, samps_per_chan
         hw.log.append(("timing", t.name, sample_mode.name, rate, source))
+
+    @property
+    def samp_clk_rate(self) -> float:
+        """The committed sample-clock rate [S/s] (after coercion)."""
+        return self.task.rate
 
 
 class _Stream:
@@ -635,7 +854,18 @@ class _Stream:
 
     @property
     def total_samp_per_chan_acquired(self) -> int:
+        self.task.hw.poll()
         return self.task.hw.k + 1 if self.task.running else 0
+
+    @property
+    def total_samp_per_chan_generated(self) -> int:
+        """Buffered AO: samples generated so far."""
+        self.task.hw.poll()
+        return self.task.hw.ao_generated
+
+    @property
+    def num_chans(self) -> int:
+        return len(self.task.channels)
 
 
 class _StartTrigger:
@@ -647,61 +877,119 @@ class _StartTrigger:
 
 
 class FakeTask:
-    """The subset of ``nidaqmx.Task`` the backends use."""
+    """The subset of ``nidaqmx.Task`` the backends use.
+
+    ``read``/``write`` count what ``nidaqmx.Task.read``/``write`` query of the channels
+    on every call (``counts["attr_queries"]``: channel names, channel type, and each AI
+    channel's measurement type); the stream readers and writers below do not.
+    """
 
     _hw: FakeHardware | None = None  # set on the per-hardware subclass
 
     def __init__(self, new_task_name: str = "") -> None:
         self.hw = self._hw
+        self.hw.poll()
         self.name = new_task_name or f"_unnamedTask<{len(self.hw.log)}>"
         self.channels: list[tuple] = []
         self.mode: AcquisitionType | None = None
         self.rate = 0.0
         self.buffer = 0
         self.running = False
+        self.committed = False
         self.closed = False
         self.first_wait = True
+        self.missed = 0  #: sample clocks the last wait found missed
+        self.late_warnings = False  #: ConvertLateErrorsToWarnings
         self.ai_channels, self.ao_channels = _AIChannels(self, "ai"), _AOChannels(self, "ao")
         self.do_channels, self.di_channels = _DOChannels(self, "do"), _DIChannels(self, "di")
         self.timing = _Timing(self)
         self.in_stream = self.out_stream = _Stream(self)
         self.triggers = SimpleNamespace(start_trigger=_StartTrigger(self))
+        self.hw.tasks.append(self)
         self.hw.log.append(("task", self.name))
 
     @property
     def channel_names(self) -> list[str]:
         return [c[2] or c[1] for c in self.channels]
 
-    def start(self) -> None:
+    def _phys(self) -> list[str]:
+        return [c[1] for c in self.channels]
+
+    def control(self, action) -> None:
+        """``Task.control``: TASK_VERIFY checks, TASK_COMMIT reserves and programs the
+        hardware (``commit_s`` of wall time)."""
+        self.hw.poll()
+        if action is TaskMode.TASK_COMMIT:
+            self._commit()
+        elif action is TaskMode.TASK_VERIFY:
+            self.hw.check_chassis(self._phys(), self.name)
+        else:
+            raise FakeDaqError(f"the fake models TASK_VERIFY and TASK_COMMIT only, not "
+                               f"{action.name}", E_BAD_VALUE, self.name)
+        self.hw.log.append(("control", self.name, action.name))
+
+    def _commit(self) -> None:
         hw = self.hw
-        for _, p, _, _ in self.channels:
+        hw.check_chassis(self._phys(), self.name)
+        for p in self._phys():
             if hw.reserved.get(p, self.name) != self.name:
                 raise FakeDaqError(f"{p} is reserved by task {hw.reserved[p]}", E_RESERVED,
                                    self.name)
-        for _, p, _, _ in self.channels:
+        if self.committed:
+            return
+        if hw.commit_s > 0:
+            time.sleep(hw.commit_s)
+        for p in self._phys():
             hw.reserved[p] = self.name
+        self.committed = True
+        hw.poll()
+
+    def start(self) -> None:
+        hw = self.hw
+        hw.poll()
+        self._commit()
+        kinds = {c[0] for c in self.channels}
+        if self.mode is not None and abs(self.rate - hw.rate) > 1e-9 * hw.rate:
+            raise FakeDaqError(f"the fake runs one sample clock, at {hw.rate:g} Hz (the "
+                               f"twin's rate), not {self.rate:g}", E_BAD_VALUE, self.name)
         self.running = True
         self.first_wait = True
-        kinds = {c[0] for c in self.channels}
         if self.mode is not None and kinds & {"ai"}:
             hw.start_clock()
+            for _kind, p, _, kw in self.channels:
+                if "accel" in kw and p not in hw._iepe_on:
+                    hw._iepe_on[p] = hw.k  # the excitation comes on
+            if self.mode is AcquisitionType.CONTINUOUS:
+                hw._ai_task = self
         if self.mode is AcquisitionType.CONTINUOUS and "ao" in kinds:
             hw._buffered_ao = True
         hw.log.append(("start", self.name))
 
     def stop(self) -> None:
         self.running = False
+        if self.hw._ai_task is self:
+            self.hw._ai_task = None
         self.hw.log.append(("stop", self.name))
 
     def close(self) -> None:
         if self.closed:
             return
         self.running = False
+        if self.hw._ai_task is self:
+            self.hw._ai_task = None
         self.closed = True
+        self.committed = False
         for _, p, _, _ in self.channels:
             if self.hw.reserved.get(p) == self.name:
                 del self.hw.reserved[p]
+            self.hw._iepe_on.pop(p, None)
         self.hw.log.append(("close", self.name))
+
+    def is_task_done(self) -> bool:
+        """Buffered AO: an underflow stopped the generation (raised, as NI-DAQmx does)."""
+        self.hw.poll()
+        self._check_underflow()
+        return not self.running
 
     def __enter__(self) -> FakeTask:
         return self
@@ -714,49 +1002,80 @@ class FakeTask:
         return [(hw.input_accel(p, kw) if "accel" in kw else hw.input_volts(p)) if k == "ai"
                 else hw.input_line(p) for k, p, _, kw in self.channels]
 
-    def read(self, number_of_samples_per_channel=None, timeout=10.0):
+    def _check_underflow(self) -> None:
+        if self.hw.underflow and any(c[0] == "ao" for c in self.channels) and \
+                self.mode is AcquisitionType.CONTINUOUS:
+            raise FakeDaqError("Generation stopped to prevent regeneration of old samples "
+                               "(AO underflow)", E_UNDERFLOW, self.name)
+
+    def _late_status(self) -> None:
+        """A read after a late wait: the late error (-209802; -201027 for three or more
+        missed clocks), or its warning once late errors are converted."""
+        missed, self.missed = self.missed, 0
+        if not missed or self.mode is not AcquisitionType.HW_TIMED_SINGLE_POINT:
+            return
+        code = E_MISSED_3 if missed >= 3 else E_MISSED
+        msg = f"DAQmx Read detected {missed} missed sample clock(s)"
+        if self.late_warnings:
+            warnings.warn(FakeDaqWarning(msg, -code), stacklevel=3)
+        else:
+            raise FakeDaqError(msg, code, self.name)
+
+    def _read(self, n: int | None) -> list:
+        """Per channel one value (``n`` None) or a list of ``n``."""
         hw = self.hw
         hw.counts["read"] += 1
         if self.closed:
             raise FakeDaqError("task closed", E_NOT_RUNNING, self.name)
+        hw.check_chassis(self._phys(), self.name)
         if self.mode is AcquisitionType.CONTINUOUS and self.running:
-            n = 1 if number_of_samples_per_channel is None else number_of_samples_per_channel
+            n = 1 if n is None else n
             cols = []
-            hw.stall_if_due()
-            if hw.underflow:
-                raise FakeDaqError("Generation stopped to prevent regeneration of old "
-                                   "samples (AO underflow)", E_UNDERFLOW, self.name)
-            for _ in range(n):
-                hw.step()
-                if hw.underflow:
-                    raise FakeDaqError("Generation stopped to prevent regeneration of old "
-                                       "samples (AO underflow)", E_UNDERFLOW, self.name)
-                cols.append(self._values_now())
-            rows = [list(r) for r in zip(*cols, strict=True)] if cols else \
+            if hw.wall:
+                deadline = time.perf_counter() + 10.0
+                while True:
+                    hw.poll()
+                    if len(hw._ai_buffer) >= n:
+                        break
+                    if time.perf_counter() > deadline:
+                        raise FakeDaqError("samples not yet available", E_TIMEOUT,
+                                           self.name)
+                    time.sleep(max(0.0, (n - len(hw._ai_buffer)) * hw.dt * 0.9))
+                cols = [hw._ai_buffer.popleft() for _ in range(n)]
+            else:
+                hw.stall_if_due()
+                for _ in range(n):
+                    hw.step()
+                    cols.append(self._values_now())
+            return [list(r) for r in zip(*cols, strict=True)] if cols else \
                 [[] for _ in self.channels]
-            return rows if len(rows) > 1 else rows[0]
+        self._late_status()
         vals = self._values_now()
-        if number_of_samples_per_channel is not None:
-            vals = [[v] for v in vals]
+        return vals if n is None else [[v] for v in vals]
+
+    def read(self, number_of_samples_per_channel=None, timeout=10.0):
+        self.hw.counts["attr_queries"] += 2 + sum(c[0] == "ai" for c in self.channels)
+        vals = self._read(number_of_samples_per_channel)
         return vals if len(vals) > 1 else vals[0]
 
-    def write(self, data, auto_start=None, timeout=10.0) -> int:
+    def _write(self, vals: list) -> int:
         hw = self.hw
         hw.counts["write"] += 1
+        hw.poll()
         if self.closed:
             raise FakeDaqError("task closed", E_NOT_RUNNING, self.name)
-        chans = [c[1] for c in self.channels]
+        chans = self._phys()
+        hw.check_chassis(chans, self.name)
         if self.mode is AcquisitionType.CONTINUOUS:
             if self.out_stream.regen_mode is not RegenerationMode.DONT_ALLOW_REGENERATION:
                 raise FakeDaqError("the fake models buffered output without regeneration "
                                    "only", E_BAD_VALUE, self.name)
-            samples = list(data)
+            self._check_underflow()
             if any(hw._locked(p) for p in chans):
                 raise FakeDaqError("Write failed because the watchdog timer expired",
                                    E_WD_EXPIRED, self.name)
-            hw.ao_fifo.extend(float(v) for v in samples)
-            return len(samples)
-        vals = data if isinstance(data, list | tuple) else [data]
+            hw.ao_fifo.extend(float(v) for v in vals)
+            return len(vals)
         if len(vals) != len(chans):
             raise FakeDaqError(f"{len(vals)} values for {len(chans)} channels", E_BAD_VALUE,
                                self.name)
@@ -769,22 +1088,93 @@ class FakeTask:
             hw.outputs[p] = float(v)
         return 1
 
+    def write(self, data, auto_start=None, timeout=10.0) -> int:
+        self.hw.counts["attr_queries"] += 2
+        if self.mode is AcquisitionType.CONTINUOUS:
+            return self._write(list(data))
+        return self._write(list(data) if isinstance(data, list | tuple) else [data])
+
+
+# ---- nidaqmx.stream_readers / stream_writers: preallocated arrays, no attribute query --
+class AnalogMultiChannelReader:
+    """``nidaqmx.stream_readers.AnalogMultiChannelReader`` (the calls the backends use)."""
+
+    def __init__(self, task_in_stream) -> None:
+        self._task = task_in_stream.task
+        self.verify_array_shape = True
+
+    def read_one_sample(self, data, timeout=10):
+        data[:] = self._task._read(None)
+
+    def read_many_sample(self, data, number_of_samples_per_channel=-1, timeout=10.0):
+        n = number_of_samples_per_channel
+        data[:, :n] = np.asarray(self._task._read(n), float)
+        return n
+
+
+class AnalogSingleChannelWriter:
+    """``nidaqmx.stream_writers.AnalogSingleChannelWriter``."""
+
+    def __init__(self, task_out_stream, auto_start=None) -> None:
+        self._task = task_out_stream.task
+        self.verify_array_shape = True
+
+    def write_one_sample(self, data, timeout=10):
+        return self._task._write([data])
+
+    def write_many_sample(self, data, timeout=10.0):
+        return self._task._write(list(data))
+
+
+class DigitalSingleChannelReader:
+    """``nidaqmx.stream_readers.DigitalSingleChannelReader``."""
+
+    def __init__(self, task_in_stream) -> None:
+        self._task = task_in_stream.task
+        self.verify_array_shape = True
+
+    def read_one_sample_one_line(self, timeout=10):
+        return bool(self._task._read(None)[0])
+
+
+class DigitalSingleChannelWriter:
+    """``nidaqmx.stream_writers.DigitalSingleChannelWriter``."""
+
+    def __init__(self, task_out_stream, auto_start=None) -> None:
+        self._task = task_out_stream.task
+        self.verify_array_shape = True
+
+    def write_one_sample_one_line(self, data, timeout=10):
+        return self._task._write([float(bool(data))])
+
 
 class FakeWatchdogTask:
-    """The subset of ``nidaqmx.system.watchdog.WatchdogTask`` the backends use."""
+    """The subset of ``nidaqmx.system.watchdog.WatchdogTask`` the backends use.
+
+    As NI documents: an X Series watchdog sets DIO lines only (AO expiration states are
+    refused, -200197); a cDAQ chassis watchdog cannot start while another task on the
+    chassis is reserved (-201477), and after an expiry the chassis refuses every
+    operation (-201478) until ``Device.reset_device``.  ``NO_CHANGE`` leaves an AO as it
+    is, unlocked.  On the wall clock (``clock="wall"``) the timer counts seconds of
+    ``perf_counter``, from its start or last reset.
+    """
 
     _hw: FakeHardware | None = None
 
     def __init__(self, device_name: str, task_name: str = "", timeout: float = 10) -> None:
         hw = self.hw = self._hw
+        hw.poll()
         dev = hw.devices.get(device_name)
         if dev is None or not dev.spec.get("watchdog"):
             raise FakeDaqError(f"Watchdog timer not supported by {device_name}", E_NO_WD)
         self.device, self.name, self.timeout = device_name, task_name or "watchdog", timeout
+        self.product = product(dev.product_type)
         self.states: dict[str, float] = {}
+        self.no_change: set[str] = set()
         self.running = False
         self._expired = False
         self.last_reset = 0.0
+        self.last_reset_wall = 0.0
         hw.log.append(("watchdog", self.name, device_name, timeout))
 
     def _own(self, phys: str) -> None:
@@ -794,10 +1184,18 @@ class FakeWatchdogTask:
                                E_BAD_VALUE, self.name)
 
     def cfg_watchdog_ao_expir_states(self, expiration_states) -> None:
+        if self.product is not None and not self.product.watchdog_ao:
+            raise FakeDaqError(f"Specified property is not supported by the device: AO "
+                               f"expiration states ({self.device}, {self.product.family}: "
+                               "the watchdog sets DIO and PFI lines only)", E_ATTR,
+                               self.name)
         for e in expiration_states:
             self._own(e.physical_channel)
             self.hw.find_device(e.physical_channel, "ao")
-            self.states[e.physical_channel] = float(e.expiration_state)
+            if e.output_type is WatchdogAOExpirState.NO_CHANGE:
+                self.no_change.add(e.physical_channel)
+            else:
+                self.states[e.physical_channel] = float(e.expiration_state)
         self.hw.log.append(("watchdog_ao_states", self.name,
                             tuple(e.physical_channel for e in expiration_states)))
 
@@ -810,33 +1208,61 @@ class FakeWatchdogTask:
                             tuple(e.physical_channel for e in expiration_states)))
 
     def start(self) -> None:
+        hw = self.hw
+        hw.poll()
+        hw.check_chassis([self.device + "/x"], self.name)
+        if self.product is not None and self.product.locks_on_expiry:
+            busy = sorted({hw.reserved[p] for p in hw.reserved
+                           if hw.chassis_of(p) == self.device})
+            if busy:
+                raise FakeDaqError(f"The watchdog task cannot be reserved while other tasks "
+                                   f"on {self.device} are reserved ({', '.join(busy)})",
+                                   E_WD_RESERVE, self.name)
         self.running = True
-        self.last_reset = self.hw.time_s
-        self.hw.watchdogs.append(self)
-        self.hw.log.append(("start", self.name))
+        self.last_reset = hw.time_s
+        self.last_reset_wall = time.perf_counter()
+        hw.watchdogs.append(self)
+        hw.log.append(("start", self.name))
 
     def reset_timer(self) -> None:
+        self.hw.poll()  # an expiry that already happened stays
         self.last_reset = self.hw.time_s
+        self.last_reset_wall = time.perf_counter()
 
     @property
     def expired(self) -> bool:
+        self.hw.poll()
         return self._expired
 
     def clear_expiration(self) -> None:
+        if self._expired and self.product is not None and self.product.locks_on_expiry:
+            raise FakeDaqError(f"The chassis watchdog timer expired: {self.device} must be "
+                               "reset (Device.reset_device)", E_CHASSIS_WD, self.name)
         self._expired = False
         self.last_reset = self.hw.time_s
+        self.last_reset_wall = time.perf_counter()
         self.hw.log.append(("clear_expiration", self.name))
+
+    def _expire(self, hw: FakeHardware) -> None:
+        self._expired = True
+        for p, v in self.states.items():
+            hw.outputs[p] = v
+        if self.product is not None and self.product.locks_on_expiry:
+            hw.locked_devices.add(self.device)
+        hw.expirations.append({"time_s": hw.time_s, "last_reset_s": self.last_reset,
+                               "outputs": dict(hw.outputs), "wall": hw.wall})
+        hw.log.append(("watchdog_expired", self.name, hw.time_s))
 
     def check(self, hw: FakeHardware) -> None:
         """At each sample clock: expire when the timer ran out."""
         if self.running and not self._expired and \
                 hw.time_s - self.last_reset > self.timeout + 1e-12:
-            self._expired = True
-            for p, v in self.states.items():
-                hw.outputs[p] = v
-            hw.expirations.append({"time_s": hw.time_s, "last_reset_s": self.last_reset,
-                                   "outputs": dict(hw.outputs)})
-            hw.log.append(("watchdog_expired", self.name, hw.time_s))
+            self._expire(hw)
+
+    def check_wall(self, hw: FakeHardware, now: float) -> None:
+        """Wall clock: expire when ``timeout`` seconds passed since the last reset."""
+        if self.running and not self._expired and now - self.last_reset_wall > self.timeout:
+            self._expire(hw)
 
     def stop(self) -> None:
         self.running = False
@@ -849,11 +1275,29 @@ class FakeWatchdogTask:
         self.hw.log.append(("close", self.name))
 
 
+def convert_late_errors_to_warnings(task) -> None:
+    """The fake ``DAQmxSetRealTimeConvLateErrorsToWarnings(task, True)``."""
+    task.late_warnings = True
+    task.hw.log.append(("late_to_warnings", task.name))
+
+
 def fake_driver(hw: FakeHardware) -> Driver:
     """A :class:`Driver` whose calls land on ``hw``."""
     task_cls = type("Task", (FakeTask,), {"_hw": hw})
     wd_cls = type("WatchdogTask", (FakeWatchdogTask,), {"_hw": hw})
     system = SimpleNamespace(local=lambda: SimpleNamespace(
         devices=list(hw.devices.values()), driver_version="fake (hydromodal daqmx-twin)"))
+
+    def device(name: str) -> FakeDevice:
+        if name not in hw.devices:
+            raise FakeDaqError(f"Device cannot be accessed: {name}", -200220)
+        return hw.devices[name]
+
     return Driver("fake NI-DAQmx (daqmx-twin)", task_cls, system, wd_cls, AOExpirationState,
-                  DOExpirationState, constants, FakeDaqError, hw.wait_for_next_sample_clock)
+                  DOExpirationState, constants, FakeDaqError, hw.wait_for_next_sample_clock,
+                  Device=device, AnalogMultiChannelReader=AnalogMultiChannelReader,
+                  AnalogSingleChannelWriter=AnalogSingleChannelWriter,
+                  DigitalSingleChannelReader=DigitalSingleChannelReader,
+                  DigitalSingleChannelWriter=DigitalSingleChannelWriter,
+                  convert_late_errors_to_warnings=convert_late_errors_to_warnings,
+                  DaqWarning=FakeDaqWarning)

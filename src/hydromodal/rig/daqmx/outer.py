@@ -11,7 +11,13 @@ position; its PID output is not used), and queue the block of references it prod
 The queue holds ``buffer_blocks`` blocks, so the generated reference *lags* the recorded
 ``reference`` row by ``buffer_blocks x block`` (the following-error limit is relative,
 2 x amplitude, and allows this lag; docs/hardware.md).  The interlock DO enables the
-external controller; the watchdog forces the reference to 0 V and the interlock low.
+external controller; the watchdog forces the interlock low (and the amplifier enable,
+if the map has one) and leaves the reference as it is (``NO_CHANGE``: 0 V would be a
+position command the moment the interlock drops).  The streams start at the first block,
+not at opening (the set-up between would drain the queue); the queue is watched after
+every block (:attr:`OuterLoopRig.min_queued`), and an underflow, which NI-DAQmx reports
+on the AO task, stops the streams.  Before the loop closes, arming waits out the IEPE
+inputs' AC-coupling settling, holding the reference.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from hydromodal.rig.daqmx.channels import ChannelMap
 from hydromodal.rig.daqmx.common import DaqmxRig
 from hydromodal.rig.daqmx.direct import WD_WRITE_CODES, arm_problem
 from hydromodal.rig.daqmx.driver import Driver
+from hydromodal.rig.daqmx.guard import Guard
 
 
 class OuterLoopRig(DaqmxRig):
@@ -36,7 +43,11 @@ class OuterLoopRig(DaqmxRig):
     "outer"``)."""
 
     topology = "outer"
-    expiry_outputs = "the reference to 0 V and the interlock low"
+
+    @property
+    def expiry_outputs(self) -> str:
+        """What the watchdog's expiration states do (the guard of this map and device)."""
+        return self.guard.text(self.map) if self.guard else "the interlock low"
 
     def __init__(self, cfg, chmap: ChannelMap, driver: Driver, fault_sink=None,
                  fault_kinds: tuple[str, ...] = (), structure=None) -> None:
@@ -47,10 +58,23 @@ class OuterLoopRig(DaqmxRig):
         self._interlock = False
         self.lag_samples = chmap.buffer_blocks * self.block
         self.stopped: str | None = None  #: why the streams stopped (a driver error)
+        self.min_queued: int | None = None  #: fewest reference samples queued after a block
+        self._k_streams = 0  #: rig sample at which the streams started
+        self._ref_v = 0.0  #: the last reference queued [conditioner V]
 
     # ---- lifecycle ----------------------------------------------------------------------
-    def _open_tasks(self) -> None:
-        self.hw.open_outer(self.rate_hz, self.block, self._hold_volts(), self.lag_samples)
+    def _open_tasks(self, guard: Guard) -> None:
+        self._ref_v = self._hold_volts()
+        self.hw.open_outer(self.rate_hz, self.block, self._ref_v, self.lag_samples, guard)
+        self.stopped = None
+
+    def _after_reset(self) -> None:
+        self._interlock = False
+
+    def _start_streams(self) -> None:
+        if not self.hw.streams_started:
+            self.hw.start_streams()
+            self._k_streams = self.k
 
     def _driven(self) -> bool:
         return self.armed or self._interlock
@@ -74,6 +98,7 @@ class OuterLoopRig(DaqmxRig):
         return v if math.isfinite(v) else 0.0
 
     def _measure_now(self) -> Measurement:
+        self._start_streams()
         vals = self.hw.read_ai(1)
         return self._measurement([v[0] for v in vals], self.hw.read_estop(), self.k * self.dt)
 
@@ -92,7 +117,32 @@ class OuterLoopRig(DaqmxRig):
                               else self._measure_now())
         if problem:
             raise RigError(f"servovalve ON refused: {problem}")
+        self._settle_iepe()
+        self.hw.write_amp_enable(True)
         self.armed = True
+
+    def _settle_iepe(self) -> None:
+        """Wait out the IEPE inputs' AC-coupling settling since the streams started
+        (:meth:`~hydromodal.rig.daqmx.common.DaqmxRig.iepe_settle_s`): blocks are read
+        and dropped while the reference holds its last value."""
+        settle = self.iepe_settle_s()
+        self._start_streams()
+        while self.stopped is None and (self.k - self._k_streams) * self.dt < settle:
+            try:
+                vals = self.hw.read_ai(self.block)
+                estop = self.hw.read_estop()
+                self.hw.write_reference(np.full(self.block, self._ref_v))
+            except self.ni.DaqError as exc:
+                self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
+                raise RigError(f"servovalve ON refused: the streams stopped while the IEPE "
+                               f"inputs settled: {self.stopped}") from None
+            self.k += self.block
+            self.hw.reset_watchdog()
+            self._last = self._measurement([v[-1] for v in vals], estop, self.k * self.dt)
+        if settle > 0:
+            problem = arm_problem(self.cfg, self._last)
+            if problem:
+                raise RigError(f"servovalve ON refused: {problem}")
 
     def safe(self) -> None:
         """Interlock low and the reference queue ended at the held position."""
@@ -143,6 +193,7 @@ class OuterLoopRig(DaqmxRig):
         vals, estop, line = None, True, False
         if self.stopped is None:
             try:
+                self._start_streams()
                 vals = self.hw.read_ai(n)
                 estop = line = self.hw.read_estop()
             except self.ni.DaqError as exc:
@@ -172,8 +223,11 @@ class OuterLoopRig(DaqmxRig):
         if self.stopped is not None:
             return out
         try:
-            self.hw.write_reference(list(refs))
+            self.hw.write_reference(refs)
+            self._ref_v = float(refs[-1])
             self.write(0.0, bool(cs.manifold))
+            q = self.hw.queued()
+            self.min_queued = q if self.min_queued is None else min(self.min_queued, q)
         except self.ni.DaqError as exc:
             if exc.error_code in WD_WRITE_CODES:
                 self._watchdog_tripped()
@@ -190,4 +244,6 @@ class OuterLoopRig(DaqmxRig):
     def timing_summary(self) -> dict:
         """Samples and the reference lag."""
         return {"samples": self.k, "block": self.block,
-                "reference_lag_ms": self.lag_samples * self.dt * 1e3}
+                "reference_lag_ms": self.lag_samples * self.dt * 1e3,
+                "min_queued_ms": None if self.min_queued is None
+                else self.min_queued * self.dt * 1e3}

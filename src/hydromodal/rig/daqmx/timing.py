@@ -2,8 +2,11 @@
 
 Hardware-timed single-point loops wait for the next sample clock, then read and write
 one sample.  NI-DAQmx reports a missed clock as the error -209802 (or -209803: three or
-more clocks missed) unless late errors are converted to warnings (a property the Python
-API does not expose either); both, and the ``isLate`` flag, count as *late* here.
+more clocks missed), and Read as -201027 (three or more missed) or -200843 (read not
+complete before three clock edges), unless late errors are converted to warnings
+(``DAQmxSetRealTimeConvLateErrorsToWarnings``, not exposed by the Python API either:
+:func:`convert_late_errors_to_warnings` sets it through ctypes); every one of them, as
+error or warning, and the ``isLate`` flag count as *late* here.
 
 Not run on a real driver: this machine has none (docs/hardware.md says what was tested).
 """
@@ -13,7 +16,8 @@ from __future__ import annotations
 import ctypes
 
 #: error/warning codes that mean "the loop missed a sample clock"
-LATE_CODES = frozenset({-209802, -209803, 209802, -209800, -209801, 209800, 209801})
+_LATE = (209800, 209801, 209802, 209803, 209805, 201027, 200843)
+LATE_CODES = frozenset([-c for c in _LATE] + list(_LATE))
 
 _bound = None
 
@@ -29,6 +33,20 @@ def _function():
                            ctypes.POINTER(ctypes.c_uint32)]
         _bound = fn
     return _bound
+
+
+def convert_late_errors_to_warnings(task) -> None:
+    """``DAQmxSetRealTimeConvLateErrorsToWarnings(task, True)``: Wait and Read then
+    return the late codes as warnings (positive), so one late sample is counted instead
+    of ending the loop with an exception."""
+    from nidaqmx._lib import lib_importer
+
+    fn = lib_importer.windll.DAQmxSetRealTimeConvLateErrorsToWarnings
+    with fn.arg_lock:
+        fn.argtypes = [lib_importer.task_handle, ctypes.c_uint32]
+    code = fn(task._handle, ctypes.c_uint32(1))
+    if code != 0:
+        task._interpreter.check_for_error(code)
 
 
 def wait_for_next_sample_clock(task, timeout_s: float) -> bool:
