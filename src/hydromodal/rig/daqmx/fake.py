@@ -423,6 +423,9 @@ class FakeHardware:
         for f in faults:
             if f[0] in HW_FAULTS:
                 self.inject(*f)
+        if self.wall:  # the twin's first step compiles: not on the wall clock of a test
+            self.step()
+            self.k = 0
 
     # ---- faults ---------------------------------------------------------------------
     def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
@@ -611,7 +614,7 @@ class FakeHardware:
 
     def _locked(self, phys: str) -> bool:
         return self.chassis_of(phys) in self.locked_devices or any(
-            wd.expired and phys in wd.states for wd in self.watchdogs)
+            wd._expired and phys in wd.states for wd in self.watchdogs)
 
     def check_chassis(self, phys_list, name: str) -> None:
         """Any operation on a chassis locked by its expired watchdog is refused."""

@@ -63,13 +63,27 @@ class OuterLoopRig(DaqmxRig):
         self._ref_v = 0.0  #: the last reference queued [conditioner V]
 
     # ---- lifecycle ----------------------------------------------------------------------
+    def _warm_up(self) -> None:
+        """Load the compiled tick and record once (numba's cache: ~0.2 s) before any
+        stream exists: a first block that compiles would drain the reference queue."""
+        from hydromodal.control.params import controller_state
+
+        cs, cp = controller_state(), controller_params(self.cfg, runtime=True)
+        out = np.full((N_RECORD + len(self.extra_fields), 1), math.nan)
+        for wave in (None, np.zeros(4)):
+            u = tick(cs, cp, 0.0, 0.0, self.dt, 1.0, wave, math.nan)
+            record_sample(out, 0, 0.0, cs, u, math.nan, 0.0, 0.0, math.nan, math.nan,
+                          math.nan, math.nan)
+
     def _open_tasks(self, guard: Guard) -> None:
+        self._warm_up()
         self._ref_v = self._hold_volts()
         self.hw.open_outer(self.rate_hz, self.block, self._ref_v, self.lag_samples, guard)
         self.stopped = None
 
     def _after_reset(self) -> None:
         self._interlock = False
+        self.__dict__.pop("_last", None)  # measured again on the reopened streams
 
     def _start_streams(self) -> None:
         if not self.hw.streams_started:
