@@ -45,6 +45,9 @@ def add_parser(sub, number) -> None:
     er.add_argument("--max-response", type=number(0.01, 100), default=2.0, metavar="M/S2",
                     help="structure response kept below this in zooms and dwells")
     er.add_argument("--no-dwell", action="store_true", help="skip the tuned dwells")
+    er.add_argument("--no-delay-correction", action="store_true",
+                    help="leave the acquisition's input delays (NI 9234: 38.4/fs + 3 us) in "
+                         "the FRF phase; the report shows the phase error they make")
     er.add_argument("--config", metavar="F", help="rig configuration (default: 450kg preset)")
     er.add_argument("--out", default="ema", metavar="DIR")
     er.add_argument("--overwrite", action="store_true",
@@ -107,7 +110,8 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                          f"{cfg.limits.max_frequency_hz:g}")
     settings = EmaSettings(survey=args.survey, line_spacing_hz=args.line_spacing,
                            stepped_rel_step=args.step, max_response_m_s2=args.max_response,
-                           dwell=not args.no_dwell)
+                           dwell=not args.no_dwell,
+                           correct_input_delay=not args.no_delay_correction)
     settings.validate()
     from hydromodal.ema.run import check_range
 
@@ -171,6 +175,10 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
     files = [str(p) for p in write_report(result, st, out, truth)] + [
         str(out / "ema.h5"), str(out / "dwells.h5"), str(uff)]
     rows = mode_rows(result, truth)
+    delay = input_delay_report(rig, st.sensor_names, [r["frequency_hz"] for r in rows],
+                               settings.correct_input_delay)
+    with open(out / "report.md", "a", encoding="utf-8") as fh:
+        fh.write("\n" + "\n".join(["## Input delays", "", *delay["text"]]) + "\n")
     survey_s = sum(s["rig_time_s"] for s in result.stages if s["stage"] != "dwells")
     lines = [f"EMA of {st.name}: {len(f)} FRF points ({args.survey}), {len(rows)} modes; "
              f"survey {survey_s:.0f} s, whole test {result.simulated_s:.0f} s of rig time, "
@@ -179,7 +187,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
                  f"no mode in {lo:g}-{hi:g} Hz: the response there is explained by the "
                  "residual terms of modes outside the range"]),
              *unexplained_text(result), *candidates_text(result.candidates),
-             f"report: {out / 'report.md'}"]
+             *delay["text"][:1], f"report: {out / 'report.md'}"]
     emit({"structure": st.name, "rig": {"kind": args.rig,
                                         **getattr(rig, "timing_summary", dict)()},
           "survey": args.survey, "modes": rows,
@@ -188,9 +196,30 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
            "mac_matrix": result.mac_matrix.tolist(), "dwells": result.dwell_results,
            "trips": result.trips, "frf_points": len(f), "survey_rig_time_s": survey_s,
            "simulated_s": result.simulated_s, "wall_s": result.wall_s,
-           "chi2_reduced": result.fit.chi2_reduced, "files": files},
+           "chi2_reduced": result.fit.chi2_reduced, "files": files,
+           "input_delay": {k: v for k, v in delay.items() if k != "text"}},
           args.json, "\n".join(lines))
     return 1 if result.trips else 0
+
+
+def input_delay_report(rig, sensors, mode_hz, corrected: bool) -> dict:
+    """The rig's input delay per sensor relative to the force and the FRF phase error it
+    makes at each identified mode: taken out (``corrected``) or left in the FRFs."""
+    d = list(rig.input_delay_s()) or [0.0] * (len(sensors) + 1)
+    rel = {n: d[k + 1] - d[0] for k, n in enumerate(sensors)}
+    worst = max(rel.values(), key=abs, default=0.0)
+    err = [{"frequency_hz": f, "phase_deg": {n: 360.0 * f * r for n, r in rel.items()}}
+           for f in mode_hz]
+    if not any(rel.values()):
+        text = ["input delays: none (the acquisition adds no delay between force and "
+                "accelerations)"]
+    else:
+        at = ", ".join(f"{360.0 * f * worst:.2f} deg at {f:.3f} Hz" for f in mode_hz)
+        text = [f"input delays: accelerations {worst * 1e3:.3f} ms behind the force "
+                f"(delta-sigma filter); FRF phase {'corrected' if corrected else 'NOT corrected'}"
+                f" -- the error {'taken out' if corrected else 'left in'}: {at or 'no mode'}"]
+    return {"delay_s": {"force": d[0], **{n: d[k + 1] for k, n in enumerate(sensors)}},
+            "corrected": corrected, "phase_error_at_modes": err, "text": text}
 
 
 def cmd_ema_identify(args: argparse.Namespace) -> int:

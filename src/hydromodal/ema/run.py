@@ -72,6 +72,7 @@ class EmaSettings:
     dwell: bool = True
     dwell_share: float = 0.6  #: dwell amplitude / exciter envelope (before the cap)
     max_refine_s: float = 1800.0  #: rig time the refinement rounds may use in all
+    correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
     def validate(self) -> None:
         from hydromodal.errors import InputError
@@ -276,7 +277,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)
-    survey = Survey()
+    survey = Survey(input_delay_s=rig.input_delay_s() if st.correct_input_delay else ())
     ms: MultisineSurvey | None = None
     lscf: dict = {}
     # ---- 1. survey ------------------------------------------------------------------

@@ -45,11 +45,19 @@ class Survey:
     settle_s: list[float] = field(default_factory=list)
     source: list[str] = field(default_factory=list)
     stages: list[dict] = field(default_factory=list)
+    #: the rig's input delay of each extra row [s] (force, then each sensor:
+    #: ``Rig.input_delay_s``, e.g. an NI 9234's 38.4 / fs + 3 us); :meth:`add` takes its
+    #: phase out of every point: H = Y / F with Y late by d_k and F by d_0
+    input_delay_s: tuple[float, ...] = ()
 
     def add(self, f: float, h: np.ndarray, noise: np.ndarray, force: float, quality: float,
             settle: float, source: str) -> None:
         self.freqs.append(float(f))
-        self.h.append(np.asarray(h, complex))
+        h = np.asarray(h, complex)
+        if any(self.input_delay_s):
+            d = np.asarray(self.input_delay_s, float)
+            h = h * np.exp(2j * math.pi * f * (d[1:] - d[0]))
+        self.h.append(h)
         self.noise.append(np.asarray(noise, float))
         self.force_n.append(float(force))
         self.quality.append(float(quality))

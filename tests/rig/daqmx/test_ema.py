@@ -66,13 +66,27 @@ def sim_modes(structure, tmp_path_factory):
     return json.loads(buf.getvalue())["modes"]
 
 
+#: the outer loop's cDAQ runs at 5120 S/s (NI 9234: 51.2 kS/s / n), the 450 kg load
+CDAQ_450KG = "[load]\nmass_kg = 450.0\n\n[controller]\nrate_hz = 5120.0\n"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("topology", ["direct", "outer"])
 def test_ema_through_the_daqmx_twin_finds_the_modes_of_the_simulated_rig(
         capsys, structure, sim_modes, tmp_path, topology):
+    extra = []
+    if topology == "outer":
+        (tmp_path / "rig.toml").write_text(CDAQ_450KG)
+        extra = ["--config", str(tmp_path / "rig.toml")]
     code, d = _ema(capsys, structure, tmp_path / "ema", "--rig", "daqmx-twin",
-                   "--topology", topology)
+                   "--topology", topology, *extra)
     assert code == 0 and d["trips"] == [] and d["rig"]["kind"] == "daqmx-twin"
+    delay = d["input_delay"]
+    assert delay["corrected"] and delay["delay_s"]["force"] == 0.0
+    if topology == "outer":  # the accelerometers on NI 9234s: 7.503 ms late
+        assert delay["delay_s"]["S1"] == pytest.approx(38.4 / 5120 + 3e-6)
+        ph = delay["phase_error_at_modes"][0]
+        assert ph["phase_deg"]["S1"] == pytest.approx(360 * ph["frequency_hz"] * 0.007503)
     assert len(d["modes"]) == len(sim_modes) == 2
     for m, s in zip(d["modes"], sim_modes, strict=True):
         assert m["frequency_hz"] == pytest.approx(s["frequency_hz"], rel=1e-3)
@@ -85,6 +99,23 @@ def test_ema_through_the_daqmx_twin_finds_the_modes_of_the_simulated_rig(
     run = read_run(tmp_path / "ema" / "dwells.h5", samples=slice(0, 0))
     assert list(run["data"])[-3:] == ["force", "acc_S1", "acc_S2"]
     assert json.loads(run["attrs"]["meta"])["rig"] == "daqmx-twin"
+
+
+@pytest.mark.slow
+def test_without_the_delay_correction_the_report_shows_the_phase_error(
+        capsys, structure, sim_modes, tmp_path):
+    """The 9234's 7.5 ms left in the FRF phase (13 deg at 5 Hz): the damping comes out
+    wrong, and the report says by how much phase."""
+    (tmp_path / "rig.toml").write_text(CDAQ_450KG)
+    code, d = _ema(capsys, structure, tmp_path / "ema", "--rig", "daqmx-twin", "--topology",
+                   "outer", "--config", str(tmp_path / "rig.toml"), "--no-delay-correction")
+    assert code == 0 and not d["input_delay"]["corrected"]
+    report = (tmp_path / "ema" / "report.md").read_text()
+    assert "## Input delays" in report and "NOT corrected" in report
+    assert "7.503 ms behind the force" in report
+    errs = [abs(m["damping_pct"] - s["damping_pct"]) / s["damping_pct"]
+            for m, s in zip(d["modes"], sim_modes, strict=False)]
+    assert len(d["modes"]) != len(sim_modes) or max(errs) > 0.03
 
 
 def test_ema_run_daqmx_needs_a_map(capsys, structure, tmp_path):
