@@ -9,8 +9,10 @@ def add_parser(sub) -> None:
     """Register ``hardware check`` on the main parser."""
     hw = sub.add_parser("hardware", help="NI-DAQmx hardware (docs/hardware.md)")
     hsub = hw.add_subparsers(dest="hardware_cmd", required=True)
-    c = hsub.add_parser("check", help="list devices, check the [daqmx] channel map against "
-                                      "them, read every input once (valve off)")
+    c = hsub.add_parser("check", help="devices and their capabilities, the [daqmx] map, the "
+                                      "watchdog's guard, the loop's tasks committed (not "
+                                      "started) and their rates, every input read once "
+                                      "(valve off)")
     c.add_argument("--config", metavar="F", help="rig TOML with a [daqmx] channel map")
     c.add_argument("--rig", choices=("daqmx", "daqmx-twin"), default="daqmx")
     c.add_argument("--topology", choices=("direct", "outer"))
@@ -36,24 +38,23 @@ def cmd_hardware_check(args: argparse.Namespace) -> int:
 
         driver = fake_driver(FakeHardware(cfg, chmap))
     r = hardware_check(driver, chmap, cfg)
-    lines = [f"driver: {r['driver']}", "devices:"]
-    for name, d in r["devices"].items():
-        n = {k: len(d[k]) for k in ("ai", "ao", "do", "di")}
-        lines.append(f"  {name:<10} {d['product_type']:<10} AI {n['ai']:>2}  AO {n['ao']:>2}  "
-                     f"DO {n['do']:>2}  DI {n['di']:>2}"
-                     + ("  (simulated)" if d.get("simulated") else ""))
-    lines.append(f"channel map {r['map']} ({r['topology']} loop): matches the devices")
-    lines.append("inputs (read once, on demand; no output driven):")
-    for i in r["inputs"]:
-        if "iepe_current_ma" in i:
-            lines.append(f"  {i['role']:<16} {i['channel']:<22} {'IEPE':>9} "
-                         f"{i['iepe_current_ma']:g} mA = {i['value']:.6g} {i['unit']}")
-        elif "volts" in i:
-            lines.append(f"  {i['role']:<16} {i['channel']:<22} {i['volts']:9.4f} V  "
-                         f"= {i['value']:.6g} {i['unit']}")
-        else:
-            lines.append(f"  {i['role']:<16} {i['channel']:<22} {i['level']:>9}    "
-                         f"= {'PRESSED' if i['pressed'] else 'released'}")
-    lines += [f"warning: {p}" for p in r["problems"]]
-    _emit(r, args.json, "\n".join(lines))
+    _emit(r, args.json, "\n".join(check_table(r["rows"])))
     return 1 if r["problems"] else 0
+
+
+def check_table(rows: list[dict]) -> list[str]:
+    """The check as one table: status, item, what was found; the action under a line
+    that is not ok."""
+    w = max([len(r["item"]) for r in rows], default=4)
+    out = [f"{'STATUS':<6}  {'CHECK':<{w}}  RESULT"]
+    for r in rows:
+        out.append(f"{r['status']:<6}  {r['item']:<{w}}  {r['detail']}")
+        if r["action"] and r["status"] != "ok":
+            out.append(f"{'':<6}  {'':<{w}}  -> {r['action']}")
+        elif r["action"] and r["item"] == "watchdog guard":
+            out.append(f"{'':<6}  {'':<{w}}  -> {r['action']}")
+    bad = sum(r["status"] == "FAIL" for r in rows)
+    out.append(f"{len(rows)} checks: {bad} FAIL, "
+               f"{sum(r['status'] == 'warn' for r in rows)} warn "
+               f"({'not ready: act on the FAIL lines' if bad else 'ready for the dry run'})")
+    return out

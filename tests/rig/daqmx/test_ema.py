@@ -103,9 +103,16 @@ def test_ema_through_the_daqmx_twin_finds_the_modes_of_the_simulated_rig(
 
 @pytest.mark.slow
 def test_without_the_delay_correction_the_report_shows_the_phase_error(
-        capsys, structure, sim_modes, tmp_path):
-    """The 9234's 7.5 ms left in the FRF phase (13 deg at 5 Hz): the damping comes out
-    wrong, and the report says by how much phase."""
+        capsys, structure, tmp_path):
+    """The 9234's 7.5 ms left in the FRF phase: the stored FRFs lag the structure's true
+    accelerance by 360 f tau (8.6 deg at 3.2 Hz), and the report says so at each mode.
+    (A delay common to every sensor leaves frequencies, damping and MAC nearly alone:
+    the corrected run above is what makes the phases right.)"""
+    import numpy as np
+
+    from hydromodal.ema.store import load_frf
+    from hydromodal.plant.structure import load_structure
+
     (tmp_path / "rig.toml").write_text(CDAQ_450KG)
     code, d = _ema(capsys, structure, tmp_path / "ema", "--rig", "daqmx-twin", "--topology",
                    "outer", "--config", str(tmp_path / "rig.toml"), "--no-delay-correction")
@@ -113,9 +120,12 @@ def test_without_the_delay_correction_the_report_shows_the_phase_error(
     report = (tmp_path / "ema" / "report.md").read_text()
     assert "## Input delays" in report and "NOT corrected" in report
     assert "7.503 ms behind the force" in report
-    errs = [abs(m["damping_pct"] - s["damping_pct"]) / s["damping_pct"]
-            for m, s in zip(d["modes"], sim_modes, strict=False)]
-    assert len(d["modes"]) != len(sim_modes) or max(errs) > 0.03
+    frf = load_frf(tmp_path / "ema")
+    truth = load_structure(structure).accelerance(frf["frequency_hz"])
+    big = np.abs(truth) > 0.2 * np.abs(truth).max(axis=1, keepdims=True)
+    lag = np.degrees(np.angle(frf["h"] / truth))[big]
+    want = (-360 * frf["frequency_hz"] * 0.007503 * np.ones_like(truth.real))[big]
+    np.testing.assert_allclose(lag, want, atol=0.5)
 
 
 def test_ema_run_daqmx_needs_a_map(capsys, structure, tmp_path):

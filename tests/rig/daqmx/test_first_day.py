@@ -265,3 +265,59 @@ def test_arming_waits_out_the_iepe_settling(ocfg):
     after = ctl.stop_capture()[N_RECORD + 1]
     assert np.max(np.abs(after)) < 0.01  # at rest, settled: 3 uV of the 10 V bias left
     rig.close()
+
+
+# ---- hardware check: the real tasks committed, rates, capabilities, the guard ---------
+def _check(capsys, *args):
+    import json
+
+    from hydromodal.cli.main import main
+
+    code = main(["hardware", "check", "--rig", "daqmx-twin", "--json", *args])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def test_hardware_check_commits_the_tasks_and_names_the_guard(capsys, monkeypatch):
+    import hydromodal.rig.daqmx.fake as fake
+
+    box = {}
+    init = fake.FakeHardware.__init__
+
+    def spy(self, *a, **kw):
+        init(self, *a, **kw)
+        box["hw"] = self
+
+    monkeypatch.setattr(fake.FakeHardware, "__init__", spy)
+    code, r = _check(capsys)
+    assert code == 0 and r["problems"] == []
+    rows = {x["item"]: x for x in r["rows"]}
+    assert "amp_enable DO Dev1/port0/line2 off" in rows["watchdog guard"]["detail"]
+    assert "AO Dev1/ao0 not guarded" in rows["watchdog guard"]["detail"]
+    assert rows["AI sample clock"]["status"] == rows["AO sample clock"]["status"] == "ok"
+    assert "HWTSP AI, HWTSP AO" in rows["device Dev1"]["detail"]
+    assert rows["device cDAQ1Mod1"]["detail"].startswith("NI 9205 (C Series); buffered")
+    log = box["hw"].log
+    commits = {e[1] for e in log if e[0] == "control" and e[2] == "TASK_COMMIT"}
+    assert {"hydromodal-check-ai-timed", "hydromodal-check-ao", "hydromodal-di"} <= commits
+    assert ("control", "hydromodal-do", "TASK_VERIFY") in log
+    assert not [e for e in log if e[0] in ("start", "watchdog", "write")]  # nothing driven
+
+
+def test_hardware_check_says_which_rate_to_set_for_the_9234(capsys, tmp_path):
+    from hydromodal.rig.daqmx import EXAMPLE_MAPS
+
+    code, r = _check(capsys, "--topology", "outer")  # the default 5000 S/s
+    rows = {x["item"]: x for x in r["rows"]}
+    assert code == 1 and rows["controller rate"]["status"] == "FAIL"
+    text = EXAMPLE_MAPS["outer"].read_text()
+    text = text.replace("rate_hz = 5120.0", "rate_hz = 5000.0").replace(
+        "sample_rate_hz = 5120.0", "sample_rate_hz = 0")
+    (tmp_path / "rig.toml").write_text(text)
+    code, r = _check(capsys, "--config", str(tmp_path / "rig.toml"))
+    rows = {x["item"]: x for x in r["rows"]}
+    assert code == 1 and rows["AI sample clock"]["status"] == "FAIL"
+    assert rows["AI sample clock"]["detail"] == "committed 5120 S/s for 5000 S/s asked"
+    assert "set [controller] rate_hz and [daqmx] sample_rate_hz to 5120" in \
+        rows["AI sample clock"]["action"]
+    assert "AO cDAQ1Mod2/ao0 held (NO_CHANGE)" in rows["watchdog guard"]["detail"]
+    assert "13.5 deg at 5 Hz" in rows["delay acc_load"]["detail"]
