@@ -9,6 +9,12 @@
    period between successive sample returns at 1 kHz and 5 kHz, its jitter and the late
    samples the fake reported.  This measures *this host running the fake*, not a real
    device: a real HW-timed single-point loop's jitter is set by the driver and the OS.
+3. The driver path itself, per sample of the direct loop (AI read of every channel, the
+   E-stop DI read, the command AO write): nidaqmx 1.7's own ``Task`` and stream
+   reader/writer classes over a stub interpreter (``rig/daqmx/stubinterp.py``, as
+   nidaqmx's unit tests replace the library), today's ``Task.read``/``Task.write``
+   beside the stream path the backends use (target: <= 40 us per sample at 5 kHz, of
+   the 200 us period).  The C library's own time is not in it (there is none here).
 
 Run: ``.venv/bin/python benchmarks/bench_daqmx_twin.py [--seconds S]``.  Prints figures;
 asserts nothing.
@@ -85,6 +91,53 @@ def paced(rate_hz: float, seconds: float) -> None:
     rig.close()
 
 
+def driver_path(n: int, structure=None) -> None:
+    """us per direct-loop sample through nidaqmx's classes: Task.read/write vs streams."""
+    try:
+        from hydromodal.rig.daqmx.driver import real_driver
+        from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+        from hydromodal.rig.daqmx.stubinterp import stub_nidaqmx
+
+        ni = real_driver()
+    except Exception as exc:  # noqa: BLE001
+        print(f"driver path: skipped ({exc})")
+        return
+    cfg = load_config(None)
+    chmap = channel_map_for(None, cfg, "daqmx-twin", "direct", structure=structure)
+    with stub_nidaqmx() as stub:
+        hw = HardwareTasks(ni, chmap)
+        hw._create_digital()
+        hw.ao = ni.Task("ao")
+        hw._add_ao(hw.ao)
+        hw.ai = ni.Task("ai")
+        hw._add_ai(hw.ai)
+        hw.make_streams()
+        res = {}
+        for name, step in [
+            ("Task.read/Task.write (today)",
+             lambda: (hw.ai.read(), hw.di.read(), hw.ao.write(0.1))),
+            ("stream reader/writer (used)",
+             lambda: (hw.read_ai(), hw.read_estop(), hw.write_command(0.1)))]:
+            for _ in range(200):
+                step()
+            stub.calls.clear()
+            batches = []  # the best of 10 batches: the least disturbed by the host's load
+            for _ in range(10):
+                t0 = time.perf_counter()
+                for _ in range(n // 10):
+                    step()
+                batches.append((time.perf_counter() - t0) / (n // 10) * 1e6)
+            res[name] = (min(batches), float(np.median(batches)),
+                         sum(stub.calls.values()) / (n // 10 * 10))
+        for t in (hw.ai, hw.ao, hw.di, hw.do):
+            t.close()
+    on = f" on {structure.name}" if structure else ""
+    for name, (best, med, calls) in res.items():
+        print(f"driver path{on} ({len(chmap.ai())} AI): {name}: {best:.1f} us/sample "
+              f"(best of 10 batches; median {med:.1f}), {calls:.0f} interpreter "
+              "calls/sample")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
@@ -97,6 +150,8 @@ def main() -> None:
         unpaced(topo, a.seconds, load_structure())
     for rate in (1000.0, 5000.0):
         paced(rate, a.seconds)
+    driver_path(20000)
+    driver_path(20000, load_structure())
 
 
 if __name__ == "__main__":

@@ -96,3 +96,50 @@ def test_real_driver_wraps_nidaqmx_and_the_ctypes_wait():
     assert d.Task is nidaqmx.Task and d.wait_for_next_sample_clock is \
         wait_for_next_sample_clock
     assert d.DaqError is nidaqmx.errors.DaqError
+
+
+@pytest.mark.parametrize("cls, meth", [
+    ("AnalogMultiChannelReader", "read_one_sample"),
+    ("AnalogMultiChannelReader", "read_many_sample"),
+    ("DigitalSingleChannelReader", "read_one_sample_multi_line"),
+    ("AnalogSingleChannelWriter", "write_one_sample"),
+    ("AnalogSingleChannelWriter", "write_many_sample")])
+def test_stream_readers_and_writers_take_the_real_parameters(cls, meth):
+    import nidaqmx.stream_readers as readers
+    import nidaqmx.stream_writers as writers
+
+    real = getattr(getattr(readers, cls, None) or getattr(writers, cls), meth)
+    mp, rp = _params(getattr(getattr(fake, cls), meth))[1:], _params(real)[1:]
+    assert mp == rp[:len(mp)], f"{cls}.{meth}: fake {mp} vs nidaqmx {rp}"
+
+
+def test_the_per_sample_calls_through_nidaqmx_make_one_interpreter_call_each():
+    """nidaqmx 1.7's own classes over a stub interpreter (as its unit tests do): the
+    backends' read_ai / read_estop / write_command are one C call each; Task.read and
+    Task.write query the channels' names and types first (21 calls for the three)."""
+    from hydromodal.config import load_config
+    from hydromodal.rig.daqmx import channel_map_for
+    from hydromodal.rig.daqmx.driver import real_driver
+    from hydromodal.rig.daqmx.hwtasks import HardwareTasks
+    from hydromodal.rig.daqmx.stubinterp import stub_nidaqmx
+
+    cfg = load_config(None)
+    chmap = channel_map_for(None, cfg, "daqmx-twin", "direct")
+    ni = real_driver()
+    with stub_nidaqmx() as stub:
+        hw = HardwareTasks(ni, chmap)
+        hw._create_digital()
+        hw.ao, hw.ai = ni.Task("ao"), ni.Task("ai")
+        hw._add_ao(hw.ao)
+        hw._add_ai(hw.ai)
+        hw.make_streams()
+        stub.calls.clear()
+        assert list(hw.read_ai()) == [0.0] * 4 and hw.read_estop() is False  # line high
+        hw.write_command(0.5)
+        assert dict(stub.calls) == {"read_analog_f64": 1, "read_digital_lines": 1,
+                                    "write_analog_scalar_f64": 1}
+        stub.calls.clear()
+        hw.ai.read(), hw.di.read(), hw.ao.write(0.5)
+        assert sum(stub.calls.values()) == 21 and stub.calls["get_chan_attribute_int32"] == 14
+        for t in (hw.ai, hw.ao, hw.di, hw.do):
+            t.close()

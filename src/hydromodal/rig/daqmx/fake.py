@@ -1139,6 +1139,9 @@ class DigitalSingleChannelReader:
     def read_one_sample_one_line(self, timeout=10):
         return bool(self._task._read(None)[0])
 
+    def read_one_sample_multi_line(self, data, timeout=10):
+        data[:] = bool(self._task._read(None)[0])
+
 
 class DigitalSingleChannelWriter:
     """``nidaqmx.stream_writers.DigitalSingleChannelWriter``."""

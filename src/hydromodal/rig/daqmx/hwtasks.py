@@ -85,6 +85,9 @@ class HardwareTasks:
         self.written = 0  #: outer loop: reference samples written
         self._ai_reader = self._ao_writer = self._di_reader = None
         self._ai_buf = np.zeros(0)
+        self._di_buf = np.zeros(1, dtype=bool)
+        self._estop_high = chmap.digital["estop"].level_high
+        self._cmd = (1.0, 0.0)
 
     # ---- levels ---------------------------------------------------------------------------
     def _level(self, on: bool, role: str | None = None) -> bool:
@@ -163,7 +166,23 @@ class HardwareTasks:
         self.do.start()
         self.write_digital()
         self.di.start()
+
+    def make_streams(self, block: int | None = None) -> None:
+        """NI's stream reader/writers on the AI, DI and AO tasks and the preallocated AI
+        array (one sample per channel, or ``block`` samples); the arrays' shapes are
+        right by construction, so the readers do not query the channel count per call
+        (``verify_array_shape = False``)."""
+        n = len(self.map.ai())
+        self._ai_reader = self.ni.AnalogMultiChannelReader(self.ai.in_stream)
         self._di_reader = self.ni.DigitalSingleChannelReader(self.di.in_stream)
+        self._ao_writer = self.ni.AnalogSingleChannelWriter(self.ao.out_stream)
+        for s in (self._ai_reader, self._di_reader, self._ao_writer):
+            s.verify_array_shape = False
+        self._ai_buf = np.zeros(n) if block is None else np.zeros((n, max(block, 1)))
+        self._di_buf = np.zeros(1, dtype=bool)
+        if "command" in self.map.analog:
+            ch = self.map.analog["command"]
+            self._cmd = (1.0 / ch.scale, ch.offset_v)
 
     def _late_to_warnings(self, task) -> None:
         if self.ni.convert_late_errors_to_warnings is not None:
@@ -186,13 +205,11 @@ class HardwareTasks:
         self._late_to_warnings(self.ai)
         self._check_rates(rate_hz)
         self._start_watchdog_and_commit()
+        self.make_streams()
         self._start_digital()
         self.ao.start()
-        self._ao_writer = self.ni.AnalogSingleChannelWriter(self.ao.out_stream)
         self.write_command(0.0)
         self.ai.start()
-        self._ai_reader = self.ni.AnalogMultiChannelReader(self.ai.in_stream)
-        self._ai_buf = np.zeros(len(self.map.ai()))
         self.watchdog.reset_timer()
         self.streams_started = True
 
@@ -219,12 +236,10 @@ class HardwareTasks:
                                            samps_per_chan=max(10 * block, 10000))
         self._check_rates(rate_hz)
         self._start_watchdog_and_commit()
+        self.make_streams(block)
         self._start_digital()
-        self._ao_writer = self.ni.AnalogSingleChannelWriter(self.ao.out_stream)
         self._ao_writer.write_many_sample(np.full(ahead, float(hold_v)))
         self.written = ahead
-        self._ai_reader = self.ni.AnalogMultiChannelReader(self.ai.in_stream)
-        self._ai_buf = np.zeros((len(self.map.ai()), max(block, 1)))
         self.watchdog.reset_timer()
 
     def start_streams(self) -> None:
@@ -253,12 +268,13 @@ class HardwareTasks:
 
     def read_estop(self) -> bool:
         """E-stop pressed (the line at its pressed level)."""
-        return bool(self._di_reader.read_one_sample_one_line(self.map.wait_timeout_s)) \
-            == self.map.digital["estop"].level_high
+        self._di_reader.read_one_sample_multi_line(self._di_buf, self.map.wait_timeout_s)
+        return bool(self._di_buf[0]) == self._estop_high
 
     def write_command(self, volts: float) -> None:
         """Direct loop: the servo-amplifier command [V] of this sample."""
-        self._ao_writer.write_one_sample(self.map.analog["command"].to_volts(volts))
+        k, off = self._cmd
+        self._ao_writer.write_one_sample(volts * k + off)
 
     def write_reference(self, volts) -> None:
         """Outer loop: the next block of reference volts."""
