@@ -321,3 +321,24 @@ def test_hardware_check_says_which_rate_to_set_for_the_9234(capsys, tmp_path):
         rows["AI sample clock"]["action"]
     assert "AO cDAQ1Mod2/ao0 held (NO_CHANGE)" in rows["watchdog guard"]["detail"]
     assert "13.5 deg at 5 Hz" in rows["delay acc_load"]["detail"]
+
+
+def test_the_survey_takes_the_delay_out_of_each_point():
+    """The one place the EMA corrects the delay: Survey.add, H exp(j 2 pi f (tau_k -
+    tau_force)); a rig without delays (the default) leaves H as measured."""
+    from hydromodal.ema.survey import Survey
+    from hydromodal.rig.simulated import SimulatedRig
+
+    tau, f = 38.4 / 5120 + 3e-6, 5.0
+    true = np.array([1.0 + 1.0j, -2.0])
+    measured = true * np.exp(-2j * np.pi * f * np.array([tau, 0.002]))  # S1 9234, S2 other
+    s = Survey(input_delay_s=(0.0, tau, 0.002))
+    s.add(f, measured, np.ones(2), 1.0, 0.0, 0.0, "t")
+    np.testing.assert_allclose(s.h[0], true, rtol=1e-12)
+    plain = Survey()
+    plain.add(f, measured, np.ones(2), 1.0, 0.0, 0.0, "t")
+    np.testing.assert_array_equal(plain.h[0], measured)
+    assert math.degrees(np.angle(measured[0] / true[0])) == pytest.approx(-13.5, abs=0.01)
+    from hydromodal.config import load_config
+
+    assert SimulatedRig(load_config(None)).input_delay_s() == ()
