@@ -14,20 +14,31 @@ def _run(capsys, *extra):
     return json.loads(capsys.readouterr().out)
 
 
+def _config(topology):
+    """The outer loop's cDAQ runs at 5120 S/s (NI 9234: 51.2 kS/s / n): its example."""
+    from hydromodal.rig.daqmx import EXAMPLE_MAPS
+
+    return ["--config", str(EXAMPLE_MAPS["outer"])] if topology == "outer" else []
+
+
+@pytest.fixture(scope="module", params=["direct", "outer"])
+def topology(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def sim_modes():
+def sim_modes(topology):
     import contextlib
     import io
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert main(["modal", "run", "--quiet", "--json"]) == 0
+        assert main(["modal", "run", "--quiet", "--json", *_config(topology)]) == 0
     return json.loads(buf.getvalue())["modes"]
 
 
-@pytest.mark.parametrize("topology", ["direct", "outer"])
 def test_table_2_3_on_the_daqmx_path(capsys, sim_modes, topology):
-    out = _run(capsys, "--rig", "daqmx-twin", "--topology", topology)
+    out = _run(capsys, "--rig", "daqmx-twin", "--topology", topology, *_config(topology))
     assert out["trips"] == [] and out["rig"]["kind"] == "daqmx-twin"
     modes = out["modes"]
     assert len(modes) == len(sim_modes) == 17
