@@ -122,20 +122,22 @@ def driver_path(n: int, structure=None) -> None:
                 step()
             stub.calls.clear()
             batches = []  # the best of 10 batches: the least disturbed by the host's load
-            for _ in range(10):
+            c0 = time.process_time()  # CPU time of this process: the cost without the
+            for _ in range(10):  # waits for a core of a loaded host
                 t0 = time.perf_counter()
                 for _ in range(n // 10):
                     step()
                 batches.append((time.perf_counter() - t0) / (n // 10) * 1e6)
-            res[name] = (min(batches), float(np.median(batches)),
+            cpu = (time.process_time() - c0) / (n // 10 * 10) * 1e6
+            res[name] = (min(batches), float(np.median(batches)), cpu,
                          sum(stub.calls.values()) / (n // 10 * 10))
         for t in (hw.ai, hw.ao, hw.di, hw.do):
             t.close()
     on = f" on {structure.name}" if structure else ""
-    for name, (best, med, calls) in res.items():
-        print(f"driver path{on} ({len(chmap.ai())} AI): {name}: {best:.1f} us/sample "
-              f"(best of 10 batches; median {med:.1f}), {calls:.0f} interpreter "
-              "calls/sample")
+    for name, (best, med, cpu, calls) in res.items():
+        print(f"driver path{on} ({len(chmap.ai())} AI): {name}: {cpu:.1f} us CPU/sample; "
+              f"wall {best:.1f} us best of 10 batches (median {med:.1f}); {calls:.0f} "
+              "interpreter calls/sample")
 
 
 def main() -> None:
