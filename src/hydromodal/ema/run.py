@@ -79,6 +79,7 @@ class EmaSettings:
     sigma_target_zeta_pct: float = 10.0
     max_survey_s: float = 800.0  #: rig time the multisine survey may use
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
+    correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
     def validate(self) -> None:
         from hydromodal.errors import InputError
@@ -299,7 +300,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)
-    survey = Survey()
+    survey = Survey(input_delay_s=rig.input_delay_s() if st.correct_input_delay else ())
     ms: MultisineSurvey | None = None
     lscf: dict = {}
     flags: list[Flag] = []
