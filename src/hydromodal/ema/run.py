@@ -400,7 +400,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     if st.dwell and modes:
         t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
         plan_text, dwell_results = _tuned_dwells(ctl, cfg, fit, modes, dwells, ns, st,
-                                                 recorder, say, ms, keep)
+                                                 recorder, say, ms, keep,
+                                                 survey.delay_correction)
         _stage(survey, "dwells", ctl, t0, n0, w0)
     test_s = ctl.time_s
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
@@ -666,7 +667,7 @@ def settled_phasor(windows: list[np.ndarray], noise: np.ndarray
 
 
 def dwell_check(data: np.ndarray, ns: int, fs: float, f: float, fit: ModalFit, m: FitMode,
-                cycles: int, keep: list[int] | None = None) -> dict:
+                cycles: int, keep: list[int] | None = None, delay=1.0) -> dict:
     """Phase-resonance check of one dwell at ``f`` on mode ``m`` (``cycles`` per window).
 
     The settled FRF (:func:`settled_phasor` over the last three windows) at the sensor
@@ -696,7 +697,7 @@ def dwell_check(data: np.ndarray, ns: int, fs: float, f: float, fit: ModalFit, m
         c, sc = window_phasors(data[:, -n_cyc:] if n_have >= n_cyc else data, ns, fs, f)
         q = 0j
     fa = float(abs(c[0]))
-    h_all = c[1:] / c[0]
+    h_all = c[1:] / c[0] * delay  # the survey's input-delay correction (1: none)
     sig_all = np.sqrt(sc[1:] ** 2 + (np.abs(h_all) * sc[0]) ** 2) / max(fa, 1e-300)
     # the fit knows the sensors it was made on (dead or clipped ones left out)
     keep = list(range(ns)) if keep is None else keep
@@ -771,7 +772,8 @@ def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
 
 def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[FitMode],
                   dwells: list[dict], ns: int, st: EmaSettings, recorder, say,
-                  ms: MultisineSurvey | None = None, keep: list[int] | None = None):
+                  ms: MultisineSurvey | None = None, keep: list[int] | None = None,
+                  delay=lambda f: 1.0):
     """Run the identified modes as a plan of sine dwells, one short dwell per mode.
 
     Each mode is run by the sequencer on its own settings: no amplitude compensator
@@ -828,7 +830,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
 
         def on_dwell(md, data, m=m, cyc=cyc):
             dwells[md.index - 1] = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc,
-                                                  keep), "time_s": ctl.time_s}
+                                                  keep, delay(md.frequency_hz)),
+                                    "time_s": ctl.time_s}
             if recorder is not None:
                 recorder.append(data)
 

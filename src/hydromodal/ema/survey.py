@@ -50,14 +50,19 @@ class Survey:
     #: phase out of every point: H = Y / F with Y late by d_k and F by d_0
     input_delay_s: tuple[float, ...] = ()
 
+    def delay_correction(self, f: float) -> np.ndarray | float:
+        """What an FRF (S,) at ``f`` is multiplied by to take the acquisition's input
+        delays out of its phase (each sensor's delay less the force channel's; 1 when
+        the rig has none)."""
+        if not any(self.input_delay_s):
+            return 1.0
+        d = np.asarray(self.input_delay_s, float)
+        return np.exp(2j * math.pi * f * (d[1:] - d[0]))
+
     def add(self, f: float, h: np.ndarray, noise: np.ndarray, force: float, quality: float,
             settle: float, source: str) -> None:
         self.freqs.append(float(f))
-        h = np.asarray(h, complex)
-        if any(self.input_delay_s):
-            d = np.asarray(self.input_delay_s, float)
-            h = h * np.exp(2j * math.pi * f * (d[1:] - d[0]))
-        self.h.append(h)
+        self.h.append(np.asarray(h, complex) * self.delay_correction(f))
         self.noise.append(np.asarray(noise, float))
         self.force_n.append(float(force))
         self.quality.append(float(quality))
