@@ -14,7 +14,7 @@ DATA = Path(__file__).parent.parent / "data"
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("field")
-    p = subprocess.run([sys.executable, "-m", "hydromodal", "ema", "run", "--structure",
+    p = subprocess.run([sys.executable, "-m", "hydromodal.cli", "ema", "run", "--structure",
                         str(DATA / "structure-footbridge-faults.toml"), "--out", str(out),
                         "--json", "--quiet"], capture_output=True, text=True, timeout=1800)
     assert p.returncode == 0, p.stderr

@@ -368,8 +368,12 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
         t_refine = ctl.time_s
+        # after a broadband survey the zoom may cost at most what the survey cost: under
+        # an ambient load no stepped point reaches the clean world's sigma, and the
+        # rounds would go on asking for more (a 0.35 ambient ratio: 57 min of zoom)
+        budget = st.max_refine_s if ms is None else min(st.max_refine_s, ms.rig_time_s)
         for it in range(st.max_refinements):
-            if ctl.time_s - t_refine > st.max_refine_s:
+            if ctl.time_s - t_refine > budget:
                 break
             targets = plan_refinement(fit, f, f_lo, f_hi,
                                       remeasure_near_modes=st.survey == "stepped" and it == 0)
@@ -380,6 +384,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                 survey_recorder.mark(f"refine {it + 1}", targets[0], targets[-1])
             settle = settle_rule(fit.modes)
             for tf in targets:
+                if ctl.time_s - t_refine > budget:
+                    break
                 share = response_share(fit, cfg, tf, st.max_response_m_s2)
                 stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
                              source=f"refine {it + 1}")
