@@ -8,7 +8,7 @@ import uvicorn
 
 from hydromodal.config import RigConfig
 from hydromodal.ui.panel import Panel
-from hydromodal.ui.server import create_app
+from hydromodal.ui.server import create_app, uvicorn_config
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update",
@@ -31,14 +31,35 @@ def _free_port() -> int:
     return port
 
 
+class Heartbeat:
+    """Acknowledges stream frames for ``client`` as its page would (tests that drive the
+    panel over HTTP alone and need control for longer than the grace)."""
+
+    def __init__(self, panel, client):
+        self.panel, self.client = panel, client
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self._stop.wait(0.2):
+            self.panel.heartbeat(self.client, time.monotonic())
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+
 class Served:
     def __init__(self, tmp_path, token=None):
         self.panel = Panel(RigConfig(), runs_dir=tmp_path / "runs")
         self.token = token
         self.port = _free_port()
-        self.server = uvicorn.Server(uvicorn.Config(create_app(self.panel, token),
-                                                    host="127.0.0.1", port=self.port,
-                                                    log_level="warning"))
+        self.app = create_app(self.panel, token, port=self.port)
+        self.server = uvicorn.Server(uvicorn_config(self.app, "127.0.0.1", self.port))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     def __enter__(self):

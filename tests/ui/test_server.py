@@ -4,6 +4,11 @@ from fastapi.testclient import TestClient
 from hydromodal.config import RigConfig
 from hydromodal.ui.panel import Panel
 from hydromodal.ui.server import create_app, is_loopback
+from tests.ui.conftest import Heartbeat
+
+
+def _client(app):
+    return TestClient(app, base_url="http://127.0.0.1")
 
 
 @pytest.fixture
@@ -22,22 +27,22 @@ def test_loopback_detection():
 
 def test_token_required_on_every_request(panel):
     app = create_app(panel, token="s3cret")
-    c = TestClient(app)
+    c = _client(app)
     assert c.get("/").status_code == 403
     assert c.get("/api/status").status_code == 403
     r = c.post("/api/command", json={"cmd": "estop"}, headers={"X-Client": "a"})
     assert r.status_code == 403 and not panel.ctl.cp.safety.estop  # nothing pressed
-    assert TestClient(app).get("/api/status?token=s3cret").status_code == 200
-    assert TestClient(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
+    assert _client(app).get("/api/status?token=s3cret").status_code == 200
+    assert _client(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
     from starlette.websockets import WebSocketDisconnect
 
     with pytest.raises(WebSocketDisconnect):
-        with TestClient(app).websocket_connect("/ws?client=x") as ws:
+        with _client(app).websocket_connect("/ws?client=x") as ws:
             ws.receive_text()
 
 
 def test_messages_validated(panel):
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
     assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
     for msg, needle in (
@@ -59,7 +64,7 @@ def test_messages_validated(panel):
 def test_modal_run_from_the_panel_fills_results(panel):
     import time
 
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
 
     def cmd(**m):
@@ -68,6 +73,7 @@ def test_modal_run_from_the_panel_fills_results(panel):
         return r.json()
 
     cmd(cmd="take_control")
+    beat = Heartbeat(panel, "me").start()  # what the page's stream acknowledgements do
     cmd(cmd="plan", name="p.txt", text="8 1.5\n")
     cmd(cmd="mode", value="control")
     cmd(cmd="manifold", on=True)
@@ -84,6 +90,7 @@ def test_modal_run_from_the_panel_fills_results(panel):
     dl = c.get(f"/api/recordings/{r['file']}")
     assert dl.status_code == 200 and dl.content[:8] == b"\x89HDF\r\n\x1a\n"
     assert c.get("/api/recordings/..%2Fetc").status_code == 404
+    beat.stop()
 
 
 def test_configure_tab_changes_the_controller_not_the_rig(panel):
@@ -93,7 +100,7 @@ def test_configure_tab_changes_the_controller_not_the_rig(panel):
 
     from hydromodal.rig.simulated import T_LV_MAX
 
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
     assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
     time.sleep(0.3)

@@ -330,10 +330,11 @@ class Recorder:
         self._committed = size
 
     # ---- events, modes, tables, attributes ------------------------------------------------
-    def watch_events(self, events: list) -> None:
-        """Write the events of this (growing) list as they appear (e.g. ``ctl.events``)."""
+    def watch_events(self, events: list, start: int = 0) -> None:
+        """Write the events of this (growing) list as they appear (e.g. ``ctl.events``),
+        from index ``start`` on."""
         self._watched = events
-        self._watched_n = self._checked_n = 0
+        self._watched_n = self._checked_n = start
 
     def add_events(self, events) -> None:
         """Append events (``runtime.controller.Event``) not written yet."""

@@ -9,11 +9,22 @@ acts in the next tick even if the queue were slow.
 
 Streaming: every block is decimated to the stream rate (≤ 1000 Hz) into a bounded ring
 (the thesis's FIFO, 10 000 elements); WebSocket senders drain it.
+
+Control lives with a live stream: the controlling client's page acknowledges the stream
+frames it has drawn (:meth:`Panel.heartbeat`).  Between two blocks the loop thread checks
+that the newest acknowledged frame is younger than :data:`GRACE_S`; if not (the tab was
+closed, the client stopped reading, control was taken over HTTP alone) the signal fades
+out, the position is held and control is free for anyone to take.
+
+Any exception in the loop thread (a full disk under the recorder included) latches the
+E-stop, stops the recording with what was written, names the cause in an event and in the
+status (``loop_error``), and the loop goes on ticking in the tripped state.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
 import queue
 import secrets
@@ -38,6 +49,9 @@ from hydromodal.runtime.sequencer import Sequencer
 FIFO_SIZE = 10_000
 MAX_STREAM_HZ = 1000.0
 G = 9.80665
+#: a controlling client whose stream has not been acknowledged this long loses control
+#: (its signal fades out); a page reload reconnects and acknowledges well within it
+GRACE_S = 5.0
 
 
 class Panel:
@@ -65,6 +79,10 @@ class Panel:
         self.recording_name = ""
         self._rec_event0 = 0
         self.controlling: str | None = None
+        self.grace_s = GRACE_S
+        self._control_alive = 0.0  # monotonic time of the newest acknowledged frame
+        self._control_lock = threading.Lock()
+        self.loop_error: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
         self.last_block_wall = time.time()
@@ -88,19 +106,70 @@ class Panel:
         self._stop.set()
         self._thread.join(timeout=5.0)
         if self.recorder is not None:
-            self.recorder.add_events(self.ctl.events[self._rec_event0:])
-            self.recorder.close()
-            self.recorder = None
+            self._close_recording()
 
     def _loop(self) -> None:
         while not self._stop.is_set():
-            if self._modal_requested:
-                self._modal_requested = False
-                self._run_modal()
-            else:
-                self.ctl.advance(self.ctl.block_ticks * self.ctl.dt)
+            try:
+                if self._modal_requested:
+                    self._modal_requested = False
+                    self._run_modal()
+                else:
+                    self.ctl.advance(self.ctl.block_ticks * self.ctl.dt)
+            except Exception as exc:  # noqa: BLE001 - any failure trips, nothing dies silently
+                self._loop_failed(exc)
+
+    def _loop_failed(self, exc: BaseException) -> None:
+        """Trip safely on a loop-thread exception: E-stop latched in the next tick, the
+        recording closed with what was written, the cause shown."""
+        self.ctl.press_estop()
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            cause = f"disk full ({exc.strerror or exc})"
+        else:
+            cause = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+        rec_note = ""
+        if self.recorder is not None:
+            name = self.recording_name
+            kept = self._close_recording(failed=True)
+            rec_note = f"; recording {name} stopped ({kept})"
+        first = self.loop_error is None
+        self.loop_error = cause + rec_note
+        if first or self.loop_error != getattr(self, "_last_loop_note", None):
+            self._last_loop_note = self.loop_error
+            try:
+                self.ctl.estop(f"control-loop error: {self.loop_error}")
+            except Exception:  # noqa: BLE001 - the word is set regardless
+                pass
+        if self.sequencer is not None:
+            self.sequencer.abort()
+        time.sleep(0.01)  # a failure that repeats every block does not spin the CPU
+
+    def _close_recording(self, failed: bool = False) -> str:
+        """Detach and close the recorder; what it says it kept."""
+        rec = self.recorder
+        self.ctl.on_block = None
+        self.recorder = None
+        if rec is None:
+            return ""
+        try:
+            rec.add_events(self.ctl.events[self._rec_event0:])
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            rec.close()
+            return f"{rec.n} samples kept" if not failed else \
+                f"{rec.n} samples appended, the file closed"
+        except Exception as exc:  # noqa: BLE001 - the disk may still be full
+            try:
+                rec.f.close()
+            except Exception:  # noqa: BLE001
+                pass
+            return f"closed incomplete: {type(exc).__name__}"
 
     def _apply_pending(self) -> None:
+        if self.controlling is not None and \
+                time.monotonic() - self._control_alive > self.grace_s:
+            self._lose_control(self.controlling)
         while True:
             try:
                 fn, fut = self._cmds.get_nowait()
@@ -181,15 +250,41 @@ class Panel:
 
     # ---- commands (called from client threads) ---------------------------------------------
     def take_control(self, client: str) -> None:
-        """Become the controlling client (one at a time)."""
-        if self.controlling not in (None, client):
-            raise InputError("another client has control: this panel is read-only")
-        self.controlling = client
+        """Become the controlling client (one at a time).  Control then lasts only while
+        this client's stream is acknowledged (:meth:`heartbeat`); a client whose stream
+        has been silent for :attr:`grace_s` loses it and anyone may take it."""
+        with self._control_lock:
+            now = time.monotonic()
+            holder = self.controlling
+            if holder not in (None, client):
+                if now - self._control_alive <= self.grace_s:
+                    raise InputError("another client has control: this panel is read-only "
+                                     f"(control returns {self.grace_s:g} s after its "
+                                     "stream stops)")
+                self._lose_control(holder)
+            if self.controlling != client:
+                self._control_alive = now  # the grace in which its stream must show up
+            self.controlling = client
+
+    def heartbeat(self, client: str, frame_time: float) -> None:
+        """``client`` acknowledged a stream frame made at ``frame_time`` (monotonic)."""
+        if client and client == self.controlling:
+            self._control_alive = max(self._control_alive, frame_time)
+
+    def _lose_control(self, client: str) -> None:
+        if self.controlling != client:
+            return
+        self.controlling = None
+        try:
+            self.call(self._ramp_out)
+        except Exception:  # noqa: BLE001
+            pass
 
     def release(self, client: str) -> None:
         """Give control up."""
-        if self.controlling == client:
-            self.controlling = None
+        with self._control_lock:
+            if self.controlling == client:
+                self.controlling = None
 
     def require(self, client: str) -> None:
         """Refuse commands from a client that does not have control."""
@@ -199,20 +294,22 @@ class Panel:
 
     def estop(self, client: str) -> None:
         """Any client may press the E-stop; it acts in the next tick."""
+        self.estop_now(client)
+
+    def estop_now(self, client: str) -> None:
+        """The E-stop from any thread, waiting for nothing: the settings word is written
+        at once (the next tick latches it); the event is noted by the loop thread."""
         self.ctl.press_estop()
-        self.call(lambda: self.ctl.estop(f"panel {client[:8]}"))
-        if self.sequencer is not None:
-            self.sequencer.abort()
+        source = f"panel {''.join(ch for ch in client[:8] if ch.isprintable())}"
+        self._cmds.put((lambda: self.ctl.estop(source), Future()))
+        seq = self.sequencer
+        if seq is not None:
+            seq.abort()
 
     def client_gone(self, client: str) -> None:
         """The controlling client disappeared: ramp out to rest, hold, release control."""
-        if self.controlling != client:
-            return
-        self.controlling = None
-        try:
-            self.call(self._ramp_out)
-        except Exception:  # noqa: BLE001
-            pass
+        with self._control_lock:
+            self._lose_control(client)
 
     def _ramp_out(self) -> None:
         if self.sequencer is not None:
@@ -231,7 +328,7 @@ class Panel:
         """Validate and apply one message from a client; raise InputError if refused."""
         cmd = msg.get("cmd")
         if cmd == "estop":
-            self.estop(client)
+            self.estop_now(client)
             return {}
         if cmd == "take_control":
             self.take_control(client)
@@ -360,6 +457,9 @@ class Panel:
         self.call(apply)
 
     def _load_plan(self, name: str, text: str) -> dict:
+        if self.sequencer is not None or self._modal_requested:
+            raise InputError("a modal analysis is running: abort it before loading another "
+                             "plan (the recording holds the running plan's text)")
         try:
             plan = parse_plan(text, self.cfg, name)
         except PlanError as exc:
@@ -410,6 +510,8 @@ class Panel:
             self.recorder = rec
             self.recording_name = safe
             self._rec_event0 = len(self.ctl.events)  # the recording holds its own events
+            # written as they happen (flushed with the samples): a crash keeps them
+            rec.watch_events(self.ctl.events, start=self._rec_event0)
             self.ctl.note("record", f"recording to {safe}")
         self.call(start)
         return {"file": safe}
@@ -419,21 +521,31 @@ class Panel:
             raise InputError("not recording")
 
         def stop():
-            rec = self.recorder
-            self.ctl.on_block = None
+            if self.recorder is None:  # the loop failed and closed it meanwhile
+                raise InputError(f"not recording ({self.loop_error or 'stopped'})")
             self.ctl.note("record", f"recording {self.recording_name} stopped")
-            rec.add_events(self.ctl.events[self._rec_event0:])
-            rec.close()
-            self.recorder = None  # "not recording" only once the file is complete
+            self._close_recording()  # "not recording" only once the file is complete
         self.call(stop)
         return {"file": self.recording_name}
+
+    def recording_path(self, name: str) -> Path | None:
+        """The recording ``name`` in the runs folder, or None: only a plain ``.h5`` file
+        that is really there (no path, no symbolic link out of the folder)."""
+        safe = Path(name).name
+        if safe != name or not safe.endswith(".h5") or safe.startswith("."):
+            return None
+        path = self.runs_dir / safe
+        if path.is_symlink() or not path.is_file():
+            return None
+        return path
 
     def recordings(self) -> list[dict]:
         """The recordings in the runs folder, newest first (listed after a reload too)."""
         if not self.runs_dir.is_dir():
             return []
-        files = sorted(self.runs_dir.glob("*.h5"), key=lambda p: p.stat().st_mtime,
-                       reverse=True)
+        files = sorted((p for p in self.runs_dir.glob("*.h5")
+                        if not p.is_symlink() and p.is_file()),
+                       key=lambda p: p.stat().st_mtime, reverse=True)
         return [{"name": p.name, "bytes": p.stat().st_size,
                  "recording": self.recorder is not None and p.name == self.recording_name}
                 for p in files]
@@ -456,6 +568,7 @@ class Panel:
             "results": self.results,
             "recording": self.recording_name if self.recorder is not None else None,
             "controlling": self.controlling is not None,
+            "loop_error": self.loop_error,
             "fifo_remaining": 0,
             "fifo_size": FIFO_SIZE,
             "fifo_overflows": self.fifo_overflows,

@@ -1,13 +1,27 @@
 // hydromodal front panel (Appendix A-VI): stream, charts, commands.  No build step.
 "use strict";
 const $ = (id) => document.getElementById(id);
-const params = new URLSearchParams(location.search);
-const TOKEN = params.get("token") || "";
+// the access token, if any, is a cookie the server set (it left the address bar)
 // the client id lives in the tab's session storage: a reload keeps control (and does not
-// abort a running modal analysis); another tab or browser is another client
-const CLIENT = sessionStorage.getItem("hm_client") ||
-  (crypto.randomUUID ? crypto.randomUUID() : String(Math.random()).slice(2));
+// abort a running modal analysis); another tab or browser is another client.  A duplicated
+// tab inherits the session storage: the tabs ask each other on a BroadcastChannel and the
+// newcomer takes a fresh id (otherwise both would share control).
+const newId = () => (crypto.randomUUID ? crypto.randomUUID() : String(Math.random()).slice(2));
+let CLIENT = sessionStorage.getItem("hm_client") || newId();
 sessionStorage.setItem("hm_client", CLIENT);
+const tabs = ("BroadcastChannel" in window) ? new BroadcastChannel("hydromodal-tabs") : null;
+let idChecked = !tabs;
+if (tabs) {
+  tabs.onmessage = (ev) => {
+    const m = ev.data || {};
+    if (m.who === CLIENT && idChecked) tabs.postMessage({ mine: CLIENT });
+    if (m.mine === CLIENT && !idChecked) {
+      CLIENT = newId(); sessionStorage.setItem("hm_client", CLIENT); window.hm.client = CLIENT;
+    }
+  };
+  tabs.postMessage({ who: CLIENT });
+  setTimeout(() => { idChecked = true; }, 250);
+}
 const STALE_MS = 1000;  // no stream message this long: shown as disconnected
 let connected = false, lastMsg = 0;
 const WINDOW_S = 5;
@@ -25,8 +39,9 @@ function show(msg, ok) {
 async function send(msg) {
   let r;
   try {
-    r = await fetch("/api/command" + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""), {
-      method: "POST", headers: { "Content-Type": "application/json", "X-Client": CLIENT, "X-Token": TOKEN },
+    // the E-stop has its own route: nothing parsed, no queue in front of it
+    r = await fetch(msg.cmd === "estop" ? "/api/estop" : "/api/command", {
+      method: "POST", headers: { "Content-Type": "application/json", "X-Client": CLIENT },
       body: JSON.stringify(msg),
     });
   } catch (e) {
@@ -54,11 +69,16 @@ setInterval(() => { if (connected && Date.now() - lastMsg > STALE_MS) setConnect
 
 // ---- stream ------------------------------------------------------------------------
 function connect() {
+  if (!idChecked) { setTimeout(connect, 50); return; }
   const proto = location.protocol === "https:" ? "wss" : "ws";
-  const ws = new WebSocket(`${proto}://${location.host}/ws?client=${CLIENT}` + (TOKEN ? "&token=" + encodeURIComponent(TOKEN) : ""));
+  const ws = new WebSocket(`${proto}://${location.host}/ws?client=${CLIENT}`);
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
     lastMsg = Date.now(); setConnected(true);
+    // the heartbeat: control lives only while this page draws the stream it is sent
+    if (msg.n) ws.send(JSON.stringify({ ack: msg.n }));
+    msg.status.you_control = msg.you_control;
+    msg.status.fifo_remaining = msg.remaining; msg.status.fifo_lost = msg.lost;
     for (const s of msg.samples) {
       const [wall, t, ref, fb, err, u, i] = s;
       data.t.push(t); data.ref.push(ref); data.fb.push(fb); data.err.push(err); data.u.push(u); data.i.push(i);
@@ -99,7 +119,7 @@ function update(st) {
   $("fifo-remaining").textContent = st.fifo_remaining;
   $("fifo-warning").classList.toggle("hidden", !(st.fifo_lost || st.fifo_remaining > 0.8 * st.fifo_size));
   $("stream-measured").textContent = fmt(measuredRate(), 0);
-  $("trip").textContent = st.trip ? "TRIP: " + st.trip : "";
+  $("trip").textContent = (st.trip ? "TRIP: " + st.trip : "") + (st.loop_error ? "  (control-loop error: " + st.loop_error + ")" : "");
   $("control-owner").textContent = st.you_control ? "you have control" : (st.controlling ? "read-only (another client has control)" : "read-only");
   $("take-control").classList.toggle("hidden", !!st.you_control);
   $("command-value").textContent = fmt(st.command_v, 3);
@@ -124,7 +144,7 @@ function update(st) {
 let configFilled = false, gainsFilled = false, planShown = false, lastRecording;
 async function listRecordings() {
   let body;
-  try { body = await (await fetch("/api/recordings" + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""))).json(); }
+  try { body = await (await fetch("/api/recordings")).json(); }
   catch (e) { return; }
   const ul = $("rec-list"); ul.innerHTML = "";
   for (const r of body.recordings || []) {
@@ -132,7 +152,7 @@ async function listRecordings() {
     if (r.recording) { li.textContent = r.name + " (recording)"; }
     else {
       const a = document.createElement("a");
-      a.href = "/api/recordings/" + encodeURIComponent(r.name) + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : "");
+      a.href = "/api/recordings/" + encodeURIComponent(r.name);
       a.textContent = r.name; li.appendChild(a);
       li.appendChild(document.createTextNode(` ${(r.bytes / 1e6).toFixed(1)} MB`));
     }
@@ -263,7 +283,7 @@ function wire() {
   $("rec-start").onclick = async () => { const r = await send({ cmd: "record_start", name: $("rec-name").value }); if (r.ok) $("rec-download").classList.add("hidden"); };
   $("rec-stop").onclick = async () => {
     const r = await send({ cmd: "record_stop" });
-    if (r.ok) { const a = $("rec-download"); a.href = "/api/recordings/" + encodeURIComponent(r.file) + (TOKEN ? "?token=" + encodeURIComponent(TOKEN) : ""); a.textContent = "download " + r.file; a.classList.remove("hidden"); }
+    if (r.ok) { const a = $("rec-download"); a.href = "/api/recordings/" + encodeURIComponent(r.file); a.textContent = "download " + r.file; a.classList.remove("hidden"); }
   };
   $("show-ref").onchange = () => $("box-pos").classList.toggle("hidden", !$("show-ref").checked);
   $("show-err").onchange = () => $("box-err").classList.toggle("hidden", !$("show-err").checked);
