@@ -83,6 +83,7 @@ class Panel:
         self._control_alive = 0.0  # monotonic time of the newest acknowledged frame
         self._control_lock = threading.Lock()
         self.loop_error: str | None = None
+        self._last_loop_cause: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
         self.last_block_wall = time.time()
@@ -127,19 +128,18 @@ class Panel:
             cause = f"disk full ({exc.strerror or exc})"
         else:
             cause = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
-        rec_note = ""
-        if self.recorder is not None:
-            name = self.recording_name
-            kept = self._close_recording(failed=True)
-            rec_note = f"; recording {name} stopped ({kept})"
-        first = self.loop_error is None
-        self.loop_error = cause + rec_note
-        if first or self.loop_error != getattr(self, "_last_loop_note", None):
-            self._last_loop_note = self.loop_error
-            try:
+        recording = self.recording_name if self.recorder is not None else None
+        if cause != self._last_loop_cause:  # noted once, not once per failing block
+            self._last_loop_cause = cause
+            self.loop_error = cause + (f"; recording {recording} stopped" if recording
+                                       else "")
+            try:  # noted before the recording closes: the file names its own end
                 self.ctl.estop(f"control-loop error: {self.loop_error}")
             except Exception:  # noqa: BLE001 - the word is set regardless
                 pass
+        if recording is not None:
+            kept = self._close_recording(failed=True)
+            self.loop_error += f" ({kept})"
         if self.sequencer is not None:
             self.sequencer.abort()
         time.sleep(0.01)  # a failure that repeats every block does not spin the CPU
@@ -157,8 +157,7 @@ class Panel:
             pass
         try:
             rec.close()
-            return f"{rec.n} samples kept" if not failed else \
-                f"{rec.n} samples appended, the file closed"
+            return f"{rec.n} samples kept"
         except Exception as exc:  # noqa: BLE001 - the disk may still be full
             try:
                 rec.f.close()

@@ -236,10 +236,11 @@ class Guard:
     """ASGI middleware in front of every route: Host, Origin, token, in-flight caps and
     the body limit, all decided from the headers before the application reads anything."""
 
-    def __init__(self, app, policy: Policy, panel: Panel) -> None:
+    def __init__(self, app, policy: Policy, panel: Panel, hub: Hub) -> None:
         self.app = app
         self.policy = policy
         self.panel = panel
+        self.hub = hub
 
     async def __call__(self, scope, receive, send):
         kind = scope["type"]
@@ -358,23 +359,34 @@ class Guard:
         ok = pol.host_ok(h.get(b"host", b"").decode("latin-1")) and \
             (origin is None or pol.origin_ok(origin.decode("latin-1"))) and \
             pol.token_ok(_query(scope, "token") or _cookie(h, "hm_token"))
-        if not ok:
+        stream = None
+        if ok:  # admitted here, before any routing: a refused flood costs little
+            client = (_query(scope, "client") or "")[:64]
+            peer = (scope.get("client") or ("?", 0))[0]
+            self.hub.ensure_running()
+            stream = self.hub.admit(client, peer)
+        if stream is None:
             msg = await receive()
             if msg["type"] == "websocket.connect":
-                await send({"type": "websocket.close", "code": 1008})  # HTTP 403
+                # 1008 policy (origin, host, token) or 1013 try again later; HTTP 403
+                await send({"type": "websocket.close", "code": 1008 if not ok else 1013})
             return None
-        return await self.app(scope, receive, send)
+        scope.setdefault("state", {})["stream"] = stream
+        try:
+            return await self.app(scope, receive, send)
+        finally:
+            self.hub.streams.discard(stream)
 
 
 @dataclass(eq=False)
 class _Stream:
-    ws: WebSocket
     client: str
     peer: str
     opened: float
     queue: asyncio.Queue
     last_ack: float = 0.0
     dropped: bool = False
+    ws: WebSocket | None = None
 
     def offer(self, frame: tuple[str, int]) -> None:
         if self.queue.full():
@@ -439,7 +451,7 @@ class Hub:
         for s in list(self.streams):
             s.offer((text, len(samples)))
 
-    def admit(self, ws: WebSocket, client: str, peer: str) -> _Stream | None:
+    def admit(self, client: str, peer: str) -> _Stream | None:
         """A new stream, or None when the caps are reached and nobody can be evicted."""
         now = time.monotonic()
         mine = [s for s in self.streams if client and s.client == client]
@@ -452,7 +464,7 @@ class Hub:
                 if stale.silent_s(now) < EVICT_S:
                     return None
                 self.evict(stale)
-        s = _Stream(ws, client, peer, now, asyncio.Queue(maxsize=QUEUE_FRAMES))
+        s = _Stream(client, peer, now, asyncio.Queue(maxsize=QUEUE_FRAMES))
         self.streams.add(s)
         return s
 
@@ -461,7 +473,8 @@ class Hub:
 
         async def close():
             try:
-                await asyncio.wait_for(s.ws.close(code=1013), timeout=1.0)
+                if s.ws is not None:
+                    await asyncio.wait_for(s.ws.close(code=1013), timeout=1.0)
             except Exception:  # noqa: BLE001 - it is gone either way
                 pass
         asyncio.get_running_loop().create_task(close())
@@ -561,13 +574,9 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
 
     @app.websocket("/ws")
     async def stream(ws: WebSocket):
-        client = ws.query_params.get("client", "")[:64]
-        peer = ws.client.host if ws.client else "?"
-        hub.ensure_running()
-        s = hub.admit(ws, client, peer)
-        if s is None:
-            await ws.close(code=1013)  # before accept: HTTP 403, try again later
-            return
+        s = ws.scope["state"]["stream"]  # admitted by the Guard
+        s.ws = ws
+        client = s.client
         try:
             await ws.accept()
         except Exception:  # noqa: BLE001 - the peer left during the handshake
@@ -585,9 +594,9 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
                 if n_samples < 0:
                     return
                 you = bool(client) and panel.controlling == client
-                head = '{"you_control":%s,"lost":%s,"remaining":%d,' % (
-                    "true" if you else "false", "true" if s.dropped else "false",
-                    sum(k for _, k in list(s.queue._queue)))  # noqa: SLF001
+                remaining = sum(k for _, k in list(s.queue._queue))  # noqa: SLF001
+                head = (f'{{"you_control":{"true" if you else "false"},'
+                        f'"lost":{"true" if s.dropped else "false"},"remaining":{remaining},')
                 s.dropped = False
                 await ws.send_text(head + text[1:])
 
@@ -609,7 +618,7 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
             hub.streams.discard(s)
             task.cancel()
 
-    app.add_middleware(Guard, policy=policy, panel=panel)
+    app.add_middleware(Guard, policy=policy, panel=panel, hub=hub)
     return app
 
 
@@ -624,8 +633,18 @@ def uvicorn_config(app, host: str, port: int):
 
 def serve(host: str, port: int, panel: Panel, token: str | None) -> None:
     """Run uvicorn until interrupted (SIGINT or SIGTERM), then leave the rig safe."""
+    import signal
+    import threading
+
     import uvicorn
 
+    def _term(signum, frame):
+        raise KeyboardInterrupt("SIGTERM")
+
+    if threading.current_thread() is threading.main_thread():
+        # uvicorn shuts down on SIGTERM, then re-raises it with the handler found at
+        # start: this one, so `kill PID` ends like Ctrl-C (safe stop, recording closed)
+        signal.signal(signal.SIGTERM, _term)
     app = create_app(panel, token, port=port, hosts=default_hosts(host))
     panel.start()
     try:
