@@ -19,6 +19,7 @@ if os.environ.get("CI"):
 SLOW_FILES = (
     "tests/ui/",  # a real browser, a real server
     "tests/cli/test_runtime.py",  # whole processes, recordings, SIGKILL
+    "tests/cli/test_noise_plan.py",  # three whole Table 2.3 runs through the CLI
     "tests/runtime/test_interrupted_modes.py",
     "tests/test_envelope_and_gains.py",
     "tests/ema/test_validation_subset.py",

@@ -16,8 +16,9 @@ from hydromodal.runtime.sequencer import Sequencer
 F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 
 
-def _noisy(noise_v):
-    return config_from_dict({"simulated_rig": {"lvdt_noise_v": noise_v}})
+def _noisy(noise_v, **sequencer):
+    return config_from_dict({"simulated_rig": {"lvdt_noise_v": noise_v},
+                             **({"sequencer": sequencer} if sequencer else {})})
 
 
 def test_five_mv_of_lvdt_noise_cannot_trip_the_acceleration_estimate():
@@ -89,8 +90,8 @@ def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
     assert 0.07 < rise < 0.08 and abs(ref[-1]) < 1e-9
 
 
-def _noisy_plan(noise_v, plan_text):
-    cfg = _noisy(noise_v)
+def _noisy_plan(noise_v, plan_text, **sequencer):
+    cfg = _noisy(noise_v, **sequencer)
     ctl = Controller(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
@@ -101,19 +102,25 @@ def _noisy_plan(noise_v, plan_text):
     return seq, res
 
 
-@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.01)])
-def test_default_settings_average_long_enough_for_the_measured_noise(noise_v, tol_pct):
-    """Issue 11: with 5 mV rms every mode within 0.05 %, with 1 mV within 0.01 % — with
-    the default settings: the sequencer measures the noise at rest and chooses the
-    compensator's and the dwell's averaging from it (Table 2.3's two extreme rows)."""
-    seq, res = _noisy_plan(noise_v, "2 31.66\n10 1.27\n")
+@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.05), (1e-3, 0.01)])
+def test_the_averaging_follows_the_operators_tolerance_under_the_measured_noise(noise_v,
+                                                                               tol_pct):
+    """Issues 11 and 24: the sequencer measures the noise at rest and chooses the
+    compensator's and the dwell's averaging from it for `sequencer.tolerance_pct` (default
+    0.05 % at 3 sigma; 0.01 % asked for explicitly), Table 2.3's two extreme rows; each mode
+    reports the sigma it achieved, which the tolerance bounds."""
+    extra = {} if tol_pct == 0.05 else {"tolerance_pct": tol_pct}
+    seq, res = _noisy_plan(noise_v, "2 31.66\n10 1.27\n", **extra)
     assert seq.noise_m == pytest.approx(noise_v / RigConfig().kw_v_m, rel=0.1)
     for r in res:
         assert r.status == "ok", r
         assert abs(r.main_harmonic_error_pct) <= tol_pct, r
         assert abs(r.true_main_harmonic_error_pct) <= tol_pct, r
+        assert 0 < r.sigma_pct <= tol_pct / 3 * 1.02, r
     # the small 10 Hz row needs much more averaging than the large 2 Hz one
     assert res[1].dwell_cycles > 10 * res[0].dwell_cycles / 5
+    # rig time near the least this noise allows for the tolerance (issue 24, item 14)
+    assert res[1].duration_s <= 2.0 * res[1].minimum_s
 
 
 def test_without_noise_the_configured_averaging_stands():
@@ -131,7 +138,7 @@ def test_without_noise_the_configured_averaging_stands():
                                       math.ceil(cfg.sequencer.dwell_min_s * 10.0))
 
 
-@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.01)])
+@pytest.mark.parametrize("noise_v, tol_pct", [(5e-3, 0.05), (1e-3, 0.05)])
 def test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings(noise_v, tol_pct):
     from importlib.resources import files
 

@@ -259,8 +259,17 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     wall = time.perf_counter() - w0
     trips = [e for e in ctl.events if e.trip]
     never = [(k, t) for k, t, *_ in _faults(args) if t > ctl.time_s]
+    ran = [r for r in results if math.isfinite(r.duration_s)]
+    rig_time = sum(r.duration_s for r in ran)
+    minimum = sum(r.minimum_s for r in ran if math.isfinite(r.minimum_s))
+    sq = cfg.sequencer
     out = {
         "plan": path,
+        "rig_time_s": rig_time,
+        "minimum_rig_time_s": minimum,
+        "lvdt_noise_m_rms": seq.noise_m,
+        "tolerance_pct": sq.tolerance_pct,
+        "tolerance_sigmas": sq.tolerance_sigmas,
         "faults_not_applied": [{"kind": k, "time_s": t} for k, t in never],
         "load_mass_kg": cfg.load.mass_kg,
         "n_modes": len(plan.modes),
@@ -277,15 +286,24 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     lines = [f"modal analysis: {len(plan.modes)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
              f"{ctl.time_s:.1f} s in {wall:.2f} s wall",
              f"{'mode':>4} {'f [Hz]':>7} {'A [mm]':>8} {'achieved':>10} {'MH err [%]':>11} "
-             f"{'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}  status"]
+             f"{'sigma [%]':>9} {'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}"
+             "  status"]
     for r in results:
         j = r.to_json()
         cells = (_f(j["achieved_amplitude_mm"]), _f(j["main_harmonic_error_pct"], ".5f"),
                  _f(j["static_error_pct"], ".5f"), _f(j["thd_pct"], ".3f"),
                  _f(j["compensation_ratio"]), _f(j["duration_s"], ".1f"))
         lines.append(f"{j['mode']:4d} {j['frequency_hz']:7.2f} {j['amplitude_mm']:8.3f} "
-                     f"{cells[0]:>10} {cells[1]:>11} {cells[2]:>10} {cells[3]:>8} "
-                     f"{cells[4]:>7} {cells[5]:>6}  {j['status']}")
+                     f"{cells[0]:>10} {cells[1]:>11} {_f(j['sigma_pct'], '.4f'):>9} "
+                     f"{cells[2]:>10} {cells[3]:>8} {cells[4]:>7} {cells[5]:>6}  {j['status']}"
+                     + (f" ({j['note']})" if j.get("note") else ""))
+    if seq.noise_m > 0:
+        lines.append(f"LVDT noise {seq.noise_m * 1e6:.1f} um rms: rig time {rig_time:.0f} s; "
+                     f"the least this noise allows for {sq.tolerance_pct:g} % at "
+                     f"{sq.tolerance_sigmas:g} sigma: {minimum:.0f} s "
+                     f"({rig_time / minimum:.2f} x)" if minimum > 0 else "")
+    else:
+        lines.append(f"rig time {rig_time:.0f} s (no LVDT noise measured)")
     for e in trips:
         lines.append(f"TRIP {e.kind} at {e.time_s:.4f} s: {e.message}")
     for k, t in never:

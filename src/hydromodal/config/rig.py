@@ -223,11 +223,14 @@ class SequencerConfig:
     compensate_timeout_s: float = 60.0
     #: recording goes on this long after a trip, so the stop itself is on file
     post_trip_record_s: float = 1.0
-    #: relative standard error of an averaged amplitude the averaging aims at when the
-    #: LVDT is noisy (measured at rest before the plan): 3.3e-5, so that 3 sigma = 0.01 %
-    noise_standard_error: float = 3.3e-5
+    #: the operator's tolerance on each mode's main-harmonic amplitude error [%] when the
+    #: LVDT is noisy (noise measured at rest before the plan): the averaging is chosen
+    #: so that the reported error stays within it at ``tolerance_sigmas`` standard
+    #: deviations (model-notes, "Averaging for an operator tolerance")
+    tolerance_pct: float = 0.05
+    tolerance_sigmas: float = 3.0
     #: ... but a compensator update or a dwell never averages longer than this [s]
-    max_averaging_s: float = 120.0
+    max_averaging_s: float = 300.0
 
 
 @dataclass
@@ -516,8 +519,8 @@ class RigConfig:
         need(1 <= sq.compensate_timeout_s <= 3600, "sequencer", "compensate_timeout_s",
              "[1, 3600] s")
         need(1 <= sq.post_trip_record_s <= 60, "sequencer", "post_trip_record_s", "[1, 60] s")
-        need(1e-7 <= sq.noise_standard_error <= 0.01, "sequencer", "noise_standard_error",
-             "[1e-7, 0.01]")
+        need(1e-4 <= sq.tolerance_pct <= 10, "sequencer", "tolerance_pct", "[1e-4, 10] %")
+        need(1 <= sq.tolerance_sigmas <= 6, "sequencer", "tolerance_sigmas", "[1, 6]")
         need(1 <= sq.max_averaging_s <= 3600, "sequencer", "max_averaging_s", "[1, 3600] s")
         sr = self.simulated_rig
         need(0 <= sr.manifold_delay_s <= 1, "simulated_rig", "manifold_delay_s", "[0, 1] s")

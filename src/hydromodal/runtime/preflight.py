@@ -13,6 +13,13 @@
 
 The model is linear (no flow saturation, no load-pressure effect on the flow): it finds
 gains and rows that certainly fail; it cannot promise the rest will pass.
+
+The acceleration a row is judged by is the one the supervision acts on
+(:func:`supervised_acceleration`: the 25 Hz low-passed second difference of the raw LVDT
+position, ``control/safety.py``), not the twin's true piston acceleration: on a noisy LVDT
+the loop jitters the piston at high frequency (the true peak of Table 2.3's 9.5 Hz row
+reached 9.5 m/s^2 at 5 mV) while the supervised estimate, which alone can trip, stays
+near the sine's own 5.0 m/s^2 (issue 24, item 13).
 """
 
 from __future__ import annotations
@@ -87,8 +94,30 @@ class ModePrediction:
     ratio: float  #: achieved / commanded amplitude without compensation
     needed_rc: float  #: R_c the compensator must reach, 1 / ratio
     current_a: float  #: peak valve current with R_c applied [A]
-    acceleration_m_s2: float  #: peak piston acceleration [m/s^2]
+    acceleration_m_s2: float  #: peak of the supervised acceleration estimate [m/s^2]
     stable: bool
+
+
+def supervised_acceleration(cfg: RigConfig, raw_m: np.ndarray) -> np.ndarray:
+    """The safety's acceleration estimate of a raw LVDT position series [m/s^2]: the
+    4th-order Butterworth at ``safety.acceleration_filter_hz`` (started at rest on the
+    first reading), then the second difference over ``safety.acceleration_lag_s``, as
+    ``control/safety.py::_acceleration`` computes it tick by tick."""
+    from scipy.signal import sosfilt, sosfilt_zi
+
+    from hydromodal.control.params import acceleration_filter
+
+    rate = cfg.controller.rate_hz
+    x = np.asarray(raw_m, dtype=float)
+    sec = acceleration_filter(cfg.safety.acceleration_filter_hz, rate)
+    if x.size and sec[0, 0] != 0.0:
+        sos = np.column_stack([sec[:, :3], np.ones(len(sec)), sec[:, 3:]])
+        x = sosfilt(sos, x, zi=sosfilt_zi(sos) * x[0])[0]
+    m = max(1, round(cfg.safety.acceleration_lag_s * rate))
+    if x.size <= 2 * m:
+        return np.zeros(0)
+    h = m / rate
+    return (x[2 * m:] - 2.0 * x[m:-m] + x[:-2 * m]) / (h * h)
 
 
 def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
@@ -111,7 +140,8 @@ def mode_prediction(cfg: RigConfig, f: float, a_m: float, kp: float, ti: float,
     ratio = h.fundamental / a_m
     rc = 1.0 / ratio if ratio > 0 else math.inf
     cur = float(np.max(np.abs(res.valve_current[half]))) * rc
-    acc = float(np.max(np.abs(res.acceleration[half]))) * rc
+    est = supervised_acceleration(cfg, res.feedback_raw)
+    acc = float(np.max(np.abs(est[res.time.size // 2:]))) * rc if est.size else math.inf
     return ModePrediction(ratio, rc, cur, acc, True)
 
 

@@ -4,6 +4,15 @@ Per mode: fade in over whole cycles, settle, compensate the amplitude until conv
 (or a timeout, reported), dwell and record a whole number of cycles, fade out, next.
 The per-mode result is computed from the dwell's raw LVDT feedback by the harmonic
 analysis of ``hydromodal.analysis.harmonics`` (eq. 2.21-2.22).
+
+On a noisy LVDT (noise measured at rest before the plan) the averaging follows the
+operator's tolerance ``sequencer.tolerance_pct`` at ``tolerance_sigmas`` (default 0.05 %
+at 3 sigma): the reported error is the compensator's residual plus the dwell's
+measurement noise, each given half the variance.  The compensation runs coarse (1/16 of
+the samples) until converged, then makes one fine update; the dwell averages as long as
+the fine estimate.  Every mode reports its achieved sigma and the least rig time the noise
+allows for the tolerance (:meth:`Sequencer.averaging`; model-notes, "Averaging for an
+operator tolerance").
 """
 
 from __future__ import annotations
@@ -44,6 +53,13 @@ class ModeResult:
     dwell_cycles: int = 0
     #: on the simulated rig: the same error on the true piston position
     true_main_harmonic_error_pct: float = math.nan
+    #: standard deviation of the reported main-harmonic error from the LVDT noise [%]
+    #: (compensator residual and dwell measurement; 0 without noise)
+    sigma_pct: float = 0.0
+    #: the least rig time the measured noise allows for the tolerance [s]
+    minimum_s: float = math.nan
+    #: why a mode that ran to its end is not "ok" (e.g. gains changed during it)
+    note: str = ""
 
     def to_json(self) -> dict:
         """Thesis units, NaN as null."""
@@ -62,6 +78,9 @@ class ModeResult:
             "dwell_cycles": d["dwell_cycles"],
             "status": d["status"],
             "true_main_harmonic_error_pct": d["true_main_harmonic_error_pct"],
+            "sigma_pct": d["sigma_pct"],
+            "minimum_s": d["minimum_s"],
+            "note": d["note"],
         }
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in out.items()}
@@ -154,50 +173,86 @@ class Sequencer:
         if sigma < 1e-9:  # a noise-free twin: round-off, not noise
             return 0.0
         if sigma > 0:
+            sq = self.settings
             ctl.note("modal", f"LVDT noise {sigma * 1e6:.1f} um rms at rest: compensator "
-                     "and dwell averaging chosen per mode for a standard error of "
-                     f"{self.settings.noise_standard_error * 100:.4f} %")
+                     "and dwell averaging chosen per mode for a tolerance of "
+                     f"{sq.tolerance_pct:g} % at {sq.tolerance_sigmas:g} sigma")
         return sigma
 
+    def target_sigma(self) -> float:
+        """Relative standard deviation the reported error may have (tolerance / k)."""
+        sq = self.settings
+        return sq.tolerance_pct / 100.0 / sq.tolerance_sigmas
+
     def averaging(self, f: float, a: float) -> dict:
-        """Cycles per R_c update, steady/converged tolerances, dwell cycles and the
-        compensation timeout for a mode of ``a`` [m] at ``f`` [Hz] under the measured
-        noise.
+        """Compensator and dwell averaging for a mode of ``a`` [m] at ``f`` [Hz] under the
+        measured noise, and what it achieves.
 
         An amplitude fitted to ``N`` samples of white noise ``sigma`` has the relative
-        standard error ``(sigma / a) sqrt(2 / N)``; ``N`` is chosen for
-        ``sequencer.noise_standard_error``, at most ``sequencer.max_averaging_s`` long.
-        Without noise the configuration's values stand.
+        standard error ``rel sqrt(2 / N)``, ``rel = sigma / a``.  The reported error is the
+        compensator's residual (the error of its last estimate) plus the dwell's
+        measurement error; each gets half the variance the tolerance allows,
+        ``s = tol / (k sqrt 2)``, so ``N_fine = 2 (rel / s)^2`` (at most
+        ``sequencer.max_averaging_s``).  The compensation runs coarse estimates
+        (``N_fine / 16``) until converged, then one fine estimate and update; the dwell
+        averages ``N_fine``.  Any compensate-then-measure dwell needs at least the two
+        estimates of ``N_fine`` (an optimal split of the variance between them): that,
+        plus the fades and the settling, is ``minimum_s``.  Without noise the
+        configuration's values stand (``fine_cycles`` 0).
         """
         ctl, sq = self.ctl, self.settings
         cm = ctl.cfg.compensator
         fs = ctl.cfg.controller.rate_hz
         per = fs / f
+        base_dwell = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
+        settle_s = max(sq.settle_cycles / f, sq.settle_min_s)
+        fades_s = 2.0 * float(ctl.cp.gen.fade_cycles) / f
         out = {"cycles_per_update": cm.cycles_per_update,
                "steady_tolerance": cm.steady_tolerance,
                "converge_tolerance": cm.converge_tolerance,
-               "dwell_cycles": max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f)),
+               "dwell_cycles": base_dwell,
                "compensate_timeout_s": sq.compensate_timeout_s,
-               "standard_error": 0.0}
+               "fine_cycles": 0, "fine_converge_tolerance": cm.converge_tolerance,
+               "fine_steady_tolerance": cm.steady_tolerance,
+               "standard_error": 0.0, "sigma": 0.0,
+               "minimum_s": fades_s + settle_s + base_dwell / f}
         rel = self.noise_m / a
         if rel <= 0:
             return out
-        n = min(2.0 * (rel / sq.noise_standard_error) ** 2, sq.max_averaging_s * fs)
-        cycles = max(1, math.ceil(n / per))
-        n_used = max(cycles, out["cycles_per_update"]) * per
-        err = rel * math.sqrt(2.0 / n_used)
-        per_cycle = rel * math.sqrt(2.0 / per)
-        k = max(cycles, cm.cycles_per_update)
-        out["cycles_per_update"] = k
-        # max - min of k Gaussian estimates stays within ~2 sqrt(2 ln k) sigma (+ margin)
-        out["steady_tolerance"] = max(cm.steady_tolerance,
-                                      (2.0 * math.sqrt(2.0 * math.log(max(k, 2))) + 2.0)
-                                      * per_cycle)
-        out["converge_tolerance"] = max(cm.converge_tolerance, 2.5 * err)
-        out["dwell_cycles"] = max(out["dwell_cycles"], cycles)
-        out["compensate_timeout_s"] = max(sq.compensate_timeout_s,
-                                          6.0 * (k + cm.settle_cycles) / f)
-        out["standard_error"] = err
+        s = self.target_sigma() / math.sqrt(2.0)
+        n_fine = min(2.0 * (rel / s) ** 2, sq.max_averaging_s * fs)
+        fine = max(1, math.ceil(n_fine / per))
+        if fine <= cm.cycles_per_update:  # the configured averaging is already enough
+            fine = cm.cycles_per_update
+        coarse = max(cm.cycles_per_update, math.ceil(fine / 16))
+
+        def spread(k):  # max - min of k Gaussian cycle estimates: ~2 sqrt(2 ln k) sigma
+            per_cycle = rel * math.sqrt(2.0 / per)
+            return max(cm.steady_tolerance,
+                       (2.0 * math.sqrt(2.0 * math.log(max(k, 2))) + 2.0) * per_cycle)
+
+        err_coarse = rel * math.sqrt(2.0 / (coarse * per))
+        err_fine = rel * math.sqrt(2.0 / (fine * per))
+        dwell = max(base_dwell, fine)
+        err_dwell = rel * math.sqrt(2.0 / (dwell * per))
+        out.update({
+            "cycles_per_update": coarse,
+            "steady_tolerance": spread(coarse),
+            "converge_tolerance": max(cm.converge_tolerance, 2.5 * err_coarse),
+            "fine_cycles": fine if fine > coarse else 0,
+            "fine_steady_tolerance": spread(fine),
+            # during the dwell: only an error well beyond the fine estimate's is corrected
+            "fine_converge_tolerance": max(cm.converge_tolerance, 3.0 * err_fine),
+            "dwell_cycles": dwell,
+            "compensate_timeout_s": max(sq.compensate_timeout_s,
+                                        6.0 * (coarse + cm.settle_cycles) / f
+                                        + 3.0 * (fine + cm.settle_cycles) / f),
+            "standard_error": err_dwell,
+            "sigma": math.hypot(err_fine if fine > coarse else err_coarse, err_dwell),
+            # two estimates of the variance-optimal length 2 (rel / s)^2 (uncapped)
+            "minimum_s": fades_s + settle_s
+            + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
+        })
         return out
 
     def _run_plan(self, plan: Plan) -> list[ModeResult]:
@@ -239,6 +294,8 @@ class Sequencer:
             kp, ti, td = self.schedule(f)
             ctl.set_gains(kp, ti, td)
         avg = self.averaging(f, a)
+        res.sigma_pct = avg["sigma"] * 100.0
+        res.minimum_s = avg["minimum_s"]
         ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
                                       avg["converge_tolerance"])
         ctl.set_signal(Signal("sine", a, f))
@@ -256,6 +313,22 @@ class Sequencer:
             ok = ctl.run_until(
                 lambda c: c.compensator.converged or self._stopped(),
                 timeout_s=avg["compensate_timeout_s"])
+            if ok and avg["fine_cycles"] and not self._stopped():
+                # one fine estimate and update (a converged tolerance it cannot meet):
+                # the residual is then that estimate's error, half the variance allowed
+                self.progress(mode.index, self.n_modes, "compensate-fine", info)
+                u0 = ctl.compensator.updates
+                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
+                                              1e-12)
+                ok = ctl.run_until(
+                    lambda c: c.compensator.updates > u0 or self._stopped(),
+                    timeout_s=3.0 * (avg["fine_cycles"] + ctl.cfg.compensator.settle_cycles)
+                    / f + 1.0)
+                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
+                                              avg["fine_converge_tolerance"])
+                if ok and not self._stopped():  # its settling, before the dwell
+                    ctl.run_until(lambda c: self._stopped(),
+                                  timeout_s=ctl.cfg.compensator.settle_cycles / f)
             if not ok and not self._stopped():
                 res.status = "timeout"
                 comp = ctl.compensator
