@@ -30,6 +30,22 @@ def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
     return conv
 
 
+def integer(lo: int, hi: int):
+    """An argparse type: a whole number in ``[lo, hi]`` (the limit named when refused)."""
+    def conv(text: str) -> int:
+        try:
+            v = int(text.strip(), 10) if "_" not in text else None
+        except ValueError:
+            v = None
+        if v is None:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{text} outside [{lo}, {hi}]")
+        return v
+
+    return conv
+
+
 def gain_list(text: str) -> list[float]:
     conv = number(0.0, 1000.0, lo_open=True)
     vals = [conv(p) for p in text.split(",") if p.strip()]

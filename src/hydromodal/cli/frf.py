@@ -6,9 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from hydromodal.cli.common import args_config, check_plot_path, emit, number
+from hydromodal.cli.common import args_config, check_plot_path, emit, integer, number
 from hydromodal.cli.runtime import add_rig_options
 from hydromodal.errors import InputError
+
+#: records per frequency, and rig time of all records of one measurement [s]
+MAX_RECORDS = 100
+MAX_MEASURE_S = 1800.0
 
 
 def cmd_frf(args: argparse.Namespace) -> int:
@@ -31,6 +35,11 @@ def cmd_frf(args: argparse.Namespace) -> int:
         res = ch.from_recordings(args.recordings, args.frequency)
     else:
         freqs = [float(f) for f in parse_range(args.freqs)]
+        total = len(freqs) * args.records * args.record_s
+        if total > MAX_MEASURE_S:
+            raise InputError(f"--records {args.records} x --record-s {args.record_s:g} s x "
+                             f"{len(freqs)} frequencies = {total:g} s of records, more than "
+                             f"{MAX_MEASURE_S:g} s (each is kept in memory)")
         if max(freqs) > cfg.limits.max_frequency_hz:
             raise InputError(f"--freqs: above limits.max_frequency_hz "
                              f"{cfg.limits.max_frequency_hz:g} Hz")
@@ -77,7 +86,9 @@ def add_parsers(sub) -> None:
     fr.add_argument("--freqs", default="1,2,5,8,10,15", metavar="LIST|START:STOP:STEP")
     fr.add_argument("--amplitude", type=number(0, 100, lo_open=True), default=5.0,
                     metavar="MM", help="capped by the maximum acceleration per frequency")
-    fr.add_argument("--records", type=int, default=6, metavar="N")
+    # bounded: every record is kept in memory (1e6 records took 24 GB)
+    fr.add_argument("--records", type=integer(1, MAX_RECORDS), default=6, metavar="N",
+                    help=f"records averaged per frequency, 1..{MAX_RECORDS}")
     fr.add_argument("--record-s", type=number(0.5, 600), default=10.0, metavar="S")
     fr.add_argument("--from", dest="recordings", nargs="+", metavar="RUN.h5",
                     help="estimate from recorded runs instead (one record per file)")

@@ -74,6 +74,10 @@ def sine_problems(cfg: RigConfig, f: float, a_m: float, offset_m: float = 0.0) -
     """
     out: list[str] = []
     lim = cfg.limits
+    if f < lim.min_frequency_hz:
+        out.append(f"frequency {f:g} Hz below the configured minimum "
+                   f"{lim.min_frequency_hz:g} Hz (limits.min_frequency_hz: its fades alone "
+                   f"would take {2 * cfg.generator.fade_cycles / max(f, 1e-300):.3g} s)")
     if f > lim.max_frequency_hz:
         out.append(f"frequency {f:g} Hz above the configured maximum "
                    f"{lim.max_frequency_hz:g} Hz (limits.max_frequency_hz)")

@@ -159,6 +159,10 @@ class LimitsConfig:
     acceleration_tolerance: float = 5.0e-3
     #: highest test frequency accepted in a plan [Hz] (thesis band 0-10 Hz, rig to 15 Hz)
     max_frequency_hz: float = 20.0
+    #: lowest sine frequency accepted in a plan, a free sine and the panel [Hz]: the fade
+    #: in and out takes ``generator.fade_cycles`` periods (20 s at 0.1 Hz) and the
+    #: pre-flight runs several periods, so a lower one would never finish its Stop
+    min_frequency_hz: float = 0.1
     #: soft stroke limits sit this far inside the end stops [m]
     soft_limit_margin_m: float = 0.005
     #: the reference is clamped this far inside the soft limits [m]
@@ -463,6 +467,8 @@ class RigConfig:
              "[0, 0.05]")
         need(0 < lim.max_frequency_hz <= 0.25 * c.rate_hz, "limits", "max_frequency_hz",
              f"(0, {0.25 * c.rate_hz:g}] Hz")
+        need(0.01 <= lim.min_frequency_hz < lim.max_frequency_hz, "limits", "min_frequency_hz",
+             f"[0.01, {lim.max_frequency_hz:g}) Hz (below limits.max_frequency_hz)")
         need(0 <= lim.soft_limit_margin_m < 0.25 * a.stroke_m, "limits", "soft_limit_margin_m",
              f"[0, {0.25 * a.stroke_m:g}) m")
         need(0 <= lim.reference_margin_m < 0.25 * a.stroke_m, "limits", "reference_margin_m",

@@ -86,6 +86,18 @@ class PlanError(InputError):
         super().__init__(f"{source}: {len(problems)} problem(s), nothing was run\n  {shown}{more}")
 
 
+#: smallest plan amplitude [mm]: about the LVDT's resolution through a 16-bit input
+MIN_AMPLITUDE_MM = 0.01
+
+
+def _number(text: str) -> float:
+    """A plain ASCII decimal number (``float`` would also read ``1_0`` as 10 and other
+    scripts' digits)."""
+    if "_" in text or not text.isascii():
+        raise ValueError(text)
+    return float(text)
+
+
 def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
     """Parse and validate plan text; raise :class:`PlanError` listing every problem."""
     problems: list[PlanProblem] = []
@@ -103,7 +115,7 @@ def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
                                             f"found {len(parts)} field(s): {body!r}"))
             continue
         try:
-            f, a_mm = float(parts[0]), float(parts[1])
+            f, a_mm = _number(parts[0]), _number(parts[1])
         except ValueError:
             problems.append(PlanProblem(ln, f"not two numbers: {body!r}"))
             continue
@@ -116,6 +128,11 @@ def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
             bad = True
         if a_mm <= 0:
             problems.append(PlanProblem(ln, f"amplitude {a_mm:g} mm must be > 0"))
+            bad = True
+        elif a_mm < MIN_AMPLITUDE_MM:
+            problems.append(PlanProblem(ln, f"amplitude {a_mm:g} mm below {MIN_AMPLITUDE_MM:g} "
+                                            "mm (under the LVDT's resolution: nothing to "
+                                            "compensate or measure)"))
             bad = True
         if bad:
             continue

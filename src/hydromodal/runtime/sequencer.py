@@ -38,7 +38,7 @@ class ModeResult:
     index: int
     frequency_hz: float
     amplitude_m: float  #: target
-    status: str  #: ok | timeout | aborted | tripped | not-run
+    status: str  #: ok | timeout | aborted | tripped | not-run | invalid (see ``note``)
     achieved_amplitude_m: float = math.nan
     main_harmonic_error_pct: float = math.nan
     static_error_pct: float = math.nan
@@ -293,6 +293,7 @@ class Sequencer:
         if self.schedule is not None:
             kp, ti, td = self.schedule(f)
             ctl.set_gains(kp, ti, td)
+        gains0 = ctl.gains  # what the mode is run with; a change during it voids it
         avg = self.averaging(f, a)
         res.sigma_pct = avg["sigma"] * 100.0
         res.minimum_s = avg["minimum_s"]
@@ -350,6 +351,13 @@ class Sequencer:
                     self.on_dwell(mode, data)
         res.compensation_ratio = ctl.compensator.ratio
         res.compensator_updates = ctl.compensator.updates
+        if ctl.gains != gains0 and res.status in ("ok", "timeout"):
+            old = ", ".join(f"{v:g}" for v in gains0)
+            new = ", ".join(f"{v:g}" for v in ctl.gains)
+            res.status = "invalid"
+            res.note = (f"gains changed during the mode (Kp, Ti, Td {old} -> {new}): its "
+                        "compensation and dwell do not describe either set")
+            ctl.note("modal", f"mode {mode.index} invalid: {res.note}")
         if ctl.tripped:
             res.status = "tripped"
             ctl.advance(sq.post_trip_record_s)
