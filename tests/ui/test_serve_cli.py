@@ -82,3 +82,47 @@ def test_serve_on_all_interfaces_prints_reachable_addresses(tmp_path):
     finally:
         p.send_signal(signal.SIGINT)
         p.wait(timeout=20)
+
+
+def _post(port, msg, client="op"):
+    req = urllib.request.Request(f"http://127.0.0.1:{port}/api/command",
+                                 data=json.dumps(msg).encode(), method="POST",
+                                 headers={"Content-Type": "application/json",
+                                          "X-Client": client})
+    with urllib.request.urlopen(req, timeout=20) as r:
+        return json.loads(r.read())
+
+
+def _recording_serve(tmp_path):
+    port = _free_port()
+    p, out = _start("--port", str(port), "--runs-dir", str(tmp_path / "runs"))
+    _get(f"http://127.0.0.1:{port}/api/status")
+    assert _post(port, {"cmd": "take_control"})["ok"]
+    name = _post(port, {"cmd": "record_start", "name": "killed"})["file"]
+    assert _post(port, {"cmd": "mode", "value": "control"})["ok"]
+    time.sleep(1.5)  # the events are flushed with the samples (every 0.5 s)
+    return p, tmp_path / "runs" / name
+
+
+def test_sigkill_keeps_the_panel_recordings_events(tmp_path):
+    from hydromodal.runtime.recorder import read_run
+
+    p, path = _recording_serve(tmp_path)
+    p.kill()
+    p.wait(timeout=20)
+    run = read_run(path)
+    kinds = [e["kind"] for e in run["events"]]
+    assert "record" in kinds, kinds  # written as it happened, not at close
+    assert not run["complete"] and run["samples"] > 0
+
+
+def test_sigterm_ends_serve_like_ctrl_c(tmp_path):
+    from hydromodal.runtime.recorder import read_run
+
+    p, path = _recording_serve(tmp_path)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    code = p.wait(timeout=30)
+    run = read_run(path)
+    assert code == 0 and run["complete"], (code, p.stderr.read()[-2000:])
+    assert len(run["events"]) >= 2 and time.monotonic() - t0 < 30
