@@ -10,6 +10,8 @@ from typing import Any
 from hydromodal.config import RigConfig, load_config
 
 EXIT_USAGE = 2
+#: a failure while running (a full disk), not bad input
+EXIT_FAILURE = 1
 
 
 def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,

@@ -32,7 +32,7 @@ from hydromodal.cli import (
     tune,
     warmup,
 )
-from hydromodal.cli.common import EXIT_USAGE, emit, number
+from hydromodal.cli.common import EXIT_FAILURE, EXIT_USAGE, emit, number
 from hydromodal.errors import HydromodalError
 
 
@@ -68,9 +68,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hydromodal: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # a file the checks could not foresee (disk full, permissions)
+        import errno
+
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        print(f"hydromodal: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+        text = str(exc.strerror or exc).strip().splitlines()
+        first = text[0] if text else type(exc).__name__
+        print(f"hydromodal: error: {where}{first}", file=sys.stderr)
+        # a full disk (or an I/O failure) while running is not bad input: exit 1
+        runtime_failure = exc.errno in (errno.ENOSPC, errno.EIO, errno.EDQUOT) or \
+            "no space" in str(exc).lower()
+        return EXIT_FAILURE if runtime_failure else EXIT_USAGE
     except KeyboardInterrupt:
         print("hydromodal: interrupted", file=sys.stderr)
         return 130

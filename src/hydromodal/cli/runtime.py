@@ -120,6 +120,9 @@ def _refuse_late_faults(args, run_s: float) -> None:
 
 def _check_out(args: argparse.Namespace) -> None:
     """Refuse a bad ``--out`` before anything runs (and before the file is touched)."""
+    if args.out is not None and not str(args.out).strip():
+        raise InputError("--out '': give a file name (RUN.h5), or leave --out out to run "
+                         "unrecorded")
     if args.out:
         from hydromodal.runtime.recorder import check_output
 
@@ -229,6 +232,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         from hydromodal.tuning.schedule import load_schedule
 
         schedule = load_schedule(args.schedule, cfg)
+    _check_out(args)  # a bad --out is refused before the pre-flight's simulations
     if not args.skip_preflight:
         from hydromodal.runtime.preflight import plan_problems
 

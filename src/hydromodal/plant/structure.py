@@ -193,6 +193,8 @@ def _sensor(where: str, s: dict) -> Sensor:
         raise ConfigError(f"{where}: name is required")
     if not s["name"].isprintable():  # it names channels, datasets and UFF records
         raise ConfigError(f"{where}: name = {s['name']!r} must be printable text on one line")
+    if "/" in s["name"]:  # an HDF5 path separator: "a/b" became a group inside "a"
+        raise ConfigError(f"{where}: name = {s['name']!r} must not contain '/'")
     where = f"{where} ({s['name']})"
     _unknown(where, s, SENSOR_KEYS)
     nd = _number(where, s, "noise_density_m_s2_rthz", 0.0)
