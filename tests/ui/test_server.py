@@ -3,7 +3,7 @@ from fastapi.testclient import TestClient
 
 from hydromodal.config import RigConfig
 from hydromodal.ui.panel import Panel
-from hydromodal.ui.server import create_app, is_loopback
+from hydromodal.ui.server import create_app, is_loopback, reachable_hosts
 from tests.ui.conftest import Heartbeat
 
 
@@ -13,8 +13,13 @@ def _client(app):
 
 @pytest.fixture
 def panel(tmp_path):
+    import time
+
     p = Panel(RigConfig(), runs_dir=tmp_path / "runs")
     p.start()
+    t0 = time.monotonic()
+    while p.ctl.time_s < 0.05 and time.monotonic() - t0 < 120:  # the loop is compiled
+        time.sleep(0.05)
     yield p
     p.close()
 
@@ -114,3 +119,20 @@ def test_configure_tab_changes_the_controller_not_the_rig(panel):
     assert float(panel.ctl.rig.rp[T_LV_MAX]) == truth != 4.0
     assert panel.ctl.time_s >= t_before  # controller time was not reset
     assert any(e.kind == "config" for e in panel.ctl.events)
+
+
+def test_configure_fields_are_numbers_within_the_boards_range(panel):
+    from hydromodal.errors import InputError
+
+    panel.take_control("me")
+    for values, needle in (({"ai_min_v": -1e6}, "outside [-10, 10]"),
+                           ({"ao_max_v": 11}, "outside [-10, 10]"),
+                           ({"max_accel_g": True}, "is not a number")):
+        with pytest.raises(InputError, match=needle.replace("[", r"\[")):
+            panel.command("me", {"cmd": "config", "values": values})
+
+
+def test_reachable_hosts_of_all_interfaces_name_real_addresses():
+    hosts = reachable_hosts("0.0.0.0")
+    assert hosts[0] == "127.0.0.1" and "0.0.0.0" not in hosts
+    assert all(not h.startswith("127.") for h in hosts[1:])

@@ -430,20 +430,23 @@ class Panel:
         """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
         if self.ctl.requested_mode == "CONTROL" or self.ctl.mode == "CONTROL":
             raise InputError("configuration can only change in the CONFIGURE state")
+        # (section, field, scale, lo, hi): an NI board's ranges are at most +-10 V
         fields = {
-            "ao_min_v": ("daq", "ao_min_v", 1.0), "ao_max_v": ("daq", "ao_max_v", 1.0),
-            "ai_min_v": ("daq", "ai_min_v", 1.0), "ai_max_v": ("daq", "ai_max_v", 1.0),
-            "lvdt_min_v": ("transducer", "output_min_v", 1.0),
-            "lvdt_max_v": ("transducer", "output_max_v", 1.0),
-            "stroke_mm": ("actuator", "stroke_m", 1e-3),
-            "max_accel_g": ("limits", "max_acceleration_m_s2", G),
+            "ao_min_v": ("daq", "ao_min_v", 1.0, -10.0, 10.0),
+            "ao_max_v": ("daq", "ao_max_v", 1.0, -10.0, 10.0),
+            "ai_min_v": ("daq", "ai_min_v", 1.0, -10.0, 10.0),
+            "ai_max_v": ("daq", "ai_max_v", 1.0, -10.0, 10.0),
+            "lvdt_min_v": ("transducer", "output_min_v", 1.0, -10.0, 10.0),
+            "lvdt_max_v": ("transducer", "output_max_v", 1.0, -10.0, 10.0),
+            "stroke_mm": ("actuator", "stroke_m", 1e-3, -1e6, 1e6),
+            "max_accel_g": ("limits", "max_acceleration_m_s2", G, -1e6, 1e6),
         }
         data = self.cfg.to_dict()
         for key, val in values.items():
             if key not in fields:
                 raise InputError(f"unknown configuration field {key!r}")
-            sec, name, scale = fields[key]
-            v = _num({key: val}, key, -1e6, 1e6)
+            sec, name, scale, lo, hi = fields[key]
+            v = _num({key: val}, key, lo, hi)
             data[sec][name] = v * scale
         new = config_from_dict(data, "configure tab")
 
@@ -617,6 +620,8 @@ def _num(msg: dict, key: str, lo: float, hi: float, default: float | None = None
             return default
         raise InputError(f"{key}: a value is required")
     raw = msg[key]
+    if isinstance(raw, bool):  # JSON true is not the number 1
+        raise InputError(f"{key}: {raw!r} is not a number")
     if isinstance(raw, str) and raw.strip().lower() in ("inf", "infinity", "∞"):
         raw = math.inf
     try:
