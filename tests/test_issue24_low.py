@@ -45,3 +45,45 @@ def test_a_full_disk_on_the_cli_exits_1_with_one_line(capsys, tmp_path, monkeypa
     err = capsys.readouterr().err
     assert code == 1, err
     assert err.count("\n") == 1 and "No space left on device" in err and "Traceback" not in err
+
+
+def _small_run(path):
+    import numpy as np
+
+    from hydromodal.config import RigConfig
+    from hydromodal.rig.base import N_RECORD
+    from hydromodal.runtime.recorder import Recorder
+
+    rec = Recorder(path, RigConfig())
+    block = np.zeros((N_RECORD, 500))
+    block[0] = np.arange(500) / 5000.0
+    rec.append(block)
+    rec.close()
+    return path
+
+
+def test_export_refuses_unequal_channels_instead_of_cutting_them(tmp_path):
+    import h5py
+
+    from hydromodal.runtime.recorder import export_csv
+
+    p = _small_run(tmp_path / "r.h5")
+    with h5py.File(p, "a") as f:
+        f["feedback"].resize((300,))
+    with pytest.raises(HydromodalError, match=r"unequal length \(.*feedback 300"):
+        export_csv(p)
+
+
+def test_export_out_replaces_an_existing_csv_only_with_overwrite(tmp_path):
+    from hydromodal.runtime.recorder import export_csv
+
+    p = _small_run(tmp_path / "r.h5")
+    mine = tmp_path / "mine.csv"
+    mine.write_text("my own data\n")
+    with pytest.raises(HydromodalError, match="--overwrite"):
+        export_csv(p, mine)
+    assert mine.read_text() == "my own data\n"
+    export_csv(p, mine, overwrite=True)
+    assert mine.read_text().startswith("time_s")
+    export_csv(p)  # the derived files next to the run are replaced as before
+    export_csv(p)

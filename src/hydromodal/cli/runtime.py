@@ -405,7 +405,7 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
         raise InputError("export: give --csv (the only format so far)")
     if not Path(args.run).exists():
         raise InputError(f"{args.run}: no such file")
-    samples, events = export_csv(args.run, args.out)
+    samples, events = export_csv(args.run, args.out, overwrite=args.overwrite)
     run = read_run(args.run, samples=slice(0, 0))  # the counts, not the samples
     emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
           "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
@@ -504,6 +504,7 @@ def add_parsers(sub, number, mass) -> None:
     ex.add_argument("run", metavar="RUN.h5")
     ex.add_argument("--csv", action="store_true")
     ex.add_argument("--out", metavar="F.csv", help="default: RUN.csv (and RUN-events.csv)")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(rt_noconfig=cmd_export)
 

@@ -615,21 +615,29 @@ def _csv_format(dtype_str: str) -> str:
     return "%.17g" if dt.itemsize >= 8 else "%.9g"  # shortest exact round trip per type
 
 
-def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, Path]:
+def export_csv(path: str | Path, out: str | Path | None = None,
+               overwrite: bool = False) -> tuple[Path, Path]:
     """Write ``RUN.csv`` (samples) and ``RUN-events.csv`` next to it (or at ``out``).
 
     Each column is printed with the digits that give its stored value back exactly
-    (float32 9, float64 17 significant digits, integers as such).  Existing CSV files are
-    replaced (they are derived); an HDF5 file, the source itself or a folder never.
+    (float32 9, float64 17 significant digits, integers as such).  The default files next
+    to the run are replaced (they are derived from it); an existing ``out`` only with
+    ``overwrite``; an HDF5 file, the source itself or a folder never.  A file whose
+    channels have unequal lengths (edited or damaged) is refused, not cut.
     """
     src = Path(path)
     out_p = Path(out) if out else src.with_suffix(".csv")
     ev_p = out_p.with_name(out_p.stem + "-events.csv")
     for q, what in ((out_p, "--out"), (ev_p, "events file")):
-        check_output(q, what, suffixes=(".csv",), overwrite=True, source=src)
+        check_output(q, what, suffixes=(".csv",), overwrite=overwrite or not out, source=src)
         if q.exists() and is_hdf5(q):
             raise InputError(f"{what} {q}: is an HDF5 file, not replaced")
     run = read_run(src, samples=slice(0, 0))  # metadata; the samples are streamed
+    lengths = _channel_lengths(src, list(run["data"]))
+    if len(set(lengths.values())) > 1:
+        shown = ", ".join(f"{k} {v}" for k, v in lengths.items())
+        raise InputError(f"{src}: channels of unequal length ({shown}): an edited or damaged "
+                         "recording; nothing exported")
     units = json.loads(run["attrs"].get("units", "{}"))
     names = list(run["data"])
     header = ",".join(f"{n}_{units.get(n, '').replace('/', '_per_').replace('^', '')}"
@@ -657,6 +665,15 @@ def export_csv(path: str | Path, out: str | Path | None = None) -> tuple[Path, P
             fh.write(f'{e["time_s"]:.6f},{e["kind"]},{int(e["trip"])},{e["value1"]:.9g},'
                      f'{e["value2"]:.9g},"{msg}"\n')
     return out_p, ev_p
+
+
+def _channel_lengths(src: Path, names: list[str]) -> dict[str, int]:
+    """Stored samples per channel, each bounded by the committed count (a run left by a
+    crash has its datasets resized together beyond it)."""
+    with _open_for_reading(src) as f:
+        n = int(f.attrs.get("samples", -1))
+        return {name: (min(f[name].shape[0], n) if n >= 0 else f[name].shape[0])
+                for name in names}
 
 
 # ---- recovery ------------------------------------------------------------------------------
