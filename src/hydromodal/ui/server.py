@@ -414,6 +414,11 @@ class Hub:
         self._last = panel.seq
         self._cursor = len(panel.ctl.events)
 
+    @property
+    def cursor(self) -> int:
+        """Events already handed to the streams' frames."""
+        return self._cursor
+
     def ensure_running(self) -> None:
         loop = asyncio.get_running_loop()
         if self._task is None or self._task.done() or self._loop is not loop:
@@ -585,7 +590,10 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
         # the history of events, for this client alone, first
         hello = json.dumps(_clean({"n": 0, "t": time.time(), "samples": [],
                                    "status": panel.status(),
-                                   "events": [e.to_json() for e in panel.ctl.events[-500:]]}))
+                                   # up to the producer's cursor: the next
+                                   # frame carries the rest (no event twice)
+                                   "events": [e.to_json() for e in
+                                              panel.ctl.events[:hub.cursor][-500:]]}))
         s.queue.put_nowait((hello, 0))
 
         async def sender():
