@@ -42,14 +42,17 @@ def test_estop_during_a_mode_reports_tripped():
 
 
 def _panel_modal(tmp_path, how):
+    from tests.ui.conftest import Heartbeat
+
     panel = Panel(RigConfig(), runs_dir=tmp_path)
     panel.start()
+    me = "me"
+    beat = Heartbeat(panel, me)  # the page's stream acknowledgements keep control (issue 24)
     try:
-        me = "me"
-
         def cmd(**m):
             return panel.command(me, m)
         cmd(cmd="take_control")
+        beat.start()
         cmd(cmd="plan", name="p.txt", text="3 5\n5 2\n")
         cmd(cmd="mode", value="control")
         cmd(cmd="manifold", on=True)
@@ -76,6 +79,8 @@ def _panel_modal(tmp_path, how):
         cmd(cmd="record_stop")
         return panel.results, read_run(tmp_path / "interrupted.h5")
     finally:
+        if beat._thread.is_alive():
+            beat.stop()
         panel.close()
 
 

@@ -232,7 +232,8 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         from hydromodal.tuning.schedule import load_schedule
 
         schedule = load_schedule(args.schedule, cfg)
-    _check_out(args)  # a bad --out is refused before the pre-flight's simulations
+    _faults(args)  # a bad --fault, then a bad --out: refused before the pre-flight runs
+    _check_out(args)
     if not args.skip_preflight:
         from hydromodal.runtime.preflight import plan_problems
 
