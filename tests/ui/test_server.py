@@ -3,13 +3,23 @@ from fastapi.testclient import TestClient
 
 from hydromodal.config import RigConfig
 from hydromodal.ui.panel import Panel
-from hydromodal.ui.server import create_app, is_loopback
+from hydromodal.ui.server import create_app, is_loopback, reachable_hosts
+from tests.ui.conftest import Heartbeat
+
+
+def _client(app):
+    return TestClient(app, base_url="http://127.0.0.1")
 
 
 @pytest.fixture
 def panel(tmp_path):
+    import time
+
     p = Panel(RigConfig(), runs_dir=tmp_path / "runs")
     p.start()
+    t0 = time.monotonic()
+    while p.ctl.time_s < 0.05 and time.monotonic() - t0 < 120:  # the loop is compiled
+        time.sleep(0.05)
     yield p
     p.close()
 
@@ -22,22 +32,22 @@ def test_loopback_detection():
 
 def test_token_required_on_every_request(panel):
     app = create_app(panel, token="s3cret")
-    c = TestClient(app)
+    c = _client(app)
     assert c.get("/").status_code == 403
     assert c.get("/api/status").status_code == 403
     r = c.post("/api/command", json={"cmd": "estop"}, headers={"X-Client": "a"})
     assert r.status_code == 403 and not panel.ctl.cp.safety.estop  # nothing pressed
-    assert TestClient(app).get("/api/status?token=s3cret").status_code == 200
-    assert TestClient(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
+    assert _client(app).get("/api/status?token=s3cret").status_code == 200
+    assert _client(app).get("/api/status", headers={"X-Token": "s3cret"}).status_code == 200
     from starlette.websockets import WebSocketDisconnect
 
     with pytest.raises(WebSocketDisconnect):
-        with TestClient(app).websocket_connect("/ws?client=x") as ws:
+        with _client(app).websocket_connect("/ws?client=x") as ws:
             ws.receive_text()
 
 
 def test_messages_validated(panel):
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
     assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
     for msg, needle in (
@@ -59,7 +69,7 @@ def test_messages_validated(panel):
 def test_modal_run_from_the_panel_fills_results(panel):
     import time
 
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
 
     def cmd(**m):
@@ -68,6 +78,7 @@ def test_modal_run_from_the_panel_fills_results(panel):
         return r.json()
 
     cmd(cmd="take_control")
+    beat = Heartbeat(panel, "me").start()  # what the page's stream acknowledgements do
     cmd(cmd="plan", name="p.txt", text="8 1.5\n")
     cmd(cmd="mode", value="control")
     cmd(cmd="manifold", on=True)
@@ -84,6 +95,7 @@ def test_modal_run_from_the_panel_fills_results(panel):
     dl = c.get(f"/api/recordings/{r['file']}")
     assert dl.status_code == 200 and dl.content[:8] == b"\x89HDF\r\n\x1a\n"
     assert c.get("/api/recordings/..%2Fetc").status_code == 404
+    beat.stop()
 
 
 def test_configure_tab_changes_the_controller_not_the_rig(panel):
@@ -93,7 +105,7 @@ def test_configure_tab_changes_the_controller_not_the_rig(panel):
 
     from hydromodal.rig.simulated import T_LV_MAX
 
-    c = TestClient(create_app(panel))
+    c = _client(create_app(panel))
     h = {"X-Client": "me"}
     assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
     time.sleep(0.3)
@@ -107,3 +119,20 @@ def test_configure_tab_changes_the_controller_not_the_rig(panel):
     assert float(panel.ctl.rig.rp[T_LV_MAX]) == truth != 4.0
     assert panel.ctl.time_s >= t_before  # controller time was not reset
     assert any(e.kind == "config" for e in panel.ctl.events)
+
+
+def test_configure_fields_are_numbers_within_the_boards_range(panel):
+    from hydromodal.errors import InputError
+
+    panel.take_control("me")
+    for values, needle in (({"ai_min_v": -1e6}, "outside [-10, 10]"),
+                           ({"ao_max_v": 11}, "outside [-10, 10]"),
+                           ({"max_accel_g": True}, "is not a number")):
+        with pytest.raises(InputError, match=needle.replace("[", r"\[")):
+            panel.command("me", {"cmd": "config", "values": values})
+
+
+def test_reachable_hosts_of_all_interfaces_name_real_addresses():
+    hosts = reachable_hosts("0.0.0.0")
+    assert hosts[0] == "127.0.0.1" and "0.0.0.0" not in hosts
+    assert all(not h.startswith("127.") for h in hosts[1:])

@@ -10,6 +10,8 @@ from typing import Any
 from hydromodal.config import RigConfig, load_config
 
 EXIT_USAGE = 2
+#: a failure while running (a full disk), not bad input
+EXIT_FAILURE = 1
 
 
 def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
@@ -25,6 +27,22 @@ def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
             raise argparse.ArgumentTypeError(f"{text} must be {'>' if lo_open else '>='} {lo:g}")
         if hi is not None and v > hi and not (allow_inf and math.isinf(v)):
             raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+        return v
+
+    return conv
+
+
+def integer(lo: int, hi: int):
+    """An argparse type: a whole number in ``[lo, hi]`` (the limit named when refused)."""
+    def conv(text: str) -> int:
+        try:
+            v = int(text.strip(), 10) if "_" not in text else None
+        except ValueError:
+            v = None
+        if v is None:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{text} outside [{lo}, {hi}]")
         return v
 
     return conv

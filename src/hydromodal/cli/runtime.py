@@ -120,6 +120,9 @@ def _refuse_late_faults(args, run_s: float) -> None:
 
 def _check_out(args: argparse.Namespace) -> None:
     """Refuse a bad ``--out`` before anything runs (and before the file is touched)."""
+    if args.out is not None and not str(args.out).strip():
+        raise InputError("--out '': give a file name (RUN.h5), or leave --out out to run "
+                         "unrecorded")
     if args.out:
         from hydromodal.runtime.recorder import check_output
 
@@ -229,6 +232,8 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         from hydromodal.tuning.schedule import load_schedule
 
         schedule = load_schedule(args.schedule, cfg)
+    _faults(args)  # a bad --fault, then a bad --out: refused before the pre-flight runs
+    _check_out(args)
     if not args.skip_preflight:
         from hydromodal.runtime.preflight import plan_problems
 
@@ -259,8 +264,17 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     wall = time.perf_counter() - w0
     trips = [e for e in ctl.events if e.trip]
     never = [(k, t) for k, t, *_ in _faults(args) if t > ctl.time_s]
+    ran = [r for r in results if math.isfinite(r.duration_s)]
+    rig_time = sum(r.duration_s for r in ran)
+    minimum = sum(r.minimum_s for r in ran if math.isfinite(r.minimum_s))
+    sq = cfg.sequencer
     out = {
         "plan": path,
+        "rig_time_s": rig_time,
+        "minimum_rig_time_s": minimum,
+        "lvdt_noise_m_rms": seq.noise_m,
+        "tolerance_pct": sq.tolerance_pct,
+        "tolerance_sigmas": sq.tolerance_sigmas,
         "faults_not_applied": [{"kind": k, "time_s": t} for k, t in never],
         "load_mass_kg": cfg.load.mass_kg,
         "n_modes": len(plan.modes),
@@ -277,15 +291,24 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     lines = [f"modal analysis: {len(plan.modes)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
              f"{ctl.time_s:.1f} s in {wall:.2f} s wall",
              f"{'mode':>4} {'f [Hz]':>7} {'A [mm]':>8} {'achieved':>10} {'MH err [%]':>11} "
-             f"{'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}  status"]
+             f"{'sigma [%]':>9} {'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}"
+             "  status"]
     for r in results:
         j = r.to_json()
         cells = (_f(j["achieved_amplitude_mm"]), _f(j["main_harmonic_error_pct"], ".5f"),
                  _f(j["static_error_pct"], ".5f"), _f(j["thd_pct"], ".3f"),
                  _f(j["compensation_ratio"]), _f(j["duration_s"], ".1f"))
         lines.append(f"{j['mode']:4d} {j['frequency_hz']:7.2f} {j['amplitude_mm']:8.3f} "
-                     f"{cells[0]:>10} {cells[1]:>11} {cells[2]:>10} {cells[3]:>8} "
-                     f"{cells[4]:>7} {cells[5]:>6}  {j['status']}")
+                     f"{cells[0]:>10} {cells[1]:>11} {_f(j['sigma_pct'], '.4f'):>9} "
+                     f"{cells[2]:>10} {cells[3]:>8} {cells[4]:>7} {cells[5]:>6}  {j['status']}"
+                     + (f" ({j['note']})" if j.get("note") else ""))
+    if seq.noise_m > 0:
+        lines.append(f"LVDT noise {seq.noise_m * 1e6:.1f} um rms: rig time {rig_time:.0f} s; "
+                     f"the least this noise allows for {sq.tolerance_pct:g} % at "
+                     f"{sq.tolerance_sigmas:g} sigma: {minimum:.0f} s "
+                     f"({rig_time / minimum:.2f} x)" if minimum > 0 else "")
+    else:
+        lines.append(f"rig time {rig_time:.0f} s (no LVDT noise measured)")
     for e in trips:
         lines.append(f"TRIP {e.kind} at {e.time_s:.4f} s: {e.message}")
     for k, t in never:
@@ -383,7 +406,7 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
         raise InputError("export: give --csv (the only format so far)")
     if not Path(args.run).exists():
         raise InputError(f"{args.run}: no such file")
-    samples, events = export_csv(args.run, args.out)
+    samples, events = export_csv(args.run, args.out, overwrite=args.overwrite)
     run = read_run(args.run, samples=slice(0, 0))  # the counts, not the samples
     emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
           "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
@@ -482,6 +505,7 @@ def add_parsers(sub, number, mass) -> None:
     ex.add_argument("run", metavar="RUN.h5")
     ex.add_argument("--csv", action="store_true")
     ex.add_argument("--out", metavar="F.csv", help="default: RUN.csv (and RUN-events.csv)")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(rt_noconfig=cmd_export)
 

@@ -828,11 +828,11 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
             if a > eps:
                 settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
         settle = min(max(settle, 0.0), 300.0)
-        # the sequencer's own LVDT-noise averaging (for a displacement amplitude to
-        # 3.3e-5) is not what these dwells measure: one second at most
+        # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
+        # is not what these dwells measure: a loose tolerance, one second at most
         seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
                                       dwell_cycles=DWELL_WINDOWS * cyc, dwell_min_s=0.0,
-                                      noise_standard_error=0.01, max_averaging_s=1.0)
+                                      tolerance_pct=3.0, max_averaging_s=1.0)
 
         def on_dwell(md, data, m=m, cyc=cyc):
             dwells[md.index - 1] = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc,
