@@ -41,34 +41,31 @@ def _stats(ns, **over):
 
 def test_sensor_flags_name_dead_clipped_and_hum_channels():
     names = ["a", "b", "c", "d", "e"]
-    coh = np.full((5, 100), 0.99)
-    coh[1] = 0.01  # b: noise only
     st = _stats(5, rms=np.array([0.2, 0.001, 0.2, 0.2, 0.0]),
                 flat_share=np.array([1e-5, 1e-5, 0.02, 1e-5, 0.0]),
                 hum=np.array([2.0, 2.0, 2.0, 300.0, 2.0]),
                 std_zero=np.array([False, False, False, False, True]))
     snr = np.array([1e4, 1.1, 1e4, 1e4, 1.0])
-    flags = checks.sensor_flags(names, [50.0] * 5, st, coh, snr)
+    flags = checks.sensor_flags(names, [50.0] * 5, st, snr)
     got = {(f.kind, f.subject) for f in flags}
     assert got == {("sensor-dead", "b"), ("sensor-clipped", "c"), ("sensor-hum", "d"),
                    ("sensor-dead", "e")}
     # a quiet but live channel (its lines well above its noise bins) is not dead
     snr[1] = 50.0
     assert ("sensor-dead", "b") not in {(f.kind, f.subject) for f in checks.sensor_flags(
-        names, [50.0] * 5, st, coh, snr)}
+        names, [50.0] * 5, st, snr)}
     # a channel at its own electrical noise is dead, whatever the others do
-    flags = checks.sensor_flags(names, [50.0] * 5, st, coh, snr, [5e-4] * 5)
+    flags = checks.sensor_flags(names, [50.0] * 5, st, snr, [5e-4] * 5)
     assert ("sensor-dead", "b") in {(f.kind, f.subject) for f in flags}
 
 
 def test_sensor_flags_quiet_on_healthy_channels_and_common_distortion():
-    coh = np.full((4, 50), 0.9)
     # the exciter's distortion at 50 Hz on every channel alike is not hum
     st = _stats(4, hum=np.full(4, 60.0))
-    assert checks.sensor_flags(list("abcd"), [50.0] * 4, st, coh) == []
+    assert checks.sensor_flags(list("abcd"), [50.0] * 4, st) == []
     # a channel reaching its declared range is clipped, whatever its shape
     st = _stats(4, peak=np.array([1.0, 49.8, 1.0, 1.0]))
-    assert [f.subject for f in checks.sensor_flags(list("abcd"), [50.0] * 4, st, coh)] == ["b"]
+    assert [f.subject for f in checks.sensor_flags(list("abcd"), [50.0] * 4, st)] == ["b"]
 
 
 def test_channel_monitor_sees_flat_tops_and_a_hum_line():

@@ -78,7 +78,7 @@ def line_snr(survey) -> np.ndarray:
     return sig / np.maximum(noi, 1e-300)
 
 
-def sensor_flags(names: list[str], ranges_m_s2: list[float], stats, coherence: np.ndarray,
+def sensor_flags(names: list[str], ranges_m_s2: list[float], stats,
                  snr: np.ndarray | None = None, noise_rms: list[float] | None = None,
                  ) -> list[Flag]:
     """Dead, clipped and hum-laden channels from the survey's :class:`ChannelStats`.

@@ -343,7 +343,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         say("multisine", 1, 1, f_hi)
         # sensors first: a dead or clipped channel is left out of every fit
         flags += checks.sensor_flags(names, [s.range_m_s2 for s in structure.sensors],
-                                     ms.channels, ms.coherence, checks.line_snr(ms),
+                                     ms.channels, checks.line_snr(ms),
                                      [s.noise_density * math.sqrt(fs / 2)
                                       for s in structure.sensors])
         bad = {fl.subject for fl in flags if fl.kind in checks.EXCLUDING}
