@@ -191,3 +191,56 @@ def test_drift_between_the_survey_halves_is_flagged_and_widens_sigma(bridge, gri
     fa, ya = _periods([bridge] * 4, grid, rng)
     ms.period_acc, ms.period_force = ya, fa
     assert checks.drift_flags(ms, main.modes, fit_fn, 1200.0, list(range(6)))[0] == []
+
+
+def test_coherent_noise_widens_by_root_s_and_independent_noise_not():
+    rng = np.random.default_rng(2)
+    s, p, n = 6, 4, 200
+    fb = np.linspace(1.0, 3.0, n)
+    shape = rng.uniform(0.3, 1.0, s)
+    common = rng.standard_normal((p, 1, n)) + 1j * rng.standard_normal((p, 1, n))
+    coherent = type("S", (), dict(noise_bins_hz=fb, period_noise=common * shape[None, :, None]))
+    indep = type("S", (), dict(noise_bins_hz=fb, period_noise=rng.standard_normal((p, s, n))
+                               + 1j * rng.standard_normal((p, s, n))))
+    assert checks.coherent_noise_factor(coherent, list(range(s)), 2.0, 0.05) == \
+        pytest.approx(math.sqrt(s), rel=0.02)
+    assert checks.coherent_noise_factor(indep, list(range(s)), 2.0, 0.05) == \
+        pytest.approx(1.0, abs=0.15)
+
+
+def test_sigma_target_averages_only_for_modes_it_helps():
+    from hydromodal.ema.run import EmaSettings, _SigmaTarget
+
+    class M:
+        def __init__(self, f, sf, confidence="high"):
+            self.frequency_hz, self.damping_ratio = f, 0.01
+            self.frequency_std_hz, self.damping_std = sf, 1e-5
+            self.confidence = confidence
+
+    sig = {"a": 1.2e-3, "b": 1.0e-5}  # mode a: 2 sigma = 0.12 % against a 0.1 % target
+
+    def ident(f, h, n):
+        return type("F", (), {"modes": [M(2.0, sig["a"]), M(5.0, sig["b"])]})()
+
+    ms = type("MS", (), dict(freqs=None, h=None, noise=None, periods_averaged=3,
+                             rig_time_s=400.0))()
+    t = _SigmaTarget(EmaSettings(), 100.0, ident)
+    assert t(ms) is False  # mode a needs 3 x 1.2^2 = 4.3 periods; 4 more fit in 800 s
+    ms.periods_averaged, ms.rig_time_s = 4, 500.0
+    sig["a"] *= math.sqrt(3 / 4)  # it falls as 1 / sqrt(P): averaging helps
+    assert t(ms) is False
+    # averaging stopped helping (a drift): the need grew, the survey stops
+    ms.periods_averaged, ms.rig_time_s = 5, 600.0
+    sig["a"] *= 1.5
+    assert t(ms) is True
+    out = t.summary(ms)
+    assert out["periods_averaged"] == 5
+    assert [f.kind for f in t.flags] == ["sigma-target"]
+    assert "did not help" in t.flags[0].message
+    # a mode that needs more than the budget holds nothing up either, and is named
+    t2 = _SigmaTarget(EmaSettings(), 100.0, ident)
+    sig["a"] = 4e-3  # 2 sigma 0.4 %: 3 x 16 = 48 periods, 44 more against 4 left
+    ms.periods_averaged, ms.rig_time_s = 3, 400.0
+    assert t2(ms) is True
+    t2.summary(ms)
+    assert len(t2.flags) == 1 and "needs ≈4800 s" in t2.flags[0].message
