@@ -6,6 +6,11 @@ same plant right-hand side between ticks with LSODA at tolerances chosen to give
 accuracy as ours against a DOP853 reference at rtol 1e-12.  Prints figures; asserts
 nothing.
 
+The structure-coupled loop (footbridge, 4 modes, 6 accelerometers) is timed plain and
+with every field condition of issue 19 on (``benchmarks/structure-footbridge-field.toml``:
+ambient forces at three points, a nonlinear mode, damping coupling, drift, fixture mass
+and six sensor faults); the issue's target is at most 2x the plain coupled loop's cost.
+
 Run: ``.venv/bin/python benchmarks/bench_closed_loop.py [--peer-seconds S]``
 """
 
@@ -14,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -76,6 +82,33 @@ def main() -> None:
           f"{n1} plant sub-steps vs {n0}): {duration / coupled:.0f}x real time vs "
           f"{duration / plain:.0f}x plain -> {coupled / plain:.2f}x the plain loop's cost; "
           f"without the accelerometers' noise draws {quiet / plain:.2f}x")
+
+    # Issue 19: the same coupled loop with every field condition on (construction, i.e.
+    # the ambient filters' warm-up and the stationary start, is timed apart).  The two are
+    # timed interleaved in CPU time of this process (robust on a shared machine).
+    fst = load_structure(Path(__file__).with_name("structure-footbridge-field.toml"))
+
+    def cpu(structure):
+        rig = SimulatedRig(cfg, manifold_open=True, structure=structure)
+        cp, cs = controller_params(cfg, sig), controller_state()
+        t0 = time.process_time()
+        rig.run_block(cs, cp, int(duration * 5000))
+        return time.process_time() - t0
+
+    cpu(fst)
+    pairs = [(cpu(st), cpu(fst)) for _ in range(args.repeat)]
+    c_plain = min(p[0] for p in pairs)
+    c_field = min(p[1] for p in pairs)
+    t0 = time.perf_counter()
+    SimulatedRig(cfg, manifold_open=True, structure=fst)
+    build = time.perf_counter() - t0
+    print(f"field conditions all on ({fst.name}: {len(fst.field.ambient)} ambient sources, "
+          f"nonlinear mode, damping coupling, drift, fixture mass, "
+          f"{sum(s.fault is not None for s in fst.sensors)} sensor faults): CPU "
+          f"{c_field * 1e3:.1f} ms vs {c_plain * 1e3:.1f} ms plain coupled (best of "
+          f"{args.repeat}) -> {c_field / c_plain:.2f}x the plain coupled loop's cost "
+          f"(target <= 2x); median ratio {np.median([b / a for a, b in pairs]):.2f}x; "
+          f"twin construction {build * 1e3:.0f} ms")
 
     # Accuracy of both against a tight DOP853 reference on the peer window.
     T = args.peer_seconds

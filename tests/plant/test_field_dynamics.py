@@ -67,18 +67,18 @@ def _free(st, q0, duration, dt=1e-3, nsub=2):
     force switched off (zero areas and load terms), from modal state ``q0``."""
     p = plant_params(RigConfig())
     p[P_AH1] = p[P_AH2] = p[P_CL] = p[P_KL] = 0.0
-    nl, cmat, gfix = field_arrays(st)
+    nl, cpl, gfix = field_arrays(st)
     modal = st.modal_array()
     r = modal.shape[0]
     z = np.zeros(N_PLANT_STATES + 2 * r)
     z[N_PLANT_STATES:] = q0
     work = plant_work(r)
-    fam = np.zeros(r)
+    fam = np.zeros((1, r))
     n = int(round(duration / dt))
     q = np.empty((n, 2 * r))
     for j in range(n):
         q[j] = z[N_PLANT_STATES:]
-        plant_step_field(z, p, modal, nl, cmat, gfix, fam, 0.0, dt, nsub, work)
+        plant_step_field(z, p, modal, nl, cpl, gfix, fam, 0, 0.0, dt, nsub, work)
     return np.arange(n) * dt, q
 
 

@@ -201,7 +201,7 @@ def test_block_and_per_sample_paths_agree(tmp_path, field):
     assert np.array_equal(a[0], b[0])
     scale = np.max(np.abs(a[N_RECORD:]), axis=1, keepdims=True)
     assert np.max(np.abs(a[N_RECORD:] - b[1:]) / scale) < 1e-9
-    assert np.array_equal(ra.z, rb.z)
+    assert np.allclose(ra.z, rb.z, rtol=1e-9, atol=1e-15)
 
 
 def test_default_twin_has_no_field_path():

@@ -274,49 +274,61 @@ K_FLOOR = 0.25
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _deriv_field(v, x, pl, dq, q, qm, current, p, modal, nl, cmat, gfix, fam, dqm):
+def _deriv_field(v, x, pl, dq, q, qm, current, p, modal, nl, cpl, gfix, fam, jf, dqm):
     """:func:`_deriv` with the field conditions of the structure.
 
     Modal equations ``(D + m_f phi phi^T) q'' = -phi F_a + f_amb - C q' - K(q) q`` with
-    ``D = diag(m_r)``; ``C = diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + cmat``
-    (``cmat`` the off-diagonal damping coupling [N s/m]); ``K(q)_r = m_r w_r^2
-    max(1 + gamma_r q_r^2, 0.25)``; ``fam`` the ambient modal forces [N] of this tick.  The
-    fixture mass ``m_f`` at the mount enters by Sherman-Morrison with ``gfix = m_f / (1 +
-    m_f sum phi_r^2 / m_r)``: ``q'' = y - gfix (phi . y) phi / m`` with ``y = rhs / m``.
+    ``D = diag(m_r)``; ``C = diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + C_off``;
+    ``K(q)_r = m_r w_r^2 max(1 + gamma_r q_r^2, 0.25)``; ``fam[jf]`` the ambient modal
+    forces [N] of this tick.  ``cpl`` rows ``[r, s, C_rs / m_r]`` are the off-diagonal
+    damping terms (both directions of a pair).  The fixture mass ``m_f`` at the mount enters by
+    Sherman-Morrison with ``gfix = m_f / (1 + m_f sum phi_r^2 / m_r)``:
+    ``q'' = y - gfix (phi . y) phi / m`` with ``y = D^-1 rhs``.
     """
     fa = actuator_force(v, x, pl, p)
     nr = modal.shape[0]
-    sm = 0.0
+    sm = 0.0  # phi . y (the mount's acceleration before the fixture's correction)
     for r in range(nr):
-        w, zeta, m, phi = modal[r, 0], modal[r, 1], modal[r, 2], modal[r, 3]
+        w = modal[r, 0]
+        phi = modal[r, 3]
         qq = qm[2 * r]
         qd = qm[2 * r + 1]
-        kf = 1.0 + nl[r, NL_GAMMA] * qq * qq
-        if kf < K_FLOOR:
-            kf = K_FLOOR
-        b = -phi * fa + fam[r] - m * (2.0 * zeta * w * qd * (1.0 + nl[r, NL_BETA] * abs(qd))
-                                      + w * w * qq * kf)
-        for s in range(nr):
-            b -= cmat[r, s] * qm[2 * s + 1]
-        y = b / m
+        k = w * w * qq
+        g = nl[r, NL_GAMMA]
+        if g != 0.0:
+            kf = 1.0 + g * qq * qq
+            if kf < K_FLOOR:
+                kf = K_FLOOR
+            k *= kf
+        c = 2.0 * modal[r, 1] * w * qd
+        b = nl[r, NL_BETA]
+        if b != 0.0:
+            c *= 1.0 + b * abs(qd)
+        y = (fam[jf, r] - phi * fa) / modal[r, 2] - c - k
         dqm[2 * r] = qd
         dqm[2 * r + 1] = y
         sm += phi * y
-    ys_acc = 0.0
-    for r in range(nr):
-        phi = modal[r, 3]
-        if gfix != 0.0:
-            dqm[2 * r + 1] -= gfix * sm * phi / modal[r, 2]
-        ys_acc += phi * dqm[2 * r + 1]
+    for i in range(cpl.shape[0]):
+        r = int(cpl[i, 0])
+        dy = cpl[i, 2] * qm[2 * int(cpl[i, 1]) + 1]
+        dqm[2 * r + 1] -= dy
+        sm -= modal[r, 3] * dy
+    ys_acc = sm
+    if gfix != 0.0:
+        gs = gfix * sm
+        for r in range(nr):
+            corr = gs * modal[r, 3] / modal[r, 2]
+            dqm[2 * r + 1] -= corr
+            ys_acc -= modal[r, 3] * corr
     ddq, dqq = valve_dynamics(dq, q, current, p)
     return fa / p[P_M] - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
 
 
 @njit(cache=True, error_model="numpy")
-def rhs_field(z, current, p, modal, nl, cmat, gfix, fam, dz):
+def rhs_field(z, current, p, modal, nl, cpl, gfix, fam, jf, dz):
     """:func:`rhs` with the field conditions (:func:`_deriv_field`)."""
     a, b, c, d, e = _deriv_field(z[0], z[1], z[2], z[3], z[4], z[5:], current, p, modal,
-                                 nl, cmat, gfix, fam, dz[5:])
+                                 nl, cpl, gfix, fam, jf, dz[5:])
     dz[0] = a
     dz[1] = b
     dz[2] = c
@@ -325,9 +337,10 @@ def rhs_field(z, current, p, modal, nl, cmat, gfix, fam, dz):
 
 
 @njit(cache=True, error_model="numpy")
-def plant_step_field(z, p, modal, nl, cmat, gfix, fam, current, dt, nsub, work):
+def plant_step_field(z, p, modal, nl, cpl, gfix, fam, jf, current, dt, nsub, work):
     """:func:`plant_step` with the structure's field conditions (:func:`_deriv_field`);
-    the ambient modal forces ``fam`` are held over the step."""
+    the ambient modal forces ``fam[jf]`` ``(R,)`` are held over the step (``fam`` 2-D so
+    that the block loop makes no array view per tick)."""
     i = clamp_current(current, p)
     h = dt / nsub
     v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
@@ -336,7 +349,7 @@ def plant_step_field(z, p, modal, nl, cmat, gfix, fam, current, dt, nsub, work):
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     acc0 = 0.0
     for n in range(nsub):
-        a1 = _deriv_field(v, x, pl, dq, q, qm, i, p, modal, nl, cmat, gfix, fam, k1)
+        a1 = _deriv_field(v, x, pl, dq, q, qm, i, p, modal, nl, cpl, gfix, fam, jf, k1)
         if n == 0:
             acc0 = a1[0]
             for j in range(nm):
@@ -345,16 +358,16 @@ def plant_step_field(z, p, modal, nl, cmat, gfix, fam, current, dt, nsub, work):
             tmp[j] = qm[j] + 0.5 * h * k1[j]
         a2 = _deriv_field(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
                           dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], tmp, i, p, modal, nl,
-                          cmat, gfix, fam, k2)
+                          cpl, gfix, fam, jf, k2)
         for j in range(nm):
             tmp[j] = qm[j] + 0.5 * h * k2[j]
         a3 = _deriv_field(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
                           dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], tmp, i, p, modal, nl,
-                          cmat, gfix, fam, k3)
+                          cpl, gfix, fam, jf, k3)
         for j in range(nm):
             tmp[j] = qm[j] + h * k3[j]
         a4 = _deriv_field(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
-                          q + h * a3[4], tmp, i, p, modal, nl, cmat, gfix, fam, k4)
+                          q + h * a3[4], tmp, i, p, modal, nl, cpl, gfix, fam, jf, k4)
         s = h / 6.0
         v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
         x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
@@ -372,17 +385,28 @@ def plant_step_field(z, p, modal, nl, cmat, gfix, fam, current, dt, nsub, work):
     return acc0
 
 
+def coupling_pairs(cmat: np.ndarray, modal: np.ndarray) -> np.ndarray:
+    """Rows ``[r, s, C_rs / m_r]`` of the non-zero off-diagonal damping ``cmat`` [N s/m]
+    (``modal`` rows ``[w, zeta, m, phi]``) for :func:`plant_step_field`."""
+    rs = np.argwhere(cmat != 0.0)
+    out = np.zeros((len(rs), 3))
+    for k, (r, c) in enumerate(rs):
+        out[k] = (r, c, cmat[r, c] / modal[r, 2])
+    return out
+
+
 def field_arrays(structure) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(nl, cmat, gfix)`` of a structure for :func:`plant_step_field` (all zero when it
-    has no field conditions)."""
+    """``(nl, cpl, gfix)`` of a structure for :func:`plant_step_field`: per-mode
+    ``[gamma, beta]``, the damping-coupling rows (:func:`coupling_pairs`) and the
+    fixture term (all empty or zero when it has no field conditions)."""
     from hydromodal.plant.field import coupling_matrix
 
+    md = structure.modal_array()
     nl = np.array([[m.cubic_stiffness_per_m2, m.damping_per_m_s] for m in structure.modes])
-    cmat = coupling_matrix(structure)
+    cpl = coupling_pairs(coupling_matrix(structure), md)
     fc = structure.field
     mf = fc.fixture_mass_kg if fc is not None else 0.0
     gfix = 0.0
     if mf > 0:
-        md = structure.modal_array()
         gfix = mf / (1.0 + mf * float(np.sum(md[:, 3] ** 2 / md[:, 2])))
-    return nl.reshape(len(structure.modes), 2), cmat, gfix
+    return nl.reshape(len(structure.modes), 2), cpl, gfix

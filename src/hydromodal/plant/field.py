@@ -179,6 +179,7 @@ class SensorChain:
         rng = np.random.default_rng([seed, 19, 7])
         self.phase = rng.uniform(0, 2 * math.pi, (len(faults), 16))
         self.over = np.zeros(len(faults), bool)
+        self._hum_table: dict[int, np.ndarray] = {}
         self.ring: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for k in self.active:
             f = faults[k]
@@ -196,7 +197,14 @@ class SensorChain:
                 self.ring[k] = (b * f.rattle_spike_m_s2 / peak, a, np.zeros(2))
 
     def hum(self, k: int, t: np.ndarray) -> np.ndarray:
-        """Recorded hum of sensor ``k`` at times ``t`` [m/s^2]."""
+        """Recorded hum of sensor ``k`` at times ``t`` [m/s^2] (50 and 60 Hz repeat every
+        second: at an integer rate, one second's table indexed by the sample number)."""
+        if self.fs == int(self.fs) and t.size > 4 * self.fs:
+            table = self._hum_table.get(k)
+            if table is None:
+                table = self._hum_table[k] = self.hum(k, np.arange(int(self.fs)) / self.fs)
+            idx = np.rint(t * self.fs).astype(np.int64) % int(self.fs)
+            return table[idx]
         f = self.faults[k]
         out = np.zeros(t.size)
         for i, h in enumerate(f.hum_harmonics[:16]):
@@ -311,11 +319,27 @@ def _pink_zpk(f_lo: float, f_hi: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(zeros), np.array(poles)
 
 
+def top_hz(src: AmbientSource) -> float:
+    """Highest frequency a source's spectrum reaches [Hz] (band edge, or the last
+    harmonic line plus three of its widths)."""
+    if src.spectrum == "crowd":
+        k = len(src.harmonics)
+        return k * (src.pacing_hz + 3 * src.spread_hz)
+    return src.band_hz[1]
+
+
+def decimation(src: AmbientSource, fs: float) -> int:
+    """The force of ``src`` is generated at ``fs / D`` (at least 10x its top frequency,
+    :func:`top_hz`) and interpolated linearly to the controller rate ``fs``: ``D``."""
+    return max(1, int(fs // (10.0 * top_hz(src))))
+
+
 def component_filters(src: AmbientSource, fs: float) -> list[tuple[np.ndarray, float]]:
-    """``[(sos, weight), ...]``: each component is unit-variance white noise through
-    ``sos`` scaled to unit rms, times ``weight``; the weights' squares sum to 1."""
+    """``[(sos, weight), ...]`` at the source's generation rate ``fs / decimation``: each
+    component is unit-variance white noise through ``sos`` scaled to unit rms, times
+    ``weight``; the weights' squares sum to 1."""
     return _component_filters(src.point, src.spectrum, src.band_hz, src.pacing_hz,
-                              src.spread_hz, src.harmonics, fs)
+                              src.spread_hz, src.harmonics, fs / decimation(src, fs))
 
 
 @functools.lru_cache(maxsize=256)
@@ -371,74 +395,98 @@ def _normalise(sos: np.ndarray, fs: float) -> np.ndarray:
 
 
 def ambient_psd(src: AmbientSource, f_hz: np.ndarray, fs: float) -> np.ndarray:
-    """One-sided PSD of the force of ``src`` [N^2/Hz] at ``f_hz`` (sample rate ``fs``);
-    its integral over 0..fs/2 is ``rms_n**2``."""
+    """One-sided PSD of the force of ``src`` [N^2/Hz] at ``f_hz`` for the controller
+    rate ``fs`` (generated at ``fa = fs / decimation``); its integral over 0..fa/2 is
+    ``rms_n**2``.  The linear interpolation to ``fs`` is left out (it removes
+    ``1 - sinc^2(f / fa)``: under 0.3 % at a tenth of the top frequency)."""
     from scipy import signal
 
     f = np.asarray(f_hz, float)
+    fa = fs / decimation(src, fs)
     s = np.zeros(f.shape)
     for sos, wk in component_filters(src, fs):
-        _, h = signal.sosfreqz(sos, worN=f, fs=fs)
-        s += wk**2 * 2.0 / fs * np.abs(h) ** 2
+        _, h = signal.sosfreqz(sos, worN=np.minimum(f, 0.5 * fa), fs=fa)
+        s += wk**2 * 2.0 / fa * np.abs(h) ** 2 * (f <= 0.5 * fa)
     return src.rms_n**2 * s
 
 
 class AmbientStream:
     """The ambient modal forces of the twin, sample by sample at the controller rate.
 
-    One seeded generator per source component (``default_rng([seed, 19, i])``), drawn in
-    fixed chunks, so the stream does not depend on how it is taken (``take(n)`` of a
-    block, ``peek``/``take(1)`` of the per-sample path).  The filters are warmed up
-    (10 time constants of their slowest pole, at least 5 s) so the force is stationary
-    from t = 0.  ``take`` returns ``(R, n)`` modal forces ``Phi_amb @ F``.
+    Each source is generated at its own rate ``fs / D`` (:func:`decimation`) and
+    interpolated linearly to ``fs``; one seeded generator per source component
+    (``default_rng([seed, 19, i])``) drawn in fixed chunks, so the stream does not depend
+    on how it is taken (``take(n)`` of a block, ``peek``/``take(1)`` of the per-sample
+    path).  The filters are warmed up (10 time constants of their slowest pole, at
+    least 5 s) so the force is stationary from t = 0.  ``take`` returns ``(R, n)`` modal
+    forces ``Phi_amb @ F``.
     """
 
-    CHUNK = 8192
+    CHUNK = 1024  #: generated samples per component and refill (at its own rate)
 
     def __init__(self, sources: tuple[AmbientSource, ...], phi: np.ndarray, fs: float,
                  seed: int) -> None:
         from scipy import signal
 
         self.phi = np.asarray(phi, float)  # (R, P) shapes at the sources' points
-        self.comps = []  # (source index, sos, scale, rng, zi)
+        self.src = []  # per source: [D, comps, coarse buffer, index of its first sample]
         i = 0
-        for p, src in enumerate(sources):
+        for src in sources:
+            d = decimation(src, fs)
+            fa = fs / d
+            comps = []
             for sos, wk in component_filters(src, fs):
                 rng = np.random.default_rng([seed, 19, i])
                 i += 1
                 poles = np.concatenate([np.roots(s[3:]) for s in sos])
                 slow = float(np.min(-np.log(np.maximum(np.abs(poles), 1e-300))))
-                n_w = int(max(5.0 * fs, 10.0 / max(slow, 1e-12)))
-                n_w = min(n_w, int(600 * fs))
+                n_w = min(int(max(5.0 * fa, 10.0 / max(slow, 1e-12))), int(600 * fa))
                 zi = np.zeros((sos.shape[0], 2))
-                for s in range(0, n_w, self.CHUNK):
-                    _, zi = signal.sosfilt(sos, rng.standard_normal(min(self.CHUNK, n_w - s)),
+                for k in range(0, n_w, self.CHUNK):
+                    _, zi = signal.sosfilt(sos, rng.standard_normal(min(self.CHUNK, n_w - k)),
                                            zi=zi)
-                self.comps.append([p, sos, src.rms_n * wk, rng, zi])
-        self.n_src = len(sources)
-        self.buf = np.zeros((self.phi.shape[0], 0))
+                comps.append([sos, src.rms_n * wk, rng, zi])
+            self.src.append([d, comps, np.zeros(0), 0])
+        self.n = 0  # fine samples taken
 
-    def _more(self) -> None:
+    def _coarse(self, s: list, upto: int) -> None:
+        """Extend source ``s``'s coarse buffer to hold coarse index ``upto``."""
         from scipy import signal
 
-        forces = np.zeros((self.n_src, self.CHUNK))
-        for c in self.comps:
-            y, c[4] = signal.sosfilt(c[1], c[3].standard_normal(self.CHUNK), zi=c[4])
-            forces[c[0]] += c[2] * y
-        self.buf = np.concatenate([self.buf, self.phi @ forces], axis=1)
+        while s[3] + s[2].size <= upto:
+            y = np.zeros(self.CHUNK)
+            for c in s[1]:
+                out, c[3] = signal.sosfilt(c[0], c[2].standard_normal(self.CHUNK), zi=c[3])
+                y += c[1] * out
+            s[2] = np.concatenate([s[2], y])
+
+    def _forces(self, n: int) -> np.ndarray:
+        """``(P, n)`` source forces of fine samples ``self.n .. self.n + n - 1``."""
+        out = np.empty((len(self.src), n))
+        i = self.n + np.arange(n)
+        for p, s in enumerate(self.src):
+            d = s[0]
+            k = i // d
+            self._coarse(s, int(k[-1]) + 1)
+            c = s[2]
+            out[p] = np.interp(i / d - s[3], np.arange(c.size), c)
+            drop = int(k[-1]) - s[3]  # keep the coarse sample the next fine one needs
+            if drop > 0:
+                s[2] = c[drop:]
+                s[3] += drop
+        return out
 
     def take(self, n: int) -> np.ndarray:
         """The next ``n`` samples of the modal forces ``(R, n)`` [N]."""
-        while self.buf.shape[1] < n:
-            self._more()
-        out, self.buf = self.buf[:, :n], self.buf[:, n:]
-        return out
+        if n <= 0:
+            return np.zeros((self.phi.shape[0], 0))
+        f = self._forces(n)
+        self.n += n
+        return self.phi @ f
 
     def peek(self) -> np.ndarray:
         """The modal forces of the next sample ``(R,)`` without taking it."""
-        if self.buf.shape[1] < 1:
-            self._more()
-        return self.buf[:, 0]
+        return (self.phi @ self._forces(1))[:, 0]
 
 
 # ---- drift ---------------------------------------------------------------------------

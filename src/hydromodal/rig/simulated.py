@@ -203,11 +203,12 @@ def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=Non
 
 
 @njit(cache=True, error_model="numpy")
-def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cmat, gfix, fam, shapes, n, nsub,
-                    work, out, wave=None):
+def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cpl, gfix, fam, shapes, n, nsub,
+                    work, out, j0, wave=None):
     """:func:`run_block` on a structure in field conditions (``plant_step_field``):
     ``fam`` ``(n, R)`` are the ambient modal forces of the ticks [N]; ``out`` always has
-    the structure's rows (noise-free, fault-free true accelerations)."""
+    the structure's rows (noise-free, fault-free true accelerations), written from its
+    column ``j0`` on."""
     dt = rp[T_DT]
     ns = shapes.shape[0]
     nr = modal.shape[0]
@@ -219,14 +220,15 @@ def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cmat, gfix, fam, shapes, n
         u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
         i = apply_outputs(pp, rs, rp, u, 1.0 if cs.manifold else 0.0)
         fa = actuator_force(v, x, pl, pp)
-        acc = plant_step_field(z, pp, modal, nl, cmat, gfix, fam[j], i, dt, nsub, work)
-        record_sample(out, j, t, cs, u, i_meas, ps, man, x, v, acc, pl)
-        out[N_RECORD, j] = -fa
+        acc = plant_step_field(z, pp, modal, nl, cpl, gfix, fam, j, i, dt, nsub, work)
+        jo = j0 + j
+        record_sample(out, jo, t, cs, u, i_meas, ps, man, x, v, acc, pl)
+        out[N_RECORD, jo] = -fa
         for k in range(ns):
             a = 0.0
             for r in range(nr):
                 a += shapes[k, r] * work[5, 2 * r + 1]
-            out[N_RECORD + 1 + k, j] = a
+            out[N_RECORD + 1 + k, jo] = a
         rs[RS_T] = t + dt
 
 
@@ -338,7 +340,7 @@ class SimulatedRig(Rig):
         from hydromodal.plant.field import AmbientStream, SensorChain, stationary_modal_state
 
         self.seed = seed
-        self.nl, self.cmat, self.gfix = field_arrays(st)
+        self.nl, self.cpl, self.gfix = field_arrays(st)
         self.modal0 = self.modal.copy()
         fc = st.field
         self.drift = fc.drift if fc is not None else None
@@ -364,10 +366,12 @@ class SimulatedRig(Rig):
         ff, fz = self.drift.factors(tg, self.seed)
         self.modal[:, 0] = self.modal0[:, 0] * ff
         self.modal[:, 1] = self.modal0[:, 1] * fz
-        if self.cmat.any():
+        if self.cpl.size:
+            from hydromodal.plant.compiled import coupling_pairs
             from hydromodal.plant.field import coupling_matrix
 
-            self.cmat[:] = coupling_matrix(self.structure, self.modal[:, 0])
+            self.cpl = coupling_pairs(coupling_matrix(self.structure, self.modal[:, 0]),
+                                      self.modal)
 
     def _ticks_to_drift_update(self) -> int:
         if self.drift is None:
@@ -394,8 +398,8 @@ class SimulatedRig(Rig):
         if self.field_on:
             self._apply_drift()  # the parameters the tick at this instant runs with
             fam = self.ambient.peek() if self.ambient is not None else self._fam1
-            rhs_field(self.z, 0.0, self.pp, self.modal, self.nl, self.cmat, self.gfix,
-                      np.ascontiguousarray(fam), dz)
+            rhs_field(self.z, 0.0, self.pp, self.modal, self.nl, self.cpl, self.gfix,
+                      np.ascontiguousarray(fam)[None, :], 0, dz)
         else:
             rhs(self.z, 0.0, self.pp, self.modal, dz)
         acc = (self.shapes @ dz[N_PLANT_STATES + 1::2])[:, None]
@@ -456,8 +460,9 @@ class SimulatedRig(Rig):
         if self.field_on:
             self._apply_drift()
             fam = self.ambient.take(1)[:, 0] if self.ambient is not None else self._fam1
-            plant_step_field(self.z, self.pp, self.modal, self.nl, self.cmat, self.gfix,
-                             np.ascontiguousarray(fam), i, self.dt, self.nsub, self.work)
+            plant_step_field(self.z, self.pp, self.modal, self.nl, self.cpl, self.gfix,
+                             np.ascontiguousarray(fam)[None, :], 0, i, self.dt, self.nsub,
+                             self.work)
         else:
             plant_step(self.z, self.pp, self.modal, i, self.dt, self.nsub, self.work)
         self.rs[RS_T] += self.dt
@@ -497,10 +502,9 @@ class SimulatedRig(Rig):
             m = min(n - j, self._ticks_to_drift_update())
             fam = (np.ascontiguousarray(self.ambient.take(m).T) if self.ambient is not None
                    else np.zeros((m, nr)))
-            piece = out[:, j:j + m] if m < n else out
             run_block_field(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.nl,
-                            self.cmat, self.gfix, fam, self.shapes, m, self.nsub, self.work,
-                            piece, wave)
+                            self.cpl, self.gfix, fam, self.shapes, m, self.nsub, self.work,
+                            out, j, wave)
             j += m
         draws = (self._rng.standard_normal((self.noise.size, n)) if self.noise.any()
                  else None)
