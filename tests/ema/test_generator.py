@@ -1,3 +1,4 @@
+import json
 import math
 
 import numpy as np
@@ -125,6 +126,7 @@ def test_field_draws_cover_the_issue_ranges(field_suite):
     for st in field_suite:
         ratios.append(float(np.max(gen.ambient_ratio(st))))
         inj = injected_truth(st)
+        json.dumps(inj, allow_nan=False)  # plain JSON for --json and ema.h5
         faults = inj.get("sensors", {})
         n_faults.append(len(faults))
         for name, f in faults.items():

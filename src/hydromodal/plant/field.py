@@ -739,7 +739,7 @@ def injected_truth(structure: Structure, amplitude_m_s2: tuple[float, float] = (
     stated; ``duration_s`` the test duration of the drift (from twin time 0, ``seed`` the
     twin's seed).  Keys present only for the kinds injected:
 
-    * ``sensors``: ``{name: {"kinds": [...], <the fault's fields>}}``;
+    * ``sensors``: ``{name: {"kinds": [...], <the fault's fields that are set>}}``;
     * ``nonlinear``: ``{mode: {"frequency_change_percent", "damping_change_percent",
       "amplitude_m_s2": [lo, hi]}}`` from :func:`equivalent_linear` (hi vs lo);
     * ``drift``: ``{"duration_s", "frequency_change_percent", "damping_change_percent"}``;
@@ -748,11 +748,15 @@ def injected_truth(structure: Structure, amplitude_m_s2: tuple[float, float] = (
     * ``ambient``: ``{"sources": [{"point", "spectrum", "rms_n"}, ...]}``.
     """
     out: dict = {}
-    sens = {s.name: {"kinds": s.fault.kinds, **{k: getattr(s.fault, k)
-                                                for k in sorted(FAULT_KEYS)}}
+    blank = SensorFault()
+    sens = {s.name: {"kinds": s.fault.kinds,
+                     **{k: (list(v) if isinstance(v, tuple) else v)
+                        for k in sorted(FAULT_KEYS)
+                        if (v := getattr(s.fault, k)) != getattr(blank, k)}}
             for s in structure.sensors if s.fault is not None and s.fault.kinds}
-    for v in sens.values():
-        v["hum_harmonics"] = list(v["hum_harmonics"])
+    for s in structure.sensors:
+        if s.name in sens and "hum" in sens[s.name]["kinds"]:
+            sens[s.name].update(hum_hz=s.fault.hum_hz, hum_harmonics=list(s.fault.hum_harmonics))
     if sens:
         out["sensors"] = sens
     nl = {}

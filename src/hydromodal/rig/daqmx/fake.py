@@ -337,6 +337,11 @@ class FakeHardware:
         if not self._measure_structure:
             return
         t = self.twin
+        if t.field_on:  # field conditions (issue 19): the twin's own measurement chain
+            vals = t.structure_reading()
+            self.force_n = vals[0]
+            self.acc[:] = vals[1:]
+            return
         self.force_n = structure_outputs(t.z, t.pp, t.modal, t.shapes, self.acc)
         if t.noise.size and t.noise.any():
             self.acc += t.noise * self._noise_rng.standard_normal(t.noise.size)
