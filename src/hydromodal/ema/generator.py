@@ -219,7 +219,7 @@ def ambient_ratio(structure: Structure, exciter: Exciter | None = None,
 def draw_field(structure: Structure, seed: int, exciter: Exciter | None = None
                ) -> Structure:
     """The structure with field conditions drawn for ``seed`` (``default_rng([seed,
-    19])``; docs/model-notes.md §26.8):
+    19])``; docs/model-notes.md §34.8):
 
     * ambient: pink force at a random sensor or the mount, plus with probability 0.3
       each a walking crowd (pacing 1.5-2.5 Hz) and traffic (1-20 Hz) at other points,

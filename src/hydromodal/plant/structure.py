@@ -5,7 +5,7 @@ The default (``data/structure-footbridge.toml``) is a 40 m footbridge with four 
 1-10 Hz.  Invalid files are refused with the file, mode/sensor and field named.
 
 Optional *field conditions* (issue 19; :mod:`hydromodal.plant.field`, docs/model-notes.md
-§26), all off by default: unmeasured points (``unmeasured_points``) that mode shapes may
+§34), all off by default: unmeasured points (``unmeasured_points``) that mode shapes may
 name, unmeasured random forces (``[[ambient]]``), amplitude-dependent modes
 (``cubic_stiffness_per_m2``, ``damping_per_m_s`` of a mode), non-proportional damping
 (``[[damping_coupling]]``), slow drift (``[drift]``), the exciter's fixture mass
