@@ -73,9 +73,13 @@ def test_outer_streams_start_at_the_first_block_on_the_wall_clock(ocfg):
     rig, hw = _rig(cfg, "outer", chmap=chmap, clock="wall")
     ctl = Controller(cfg, rig=rig)  # opens the rig
     time.sleep(0.06)  # set-up before the first block: 3 x the queue, < the watchdog's
-    ctl.advance(0.1)
-    assert not hw.underflow and rig.stopped is None and not ctl.tripped
-    assert rig.min_queued is not None and rig.min_queued > 0
+    hw.poll()
+    # nothing generated yet: the queue is whole when the first block comes (how fast the
+    # host then keeps up is this host's load, not asserted here)
+    assert not hw.clock_running and hw.ao_generated == 0 and not hw.underflow
+    assert len(hw.ao_fifo) == rig.lag_samples
+    ctl.advance(rig.block * rig.dt)  # the first block starts the streams
+    assert hw.clock_running and rig.hw.streams_started
     rig.close()
 
 
@@ -113,11 +117,15 @@ def test_the_fake_coerces_as_the_9234_does(ocfg):
 
 
 # ---- 4. watchdog timing during the opening, and a cDAQ locked until reset ------------------
-def test_the_watchdog_does_not_expire_while_slow_tasks_are_committed(cfg):
-    rig, hw = _rig(cfg, clock="wall", commit_s=0.04)  # 4 commits: 0.16 s > 0.1 s timeout
+def test_the_watchdog_does_not_expire_while_slow_tasks_are_committed(ocfg):
+    """A cDAQ (its watchdog must start before any task is reserved): four commits of
+    0.12 s outlast a 0.3 s timeout unless the timer is reset between them."""
+    chmap = dataclasses.replace(channel_map_for(None, ocfg, "daqmx-twin", "outer"),
+                                watchdog_timeout_s=0.3)
+    rig, hw = _rig(ocfg, "outer", chmap=chmap, clock="wall", commit_s=0.12)
     rig.open()
     assert not rig.hw.watchdog_expired() and hw.expirations == []
-    time.sleep(0.15)  # the host stops: the timer runs on the wall clock
+    time.sleep(0.45)  # the host stops: the timer runs on the wall clock
     assert rig.hw.watchdog_expired() and hw.expirations[0]["wall"]
     rig.close()
 

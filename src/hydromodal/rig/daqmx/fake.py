@@ -419,6 +419,7 @@ class FakeHardware:
             h.extend([self._acceleration(p)] * h.maxlen)
         #: IEPE channel -> hardware sample index at which its excitation came on
         self._iepe_on: dict[str, int] = {}
+        self._iepe_settled: set[str] = set()  #: excitation on, the bias step gone
         self.tasks: list[FakeTask] = []  #: every task created (for resets)
         for f in faults:
             if f[0] in HW_FAULTS:
@@ -499,18 +500,19 @@ class FakeHardware:
     def input_accel(self, phys: str, kw: dict) -> float:
         """An IEPE channel's reading: the sensor's volts on the module's input (clipped at
         its range), scaled by the driver with the channel's sensitivity to its units."""
-        wire = self._wire.get(phys)
-        if wire is None:
-            a = 0.0  # an unwired input
-        else:
-            pol = wire[1].polarity if isinstance(wire[1], Accelerometer) else 1.0
-            a = pol * self._delayed_acceleration(phys)
-        v_per_g = kw["sensitivity"] * (1e-3 if kw["sensitivity_units"] is
-                                       AccelSensitivityUnits.MILLIVOLTS_PER_G else 1.0)
-        lo, hi = kw["module_range_v"]
-        volts = min(max(a / G * v_per_g + self._iepe_bias(phys), lo), hi)
-        g = volts / v_per_g
-        return g * G if kw["units"] is AccelUnits.METERS_PER_SECOND_SQUARED else g
+        plan = kw.get("_plan")
+        if plan is None:  # once per channel: polarity, volts per g, range, units
+            wire = self._wire.get(phys)
+            pol = 0.0 if wire is None else (
+                wire[1].polarity if isinstance(wire[1], Accelerometer) else 1.0)
+            v_per_g = kw["sensitivity"] * (1e-3 if kw["sensitivity_units"] is
+                                           AccelSensitivityUnits.MILLIVOLTS_PER_G else 1.0)
+            unit = G if kw["units"] is AccelUnits.METERS_PER_SECOND_SQUARED else 1.0
+            plan = kw["_plan"] = (pol, v_per_g / G, *kw["module_range_v"], unit / v_per_g)
+        pol, v_per_a, lo, hi, back = plan
+        a = pol * self._delayed_acceleration(phys) if pol else 0.0
+        bias = self._iepe_bias(phys) if phys in self._iepe_on else 0.0
+        return min(max(a * v_per_a + bias, lo), hi) * back
 
     def _delayed_acceleration(self, phys: str) -> float:
         """The acceleration as a delta-sigma module returns it: ``input_delay_s`` late
@@ -522,7 +524,8 @@ class FakeHardware:
         d = self.input_delay_s[phys] / self.dt
         i = int(d)
         f = d - i
-        return h[-1 - i] + f * (h[-2 - i] - h[-1 - i])
+        x0 = h[-1 - i]
+        return x0 + f * (h[-2 - i] - x0)
 
     def _iepe_bias(self, phys: str) -> float:
         """What is left of the IEPE bias step on an AC-coupled input [V]: it decays with
@@ -534,8 +537,12 @@ class FakeHardware:
         p = product(self.devices[phys.split("/", 1)[0]].product_type)
         if p is None or not p.iepe_ac_cutoff_hz:
             return 0.0
-        t = (self.k - k_on) * self.dt
-        return IEPE_BIAS_V * math.exp(-t * 2.0 * math.pi * p.iepe_ac_cutoff_hz)
+        x = (self.k - k_on) * self.dt * 2.0 * math.pi * p.iepe_ac_cutoff_hz
+        if x > 40.0:  # e^-40 of the bias: nothing left; not asked again
+            del self._iepe_on[phys]
+            self._iepe_settled.add(phys)
+            return 0.0
+        return IEPE_BIAS_V * math.exp(-x)
 
     def input_line(self, phys: str) -> bool:
         """Digital input level (True = high)."""
@@ -650,6 +657,7 @@ class FakeHardware:
                 for _, p, _, _ in t.channels:
                     self.reserved.pop(p, None)
                     self._iepe_on.pop(p, None)
+                    self._iepe_settled.discard(p)
         for p in self.outputs:
             if self.chassis_of(p) == name or p.split("/", 1)[0] == name:
                 self.outputs[p] = 0.0
@@ -960,7 +968,7 @@ class FakeTask:
         if self.mode is not None and kinds & {"ai"}:
             hw.start_clock()
             for _kind, p, _, kw in self.channels:
-                if "accel" in kw and p not in hw._iepe_on:
+                if "accel" in kw and p not in hw._iepe_on and p not in hw._iepe_settled:
                     hw._iepe_on[p] = hw.k  # the excitation comes on
             if self.mode is AcquisitionType.CONTINUOUS:
                 hw._ai_task = self
@@ -986,6 +994,7 @@ class FakeTask:
             if self.hw.reserved.get(p) == self.name:
                 del self.hw.reserved[p]
             self.hw._iepe_on.pop(p, None)
+            self.hw._iepe_settled.discard(p)
         self.hw.log.append(("close", self.name))
 
     def is_task_done(self) -> bool:
