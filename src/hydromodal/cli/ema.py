@@ -62,7 +62,7 @@ def add_parser(sub, number) -> None:
                     help="2-sigma uncertainty target, relative, of frequency and damping: "
                          "the survey averages under ambient load until it is reached "
                          "(default 0.1,10)")
-    er.add_argument("--max-survey", type=number(60, 36000), default=800.0, metavar="S",
+    er.add_argument("--max-survey", type=number(60, 36000), default=600.0, metavar="S",
                     help="rig time the multisine survey may use [s]")
     er.add_argument("--rest", type=number(0, 600), default=20.0, metavar="S",
                     help="ambient response measured at rest before the survey [s]")

@@ -247,7 +247,7 @@ def _match(modes: list[FitMode], f: float, zeta: float) -> FitMode | None:
 
 
 def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: list[int],
-                ) -> tuple[list[Flag], dict]:
+                coherent: list[float] | None = None) -> tuple[list[Flag], dict]:
     """Frequency and damping of each mode in the first and the second half of the
     averaged periods; a change beyond 3 sigma is a drift, extrapolated at its rate to
     ``test_s`` (the whole test) and flagged when that exceeds 0.1 %.
@@ -269,14 +269,15 @@ def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: 
     span = float(survey.period_t_s[-1] - survey.period_t_s[0]) + survey.design.period_s
     flags, info = [], {}
     for i, m in enumerate(modes):
+        c = coherent[i] if coherent else 1.0  # the halves' sigma, channel-coherent noise
         a = _match(fits[0].modes, m.frequency_hz, m.damping_ratio)
         b = _match(fits[1].modes, m.frequency_hz, m.damping_ratio)
         if a is None or b is None or dt <= 0:
             continue
         df = b.frequency_hz - a.frequency_hz
-        sdf = math.hypot(a.frequency_std_hz, b.frequency_std_hz)
+        sdf = c * math.hypot(a.frequency_std_hz, b.frequency_std_hz)
         dz = b.damping_ratio - a.damping_ratio
-        sdz = math.hypot(a.damping_std, b.damping_std)
+        sdz = c * math.hypot(a.damping_std, b.damping_std)
         info[i] = {"df_hz": df * span / dt if abs(df) > 2 * sdf else 0.0,
                    "dzeta": dz * span / dt if abs(dz) > 2 * sdz else 0.0,
                    "df_sigma_hz": sdf, "rate_pct_per_h": 100 * df / dt * 3600 /
@@ -373,7 +374,8 @@ def mode_response_rms(fit: ModalFit, m: FitMode, freqs: np.ndarray, force: np.nd
 def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                     survey_freqs: np.ndarray, survey_force: np.ndarray,
                     drift: dict | None = None, survey_mid_s: float = math.nan,
-                    min_shift: float = 0.003) -> tuple[list[Flag], dict]:
+                    coherent: list[float] | None = None, min_shift: float = 0.005,
+                    min_damping_change: float = 0.25) -> tuple[list[Flag], dict]:
     """Each mode's survey pole against its pole at the dwell's amplitude.
 
     A dwell comes later than the survey: where the survey's halves show a drift
@@ -382,9 +384,11 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
     comparison, the rate's uncertainty with it -- a drifting linear structure is not
     amplitude-dependent.
 
-    Flagged "amplitude-dependent" where the frequency (or damping) changes by more than
-    3 sigma of the difference and by more than ``min_shift`` of itself (a smaller change
-    matters to no test engineer and model error in the dwell solution reaches it).  The
+    Flagged "amplitude-dependent" where the frequency changes by more than 3 sigma of
+    the difference and by more than ``min_shift`` of itself, or the damping by more than
+    3 sigma and ``min_damping_change`` of itself (smaller changes matter to no test
+    engineer, and the dwell solution's model error and an ambient load's scatter reach
+    them).  The
     slope is per rms response of the mode at its strongest sensor.  Returns the flags
     and per mode index what :func:`widen` and the report need.
     """
@@ -399,16 +403,17 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
         k = strongest_sensor(fit, m)
         a_s = mode_response_rms(fit, m, survey_freqs, survey_force, k)
         a_d = abs(np.asarray(d["accelerance"])[k]) * d["force_n"] / math.sqrt(2)
-        f_ref, s_ref = m.frequency_hz, m.frequency_std_hz
+        c = coherent[i] if coherent else 1.0  # channel-coherent noise (ambient)
+        f_ref, s_ref = m.frequency_hz, c * m.frequency_std_hz
         dr = (drift or {}).get(i)
         if dr and math.isfinite(survey_mid_s) and "time_s" in d:
             lag = d["time_s"] - survey_mid_s
             f_ref += dr["rate_hz_per_s"] * lag
             s_ref = math.hypot(s_ref, dr["rate_sigma_hz_per_s"] * lag)
         df = sol["frequency_hz"] - f_ref
-        sdf = math.hypot(sol["frequency_std_hz"], s_ref)
+        sdf = math.hypot(c * sol["frequency_std_hz"], s_ref)
         dz = sol["damping_ratio"] - m.damping_ratio
-        sdz = math.hypot(sol["damping_std"], m.damping_std)
+        sdz = c * math.hypot(sol["damping_std"], m.damping_std)
         da = a_d - a_s
         info[i] = {"survey_response_rms_m_s2": a_s, "dwell_response_rms_m_s2": a_d,
                    "dwell_frequency_hz": sol["frequency_hz"],
@@ -420,7 +425,7 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                    "damping_slope_pct_per_m_s2": 100 * dz / m.damping_ratio / da
                    if da else math.nan}
         f_sig = abs(df) > 3 * sdf and abs(df) > min_shift * m.frequency_hz
-        z_sig = abs(dz) > 3 * sdz and abs(dz) > 0.1 * m.damping_ratio
+        z_sig = abs(dz) > 3 * sdz and abs(dz) > min_damping_change * m.damping_ratio
         if f_sig or z_sig:
             flags.append(Flag("amplitude-dependent", f"mode {i + 1}", f"mode {i + 1} "
                               f"({m.frequency_hz:.4g} Hz at {a_s:.3g} m/s² rms): "

@@ -77,7 +77,7 @@ class EmaSettings:
     #: that can reach it in ``max_survey_s`` does (docs/model-notes.md §30)
     sigma_target_f_pct: float = 0.1
     sigma_target_zeta_pct: float = 10.0
-    max_survey_s: float = 800.0  #: rig time the multisine survey may use
+    max_survey_s: float = 600.0  #: rig time the multisine survey may use
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
     correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
@@ -368,10 +368,11 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
         t_refine = ctl.time_s
-        # after a broadband survey the zoom may cost at most what the survey cost: under
+        # after a broadband survey the zoom may cost at most half what it cost: under
         # an ambient load no stepped point reaches the clean world's sigma, and the
         # rounds would go on asking for more (a 0.35 ambient ratio: 57 min of zoom)
-        budget = st.max_refine_s if ms is None else min(st.max_refine_s, ms.rig_time_s)
+        budget = st.max_refine_s if ms is None else min(st.max_refine_s,
+                                                         0.5 * ms.rig_time_s)
         for it in range(st.max_refinements):
             if ctl.time_s - t_refine > budget:
                 break
@@ -412,17 +413,20 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     test_s = ctl.time_s
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
     if ms is not None and modes:
-        dr, info["drift"] = checks.drift_flags(
-            ms, modes, lambda f_, h_, n_: identify(f_, h_, noise=n_, f_lo=f_lo, f_hi=f_hi),
-            test_s, keep)
-        flags += dr
-        fl, info["linearity"] = checks.linearity_flags(
-            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
-            info["drift"], info["survey_mid_s"])
-        flags += fl
+        # an ambient load's noise is the same on every channel: every sigma of a fit
+        # over the channels is too small by this factor (the drift and linearity tests
+        # compare such sigmas too)
         coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
                for m in modes]
         info["coherent_noise_factor"] = coh
+        dr, info["drift"] = checks.drift_flags(
+            ms, modes, lambda f_, h_, n_: identify(f_, h_, noise=n_, f_lo=f_lo, f_hi=f_hi),
+            test_s, keep, coh)
+        flags += dr
+        fl, info["linearity"] = checks.linearity_flags(
+            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
+            info["drift"], info["survey_mid_s"], coh)
+        flags += fl
         modes = checks.widen(modes, info["drift"], coh)
     ctl.shutdown()
     if len(keep) < ns:  # per-sensor arrays at every sensor again (0 where left out)
@@ -596,6 +600,11 @@ def neighbour_settle(fit: ModalFit, m: FitMode, f: float, cycles: int = 1) -> fl
         if a > eps:
             t = max(t, math.log(a / eps) / (zq * 2 * math.pi * fq))
     return t
+
+
+#: the longest a dwell averages for its phase-sigma target [s]: under an ambient load the
+#: target would ask for many minutes per mode; the dwell's checks carry its larger sigma
+DWELL_NOISE_MAX_S = 60.0
 
 
 def dwell_windows(m: FitMode, f: float, noise_s: float = 0.0) -> int:
@@ -815,8 +824,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     for mode, m in sorted(zip(plan.modes, modes, strict=True),
                           key=lambda p: -p[0].frequency_hz):
         k = int(np.argmax(np.abs(m.shape)))  # of the fit's (kept) sensors
-        cyc = dwell_windows(m, mode.frequency_hz, _noise_time(
-            ms, cfg, m, k if keep is None else keep[k], mode.amplitude_m))
+        cyc = dwell_windows(m, mode.frequency_hz, min(_noise_time(
+            ms, cfg, m, k if keep is None else keep[k], mode.amplitude_m), DWELL_NOISE_MAX_S))
         settle = neighbour_settle(fit, m, mode.frequency_hz, cyc)
         if prev is not None:  # the previous dwell's mode, still ringing
             pm, resp_prev, t_end = prev
