@@ -20,8 +20,11 @@
    identification runs again (at most ``max_refinements`` times).  What stays
    unexplained is reported, never dropped.
 4. **Tuned-sinusoidal dwells** (optional) — a modal-analysis plan (the ``*.txt`` format)
-   of the identified modes run by the sequencer with the amplitude compensator; the
-   displacement-to-force phase of each dwell is checked against -90 degrees.
+   of the identified modes, each row run by the sequencer on its own settings, settled
+   from the identified poles (the mode's own build-up extrapolated from five short
+   windows, no compensator); the displacement-to-force phase of each dwell is checked
+   against -90 degrees within :data:`PHASE_TOLERANCE_DEG` and flagged with its reason
+   when it is not (docs/model-notes.md §26).
 
 Every stage's rig time is kept (``result.stages``).  The structure's response is kept
 below ``max_response_m_s2`` at every sensor when the fit predicts it (zoom points and
