@@ -184,6 +184,8 @@ class _Problem:
         s, n = h.shape
         self.penalty = 0.5 * (2 + 2 * s) * math.log(2 * n * s)
         self.f_bounds = (0.3 * f_lo, 3.0 * f_hi)
+        #: compare a frequency's std with the grid spacing too (:meth:`prune`)
+        self.grid_floor = False
 
     def model(self, fit: lsfd.PoleFit) -> np.ndarray:
         return lsfd.synthesise(self.w, fit.poles, fit.linear.coef, self.w_ref)
@@ -263,10 +265,13 @@ class _Problem:
                 fit = self.refine(np.delete(fit.poles, bad[0]))
                 continue
             # a mode the data do not localise: frequency std above half a half-power
-            # half-width (zeta f / 2), or above half the local point spacing where the
-            # half-power band is narrower than the grid (an under-resolved peak of a
-            # file measured elsewhere: the grid, not the mode, bounds what is knowable)
-            loose = [(_f_std(fit, r) / max(z * f, self.spacing(f)), r)
+            # half-width (zeta f / 2); for data measured elsewhere (noise not given),
+            # above half the local point spacing where the half-power band is narrower
+            # than the grid (an under-resolved peak: the grid, not the mode, bounds what
+            # is knowable).  Not for our own surveys: the refinement zooms there instead
+            # (the floor let a spurious pole through on 1 of 50 suite structures).
+            loose = [(_f_std(fit, r) / max(z * f, self.spacing(f) if self.grid_floor
+                                           else 0.0), r)
                      for r, (f, z) in enumerate(fz) if self.f_lo <= f <= self.f_hi]
             worst = max(loose, default=(0.0, -1))
             if worst[0] > 0.5:
@@ -481,18 +486,19 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
     if estimated:
         sig0 = np.broadcast_to(1e-3 * np.max(np.abs(h), axis=1, keepdims=True), h.shape)
         first = _run(f, h, np.array(sig0), f_lo, f_hi, crit, max_modes, orders, log,
-                     explain=False)
+                     explain=False, grid_floor=True)
         resid = h - first[0].model(first[1])
         sig = np.maximum(estimate_noise(f, resid), 1e-12 * np.max(np.abs(h)))
         log.append("noise estimated per channel from the residual of a first fit")
     prob, fit, diag, cands = _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log,
-                                  relative=relative_error)
+                                  relative=relative_error, grid_floor=estimated)
     return _result(prob, fit, diag, cands, names, estimated)
 
 
 def _run(f, h, sig, f_lo, f_hi, crit, max_modes, orders, log, explain=True,
-         relative="auto"):
+         relative="auto", grid_floor=False):
     prob = _Problem(f, h, sig, f_lo, f_hi, crit, max_modes, log)
+    prob.grid_floor = grid_floor
     w_max = 1.1 * 2 * math.pi * max(f_hi, float(f[-1]))
     ops = lscf(prob.w, h, prob.weight, orders, w_max)
     diag = diagram(ops, f_lo, f_hi, crit)
