@@ -51,6 +51,7 @@ from hydromodal.ema.survey import (
     coarse_grid,
     envelope_amplitude,
     stepped_sine,
+    window_phasors,
 )
 from hydromodal.errors import RigError
 from hydromodal.plant.compiled import P_M, plant_params
@@ -617,24 +618,6 @@ def dwell_windows(m: FitMode, f: float, noise_s: float = 0.0) -> int:
     ``noise_s`` (what the phase-sigma target needs) one window must carry."""
     tau = 1.0 / (2 * math.pi * m.frequency_hz * max(m.damping_ratio, 1e-4))
     return max(2, math.ceil(f * max(WINDOW_TAU_SHARE * tau, noise_s / DWELL_WINDOWS)))
-
-
-def window_phasors(seg: np.ndarray, ns: int, fs: float, f: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Complex amplitude phasors ``(1 + S,)`` of force and accelerations over one window
-    (``y = Re(c e^{j w t})``, least squares with a mean) and their standard deviations
-    from the window's residual (complex: ``E|n|^2 = 4 var / N``)."""
-    from hydromodal.rig.base import N_RECORD
-
-    n = seg.shape[1]
-    t = np.arange(n) / fs
-    basis = np.column_stack([np.cos(2 * math.pi * f * t), np.sin(2 * math.pi * f * t),
-                             np.ones(n)])
-    ys = seg[N_RECORD:N_RECORD + 1 + ns].T
-    coef, *_ = np.linalg.lstsq(basis, ys, rcond=None)
-    res = ys - basis @ coef
-    var = np.sum(res**2, axis=0) / max(n - 3, 1)
-    return coef[0] - 1j * coef[1], np.sqrt(4.0 * var / n)
 
 
 def settled_phasor(windows: list[np.ndarray], noise: np.ndarray

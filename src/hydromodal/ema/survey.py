@@ -111,19 +111,26 @@ def envelope_amplitude(cfg: RigConfig, f: float) -> float:
     return min(x_lim, v_lim / w, a_lim / w**2)
 
 
-def window_frf(data: np.ndarray, ns: int, fs: float, f: float
-               ) -> tuple[np.ndarray, np.ndarray, float]:
-    """FRF (S,), its noise (S,) and the force amplitude of one window of whole cycles."""
-    n = data.shape[1]
+def window_phasors(seg: np.ndarray, ns: int, fs: float, f: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Complex amplitude phasors ``(1 + S,)`` of force and accelerations over one window
+    (``y = Re(c e^{j w t})``, least squares with a mean) and their standard deviations
+    from the window's residual (complex: ``E|n|^2 = 4 var / N``)."""
+    n = seg.shape[1]
     t = np.arange(n) / fs
     basis = np.column_stack([np.cos(2 * math.pi * f * t), np.sin(2 * math.pi * f * t),
                              np.ones(n)])
-    ys = data[N_RECORD:N_RECORD + 1 + ns].T
+    ys = seg[N_RECORD:N_RECORD + 1 + ns].T
     coef, *_ = np.linalg.lstsq(basis, ys, rcond=None)
-    c = coef[0] - 1j * coef[1]  # amplitude phasor: y = Re(c e^{jwt})
     res = ys - basis @ coef
     var = np.sum(res**2, axis=0) / max(n - 3, 1)
-    sig_c = np.sqrt(4.0 * var / n)  # complex: E|n|^2 (each part 2 var / n)
+    return coef[0] - 1j * coef[1], np.sqrt(4.0 * var / n)
+
+
+def window_frf(data: np.ndarray, ns: int, fs: float, f: float
+               ) -> tuple[np.ndarray, np.ndarray, float]:
+    """FRF (S,), its noise (S,) and the force amplitude of one window of whole cycles."""
+    c, sig_c = window_phasors(data, ns, fs, f)
     force = c[0]
     h = c[1:] / force
     noise = np.sqrt(sig_c[1:] ** 2 + (np.abs(h) * sig_c[0]) ** 2) / abs(force)
