@@ -72,12 +72,14 @@ def test_channel_monitor_sees_flat_tops_and_a_hum_line():
     fs, n = 1000.0, 20000
     t = np.arange(n) / fs
     rng = np.random.default_rng(0)
-    y = np.vstack([np.sin(2 * math.pi * 2.0 * t) * (1 + 0.3 * np.sin(0.7 * t)),
+    y = np.vstack([np.sin(2 * math.pi * 2.0 * t) * (1 + 0.3 * np.sin(0.7 * t))
+                   + 0.2 * np.sin(2 * math.pi * 3.1 * t),
                    np.clip(3 * np.sin(2 * math.pi * 2.0 * t), -1.5, 1.5),
                    0.01 * rng.standard_normal(n) + 0.05 * np.sin(2 * math.pi * 50.0 * t)])
     sp = np.fft.rfft(y, axis=1) * 2 / n
     mon = ChannelMonitor(3, fs / n, fs)
     mon.add(y, sp)
+    mon.add(0.9 * y, 0.9 * sp)  # a second, smaller period: the free peaks do not recur
     st = mon.stats()
     assert st.flat_share[0] < CLIP and st.flat_share[1] > 0.1
     assert st.hum[2] > 100 and st.hum[0] < 30

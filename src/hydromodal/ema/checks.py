@@ -59,9 +59,10 @@ class Flag:
 
 
 # ---- sensors --------------------------------------------------------------------------
-#: a channel is clipped when this share of its samples sits within 0.2 % of its peak (a
-#: sine whose envelope lingers at its top reaches 0.2 %; a clipped one tens of per cent)
-CLIP_SHARE = 5e-3
+#: a channel is clipped when this share of its samples sits within 0.2 % of its peak in
+#: the periods that reach it (a free response: 1e-5 to 1e-4; a clipped one up to tens of
+#: per cent)
+CLIP_SHARE = 1e-3
 #: mains hum: the line's amplitude over the median of the bins around it, and over the
 #: median channel's such ratio (the exciter's own distortion reaches 50 Hz on every
 #: channel alike; hum picked up by a cable is one channel's)
@@ -143,6 +144,8 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     used: set[int] = set()
     ratios: list[list[float]] = [[] for _ in names]
     for m in modes:
+        if m.confidence != "high":  # a barely determined shape cannot accuse a sensor
+            continue
         d = np.abs(mf - m.frequency_hz) / m.frequency_hz
         r = int(np.argmin(d))
         if d[r] > 0.15 or r in used:

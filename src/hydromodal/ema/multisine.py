@@ -144,8 +144,9 @@ class ChannelStats:
     """What each accelerometer channel did over the survey (sensor sanity, before the fit).
 
     ``peak`` is the largest |sample| [m/s^2]; ``flat_share`` the share of samples within
-    0.2 % of their block's peak (a clipped channel sits there; a multisine response or
-    noise almost never does); ``hum`` the largest mains line (50 or 60 Hz and its
+    0.2 % of that peak, counted in the periods whose own peak reaches it (a clipped
+    channel sits there period after period; a multisine response or noise almost never
+    does); ``hum`` the largest mains line (50 or 60 Hz and its
     harmonics up to 180 Hz, below Nyquist) over the median of the bins around it;
     ``hum_m_s2`` that line's amplitude; ``rms`` the channel's rms; ``std_zero`` whether
     the channel never moved (a flat zero).
@@ -167,7 +168,8 @@ class ChannelMonitor:
 
     def __init__(self, n_sensors: int, df_bin: float, fs: float) -> None:
         self.peak = np.zeros(n_sensors)
-        self.near = np.zeros(n_sensors)
+        self.block_peak: list[np.ndarray] = []
+        self.block_near: list[np.ndarray] = []
         self.sq = np.zeros(n_sensors)
         self.moved = np.zeros(n_sensors, bool)
         self.n = 0
@@ -180,7 +182,8 @@ class ChannelMonitor:
         a = np.abs(y)
         bp = np.max(a, axis=1)
         self.peak = np.maximum(self.peak, bp)
-        self.near += np.sum(a >= 0.998 * bp[:, None], axis=1) * (bp > 0)
+        self.block_peak.append(bp)
+        self.block_near.append(np.sum(a >= 0.998 * bp[:, None], axis=1) * (bp > 0))
         self.sq += np.sum(y**2, axis=1)
         self.moved |= np.ptp(y, axis=1) > 0
         self.n += y.shape[1]
@@ -201,7 +204,15 @@ class ChannelMonitor:
             better = r > hum
             hum = np.where(better, r, hum)
             hum_a = np.where(better, line, hum_a)
-        return ChannelStats(self.peak, self.near / max(self.n, 1), hum, hum_a,
+        # samples at the channel's own top level, counted in the periods that reach it: a
+        # clipped channel hits the same level period after period, a free response's
+        # largest peak is one period's
+        if self.block_peak:
+            bp, bn = np.array(self.block_peak), np.array(self.block_near)
+            near = np.sum(bn * (bp >= 0.998 * self.peak[None, :]), axis=0)
+        else:
+            near = np.zeros(ns)
+        return ChannelStats(self.peak, near / max(self.n, 1), hum, hum_a,
                             np.sqrt(self.sq / max(self.n, 1)), ~self.moved)
 
 
