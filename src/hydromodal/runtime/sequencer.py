@@ -228,8 +228,11 @@ class Sequencer:
 
         def spread(k):  # max - min of k Gaussian cycle estimates: ~2 sqrt(2 ln k) sigma
             per_cycle = rel * math.sqrt(2.0 / per)
-            return max(cm.steady_tolerance,
-                       (2.0 * math.sqrt(2.0 * math.log(max(k, 2))) + 2.0) * per_cycle)
+            # (at most 1: a signal this far under its noise -- a small EMA dwell on a
+            # noisy LVDT -- is compensated as well as it can be, its sigma says how well)
+            return min(1.0, max(cm.steady_tolerance,
+                                (2.0 * math.sqrt(2.0 * math.log(max(k, 2))) + 2.0)
+                                * per_cycle))
 
         err_coarse = rel * math.sqrt(2.0 / (coarse * per))
         err_fine = rel * math.sqrt(2.0 / (fine * per))
@@ -238,11 +241,11 @@ class Sequencer:
         out.update({
             "cycles_per_update": coarse,
             "steady_tolerance": spread(coarse),
-            "converge_tolerance": max(cm.converge_tolerance, 2.5 * err_coarse),
+            "converge_tolerance": min(0.1, max(cm.converge_tolerance, 2.5 * err_coarse)),
             "fine_cycles": fine if fine > coarse else 0,
             "fine_steady_tolerance": spread(fine),
             # during the dwell: only an error well beyond the fine estimate's is corrected
-            "fine_converge_tolerance": max(cm.converge_tolerance, 3.0 * err_fine),
+            "fine_converge_tolerance": min(0.1, max(cm.converge_tolerance, 3.0 * err_fine)),
             "dwell_cycles": dwell,
             "compensate_timeout_s": max(sq.compensate_timeout_s,
                                         6.0 * (coarse + cm.settle_cycles) / f
