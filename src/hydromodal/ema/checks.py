@@ -227,10 +227,9 @@ def ambient_flags(names: list[str], rest_rms: np.ndarray, survey, keep: list[int
             "survey_ambient_rms_m_s2": {n: float(v) for n, v in zip(names, amb, strict=True)},
             "exciter_rms_m_s2": {n: float(v) for n, v in zip(names, exc, strict=True)},
             "ratio": {n: float(v) for n, v in zip(names, ratio, strict=True)}}
-    live = [k for k in keep]
-    if not live:
+    if not keep:
         return [], info
-    worst = max(live, key=lambda k: ratio[k])
+    worst = max(keep, key=lambda k: ratio[k])
     if ratio[worst] < 0.1:
         return [], info
     return [Flag("ambient", names[worst], f"ambient response {100 * ratio[worst]:.0f} % of "
@@ -297,10 +296,9 @@ def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: 
 
 
 # ---- linearity --------------------------------------------------------------------------
-def _mode_index(fit: ModalFit, m: FitMode) -> int:
-    p = np.asarray(fit.poles)
-    fz = np.abs(p) / (2 * math.pi)
-    return int(np.argmin(np.abs(fz - m.frequency_hz)))
+def mode_index(fit: ModalFit, m: FitMode) -> int:
+    """Index of ``m``'s pole in ``fit.poles`` (and its columns in ``fit.coef``)."""
+    return int(np.argmin(np.abs(np.abs(fit.poles) / (2 * math.pi) - m.frequency_hz)))
 
 
 def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.ndarray
@@ -317,7 +315,7 @@ def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.
     from scipy import optimize
 
     w = 2 * math.pi * f_hz
-    r = _mode_index(fit, m)
+    r = mode_index(fit, m)
     coef = fit.coef.copy()
     a = coef[:, 2 * r] + 1j * coef[:, 2 * r + 1]
     coef[:, 2 * r:2 * r + 2] = 0.0
@@ -359,7 +357,7 @@ def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.
 
 def strongest_sensor(fit: ModalFit, m: FitMode) -> int:
     """Row of the fit (kept sensors) where mode ``m``'s residue is largest."""
-    r = _mode_index(fit, m)
+    r = mode_index(fit, m)
     return int(np.argmax(np.abs(fit.coef[:, 2 * r] + 1j * fit.coef[:, 2 * r + 1])))
 
 
@@ -367,7 +365,7 @@ def mode_response_rms(fit: ModalFit, m: FitMode, freqs: np.ndarray, force: np.nd
                       k: int) -> float:
     """rms acceleration [m/s^2] of mode ``m`` alone at sensor ``k`` under a force of
     amplitudes ``force`` at ``freqs`` (sum over lines of ``|H_m F|^2 / 2``)."""
-    r = _mode_index(fit, m)
+    r = mode_index(fit, m)
     coef = np.zeros_like(fit.coef)
     coef[:, 2 * r:2 * r + 2] = fit.coef[:, 2 * r:2 * r + 2]
     hm = lsfd.synthesise(2 * np.pi * np.asarray(freqs, float), fit.poles, coef, fit.w_ref)

@@ -44,7 +44,7 @@ import numpy as np
 from hydromodal.analysis.modal import FitMode, ModalFit, identify, mac
 from hydromodal.config import RigConfig
 from hydromodal.ema import checks
-from hydromodal.ema.checks import Flag
+from hydromodal.ema.checks import Flag, mode_index
 from hydromodal.ema.multisine import MultisineSurvey, design_multisine, run_multisine
 from hydromodal.ema.survey import (
     Survey,
@@ -556,11 +556,6 @@ WINDOW_TAU_SHARE = 0.25
 #: windows per dwell: the settled phasor is extrapolated from this many (two decaying
 #: components: the dwelled mode's own and its strongest neighbour's)
 DWELL_WINDOWS = 5
-
-
-def mode_index(fit: ModalFit, m: FitMode) -> int:
-    """Index of ``m``'s pole in ``fit.poles`` (and its columns in ``fit.coef``)."""
-    return int(np.argmin(np.abs(np.abs(fit.poles) / (2 * math.pi) - m.frequency_hz)))
 
 
 def mode_contribution(fit: ModalFit, r: int, f: float) -> np.ndarray:
