@@ -168,6 +168,17 @@ def apply_outputs(pp, rs, rp, u, manifold_cmd):
     return i
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def sensor_accelerations(out, j, shapes, work):
+    """The accelerometers' true values at tick ``j``: the shapes (rows) times the modal
+    accelerations :func:`plant_step` left in ``work[5]``."""
+    for k in range(shapes.shape[0]):
+        a = 0.0
+        for r in range(shapes.shape[1]):
+            a += shapes[k, r] * work[5, 2 * r + 1]
+        out[N_RECORD + 1 + k, j] = a
+
+
 @njit(cache=True, error_model="numpy")
 def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=None):
     """``n`` ticks of read -> tick -> amplifier -> plant on the twin, recorded into ``out``.
@@ -178,8 +189,6 @@ def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=Non
     accelerometers' noise is added per block by :meth:`SimulatedRig.run_block`).
     """
     dt = rp[T_DT]
-    ns = shapes.shape[0]
-    nr = modal.shape[0]
     extra = out.shape[0] > N_RECORD
     for j in range(n):
         t = rs[RS_T]
@@ -194,11 +203,7 @@ def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=Non
         record_sample(out, j, t, cs, u, i_meas, ps, man, x, v, acc, pl)
         if extra:
             out[N_RECORD, j] = -fa  # load cell: the force into the structure
-            for k in range(ns):
-                a = 0.0
-                for r in range(nr):
-                    a += shapes[k, r] * work[5, 2 * r + 1]
-                out[N_RECORD + 1 + k, j] = a
+            sensor_accelerations(out, j, shapes, work)
         rs[RS_T] = t + dt
 
 
@@ -210,8 +215,6 @@ def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cpl, gfix, fam, shapes, n,
     the structure's rows (noise-free, fault-free true accelerations), written from its
     column ``j0`` on."""
     dt = rp[T_DT]
-    ns = shapes.shape[0]
-    nr = modal.shape[0]
     for j in range(n):
         t = rs[RS_T]
         v, x, pl = z[Z_V], z[Z_X], z[Z_PL]
@@ -224,11 +227,7 @@ def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cpl, gfix, fam, shapes, n,
         jo = j0 + j
         record_sample(out, jo, t, cs, u, i_meas, ps, man, x, v, acc, pl)
         out[N_RECORD, jo] = -fa
-        for k in range(ns):
-            a = 0.0
-            for r in range(nr):
-                a += shapes[k, r] * work[5, 2 * r + 1]
-            out[N_RECORD + 1 + k, jo] = a
+        sensor_accelerations(out, jo, shapes, work)
         rs[RS_T] = t + dt
 
 
