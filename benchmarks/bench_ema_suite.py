@@ -23,7 +23,8 @@ object: ``detectable``, ``found``, ``spurious``, ``coverage_frequency``,
 figures beside them.
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_ema_suite.py [--n 50] [--jobs 2]
-[--field] [--json]``
+[--field] [--json] [--out DIR]`` (``--out``: each seed's result kept as ``DIR/seed-N.json``
+and reused, so a long field suite can be resumed; delete the folder after a code change).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import argparse
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -94,12 +96,33 @@ def _clean(sc):
             "rows": sc.rows, "missed": sc.missed, "flags": {}}
 
 
+def _cached(out: str | None, seed: int):
+    """Function computing one seed, reading and writing ``OUT/seed-N.json`` when ``out``."""
+    if out is None:
+        return one_field(seed)
+    path = Path(out) / f"seed-{seed}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    r = one_field(seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(r, default=_plain))
+    return json.loads(path.read_text())
+
+
+def _plain(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x).__name__)
+
+
 def field_main(a) -> None:
     jobs = [a.seed + k for k in range(a.n)]
     t0 = time.perf_counter()
     res = []
     with ProcessPoolExecutor(a.jobs) as ex:
-        for r in ex.map(one_field, jobs):
+        for r in ex.map(_cached, [a.out] * len(jobs), jobs):
             res.append(r)
             if a.verbose:
                 f = r.get("field", {})
@@ -190,6 +213,9 @@ def main() -> None:
     ap.add_argument("--field", action="store_true",
                     help="field conditions drawn per structure, scored beside the clean world")
     ap.add_argument("--json", action="store_true", help="with --field: one JSON object")
+    ap.add_argument("--out", default=None,
+                    help="with --field: keep each seed's result in OUT/seed-N.json and reuse "
+                         "it (a long suite can be resumed)")
     a = ap.parse_args()
     if a.field:
         field_main(a)

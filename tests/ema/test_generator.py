@@ -170,7 +170,17 @@ def test_ambient_ratio_against_the_response_psd():
     psd = ambient_response_psd(one, f, gen.FIELD_RATE_HZ)
     k = int(np.argmax(np.abs(one.shape_matrix()[:, 0])))
     rms = np.sqrt(np.trapezoid(psd[k], f))
-    res = gen.resonant_amplitudes(one)[0] * abs(one.shape_matrix()[k, 0]) / math.sqrt(2)
+    # the exciter's survey response in the same band, from the twin's own FRF
+    from hydromodal.config import load_config
+    from hydromodal.ema.multisine import design_multisine
+
+    fl, force = gen.default_exciter().survey_force()
+    d = design_multisine(load_config("450kg"), 1.0, 10.0, 0.02)
+    assert np.allclose(fl, d.lines_hz)
+    band = (fl >= f[0]) & (fl <= f[-1])
+    assert band.sum() >= 2
+    hk = one.accelerance(fl[band])[k]
+    res = np.sqrt(0.5 * np.sum(np.abs(hk * force[band]) ** 2))
     assert gen.ambient_ratio(one)[0] == pytest.approx(rms / res, rel=1e-3)
 
 

@@ -210,6 +210,51 @@ def band_rms(y: np.ndarray, fs: float, f_lo: float, f_hi: float) -> np.ndarray:
     return np.sqrt(2.0 * np.sum(np.abs(sp[:, band]) ** 2, axis=1)) / n
 
 
+def ambient_ratio(survey) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(ambient, exciter, ratio)`` per sensor of a multisine survey: the rms of ``H F``
+    over the lines, the unexcited bins' level per bin times the square root of half the
+    line count (the same bandwidth) [m/s^2], and their ratio."""
+    h, force = survey.h, survey.force_n
+    exc = np.sqrt(0.5 * np.sum(np.abs(h * force[None, :]) ** 2, axis=1))
+    amb = np.asarray(survey.noise_floor) * math.sqrt(0.5 * h.shape[1])
+    return amb, exc, amb / np.maximum(exc, 1e-300)
+
+
+#: the FRF lines' power over the ambient's, after averaging, that a survey needs for the
+#: identification to stand on it (10 dB, the issue's detectability level)
+SURVEY_SNR = 10.0
+
+
+def unreachable_flag(survey, keep: list[int], names: list[str], n_modes: int,
+                     max_survey_s: float) -> list[Flag]:
+    """The plain statement of a survey the ambient load drowned.
+
+    When the identification vouched for no mode, the survey's lines are compared with
+    its unexcited bins (:func:`line_snr`, one period's power ratio; averaging ``P``
+    periods multiplies it by ``P``) at the best kept sensor: below :data:`SURVEY_SNR`
+    the exciter's force cannot carry an identification, and the flag says how long (or
+    how much more force, at the time used) it would need.
+    """
+    if n_modes or not keep or survey is None:
+        return []
+    snr = line_snr(survey)
+    k = max(keep, key=lambda i: snr[i])
+    p = max(survey.periods_averaged, 1)
+    got = float(snr[k]) * p
+    if not math.isfinite(got) or got >= SURVEY_SNR:
+        return []
+    p_need = SURVEY_SNR / max(float(snr[k]), 1e-30)
+    t_need = p_need * survey.design.period_s
+    return [Flag("sigma-target", "survey",
+                 f"no mode identified: after {p} periods ({p * survey.design.period_s:.0f}"
+                 f" s) the excited lines stand {10 * math.log10(max(got, 1e-30)):.1f} dB "
+                 f"above the ambient response at the best sensor ({names[k]}); "
+                 f"{10 * math.log10(SURVEY_SNR):.0f} dB would need ≈{t_need:.0f} s of "
+                 f"averaging (allowed {max_survey_s:g} s) or "
+                 f"{math.sqrt(SURVEY_SNR / got):.1f}x the force in the time used",
+                 t_need)]
+
+
 def ambient_flags(names: list[str], rest_rms: np.ndarray, survey, keep: list[int]
                   ) -> tuple[list[Flag], dict]:
     """Ambient response at rest and in the unexcited bins against the exciter's.
@@ -219,10 +264,7 @@ def ambient_flags(names: list[str], rest_rms: np.ndarray, survey, keep: list[int
     line count (the same bandwidth).  Flagged (for information) where the ambient
     reaches 10 % of the exciter's response.
     """
-    h, force = survey.h, survey.force_n
-    exc = np.sqrt(0.5 * np.sum(np.abs(h * force[None, :]) ** 2, axis=1))
-    amb = np.asarray(survey.noise_floor) * math.sqrt(0.5 * h.shape[1])
-    ratio = amb / np.maximum(exc, 1e-300)
+    amb, exc, ratio = ambient_ratio(survey)
     info = {"at_rest_rms_m_s2": {n: float(v) for n, v in zip(names, rest_rms, strict=True)},
             "survey_ambient_rms_m_s2": {n: float(v) for n, v in zip(names, amb, strict=True)},
             "exciter_rms_m_s2": {n: float(v) for n, v in zip(names, exc, strict=True)},

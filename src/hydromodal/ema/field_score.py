@@ -10,7 +10,8 @@ Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth
   rms modal acceleration of the mode's survey response, estimated from the fit: the
   EMA's ``checks["linearity"]`` figure divided by the true shape at that sensor);
 * **detectable**: a mode whose resonant response at the survey's force on its best
-  sensor stands 10 dB above the ambient and sensor noise of one survey period there;
+  sensor stands 10 dB above the ambient and sensor noise there, in the bandwidth of the
+  survey time the settings allow (:func:`detectable`);
 * **flags**: a sensor fault of kind dead / clipped / flipped / gain / hum injected on a
   sensor expects a flag of the matching kind naming it; an amplitude-dependent mode
   whose frequency moves by 1 % or more between the survey's and the dwell's amplitudes
@@ -79,10 +80,17 @@ def _match(truth: list[dict], modes) -> dict[int, int]:
 
 
 def detectable(structure, result) -> np.ndarray:
-    """``(R,)`` bool: resonant response 10 dB above ambient + sensor noise (one period)."""
+    """``(R,)`` bool: resonant response 10 dB above ambient + sensor noise.
+
+    The response is the mode's at its resonance line under the survey's force there;
+    the noise is the ambient response and sensor noise PSDs in the bandwidth of the
+    survey's allowed time (``max_survey_s``: its whole periods less the transient one)
+    — what the test may average, whether or not it chose to.
+    """
     ms = result.multisine
     phis = structure.shape_matrix()
     period = ms.design.period_s if ms is not None else 100.0
+    allowed = max(1, math.floor(result.settings.max_survey_s / period) - 1) * period
     out = []
     for r, m in enumerate(structure.modes):
         fr = m.frequency_hz
@@ -92,7 +100,7 @@ def detectable(structure, result) -> np.ndarray:
         amb = fld.ambient_response_psd(structure, np.array([fr]), ms.design.fs)[:, 0] \
             if structure.field is not None and structure.field.ambient else 0.0
         nd = np.array([s.noise_density for s in structure.sensors]) ** 2
-        noise = np.sqrt(2 * (amb + nd) / period)
+        noise = np.sqrt(2 * (amb + nd) / allowed)
         out.append(bool(np.max(resp / np.maximum(noise, 1e-300)) >= 10 ** 0.5))
     return np.array(out)
 

@@ -48,22 +48,36 @@ class Exciter:
 
     moving_mass_kg: float
     envelope: object  #: callable f -> amplitude [m]
+    #: the default EMA survey's multisine lines [Hz] and their amplitudes [m]
+    #: (``design_multisine`` over 1-10 Hz at ``EmaSettings.line_spacing_hz``)
+    survey_lines_hz: tuple = ()
+    survey_amplitudes_m: tuple = ()
 
     def force(self, f_hz: np.ndarray) -> np.ndarray:
+        """Force amplitude of a single sine at the envelope [N]."""
         f = np.atleast_1d(np.asarray(f_hz, float))
         return np.array([self.moving_mass_kg * (2 * math.pi * v) ** 2 * self.envelope(v)
                          for v in f])
+
+    def survey_force(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lines [Hz], force amplitude per line [N])`` of the default survey."""
+        f = np.asarray(self.survey_lines_hz, float)
+        return f, self.moving_mass_kg * (2 * math.pi * f) ** 2 * np.asarray(
+            self.survey_amplitudes_m, float)
 
 
 @functools.cache
 def default_exciter() -> Exciter:
     """The 450 kg reaction-mass preset at its envelope."""
     from hydromodal.config import load_config
-    from hydromodal.ema.run import envelope_amplitude
+    from hydromodal.ema.multisine import design_multisine
+    from hydromodal.ema.run import EmaSettings, envelope_amplitude
 
     cfg = load_config("450kg")
+    d = design_multisine(cfg, F_LO, F_HI, EmaSettings().line_spacing_hz)
     return Exciter(cfg.load.mass_kg + cfg.actuator.piston_mass_kg,
-                   lambda f: envelope_amplitude(cfg, f))
+                   lambda f: envelope_amplitude(cfg, f), tuple(d.lines_hz.tolist()),
+                   tuple(d.amplitudes_m.tolist()))
 
 
 def window_s(f_hz: np.ndarray) -> np.ndarray:
@@ -195,14 +209,18 @@ def ambient_ratio(structure: Structure, exciter: Exciter | None = None,
     its band ``f_r (1 +- 10 zeta_r)`` (94 % of a resonance's power under a flat force),
     ``sqrt(int |w^2 H_r|^2 S_fr df)`` with ``H_r = 1 / (m_r (w_r^2 - w^2 + 2 j zeta_r w_r
     w))`` and ``S_fr`` the PSD of its ambient modal force
-    (:func:`hydromodal.plant.field.modal_force_psd`), over the rms of its resonant
-    response to the exciter's force at the envelope (:func:`resonant_amplitudes` / sqrt
-    2).  Both scale with the same shape value, so the ratio is the same at every sensor.
-    Linear, proportional modes (the file's nominal ones); ``fs`` the twin's rate.
+    (:func:`hydromodal.plant.field.modal_force_psd`), over the rms of its response in
+    the same band to the exciter's survey, ``sqrt(sum_l |w_l^2 H_r(w_l) phi_mount F_l|^2
+    / 2)`` over the default multisine's lines ``l`` there (:meth:`Exciter.survey_force`;
+    at least the line nearest the resonance) — the ratio the EMA's ambient check
+    measures (docs/model-notes.md §34.8).  Both scale with the same shape value, so the
+    ratio is the same at every sensor.  Linear, proportional modes (the file's nominal
+    ones); ``fs`` the twin's rate.
     """
     from hydromodal.plant.field import modal_force_psd
 
-    amp = resonant_amplitudes(structure, exciter)
+    ex = exciter or default_exciter()
+    fl, force = ex.survey_force()
     u = np.linspace(-10, 10, 2001)
     bands = [m.frequency_hz * (1 + m.damping_ratio * u) for m in structure.modes]
     sf = modal_force_psd(structure, np.concatenate(bands), fs)
@@ -212,7 +230,14 @@ def ambient_ratio(structure: Structure, exciter: Exciter | None = None,
         s = sf[r, r, r * u.size:(r + 1) * u.size]
         w, wr, z = 2 * math.pi * f, 2 * math.pi * m.frequency_hz, m.damping_ratio
         h2 = w**4 / np.abs(m.modal_mass_kg * (wr**2 - w**2 + 2j * z * wr * w)) ** 2
-        out[r] = math.sqrt(float(np.trapezoid(h2 * s, f))) / (amp[r] / math.sqrt(2))
+        inside = (fl >= f[0]) & (fl <= f[-1])
+        if not inside.any():
+            inside = np.abs(fl - m.frequency_hz) == np.min(np.abs(fl - m.frequency_hz))
+        wl = 2 * math.pi * fl[inside]
+        hl = wl**2 / np.abs(m.modal_mass_kg * (wr**2 - wl**2 + 2j * z * wr * wl))
+        exc = math.sqrt(0.5 * float(np.sum(
+            (hl * abs(m.shape[structure.exciter_point]) * force[inside]) ** 2)))
+        out[r] = math.sqrt(float(np.trapezoid(h2 * s, f))) / max(exc, 1e-300)
     return out
 
 

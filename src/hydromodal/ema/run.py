@@ -402,6 +402,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         ctl.stop_signal()
         ctl.run_until(lambda c: not c.running, 30.0)
     modes, candidates = split_confident(fit.modes)
+    flags += checks.unreachable_flag(ms, keep, names, len(modes), st.max_survey_s)
     flags += checks.shape_flags(modes, structure, keep)
     flags += checks.driving_point_flags(modes, structure, keep)
     # ---- 3. tuned dwells ----------------------------------------------------------------
@@ -469,6 +470,11 @@ def _kept_dwell(d: dict, keep: list[int]) -> dict:
     return out
 
 
+#: the survey's ambient-to-exciter response ratio (:func:`checks.ambient_ratio`) from
+#: which unconfirmed poles keep the multisine averaging (docs/model-notes.md §30)
+AMBIENT_AVERAGE_RATIO = 0.1
+
+
 class _SigmaTarget:
     """The multisine's stopping rule under ambient load: average until every mode that
     can reach the 2-sigma target within the survey's rig time does.
@@ -487,10 +493,13 @@ class _SigmaTarget:
         self.flags: list[Flag] = []
         self.need: dict = {}
         self.futile: set[float] = set()
+        self.low = self.confident = 0
 
     def _needs(self, ms: MultisineSurvey) -> list[tuple[FitMode, float]]:
         fit = self.identify_fn(ms.freqs, ms.h, ms.noise)
         out = []
+        self.low = sum(m.confidence == "low" for m in fit.modes)
+        self.confident = len(fit.modes) - self.low
         for m in fit.modes:
             if m.confidence == "low":
                 continue
@@ -516,6 +525,11 @@ class _SigmaTarget:
             more = p_need - ms.periods_averaged
             if 0 < more <= left:
                 go_on = True
+        # under an ambient load a mode still unconfirmed (or none found at all) may
+        # come out of the noise with more periods: average on within the budget
+        noisy = float(np.max(checks.ambient_ratio(ms)[2])) >= AMBIENT_AVERAGE_RATIO
+        if left >= 1 and noisy and (self.low or not self.confident):
+            go_on = True
         return not go_on
 
     def summary(self, ms: MultisineSurvey) -> dict:
