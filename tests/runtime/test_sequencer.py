@@ -67,3 +67,27 @@ def test_trip_stops_the_plan_and_marks_remaining_modes():
     assert [r.status for r in res] == ["tripped", "not-run", "not-run"]
     # recording went on for at least 1 s after the trip
     assert ctl.time_s - 4.0 >= cfg.sequencer.post_trip_record_s
+
+
+@pytest.mark.parametrize("rel", [0.05, 0.5, 5.0, 50.0])
+def test_noise_averaging_tolerances_stay_what_the_compensator_accepts(rel):
+    """A small dwell far under the LVDT noise (an EMA dwell on a noisy rig) once asked the
+    compensator for a 1.47 spread and a 0.6 convergence, which it refuses (InputError:
+    the whole EMA ended).  The tolerances are clamped to its ranges, and applied."""
+    from hydromodal.config import RigConfig
+
+    ctl = Controller(RigConfig())
+    seq = Sequencer(ctl)
+    a = 1e-4
+    seq.noise_m = rel * a
+    avg = seq.averaging(10.0, a)
+    for k in ("steady_tolerance", "fine_steady_tolerance"):
+        assert 0 < avg[k] <= 1.0
+    for k in ("converge_tolerance", "fine_converge_tolerance"):
+        assert 0 < avg[k] <= 0.1
+    if rel >= 5:  # the unclamped spread was out of range here
+        assert avg["steady_tolerance"] == 1.0
+    ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
+                                  avg["converge_tolerance"])
+    ctl.set_compensator_averaging(max(avg["fine_cycles"], 1), avg["fine_steady_tolerance"],
+                                  avg["fine_converge_tolerance"])

@@ -251,8 +251,9 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
                "| mode | f [Hz] | A [mm] | achieved [mm] | rig time [s] | phase [°] | "
                "mode alone [°] | ±σ [°] | check | refined f [Hz] | note |",
                "|---|---|---|---|---|---|---|---|---|---|---|"]
-        for i, d in enumerate(result.dwell_results):
-            c = result.dwells[i] if i < len(result.dwells) else {}
+        for d in result.dwell_results:
+            i = d["mode"] - 1
+            c = result.dwells[i] if 0 <= i < len(result.dwells) else {}
             note = c.get("reason") or c.get("refined_note") or ""
             md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
                       f"{_fmt(d['achieved_amplitude_mm'], '.4f')} | "
@@ -261,6 +262,11 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
                       f"{_fmt(c.get('phase_std_deg'), '.2f')} | "
                       f"{c.get('status') or d['status']} | "
                       f"{_fmt(c.get('refined_frequency_hz'), '.5f')} | {note} |")
+    skipped = [(i + 1, c) for i, c in enumerate(result.dwells)
+               if c.get("status") == "skipped"]
+    if skipped:
+        md += ["", "Modes not dwelled (the dwell budget, `--dwell-budget`): " + "; ".join(
+            f"mode {i} ({c['reason']})" for i, c in skipped)]
     md += ["", "![FRFs](frf.png)", "", "![stabilisation](stabilisation.png)", "",
            "![mode shapes](mode-shapes.png)", "",
            "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable over "

@@ -82,6 +82,10 @@ class EmaSettings:
     sigma_target_f_pct: float = 0.1
     sigma_target_zeta_pct: float = 10.0
     max_survey_s: float = 600.0  #: rig time the multisine survey may use
+    #: the tuned dwells' rig time, at most this share of the test's time before them (the
+    #: rest, the survey and its refinement); a mode whose dwell would not fit is left
+    #: undwelled and named (docs/model-notes.md §37)
+    dwell_budget: float = 0.4
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
     correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
@@ -104,6 +108,9 @@ class EmaSettings:
                              "outside [0.1, 100] %")
         if not 60 <= self.max_survey_s <= 36000:
             raise InputError(f"--max-survey {self.max_survey_s:g} s outside [60, 36000] s")
+        if not 0 <= self.dwell_budget <= 10:
+            raise InputError(f"--dwell-budget {self.dwell_budget:g} outside [0, 10] (a "
+                             "share of the survey's rig time)")
         if not 0 <= self.rest_s <= 600:
             raise InputError(f"--rest {self.rest_s:g} s outside [0, 600] s")
         if not 0.01 <= self.max_response_m_s2 <= 100:
@@ -389,7 +396,10 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                 survey_recorder.mark(f"refine {it + 1}", targets[0], targets[-1])
             settle = settle_rule(fit.modes)
             for tf in targets:
-                if ctl.time_s - t_refine > budget:
+                # a point is measured only when it fits the budget whole (its settle at
+                # a lightly damped mode can be minutes)
+                cost = min(settle(tf), 180.0) + 3 * max(2, math.ceil(0.5 * tf)) / tf
+                if ctl.time_s - t_refine + cost > budget:
                     break
                 share = response_share(fit, cfg, tf, st.max_response_m_s2)
                 stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
@@ -814,6 +824,9 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
 
     results = []
     prev = None  # (mode, its response at every sensor, when its dwell ended)
+    budget = st.dwell_budget * ctl.time_s
+    t_start = ctl.time_s
+    fade_s = cfg.generator.fade_cycles
     # highest mode first: a dwelled mode rings on after its fade-out with its own time
     # constant, and the higher the mode the shorter that is
     for mode, m in sorted(zip(plan.modes, modes, strict=True),
@@ -832,6 +845,15 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
             if a > eps:
                 settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
         settle = min(max(settle, 0.0), 300.0)
+        cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / mode.frequency_hz
+        if ctl.time_s - t_start + cost > budget:
+            dwells[mode.index - 1] = {
+                "status": "skipped", "predicted_s": cost,
+                "reason": f"not dwelled: its dwell would take ≈{cost:.0f} s, beyond the "
+                          f"dwell budget ({st.dwell_budget:g} x the survey's "
+                          f"{t_start:.0f} s, {budget - (ctl.time_s - t_start):.0f} s left;"
+                          " --dwell-budget)"}
+            continue
         # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
         # is not what these dwells measure: a loose tolerance, one second at most
         seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
