@@ -188,7 +188,9 @@ def test_drift_between_the_survey_halves_is_flagged_and_widens_sigma(bridge, gri
     assert flags[0].value == pytest.approx(0.6, rel=0.05)
     wide = checks.widen(main.modes, info)
     assert wide[0].frequency_std_hz > 10 * main.modes[0].frequency_std_hz
-    assert wide[1].frequency_std_hz == main.modes[1].frequency_std_hz
+    # the others did not move: their own rates disagree with mode 1's, they stay
+    for w, m in zip(wide[1:], main.modes[1:], strict=True):
+        assert w.frequency_std_hz < 1.5 * m.frequency_std_hz
     # no drift: no flag
     fa, ya = _periods([bridge] * 4, grid, rng)
     ms.period_acc, ms.period_force = ya, fa
@@ -246,3 +248,49 @@ def test_sigma_target_averages_only_for_modes_it_helps():
     assert t2(ms) is True
     t2.summary(ms)
     assert len(t2.flags) == 1 and "needs ≈4800 s" in t2.flags[0].message
+    # under an ambient load an unconfirmed pole (or none at all) keeps it averaging
+    # within the budget: more periods may lift it out of the noise; in a quiet world not
+    sig["a"] = 1.0e-5
+    low = _SigmaTarget(EmaSettings(), 100.0, lambda f, h, n: type("F", (), {"modes": [
+        M(2.0, 1e-5), M(3.0, 1e-3, "low")]})())
+    quiet = dict(h=np.ones((2, 10)), force_n=np.ones(10), noise_floor=np.full(2, 1e-4))
+    ms = type("MS", (), dict(freqs=None, noise=None, periods_averaged=3, rig_time_s=400.0,
+                             **quiet))()
+    assert low(ms) is True
+    ms.noise_floor = np.full(2, 0.1)  # ambient 22 % of the exciter's response
+    assert low(ms) is False
+    ms.rig_time_s = 550.0  # no whole period left in the 600 s
+    assert low(ms) is True
+
+
+def test_a_common_drift_no_mode_shows_alone_is_pooled_flagged_and_widens(bridge, grid):
+    """Temperature moves every mode: 0.02 % between the halves is under 3 sigma of each
+    mode alone at this noise, but the pool of the modes shows it; every mode's sigma then
+    spans the drift over the fitted data's time."""
+    rng = np.random.default_rng(11)
+    drifted = bridge
+    for r in range(len(bridge.modes)):
+        drifted = _shifted(drifted, r, 0.0002)
+    noise_amp = 1e-3
+    fa, ya = _periods([bridge, bridge, drifted, drifted], grid, rng, noise_amp)
+    noise = np.full((6, grid.size), noise_amp / 100 / 2)
+    ms = type("MS", (), dict(freqs=grid, h=np.mean(ya, 0) / 100, noise=noise,
+                             period_force=fa, period_acc=ya, design=_Design,
+                             period_t_s=np.array([50.0, 150.0, 250.0, 350.0])))()
+
+    def fit_fn(f, h, n):
+        return identify(f, h, noise=n, f_lo=1.0, f_hi=10.0)
+
+    main = fit_fn(grid, bridge.accelerance(grid), noise)
+    flags, info = checks.drift_flags(ms, main.modes, fit_fn, 3000.0, list(range(6)),
+                                     fit_span_s=800.0)
+    alone = [i for i, d in info.items() if i != "pooled"
+             and abs(d["rate_hz_per_s"]) > 3 * d["rate_sigma_hz_per_s"]]
+    assert alone == []  # no mode alone is significant ...
+    assert [f.subject for f in flags] == ["all modes"]  # ... the pool is
+    rate = info["pooled"]["rate_pct_per_h"]
+    assert rate == pytest.approx(0.02 / 200 * 3600, rel=0.3)
+    wide = checks.widen(main.modes, info)
+    for w, m in zip(wide, main.modes, strict=True):
+        # half the drift over the 800 s of fitted data, at least
+        assert w.frequency_std_hz >= 0.99 * rate / 100 / 3600 * m.frequency_hz * 800 / 2

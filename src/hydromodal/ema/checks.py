@@ -291,13 +291,21 @@ def _match(modes: list[FitMode], f: float, zeta: float) -> FitMode | None:
 
 
 def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: list[int],
-                coherent: list[float] | None = None) -> tuple[list[Flag], dict]:
+                coherent: list[float] | None = None, fit_span_s: float | None = None
+                ) -> tuple[list[Flag], dict]:
     """Frequency and damping of each mode in the first and the second half of the
     averaged periods; a change beyond 3 sigma is a drift, extrapolated at its rate to
     ``test_s`` (the whole test) and flagged when that exceeds 0.1 %.
 
+    Temperature and occupancy move every mode the same way, so the modes' relative
+    rates are also pooled (inverse-variance mean): a common drift beyond 3 sigma of the
+    pool is flagged ("all modes") even where no mode alone shows it, and it widens each
+    mode whose own rate agrees with it.
+
     Needs two or more averaged periods.  Returns the flags and, per mode index, the
-    estimated drift over the survey (``df_hz``, ``dzeta``) used by :func:`widen`.
+    estimated drift (``df_hz``, ``dzeta``) over ``fit_span_s`` — the time the fitted
+    data took, the survey and its refinement (default: the survey's periods) — used by
+    :func:`widen`.
     """
     p = 0 if survey.period_acc is None else survey.period_acc.shape[0]
     if p < 2 or not modes:
@@ -311,6 +319,8 @@ def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: 
         fits.append(identify_fn(survey.freqs, h, survey.noise[keep] * scale))
     dt = float(np.mean(survey.period_t_s[halves[1]]) - np.mean(survey.period_t_s[halves[0]]))
     span = float(survey.period_t_s[-1] - survey.period_t_s[0]) + survey.design.period_s
+    if fit_span_s is not None:
+        span = max(span, fit_span_s)
     flags, info = [], {}
     for i, m in enumerate(modes):
         c = coherent[i] if coherent else 1.0  # the halves' sigma, channel-coherent noise
@@ -334,7 +344,37 @@ def drift_flags(survey, modes: list[FitMode], identify_fn, test_s: float, keep: 
                               f"halves ({dt:.0f} s apart; {df / sdf:+.1f} sigma): "
                               f"{whole:+.2f} % over the {test_s / 60:.0f} min test",
                               whole))
+    _pooled_drift(modes, info, flags, dt, span, test_s)
     return flags, info
+
+
+def _pooled_drift(modes: list[FitMode], info: dict, flags: list[Flag], dt: float,
+                  span: float, test_s: float) -> None:
+    """The modes' common relative drift rate (see :func:`drift_flags`), in place."""
+    rows = [(i, d["rate_hz_per_s"] / modes[i].frequency_hz,
+             d["rate_sigma_hz_per_s"] / modes[i].frequency_hz) for i, d in info.items()
+            if d["rate_sigma_hz_per_s"] > 0]
+    if len(rows) < 2:
+        return
+    w = np.array([1.0 / s_ ** 2 for _, _, s_ in rows])
+    r = np.array([r_ for _, r_, _ in rows])
+    rate = float(np.sum(w * r) / np.sum(w))
+    sig = float(1.0 / math.sqrt(np.sum(w)))
+    info["pooled"] = {"rate_pct_per_h": 100 * rate * 3600, "sigma_pct_per_h":
+                      100 * sig * 3600}
+    if abs(rate) <= 2 * sig:
+        return
+    for i, r_i, s_i in rows:
+        if abs(r_i - rate) <= 3 * math.hypot(s_i, sig) and info[i]["df_hz"] == 0.0:
+            info[i]["df_hz"] = rate * modes[i].frequency_hz * span
+    whole = 100 * rate * test_s
+    if abs(rate) > 3 * sig and abs(whole) >= 0.1 and not any(
+            f.kind == "drift" for f in flags):
+        flags.append(Flag("drift", "all modes", f"the modes' frequencies moved together "
+                          f"{100 * rate * dt:+.3f} % between the survey's halves ({dt:.0f} "
+                          f"s apart; {rate / sig:+.1f} sigma, pooled over {len(rows)} "
+                          f"modes): {whole:+.2f} % over the {test_s / 60:.0f} min test",
+                          whole))
 
 
 # ---- linearity --------------------------------------------------------------------------
@@ -521,8 +561,10 @@ def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
 
     * ``coherent`` (per mode, :func:`coherent_noise_factor`): the fit's sigma times the
       factor by which channel-coherent noise (an ambient load) made it too small;
-    * a drift of ``d`` over the survey spreads the truth uniformly over ``d``: its
-      standard deviation ``|d| / sqrt(12)`` is added in quadrature.
+    * a drift of ``d`` over the fitted data's time puts the truth anywhere in a range
+      ``d`` wide, the estimate anywhere in it too: ``|d| / 2`` is added in quadrature
+      (so the 95 % interval spans the range whichever end the estimate leans to; the
+      uniform spread's ``|d| / sqrt(12)`` covered too little on the random structures).
 
     Amplitude dependence is not added: the result is given at the survey's amplitude,
     where it was measured, and flagged.
@@ -534,8 +576,8 @@ def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
         c = coherent[i] if coherent else 1.0
         d = drift.get(i) or {"df_hz": 0.0, "dzeta": 0.0}
         out.append(dataclasses.replace(
-            m, frequency_std_hz=math.hypot(c * m.frequency_std_hz, d["df_hz"] / math.sqrt(12)),
-            damping_std=math.hypot(c * m.damping_std, d["dzeta"] / math.sqrt(12))))
+            m, frequency_std_hz=math.hypot(c * m.frequency_std_hz, d["df_hz"] / 2),
+            damping_std=math.hypot(c * m.damping_std, d["dzeta"] / 2)))
     return out
 
 

@@ -408,6 +408,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
             f, h, noise = survey.arrays()
             fit = fit_kept(f, h, noise)
+    info["fit_end_s"] = ctl.time_s  # the fitted data's last point
     if ctl.running:
         ctl.stop_signal()
         ctl.run_until(lambda c: not c.running, 30.0)
@@ -436,7 +437,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         info["coherent_noise_factor"] = coh
         dr, info["drift"] = checks.drift_flags(
             ms, modes, lambda f_, h_, n_: identify(f_, h_, noise=n_, f_lo=f_lo, f_hi=f_hi),
-            test_s, keep, coh)
+            test_s, keep, coh, fit_span_s=info.get("fit_end_s", t_ms0) - t_ms0)
         flags += dr
         fl, info["linearity"] = checks.linearity_flags(
             fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
@@ -537,8 +538,8 @@ class _SigmaTarget:
                 go_on = True
         # under an ambient load a mode still unconfirmed (or none found at all) may
         # come out of the noise with more periods: average on within the budget
-        noisy = float(np.max(checks.ambient_ratio(ms)[2])) >= AMBIENT_AVERAGE_RATIO
-        if left >= 1 and noisy and (self.low or not self.confident):
+        if left >= 1 and (self.low or not self.confident) and float(
+                np.max(checks.ambient_ratio(ms)[2])) >= AMBIENT_AVERAGE_RATIO:
             go_on = True
         return not go_on
 
