@@ -294,3 +294,21 @@ def test_a_common_drift_no_mode_shows_alone_is_pooled_flagged_and_widens(bridge,
     for w, m in zip(wide, main.modes, strict=True):
         # half the drift over the 800 s of fitted data, at least
         assert w.frequency_std_hz >= 0.99 * rate / 100 / 3600 * m.frequency_hz * 800 / 2
+
+
+def test_refinement_that_moves_a_mode_widens_its_sigma(fitted):
+    """A joint estimate that left the survey's own (a drift or an amplitude-dependent mode
+    between the survey and the stepped points) carries the move in its sigma; modes the
+    refinement left in place keep theirs."""
+    fit, _, _ = fitted
+    moved = [dataclasses.replace(m, frequency_hz=m.frequency_hz + (
+        10 * m.frequency_std_hz if i == 0 else 0.5 * m.frequency_std_hz))
+        for i, m in enumerate(fit.modes)]
+    out, info = checks.consistency_widen(moved, fit.modes)
+    d0 = 10 * fit.modes[0].frequency_std_hz
+    assert out[0].frequency_std_hz == pytest.approx(math.hypot(
+        fit.modes[0].frequency_std_hz, d0), rel=1e-9)
+    assert info[0]["widened"] and info[0]["df_sigmas"] == pytest.approx(10 / math.sqrt(2))
+    for a, b in zip(out[1:], fit.modes[1:], strict=True):
+        assert a.frequency_std_hz == b.frequency_std_hz
+        assert a.damping_std == b.damping_std

@@ -581,6 +581,39 @@ def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
     return out
 
 
+def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
+                      ) -> tuple[list[FitMode], dict]:
+    """Each mode against the survey's own fit, before the refinement's points joined.
+
+    The stepped points come minutes after the survey and at a larger amplitude (a
+    single sine at the envelope's share against one line of the multisine): a drift or
+    an amplitude-dependent mode moves the joint estimate away from the survey's, by an
+    amount no noise sigma carries.  Where the two differ by more than twice their
+    combined sigma, the difference is added to the sigma in quadrature (the result is
+    given for the survey's time and amplitude, the joint estimate's sharper peak kept).
+    Returns the modes and, per mode index, the differences found.
+    """
+    import dataclasses
+
+    out, info = [], {}
+    for i, m in enumerate(modes):
+        a = _match(survey_modes, m.frequency_hz, m.damping_ratio)
+        if a is None:
+            out.append(m)
+            continue
+        df, dz = m.frequency_hz - a.frequency_hz, m.damping_ratio - a.damping_ratio
+        sf = math.hypot(m.frequency_std_hz, a.frequency_std_hz)
+        sz = math.hypot(m.damping_std, a.damping_std)
+        wf, wz = abs(df) > 2 * sf, abs(dz) > 2 * sz
+        info[i] = {"df_hz": df, "df_sigmas": df / max(sf, 1e-300), "dzeta": dz,
+                   "dzeta_sigmas": dz / max(sz, 1e-300), "widened": bool(wf or wz)}
+        out.append(dataclasses.replace(
+            m, frequency_std_hz=math.hypot(m.frequency_std_hz, df) if wf
+            else m.frequency_std_hz,
+            damping_std=math.hypot(m.damping_std, dz) if wz else m.damping_std))
+    return out, info
+
+
 # ---- what the report, --json and ema.h5 carry ------------------------------------------
 def field_json(result) -> dict:
     """The field checks of an :class:`~hydromodal.ema.run.EmaResult` as JSON."""
@@ -598,6 +631,11 @@ def field_text(result) -> list[str]:
         result.dwells)
     out = [] if lin else ["linearity not checked: it compares the survey with the tuned "
                           "dwells (run without --no-dwell)"]
+    moved = [f"mode {i + 1} ({d['df_sigmas']:+.1f}σ in f, {d['dzeta_sigmas']:+.1f}σ in ζ)"
+             for i, d in (result.checks.get("consistency") or {}).items() if d["widened"]]
+    if moved:
+        out.append("σ widened where the refinement's stepped points (later, at a larger "
+                   "amplitude) moved the survey's estimate: " + ", ".join(moved))
     if not result.flags:
         what = ["sensors", "ambient", "drift"] + (["linearity"] if lin else [])
         return [f"field checks ({', '.join(what)}): nothing to flag", *out]

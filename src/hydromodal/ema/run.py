@@ -85,7 +85,7 @@ class EmaSettings:
     #: the tuned dwells' rig time, at most this share of the test's time before them (the
     #: rest, the survey and its refinement); a mode whose dwell would not fit is left
     #: undwelled and named (docs/model-notes.md §37)
-    dwell_budget: float = 0.4
+    dwell_budget: float = 0.3
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
     correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
@@ -376,6 +376,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         _stage(survey, "stepped", ctl, t0, n0, w0)
     f, h, noise = survey.arrays()
     fit = fit_kept(f, h, noise)
+    fit_survey = fit  # the survey's own fit: the refinement's points come later and
+    # at another amplitude (see checks.consistency_widen)
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
         t_refine = ctl.time_s
@@ -444,6 +446,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             info["drift"], info["survey_mid_s"], coh)
         flags += fl
         modes = checks.widen(modes, info["drift"], coh)
+    if fit is not fit_survey and modes:
+        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
     ctl.shutdown()
     if len(keep) < ns:  # per-sensor arrays at every sensor again (0 where left out)
         modes = [_widen_to(m, keep, ns) for m in modes]
