@@ -153,3 +153,22 @@ def test_mode_just_outside_the_range_is_named_in_report_json_and_file(capsys, tm
     # and the text output says so too
     code = main(["ema", "identify", str(out)])
     assert code == 0 and "a mode at 0.92 Hz" in capsys.readouterr().out
+
+
+def test_dwell_budget_leaves_costly_dwells_out_and_names_them(capsys, tmp_path):
+    """Issue 19: dwells only within their budget (a share of the test before them); a
+    mode left out says so, with its cost, in --json and the report."""
+    with pytest.raises(SystemExit) as exc:  # argparse: usage line and exit 2
+        main(["ema", "run", "--dwell-budget", "-1", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "--dwell-budget" in capsys.readouterr().err
+    out = tmp_path / "ema"
+    code = main(["ema", "run", "--out", str(out), "--json", "--quiet",
+                 "--dwell-budget", "0.01"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(d["modes"]) == 4
+    for m in d["modes"]:  # 0.01 x ~420 s: no dwell of the footbridge fits in 4 s
+        assert m["dwell_status"] == "skipped"
+        assert "--dwell-budget" in m["dwell_reason"] and "≈" in m["dwell_reason"]
+    dwell_s = sum(s["rig_time_s"] for s in d["stages"] if s["stage"] == "dwells")
+    assert dwell_s < 1.0
+    assert "Modes not dwelled" in (out / "report.md").read_text()
