@@ -58,10 +58,10 @@ def add_parser(sub, number) -> None:
     er.add_argument("--max-response", type=number(0.01, 100), default=2.0, metavar="M/S2",
                     help="structure response kept below this in zooms and dwells")
     er.add_argument("--no-dwell", action="store_true", help="skip the tuned dwells")
-    er.add_argument("--dwell-budget", type=number(0, 10), default=0.3, metavar="SHARE",
+    er.add_argument("--dwell-budget", type=number(0, 10), default=0.4, metavar="SHARE",
                     help="rig time of the tuned dwells, at most this share of the test's "
                          "time before them; modes that do not fit are named, not dwelled "
-                         "(default 0.3)")
+                         "(default 0.4)")
     er.add_argument("--sigma-target", default="0.1,10", metavar="F%,Z%",
                     help="2-sigma uncertainty target, relative, of frequency and damping: "
                          "the survey averages under ambient load until it is reached "

@@ -83,9 +83,9 @@ class EmaSettings:
     sigma_target_zeta_pct: float = 10.0
     max_survey_s: float = 600.0  #: rig time the multisine survey may use
     #: the tuned dwells' rig time, at most this share of the test's time before them (the
-    #: rest, the survey and its refinement); a mode whose dwell would not fit is left
-    #: undwelled and named (docs/model-notes.md §37)
-    dwell_budget: float = 0.3
+    #: rest, the survey at its least and its refinement); a mode whose dwell would not
+    #: fit is left undwelled and named (docs/model-notes.md §37)
+    dwell_budget: float = 0.4
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
     correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
@@ -163,6 +163,10 @@ class EmaResult:
 
 
 MIN_POINTS = 12  #: fewest survey points the identification is asked to work with
+#: the multisine survey at its least, in periods (a transient one and ``run_multisine``'s
+#: minimum average): the refinement and dwell budgets are shares of it, so an ambient
+#: load that lengthens the averaging does not lengthen them (docs/model-notes.md §37)
+NOMINAL_PERIODS = 4
 
 
 def check_range(st: EmaSettings, f_lo: float, f_hi: float) -> None:
@@ -313,6 +317,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ctl.advance(0.1)
     survey = Survey(input_delay_s=rig.input_delay_s() if st.correct_input_delay else ())
     ms: MultisineSurvey | None = None
+    nominal_s = extra_s = 0.0
     lscf: dict = {}
     flags: list[Flag] = []
     info: dict = {}
@@ -347,6 +352,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         t_ms0 = ctl.time_s
         ms = run_multisine(ctl, design, ns, max_time_s=st.max_survey_s, enough=target)
         info["survey_mid_s"] = t_ms0 + float(np.mean(ms.period_t_s))
+        # the survey at its least: a transient period and the minimum averaged
+        nominal_s = min(ms.rig_time_s, NOMINAL_PERIODS * design.period_s)
+        extra_s = ms.rig_time_s - nominal_s  # the averaging the ambient asked for
         for j, f in enumerate(ms.freqs):
             survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
                 np.min(ms.coherence[:, j])), 0.0, "multisine")
@@ -384,8 +392,10 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         # after a broadband survey the zoom may cost at most half what it cost: under
         # an ambient load no stepped point reaches the clean world's sigma, and the
         # rounds would go on asking for more (a 0.35 ambient ratio: 57 min of zoom)
+        # -- of what the survey costs at its least (the averaging an ambient load asks
+        # for is not a reason to zoom longer: field and clean tests stay comparable)
         budget = st.max_refine_s if ms is None else min(st.max_refine_s,
-                                                         0.5 * ms.rig_time_s)
+                                                         0.5 * nominal_s)
         for it in range(st.max_refinements):
             if ctl.time_s - t_refine > budget:
                 break
@@ -404,8 +414,11 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                 if ctl.time_s - t_refine + cost > budget:
                     break
                 share = response_share(fit, cfg, tf, st.max_response_m_s2)
+                # and it may not run past it: a point that does not converge (an
+                # ambient load) ends at the budget, its scatter in its noise
                 stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
-                             source=f"refine {it + 1}")
+                             source=f"refine {it + 1}", max_settle_s=min(
+                                 180.0, budget - (ctl.time_s - t_refine)))
                 say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
             _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
             f, h, noise = survey.arrays()
@@ -426,7 +439,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
         plan_text, dwell_results = _tuned_dwells(ctl, cfg, fit, modes, dwells, ns, st,
                                                  recorder, say, ms, keep,
-                                                 survey.delay_correction)
+                                                 survey.delay_correction, extra_s)
         _stage(survey, "dwells", ctl, t0, n0, w0)
     test_s = ctl.time_s
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
@@ -798,7 +811,7 @@ def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
 def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[FitMode],
                   dwells: list[dict], ns: int, st: EmaSettings, recorder, say,
                   ms: MultisineSurvey | None = None, keep: list[int] | None = None,
-                  delay=lambda f: 1.0):
+                  delay=lambda f: 1.0, extra_s: float = 0.0):
     """Run the identified modes as a plan of sine dwells, one short dwell per mode.
 
     Each mode is run by the sequencer on its own settings: no amplitude compensator
@@ -829,7 +842,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
 
     results = []
     prev = None  # (mode, its response at every sensor, when its dwell ended)
-    budget = st.dwell_budget * ctl.time_s
+    # a share of the test so far, the survey's ambient-driven averaging not counted
+    budget = st.dwell_budget * (ctl.time_s - extra_s)
     t_start = ctl.time_s
     fade_s = cfg.generator.fade_cycles
     # highest mode first: a dwelled mode rings on after its fade-out with its own time
@@ -856,8 +870,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                 "status": "skipped", "predicted_s": cost,
                 "reason": f"not dwelled: its dwell would take ≈{cost:.0f} s, beyond the "
                           f"dwell budget ({st.dwell_budget:g} x the survey's "
-                          f"{t_start:.0f} s, {budget - (ctl.time_s - t_start):.0f} s left;"
-                          " --dwell-budget)"}
+                          f"{t_start - extra_s:.0f} s, {budget - (ctl.time_s - t_start):.0f}"
+                          " s left; --dwell-budget)"}
             continue
         # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
         # is not what these dwells measure: a loose tolerance, one second at most
