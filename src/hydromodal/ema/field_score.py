@@ -7,8 +7,9 @@ Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth
   averaged over the survey's time under the structure's drift, and for an
   amplitude-dependent mode taken at the amplitude the survey tested it at (the
   equivalent-linear values of :func:`~hydromodal.plant.field.equivalent_linear` for the
-  rms modal acceleration of the mode's survey response, estimated from the fit: the
-  EMA's ``checks["linearity"]`` figure divided by the true shape at that sensor);
+  rms modal acceleration of the mode during the survey: its response to the exciter,
+  estimated from the fit (the EMA's ``checks["linearity"]`` figure divided by the true
+  shape at that sensor), and its ambient response in its band, together);
 * **detectable**: a mode whose resonant response at the survey's force on its best
   sensor stands 10 dB above the ambient and sensor noise there, in the bandwidth of the
   survey time the settings allow (:func:`detectable`);
@@ -79,6 +80,28 @@ def _match(truth: list[dict], modes) -> dict[int, int]:
     return out
 
 
+def _survey_modal_rms(structure, r: int, ms) -> float:
+    """rms modal acceleration (unit shape) of mode ``r`` under the survey's lines (the
+    linear mode: the estimate's own amplitude where no dwell measured it)."""
+    if ms is None:
+        return 0.0
+    m = structure.modes[r]
+    w, wr = 2 * math.pi * np.asarray(ms.freqs), 2 * math.pi * m.frequency_hz
+    h = w**2 * abs(m.shape[structure.exciter_point]) / np.abs(
+        m.modal_mass_kg * (wr**2 - w**2 + 2j * m.damping_ratio * wr * w))
+    return math.sqrt(0.5 * float(np.sum((h * np.asarray(ms.force_n)) ** 2)))
+
+
+def _ambient_modal_rms(structure, r: int, k: int, fs: float) -> float:
+    """rms ambient acceleration at sensor ``k`` in mode ``r``'s band f_r(1 +- 10 zeta)."""
+    if structure.field is None or not structure.field.ambient:
+        return 0.0
+    m = structure.modes[r]
+    f = m.frequency_hz * (1 + m.damping_ratio * np.linspace(-10, 10, 801))
+    psd = fld.ambient_response_psd(structure, f, fs)[k]
+    return math.sqrt(float(np.trapezoid(psd, f)))
+
+
 def detectable(structure, result) -> np.ndarray:
     """``(R,)`` bool: resonant response 10 dB above ambient + sensor noise.
 
@@ -110,20 +133,28 @@ def score_field(structure, result, seed: int = 1) -> dict:
     truth = true_table(structure, result, seed)
     names = structure.sensor_names
     lin = result.checks.get("linearity") or {}
+    fs = result.multisine.design.fs if result.multisine is not None else 5000.0
     # nonlinear modes: the truth at the survey's amplitude
     match = _match(truth, result.modes)
     for i, r in match.items():
         t = truth[r]
-        if not t["nonlinear"] or i not in lin:
+        if not t["nonlinear"]:
             continue
         m = structure.modes[r]
         k = int(np.argmax(np.abs(result.modes[i].shape)))
         phik = abs(structure.shape_matrix()[k, r]) or 1.0
-        a = lin[i]["survey_response_rms_m_s2"] / phik
+        # the mode vibrates under the exciter and the ambient load together: its
+        # amplitude during the survey is both (an ambient-driven softening is real)
+        amb = _ambient_modal_rms(structure, r, k, fs) / phik
+        exc = lin[i]["survey_response_rms_m_s2"] / phik if i in lin else \
+            _survey_modal_rms(structure, r, result.multisine)
+        a = math.hypot(exc, amb)
         t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(m, a, "random",
                                                                       "acceleration")
+        if i not in lin:  # one amplitude tested: nothing to compare
+            continue
         a_d = lin[i]["dwell_response_rms_m_s2"] * math.sqrt(2) / phik
-        f_d, _ = fld.equivalent_linear(m, a_d, "sine", "acceleration")
+        f_d, _ = fld.equivalent_linear(m, math.hypot(a_d, amb), "sine", "acceleration")
         t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]
     match = _match(truth, result.modes)
     det = detectable(structure, result)
