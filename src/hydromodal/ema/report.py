@@ -82,11 +82,17 @@ def outside_text(outside: list[dict], f_lo: float, f_hi: float) -> list[str]:
 
 def dwell_text(result) -> list[str]:
     """One sentence per flagged dwell (empty when every phase-resonance check passed)."""
-    out = []
+    out, skipped = [], []
     for i, d in enumerate(result.dwells):
-        if d and d.get("status") not in (None, "ok"):
+        if d and d.get("status") == "skipped":
+            skipped.append(f"{i + 1} (≈{d['predicted_s']:.0f} s)")
+        elif d and d.get("status") not in (None, "ok"):
             out.append(f"dwell on mode {i + 1} ({result.modes[i].frequency_hz:.4f} Hz) "
                        f"flagged {d['status']}: {d.get('reason', '')}")
+    if skipped:
+        out.append(f"modes not dwelled, their dwells beyond the dwell budget "
+                   f"(--dwell-budget {result.settings.dwell_budget:g}): "
+                   f"{', '.join(skipped)}; their linearity is not checked")
     return out
 
 
