@@ -420,6 +420,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                              source=f"refine {it + 1}", max_settle_s=min(
                                  180.0, budget - (ctl.time_s - t_refine)))
                 say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
+            if len(survey.freqs) == n0:  # the budget left held no point: done
+                break
             _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
             f, h, noise = survey.arrays()
             fit = fit_kept(f, h, noise)
