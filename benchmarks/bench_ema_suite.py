@@ -121,7 +121,11 @@ def field_main(a) -> None:
     jobs = [a.seed + k for k in range(a.n)]
     t0 = time.perf_counter()
     res = []
-    with ProcessPoolExecutor(a.jobs) as ex:
+    if a.summary_only:  # what a (still running) suite has kept so far
+        jobs = []
+        res = [json.loads(p.read_text()) for p in sorted(
+            Path(a.out).glob("seed-*.json"), key=lambda p: int(p.stem.split("-")[1]))]
+    with ProcessPoolExecutor(max(1, a.jobs)) as ex:
         for r in ex.map(_cached, [a.out] * len(jobs), jobs):
             res.append(r)
             if a.verbose:
@@ -213,6 +217,8 @@ def main() -> None:
     ap.add_argument("--field", action="store_true",
                     help="field conditions drawn per structure, scored beside the clean world")
     ap.add_argument("--json", action="store_true", help="with --field: one JSON object")
+    ap.add_argument("--summary-only", action="store_true",
+                    help="with --field --out: summarise the seeds kept in OUT, run nothing")
     ap.add_argument("--out", default=None,
                     help="with --field: keep each seed's result in OUT/seed-N.json and reuse "
                          "it (a long suite can be resumed)")
