@@ -241,10 +241,16 @@ def test_sigma_target_averages_only_for_modes_it_helps():
     assert out["periods_averaged"] == 5
     assert [f.kind for f in t.flags] == ["sigma-target"]
     assert "did not help" in t.flags[0].message
-    # a mode that needs more than the budget holds nothing up either, and is named
+    # a mode that needs more than the budget is averaged to the budget, and named
     t2 = _SigmaTarget(EmaSettings(), 100.0, ident)
-    sig["a"] = 4e-3  # 2 sigma 0.4 %: 3 x 16 = 48 periods, 44 more against 4 left
+    sig["a"] = 4e-3  # 2 sigma 0.4 %: 3 x 16 = 48 periods, 44 more against 2 left
     ms.periods_averaged, ms.rig_time_s = 3, 400.0
+    assert t2(ms) is False
+    ms.periods_averaged, ms.rig_time_s = 4, 500.0
+    sig["a"] *= math.sqrt(3 / 4)
+    assert t2(ms) is False
+    ms.periods_averaged, ms.rig_time_s = 5, 600.0  # the budget is spent
+    sig["a"] *= math.sqrt(4 / 5)
     assert t2(ms) is True
     t2.summary(ms)
     assert len(t2.flags) == 1 and "needs ≈4800 s" in t2.flags[0].message
@@ -312,3 +318,20 @@ def test_refinement_that_moves_a_mode_widens_its_sigma(fitted):
     for a, b in zip(out[1:], fit.modes[1:], strict=True):
         assert a.frequency_std_hz == b.frequency_std_hz
         assert a.damping_std == b.damping_std
+
+
+def test_a_dwell_that_clips_a_sensor_names_it():
+    """A sine's peak holds 0.45 % of its samples within 1e-4; a clipped one holds tens of
+    per cent at its range.  Only the clipped sensor, and not one flagged already."""
+    rng = np.random.default_rng(4)
+    t = np.arange(20000) / 5000.0
+    s = np.sin(2 * math.pi * 2.0 * t)
+    acc = np.array([s + 1e-4 * rng.standard_normal(t.size), np.clip(0.8 * s, -0.5, 0.5),
+                    0.3 * s])
+    share = checks.flat_top_share(acc)
+    assert share[0] < 0.01 and share[2] < 0.01 and share[1] > 0.3
+    dwells = [{}, {"flat_top_share": share.tolist(), "peak_m_s2": [1.0, 0.5, 0.3]}]
+    flags = checks.dwell_clip_flags(["A", "B", "C"], dwells, set())
+    assert [(f.kind, f.subject) for f in flags] == [("sensor-clipped", "B")]
+    assert "mode 2" in flags[0].message and "0.5 m/s²" in flags[0].message
+    assert checks.dwell_clip_flags(["A", "B", "C"], dwells, {"B"}) == []

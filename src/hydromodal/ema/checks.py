@@ -69,6 +69,39 @@ CLIP_SHARE = 1e-3
 HUM_RATIO = 30.0
 
 
+#: a channel's samples within this share of its peak count as its flat top in a dwell
+FLAT_TOP_REL = 1e-4
+#: a sine reaches within 1e-4 of its peak 0.45 % of the time (noise: less); a clipped one
+#: stays at its clip level for tens of per cent of the time
+DWELL_CLIP_SHARE = 0.05
+
+
+def flat_top_share(acc: np.ndarray) -> np.ndarray:
+    """``(S,)`` share of each row's samples within :data:`FLAT_TOP_REL` of its peak
+    magnitude (a sine dwell's test for clipping: an ADC or a sensor at its range holds
+    one value)."""
+    a = np.abs(np.asarray(acc, float))
+    peak = a.max(axis=1, keepdims=True)
+    return np.mean(a >= peak * (1 - FLAT_TOP_REL), axis=1) * (peak[:, 0] > 0)
+
+
+def dwell_clip_flags(names: list[str], dwells: list[dict], already: set[str]
+                     ) -> list[Flag]:
+    """Sensors that clipped during a tuned dwell (the survey's lines are far smaller than
+    a dwell's sine, so a range reached only there shows only there)."""
+    worst: dict[str, tuple[float, int, float]] = {}
+    for i, d in enumerate(dwells):
+        for k, share in enumerate(d.get("flat_top_share") or []):
+            n = names[k]
+            if share >= DWELL_CLIP_SHARE and n not in already and share > worst.get(
+                    n, (0.0,))[0]:
+                worst[n] = (float(share), i, float(d["peak_m_s2"][k]))
+    return [Flag("sensor-clipped", n, f"sensor {n}: clipped during the dwell on mode "
+                 f"{i + 1}, {100 * sh:.0f} % of its samples at its peak {pk:.3g} m/s²: its "
+                 "dwell values are left out of the dwell checks; check its range", sh)
+            for n, (sh, i, pk) in worst.items()]
+
+
 def line_snr(survey) -> np.ndarray:
     """(S,) mean power at the excited lines over the mean power in the unexcited bins."""
     if survey.period_acc is None or survey.period_noise is None or \

@@ -14,7 +14,8 @@ Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth
   sensor stands 10 dB above the ambient and sensor noise there, in the bandwidth of the
   survey time the settings allow (:func:`detectable`);
 * **flags**: a sensor fault of kind dead / clipped / flipped / gain / hum injected on a
-  sensor expects a flag of the matching kind naming it; an amplitude-dependent mode
+  sensor expects a flag of the matching kind naming it (a clip level the test never
+  reached, :func:`_true_peak`, counts neither way); an amplitude-dependent mode
   whose frequency moves by 1 % or more between the survey's and the dwell's amplitudes
   expects an ``amplitude-dependent`` flag on the identified mode matched to it; a drift
   of 0.2 % or more of any mode's frequency over the test expects a ``drift`` flag.  A
@@ -78,6 +79,27 @@ def _match(truth: list[dict], modes) -> dict[int, int]:
             used_r.add(r)
             out[i] = r
     return out
+
+
+def _true_peak(structure, result, k: int, fs: float) -> float:
+    """The largest acceleration sensor ``k`` saw during the test, from the truth: each
+    dwell's sine (its force at the structure's FRF), three times the survey's rms and
+    three times the ambient's (generous: a clip the test never reached is no fault it
+    can see)."""
+    peaks = []
+    for d in result.dwells:
+        if d and "force_n" in d and "frequency_hz" in d:
+            peaks.append(abs(structure.accelerance([d["frequency_hz"]])[k, 0])
+                         * float(d["force_n"]))
+    ms = result.multisine
+    if ms is not None:
+        h = structure.accelerance(ms.freqs)[k]
+        peaks.append(3 * math.sqrt(0.5 * float(np.sum(np.abs(h * ms.force_n) ** 2))))
+    if structure.field is not None and structure.field.ambient:
+        f = np.linspace(0.5, 20.0, 2000)
+        psd = fld.ambient_response_psd(structure, f, fs)[k]
+        peaks.append(3 * math.sqrt(float(np.trapezoid(psd, f))))
+    return max(peaks, default=0.0)
 
 
 def _survey_modal_rms(structure, r: int, ms) -> float:
@@ -190,6 +212,10 @@ def score_field(structure, result, seed: int = 1) -> dict:
             if has and fk == "gain" and abs(math.log(sensor_faults[n]["gain_factor"])) < \
                     math.log(1.25):
                 tally(kind, 0, 0, 0)  # within the check's tolerance: neither way
+                continue
+            if has and fk == "clipped" and _true_peak(structure, result, names.index(n),
+                                                      fs) < sensor_faults[n]["clip_m_s2"]:
+                tally(kind, 0, 0, 0)  # the test never reached the clip level
                 continue
             tally(kind, int(has), int(has and got), int(got and not has and not (
                 fk in ("gain", "flipped") and n in sensor_faults)))

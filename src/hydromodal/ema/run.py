@@ -443,6 +443,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                                                  recorder, say, ms, keep,
                                                  survey.delay_correction, extra_s)
         _stage(survey, "dwells", ctl, t0, n0, w0)
+        flags += checks.dwell_clip_flags(names, dwells, {
+            fl.subject for fl in flags if fl.kind == "sensor-clipped"})
     test_s = ctl.time_s
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
     if ms is not None and modes:
@@ -512,10 +514,11 @@ class _SigmaTarget:
     After each period (once the minimum is averaged) the periods so far are identified;
     a mode's sigma falls as ``1 / sqrt(P)``, so the periods it needs are
     ``P (2 sigma / target)^2``.  Modes that cannot reach the target within
-    ``max_survey_s`` do not hold the survey up; they are named in :attr:`flags` with
-    the rig time (or the force, at the time allowed) they would need.  Nor does a mode
-    whose need grew by more than a third since the last period: its sigma does not fall
-    as the noise's would (a drift or a nonlinearity, which averaging cannot remove).
+    ``max_survey_s`` are averaged as long as it allows (the closest the budget gets
+    them) and named in :attr:`flags` with the rig time (or the force, at the time
+    allowed) they would need.  A mode whose need grew by more than a third since the
+    last period holds nothing up: its sigma does not fall as the noise's would (a drift
+    or a nonlinearity, which averaging cannot remove).
     """
 
     def __init__(self, st: EmaSettings, period_s: float, identify_fn) -> None:
@@ -552,8 +555,9 @@ class _SigmaTarget:
                 self.need[f] = p_need
                 continue
             self.need[f] = p_need
-            more = p_need - ms.periods_averaged
-            if 0 < more <= left:
+            # a mode the budget cannot bring to the target is still brought as close
+            # as the budget allows (it is flagged with what it would need)
+            if p_need > ms.periods_averaged and left >= 1:
                 go_on = True
         # under an ambient load a mode still unconfirmed (or none found at all) may
         # come out of the noise with more periods: average on within the budget
@@ -882,9 +886,16 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                                       tolerance_pct=3.0, max_averaging_s=1.0)
 
         def on_dwell(md, data, m=m, cyc=cyc):
-            dwells[md.index - 1] = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc,
-                                                  keep, delay(md.frequency_hz)),
-                                    "time_s": ctl.time_s}
+            acc = data[N_RECORD + 1:N_RECORD + 1 + ns]
+            share = checks.flat_top_share(acc)
+            d = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc, keep,
+                               delay(md.frequency_hz)),
+                 "time_s": ctl.time_s, "flat_top_share": share.tolist(),
+                 "peak_m_s2": np.max(np.abs(acc), axis=1).tolist()}
+            clipped = share >= checks.DWELL_CLIP_SHARE
+            if clipped.any() and d.get("noise") is not None:  # no weight in the checks
+                d["noise"] = np.where(clipped, np.inf, np.asarray(d["noise"], float))
+            dwells[md.index - 1] = d
             if recorder is not None:
                 recorder.append(data)
 
