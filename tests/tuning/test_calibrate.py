@@ -151,3 +151,55 @@ def test_malformed_frf_file_is_a_one_line_error(tmp_path, capsys):
     assert main(["calibrate", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "frf.json" in err[0] and "Traceback" not in err[0]
+
+
+# ---- issue 24 (Low): "calibrate on a x3 record says 'reset it in CONFIGURE first'" ---------
+# A record of a twin with 3x the loop gain (Kp 1, Td 0): the fit of all parameters passes
+# candidates whose twin trips while the loop closes at rest; the controller's panel message
+# ("trip ... latched: reset it in CONFIGURE first") ended the whole calibration.
+X3 = "[servovalve]\nflow_gain_scale = 16.59\n[controller]\nkp = 1.0\ntd_s = 0.0\n"
+
+
+def test_a_candidate_that_trips_before_the_replay_is_named_as_such(tmp_path):
+    """The candidate the fit met on the x3 record (25.5 Hz, 0.12 servovalve): its twin
+    trips closing the loop; the replay says so (a ReplayTrip, the fit's penalty), not the
+    panel's 'reset it in CONFIGURE'."""
+    rec = cal.load_record(_record(tmp_path, "x3", X3, "step", "--amplitude", "10",
+                                  "--duration", "0.5"))
+    cand = cal.with_values(RigConfig(), {
+        "servovalve.flow_gain_scale": 15.645, "hydraulics.internal_leakage_m5_n_s": 2.71e-12,
+        "hydraulics.external_leakage_m5_n_s": 2.71e-12, "actuator.piston_stiffness_n_m": 955.4,
+        "actuator.piston_damping_n_s_m": 9.936, "servovalve.natural_frequency_hz": 25.52,
+        "servovalve.damping_ratio": 0.1215, "servovalve.null_bias_a": -1.70e-07})
+    with pytest.raises(cal.ReplayTrip) as err:
+        cal.replay(cal.experiment_config(cand, rec), rec)
+    assert err.value.trip == "acceleration"
+    assert "CONFIGURE" not in str(err.value) and "x3.h5" in str(err.value)
+
+
+def test_a_start_that_trips_before_the_replay_is_an_actionable_one_line_error(tmp_path,
+                                                                               capsys):
+    rec = _record(tmp_path, "x3", X3, "step", "--amplitude", "10", "--duration", "0.5")
+    start = tmp_path / "start.toml"
+    start.write_text("[servovalve]\nflow_gain_scale = 60\nnatural_frequency_hz = 25.5\n"
+                     "damping_ratio = 0.12\n")
+    capsys.readouterr()
+    assert main(["calibrate", str(rec), "--config", str(start), "--fit",
+                 "servovalve.flow_gain_scale"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "x3.h5" in err[0] and "trips ('acceleration') while closing the loop" in err[0]
+    assert "--config" in err[0] and "CONFIGURE" not in err[0]
+
+
+@pytest.mark.slow  # ~40 s
+def test_calibrate_all_parameters_on_a_x3_loop_gain_record(tmp_path, capsys):
+    """The probe's case end to end: every parameter fitted on the x3 record; the loop gain
+    recovered (the tripping candidates are penalties, not the end of the fit)."""
+    rec = _record(tmp_path, "x3", X3, "step", "--amplitude", "10", "--duration", "0.5")
+    capsys.readouterr()
+    assert main(["calibrate", str(rec), "--json"]) == 0, capsys.readouterr().err
+    res = json.loads(capsys.readouterr().out)
+    assert res["parameters"]["servovalve.flow_gain_scale"]["value"] == pytest.approx(16.59,
+                                                                                    rel=0.01)
+    assert res["residual_pct"] < 0.1

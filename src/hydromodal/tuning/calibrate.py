@@ -71,6 +71,22 @@ REST_TOL_M = 1e-7
 SHIFT_SEARCH = 20  #: ticks searched to align the replayed reference
 
 
+class ReplayTrip(InputError):
+    """The twin tripped while closing the loop, before the record's reference could be
+    replayed (a candidate of the fit, or the start configuration, that the recording's
+    controller cannot hold at rest)."""
+
+    def __init__(self, path: str, trip: str, cfg: RigConfig) -> None:
+        c = cfg.controller
+        super().__init__(
+            f"{path}: the twin of the starting configuration trips ('{trip}') while "
+            f"closing the loop with the recording's controller (Kp {c.kp:g}, Ti {c.ti_s:g} "
+            f"s, Td {c.td_s:g} s), before the record could be replayed: start the fit from "
+            "a configuration closer to the rig that made the record (--config, e.g. its "
+            "loop gain servovalve.flow_gain_scale), or fit fewer parameters (--fit)")
+        self.trip = trip
+
+
 @dataclass
 class Record:
     """One recording: the reference the twin replays and the response to match."""
@@ -280,6 +296,8 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     n = w.size
     ctl = Controller(cfg, rig=SimulatedRig(cfg, model=model))
     ctl.close_loop(rec.offset_m)
+    if ctl.tripped:  # the loop cannot even hold still: no replay (the fit's penalty)
+        raise ReplayTrip(rec.path, ctl.tripped, cfg)
     ctl.set_signal(Signal("wave", rec.amplitude_m, rate / n, offset_m=rec.offset_m,
                           waveform=w))
     ctl.start_signal()
@@ -378,9 +396,12 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
     def fun(x: np.ndarray) -> np.ndarray:
         try:
             cfg = with_values(start, to_values(x))
-        except ConfigError:
+            return np.concatenate([residuals_for(cfg, r, model) for r in records])
+        except (ConfigError, ReplayTrip):
+            # a candidate outside the configuration's ranges, or one whose twin trips
+            # before the replay (the recording's gains unstable on it): the penalty
+            # residual, as for a replay that trips part-way
             return np.full(sum(_size(r) for r in records), 10.0)
-        return np.concatenate([residuals_for(cfg, r, model) for r in records])
 
     for s, v in zip(specs, v0, strict=True):
         if s.log and not v > 0:
@@ -397,7 +418,9 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
             cols.append((fun(xx) - f0) / h)
         return np.column_stack(cols)
 
-    r0 = fun(x0)
+    # the start itself must replay every record (a penalty there would be no fit at all)
+    r0 = np.concatenate([residuals_for(with_values(start, to_values(x0)), r, model)
+                         for r in records])
     sol = optimize.least_squares(fun, x0, jac=jacobian,
                                  max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-12)
     x, jac, res = sol.x, sol.jac, sol.fun
