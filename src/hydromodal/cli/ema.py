@@ -154,11 +154,18 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
 
 
 def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
-    """``ema run`` once everything is validated and the rig built."""
-    from hydromodal.plant.structure import read_text_file
+    """``ema run`` once everything is validated and the rig built: the --out folder held
+    by this run alone (a second run into it, ``--overwrite`` or not, is refused before it
+    removes or truncates anything)."""
+    from hydromodal.paths import OutputLock
 
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
+    with OutputLock(out, lock_name=".ema-run.lock"):
+        return _ema_run_locked(args, cfg, st, spath, lo, hi, settings, rig, out)
+
+
+def _ema_run_locked(args, cfg, st, spath, lo, hi, settings, rig, out: Path) -> int:
     # everything is validated: now the heavy part
     from hydromodal.ema.checks import field_json, field_text
     from hydromodal.ema.report import (
@@ -173,6 +180,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
+    from hydromodal.plant.structure import read_text_file
     from hydromodal.runtime.recorder import Recorder
 
     extra = rig.extra_fields

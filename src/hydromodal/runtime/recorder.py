@@ -58,7 +58,7 @@ from hydromodal import __version__
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
 from hydromodal.paths import HDF5_SIGNATURE as _HDF5_SIGNATURE
-from hydromodal.paths import check_output, is_hdf5
+from hydromodal.paths import OutputLock, check_output, is_hdf5
 from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
 
 EVENT_DTYPE = np.dtype([("time_s", "f8"), ("kind", "S32"), ("message", "S200"),
@@ -197,9 +197,13 @@ class Recorder:
             units[name] = (extra_units or {}).get(name, _extra_unit(name))
         self.units = units
         self.dtypes = {n: storage_dtype(n) for n in self.names}
+        # before the file is truncated: one writer at a time (a second --overwrite run
+        # into the same file is refused, not both "recorded")
+        self._lock = OutputLock(self.path)
         try:
             self.f = h5py.File(self.path, "w", libver="earliest", locking=False)
         except OSError as exc:
+            self._lock.release()
             raise InputError(f"--out {path}: cannot create ({_first_line(exc)})") from None
         f = self.f
         f.attrs["layout"] = LAYOUT
@@ -422,17 +426,20 @@ class Recorder:
         if not self.f.id.valid:
             return
         try:
-            self._write_pending()
-            self._write_tail(final=True)
-            self._pull_events()
-            self.f.attrs["samples"] = self._committed
-            self.f.attrs["complete"] = 1
+            try:
+                self._write_pending()
+                self._write_tail(final=True)
+                self._pull_events()
+                self.f.attrs["samples"] = self._committed
+                self.f.attrs["complete"] = 1
+            finally:
+                if self._pool is not None:
+                    self._pool.shutdown(wait=True)
+                used = sum(d.id.get_storage_size() for d in self.ds.values())
+                self.f.close()
+            self._repack_if_sparse(used)
         finally:
-            if self._pool is not None:
-                self._pool.shutdown(wait=True)
-            used = sum(d.id.get_storage_size() for d in self.ds.values())
-            self.f.close()
-        self._repack_if_sparse(used)
+            self._lock.release()
 
     def _repack_if_sparse(self, used: int) -> None:
         """Copy the file afresh when the raw partial chunks of a paced run left much dead
