@@ -284,6 +284,9 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     if not (f.min() <= hi and f.max() >= lo) or ((f >= lo) & (f <= hi)).sum() < 8:
         raise InputError(f"--range {lo:g}:{hi:g}: fewer than 8 survey points inside "
                          f"(the survey covers {f.min():g}-{f.max():g} Hz)")
+    if not (data["h"][:, (f >= lo) & (f <= hi)] != 0).any():
+        raise InputError(f"{args.run}: the FRFs are zero at every point in {lo:g}-{hi:g} Hz: "
+                         "nothing to identify there")
     if args.max_modes is not None and not 1 <= args.max_modes <= 60:
         raise InputError("--max-modes must be in [1, 60]")
     if args.out:

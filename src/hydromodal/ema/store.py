@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import h5py
@@ -159,7 +160,17 @@ class SurveyStore:
 
 
 def load_frf(path: str | Path) -> dict:
-    """The FRF points an ``ema run`` stored: frequency, H, noise, sensor names, range."""
+    """The FRF points an ``ema run`` stored: frequency, H, noise, sensor names, range.
+
+    A file edited by hand is checked before anything is identified (docs/model-notes.md
+    §35): every dataset numeric and finite, the shapes ``(F,)`` and ``(S, F)`` agreeing
+    with each other and with the ``S`` sensor names, the frequencies positive and strictly
+    increasing (as ``ema run`` writes them: a reversed axis cannot be told from an axis
+    reversed without its FRF columns, so it is refused, not guessed), the noise >= 0 and
+    not every FRF zero.  Each problem is one :class:`InputError` line naming the file and
+    the dataset.  A sensor whose FRF is zero at every point (a dead channel recorded as a
+    flat 0) is kept and named in ``notes``.
+    """
     p = Path(path)
     if p.is_dir():
         p = p / "ema.h5"
@@ -171,17 +182,99 @@ def load_frf(path: str | Path) -> dict:
             if "frf" not in f:
                 raise InputError(f"{p}: not an `ema run` file (no /frf group)")
             g = f["frf"]
-            return {
-                "frequency_hz": g["frequency_hz"][()],
-                "h": g["h_re"][()] + 1j * g["h_im"][()],
-                "noise": g["noise"][()],
-                "sensor_names": json.loads(g.attrs["sensor_names"]),
-                "range_hz": tuple(float(v) for v in f.attrs["range_hz"]),
+            arrays = {k: _numeric(p, g, k) for k in ("frequency_hz", "h_re", "h_im",
+                                                     "noise")}
+            names = _json_attr(p, g, "sensor_names", "/frf")
+            stages = _json_attr(p, g, "stages", "/frf", "[]")
+            rng = np.asarray(f.attrs["range_hz"])
+            data = {
+                "range_hz": rng,
                 "structure": str(f.attrs.get("structure", "")),
                 "structure_name": str(f.attrs.get("structure_name", "")),
-                "stages": json.loads(g.attrs.get("stages", "[]")),
+                "stages": stages,
             }
     except OSError as exc:
         raise InputError(f"{p}: not a readable HDF5 file ({exc})") from None
     except KeyError as exc:
         raise InputError(f"{p}: incomplete `ema run` file (missing {exc})") from None
+    return {**_checked_frf(p, arrays, names, data["range_hz"]),
+            **{k: v for k, v in data.items() if k != "range_hz"}}
+
+
+def _numeric(p: Path, g, key: str) -> np.ndarray:
+    """``/frf/<key>`` as a float array (a one-line error if it is not numbers)."""
+    a = g[key][()]
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "iuf":
+        raise InputError(f"{p}: /frf/{key} is not an array of numbers (dtype "
+                         f"{getattr(a, 'dtype', type(a).__name__)})")
+    return a.astype(float)
+
+
+def _json_attr(p: Path, g, key: str, where: str, default: str | None = None):
+    text = g.attrs[key] if default is None else g.attrs.get(key, default)
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{p}: {where} attribute {key} is not JSON") from None
+
+
+def _checked_frf(p: Path, a: dict[str, np.ndarray], names, rng: np.ndarray) -> dict:
+    """The checks of :func:`load_frf` on the arrays it read (see there)."""
+    f, re_, im_, noise = (a[k] for k in ("frequency_hz", "h_re", "h_im", "noise"))
+    if f.ndim != 1 or f.size < 2:
+        raise InputError(f"{p}: /frf/frequency_hz must be one row of at least 2 "
+                         f"frequencies (shape {f.shape})")
+    n_f = f.size
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise InputError(f"{p}: /frf attribute sensor_names must be a JSON list of names")
+    want = (len(names), n_f)
+    for k in ("h_re", "h_im", "noise"):
+        if a[k].shape != want:
+            raise InputError(f"{p}: /frf/{k} has shape {a[k].shape}, but /frf/frequency_hz "
+                             f"has {n_f} points and sensor_names {len(names)} sensors: "
+                             f"{want} expected (a trimmed or mismatched dataset)")
+    for k, v in a.items():
+        bad = ~np.isfinite(v)
+        if bad.any():
+            j = np.argwhere(bad)[0]
+            at = (f"sensor {names[j[0]]!r}, point {j[1]}" if v.ndim == 2 else
+                  f"point {j[0]}")
+            raise InputError(f"{p}: /frf/{k} holds {int(bad.sum())} non-finite value(s) "
+                             f"(inf or NaN; the first at {at}): every value must be a "
+                             "finite number")
+    if f[0] <= 0:
+        raise InputError(f"{p}: /frf/frequency_hz starts at {f[0]:g} Hz: frequencies must "
+                         "be > 0")
+    step = np.diff(f)
+    if np.any(step == 0):
+        j = int(np.flatnonzero(step == 0)[0])
+        raise InputError(f"{p}: /frf/frequency_hz repeats {f[j]:.6g} Hz (points {j} and "
+                         f"{j + 1}): each frequency once")
+    if np.any(step < 0):
+        j = int(np.flatnonzero(step < 0)[0])
+        what = "runs downwards" if np.all(step < 0) else "is not in increasing order"
+        raise InputError(f"{p}: /frf/frequency_hz {what} ({f[j]:.6g} Hz at point {j}, "
+                         f"{f[j + 1]:.6g} Hz at point {j + 1}): ema run writes it increasing, "
+                         "and whether the columns of h_re, h_im and noise were reordered with "
+                         "it cannot be told from the file (reordered alone, every FRF value "
+                         "sits at another frequency): restore the increasing order of all "
+                         "four datasets")
+    if np.any(noise < 0):
+        raise InputError(f"{p}: /frf/noise holds negative values (a standard deviation "
+                         "is >= 0)")
+    h = re_ + 1j * im_
+    zero = ~np.any(h != 0, axis=1)
+    if zero.all():
+        raise InputError(f"{p}: /frf/h_re and /frf/h_im are zero for every sensor at every "
+                         "point: no FRF to identify")
+    try:
+        r = np.asarray(rng, float).ravel()
+    except (TypeError, ValueError):
+        r = np.array([math.nan])
+    if r.shape != (2,) or not np.all(np.isfinite(r)) or not 0 <= r[0] < r[1]:
+        raise InputError(f"{p}: attribute range_hz must be two frequencies START < STOP "
+                         f"(it is {np.asarray(rng).tolist()})")
+    notes = [f"sensor {n!r}: FRF zero at every point (a dead or zeroed channel): its shape "
+             "entries are 0" for n, z in zip(names, zero, strict=True) if z]
+    return {"frequency_hz": f, "h": h, "noise": noise, "sensor_names": names,
+            "range_hz": (float(r[0]), float(r[1])), "notes": notes}

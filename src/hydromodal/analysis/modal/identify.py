@@ -477,6 +477,8 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
     f_hi = float(f[-1]) if f_hi is None else float(f_hi)
     band = (f >= f_lo) & (f <= f_hi)
     f, h = f[band], h[:, band]
+    if sig is not None:  # the noise of the same points (it kept the whole grid before)
+        sig = sig[:, band]
     names = list(sensor_names) if sensor_names is not None else \
         [f"S{k + 1}" for k in range(h.shape[0])]
     crit = criteria or StabilityCriteria()
