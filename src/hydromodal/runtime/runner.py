@@ -21,19 +21,31 @@ from hydromodal.control.tick import tick
 from hydromodal.rig.base import N_RECORD, Rig, record_sample
 from hydromodal.runtime.faults import HostFaults
 
+#: blocks whose wall time the p99 indicator looks at (the most recent ones)
+RECENT_BLOCKS = 1000
+
 
 @dataclass
 class LoopTiming:
-    """Loop-timing indicators (the thesis's "FPGA time" and "cycle time")."""
+    """Loop-timing indicators (the thesis's "FPGA time" and "cycle time").
+
+    Bounded whatever the run's length (issue 24: an idle panel's CPU crept 11 -> 18 % in
+    3 min): the block wall times are a ring of the :data:`RECENT_BLOCKS` most recent
+    ones plus a running total, and :meth:`summary` is computed once per new block
+    (every status request of every client between two blocks gets the same dict).
+    """
 
     blocks: int = 0
     ticks: int = 0
-    block_wall_s: list[float] = field(default_factory=list)
+    #: wall time of the most recent blocks [s] (a ring: ``blocks % RECENT_BLOCKS``)
+    block_wall_s: np.ndarray = field(default_factory=lambda: np.zeros(RECENT_BLOCKS))
+    total_wall_s: float = 0.0
     overruns: int = 0  #: paced blocks/samples that started more than a period late
     max_lateness_s: float = 0.0
     #: measured sample periods of the sample-paced loop [s] (most recent 2e6)
     periods: np.ndarray = field(default_factory=lambda: np.empty(2_000_000))
     n_periods: int = 0
+    _summary: tuple | None = field(default=None, repr=False)
 
     def add_period(self, p: float) -> None:
         """Record one measured sample period."""
@@ -42,11 +54,10 @@ class LoopTiming:
 
     def add_block(self, n: int, wall_s: float) -> None:
         """Record one block of ``n`` ticks that took ``wall_s``."""
+        self.block_wall_s[self.blocks % self.block_wall_s.size] = wall_s
         self.blocks += 1
         self.ticks += n
-        self.block_wall_s.append(wall_s)
-        if len(self.block_wall_s) > 20000:
-            del self.block_wall_s[:10000]
+        self.total_wall_s += wall_s
 
     def late(self, lateness_s: float, period_s: float) -> None:
         """A paced block or sample started ``lateness_s`` after it was due."""
@@ -68,10 +79,14 @@ class LoopTiming:
                 "p99_jitter_us": float(np.percentile(np.abs(p - nominal_s), 99) * 1e6)}
 
     def summary(self) -> dict:
-        """Mean/p99 wall time per tick and block, overruns."""
-        w = np.asarray(self.block_wall_s[-10000:])
-        per_tick = float(np.sum(w) / max(self.ticks, 1)) if w.size else math.nan
-        return {
+        """Mean wall time per tick (over the whole run), p99 per block (over the
+        :data:`RECENT_BLOCKS` most recent blocks), overruns."""
+        key = (self.blocks, self.overruns, self.max_lateness_s)
+        if self._summary is not None and self._summary[0] == key:
+            return dict(self._summary[1])
+        w = self.block_wall_s[:min(self.blocks, self.block_wall_s.size)]
+        per_tick = self.total_wall_s / max(self.ticks, 1) if w.size else math.nan
+        out = {
             "blocks": self.blocks,
             "ticks": self.ticks,
             "mean_tick_us": per_tick * 1e6,
@@ -79,6 +94,8 @@ class LoopTiming:
             "overruns": self.overruns,
             "max_lateness_ms": self.max_lateness_s * 1e3,
         }
+        self._summary = (key, out)
+        return dict(out)
 
 
 class LoopRunner:

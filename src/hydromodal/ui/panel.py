@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import itertools
 import math
 import queue
 import secrets
@@ -207,15 +208,31 @@ class Panel:
         queued for this client after this batch; ``lost`` is true when the client fell so
         far behind that the FIFO overwrote samples it had not received (overflow).
         """
-        fifo = list(self.fifo)
-        if not fifo:
+        fifo = self.fifo
+        try:
+            newest = fifo[-1][0]
+        except IndexError:
             return [], last_seq, 0, False
-        first = fifo[0][0]
+        # the rows after last_seq are the newest: take them from the newest end only (a
+        # copy of the whole FIFO per call made every stream frame cost its fill, up to
+        # 10 000 rows: issue 24, the idle panel's CPU creep).  One C-level copy of the
+        # tail (the loop thread appends meanwhile), margin for rows appended since
+        # ``newest`` was read, widened until it reaches back to last_seq.
+        want = max(newest - last_seq, 0) + 64
+        while True:
+            tail = list(itertools.islice(reversed(fifo), want))  # newest first
+            if len(tail) < want or tail[-1][0] <= last_seq + 1:
+                break
+            want *= 2
+        if not tail:
+            return [], last_seq, 0, False
+        tail.reverse()
+        first = tail[0][0]  # the FIFO's oldest row whenever the client is behind it
         lost = last_seq < first - 1 and last_seq > 0
         start = max(0, last_seq - first + 1)
-        batch = fifo[start:start + max_n]
+        batch = tail[start:start + max_n]
         new_last = batch[-1][0] if batch else last_seq
-        remaining = fifo[-1][0] - new_last
+        remaining = tail[-1][0] - new_last
         if lost:
             self.fifo_overflows += 1
         self.stream_times.append(time.time())
