@@ -177,21 +177,31 @@ class ChannelMonitor:
         self.amp: dict[float, np.ndarray] = {}
         self.periods = 0
 
-    def add(self, y: np.ndarray, spectrum: np.ndarray) -> None:
-        """One period: samples ``y`` (S, n) and their amplitude DFT (S, n/2 + 1)."""
+    def add(self, y: np.ndarray, spectrum: np.ndarray, rows: slice | None = None) -> None:
+        """One period: samples ``y`` (S, n) and their amplitude DFT (S, n/2 + 1).
+
+        ``rows``: these are only the channels ``rows`` of the period (a period is given
+        in groups of channels, the first group starting at 0, so that its samples and
+        spectra need not exist for every channel at once)."""
+        ns = self.peak.size
+        r = slice(0, ns) if rows is None else rows
+        if r.start in (None, 0):  # a new period
+            self.block_peak.append(np.zeros(ns))
+            self.block_near.append(np.zeros(ns))
+            self.n += y.shape[1]
+            self.periods += 1
         a = np.abs(y)
         bp = np.max(a, axis=1)
-        self.peak = np.maximum(self.peak, bp)
-        self.block_peak.append(bp)
-        self.block_near.append(np.sum(a >= 0.998 * bp[:, None], axis=1) * (bp > 0))
-        self.sq += np.sum(y**2, axis=1)
-        self.moved |= np.ptp(y, axis=1) > 0
-        self.n += y.shape[1]
+        self.peak[r] = np.maximum(self.peak[r], bp)
+        self.block_peak[-1][r] = bp
+        self.block_near[-1][r] = np.sum(a >= 0.998 * bp[:, None], axis=1) * (bp > 0)
+        self.sq[r] += np.sum(y**2, axis=1)
+        self.moved[r] |= np.ptp(y, axis=1) > 0
         for fm, k in self.lines:
             if k + 61 < spectrum.shape[1]:
-                seg = np.abs(spectrum[:, k - 60:k + 61])
-                self.amp[fm] = self.amp.get(fm, 0.0) + seg
-        self.periods += 1
+                if fm not in self.amp:
+                    self.amp[fm] = np.zeros((ns, 121))
+                self.amp[fm][r] += np.abs(spectrum[:, k - 60:k + 61])
 
     def stats(self) -> ChannelStats:
         ns = self.peak.size
@@ -216,10 +226,9 @@ class ChannelMonitor:
                             np.sqrt(self.sq / max(self.n, 1)), ~self.moved)
 
 
-def _period_spectra(seg: np.ndarray, ns: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """DFT coefficients (amplitude scale) of force and accelerations over one period."""
-    sp = np.fft.rfft(seg[N_RECORD:N_RECORD + 1 + ns], axis=1) * (2.0 / samples)
-    return sp[0], sp[1:]
+#: channels transformed at once: bounds the float64 samples and complex spectra of a
+#: period that exist together (a 100 s period at 5 kHz: 4 MB x 2.5 per channel)
+FFT_GROUP = 16
 
 
 def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int = 3,
@@ -235,6 +244,13 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
     ``min_average`` are in; averaging goes on (within ``max_periods`` and
     ``max_time_s``) until it returns True -- the EMA's uncertainty target under the
     ambient load the survey meets.
+
+    Memory (issue 24: 500 sensors took 12.3 GB): one period of the force and the
+    accelerations is held, float32 (the 24-bit acquisition's own resolution), filled in
+    place from the controller's blocks a second at a time; its spectra are taken
+    :data:`FFT_GROUP` channels at a time and only the excited and unexcited bins the
+    FRF and its noise use are kept per period (the channel monitor takes what it needs
+    from each group first).  :func:`period_buffer_bytes` is that buffer's size.
     """
     m, t0 = design.samples, ctl.time_s
     ctl.set_signal(Signal("wave", design.peak_m, design.fs / m, waveform=design.waveform))
@@ -245,33 +261,60 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
     ctl.advance(math.ceil((fade_s + 0.05) / design.period_s) * design.period_s)
     bins = design.bins
     odd_noise = np.setdiff1d(np.arange(max(1, bins[0] - 1), bins[-1] + 2, 2), bins)
+    keep = np.union1d(bins, odd_noise)  # the bins kept of each period's spectra
+    sel = (np.searchsorted(keep, bins), np.searchsorted(keep, odd_noise))
     f_list, y_list, ratio = [], [], []
     steady_from = None
-    buf = np.empty((N_RECORD + 1 + n_sensors, 0))
+    period = np.empty((1 + n_sensors, m), np.float32)
+    filled = 0
     t_mid: list[float] = []
     monitor = ChannelMonitor(n_sensors, design.fs / m, design.fs)
+    block_s = ctl.block_ticks * ctl.dt
+    per_advance = max(1, math.ceil(design.period_s / block_s - 1e-9))
+    group = max(1, min(per_advance, math.ceil(1.0 / block_s)))
+
+    def take_period(left: int) -> None:
+        fk = np.fft.rfft(period[0].astype(float)) * (2.0 / m)
+        yk = np.empty((n_sensors, keep.size), complex)
+        for a in range(0, n_sensors, FFT_GROUP):
+            rows = slice(a, min(a + FFT_GROUP, n_sensors))
+            y = period[1 + rows.start:1 + rows.stop].astype(float)
+            sp = np.fft.rfft(y, axis=1) * (2.0 / m)
+            monitor.add(y, sp, rows)
+            yk[rows] = sp[:, keep]
+        f_list.append(fk[keep])
+        y_list.append(yk)
+        t_mid.append(ctl.time_s - t0 - (left + 0.5 * m) / design.fs)
+
     while len(f_list) < max_periods and ctl.time_s - t0 < max_time_s:
-        ctl.start_capture()
-        ctl.advance(design.period_s)
-        blk = ctl.stop_capture()
-        if ctl.tripped:
-            raise RuntimeError(f"the rig tripped during the multisine survey: {ctl.tripped}")
-        buf = np.hstack([buf, blk])
-        while buf.shape[1] >= m:
-            fk, yk = _period_spectra(buf[:, :m], n_sensors, m)
-            monitor.add(buf[N_RECORD + 1:N_RECORD + 1 + n_sensors, :m], yk)
-            buf = buf[:, m:]
-            f_list.append(fk)
-            y_list.append(yk)
-            t_mid.append(ctl.time_s - t0 - (buf.shape[1] + 0.5 * m) / design.fs)
+        done = 0
+        while done < per_advance:
+            g = min(group, per_advance - done)
+            ctl.start_capture()
+            ctl.advance(g * block_s)
+            blk = ctl.stop_capture()
+            done += g
+            if ctl.tripped:
+                raise RuntimeError("the rig tripped during the multisine survey: "
+                                   f"{ctl.tripped}")
+            x = blk[N_RECORD:N_RECORD + 1 + n_sensors]
+            i = 0
+            while i < x.shape[1]:
+                n = min(m - filled, x.shape[1] - i)
+                period[:, filled:filled + n] = x[:, i:i + n]
+                filled += n
+                i += n
+                if filled == m:
+                    take_period(x.shape[1] - i)
+                    filled = 0
         p = len(f_list)
         if p < 2:
             continue
         # transient test: change between the last two periods at the lines, against
         # the noise seen in the unexcited bins of the same periods (x sqrt(2))
         y1, y0 = y_list[-1], y_list[-2]
-        d = np.sum(np.abs(y1[:, bins] - y0[:, bins]) ** 2)
-        nz = np.sum(np.abs(y1[:, odd_noise]) ** 2 + np.abs(y0[:, odd_noise]) ** 2) / \
+        d = np.sum(np.abs(y1[:, sel[0]] - y0[:, sel[0]]) ** 2)
+        nz = np.sum(np.abs(y1[:, sel[1]]) ** 2 + np.abs(y0[:, sel[1]]) ** 2) / \
             max(odd_noise.size, 1) * bins.size
         ratio.append(float(d / max(nz, 1e-300)))
         if steady_from is None and ratio[-1] < 2.0:
@@ -279,20 +322,25 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
         if steady_from is not None and p - steady_from >= min_average and (
                 enough is None or enough(_average(f_list, y_list, steady_from, bins,
                                                   odd_noise, n_sensors, design, ratio,
-                                                  ctl.time_s - t0, t_mid))):
+                                                  ctl.time_s - t0, t_mid, sel))):
             break
     if steady_from is None:
         steady_from = max(0, len(f_list) - min_average)
     ctl.stop_signal()
     ctl.run_until(lambda c: not c.running, 30.0)
     out = _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ratio,
-                   ctl.time_s - t0, t_mid)
+                   ctl.time_s - t0, t_mid, sel)
     out.channels = monitor.stats()
     return out
 
 
+def period_buffer_bytes(design: MultisineDesign, n_sensors: int) -> int:
+    """Bytes :func:`run_multisine` holds for one period of force and accelerations."""
+    return 4 * (1 + n_sensors) * design.samples
+
+
 def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ratio,
-             rig_time_s, t_mid) -> MultisineSurvey:
+             rig_time_s, t_mid, sel=None) -> MultisineSurvey:
     """FRF, noise and coherence over the periods from ``steady_from`` on.
 
     The FRF is the ratio of the averaged spectra ``mean(Y) / mean(F)`` (the periodic
@@ -302,10 +350,13 @@ def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ra
     response noise, which biases H1 by their cross-spectrum whatever the number of
     periods; averaging the spectra first divides that bias by the periods averaged.
     """
+    # ``sel``: where ``bins`` and ``odd_noise`` sit in the spectra kept of each period
+    # (:func:`run_multisine` keeps only those bins); None: whole spectra
+    pb, pn = (bins, odd_noise) if sel is None else sel
     fall = np.array(f_list[steady_from:])
-    fa = fall[:, bins]  # (P, F)
-    fn = fall[:, odd_noise]  # (P, N): force noise in the unexcited bins
-    ya = np.array([y[:, bins] for y in y_list[steady_from:]])  # (P, S, F)
+    fa = fall[:, pb]  # (P, F)
+    fn = fall[:, pn]  # (P, N): force noise in the unexcited bins
+    ya = np.array([y[:, pb] for y in y_list[steady_from:]])  # (P, S, F)
     p_avg = fa.shape[0]
     sff = np.sum(np.abs(fa) ** 2, axis=0)
     syf = np.sum(ya * np.conj(fa)[:, None, :], axis=0)
@@ -316,7 +367,7 @@ def _average(f_list, y_list, steady_from, bins, odd_noise, n_sensors, design, ra
     # acceleration noise per bin, averaged over the periods and over +-25 neighbouring
     # bins (hundreds of degrees of freedom, where the period scatter of 3 periods has 4
     # per line), at the line's frequency, divided by the force there and by sqrt(P)
-    yn = np.array([y[:, odd_noise] for y in y_list[steady_from:]])  # (P, S, N)
+    yn = np.array([y[:, pn] for y in y_list[steady_from:]])  # (P, S, N)
     if odd_noise.size:
         # the output noise less what the force noise explains there (Y - H F at the
         # unexcited bins, H interpolated between the lines): the error of mean(Y)/mean(F)
