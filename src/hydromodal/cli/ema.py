@@ -145,12 +145,36 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     from hydromodal.ema.run import check_range
 
     check_range(settings, lo, hi)
+    check_band_modes(st, spath, lo, hi)
     # the rig of --rig on the structure: a bad map is refused before any output exists
     rig = make_cli_rig(args, cfg, structure=st)
     try:
         return _ema_run(args, cfg, st, spath, lo, hi, settings, rig)
     finally:
         rig.close()  # every way out: AO 0 V, DO low, every task closed (DAQmx)
+
+
+def check_band_modes(st, spath, lo: float, hi: float) -> None:
+    """Refuse a structure with more modes in the range than one identification can
+    report (:data:`~hydromodal.analysis.modal.identify.MAX_BAND_MODES`), before the rig
+    is built: the survey's uncertainty target would identify again after every period
+    with ever more poles and never reach them all (issue 24: 300 modes ran > 10 min)."""
+    from hydromodal.analysis.modal.identify import (
+        DEFAULT_ORDERS,
+        EXPLAIN_TRIES,
+        MAX_BAND_MODES,
+    )
+
+    fr = sorted(m.frequency_hz for m in st.modes if lo <= m.frequency_hz <= hi)
+    if len(fr) <= MAX_BAND_MODES:
+        return
+    cut = 0.5 * (fr[MAX_BAND_MODES - 1] + fr[MAX_BAND_MODES])
+    raise InputError(f"--structure {spath}: {len(fr)} modes in {lo:g}-{hi:g} Hz, more than "
+                     f"the {MAX_BAND_MODES} one identification can report in its range "
+                     f"(LSCF orders up to {DEFAULT_ORDERS[-1]}: {DEFAULT_ORDERS[-1] // 2} "
+                     f"poles, and {EXPLAIN_TRIES} added where the residual asks): test the "
+                     f"range in parts of at most {MAX_BAND_MODES} modes (--range "
+                     f"{lo:g}:{cut:.4g} first)")
 
 
 def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:

@@ -170,6 +170,16 @@ def _pole(f: float, z: float) -> complex:
     return complex(-z * wn, wn * math.sqrt(max(1 - z * z, 1e-12)))
 
 
+#: LSCF polynomial orders of the stabilisation diagram (default of :func:`identify`)
+DEFAULT_ORDERS = tuple(range(4, 49, 2))
+#: poles :meth:`_Problem.explain` may add where the residual is above the noise
+EXPLAIN_TRIES = 12
+#: the most modes one identification can report in its band: the highest order's pole
+#: pairs plus the poles explain adds (``ema run`` refuses a structure with more modes
+#: in its range up front: issue 24, 300 modes did not finish in 10 min)
+MAX_BAND_MODES = DEFAULT_ORDERS[-1] // 2 + EXPLAIN_TRIES
+
+
 class _Problem:
     """The data of one identification and the fitting steps on it."""
 
@@ -337,7 +347,8 @@ class _Problem:
             out.append(_pole(1.4 * self.f_hi, 0.05))
         return out
 
-    def explain(self, fit: lsfd.PoleFit, diag: dict, max_tries: int = 12) -> lsfd.PoleFit:
+    def explain(self, fit: lsfd.PoleFit, diag: dict,
+                max_tries: int = EXPLAIN_TRIES) -> lsfd.PoleFit:
         """Add poles where the residual is above the noise while chi^2 improves enough."""
         tried: list[float] = []
         for _ in range(max_tries):
@@ -482,7 +493,7 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, sensor_names, max_modes, orders,
     names = list(sensor_names) if sensor_names is not None else \
         [f"S{k + 1}" for k in range(h.shape[0])]
     crit = criteria or StabilityCriteria()
-    orders = list(orders) if orders is not None else list(range(4, 49, 2))
+    orders = list(orders) if orders is not None else list(DEFAULT_ORDERS)
     log: list[str] = []
     estimated = sig is None
     if estimated:
