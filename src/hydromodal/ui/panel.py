@@ -149,22 +149,26 @@ class Panel:
         """Detach and close the recorder; what it says it kept."""
         rec = self.recorder
         self.ctl.on_block = None
-        self.recorder = None
         if rec is None:
             return ""
+        # "recording" stays shown until the file is final (closed, repacked, unlocked):
+        # a client that sees it end may read the file at once
         try:
-            rec.add_events(self.ctl.events[self._rec_event0:])
-        except Exception:  # noqa: BLE001
-            pass
-        try:
-            rec.close()
-            return f"{rec.n} samples kept"
-        except Exception as exc:  # noqa: BLE001 - the disk may still be full
             try:
-                rec.f.close()
+                rec.add_events(self.ctl.events[self._rec_event0:])
             except Exception:  # noqa: BLE001
                 pass
-            return f"closed incomplete: {type(exc).__name__}"
+            try:
+                rec.close()
+                return f"{rec.n} samples kept"
+            except Exception as exc:  # noqa: BLE001 - the disk may still be full
+                try:
+                    rec.f.close()
+                except Exception:  # noqa: BLE001
+                    pass
+                return f"closed incomplete: {type(exc).__name__}"
+        finally:
+            self.recorder = None
 
     def _apply_pending(self) -> None:
         if self.controlling is not None and \
