@@ -150,6 +150,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     from hydromodal.ema.run import check_range
 
     check_range(settings, lo, hi)
+    check_band_modes(st, spath, lo, hi)
     # the rig of --rig on the structure: a bad map is refused before any output exists
     rig = make_cli_rig(args, cfg, structure=st)
     try:
@@ -158,12 +159,42 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
         rig.close()  # every way out: AO 0 V, DO low, every task closed (DAQmx)
 
 
+def check_band_modes(st, spath, lo: float, hi: float) -> None:
+    """Refuse a structure with more modes in the range than one identification can
+    report (:data:`~hydromodal.analysis.modal.identify.MAX_BAND_MODES`), before the rig
+    is built: the survey's uncertainty target would identify again after every period
+    with ever more poles and never reach them all (issue 24: 300 modes ran > 10 min)."""
+    from hydromodal.analysis.modal.identify import (
+        DEFAULT_ORDERS,
+        EXPLAIN_TRIES,
+        MAX_BAND_MODES,
+    )
+
+    fr = sorted(m.frequency_hz for m in st.modes if lo <= m.frequency_hz <= hi)
+    if len(fr) <= MAX_BAND_MODES:
+        return
+    cut = 0.5 * (fr[MAX_BAND_MODES - 1] + fr[MAX_BAND_MODES])
+    raise InputError(f"--structure {spath}: {len(fr)} modes in {lo:g}-{hi:g} Hz, more than "
+                     f"the {MAX_BAND_MODES} one identification can report in its range "
+                     f"(LSCF orders up to {DEFAULT_ORDERS[-1]}: {DEFAULT_ORDERS[-1] // 2} "
+                     f"poles, and {EXPLAIN_TRIES} added where the residual asks): test the "
+                     f"range in parts of at most {MAX_BAND_MODES} modes (--range "
+                     f"{lo:g}:{cut:.4g} first)")
+
+
 def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
-    """``ema run`` once everything is validated and the rig built."""
-    from hydromodal.plant.structure import read_text_file
+    """``ema run`` once everything is validated and the rig built: the --out folder held
+    by this run alone (a second run into it, ``--overwrite`` or not, is refused before it
+    removes or truncates anything)."""
+    from hydromodal.paths import OutputLock
 
     out = Path(args.out)
     _check_out(out, args.overwrite, ("ema.h5", "dwells.h5", "report.md"))
+    with OutputLock(out, lock_name=".ema-run.lock"):
+        return _ema_run_locked(args, cfg, st, spath, lo, hi, settings, rig, out)
+
+
+def _ema_run_locked(args, cfg, st, spath, lo, hi, settings, rig, out: Path) -> int:
     # everything is validated: now the heavy part
     from hydromodal.ema.checks import field_json, field_text
     from hydromodal.ema.report import (
@@ -178,6 +209,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
     from hydromodal.ema.run import compare_with_truth, run_ema
     from hydromodal.ema.store import SurveyStore
     from hydromodal.ema.uff import write_uff
+    from hydromodal.plant.structure import read_text_file
     from hydromodal.runtime.recorder import Recorder
 
     extra = rig.extra_fields
@@ -281,6 +313,9 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     if not (f.min() <= hi and f.max() >= lo) or ((f >= lo) & (f <= hi)).sum() < 8:
         raise InputError(f"--range {lo:g}:{hi:g}: fewer than 8 survey points inside "
                          f"(the survey covers {f.min():g}-{f.max():g} Hz)")
+    if not (data["h"][:, (f >= lo) & (f <= hi)] != 0).any():
+        raise InputError(f"{args.run}: the FRFs are zero at every point in {lo:g}-{hi:g} Hz: "
+                         "nothing to identify there")
     if args.max_modes is not None and not 1 <= args.max_modes <= 60:
         raise InputError("--max-modes must be in [1, 60]")
     if args.out:
