@@ -335,3 +335,13 @@ def test_a_dwell_that_clips_a_sensor_names_it():
     assert [(f.kind, f.subject) for f in flags] == [("sensor-clipped", "B")]
     assert "mode 2" in flags[0].message and "0.5 m/s²" in flags[0].message
     assert checks.dwell_clip_flags(["A", "B", "C"], dwells, {"B"}) == []
+
+
+def test_band_rms_in_groups_is_the_whole_spectrum_s():
+    """The band rms of 40 channels, taken 16 at a time: a 3 Hz sine of amplitude A reads
+    A / sqrt 2 inside 1-10 Hz and nothing of a 20 Hz one."""
+    t = np.arange(5 * 5000) / 5000.0
+    amp = np.linspace(0.1, 4.0, 40)[:, None]
+    y = amp * np.sin(2 * math.pi * 3.0 * t) + 0.5 * np.sin(2 * math.pi * 20.0 * t) + 2.0
+    np.testing.assert_allclose(checks.band_rms(y, 5000.0, 1.0, 10.0),
+                               amp[:, 0] / math.sqrt(2), rtol=1e-9)

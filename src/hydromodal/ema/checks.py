@@ -235,12 +235,17 @@ def driving_point_flags(modes: list[FitMode], structure, keep: list[int]) -> lis
 
 # ---- ambient --------------------------------------------------------------------------
 def band_rms(y: np.ndarray, fs: float, f_lo: float, f_hi: float) -> np.ndarray:
-    """rms per row of ``y`` (S, n) inside ``[f_lo, f_hi]`` (a rectangular FFT band)."""
+    """rms per row of ``y`` (S, n) inside ``[f_lo, f_hi]`` (a rectangular FFT band),
+    16 rows at a time (the spectra of 500 channels at once would be gigabytes)."""
     n = y.shape[1]
-    sp = np.fft.rfft(y - y.mean(axis=1, keepdims=True), axis=1)
     f = np.fft.rfftfreq(n, 1.0 / fs)
     band = (f >= f_lo) & (f <= f_hi)
-    return np.sqrt(2.0 * np.sum(np.abs(sp[:, band]) ** 2, axis=1)) / n
+    out = np.empty(y.shape[0])
+    for a in range(0, y.shape[0], 16):
+        g = np.asarray(y[a:a + 16], float)
+        sp = np.fft.rfft(g - g.mean(axis=1, keepdims=True), axis=1)[:, band]
+        out[a:a + 16] = np.sqrt(2.0 * np.sum(np.abs(sp) ** 2, axis=1)) / n
+    return out
 
 
 def ambient_ratio(survey) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

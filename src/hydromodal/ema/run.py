@@ -167,6 +167,9 @@ MIN_POINTS = 12  #: fewest survey points the identification is asked to work wit
 #: minimum average): the refinement and dwell budgets are shares of it, so an ambient
 #: load that lengthens the averaging does not lengthen them (docs/model-notes.md §37)
 NOMINAL_PERIODS = 4
+#: the at-rest record is taken in pieces this long [s] (5 s: 0.2 Hz resolution, below
+#: the 1 Hz band edge's share of a 1-10 Hz band)
+REST_PIECE_S = 5.0
 
 
 def check_range(st: EmaSettings, f_lo: float, f_hi: float) -> None:
@@ -327,10 +330,18 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     if st.rest_s > 0:
         t0, w0 = ctl.time_s, time.perf_counter()
         say("at rest", 0, 1, f_lo)
-        ctl.start_capture()
-        ctl.advance(st.rest_s)
-        blk = ctl.stop_capture()
-        rest_rms = checks.band_rms(blk[N_RECORD + 1:N_RECORD + 1 + ns], fs, f_lo, f_hi)
+        # in pieces of at most REST_PIECE_S, the band power averaged over them (500
+        # sensors for 20 s at 5 kHz would hold 0.4 GB of record and its spectrum)
+        n_pieces = max(1, math.ceil(st.rest_s / REST_PIECE_S))
+        power = np.zeros(ns)
+        for _ in range(n_pieces):
+            ctl.start_capture()
+            ctl.advance(st.rest_s / n_pieces)
+            blk = ctl.stop_capture()
+            power += checks.band_rms(blk[N_RECORD + 1:N_RECORD + 1 + ns], fs, f_lo,
+                                     f_hi) ** 2
+            del blk
+        rest_rms = np.sqrt(power / n_pieces)
         _stage(survey, "at rest", ctl, t0, 0, w0)
     keep = list(range(ns))
 
