@@ -16,15 +16,16 @@ from hydromodal.control.params import controller_params, controller_state
 def test_volts_and_metres_are_inverse_eq_2_10():
     cp = controller_params(RigConfig())
     for x in (-0.103, -0.01, 0.0, 0.05, 0.103):
-        assert volts_to_position(position_to_volts(x, cp), cp) == pytest.approx(x, abs=1e-15)
-    assert position_to_volts(0.103, cp) == pytest.approx(5.0)
-    assert position_to_volts(-0.103, cp) == pytest.approx(-5.0)
+        v = position_to_volts(x, cp.acq)
+        assert volts_to_position(v, cp.acq) == pytest.approx(x, abs=1e-15)
+    assert position_to_volts(0.103, cp.acq) == pytest.approx(5.0)
+    assert position_to_volts(-0.103, cp.acq) == pytest.approx(-5.0)
 
 
 def test_conditioner_clamp():
     cp = controller_params(RigConfig())
-    assert clamp_conditioner(7.0, cp) == 5.0
-    assert clamp_conditioner(-9.0, cp) == -5.0
+    assert clamp_conditioner(7.0, cp.acq) == 5.0
+    assert clamp_conditioner(-9.0, cp.acq) == -5.0
 
 
 @pytest.mark.parametrize("order", [1, 2])

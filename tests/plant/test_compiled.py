@@ -3,13 +3,13 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.plant.compiled import (
+    NO_COUPLING,
+    NO_FORCES,
+    NO_MODE_STATE,
     NO_MODES,
-    P_ISAT,
-    P_OIL,
-    P_PS,
-    P_XMAX,
     clamp_current,
     plant_params,
+    plant_state,
     plant_step,
     plant_work,
     rhs,
@@ -17,12 +17,18 @@ from hydromodal.plant.compiled import (
 )
 
 
+def _rates(p, z, current):
+    dz = plant_state()
+    rhs(z, NO_MODE_STATE, current, p, NO_MODES, NO_COUPLING, 0.0, NO_FORCES, 0, dz,
+        NO_MODE_STATE)
+    return dz
+
+
 def _dpl(model, pl, q, v=0.0):
     p = plant_params(RigConfig(), model)
-    z = np.array([v, 0.0, pl, 0.0, q])
-    dz = np.zeros(5)
-    rhs(z, 0.0, p, NO_MODES, dz)
-    return dz[2], p
+    z = plant_state()
+    z.v, z.pl, z.q = v, pl, q
+    return _rates(p, z, 0.0).pl, p
 
 
 def test_flow_laws_agree_at_zero_load_pressure():
@@ -32,10 +38,10 @@ def test_flow_laws_agree_at_zero_load_pressure():
 
 
 def test_nonlinear_flow_law_per_direction_eq_1_20():
-    ps = plant_params(RigConfig())[P_PS]
+    ps = plant_params(RigConfig()).ps
     pl = 0.5 * ps
     k = plant_params(RigConfig())
-    b2v0, c1 = k[5], k[6]
+    b2v0, c1 = k.b2v0, k.c1
     # flow into the loaded chamber: reduced by sqrt((Ps - Pl)/Ps)
     d_pos, _ = _dpl("nonlinear", pl, 1e-4)
     assert d_pos / b2v0 + c1 * pl == pytest.approx(1e-4 * np.sqrt(0.5), rel=1e-12)
@@ -49,37 +55,37 @@ def test_linear_flow_law_uses_c_h_slope_eq_1_24():
     k = plant_params(cfg, "linear")
     pl = 1e6
     d, _ = _dpl("linear", pl, 0.0)
-    assert d == pytest.approx(-k[5] * k[7] * pl)
+    assert d == pytest.approx(-k.b2v0 * k.ch * pl)
 
 
 def test_manifold_closed_stops_valve_flow():
     p = plant_params(RigConfig())
-    p[P_OIL] = 0.0
-    z = np.array([0.0, 0.0, 0.0, 0.0, 1e-4])
-    dz = np.zeros(5)
-    rhs(z, 0.05, p, NO_MODES, dz)
-    assert dz[2] == 0.0
+    p.oil = False
+    z = plant_state()
+    z.q = 1e-4
+    assert _rates(p, z, 0.05).pl == 0.0
 
 
 def test_current_saturation_eq_2_15():
     p = plant_params(RigConfig())
-    assert clamp_current(1.0, p) == p[P_ISAT]
-    assert clamp_current(-1.0, p) == -p[P_ISAT]
+    assert clamp_current(1.0, p) == p.isat
+    assert clamp_current(-1.0, p) == -p.isat
     assert clamp_current(0.01, p) == 0.01
 
 
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_end_stops_eq_2_13_and_pressure_bound_eq_2_14(model):
     p = plant_params(RigConfig(), model)
-    z = np.zeros(5)
+    z = plant_state()
     xs = []
     for _ in range(5000):  # 1 s at full current, open loop: runs into the stop
-        plant_step(z, p, NO_MODES, 1.0, 2e-4, 1, plant_work(0))
-        xs.append(z[1])
-        assert abs(z[2]) <= p[P_PS]
-    assert max(xs) <= p[P_XMAX]
-    assert z[1] == p[P_XMAX]
-    assert z[0] == 0.0
+        plant_step(z, NO_MODE_STATE, p, NO_MODES, NO_COUPLING, 0.0, NO_FORCES, 0, 1.0, 2e-4,
+                   1, plant_work(0))
+        xs.append(z.x)
+        assert abs(z.pl) <= p.ps
+    assert max(xs) <= p.xmax
+    assert z.x == p.xmax
+    assert z.v == 0.0
 
 
 def test_automatic_substeps_keep_rk4_stable():

@@ -9,14 +9,11 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.plant.compiled import (
-    N_PLANT_STATES,
-    P_AH1,
-    P_AH2,
-    P_CL,
-    P_KL,
     field_arrays,
+    modal_state,
     plant_params,
-    plant_step_field,
+    plant_state,
+    plant_step,
     plant_work,
 )
 from hydromodal.plant.field import equivalent_linear, injected_truth, modal_matrices, true_modes
@@ -64,21 +61,22 @@ def _st(tmp_path, top="", mode1="", tail="", z1=0.01):
 
 def _free(st, q0, duration, dt=1e-3, nsub=2):
     """Free response of the structure alone: the compiled field plant with the exciter's
-    force switched off (zero areas and load terms), from modal state ``q0``."""
+    force switched off (zero areas and load terms), from modal state ``q0`` (``(q_r,
+    q_r')`` interleaved); returns the modal states the same way, ``(n, 2R)``."""
     p = plant_params(RigConfig())
-    p[P_AH1] = p[P_AH2] = p[P_CL] = p[P_KL] = 0.0
-    nl, cpl, gfix = field_arrays(st)
-    modal = st.modal_array()
-    r = modal.shape[0]
-    z = np.zeros(N_PLANT_STATES + 2 * r)
-    z[N_PLANT_STATES:] = q0
+    p.ah1 = p.ah2 = p.cl = p.kl = 0.0
+    cpl, gfix = field_arrays(st)
+    modes = st.modal_array()
+    r = modes.shape[0]
+    z, qm = plant_state(), modal_state(r)
+    qm["q"], qm["qd"] = q0[0::2], q0[1::2]
     work = plant_work(r)
     fam = np.zeros((1, r))
     n = int(round(duration / dt))
     q = np.empty((n, 2 * r))
     for j in range(n):
-        q[j] = z[N_PLANT_STATES:]
-        plant_step_field(z, p, modal, nl, cpl, gfix, fam, 0, 0.0, dt, nsub, work)
+        q[j, 0::2], q[j, 1::2] = qm["q"], qm["qd"]
+        plant_step(z, qm, p, modes, cpl, gfix, fam, 0, 0.0, dt, nsub, work)
     return np.arange(n) * dt, q
 
 

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from numpy.lib.recfunctions import structured_to_unstructured as flat
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal, controller_params, controller_state
@@ -170,8 +171,8 @@ def _per_sample(rig, cs, cp, n):
     rows = []
     for _ in range(n):
         m = rig.read()
-        u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s, 1.0 if m.estop_pressed else 0.0,
-                 None, m.valve_current_a)
+        u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s, m.estop_pressed, None,
+                 m.valve_current_a)
         rig.write(u, bool(cs.manifold))
         rows.append((m.time_s, *m.extra))
     return np.array(rows).T
@@ -201,7 +202,8 @@ def test_block_and_per_sample_paths_agree(tmp_path, field):
     assert np.array_equal(a[0], b[0])
     scale = np.max(np.abs(a[N_RECORD:]), axis=1, keepdims=True)
     assert np.max(np.abs(a[N_RECORD:] - b[1:]) / scale) < 1e-9
-    assert np.allclose(ra.z, rb.z, rtol=1e-9, atol=1e-15)
+    for x, y in ((ra.z.array, rb.z.array), (ra.qm, rb.qm)):
+        assert np.allclose(flat(x), flat(y), rtol=1e-9, atol=1e-15)
 
 
 def test_default_twin_has_no_field_path():
@@ -211,9 +213,7 @@ def test_default_twin_has_no_field_path():
 
 
 def _decay(rig, n, q0):
-    from hydromodal.rig.simulated import N_PLANT_STATES
-
-    rig.z[N_PLANT_STATES] = q0
+    rig.qm[0]["q"] = q0
     out = rig.run_block(controller_state(), controller_params(CFG, runtime=True), n)
     return out[N_RECORD + 1]
 
@@ -237,7 +237,6 @@ def test_drift_of_the_free_decay_frequency(tmp_path):
     mode 1 (exciter at rest) measured at t = 0 and at t = 30 min gives the drift's
     factors, frequency within 0.02 % and damping within 2 %, as injected_truth states."""
     from hydromodal.plant.field import injected_truth
-    from hydromodal.rig.simulated import RS_T
 
     st = _st(tmp_path, tail="[drift]\nfrequency_percent_per_hour = -2.0\n"
                             "damping_percent_per_hour = 20.0\n", z=0.02)
@@ -247,7 +246,7 @@ def test_drift_of_the_free_decay_frequency(tmp_path):
     fits = []
     for start in (0.0, 1800.0):
         rig = SimulatedRig(CFG, structure=st)
-        rig.rs[RS_T] = start
+        rig.rs.t = start
         y = _decay(rig, n, 0.01)
         fits.append(_damped_sine_fit(t, y, 3.0, 0.02))
     (f0, z0), (f1, z1) = fits

@@ -41,7 +41,7 @@ def test_switches_need_control():
 def test_entering_control_restores_default_gains_and_is_bumpless():
     cfg = RigConfig()
     ctl, blocks = _ctl()
-    ctl.rig.z[1] = 0.02  # the piston rests 20 mm off centre at power-on
+    ctl.rig.z.x = 0.02  # the piston rests 20 mm off centre at power-on
     ctl.advance(0.1)
     ctl.cp.pid.kp = 3.0  # leftover gain from an earlier session
     ctl.start_motion()
@@ -145,7 +145,7 @@ def test_switching_the_valve_on_off_centre_is_bumpless():
     closing it neither kicks the derivative nor steps the error (it was a 10 V kick
     and then an acceleration trip)."""
     ctl, blocks = _ctl()
-    ctl.rig.z[1] = 0.03
+    ctl.rig.z.x = 0.03
     ctl.advance(0.05)
     ctl.enter_control()
     ctl.set_manifold(True)

@@ -105,9 +105,8 @@ def test_following_error_trip():
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
-    from hydromodal.plant.compiled import P_KSV
 
-    ctl.rig.pp[P_KSV] *= 0.002  # at most 3 mm/s: cannot follow a 10 mm/s offset ramp
+    ctl.rig.pp.ksv *= 0.002  # at most 3 mm/s: cannot follow a 10 mm/s offset ramp
     ctl.set_signal(Signal("hold", offset_m=0.05))
     ctl.advance(5.0)
     assert ctl.tripped == "following-error"
@@ -125,9 +124,8 @@ def test_valve_saturation_trip():
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
-    from hydromodal.plant.compiled import P_KSV
 
-    ctl.rig.pp[P_KSV] *= 0.002
+    ctl.rig.pp.ksv *= 0.002
     ctl.set_signal(Signal("hold", offset_m=0.05))
     ctl.advance(8.0)
     assert ctl.tripped == "valve-saturation"

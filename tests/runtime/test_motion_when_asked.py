@@ -61,7 +61,7 @@ def test_start_refused_in_configure_and_with_the_manifold_off():
 
 def test_valve_on_with_the_manifold_closed_says_open_the_manifold_first():
     ctl, _ = _ctl()
-    ctl.rig.z[1] = 0.02  # off centre: this used to end in an lvdt-stuck trip
+    ctl.rig.z.x = 0.02  # off centre: this used to end in an lvdt-stuck trip
     ctl.enter_control()
     with pytest.raises(InputError, match="open the manifold first"):
         ctl.set_valve(True)

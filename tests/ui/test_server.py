@@ -103,20 +103,18 @@ def test_configure_tab_changes_the_controller_not_the_rig(panel):
     only: the twin keeps measuring with its own truth, time and events go on."""
     import time
 
-    from hydromodal.rig.simulated import T_LV_MAX
-
     c = _client(create_app(panel))
     h = {"X-Client": "me"}
     assert c.post("/api/command", json={"cmd": "take_control"}, headers=h).json()["ok"]
     time.sleep(0.3)
     t_before = panel.ctl.time_s
     ctl_before = panel.ctl
-    truth = float(panel.ctl.rig.rp[T_LV_MAX])
+    truth = panel.ctl.rig.rp.acq.lv_max
     r = c.post("/api/command", json={"cmd": "config", "values": {"lvdt_max_v": 4.0}},
                headers=h)
     assert r.json()["ok"], r.json()
     assert panel.ctl is ctl_before and panel.ctl.cp.acq.lv_max == 4.0
-    assert float(panel.ctl.rig.rp[T_LV_MAX]) == truth != 4.0
+    assert panel.ctl.rig.rp.acq.lv_max == truth != 4.0
     assert panel.ctl.time_s >= t_before  # controller time was not reset
     assert any(e.kind == "config" for e in panel.ctl.events)
 

@@ -69,23 +69,23 @@ def lowpass_coefficients(cutoff_hz: float, rate_hz: float, order: int) -> np.nda
 
 
 @njit(cache=True, error_model="numpy")
-def volts_to_position(v, cp):
-    """Conditioner volts to piston position [m] (inverse of eq. 2.10)."""
-    acq = cp.acq
+def volts_to_position(v, acq):
+    """Conditioner volts to piston position [m] (inverse of eq. 2.10); ``acq`` is an
+    :data:`ACQ_PARAMS` record (``cp.acq``, or the twin's own sensor truth)."""
     return acq.xmin + (v - acq.lv_min) / acq.kw
 
 
 @njit(cache=True, error_model="numpy")
-def position_to_volts(x, cp):
-    """Piston position [m] to conditioner volts (eq. 2.10)."""
-    acq = cp.acq
+def position_to_volts(x, acq):
+    """Piston position [m] to conditioner volts (eq. 2.10); ``acq`` is an
+    :data:`ACQ_PARAMS` record: the controller's ``cp.acq`` and the twin's LVDT truth
+    (``rig.rp.acq``) alike."""
     return acq.lv_min + acq.kw * (x - acq.xmin)
 
 
 @njit(cache=True, error_model="numpy")
-def clamp_conditioner(v, cp):
-    """Clamp a raw LVDT reading to the conditioner output range."""
-    acq = cp.acq
+def clamp_conditioner(v, acq):
+    """Clamp a raw LVDT reading to the conditioner output range (``acq``: ``cp.acq``)."""
     if v > acq.lv_max:
         return acq.lv_max
     if v < acq.lv_min:

@@ -158,8 +158,8 @@ def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active, es
     """
     s, p, dt = cs.safety, cp.safety, cp.dt
     lv_min, lv_max = cp.acq.lv_min, cp.acq.lv_max
-    if p.estop or estop_in > 0.5:
-        return TRIP_ESTOP, 1.0 if p.estop else 0.0, estop_in
+    if p.estop or estop_in:
+        return TRIP_ESTOP, 1.0 if p.estop else 0.0, 1.0 if estop_in else 0.0
     if math.isnan(raw_v):
         if active:
             return TRIP_LVDT_NAN, raw_v, 0.0

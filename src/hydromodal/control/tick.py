@@ -75,9 +75,10 @@ TICK_STATE_FIELDS = [
 
 
 @njit(cache=True, error_model="numpy")
-def amplifier(u, cp):
-    """Servo amplifier: command volts to valve current [A] (eq. 2.11), output clamped."""
-    a = cp.amp
+def amplifier(u, a):
+    """Servo amplifier: command volts to valve current [A] (eq. 2.11), output clamped;
+    ``a`` is an :data:`AMP_PARAMS` record: the controller's ``cp.amp`` and the twin's
+    amplifier truth (``rig.rp.amp``) alike."""
     i = a.out_min + a.ksa * (u - a.in_min)
     if i > a.out_max:
         return a.out_max
@@ -87,7 +88,7 @@ def amplifier(u, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=math.nan):
+def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=False, wave=None, valve_i=math.nan):
     """One controller cycle.
 
     Parameters
@@ -101,7 +102,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=ma
     cycle_s
         Measured time since the previous cycle [s] (the loop-timing indicator).
     estop_in
-        Hardware emergency-stop line (1.0 pressed), read with the other inputs.
+        Hardware emergency-stop line (True: pressed), read with the other inputs.
     wave
         One period of the ``GEN_WAVE`` waveform (normalised, tick rate); callers that
         never play a waveform omit it and get a tick compiled without that branch.
@@ -120,15 +121,15 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=ma
         cs.safety.last_raw_v = math.nan
     # ---- acquisition ------------------------------------------------------------
     good = not math.isnan(lvdt_v)
-    v = clamp_conditioner(lvdt_v, cp) if good else position_to_volts(cs.raw, cp)
+    v = clamp_conditioner(lvdt_v, cp.acq) if good else position_to_volts(cs.raw, cp.acq)
     fb_v = lowpass(v, cs, cp, first)
-    fb = volts_to_position(fb_v, cp)
-    raw_x = volts_to_position(v, cp)
+    fb = volts_to_position(fb_v, cp.acq)
+    raw_x = volts_to_position(v, cp.acq)
     # ---- state machine ------------------------------------------------------------
     sf = cs.safety  # the trip latch
     if cp.safety.reset_seq != sf.reset_seen:
         sf.reset_seen = cp.safety.reset_seq
-        if not cp.safety.estop and estop_in < 0.5:
+        if not cp.safety.estop and not estop_in:
             sf.trip = TRIP_NONE
     want_control = cp.mode == CONTROL and sf.trip == TRIP_NONE
     if want_control and cs.mode != CONTROL:
@@ -163,7 +164,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=ma
         cs.gen.running = False
     # ---- PID ------------------------------------------------------------------------
     follow_gains(cs.pid, cp.pid, cp.dt, first)
-    e_v = position_to_volts(ref, cp) - fb_v
+    e_v = position_to_volts(ref, cp.acq) - fb_v
     if closed:
         u = pid_update(cs.pid, cp.pid, cp.dt, e_v, fb_v, first)
     else:
@@ -171,7 +172,7 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=0.0, wave=None, valve_i=ma
         track(cs.pid, cp.pid, e_v, fb_v)
     # ---- safety -----------------------------------------------------------------------
     if cp.safety.on and sf.trip == TRIP_NONE:
-        current = valve_i if not math.isnan(valve_i) else amplifier(u, cp)
+        current = valve_i if not math.isnan(valve_i) else amplifier(u, cp.amp)
         code, v1, v2 = check(cs, cp, lvdt_v, raw_x, fb, ref, u, current, supply_pa, cycle_s,
                              control, estop_in)
         if code != TRIP_NONE:

@@ -54,7 +54,7 @@ from hydromodal.ema.survey import (
     window_phasors,
 )
 from hydromodal.errors import RigError
-from hydromodal.plant.compiled import P_M, plant_params
+from hydromodal.plant.compiled import plant_params
 from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD, Rig
 from hydromodal.rig.simulated import SimulatedRig
@@ -266,7 +266,7 @@ def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: f
     """Share of the envelope amplitude that keeps the predicted response under the limit."""
     if fit is None or not fit.modes:
         return share
-    m_moving = float(plant_params(cfg)[P_M])
+    m_moving = plant_params(cfg).m
     w = 2 * math.pi * f
     force = m_moving * w * w * share * envelope_amplitude(cfg, f)
     resp = float(np.max(np.abs(fit.synthesise(np.array([f]))[:, 0]))) * force
@@ -759,7 +759,7 @@ def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
     j = int(np.argmin(np.abs(ms.freqs - m.frequency_hz)))
     rel = float(ms.noise[k, j] / max(abs(ms.h[k, j]), 1e-300))
     w = 2 * math.pi * m.frequency_hz
-    f_dwell = float(plant_params(cfg)[P_M]) * w * w * amp_m
+    f_dwell = plant_params(cfg).m * w * w * amp_m
     t_ms = ms.periods_averaged * ms.design.period_s
     ratio = rel * float(ms.force_n[j]) / max(f_dwell, 1e-300) / math.radians(
         DWELL_PHASE_SIGMA_DEG)
@@ -792,7 +792,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                                       "identified modes")
     plan = parse_plan(plan_text, cfg, "ema-dwell-plan.txt")
     fs = cfg.controller.rate_hz
-    m_moving = float(plant_params(cfg)[P_M])
+    m_moving = plant_params(cfg).m
 
     def response(f: float, amp: float) -> np.ndarray:
         w = 2 * math.pi * f

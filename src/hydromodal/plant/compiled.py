@@ -10,8 +10,10 @@ The two models differ only in the valve flow law, so one right-hand side serves 
 The structure the exciter stands on is an option of the same plant (modal coupling,
 :func:`_deriv`); with no modes it is the exciter alone.  Saturations of eq. 2.13-2.15
 (end stops, ``|Pl| <= Ps``, ``|I| <= Isat``) are applied by :func:`plant_step`.
-Parameters live in a flat float array (indices ``P_*``) so that the functions compile
-with numba and run allocation-free.
+Parameters and state are typed records declared here (:data:`PLANT_PARAMS`,
+:data:`PLANT_STATE`, :data:`MODE`, :data:`MODE_STATE`, :data:`COUPLING`; as
+``control/pid.py`` declares ``PID_PARAMS``) so that the functions compile with numba,
+read by name and run allocation-free.
 """
 
 from __future__ import annotations
@@ -23,33 +25,66 @@ from numba import njit
 
 from hydromodal.config import RigConfig
 from hydromodal.plant.linear import coefficients, load_damping, load_stiffness
+from hydromodal.typed import Record, new_record
 
-# ---- parameter layout ------------------------------------------------------------
-P_M = 0  # M° [kg]
-P_CL = 1  # load damping [N s/m]
-P_KL = 2  # load stiffness [N/m]
-P_AH1 = 3
-P_AH2 = 4
-P_B2V0 = 5  # 2 beta / V0
-P_C1 = 6
-P_CH = 7
-P_C2 = 8
-P_PS = 9  # supply minus return pressure [Pa]
-P_KSV = 10
-P_WSV = 11  # rad/s
-P_DSV = 12
-P_ISAT = 13
-P_XMIN = 14
-P_XMAX = 15
-P_NONLIN = 16  # 1.0 non-linear flow law, 0.0 linear
-P_OIL = 17  # 1.0 manifold open (oil supplied), 0.0 closed
-P_STUCK = 18  # 1.0 servovalve spool stuck (fault): Q_NL frozen
-P_IBIAS = 19  # servovalve null bias [A] (the current the spool adds to the command)
-N_PLANT_PARAMS = 20
+PLANT_PARAMS = np.dtype([
+    ("m", np.float64),  # M° [kg], the moving mass
+    ("cl", np.float64),  # load damping [N s/m]
+    ("kl", np.float64),  # load stiffness [N/m]
+    ("ah1", np.float64),  # piston areas A_H1, A_H2 [m^2] (eq. 1.16)
+    ("ah2", np.float64),
+    ("b2v0", np.float64),  # 2 beta / V0 [Pa/m^3]
+    ("c1", np.float64),  # leakage C°_1 [m^3/(s Pa)]
+    ("ch", np.float64),  # C°_H: leakage plus the linearised valve slope (eq. 1.24)
+    ("c2", np.float64),  # C°_2 [m^3/(s Pa)]
+    ("ps", np.float64),  # supply minus return pressure [Pa]
+    ("ksv", np.float64),  # servovalve flow gain [m^3/(s A)]
+    ("wsv", np.float64),  # servovalve natural frequency [rad/s]
+    ("dsv", np.float64),  # servovalve damping ratio
+    ("isat", np.float64),  # torque-motor saturation [A] (eq. 2.15)
+    ("ibias", np.float64),  # servovalve null bias [A] (the current the spool adds)
+    ("xmin", np.float64),  # end stops [m] (eq. 2.13)
+    ("xmax", np.float64),
+    ("nonlinear", np.bool_),  # square-root flow law (eq. 1.54), else the linear one
+    ("oil", np.bool_),  # manifold open: oil supplied
+    ("stuck", np.bool_),  # servovalve spool stuck (fault): Q_NL frozen
+], align=True)
 
-# ---- state layout (eq. 1.25 state vector) ----------------------------------------
-Z_V, Z_X, Z_PL, Z_DQ, Z_Q = 0, 1, 2, 3, 4
-N_PLANT_STATES = 5
+#: the exciter's state, the state vector of eq. 1.25
+PLANT_STATE = np.dtype([
+    ("v", np.float64),  # piston velocity [m/s]
+    ("x", np.float64),  # piston position [m] (relative to the cylinder)
+    ("pl", np.float64),  # load pressure [Pa]
+    ("dq", np.float64),  # dQ_NL/dt [m^3/s^2]
+    ("q", np.float64),  # Q_NL, the valve's no-load flow [m^3/s]
+], align=True)
+
+#: one structural mode as the compiled plant sees it (rows of an ``(R,)`` array)
+MODE = np.dtype([
+    ("omega", np.float64),  # natural frequency [rad/s]
+    ("zeta", np.float64),  # damping ratio
+    ("mass", np.float64),  # modal mass [kg]
+    ("phi", np.float64),  # shape at the exciter mount
+    ("gamma", np.float64),  # field: cubic stiffness [1/m^2] (0: linear)
+    ("beta", np.float64),  # field: velocity-dependent damping [s/m] (0: linear)
+], align=True)
+
+#: one mode's motion: what the RK4 integrates (``q``, ``qd``) and the modal acceleration
+#: at the start of the last step (``qdd``, written by :func:`plant_step`); the RK4 stages'
+#: rates use the same layout (``k.q`` = dq/dt, ``k.qd`` = dq'/dt)
+MODE_STATE = np.dtype([
+    ("q", np.float64),  # modal coordinate [m] (unit shape)
+    ("qd", np.float64),  # its velocity [m/s]
+    ("qdd", np.float64),  # its acceleration at the start of the last step [m/s^2]
+], align=True)
+
+#: an off-diagonal modal damping term (field conditions): ``C_rs / m_r`` on mode ``r``
+#: from the velocity of mode ``s``
+COUPLING = np.dtype([
+    ("r", np.int64),
+    ("s", np.int64),
+    ("c_per_m", np.float64),  # C_rs / m_r [1/s]
+], align=True)
 
 MODELS = ("linear", "nonlinear")
 
@@ -72,39 +107,46 @@ def substeps(cfg: RigConfig, rho_h_max: float = 1.5) -> int:
     return max(1, math.ceil(dt * rho / rho_h_max))
 
 
-def plant_params(cfg: RigConfig, model: str = "nonlinear") -> np.ndarray:
-    """Flat parameter array for the compiled plant."""
+def plant_params(cfg: RigConfig, model: str = "nonlinear") -> Record:
+    """The compiled plant's parameters (:data:`PLANT_PARAMS`), manifold open."""
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, not {model!r}")
     k = coefficients(cfg)
-    p = np.zeros(N_PLANT_PARAMS)
-    p[P_M] = k.m_total
-    p[P_CL] = load_damping(cfg)
-    p[P_KL] = load_stiffness(cfg)
-    p[P_AH1] = k.a_h1
-    p[P_AH2] = k.a_h2
-    p[P_B2V0] = k.beta2_v0
-    p[P_C1] = k.c_1
-    p[P_CH] = k.c_h
-    p[P_C2] = k.c_2
-    p[P_PS] = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
-    p[P_KSV] = k.k_sv
-    p[P_WSV] = k.omega_sv
-    p[P_DSV] = k.delta_sv
-    p[P_ISAT] = cfg.servovalve.saturation_current_a
-    p[P_XMIN] = cfg.stroke_min_m
-    p[P_XMAX] = cfg.stroke_max_m
-    p[P_NONLIN] = 1.0 if model == "nonlinear" else 0.0
-    p[P_OIL] = 1.0
-    p[P_IBIAS] = cfg.servovalve.null_bias_a
+    p = new_record(PLANT_PARAMS)
+    p.m = k.m_total
+    p.cl = load_damping(cfg)
+    p.kl = load_stiffness(cfg)
+    p.ah1 = k.a_h1
+    p.ah2 = k.a_h2
+    p.b2v0 = k.beta2_v0
+    p.c1 = k.c_1
+    p.ch = k.c_h
+    p.c2 = k.c_2
+    p.ps = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
+    p.ksv = k.k_sv
+    p.wsv = k.omega_sv
+    p.dsv = k.delta_sv
+    p.isat = cfg.servovalve.saturation_current_a
+    p.ibias = cfg.servovalve.null_bias_a
+    p.xmin = cfg.stroke_min_m
+    p.xmax = cfg.stroke_max_m
+    p.nonlinear = model == "nonlinear"
+    p.oil = True
     return p
+
+
+def plant_state(x_m: float = 0.0) -> Record:
+    """The exciter at rest at position ``x_m`` (:data:`PLANT_STATE`)."""
+    z = new_record(PLANT_STATE)
+    z.x = x_m
+    return z
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def chamber_dpl(v, pl, q, p):
     """dPl/dt of eq. 1.29 (linear flow law) or eq. 1.54 (square root per direction)."""
-    ps = p[P_PS]
-    if p[P_NONLIN] > 0.5:
+    ps = p.ps
+    if p.nonlinear:
         if ps > 0.0:
             sgn = 1.0 if q >= 0.0 else -1.0
             arg = (ps - sgn * pl) / ps
@@ -113,42 +155,43 @@ def chamber_dpl(v, pl, q, p):
             flow = q * math.sqrt(arg)
         else:
             flow = 0.0
-        leak = p[P_C1] * pl
+        leak = p.c1 * pl
     else:
         flow = q
-        leak = p[P_CH] * pl
-    flow *= p[P_OIL]
-    return p[P_B2V0] * (-p[P_AH1] * v - leak + flow + ps * p[P_C2])
+        leak = p.ch * pl
+    if not p.oil:
+        flow = 0.0
+    return p.b2v0 * (-p.ah1 * v - leak + flow + ps * p.c2)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def valve_dynamics(dq, q, current, p):
     """(d2Q_NL/dt2, dQ_NL/dt) of eq. 1.30-1.31 driven by the command plus the valve's
     null bias; a stuck spool (fault) freezes Q_NL."""
-    if p[P_STUCK] > 0.5:
+    if p.stuck:
         return 0.0, 0.0
-    w = p[P_WSV]
-    return -2.0 * p[P_DSV] * w * dq - w * w * q + w * w * p[P_KSV] * (current + p[P_IBIAS]), dq
+    w = p.wsv
+    return -2.0 * p.dsv * w * dq - w * w * q + w * w * p.ksv * (current + p.ibias), dq
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def actuator_force(v, x, pl, p):
     """Force on the moving mass: Pl A_H1 + Ps A_H2 - C_l v - K_l x (eq. 1.16, 1.27)."""
-    return pl * p[P_AH1] + p[P_PS] * p[P_AH2] - p[P_CL] * v - p[P_KL] * x
+    return pl * p.ah1 + p.ps * p.ah2 - p.cl * v - p.kl * x
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def saturate(v, x, pl, p):
     """End stops (eq. 2.13, inelastic) and |Pl| <= Ps (eq. 2.14); returns (v, x, pl)."""
-    if x > p[P_XMAX]:
-        x = p[P_XMAX]
+    if x > p.xmax:
+        x = p.xmax
         if v > 0.0:
             v = 0.0
-    elif x < p[P_XMIN]:
-        x = p[P_XMIN]
+    elif x < p.xmin:
+        x = p.xmin
         if v < 0.0:
             v = 0.0
-    ps = p[P_PS]
+    ps = p.ps
     if pl > ps:
         pl = ps
     elif pl < -ps:
@@ -156,45 +199,108 @@ def saturate(v, x, pl, p):
     return v, x, pl
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _deriv(v, x, pl, dq, q, qm, current, p, modal, dqm):
-    """Derivatives of the exciter states (returned) and of the modal ones (into ``dqm``).
+#: floor of the softening stiffness factor (as plant.field.STIFFNESS_FLOOR)
+K_FLOOR = 0.25
 
-    The exciter is a reaction-mass shaker on the structure (docs/model-notes.md §18):
-    with ``F_a`` the actuator force, each mode ``r`` (rows of ``modal``: ``[omega, zeta,
-    modal mass, shape at the mount]``) obeys ``m_r (q_r'' + 2 zeta_r w_r q_r' + w_r^2
-    q_r) = -phi_r F_a``, the mount moves with ``y_s'' = sum_r phi_r q_r''`` and the piston,
-    measured relative to the cylinder, with ``x'' = F_a / M - y_s''``.  With no modes the
-    structure is rigid and this is eq. 1.27-1.31 / 1.52-1.56 as they stand.
+
+@njit(cache=True, inline="always", error_model="numpy")
+def modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm):
+    """The structure under the actuator force ``fa``: the rates of the modal state ``qm``
+    into ``dqm``; returns the mount's acceleration ``y_s'' = sum_r phi_r q_r''``.
+
+    The exciter is a reaction-mass shaker on the structure (docs/model-notes.md §18): each
+    mode obeys ``m_r (q_r'' + 2 zeta_r w_r q_r' + w_r^2 q_r) = -phi_r F_a``.  In field
+    conditions (issue 19, docs/model-notes.md §34) the modal equations are ``(D + m_f phi
+    phi^T) q'' = -phi F_a + f_amb - C q' - K(q) q`` with ``D = diag(m_r)``; ``C =
+    diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + C_off``; ``K(q)_r = m_r w_r^2 max(1 +
+    gamma_r q_r^2, 0.25)``; ``fam[jf]`` the ambient modal forces [N] of this tick.
+    ``coupling`` holds the off-diagonal damping terms (both directions of a pair).  The
+    fixture mass ``m_f`` at the mount enters by Sherman-Morrison with ``gfix = m_f / (1 +
+    m_f sum phi_r^2 / m_r)``: ``q'' = y - gfix (phi . y) phi / m`` with ``y = D^-1 rhs``.
+    Without field conditions (zero ``gamma``, ``beta``, ``fam``, ``gfix``, no coupling)
+    the terms vanish and this is the linear modal model.
+    """
+    sm = 0.0  # phi . y (the mount's acceleration before the fixture's correction)
+    for r in range(modes.shape[0]):
+        md = modes[r]
+        w = md.omega
+        qq = qm[r].q
+        qd = qm[r].qd
+        k = w * w * qq
+        if md.gamma != 0.0:
+            kf = 1.0 + md.gamma * qq * qq
+            if kf < K_FLOOR:
+                kf = K_FLOOR
+            k *= kf
+        c = 2.0 * md.zeta * w * qd
+        if md.beta != 0.0:
+            c *= 1.0 + md.beta * abs(qd)
+        y = (fam[jf, r] - md.phi * fa) / md.mass - c - k
+        dqm[r].q = qd
+        dqm[r].qd = y
+        sm += md.phi * y
+    for i in range(coupling.shape[0]):
+        cc = coupling[i]
+        dy = cc.c_per_m * qm[cc.s].qd
+        dqm[cc.r].qd -= dy
+        sm -= modes[cc.r].phi * dy
+    ys_acc = sm
+    if gfix != 0.0:
+        gs = gfix * sm
+        for r in range(modes.shape[0]):
+            corr = gs * modes[r].phi / modes[r].mass
+            dqm[r].qd -= corr
+            ys_acc -= modes[r].phi * corr
+    return ys_acc
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _deriv(v, x, pl, dq, q, current, p, qm, modes, coupling, gfix, fam, jf, dqm):
+    """Derivatives of the exciter states (returned) and of the modal ones (into ``dqm``);
+    the structure's arguments are those of :func:`modal_rates`.
+
+    The piston, measured relative to the cylinder, moves with ``x'' = F_a / M - y_s''``
+    (:func:`modal_rates`).  With no modes the structure is rigid and this is eq.
+    1.27-1.31 / 1.52-1.56 as they stand.
     """
     fa = actuator_force(v, x, pl, p)
-    ys_acc = 0.0
-    for r in range(modal.shape[0]):
-        w, zeta, phi = modal[r, 0], modal[r, 1], modal[r, 3]
-        qd = qm[2 * r + 1]
-        qdd = -phi * fa / modal[r, 2] - 2.0 * zeta * w * qd - w * w * qm[2 * r]
-        dqm[2 * r] = qd
-        dqm[2 * r + 1] = qdd
-        ys_acc += phi * qdd
+    ys_acc = modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm)
     ddq, dqq = valve_dynamics(dq, q, current, p)
-    return fa / p[P_M] - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
+    return fa / p.m - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(z, current, p, modal, dz):
-    """Right-hand side ``dz = f(z, I)`` of the state ``[v, x, Pl, dQ, Q, q_1, q_1', ...]``."""
-    a, b, c, d, e = _deriv(z[0], z[1], z[2], z[3], z[4], z[5:], current, p, modal, dz[5:])
-    dz[0] = a
-    dz[1] = b
-    dz[2] = c
-    dz[3] = d
-    dz[4] = e
+def rhs(z, qm, current, p, modes, coupling, gfix, fam, jf, dz, dqm):
+    """Right-hand side: the rates of the exciter's state ``z`` into ``dz`` (both
+    :data:`PLANT_STATE`) and of the modal state ``qm`` into ``dqm`` (:data:`MODE_STATE`)."""
+    a, b, c, d, e = _deriv(z.v, z.x, z.pl, z.dq, z.q, current, p, qm, modes, coupling,
+                           gfix, fam, jf, dqm)
+    dz.v = a
+    dz.x = b
+    dz.pl = c
+    dz.dq = d
+    dz.q = e
+
+
+@njit(cache=True, error_model="numpy")
+def exciter_rates(y, current, p, dy):
+    """The exciter alone on a rigid foundation as an ODE for a general solver (the
+    ``solve_ivp`` reference of ``rig.simulate``): ``y`` and ``dy`` are the state vector of
+    eq. 1.25 in its own order ``(v, x, Pl, dQ_NL, Q_NL)`` as flat arrays."""
+    v, x, pl, dq, q = y[0], y[1], y[2], y[3], y[4]
+    fa = actuator_force(v, x, pl, p)
+    ddq, dqq = valve_dynamics(dq, q, current, p)
+    dy[0] = fa / p.m
+    dy[1] = v
+    dy[2] = chamber_dpl(v, pl, q, p)
+    dy[3] = ddq
+    dy[4] = dqq
 
 
 @njit(cache=True, error_model="numpy")
 def clamp_current(current, p):
     """Torque-motor saturation ``|I| <= Isat`` (eq. 2.15)."""
-    isat = p[P_ISAT]
+    isat = p.isat
     if current > isat:
         return isat
     if current < -isat:
@@ -202,211 +308,110 @@ def clamp_current(current, p):
     return current
 
 
+def modal_state(n_modes: int) -> np.ndarray:
+    """The modal state of ``n_modes`` modes at rest (:data:`MODE_STATE` rows)."""
+    return np.zeros(n_modes, MODE_STATE)
+
+
 def plant_work(n_modes: int) -> np.ndarray:
-    """Scratch for :func:`plant_step`: the four RK4 stages, a stage state and the modal
-    derivatives at the start of the step (rows), one column per modal state."""
-    return np.zeros((6, 2 * n_modes))
+    """Scratch for :func:`plant_step`: the four RK4 stages' rates and a stage's modal
+    state, ``(5, R)`` of :data:`MODE_STATE`."""
+    return np.zeros((5, n_modes), MODE_STATE)
 
 
 #: no structure: the exciter on a rigid foundation
-NO_MODES = np.zeros((0, 4))
-
-
-@njit(cache=True, error_model="numpy")
-def plant_step(z, p, modal, current, dt, nsub, work):
-    """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
-
-    ``z`` is ``[v, x, Pl, dQ, Q]`` followed by ``(q_r, q_r')`` per row of ``modal``
-    (:data:`NO_MODES`: none).  The exciter's states are kept in scalars, so with no modes
-    the step costs what the plain exciter costs.  After every sub-step the saturations
-    of eq. 2.13-2.14 are applied: at an end stop the piston stops (inelastic contact) and
-    ``|Pl| <= Ps``.  Returns the piston's acceleration at the start of the step (the
-    first RK4 stage, eq. 1.27 / 1.52); ``work[5]`` then holds the modal derivatives there.
-    """
-    i = clamp_current(current, p)
-    h = dt / nsub
-    v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
-    qm = z[5:]
-    nm = qm.size
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
-    acc0 = 0.0
-    for n in range(nsub):
-        a1 = _deriv(v, x, pl, dq, q, qm, i, p, modal, k1)
-        if n == 0:
-            acc0 = a1[0]
-            for j in range(nm):
-                work[5, j] = k1[j]
-        for j in range(nm):
-            tmp[j] = qm[j] + 0.5 * h * k1[j]
-        a2 = _deriv(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
-                    dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], tmp, i, p, modal, k2)
-        for j in range(nm):
-            tmp[j] = qm[j] + 0.5 * h * k2[j]
-        a3 = _deriv(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
-                    dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], tmp, i, p, modal, k3)
-        for j in range(nm):
-            tmp[j] = qm[j] + h * k3[j]
-        a4 = _deriv(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
-                    q + h * a3[4], tmp, i, p, modal, k4)
-        s = h / 6.0
-        v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
-        x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
-        pl += s * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2])
-        dq += s * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3])
-        q += s * (a1[4] + 2.0 * a2[4] + 2.0 * a3[4] + a4[4])
-        for j in range(nm):
-            qm[j] += s * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        v, x, pl = saturate(v, x, pl, p)
-    z[0] = v
-    z[1] = x
-    z[2] = pl
-    z[3] = dq
-    z[4] = q
-    return acc0
-
-
-# ---- the structure in field conditions (issue 19, docs/model-notes.md §34) -------------
-#: per-mode field terms (rows of ``nl``): cubic stiffness gamma [1/m^2], velocity damping
-#: beta [s/m]
-NL_GAMMA, NL_BETA = 0, 1
-#: floor of the softening stiffness factor (as plant.field.STIFFNESS_FLOOR)
-K_FLOOR = 0.25
+NO_MODES = np.zeros(0, MODE)
+NO_COUPLING = np.zeros(0, COUPLING)
+NO_MODE_STATE = np.zeros(0, MODE_STATE)
+#: no ambient forces on no modes (one tick)
+NO_FORCES = np.zeros((1, 0))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _deriv_field(v, x, pl, dq, q, qm, current, p, modal, nl, cpl, gfix, fam, jf, dqm):
-    """:func:`_deriv` with the field conditions of the structure.
+def _stage(out, qm, k, c):
+    """``out = qm + c k`` over the modal states (an RK4 stage)."""
+    for r in range(qm.shape[0]):
+        out[r].q = qm[r].q + c * k[r].q
+        out[r].qd = qm[r].qd + c * k[r].qd
 
-    Modal equations ``(D + m_f phi phi^T) q'' = -phi F_a + f_amb - C q' - K(q) q`` with
-    ``D = diag(m_r)``; ``C = diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + C_off``;
-    ``K(q)_r = m_r w_r^2 max(1 + gamma_r q_r^2, 0.25)``; ``fam[jf]`` the ambient modal
-    forces [N] of this tick.  ``cpl`` rows ``[r, s, C_rs / m_r]`` are the off-diagonal
-    damping terms (both directions of a pair).  The fixture mass ``m_f`` at the mount enters by
-    Sherman-Morrison with ``gfix = m_f / (1 + m_f sum phi_r^2 / m_r)``:
-    ``q'' = y - gfix (phi . y) phi / m`` with ``y = D^-1 rhs``.
+
+@njit(cache=True, error_model="numpy")
+def plant_step(z, qm, p, modes, coupling, gfix, fam, jf, current, dt, nsub, work):
+    """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
+
+    ``z`` is the exciter's state (:data:`PLANT_STATE`), ``qm`` the modal state of the
+    structure's ``modes`` (:data:`MODE_STATE`, :data:`MODE`; :data:`NO_MODES`: none) with
+    its field terms: ``coupling`` (:data:`COUPLING` rows), ``gfix`` the fixture term and
+    ``fam[jf]`` the ambient modal forces ``(R,)`` held over the step (``fam`` 2-D so that
+    the block loop makes no array view per tick; :func:`modal_rates`).  The exciter's
+    states are kept in scalars, so with no modes the step costs what the plain exciter
+    costs.  After every sub-step the saturations of eq. 2.13-2.14 are applied: at an end
+    stop the piston stops (inelastic contact) and ``|Pl| <= Ps``.  Returns the piston's
+    acceleration at the start of the step (the first RK4 stage, eq. 1.27 / 1.52);
+    ``qm.qdd`` then holds the modal accelerations there.
     """
-    fa = actuator_force(v, x, pl, p)
-    nr = modal.shape[0]
-    sm = 0.0  # phi . y (the mount's acceleration before the fixture's correction)
-    for r in range(nr):
-        w = modal[r, 0]
-        phi = modal[r, 3]
-        qq = qm[2 * r]
-        qd = qm[2 * r + 1]
-        k = w * w * qq
-        g = nl[r, NL_GAMMA]
-        if g != 0.0:
-            kf = 1.0 + g * qq * qq
-            if kf < K_FLOOR:
-                kf = K_FLOOR
-            k *= kf
-        c = 2.0 * modal[r, 1] * w * qd
-        b = nl[r, NL_BETA]
-        if b != 0.0:
-            c *= 1.0 + b * abs(qd)
-        y = (fam[jf, r] - phi * fa) / modal[r, 2] - c - k
-        dqm[2 * r] = qd
-        dqm[2 * r + 1] = y
-        sm += phi * y
-    for i in range(cpl.shape[0]):
-        r = int(cpl[i, 0])
-        dy = cpl[i, 2] * qm[2 * int(cpl[i, 1]) + 1]
-        dqm[2 * r + 1] -= dy
-        sm -= modal[r, 3] * dy
-    ys_acc = sm
-    if gfix != 0.0:
-        gs = gfix * sm
-        for r in range(nr):
-            corr = gs * modal[r, 3] / modal[r, 2]
-            dqm[2 * r + 1] -= corr
-            ys_acc -= modal[r, 3] * corr
-    ddq, dqq = valve_dynamics(dq, q, current, p)
-    return fa / p[P_M] - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
-
-
-@njit(cache=True, error_model="numpy")
-def rhs_field(z, current, p, modal, nl, cpl, gfix, fam, jf, dz):
-    """:func:`rhs` with the field conditions (:func:`_deriv_field`)."""
-    a, b, c, d, e = _deriv_field(z[0], z[1], z[2], z[3], z[4], z[5:], current, p, modal,
-                                 nl, cpl, gfix, fam, jf, dz[5:])
-    dz[0] = a
-    dz[1] = b
-    dz[2] = c
-    dz[3] = d
-    dz[4] = e
-
-
-@njit(cache=True, error_model="numpy")
-def plant_step_field(z, p, modal, nl, cpl, gfix, fam, jf, current, dt, nsub, work):
-    """:func:`plant_step` with the structure's field conditions (:func:`_deriv_field`);
-    the ambient modal forces ``fam[jf]`` ``(R,)`` are held over the step (``fam`` 2-D so
-    that the block loop makes no array view per tick)."""
     i = clamp_current(current, p)
     h = dt / nsub
-    v, x, pl, dq, q = z[0], z[1], z[2], z[3], z[4]
-    qm = z[5:]
-    nm = qm.size
+    v, x, pl, dq, q = z.v, z.x, z.pl, z.dq, z.q
+    nm = qm.shape[0]
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     acc0 = 0.0
     for n in range(nsub):
-        a1 = _deriv_field(v, x, pl, dq, q, qm, i, p, modal, nl, cpl, gfix, fam, jf, k1)
+        a1 = _deriv(v, x, pl, dq, q, i, p, qm, modes, coupling, gfix, fam, jf, k1)
         if n == 0:
             acc0 = a1[0]
-            for j in range(nm):
-                work[5, j] = k1[j]
-        for j in range(nm):
-            tmp[j] = qm[j] + 0.5 * h * k1[j]
-        a2 = _deriv_field(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
-                          dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], tmp, i, p, modal, nl,
-                          cpl, gfix, fam, jf, k2)
-        for j in range(nm):
-            tmp[j] = qm[j] + 0.5 * h * k2[j]
-        a3 = _deriv_field(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
-                          dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], tmp, i, p, modal, nl,
-                          cpl, gfix, fam, jf, k3)
-        for j in range(nm):
-            tmp[j] = qm[j] + h * k3[j]
-        a4 = _deriv_field(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
-                          q + h * a3[4], tmp, i, p, modal, nl, cpl, gfix, fam, jf, k4)
+            for r in range(nm):
+                qm[r].qdd = k1[r].qd
+        _stage(tmp, qm, k1, 0.5 * h)
+        a2 = _deriv(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
+                    dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], i, p, tmp, modes, coupling,
+                    gfix, fam, jf, k2)
+        _stage(tmp, qm, k2, 0.5 * h)
+        a3 = _deriv(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
+                    dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], i, p, tmp, modes, coupling,
+                    gfix, fam, jf, k3)
+        _stage(tmp, qm, k3, h)
+        a4 = _deriv(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
+                    q + h * a3[4], i, p, tmp, modes, coupling, gfix, fam, jf, k4)
         s = h / 6.0
         v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
         x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
         pl += s * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2])
         dq += s * (a1[3] + 2.0 * a2[3] + 2.0 * a3[3] + a4[3])
         q += s * (a1[4] + 2.0 * a2[4] + 2.0 * a3[4] + a4[4])
-        for j in range(nm):
-            qm[j] += s * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        for r in range(nm):
+            qm[r].q += s * (k1[r].q + 2.0 * k2[r].q + 2.0 * k3[r].q + k4[r].q)
+            qm[r].qd += s * (k1[r].qd + 2.0 * k2[r].qd + 2.0 * k3[r].qd + k4[r].qd)
         v, x, pl = saturate(v, x, pl, p)
-    z[0] = v
-    z[1] = x
-    z[2] = pl
-    z[3] = dq
-    z[4] = q
+    z.v = v
+    z.x = x
+    z.pl = pl
+    z.dq = dq
+    z.q = q
     return acc0
 
 
-def coupling_pairs(cmat: np.ndarray, modal: np.ndarray) -> np.ndarray:
-    """Rows ``[r, s, C_rs / m_r]`` of the non-zero off-diagonal damping ``cmat`` [N s/m]
-    (``modal`` rows ``[w, zeta, m, phi]``) for :func:`plant_step_field`."""
+def coupling_pairs(cmat: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """The non-zero off-diagonal damping ``cmat`` [N s/m] as :data:`COUPLING` rows
+    (``modes``: :data:`MODE` rows) for :func:`plant_step`."""
     rs = np.argwhere(cmat != 0.0)
-    out = np.zeros((len(rs), 3))
+    out = np.zeros(len(rs), COUPLING)
     for k, (r, c) in enumerate(rs):
-        out[k] = (r, c, cmat[r, c] / modal[r, 2])
+        out[k] = (r, c, cmat[r, c] / modes[r]["mass"])
     return out
 
 
-def field_arrays(structure) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(nl, cpl, gfix)`` of a structure for :func:`plant_step_field`: per-mode
-    ``[gamma, beta]``, the damping-coupling rows (:func:`coupling_pairs`) and the
-    fixture term (all empty or zero when it has no field conditions)."""
+def field_arrays(structure) -> tuple[np.ndarray, float]:
+    """``(coupling, gfix)`` of a structure for :func:`plant_step`: the damping-coupling
+    rows (:func:`coupling_pairs`) and the fixture term (empty or zero when it has no field
+    conditions)."""
     from hydromodal.plant.field import coupling_matrix
 
     md = structure.modal_array()
-    nl = np.array([[m.cubic_stiffness_per_m2, m.damping_per_m_s] for m in structure.modes])
     cpl = coupling_pairs(coupling_matrix(structure), md)
     fc = structure.field
     mf = fc.fixture_mass_kg if fc is not None else 0.0
     gfix = 0.0
     if mf > 0:
-        gfix = mf / (1.0 + mf * float(np.sum(md[:, 3] ** 2 / md[:, 2])))
-    return nl.reshape(len(structure.modes), 2), cpl, gfix
+        gfix = mf / (1.0 + mf * float(np.sum(md["phi"] ** 2 / md["mass"])))
+    return cpl, gfix

@@ -837,13 +837,16 @@ def ambient_response_psd(structure: Structure, f_hz: np.ndarray, fs: float,
 
 
 def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.ndarray:
-    """Initial ``(q_r, q_r')`` (interleaved, ``(2R,)``) drawn from the stationary ambient
+    """Initial modal state ``(R,)`` of :data:`~hydromodal.plant.compiled.MODE_STATE`
+    (``q_r``, ``q_r'``; acceleration 0) drawn from the stationary ambient
     response of each mode alone (linear, mode-to-mode correlation left out), so that the
     twin's structure is already vibrating at t = 0 as a real one is before a test.
     ``sigma_q^2 = int |H_r|^2 S_fr df``, ``sigma_v^2 = int w^2 |H_r|^2 S_fr df`` with
     ``H_r = 1 / (m_r (w_r^2 - w^2 + 2 j zeta_r w_r w))``; q and q' are uncorrelated."""
+    from hydromodal.plant.compiled import modal_state
+
     modes = structure.modes
-    out = np.zeros(2 * len(modes))
+    out = modal_state(len(modes))
     if structure.field is None or not structure.field.ambient:
         return out
     rng = np.random.default_rng([seed, 19, 2000])
@@ -860,5 +863,5 @@ def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.nda
         h2 = 1.0 / np.abs(m.modal_mass_kg * (wr**2 - w**2 + 2j * z * wr * w)) ** 2
         sq = math.sqrt(float(np.trapezoid(h2 * s, f)))
         sv = math.sqrt(float(np.trapezoid(w**2 * h2 * s, f)))
-        out[2 * r], out[2 * r + 1] = rng.normal(0.0, sq), rng.normal(0.0, sv)
+        out["q"][r], out["qd"][r] = rng.normal(0.0, sq), rng.normal(0.0, sv)
     return out

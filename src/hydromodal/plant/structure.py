@@ -85,9 +85,14 @@ class Structure:
         return [s.name for s in self.sensors]
 
     def modal_array(self) -> np.ndarray:
-        """``(R, 4)`` rows ``[omega, zeta, modal mass, shape at the mount]`` (compiled)."""
-        return np.array([[2 * math.pi * m.frequency_hz, m.damping_ratio, m.modal_mass_kg,
-                          m.shape[self.exciter_point]] for m in self.modes])
+        """The modes as the compiled plant reads them: ``(R,)`` rows of
+        :data:`hydromodal.plant.compiled.MODE` (frequency, damping, modal mass, shape at
+        the mount and the field terms)."""
+        from hydromodal.plant.compiled import MODE
+
+        return np.array([(2 * math.pi * m.frequency_hz, m.damping_ratio, m.modal_mass_kg,
+                          m.shape[self.exciter_point], m.cubic_stiffness_per_m2,
+                          m.damping_per_m_s) for m in self.modes], MODE)
 
     def shape_matrix(self) -> np.ndarray:
         """``(S, R)`` mode shapes at the sensors."""

@@ -18,13 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from hydromodal.config import RigConfig
+from hydromodal.control.acquisition import position_to_volts
 from hydromodal.control.params import Signal, controller_params, controller_state
-from hydromodal.control.tick import tick
+from hydromodal.control.tick import amplifier, tick
 from hydromodal.errors import InputError
-from hydromodal.plant.compiled import MODELS, NO_MODES, P_PS, Z_X, clamp_current, rhs
+from hydromodal.plant.compiled import MODELS, clamp_current, exciter_rates
 from hydromodal.plant.linear import loop_gain
 from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
-from hydromodal.rig.simulated import SimulatedRig, amplifier_current, lvdt_volts
+from hydromodal.rig.simulated import SimulatedRig
 
 FIELDS = RECORD_FIELDS
 UNITS = RECORD_UNITS
@@ -133,18 +134,19 @@ def simulate_solve_ivp(cfg: RigConfig, sig: Signal, duration_s: float,
     pp, rp = twin.pp, twin.rp
     dt = 1.0 / cfg.controller.rate_hz
     n = int(round(duration_s * cfg.controller.rate_hz))
-    z, xs, dz = twin.z.copy(), np.empty(n), np.zeros(twin.z.size)
-    z[Z_X] = sig.offset_m
+    xs, dy = np.empty(n), np.zeros(5)
+    y = np.array([0.0, sig.offset_m, 0.0, 0.0, 0.0])  # (v, x, Pl, dQ, Q) of eq. 1.25
 
     def f(_t, y, i):
-        rhs(y, i, pp, NO_MODES, dz)
-        return dz.copy()
+        exciter_rates(y, i, pp, dy)
+        return dy.copy()
 
     for k in range(n):
-        xs[k] = z[Z_X]
-        u = tick(cs, cp, lvdt_volts(z[Z_X], rp), pp[P_PS], dt)
-        i = clamp_current(amplifier_current(u, rp), pp)
-        z = solve_ivp(f, (0, dt), z, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
+        x = y[1]
+        xs[k] = x
+        u = tick(cs, cp, position_to_volts(x, rp.acq), pp.ps, dt)
+        i = clamp_current(amplifier(u, rp.amp), pp)
+        y = solve_ivp(f, (0, dt), y, method=method, rtol=rtol, atol=atol, args=(i,)).y[:, -1]
     return xs
 
 

@@ -32,87 +32,77 @@ import numpy as np
 from numba import njit
 
 from hydromodal.config import RigConfig
-from hydromodal.control.tick import tick
+from hydromodal.control.acquisition import ACQ_PARAMS, position_to_volts
+from hydromodal.control.tick import AMP_PARAMS, amplifier, tick
 from hydromodal.plant.compiled import (
-    N_PLANT_STATES,
+    NO_COUPLING,
     NO_MODES,
-    P_OIL,
-    P_PS,
-    P_STUCK,
-    Z_PL,
-    Z_V,
-    Z_X,
     actuator_force,
     clamp_current,
     field_arrays,
+    modal_state,
     plant_params,
+    plant_state,
     plant_step,
-    plant_step_field,
     plant_work,
     rhs,
-    rhs_field,
     substeps,
 )
 from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD, Measurement, Rig, record_sample
+from hydromodal.typed import new_record
 
 if TYPE_CHECKING:
-    from hydromodal.control.records import Record
+    from hydromodal.typed import Record
 
-# ---- twin parameters (rp): its own truth and the scheduled faults ----------------------
-F_ESTOP_T = 0
-F_LVDT_T = 1
-F_LVDT_MODE = 2  # 1 rail, 2 stuck, 3 NaN
-F_PDROP_T = 3
-F_PDROP_PA = 4
-F_STUCK_T = 5
-F_OVERRUN_T = 6
-F_OVERRUN_S = 7
-F_MAN_DELAY = 8
-F_NOISE_V = 9
-F_PS_NOMINAL = 10
-T_DT = 11  # sample period [s]
-T_KW = 12  # LVDT + conditioner sensitivity [V/m] (eq. 2.10)
-T_XMIN = 13  # position at the conditioner's lower output [m]
-T_LV_MIN = 14  # conditioner output at T_XMIN [V]
-T_LV_MAX = 15  # conditioner rail [V] (a broken wire reads beyond it)
-T_KSA = 16  # servo-amplifier gain [A/V] (eq. 2.11)
-T_AMP_IN_MIN = 17
-T_AMP_OUT_MIN = 18
-T_AMP_OUT_MAX = 19
-N_RIG_PARAMS = 20
+#: what a scheduled LVDT fault does to the reading (``rp.fault.lvdt``)
+LVDT_OK, LVDT_RAIL, LVDT_STUCK, LVDT_NAN = 0, 1, 2, 3
+LVDT_FAULTS = {"lvdt-loss": LVDT_RAIL, "lvdt-rail": LVDT_RAIL, "lvdt-stuck": LVDT_STUCK,
+               "lvdt-nan": LVDT_NAN}
+RIG_FAULTS = ("estop", "pressure-drop", "valve-stuck", "overrun", *LVDT_FAULTS)
 
-# ---- twin state (rs) ------------------------------------------------------------------
-RS_T = 0
-RS_MAN_CMD = 1
-RS_MAN_T = 2  # time of the last command change
-RS_MAN = 3  # physical manifold state
-RS_LV_HELD = 4  # reading frozen by an lvdt-stuck fault
-RS_OVERRUN_DONE = 5
-RS_LAST_U = 6
-RS_LAST_I = 7  # valve current flowing now [A] (what the shunt measures)
-N_RIG_STATES = 8
+#: the twin's scheduled faults (``rp.fault``): start times [s] (inf: never) and values
+TWIN_FAULTS = np.dtype([
+    ("estop_t", np.float64),  # the hardware E-stop line pressed
+    ("lvdt_t", np.float64),  # the LVDT reading fails ...
+    ("lvdt", np.int8),  # ... as LVDT_RAIL, LVDT_STUCK or LVDT_NAN
+    ("pdrop_t", np.float64),  # the supply pressure drops ...
+    ("pdrop_pa", np.float64),  # ... to this [Pa]
+    ("stuck_t", np.float64),  # the servovalve spool sticks
+    ("overrun_t", np.float64),  # one sample period overruns ...
+    ("overrun_s", np.float64),  # ... to this [s]
+], align=True)
 
-LVDT_MODES = {"lvdt-loss": 1.0, "lvdt-rail": 1.0, "lvdt-stuck": 2.0, "lvdt-nan": 3.0}
-RIG_FAULTS = ("estop", "pressure-drop", "valve-stuck", "overrun", *LVDT_MODES)
+#: the twin's truth (``rp``): its own sensor and amplifier, in the controller's own record
+#: types so that one :func:`~hydromodal.control.acquisition.position_to_volts` and one
+#: :func:`~hydromodal.control.tick.amplifier` serve both sides
+TWIN_PARAMS = np.dtype([
+    ("dt", np.float64),  # sample period [s]
+    ("acq", ACQ_PARAMS),  # LVDT + conditioner: sensitivity, range, rail (eq. 2.10)
+    ("amp", AMP_PARAMS),  # servo amplifier (eq. 2.11)
+    ("manifold_delay_s", np.float64),  # the manifold valve follows its command after this
+    ("noise_v", np.float64),  # LVDT noise [V rms] (0: none)
+    ("ps_nominal", np.float64),  # supply minus return pressure [Pa]
+    ("fault", TWIN_FAULTS),
+], align=True)
+
+#: the twin's state (``rs``)
+TWIN_STATE = np.dtype([
+    ("t", np.float64),  # twin time [s]
+    ("manifold_cmd", np.bool_),  # the manifold relay's command ...
+    ("manifold_cmd_t", np.float64),  # ... last changed at this time [s]
+    ("manifold", np.bool_),  # the manifold valve's physical state (after its delay)
+    ("lvdt_held", np.bool_),  # an lvdt-stuck fault froze the reading ...
+    ("lvdt_held_v", np.float64),  # ... at this [V]
+    ("overrun_done", np.bool_),  # the scheduled overrun has happened
+    ("u", np.float64),  # command applied [V]
+    ("i", np.float64),  # valve current flowing now [A] (what the shunt measures)
+], align=True)
 
 
 @njit(cache=True, error_model="numpy")
 def _seed(seed):
     np.random.seed(seed)  # noqa: NPY002 (numba keeps its own legacy-API generator)
-
-
-@njit(cache=True, error_model="numpy")
-def lvdt_volts(x, rp):
-    """The twin's LVDT and conditioner: position [m] to volts (eq. 2.10)."""
-    return rp[T_LV_MIN] + rp[T_KW] * (x - rp[T_XMIN])
-
-
-@njit(cache=True, error_model="numpy")
-def amplifier_current(u, rp):
-    """The twin's servo amplifier: command volts to valve current [A] (eq. 2.11)."""
-    i = rp[T_AMP_OUT_MIN] + rp[T_KSA] * (u - rp[T_AMP_IN_MIN])
-    return min(max(i, rp[T_AMP_OUT_MIN]), rp[T_AMP_OUT_MAX])
 
 
 @njit(cache=True, error_model="numpy")
@@ -122,133 +112,126 @@ def rig_read(z, pp, rs, rp):
     Applies the scheduled faults (``estop`` presses the hardware E-stop line of the
     electrical box).
     """
-    t = rs[RS_T]
-    half = 0.5 * rp[T_DT]
-    estop = 1.0 if t >= rp[F_ESTOP_T] - half else 0.0
-    if t >= rp[F_STUCK_T] - half:
-        pp[P_STUCK] = 1.0
-    ps = rp[F_PS_NOMINAL]
-    if t >= rp[F_PDROP_T] - half:
-        ps = rp[F_PDROP_PA]
-    pp[P_PS] = ps
-    lv = lvdt_volts(z[Z_X], rp)
-    if rp[F_NOISE_V] > 0.0:
-        lv += rp[F_NOISE_V] * np.random.standard_normal()  # noqa: NPY002
-    if t >= rp[F_LVDT_T] - half:
-        mode = rp[F_LVDT_MODE]
-        if mode == 1.0:
-            lv = rp[T_LV_MAX] + 0.5  # broken wire: conditioner output to its rail
-        elif mode == 2.0:
-            if math.isnan(rs[RS_LV_HELD]):
-                rs[RS_LV_HELD] = lv
-            lv = rs[RS_LV_HELD]
-        else:
+    t = rs.t
+    f = rp.fault
+    half = 0.5 * rp.dt
+    estop = t >= f.estop_t - half
+    if t >= f.stuck_t - half:
+        pp.stuck = True
+    ps = rp.ps_nominal
+    if t >= f.pdrop_t - half:
+        ps = f.pdrop_pa
+    pp.ps = ps
+    lv = position_to_volts(z.x, rp.acq)
+    if rp.noise_v > 0.0:
+        lv += rp.noise_v * np.random.standard_normal()  # noqa: NPY002
+    if t >= f.lvdt_t - half:
+        if f.lvdt == LVDT_RAIL:
+            lv = rp.acq.lv_max + 0.5  # broken wire: conditioner output to its rail
+        elif f.lvdt == LVDT_STUCK:
+            if not rs.lvdt_held:
+                rs.lvdt_held = True
+                rs.lvdt_held_v = lv
+            lv = rs.lvdt_held_v
+        elif f.lvdt == LVDT_NAN:
             lv = math.nan
-    cycle = rp[T_DT]
-    if t >= rp[F_OVERRUN_T] - half and rs[RS_OVERRUN_DONE] < 0.5:
-        rs[RS_OVERRUN_DONE] = 1.0
-        cycle = rp[F_OVERRUN_S]
-    return lv, ps, cycle, estop, rs[RS_LAST_I]
+    cycle = rp.dt
+    if t >= f.overrun_t - half and not rs.overrun_done:
+        rs.overrun_done = True
+        cycle = f.overrun_s
+    return lv, ps, cycle, estop, rs.i
 
 
 @njit(cache=True, error_model="numpy")
 def apply_outputs(pp, rs, rp, u, manifold_cmd):
-    """Manifold valve (following its command after ``F_MAN_DELAY``) and servo amplifier;
-    returns the valve current [A]."""
-    t = rs[RS_T]
-    if manifold_cmd != rs[RS_MAN_CMD]:
-        rs[RS_MAN_CMD] = manifold_cmd
-        rs[RS_MAN_T] = t
-    if rs[RS_MAN] != rs[RS_MAN_CMD] and t - rs[RS_MAN_T] >= rp[F_MAN_DELAY] - 0.5 * rp[T_DT]:
-        rs[RS_MAN] = rs[RS_MAN_CMD]
-    pp[P_OIL] = rs[RS_MAN]
-    i = clamp_current(amplifier_current(u, rp), pp)
-    rs[RS_LAST_U] = u
-    rs[RS_LAST_I] = i
+    """Manifold valve (following its command after ``rp.manifold_delay_s``) and servo
+    amplifier; returns the valve current [A]."""
+    t = rs.t
+    if manifold_cmd != rs.manifold_cmd:
+        rs.manifold_cmd = manifold_cmd
+        rs.manifold_cmd_t = t
+    if rs.manifold != rs.manifold_cmd and \
+            t - rs.manifold_cmd_t >= rp.manifold_delay_s - 0.5 * rp.dt:
+        rs.manifold = rs.manifold_cmd
+    pp.oil = rs.manifold
+    i = clamp_current(amplifier(u, rp.amp), pp)
+    rs.u = u
+    rs.i = i
     return i
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def sensor_accelerations(out, j, shapes, work):
+def sensor_accelerations(out, j, shapes, qm):
     """The accelerometers' true values at tick ``j``: the shapes (rows) times the modal
-    accelerations :func:`plant_step` left in ``work[5]``."""
+    accelerations :func:`~hydromodal.plant.compiled.plant_step` left in ``qm.qdd``."""
     for k in range(shapes.shape[0]):
         a = 0.0
         for r in range(shapes.shape[1]):
-            a += shapes[k, r] * work[5, 2 * r + 1]
+            a += shapes[k, r] * qm[r].qdd
         out[N_RECORD + 1 + k, j] = a
 
 
 @njit(cache=True, error_model="numpy")
-def run_block(cs, cp, z, pp, rs, rp, modal, shapes, n, nsub, work, out, wave=None):
-    """``n`` ticks of read -> tick -> amplifier -> plant on the twin, recorded into ``out``.
+def run_block(cs, cp, z, qm, pp, rs, rp, modes, coupling, gfix, fam, shapes, n, nsub, work,
+              out, j0, wave=None):
+    """``n`` ticks of read -> tick -> amplifier -> plant on the twin, recorded into ``out``
+    from its column ``j0`` on.
 
     ``out`` rows: :data:`~hydromodal.rig.base.RECORD_FIELDS`, then — when the twin
-    stands on a structure (``modal`` has rows) — the load-cell force into the structure
+    stands on a structure (``modes`` has rows) — the load-cell force into the structure
     [N] and one acceleration per sensor [m/s^2] (``shapes`` rows; noise-free: the
-    accelerometers' noise is added per block by :meth:`SimulatedRig.run_block`).
+    accelerometers' noise and faults are added per block by
+    :meth:`SimulatedRig.run_block`).  ``fam`` are the ambient modal forces [N], one row
+    per tick ``(n, R)``, or one row held over the block (none: zeros).
     """
-    dt = rp[T_DT]
+    dt = rp.dt
     extra = out.shape[0] > N_RECORD
+    per_tick = fam.shape[0] == n
     for j in range(n):
-        t = rs[RS_T]
-        v, x, pl = z[Z_V], z[Z_X], z[Z_PL]
+        t = rs.t
+        v, x, pl = z.v, z.x, z.pl
         lv, ps, cycle, estop, i_meas = rig_read(z, pp, rs, rp)
-        man = rs[RS_MAN]  # the relay's read-back at t
+        man = rs.manifold  # the relay's read-back at t
         u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
-        i = apply_outputs(pp, rs, rp, u, 1.0 if cs.manifold else 0.0)
+        i = apply_outputs(pp, rs, rp, u, cs.manifold)
         if extra:
             fa = actuator_force(v, x, pl, pp)
-        acc = plant_step(z, pp, modal, i, dt, nsub, work)
-        record_sample(out, j, t, cs, u, i_meas, ps, man, x, v, acc, pl)
-        if extra:
-            out[N_RECORD, j] = -fa  # load cell: the force into the structure
-            sensor_accelerations(out, j, shapes, work)
-        rs[RS_T] = t + dt
-
-
-@njit(cache=True, error_model="numpy")
-def run_block_field(cs, cp, z, pp, rs, rp, modal, nl, cpl, gfix, fam, shapes, n, nsub,
-                    work, out, j0, wave=None):
-    """:func:`run_block` on a structure in field conditions (``plant_step_field``):
-    ``fam`` ``(n, R)`` are the ambient modal forces of the ticks [N]; ``out`` always has
-    the structure's rows (noise-free, fault-free true accelerations), written from its
-    column ``j0`` on."""
-    dt = rp[T_DT]
-    for j in range(n):
-        t = rs[RS_T]
-        v, x, pl = z[Z_V], z[Z_X], z[Z_PL]
-        lv, ps, cycle, estop, i_meas = rig_read(z, pp, rs, rp)
-        man = rs[RS_MAN]
-        u = tick(cs, cp, lv, ps, cycle, estop, wave, i_meas)
-        i = apply_outputs(pp, rs, rp, u, 1.0 if cs.manifold else 0.0)
-        fa = actuator_force(v, x, pl, pp)
-        acc = plant_step_field(z, pp, modal, nl, cpl, gfix, fam, j, i, dt, nsub, work)
+        # (no conditional expression inside a call's arguments: numba would hold the
+        # arrays before it across the branch, one incref/decref pair each per tick)
+        jf = j if per_tick else 0
+        acc = plant_step(z, qm, pp, modes, coupling, gfix, fam, jf, i, dt, nsub, work)
         jo = j0 + j
-        record_sample(out, jo, t, cs, u, i_meas, ps, man, x, v, acc, pl)
-        out[N_RECORD, jo] = -fa
-        sensor_accelerations(out, jo, shapes, work)
-        rs[RS_T] = t + dt
+        man_v = 1.0 if man else 0.0
+        record_sample(out, jo, t, cs, u, i_meas, ps, man_v, x, v, acc, pl)
+        if extra:
+            out[N_RECORD, jo] = -fa  # load cell: the force into the structure
+            sensor_accelerations(out, jo, shapes, qm)
+        rs.t = t + dt
 
 
-def twin_params(cfg: RigConfig) -> np.ndarray:
+def twin_params(cfg: RigConfig) -> Record:
     """The twin's truth (sensor, amplifier, rate) and no scheduled fault."""
-    rp = np.full(N_RIG_PARAMS, math.inf)
-    rp[F_LVDT_MODE] = 0.0
-    rp[F_PDROP_PA] = 10.0e6
-    rp[F_OVERRUN_S] = 0.2
-    rp[F_MAN_DELAY] = cfg.simulated_rig.manifold_delay_s
-    rp[F_NOISE_V] = cfg.simulated_rig.lvdt_noise_v
-    rp[F_PS_NOMINAL] = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
-    rp[T_DT] = 1.0 / cfg.controller.rate_hz
-    rp[T_KW] = cfg.kw_v_m
-    rp[T_XMIN] = cfg.stroke_min_m
-    rp[T_LV_MIN] = cfg.transducer.output_min_v
-    rp[T_LV_MAX] = cfg.transducer.output_max_v
-    rp[T_KSA] = cfg.ksa_a_v
-    rp[T_AMP_IN_MIN] = cfg.amplifier.input_min_v
-    rp[T_AMP_OUT_MIN] = cfg.amplifier.output_min_a
-    rp[T_AMP_OUT_MAX] = cfg.amplifier.output_max_a
+    rp = new_record(TWIN_PARAMS)
+    rp.dt = 1.0 / cfg.controller.rate_hz
+    acq, tr = rp.acq, cfg.transducer
+    acq.kw = cfg.kw_v_m
+    acq.xmin = cfg.stroke_min_m
+    acq.xmax = cfg.stroke_max_m
+    acq.lv_min = tr.output_min_v
+    acq.lv_max = tr.output_max_v
+    amp = rp.amp
+    amp.ksa = cfg.ksa_a_v
+    amp.in_min = cfg.amplifier.input_min_v
+    amp.out_min = cfg.amplifier.output_min_a
+    amp.out_max = cfg.amplifier.output_max_a
+    rp.manifold_delay_s = cfg.simulated_rig.manifold_delay_s
+    rp.noise_v = cfg.simulated_rig.lvdt_noise_v
+    rp.ps_nominal = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
+    f = rp.fault
+    f.estop_t = f.lvdt_t = f.pdrop_t = f.stuck_t = f.overrun_t = math.inf
+    f.lvdt = LVDT_OK
+    f.pdrop_pa = 10.0e6
+    f.overrun_s = 0.2
     return rp
 
 
@@ -294,26 +277,28 @@ class SimulatedRig(Rig):
         self.structure = structure
         self.field_on = structure is not None and structure.has_field
         if structure is None:
-            self.modal, self.shapes, self.noise = NO_MODES, np.zeros((0, 0)), np.zeros(0)
+            self.modes, self.shapes, self.noise = NO_MODES, np.zeros((0, 0)), np.zeros(0)
         else:
-            self.modal = structure.modal_array()
+            self.modes = structure.modal_array()
             self.shapes = structure.shape_matrix()
             self.noise = np.array([s.noise_density * math.sqrt(self.rate_hz / 2.0)
                                    for s in structure.sensors])
             # the structure's fastest mode must be resolved by the plant's steps as well
-            wmax = float(np.max(self.modal[:, 0]))
+            wmax = float(np.max(self.modes["omega"]))
             self.nsub = max(self.nsub, math.ceil(wmax / self.rate_hz / 0.5))
             self.extra_fields = ("force", *[f"acc_{s.name}" for s in structure.sensors])
             self.extra_units = ("N", *["m/s^2"] * len(structure.sensors))
-        nr = self.modal.shape[0]
-        self.z = np.zeros(N_PLANT_STATES + 2 * nr)
-        self.z[Z_X] = start_m
+        nr = self.modes.shape[0]
+        self.z = plant_state(start_m)
+        self.qm = modal_state(nr)
+        self.coupling, self.gfix = NO_COUPLING, 0.0
+        self._no_forces = np.zeros((1, nr))  # no ambient forces
         self.work = plant_work(nr)
-        self.rs = np.zeros(N_RIG_STATES)
-        self.rs[RS_LV_HELD] = math.nan
+        self._dz, self._dqm = plant_state(), modal_state(nr)  # rates at the state now
+        self.rs = new_record(TWIN_STATE)
         if manifold_open:
-            self.rs[RS_MAN_CMD] = self.rs[RS_MAN] = 1.0
-            self.pp[P_OIL] = 1.0
+            self.rs.manifold_cmd = self.rs.manifold = True
+        self.pp.oil = self.rs.manifold
         self.rp = twin_params(cfg)
         self.faults: list[tuple[str, float]] = []
         for f in faults or []:
@@ -325,7 +310,6 @@ class SimulatedRig(Rig):
             # the per-sample path draws its sensor noise apart, so that reading one sample
             # (arming) leaves the block path's noise as it was
             self._rng_ps = np.random.default_rng([seed, 19, 3])
-            self._dz = np.zeros_like(self.z)
             self._read_cache: tuple[float, tuple] | None = None
             self.chain = None
         if self.field_on:
@@ -339,18 +323,17 @@ class SimulatedRig(Rig):
         from hydromodal.plant.field import AmbientStream, SensorChain, stationary_modal_state
 
         self.seed = seed
-        self.nl, self.cpl, self.gfix = field_arrays(st)
-        self.modal0 = self.modal.copy()
+        self.coupling, self.gfix = field_arrays(st)
+        self.modes0 = self.modes.copy()
         fc = st.field
         self.drift = fc.drift if fc is not None else None
         self.ambient = None
         if fc is not None and fc.ambient:
             phi = np.array([[m.shape[a.point] for a in fc.ambient] for m in st.modes])
             self.ambient = AmbientStream(fc.ambient, phi, self.rate_hz, seed)
-            self.z[N_PLANT_STATES:] = stationary_modal_state(st, self.rate_hz, seed)
+            self.qm[:] = stationary_modal_state(st, self.rate_hz, seed)
         faults = [s.fault for s in st.sensors]
         self.chain = SensorChain(faults, self.rate_hz, seed) if any(faults) else None
-        self._fam1 = np.zeros(self.modal.shape[0])
         self._drift_t = math.nan
         self._apply_drift()
 
@@ -363,14 +346,14 @@ class SimulatedRig(Rig):
             return
         self._drift_t = tg
         ff, fz = self.drift.factors(tg, self.seed)
-        self.modal[:, 0] = self.modal0[:, 0] * ff
-        self.modal[:, 1] = self.modal0[:, 1] * fz
-        if self.cpl.size:
+        self.modes["omega"] = self.modes0["omega"] * ff
+        self.modes["zeta"] = self.modes0["zeta"] * fz
+        if self.coupling.size:
             from hydromodal.plant.compiled import coupling_pairs
             from hydromodal.plant.field import coupling_matrix
 
-            self.cpl = coupling_pairs(coupling_matrix(self.structure, self.modal[:, 0]),
-                                      self.modal)
+            self.coupling = coupling_pairs(
+                coupling_matrix(self.structure, self.modes["omega"]), self.modes)
 
     def _ticks_to_drift_update(self) -> int:
         if self.drift is None:
@@ -386,6 +369,25 @@ class SimulatedRig(Rig):
         elif noise is not None:
             acc += noise
 
+    def _forces_now(self) -> np.ndarray:
+        """The ambient modal forces of the tick at this instant, ``(1, R)``, not taken."""
+        if self.field_on and self.ambient is not None:
+            return np.ascontiguousarray(self.ambient.peek())[None, :]
+        return self._no_forces
+
+    def structure_truth(self) -> tuple[float, np.ndarray]:
+        """The load cell's force into the structure [N] and the accelerometers' true
+        values ``(S,)`` [m/s^2] at the twin's state now: the plant's own modal
+        accelerations (:func:`~hydromodal.plant.compiled.rhs`; they depend on the state
+        only), what :meth:`run_block` records for the tick at this instant."""
+        if self.field_on:
+            self._apply_drift()  # the parameters the tick at this instant runs with
+        z = self.z
+        rhs(z, self.qm, 0.0, self.pp, self.modes, self.coupling, self.gfix,
+            self._forces_now(), 0, self._dz, self._dqm)
+        fa = actuator_force(z.v, z.x, z.pl, self.pp)
+        return float(-fa), self.shapes @ self._dqm["qd"]
+
     def structure_reading(self) -> tuple[float, ...]:
         """The load cell [N] and the accelerometers [m/s^2] at the twin's state now (the
         per-sample path: what :meth:`run_block` records for the tick at this instant,
@@ -393,19 +395,11 @@ class SimulatedRig(Rig):
         t = self.time_s
         if self._read_cache is not None and self._read_cache[0] == t:
             return self._read_cache[1]
-        dz = self._dz
-        if self.field_on:
-            self._apply_drift()  # the parameters the tick at this instant runs with
-            fam = self.ambient.peek() if self.ambient is not None else self._fam1
-            rhs_field(self.z, 0.0, self.pp, self.modal, self.nl, self.cpl, self.gfix,
-                      np.ascontiguousarray(fam)[None, :], 0, dz)
-        else:
-            rhs(self.z, 0.0, self.pp, self.modal, dz)
-        acc = (self.shapes @ dz[N_PLANT_STATES + 1::2])[:, None]
+        force, acc = self.structure_truth()
+        acc = acc[:, None]
         draws = self._rng_ps.standard_normal((acc.shape[0], 1)) if self.noise.any() else None
         self._measure(acc, t, draws)
-        fa = actuator_force(self.z[Z_V], self.z[Z_X], self.z[Z_PL], self.pp)
-        out = (float(-fa), *map(float, acc[:, 0]))
+        out = (force, *map(float, acc[:, 0]))
         self._read_cache = (t, out)
         return out
 
@@ -413,64 +407,64 @@ class SimulatedRig(Rig):
         """Schedule a fault on the twin."""
         if kind not in RIG_FAULTS:
             raise ValueError(f"unknown rig fault {kind!r}")
-        rp = self.rp
+        f = self.rp.fault
         if kind == "estop":
-            rp[F_ESTOP_T] = time_s
-        elif kind in LVDT_MODES:
-            rp[F_LVDT_T] = time_s
-            rp[F_LVDT_MODE] = LVDT_MODES[kind]
+            f.estop_t = time_s
+        elif kind in LVDT_FAULTS:
+            f.lvdt_t = time_s
+            f.lvdt = LVDT_FAULTS[kind]
         elif kind == "pressure-drop":
-            rp[F_PDROP_T] = time_s
+            f.pdrop_t = time_s
             if value is not None:
-                rp[F_PDROP_PA] = value
+                f.pdrop_pa = value
         elif kind == "valve-stuck":
-            rp[F_STUCK_T] = time_s
+            f.stuck_t = time_s
         elif kind == "overrun":
-            rp[F_OVERRUN_T] = time_s
+            f.overrun_t = time_s
             if value is not None:
-                rp[F_OVERRUN_S] = value
+                f.overrun_s = value
         self.faults.append((kind, time_s))
 
     @property
     def time_s(self) -> float:
         """Simulated time [s]."""
-        return float(self.rs[RS_T])
+        return self.rs.t
 
     @property
     def manifold_open(self) -> bool:
         """Physical manifold state (after its delay)."""
-        return bool(self.rs[RS_MAN] > 0.5)
+        return self.rs.manifold
 
     @property
     def position_m(self) -> float:
         """True piston position [m]."""
-        return float(self.z[Z_X])
+        return self.z.x
 
     # ---- per-sample interface (hardware-like) --------------------------------------------
     def read(self) -> Measurement:
         lv, ps, cycle, estop, i_meas = rig_read(self.z, self.pp, self.rs, self.rp)
         extra = self.structure_reading() if self.structure is not None else ()
         return Measurement(self.time_s, lv, ps, cycle, i_meas, self.manifold_open,
-                           estop > 0.5, extra)
+                           bool(estop), extra)
 
     def write(self, command_v: float, manifold_on: bool) -> None:
         """Apply the command and the manifold, advance the plant by one period."""
-        i = apply_outputs(self.pp, self.rs, self.rp, command_v, 1.0 if manifold_on else 0.0)
+        i = apply_outputs(self.pp, self.rs, self.rp, command_v, bool(manifold_on))
+        fam = self._no_forces
         if self.field_on:
             self._apply_drift()
-            fam = self.ambient.take(1)[:, 0] if self.ambient is not None else self._fam1
-            plant_step_field(self.z, self.pp, self.modal, self.nl, self.cpl, self.gfix,
-                             np.ascontiguousarray(fam)[None, :], 0, i, self.dt, self.nsub,
-                             self.work)
-        else:
-            plant_step(self.z, self.pp, self.modal, i, self.dt, self.nsub, self.work)
-        self.rs[RS_T] += self.dt
+            if self.ambient is not None:
+                fam = np.ascontiguousarray(self.ambient.take(1)[:, 0])[None, :]
+        plant_step(self.z, self.qm, self.pp, self.modes, self.coupling, self.gfix, fam, 0,
+                   i, self.dt, self.nsub, self.work)
+        self.rs.t += self.dt
 
     def safe(self) -> None:
         """0 V and the manifold commanded closed, without advancing the twin's time."""
-        self.rs[RS_MAN_CMD] = 0.0
-        self.rs[RS_MAN_T] = self.rs[RS_T]
-        self.rs[RS_LAST_U] = 0.0
+        rs = self.rs
+        rs.manifold_cmd = False
+        rs.manifold_cmd_t = rs.t
+        rs.u = 0.0
         self.armed = False
 
     # ---- compiled fast path ---------------------------------------------------------------
@@ -479,14 +473,19 @@ class SimulatedRig(Rig):
         out = np.empty((N_RECORD + len(self.extra_fields), n))
         if self.field_on:
             return self._run_block_field(cs, cp, n, wave, out)
-        run_block(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.shapes, n,
-                  self.nsub, self.work, out, wave)
+        self._run(cs, cp, n, self._no_forces, out, 0, wave)
         if self.noise.any():
             # accelerometer noise, white, one draw per sample: vectorised here, where
             # numpy's ziggurat is ~4x cheaper than numba's generator inside the loop
             out[N_RECORD + 1:] += self.noise[:, None] * self._rng.standard_normal(
                 (self.noise.size, n))
         return out
+
+    def _run(self, cs: Record, cp: Record, n: int, fam: np.ndarray, out: np.ndarray,
+             j0: int, wave: np.ndarray | None) -> None:
+        run_block(cs, cp, self.z, self.qm, self.pp, self.rs, self.rp, self.modes,
+                  self.coupling, self.gfix, fam, self.shapes, n, self.nsub, self.work, out,
+                  j0, wave)
 
     def _run_block_field(self, cs: Record, cp: Record, n: int, wave: np.ndarray | None,
                          out: np.ndarray) -> np.ndarray:
@@ -495,15 +494,12 @@ class SimulatedRig(Rig):
         same draws as the plain path) and faults, vectorised."""
         t0 = self.time_s
         j = 0
-        nr = self.modal.shape[0]
         while j < n:
             self._apply_drift()
             m = min(n - j, self._ticks_to_drift_update())
             fam = (np.ascontiguousarray(self.ambient.take(m).T) if self.ambient is not None
-                   else np.zeros((m, nr)))
-            run_block_field(cs, cp, self.z, self.pp, self.rs, self.rp, self.modal, self.nl,
-                            self.cpl, self.gfix, fam, self.shapes, m, self.nsub, self.work,
-                            out, j, wave)
+                   else self._no_forces)
+            self._run(cs, cp, m, fam, out, j, wave)
             j += m
         draws = (self._rng.standard_normal((self.noise.size, n)) if self.noise.any()
                  else None)

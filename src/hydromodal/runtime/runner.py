@@ -177,7 +177,7 @@ class LoopRunner:
                 tm.add_period(period)
             m = rig.read()
             u = tick(cs, cp, m.lvdt_v, m.supply_pa, max(m.cycle_s, period),
-                     1.0 if m.estop_pressed else 0.0, self.waveform, m.valve_current_a)
+                     m.estop_pressed, self.waveform, m.valve_current_a)
             rig.write(u, bool(cs.manifold))
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)

@@ -56,9 +56,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-from numba import njit
 
-from hydromodal.plant.compiled import N_PLANT_STATES, Z_PL, Z_V, Z_X, actuator_force
 from hydromodal.rig.daqmx import HW_FAULTS
 from hydromodal.rig.daqmx.channels import Accelerometer, ChannelMap, G
 from hydromodal.rig.daqmx.driver import Driver
@@ -220,24 +218,6 @@ DEFAULT_DEVICES = (("Dev1", "PCIe-6363"), ("cDAQ1", "cDAQ-9178"), ("cDAQ1Mod1", 
                    ("cDAQ1Mod4", "NI 9234"), ("cDAQ1Mod5", "NI 9421"),
                    ("cDAQ1Mod6", "NI 9234"), ("cDAQ1Mod7", "NI 9234"),
                    ("cDAQ1Mod8", "NI 9234"))
-
-
-@njit(cache=True, error_model="numpy")
-def structure_outputs(z, pp, modal, shapes, acc):
-    """Force into the structure [N] (returned) and each sensor's acceleration [m/s^2]
-    (into ``acc``) at the twin's state now — the rows ``SimulatedRig.run_block`` records
-    at the same instant (the modal accelerations depend on the state only)."""
-    fa = actuator_force(z[Z_V], z[Z_X], z[Z_PL], pp)
-    nr = modal.shape[0]
-    for k in range(shapes.shape[0]):
-        a = 0.0
-        for r in range(nr):
-            w, zeta, phi = modal[r, 0], modal[r, 1], modal[r, 3]
-            q = z[N_PLANT_STATES + 2 * r]
-            qd = z[N_PLANT_STATES + 2 * r + 1]
-            a += shapes[k, r] * (-phi * fa / modal[r, 2] - 2.0 * zeta * w * qd - w * w * q)
-        acc[k] = a
-    return -fa
 
 
 class FakeDevice:
@@ -464,7 +444,7 @@ class FakeHardware:
             self.force_n = vals[0]
             self.acc[:] = vals[1:]
             return
-        self.force_n = structure_outputs(t.z, t.pp, t.modal, t.shapes, self.acc)
+        self.force_n, self.acc[:] = t.structure_truth()  # the plant's modal accelerations
         if t.noise.size and t.noise.any():
             self.acc += t.noise * self._noise_rng.standard_normal(t.noise.size)
 

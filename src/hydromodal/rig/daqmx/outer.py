@@ -71,7 +71,7 @@ class OuterLoopRig(DaqmxRig):
         cs, cp = controller_state(), controller_params(self.cfg, runtime=True)
         out = np.full((N_RECORD + len(self.extra_fields), 1), math.nan)
         for wave in (None, np.zeros(4)):
-            u = tick(cs, cp, 0.0, 0.0, self.dt, 1.0, wave, math.nan)
+            u = tick(cs, cp, 0.0, 0.0, self.dt, True, wave, math.nan)
             record_sample(out, 0, 0.0, cs, u, math.nan, 0.0, 0.0, math.nan, math.nan,
                           math.nan, math.nan)
 
@@ -223,8 +223,8 @@ class OuterLoopRig(DaqmxRig):
             else:
                 m = self._measurement([v[j] for v in vals], estop, t)
             self._last = m
-            u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s, 1.0 if m.estop_pressed else 0.0,
-                     wave, m.valve_current_a)
+            u = tick(cs, cp, m.lvdt_v, m.supply_pa, m.cycle_s, m.estop_pressed, wave,
+                     m.valve_current_a)
             record_sample(out, j, t, cs, u, m.valve_current_a, m.supply_pa,
                           float(self._interlock), math.nan, math.nan, math.nan, math.nan)
         acq = self._scale_cp.acq  # eq. 2.10: the reference in conditioner volts
