@@ -12,11 +12,14 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
-from hydromodal.rig.base import N_RECORD, R_MAN, R_MODE, R_TIME, R_TRIP
+from hydromodal.rig.base import N_RECORD, RECORD_FIELDS
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan
 from hydromodal.runtime.recorder import LAYOUT, Recorder, export_csv, read_run, recover
 from hydromodal.runtime.sequencer import Sequencer
+
+#: the row of each record field in a raw block
+ROW = {n: i for i, n in enumerate(RECORD_FIELDS)}
 
 
 def _record_plan(path, faults=(), plan_text="3 5\n"):
@@ -139,10 +142,10 @@ def _blocks(n_blocks, rows=N_RECORD, m=50, t0=0.0):
     out = []
     for k in range(n_blocks):
         b = rng.normal(size=(rows, m))
-        b[R_TIME] = t0 + (k * m + np.arange(m)) / 5000.0
-        b[R_MAN] = 1.0
-        b[R_MODE] = k % 2
-        b[R_TRIP] = 0.0
+        b[ROW["time"]] = t0 + (k * m + np.arange(m)) / 5000.0
+        b[ROW["manifold"]] = 1.0
+        b[ROW["mode"]] = k % 2
+        b[ROW["trip"]] = 0.0
         out.append(b)
     return out
 
@@ -164,8 +167,8 @@ def test_storage_types_chunks_and_filters(tmp_path):
         assert f["time"].shape == (2500,)
         # written with direct chunk writes: HDF5's own gzip/shuffle reads them back
         assert np.array_equal(f["feedback"][:], full[2].astype(np.float32))
-        assert np.array_equal(f["time"][:], full[R_TIME])
-        assert np.array_equal(f["mode"][:], full[R_MODE].astype(np.uint8))
+        assert np.array_equal(f["time"][:], full[ROW["time"]])
+        assert np.array_equal(f["mode"][:], full[ROW["mode"]].astype(np.uint8))
     run = read_run(p)
     assert run["storage"]["feedback"] == "<f4" and run["data"]["feedback"].dtype == np.float64
     assert run["samples"] == 2500 and run["complete"]
@@ -182,13 +185,13 @@ def test_flush_makes_partial_chunks_visible_to_a_plain_reader(tmp_path):
     # the same locking flag; another process opens it plainly, as the SIGKILL test does)
     with h5py.File(p, "r", locking=False) as f:
         assert f["time"].shape == (1250,) and f.attrs["samples"] == 1250
-        assert np.array_equal(f["time"][:], np.concatenate(blocks[:25], axis=1)[R_TIME])
+        assert np.array_equal(f["time"][:], np.concatenate(blocks[:25], axis=1)[ROW["time"]])
         assert f.attrs["complete"] == 0
     for b in blocks[25:]:
         rec.append(b)
     rec.close()
     run = read_run(p)
-    assert np.array_equal(run["data"]["time"], np.concatenate(blocks, axis=1)[R_TIME])
+    assert np.array_equal(run["data"]["time"], np.concatenate(blocks, axis=1)[ROW["time"]])
 
 
 def test_events_are_written_when_a_trip_arrives(tmp_path):
@@ -353,10 +356,10 @@ def test_structure_rig_channels_are_recorded_compactly(tmp_path):
     assert set(rig.extra_fields) <= set(run["data"])
     assert all(run["storage"][n] == "<f4" for n in rig.extra_fields)
     t = run["data"]["time"]
-    k = np.searchsorted(t, data[R_TIME][0])
+    k = np.searchsorted(t, data["time"][0])
     for j, name in enumerate(rig.extra_fields):
         got = run["data"][name][k:k + data.shape[1]]
-        assert np.array_equal(got, data[N_RECORD + j].astype(np.float32)), name
+        assert np.array_equal(got, data.extra[j].astype(np.float32)), name
     with h5py.File(p, "r") as f:
         assert f[rig.extra_fields[-1]].compression == "gzip"
         assert f[rig.extra_fields[-1]].attrs["unit"] == "m/s^2"
@@ -373,7 +376,7 @@ def test_another_hdf5_library_reads_live_and_closed_files(tmp_path):
     for b in blocks:
         rec.append(b)
     rec.flush()
-    t = np.concatenate(blocks, axis=1)[R_TIME]
+    t = np.concatenate(blocks, axis=1)[ROW["time"]]
 
     def last_time():
         out = subprocess.run(["h5dump", "-d", "/time", "-s", str(t.size - 1), "-c", "1",

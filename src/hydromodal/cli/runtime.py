@@ -192,7 +192,6 @@ def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None, structure=N
 def _record_after_trip(ctl, max_s: float = 5.0) -> None:
     """After a trip keep recording ``sequencer.post_trip_record_s`` past the trip and until
     the manifold is seen closed (a trip in the last mode or during the shutdown too)."""
-    from hydromodal.rig.base import R_MAN
 
     trips = [e for e in ctl.events if e.trip]
     if not trips:
@@ -201,7 +200,7 @@ def _record_after_trip(ctl, max_s: float = 5.0) -> None:
     t_end = trips[0].time_s + ctl.cfg.sequencer.post_trip_record_s + ctl.block_ticks * ctl.dt
     t_limit = ctl.time_s + max_s
     while ctl.time_s < t_limit:
-        closed = ctl.last_block is not None and ctl.last_block[R_MAN][-1] < 0.5
+        closed = ctl.last_block is not None and not ctl.last_block["manifold"][-1]
         if ctl.time_s >= t_end - 1e-9 and closed:
             break
         ctl.advance(min(0.1, max(t_end - ctl.time_s, ctl.block_ticks * ctl.dt)))
@@ -332,7 +331,6 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     from hydromodal.analysis.step import step_metrics
     from hydromodal.config.limits import sine_problems
     from hydromodal.control.params import Signal
-    from hydromodal.rig.base import R_RAW, R_TIME
 
     if args.kind == "sine":
         sig = Signal("sine", args.amplitude * 1e-3, args.frequency, offset_m=args.offset * 1e-3)
@@ -373,7 +371,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
     if not trips and data.shape[1] > 10:
         if args.kind == "sine":
             fs = cfg.controller.rate_hz
-            half = data[R_RAW][data.shape[1] // 2:]
+            half = data["feedback_raw"][data.shape[1] // 2:]
             h = harmonics(half, fs, args.frequency)
             a = sig.amplitude_m
             out.update({"frequency_hz": args.frequency,
@@ -386,7 +384,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                      f"{out['main_harmonic_error_pct']:.5f} %, THD {h.thd_pct:.3f} %, "
                      f"R_c {out['compensation_ratio']:.4f}")
         else:
-            m = step_metrics(data[R_TIME], data[R_RAW] - sig.offset_m, sig.amplitude_m)
+            m = step_metrics(data["time"], data["feedback_raw"] - sig.offset_m, sig.amplitude_m)
             out.update(m.to_json())
             sr = _f(m.response_speed_m_s * 1e3, ".1f")
             text += (f"\n  rise time {_f(m.rise_time_s)} s, Sr {sr} mm/s, "

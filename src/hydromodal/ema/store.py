@@ -32,7 +32,6 @@ from scipy import signal as sps
 
 from hydromodal import __version__
 from hydromodal.errors import InputError
-from hydromodal.rig.base import R_FB, R_REF, R_TIME
 
 STAGE_DTYPE = np.dtype([("stage", "S32"), ("f_lo_hz", "f8"), ("f_hi_hz", "f8"),
                         ("t_start_s", "f8")])
@@ -100,13 +99,11 @@ class SurveyStore:
 
     def append(self, block: np.ndarray) -> None:
         """A recorded block of the structure rig (record fields, force, accelerations)."""
-        from hydromodal.rig.base import N_RECORD
-
-        rows = np.vstack([block[R_REF], block[R_FB], block[N_RECORD:]])
+        rows = np.vstack([block["reference"], block["feedback"], block.extra])
         if self.zi is None:
             # start in the steady state of the first sample: no filter transient
             self.zi = sps.sosfilt_zi(self.sos)[:, None, :] * rows[None, :, :1]
-            self.t0 = float(block[R_TIME, 0])
+            self.t0 = float(block["time", 0])
         y, self.zi = sps.sosfilt(self.sos, rows, axis=1, zi=self.zi)
         start = (-self.phase) % self.decim
         keep = y[:, start::self.decim]

@@ -70,6 +70,16 @@ class Rig(ABC):
     is_open: bool = False
     armed: bool = False
 
+    @property
+    def record_fields(self) -> tuple[str, ...]:
+        """The rows of this rig's recorded blocks: :data:`RECORD_FIELDS` then
+        :attr:`extra_fields`."""
+        return (*RECORD_FIELDS, *self.extra_fields)
+
+    def new_block(self, data: np.ndarray) -> Block:
+        """``data`` (rows :attr:`record_fields`) as a :class:`Block`."""
+        return Block(data, self.record_fields)
+
     def input_delay_s(self) -> tuple[float, ...]:
         """The acquisition's own delay of each :attr:`extra_fields` row [s]: a row holds
         the signal of this long ago (a delta-sigma ADC's filter, e.g. the NI 9234's
@@ -148,7 +158,8 @@ class Rig(ABC):
 
         ``wave`` is the period of a running ``"wave"`` signal (passed to the tick).
         Returns ``None`` when the rig has none; the runner then calls :meth:`read`,
-        the tick and :meth:`write` once per sample.
+        the tick and :meth:`write` once per sample.  A rig returns a :class:`Block`
+        (:meth:`new_block`).
         """
         return None
 
@@ -181,9 +192,76 @@ RECORD_FIELDS = (
 )
 RECORD_UNITS = ("s", "m", "m", "m", "m", "V", "A", "Pa", "1", "1", "1", "1", "m", "m/s",
                 "m/s^2", "Pa")
+#: the row indices, for the compiled writer :func:`record_sample` only: everything else
+#: reads a :class:`Block` by row name
 (R_TIME, R_REF, R_FB, R_RAW, R_ERR, R_CMD, R_I, R_PS, R_MAN, R_MODE, R_TRIP, R_RC, R_X, R_V,
  R_A, R_PL) = range(len(RECORD_FIELDS))
 N_RECORD = len(RECORD_FIELDS)
+
+
+class Block(np.ndarray):
+    """A recorded block: rows named by :attr:`names` (:data:`RECORD_FIELDS`, then the rig's
+    :attr:`Rig.extra_fields`), one column per tick — a plain ``(rows, n)`` array that also
+    answers to its row names, as python-control's ``NamedSignal`` does.
+
+    ``block["feedback_raw"]`` is that row, ``block[["time", "reference"]]`` those rows and
+    ``block["command", -100:]`` a part of one (plain arrays); ``block.extra`` the rows
+    after the record fields (load cell, accelerometers).  Slicing columns keeps the names
+    (``block[:, -n:]`` is a :class:`Block`); anything that selects rows, and arithmetic,
+    gives a plain :class:`numpy.ndarray`.
+    """
+
+    names: tuple[str, ...]
+
+    def __new__(cls, data: np.ndarray, names: tuple[str, ...] = RECORD_FIELDS) -> Block:
+        obj = np.asarray(data).view(cls)
+        if obj.ndim != 2 or obj.shape[0] != len(names):
+            raise ValueError(f"a block of {len(names)} named rows, not shape {obj.shape}")
+        obj.names = tuple(names)
+        return obj
+
+    def __array_finalize__(self, obj) -> None:
+        self.names = getattr(obj, "names", RECORD_FIELDS)
+
+    def __array_wrap__(self, arr, context=None, return_scalar=False):
+        # arithmetic and reductions: plain arrays (the rows may no longer be the names)
+        return arr[()] if return_scalar else np.asarray(arr)
+
+    def row(self, name: str) -> int:
+        """The index of the row ``name``."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no row {name!r} in this block (rows: {', '.join(self.names)})"
+                           ) from None
+
+    def _key(self, key):
+        """``key`` with row names replaced by their indices, and its row part."""
+        rows = key[0] if isinstance(key, tuple) and key else key
+        if isinstance(rows, str):
+            rows = self.row(rows)
+        elif isinstance(rows, list) and rows and isinstance(rows[0], str):
+            rows = [self.row(k) for k in rows]
+        return ((rows, *key[1:]) if isinstance(key, tuple) and key else rows), rows
+
+    def __setitem__(self, key, value) -> None:
+        np.ndarray.__setitem__(self, self._key(key)[0], value)
+
+    def __getitem__(self, key):
+        key, rows = self._key(key)
+        whole = isinstance(rows, slice) and rows == slice(None)
+        out = np.ndarray.__getitem__(self, key)
+        if isinstance(out, Block) and (not whole or out.ndim != 2):
+            return out.view(np.ndarray)
+        return out
+
+    @property
+    def extra(self) -> np.ndarray:
+        """The rows after :data:`RECORD_FIELDS` (the rig's extra fields), plain."""
+        return self.view(np.ndarray)[N_RECORD:]
+
+    def __reduce__(self):
+        return Block, (self.view(np.ndarray).copy(), self.names)
 
 
 @njit(cache=True, error_model="numpy")

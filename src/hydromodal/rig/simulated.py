@@ -470,16 +470,16 @@ class SimulatedRig(Rig):
     # ---- compiled fast path ---------------------------------------------------------------
     def run_block(self, cs: Record, cp: Record, n: int,
                   wave: np.ndarray | None = None) -> np.ndarray:
-        out = np.empty((N_RECORD + len(self.extra_fields), n))
+        out = np.empty((len(self.record_fields), n))
         if self.field_on:
-            return self._run_block_field(cs, cp, n, wave, out)
+            return self.new_block(self._run_block_field(cs, cp, n, wave, out))
         self._run(cs, cp, n, self._no_forces, out, 0, wave)
         if self.noise.any():
             # accelerometer noise, white, one draw per sample: vectorised here, where
             # numpy's ziggurat is ~4x cheaper than numba's generator inside the loop
             out[N_RECORD + 1:] += self.noise[:, None] * self._rng.standard_normal(
                 (self.noise.size, n))
-        return out
+        return self.new_block(out)
 
     def _run(self, cs: Record, cp: Record, n: int, fam: np.ndarray, out: np.ndarray,
              j0: int, wave: np.ndarray | None) -> None:

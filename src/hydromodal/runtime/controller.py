@@ -30,7 +30,7 @@ from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.safety import TRIP_NAMES, TRIP_NONE
 from hydromodal.control.tick import CONFIGURE, CONTROL
 from hydromodal.errors import InputError
-from hydromodal.rig.base import N_RECORD, Rig
+from hydromodal.rig.base import Block, Rig
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.events import Event, trip_message
 from hydromodal.runtime.faults import HostFaults
@@ -560,7 +560,9 @@ class Controller:
     def stop_capture(self) -> np.ndarray:
         """The captured samples (``RECORD_FIELDS`` rows)."""
         blocks, self._capture = self._capture or [], None
-        return np.concatenate(blocks, axis=1) if blocks else np.empty((N_RECORD, 0))
+        names = self.rig.record_fields
+        return Block(np.concatenate(blocks, axis=1) if blocks else np.empty((len(names), 0)),
+                     names)
 
     def _one_block(self) -> np.ndarray:
         for fn in self._before:

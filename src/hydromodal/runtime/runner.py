@@ -18,7 +18,7 @@ import numpy as np
 
 from hydromodal.control.records import Record
 from hydromodal.control.tick import tick
-from hydromodal.rig.base import N_RECORD, Rig, record_sample
+from hydromodal.rig.base import Block, Rig, record_sample
 from hydromodal.runtime.faults import HostFaults
 
 
@@ -134,6 +134,8 @@ class LoopRunner:
                                                               wave=self.waveform)
         if out is None:
             out = self._per_sample(n)
+        elif not isinstance(out, Block):
+            out = self.rig.new_block(out)
         self.timing.add_block(n, time.perf_counter() - w0)
         if self.realtime and not sample_paced:
             self._sleep_until_due()
@@ -152,7 +154,8 @@ class LoopRunner:
         has no clock of its own.  The measured period is the tick's cycle time (and trips
         it if too long)."""
         # the rig's extra rows (load cell, accelerometers) come with each measurement
-        out = np.full((N_RECORD + len(self.rig.extra_fields), n), math.nan)
+        block = self.rig.new_block(np.full((len(self.rig.record_fields), n), math.nan))
+        out = block.view(np.ndarray)  # the compiled writer takes a plain array
         cs, cp, rig, dt, tm = self.cs, self.cp, self.rig, self.dt, self.timing
         clock = time.perf_counter
         nan = math.nan  # plant truth is not measured on this path
@@ -182,5 +185,5 @@ class LoopRunner:
             record_sample(out, j, m.time_s, cs, u, m.valve_current_a, m.supply_pa,
                           float(m.manifold_on), nan, nan, nan, nan)
             if m.extra:
-                out[N_RECORD:, j] = m.extra
-        return out
+                block.extra[:, j] = m.extra
+        return block

@@ -26,7 +26,6 @@ import numpy as np
 from hydromodal.analysis.harmonics import harmonics
 from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
-from hydromodal.rig.base import R_RAW, R_X
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import Mode, Plan
 
@@ -163,7 +162,7 @@ class Sequencer:
             return 0.0
         ctl.start_capture()
         ctl.advance(seconds)
-        raw = ctl.stop_capture()[R_RAW]
+        raw = ctl.stop_capture()["feedback_raw"]
         raw = raw[np.isfinite(raw)]
         if ctl.tripped or raw.size < 100:
             return 0.0
@@ -384,7 +383,7 @@ class Sequencer:
     def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
         fs = self.ctl.cfg.controller.rate_hz
         n = math.ceil(cycles * fs / mode.frequency_hz)
-        raw = data[R_RAW][-n:] if data.shape[1] >= n else data[R_RAW]
+        raw = data["feedback_raw"][-n:] if data.shape[1] >= n else data["feedback_raw"]
         h = harmonics(raw, fs, mode.frequency_hz)
         a = mode.amplitude_m
         res.achieved_amplitude_m = h.fundamental
@@ -392,7 +391,7 @@ class Sequencer:
         res.static_error_pct = (0.0 - h.static) / a * 100.0
         res.thd_pct = h.thd_pct
         res.dwell_cycles = h.periods
-        x = data[R_X][-n:]
+        x = data["position"][-n:]
         if np.all(np.isfinite(x)):
             ht = harmonics(x, fs, mode.frequency_hz)
             res.true_main_harmonic_error_pct = (a - ht.fundamental) / a * 100.0

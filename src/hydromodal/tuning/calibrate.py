@@ -269,7 +269,6 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     of ``fade_cycles`` seconds, during which the generator's fade-in acts on zeros, then
     the record) on the runtime controller, after the loop has closed at the offset.
     """
-    from hydromodal.rig.base import R_FB, R_RAW, R_REF
     from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
 
@@ -286,7 +285,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     ctl.start_capture()
     ctl.advance((n + 2 * SHIFT_SEARCH) / rate)
     data = ctl.stop_capture()
-    ref, fb = data[R_REF], data[R_RAW if rec.raw else R_FB]
+    ref, fb = data["reference"], data["feedback_raw" if rec.raw else "feedback"]
     # the wave starts within a few ticks of start_signal: align on the played reference
     m = dev.size
     best, k_best = math.inf, pad

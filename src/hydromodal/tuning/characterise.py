@@ -16,7 +16,7 @@ from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
-from hydromodal.rig.base import R_I, R_RAW, R_REF, Rig
+from hydromodal.rig.base import Rig
 from hydromodal.rig.simulated import SimulatedRig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.loop_model import sampled_loop
@@ -78,8 +78,8 @@ def _sine_records(cfg: RigConfig, rig: Rig, f: float, amplitude_m: float, record
             ctl.start_capture()
             ctl.advance(record_s)
             d = ctl.stop_capture()
-            recs_cs.append((d[R_REF], d[R_RAW]))
-            recs_sh.append((d[R_I], d[R_RAW]))
+            recs_cs.append((d["reference"], d["feedback_raw"]))
+            recs_sh.append((d["valve_current"], d["feedback_raw"]))
         if ctl.tripped:
             raise InputError(f"{f:g} Hz: the rig tripped ({ctl.tripped})")
         return recs_cs, recs_sh

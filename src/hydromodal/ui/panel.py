@@ -40,7 +40,6 @@ import numpy as np
 from hydromodal.config import RigConfig, config_from_dict
 from hydromodal.control.params import Signal
 from hydromodal.errors import HydromodalError, InputError
-from hydromodal.rig.base import R_CMD, R_ERR, R_FB, R_I, R_REF, R_TIME
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import Plan, PlanError, parse_plan
 from hydromodal.runtime.recorder import Recorder
@@ -194,7 +193,8 @@ class Panel:
         idx = np.arange((-self._decim_phase) % step, block.shape[1], step)
         self._decim_phase = (self._decim_phase + block.shape[1]) % step
         if idx.size:
-            rows = block[[R_TIME, R_REF, R_FB, R_ERR, R_CMD, R_I]][:, idx].T
+            rows = block[["time", "reference", "feedback", "error", "command",
+                          "valve_current"]][:, idx].T
             wall = self.last_block_wall
             for r in rows.tolist():
                 self.seq += 1

@@ -6,7 +6,6 @@ import pytest
 
 from hydromodal.control.params import Signal
 from hydromodal.errors import RigError
-from hydromodal.rig.base import R_FB, R_REF
 from hydromodal.runtime.controller import Controller
 from tests.rig.daqmx.conftest import twin_rig
 
@@ -49,8 +48,8 @@ def test_same_samples_as_the_embedded_twin(cfg):
     a = _sine(Controller(cfg, rig=rig), 1.0)
     b = _sine(Controller(cfg), 1.0)
     assert a.shape == (b.shape[0] + 1, b.shape[1]) and rig.extra_fields == ("force",)
-    np.testing.assert_allclose(a[R_FB], b[R_FB], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a[R_REF], b[R_REF], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(a["feedback"], b["feedback"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a["reference"], b["reference"], rtol=0, atol=1e-15)
     assert hw.counts["wait"] == hw.k + 1 and rig.late_total == 0
     rig.close()
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hydromodal.analysis.harmonics import harmonics
-from hydromodal.rig.base import N_RECORD, R_RAW
+from hydromodal.rig.base import N_RECORD
 from hydromodal.runtime.controller import Controller
 from tests.rig.daqmx.conftest import twin_rig
 from tests.rig.daqmx.test_direct import _sine
@@ -35,7 +35,7 @@ def test_outer_loop_reaches_the_amplitude_with_the_compensator(cfg):
     ctl.set_compensator(True)
     data = _sine(ctl, 6.0, amp=0.004, f=4.0)
     assert not ctl.tripped and not hw.underflow
-    h = harmonics(data[R_RAW][-5000:], cfg.controller.rate_hz, 4.0)
+    h = harmonics(data["feedback_raw"][-5000:], cfg.controller.rate_hz, 4.0)
     assert abs(h.fundamental - 0.004) / 0.004 < 5e-4
     assert data.shape[0] == N_RECORD + len(rig.extra_fields) == N_RECORD + 2
     acc = data[-1][-5000:]  # accelerometer on the load: -(2 pi f)^2 x

@@ -10,7 +10,7 @@ import pytest
 
 from hydromodal.errors import ConfigError
 from hydromodal.plant.structure import load_structure
-from hydromodal.rig.base import N_RECORD, R_FB
+from hydromodal.rig.base import N_RECORD
 from hydromodal.rig.daqmx import EXAMPLE_MAPS, channel_map_for, make_rig
 from hydromodal.rig.daqmx.channels import parse_channel_map
 from hydromodal.rig.simulated import SimulatedRig
@@ -40,7 +40,7 @@ def test_direct_loop_on_a_structure_records_what_the_simulated_rig_records(cfg, 
     a = _sine(Controller(cfg, rig=rig), 1.0, amp=0.004, f=3.4)
     b = _sine(Controller(cfg, rig=sim), 1.0, amp=0.004, f=3.4)
     assert a.shape == b.shape == (N_RECORD + 1 + len(st.sensors), 5000)
-    np.testing.assert_allclose(a[R_FB], b[R_FB], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a["feedback"], b["feedback"], rtol=0, atol=1e-12)
     # force and accelerations through the map's scaling (V <-> SI): the same samples
     assert np.ptp(b[N_RECORD]) > 10.0
     np.testing.assert_allclose(a[N_RECORD], b[N_RECORD], rtol=1e-9, atol=1e-9)

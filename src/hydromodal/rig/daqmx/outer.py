@@ -29,7 +29,7 @@ import numpy as np
 from hydromodal.control.params import controller_params
 from hydromodal.control.tick import tick
 from hydromodal.errors import RigError
-from hydromodal.rig.base import N_RECORD, R_CMD, R_REF, Measurement, record_sample
+from hydromodal.rig.base import Block, Measurement, record_sample
 from hydromodal.rig.daqmx.channels import ChannelMap
 from hydromodal.rig.daqmx.common import DaqmxRig
 from hydromodal.rig.daqmx.direct import WD_WRITE_CODES, arm_problem
@@ -69,7 +69,7 @@ class OuterLoopRig(DaqmxRig):
         from hydromodal.control.params import controller_state
 
         cs, cp = controller_state(), controller_params(self.cfg, runtime=True)
-        out = np.full((N_RECORD + len(self.extra_fields), 1), math.nan)
+        out = np.full((len(self.record_fields), 1), math.nan)
         for wave in (None, np.zeros(4)):
             u = tick(cs, cp, 0.0, 0.0, self.dt, True, wave, math.nan)
             record_sample(out, 0, 0.0, cs, u, math.nan, 0.0, 0.0, math.nan, math.nan,
@@ -200,10 +200,10 @@ class OuterLoopRig(DaqmxRig):
             self._interlock = manifold_on
 
     def run_block(self, cs: np.ndarray, cp: np.ndarray, n: int,
-                  wave: np.ndarray | None = None) -> np.ndarray:
+                  wave: np.ndarray | None = None) -> Block:
         """Acquire ``n`` samples, run the tick over them, queue ``n`` references."""
-        ne = len(self.extra_fields)
-        out = np.full((N_RECORD + ne, n), math.nan)
+        block = self.new_block(np.full((len(self.record_fields), n), math.nan))
+        out = block.view(np.ndarray)  # the compiled writer takes a plain array
         vals, estop, line = None, True, False
         if self.stopped is None:
             try:
@@ -228,14 +228,14 @@ class OuterLoopRig(DaqmxRig):
             record_sample(out, j, t, cs, u, m.valve_current_a, m.supply_pa,
                           float(self._interlock), math.nan, math.nan, math.nan, math.nan)
         acq = self._scale_cp.acq  # eq. 2.10: the reference in conditioner volts
-        refs = acq.lv_min + acq.kw * (out[R_REF] - acq.xmin)
-        out[R_CMD] = refs
+        refs = acq.lv_min + acq.kw * (block["reference"] - acq.xmin)
+        block["command"] = refs
         if vals is not None:
             for r, (i, ch) in enumerate(self._extra):  # load cell, accelerometers
-                out[N_RECORD + r] = ch.to_si(np.asarray(vals[i], float))
+                block.extra[r] = ch.to_si(np.asarray(vals[i], float))
         self.k += n
         if self.stopped is not None:
-            return out
+            return block
         try:
             self.hw.write_reference(refs)
             self._ref_v = float(refs[-1])
@@ -248,7 +248,7 @@ class OuterLoopRig(DaqmxRig):
             else:
                 self.stopped = f"{str(exc).splitlines()[0]} (code {exc.error_code})"
                 self._trip("daq-error", f"reference stream stopped: {self.stopped}")
-        return out
+        return block
 
     # ---- trips and events -------------------------------------------------------------------
     def _trip(self, kind: str, message: str) -> None:
