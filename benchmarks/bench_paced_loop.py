@@ -30,9 +30,9 @@ def main() -> None:
                                                                   rate_hz=args.rate))
     cfg.validate()
     # warm up the compiled functions outside the paced run
-    warm = Controller(cfg, per_sample=True)
+    warm = Controller.on_twin(cfg, per_sample=True)
     warm.advance(0.05)
-    ctl = Controller(cfg, per_sample=True, realtime=True)
+    ctl = Controller.on_twin(cfg, per_sample=True, realtime=True)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

@@ -36,7 +36,7 @@ from hydromodal.runtime.sequencer import Sequencer
 
 def _started(cfg, sink, rec):
     """A controller recording into ``rec`` (if any), moved to CONTROL; the wall clock."""
-    ctl = Controller(cfg, on_block=sink)
+    ctl = Controller.on_twin(cfg, on_block=sink)
     if rec:
         rec.watch_events(ctl.events)
     w0 = time.perf_counter()
@@ -166,7 +166,7 @@ from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.recorder import Recorder
 cfg = RigConfig()
 rec = Recorder(sys.argv[1], cfg)
-ctl = Controller(cfg, realtime=True, on_block=rec.append)
+ctl = Controller.on_twin(cfg, realtime=True, on_block=rec.append)
 rec.watch_events(ctl.events)
 ctl.add_listener(lambda b: print(f"{b[0, -1]:.4f}", flush=True))
 ctl.advance(0.1)

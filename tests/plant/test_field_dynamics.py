@@ -9,14 +9,19 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.plant.compiled import (
-    field_arrays,
     modal_state,
     plant_params,
     plant_state,
     plant_step,
     plant_work,
 )
-from hydromodal.plant.field import equivalent_linear, injected_truth, modal_matrices, true_modes
+from hydromodal.plant.field import (
+    equivalent_linear,
+    field_arrays,
+    injected_truth,
+    modal_matrices,
+    true_modes,
+)
 from hydromodal.plant.structure import load_structure
 
 TOML = """name = "dyn"

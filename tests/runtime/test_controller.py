@@ -15,7 +15,7 @@ F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 
 def _ctl(**kw):
     blocks = []
-    ctl = Controller(RigConfig(), on_block=blocks.append, **kw)
+    ctl = Controller.on_twin(RigConfig(), on_block=blocks.append, **kw)
     return ctl, blocks
 
 

@@ -83,7 +83,7 @@ def test_stroke_soft_limit_trip_never_reaches_end_stop():
     """A reference offset bypassing validation drives the piston towards the end."""
     cfg = RigConfig()
     blocks = []
-    ctl = Controller(cfg, on_block=blocks.append)
+    ctl = Controller.on_twin(cfg, on_block=blocks.append)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
@@ -101,7 +101,7 @@ def test_following_error_trip():
     """A valve whose flow is much lower than modelled (worn valve): the error grows."""
     cfg = RigConfig()
     blocks = []
-    ctl = Controller(cfg, on_block=blocks.append)
+    ctl = Controller.on_twin(cfg, on_block=blocks.append)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
@@ -120,7 +120,7 @@ def test_valve_saturation_trip():
     cfg = load_config("thesis-a1")  # the gains of this scenario are in A-I's units
     cfg.safety.following_error_abs_m = 0.09  # let the saturation check act first
     blocks = []
-    ctl = Controller(cfg, on_block=blocks.append)
+    ctl = Controller.on_twin(cfg, on_block=blocks.append)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
@@ -152,7 +152,7 @@ def test_valve_stuck_overtravel_is_reported():
 
 
 def test_estop_in_configure_latches_and_blocks_control():
-    ctl = Controller(RigConfig())
+    ctl = Controller.on_twin(RigConfig())
     ctl.advance(0.05)
     ctl.estop()
     ctl.advance(0.05)

@@ -38,7 +38,7 @@ def test_the_panel_refuses_the_same_frequencies(tmp_path):
 
 def test_gains_changed_during_a_mode_void_it():
     cfg = RigConfig()
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

@@ -15,7 +15,7 @@ F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 
 def _ctl():
     blocks = []
-    ctl = Controller(RigConfig(), on_block=blocks.append)
+    ctl = Controller.on_twin(RigConfig(), on_block=blocks.append)
     ctl.advance(0.05)
     return ctl, blocks
 

@@ -25,7 +25,7 @@ def test_five_mv_of_lvdt_noise_cannot_trip_the_acceleration_estimate():
     """Held at rest in CONTROL for 20 s with 5 mV rms (0.1 % of span): the estimate's
     noise stays far below the 6.25 m/s^2 trip (it used to trip 0.28 s after start)."""
     cfg = _noisy(5e-3)
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     est = []
@@ -41,7 +41,7 @@ def test_five_mv_of_lvdt_noise_cannot_trip_the_acceleration_estimate():
 @pytest.mark.parametrize("f, a_mm", [(2.0, 31.66), (10.0, 1.27)])
 def test_noisy_plan_rows_at_the_acceleration_limit_run_without_trip(f, a_mm):
     cfg = _noisy(5e-3)
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
@@ -55,7 +55,7 @@ def test_the_estimate_still_sees_real_acceleration():
     """A 2 Hz sine at 8 m/s^2 (raised limit 6.4, trip 8.0 ... ) trips; the filter's
     bandwidth passes the test band."""
     cfg = RigConfig()
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.2)
@@ -70,7 +70,7 @@ def test_the_estimate_still_sees_real_acceleration():
 def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
     cfg = RigConfig()
     blocks = []
-    ctl = Controller(cfg, on_block=blocks.append)
+    ctl = Controller.on_twin(cfg, on_block=blocks.append)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
@@ -92,7 +92,7 @@ def test_a_step_is_shaped_to_the_acceleration_limit_and_back():
 
 def _noisy_plan(noise_v, plan_text, **sequencer):
     cfg = _noisy(noise_v, **sequencer)
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)
@@ -125,7 +125,7 @@ def test_the_averaging_follows_the_operators_tolerance_under_the_measured_noise(
 
 def test_without_noise_the_configured_averaging_stands():
     cfg = RigConfig()
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

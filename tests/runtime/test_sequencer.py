@@ -7,7 +7,7 @@ from hydromodal.runtime.sequencer import Sequencer
 
 
 def _run(cfg, plan, compensate=True):
-    ctl = Controller(cfg)
+    ctl = Controller.on_twin(cfg)
     ctl.advance(0.1)
     ctl.start_motion()
     ctl.advance(0.3)

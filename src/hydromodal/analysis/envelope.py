@@ -12,9 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydromodal.config.limits import SQRT3
 from hydromodal.errors import InputError
-
-SQRT3 = math.sqrt(3.0)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from hydromodal.errors import InputError
+from hydromodal.jsonsafe import json_safe
 
 
 @dataclass(frozen=True)
@@ -36,8 +37,7 @@ class StepMetrics:
             "steady_state_error_pct": d["steady_state_error_pct"],
             "response_speed_mm_s": d["response_speed_m_s"] * 1e3,
         }
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in out.items()}
+        return json_safe(out)
 
 
 def _crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:

@@ -229,7 +229,7 @@ def _ema_run(args, cfg, st, spath, lo, hi, settings, rig) -> int:
              *candidates_text(result.candidates), *dwell_text(result), *field_text(result),
              *delay["text"][:1], f"report: {out / 'report.md'}"]
     emit({"structure": st.name, "rig": {"kind": args.rig,
-                                        **getattr(rig, "timing_summary", dict)()},
+                                        **rig.timing_summary()},
           "survey": args.survey, "modes": rows,
            "unexplained": result.unexplained, "stages": result.stages,
            "outside_range": outside_modes(result.fit),

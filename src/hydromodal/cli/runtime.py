@@ -18,6 +18,7 @@ from typing import Any
 
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
+from hydromodal.runtime.session import close_run
 
 EXIT_TRIPPED = 1
 #: the plan ran to its end without a trip, but some mode did not finish "ok" (the
@@ -155,69 +156,16 @@ def _open_run(args, cfg, plan_text: str, meta: dict):
 
 
 def make_cli_rig(args, cfg, rig_faults=(), pace: bool | None = None, structure=None):
-    """The rig of ``--rig``: the embedded twin (``sim``) or an NI-DAQmx rig on the real
-    driver or the fake (``daqmx-twin``, paced to the wall clock with ``--realtime`` or
-    ``pace``).  With ``structure`` (``ema run``) the exciter stands on it: the twin's
-    plant is coupled to it, and a DAQmx map must measure its force and every sensor
-    (``daqmx-twin`` without a map: the example map with one accelerometer per sensor).
-    On a DAQmx rig SIGTERM ends the run like Ctrl-C (AO 0 V, DO low, tasks closed)."""
-    from hydromodal.runtime.faults import HW_FAULTS
+    """The rig of ``--rig`` with the command's options (:func:`runtime.session.open_rig`):
+    paced to the wall clock with ``--realtime`` or ``pace``, standing on ``structure``
+    (``ema run``)."""
+    from hydromodal.runtime.session import open_rig
 
-    kind = getattr(args, "rig", "sim")
-    if kind == "sim":
-        from hydromodal.rig.simulated import SimulatedRig
-
-        if any(f[0] in HW_FAULTS for f in rig_faults):
-            raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
-                             "only (--rig daqmx-twin)")
-        return SimulatedRig(cfg, getattr(args, "model", "nonlinear"), rig_faults,
-                            structure=structure)
-    import signal
-
-    from hydromodal.rig.daqmx import channel_map_for, make_rig
-
-    chmap = channel_map_for(args.config, cfg, kind, args.topology, structure=structure)
-    rig, _ = make_rig(kind, cfg, chmap, model=getattr(args, "model", "nonlinear"),
-                      faults=rig_faults,
-                      pace=getattr(args, "realtime", False) if pace is None else pace,
-                      structure=structure)
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt("SIGTERM")
-
-    signal.signal(signal.SIGTERM, _term)
-    return rig
-
-
-def _record_after_trip(ctl, max_s: float = 5.0) -> None:
-    """After a trip keep recording ``sequencer.post_trip_record_s`` past the trip and until
-    the manifold is seen closed (a trip in the last mode or during the shutdown too)."""
-
-    trips = [e for e in ctl.events if e.trip]
-    if not trips:
-        return
-    # one block more: the last recorded sample is then >= post_trip_record_s after the trip
-    t_end = trips[0].time_s + ctl.cfg.sequencer.post_trip_record_s + ctl.block_ticks * ctl.dt
-    t_limit = ctl.time_s + max_s
-    while ctl.time_s < t_limit:
-        closed = ctl.last_block is not None and not ctl.last_block["manifold"][-1]
-        if ctl.time_s >= t_end - 1e-9 and closed:
-            break
-        ctl.advance(min(0.1, max(t_end - ctl.time_s, ctl.block_ticks * ctl.dt)))
-
-
-def _close_run(ctl, rec) -> None:
-    try:
-        if not ctl.tripped:
-            ctl.shutdown()
-        _record_after_trip(ctl)
-    finally:
-        try:
-            ctl.rig.close()
-        finally:
-            if rec is not None:
-                rec.add_events(ctl.events)
-                rec.close()
+    return open_rig(getattr(args, "rig", "sim"), cfg, model=getattr(args, "model", "nonlinear"),
+                    faults=rig_faults, structure=structure,
+                    config_path=getattr(args, "config", None),
+                    topology=getattr(args, "topology", None),
+                    pace=getattr(args, "realtime", False) if pace is None else pace)
 
 
 def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
@@ -259,7 +207,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         ctl.run_until(lambda c: not c.running, timeout_s=5.0)
         results = seq.results
     finally:
-        _close_run(ctl, rec)
+        close_run(ctl, rec)
     wall = time.perf_counter() - w0
     trips = [e for e in ctl.events if e.trip]
     never = [(k, t) for k, t, *_ in _faults(args) if t > ctl.time_s]
@@ -283,7 +231,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "simulated_s": ctl.time_s,
         "wall_s": wall,
         "timing": ctl.timing.summary(),
-        "rig": {"kind": args.rig, **getattr(ctl.rig, "timing_summary", dict)()},
+        "rig": {"kind": args.rig, **ctl.rig.timing_summary()},
         "recording": args.out,
         "config": cfg.to_json_dict(),
     }
@@ -356,7 +304,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         ctl.advance(args.duration)
         data = ctl.stop_capture()
     finally:
-        _close_run(ctl, rec)
+        close_run(ctl, rec)
     wall = time.perf_counter() - w0
     trips = [e for e in ctl.events if e.trip]
     out: dict[str, Any] = {"kind": args.kind, "amplitude_mm": args.amplitude,
@@ -366,7 +314,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                            "trips": [e.to_json() for e in trips], "recording": args.out,
                            "timing": ctl.timing.summary(),
                            "rig": {"kind": args.rig,
-                                   **getattr(ctl.rig, "timing_summary", dict)()}}
+                                   **ctl.rig.timing_summary()}}
     text = f"free {args.kind}: {args.duration:g} s, load {cfg.load.mass_kg:g} kg"
     if not trips and data.shape[1] > 10:
         if args.kind == "sine":

@@ -37,23 +37,23 @@ def warmup() -> dict:
     from hydromodal.config import RigConfig
     from hydromodal.control.params import Signal
     from hydromodal.plant.structure import load_structure
+    from hydromodal.rig.factory import make_twin
     from hydromodal.rig.simulate import simulate, simulate_solve_ivp
-    from hydromodal.rig.simulated import SimulatedRig
     from hydromodal.runtime.controller import Controller
 
     t_import = time.perf_counter() - t0
     cfg = RigConfig()
     for model in ("nonlinear", "linear"):
-        ctl = Controller(cfg, SimulatedRig(cfg, model))
+        ctl = Controller(cfg, make_twin(cfg, model))
         ctl.advance(0.02)
         ctl.start_motion()
         ctl.advance(0.02)
         simulate(cfg, Signal("step", 1e-3), 0.01, model)
         simulate(cfg, Signal("sine", 1e-3, 5.0), 0.01, model)
         simulate_solve_ivp(cfg, Signal("step", 1e-3), 4e-4, model)
-    Controller(cfg, per_sample=True).advance(0.002)
+    Controller.on_twin(cfg, per_sample=True).advance(0.002)
     st = load_structure(None)
-    ctl = Controller(cfg, rig=SimulatedRig(cfg, structure=st))
+    ctl = Controller(cfg, rig=make_twin(cfg, structure=st))
     ctl.advance(0.02)
     # the EMA's broadband survey: the tick compiled with a waveform table
     import numpy as np

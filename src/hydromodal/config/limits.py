@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from hydromodal.config.rig import RigConfig
+if TYPE_CHECKING:  # config/rig.py reads the gain ranges from here: no import circle
+    from hydromodal.config.rig import RigConfig
 
-SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: the parser needs no numpy)
+#: sqrt(3) of the critical speed (eq. 2.19), defined once here (no numpy: the parser needs
+#: none); analysis.envelope and runtime.plan import it
+SQRT3 = math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
@@ -56,13 +60,25 @@ GAIN_RANGES = {
 }
 
 
-def gain_range_problem(kp, ti, td) -> str | None:
-    """First gain outside :data:`GAIN_RANGES`, or ``None``."""
+#: what a refused gain's limit adds to its range
+GAIN_NOTES = {"kp": " (0 leaves the loop open: nothing would move)",
+              "ti_s": " (inf for no integral action)", "td_s": ""}
+
+
+def bad_gain(kp, ti, td) -> tuple[str, str] | None:
+    """``(key, why)`` of the first gain outside :data:`GAIN_RANGES`, or ``None``: the one
+    check of a gain set (configuration, controller, panel, gain schedules)."""
     for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
         p = GAIN_RANGES[key].problem(v)
         if p:
-            return p
+            return key, p
     return None
+
+
+def gain_range_problem(kp, ti, td) -> str | None:
+    """Why the first gain outside :data:`GAIN_RANGES` is refused, or ``None``."""
+    bad = bad_gain(kp, ti, td)
+    return None if bad is None else bad[1]
 
 
 def sine_problems(cfg: RigConfig, f: float, a_m: float, offset_m: float = 0.0) -> list[str]:

@@ -314,8 +314,10 @@ class RigConfig:
     def critical_speed_m_s(self) -> float:
         """Rig's piston speed at the maximum-power load point Pl = 2 Ps / 3 (eq. 1.20, 1.54):
         ``Qr / (A_H1 sqrt(3))``."""
+        from hydromodal.config.limits import SQRT3
+
         a_h1 = 0.5 * (self.actuator.area_1_m2 + self.actuator.area_2_m2)
-        return self.servovalve.rated_flow_m3_s / (a_h1 * math.sqrt(3.0))
+        return self.servovalve.rated_flow_m3_s / (a_h1 * SQRT3)
 
     def with_load_mass(self, mass_kg: float) -> RigConfig:
         """Copy with another attached load mass (validated); with ``controller.gain_set =
@@ -442,14 +444,12 @@ class RigConfig:
             f"inside the AI range [{d.ai_min_v:g}, {d.ai_max_v:g}] V",
         )
         need(100.0 <= c.rate_hz <= 100_000.0, "controller", "rate_hz", "[100, 100000] Hz")
-        from hydromodal.config.limits import GAIN_RANGES  # the one table of gain ranges
+        from hydromodal.config.limits import GAIN_NOTES, GAIN_RANGES, bad_gain
 
-        for key in ("kp", "ti_s", "td_s"):
-            rng = GAIN_RANGES[key]
-            need(rng.problem(getattr(c, key)) is None, "controller", key,
-                 rng.text() + (" (0 leaves the loop open: nothing would move)"
-                               if key == "kp" else " (inf for no integral action)"
-                               if key == "ti_s" else ""))
+        bad = bad_gain(c.kp, c.ti_s, c.td_s)
+        if bad is not None:
+            key = bad[0]
+            need(False, "controller", key, GAIN_RANGES[key].text() + GAIN_NOTES[key])
         need(1 <= c.derivative_filter_n <= 1000, "controller", "derivative_filter_n", "[1, 1000]")
         need(
             c.gain_set in GAIN_SETS, "controller", "gain_set", f"one of {GAIN_SETS}")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydromodal.jsonsafe import json_safe
 from hydromodal.plant.structure import Structure
 
 
@@ -31,8 +32,7 @@ def mode_rows(result, truth: list[dict] | None) -> list[dict]:
                "dwell_phase_std_deg": d.get("phase_std_deg"),
                "dwell_status": d.get("status"), "dwell_reason": d.get("reason"),
                "refined_frequency_hz": d.get("refined_frequency_hz"),
-               "lscf_frequency_hz": None if math.isnan(lf) else lf,
-               "lscf_damping_pct": None if math.isnan(lz) else lz * 100}
+               "lscf_frequency_hz": json_safe(lf), "lscf_damping_pct": json_safe(lz * 100)}
         if truth:
             t = truth[i]
             row.update({"true_mode": t["true_mode"], "frequency_error_pct":

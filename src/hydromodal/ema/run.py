@@ -57,7 +57,7 @@ from hydromodal.errors import RigError
 from hydromodal.plant.compiled import plant_params
 from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD, Rig
-from hydromodal.rig.simulated import SimulatedRig
+from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
 from hydromodal.runtime.sequencer import Sequencer
@@ -281,7 +281,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ``rig`` is the exciter on ``structure`` — any rig whose :attr:`~Rig.extra_fields`
     are ``force`` and one ``acc_<sensor>`` per sensor of the structure, in its order
     (the simulated structure rig, or a DAQmx rig built for the structure: ``ema run
-    --rig``); a fresh ``SimulatedRig(cfg, structure=structure)`` when omitted.  Its
+    --rig``); a fresh twin ``make_twin(cfg, structure=structure)`` when omitted.  Its
     lifecycle is the caller's.
     """
     st = settings or EmaSettings()
@@ -289,7 +289,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
     if rig is None:
-        rig = SimulatedRig(cfg, structure=structure)
+        rig = make_twin(cfg, structure=structure)
     want = ("force", *[f"acc_{n}" for n in structure.sensor_names])
     if tuple(rig.extra_fields) != want:
         raise RigError(f"{type(rig).__name__} records {', '.join(rig.extra_fields) or 'no'} "

@@ -389,29 +389,3 @@ def plant_step(z, qm, p, modes, coupling, gfix, fam, jf, current, dt, nsub, work
     z.dq = dq
     z.q = q
     return acc0
-
-
-def coupling_pairs(cmat: np.ndarray, modes: np.ndarray) -> np.ndarray:
-    """The non-zero off-diagonal damping ``cmat`` [N s/m] as :data:`COUPLING` rows
-    (``modes``: :data:`MODE` rows) for :func:`plant_step`."""
-    rs = np.argwhere(cmat != 0.0)
-    out = np.zeros(len(rs), COUPLING)
-    for k, (r, c) in enumerate(rs):
-        out[k] = (r, c, cmat[r, c] / modes[r]["mass"])
-    return out
-
-
-def field_arrays(structure) -> tuple[np.ndarray, float]:
-    """``(coupling, gfix)`` of a structure for :func:`plant_step`: the damping-coupling
-    rows (:func:`coupling_pairs`) and the fixture term (empty or zero when it has no field
-    conditions)."""
-    from hydromodal.plant.field import coupling_matrix
-
-    md = structure.modal_array()
-    cpl = coupling_pairs(coupling_matrix(structure), md)
-    fc = structure.field
-    mf = fc.fixture_mass_kg if fc is not None else 0.0
-    gfix = 0.0
-    if mf > 0:
-        gfix = mf / (1.0 + mf * float(np.sum(md["phi"] ** 2 / md["mass"])))
-    return cpl, gfix

@@ -865,3 +865,31 @@ def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.nda
         sv = math.sqrt(float(np.trapezoid(w**2 * h2 * s, f)))
         out["q"][r], out["qd"][r] = rng.normal(0.0, sq), rng.normal(0.0, sv)
     return out
+
+
+# ---- the field terms as the compiled plant reads them ----------------------------------
+def coupling_pairs(cmat: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """The non-zero off-diagonal damping ``cmat`` [N s/m] as :data:`COUPLING` rows
+    (``modes``: :data:`MODE` rows) for :func:`~hydromodal.plant.compiled.plant_step`."""
+    from hydromodal.plant.compiled import COUPLING
+
+    rs = np.argwhere(cmat != 0.0)
+    out = np.zeros(len(rs), COUPLING)
+    for k, (r, c) in enumerate(rs):
+        out[k] = (r, c, cmat[r, c] / modes[r]["mass"])
+    return out
+
+
+def field_arrays(structure) -> tuple[np.ndarray, float]:
+    """``(coupling, gfix)`` of a structure for the compiled plant
+    (:func:`~hydromodal.plant.compiled.plant_step`): the damping-coupling rows
+    (:func:`coupling_pairs`) and the fixture term (empty or zero when it has no field
+    conditions)."""
+    md = structure.modal_array()
+    cpl = coupling_pairs(coupling_matrix(structure), md)
+    fc = structure.field
+    mf = fc.fixture_mass_kg if fc is not None else 0.0
+    gfix = 0.0
+    if mf > 0:
+        gfix = mf / (1.0 + mf * float(np.sum(md["phi"] ** 2 / md["mass"])))
+    return cpl, gfix

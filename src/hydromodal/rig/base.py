@@ -104,6 +104,18 @@ class Rig(ABC):
             self.open()
         self.armed = True
 
+    def timing_summary(self) -> dict:
+        """What the rig measured of its own timing for a run's summary (samples, the
+        reference lag, ...); empty by default."""
+        return {}
+
+    def settle_after_manifold_s(self) -> float:
+        """How long a run waits after it commands the manifold open before it moves
+        (:meth:`hydromodal.runtime.controller.Controller.close_loop`): the valve's
+        opening and the pressure's rise.  0.3 s by default; a rig that knows its
+        manifold's delay says so."""
+        return 0.3
+
     def pop_events(self) -> list[tuple[str, str, float]]:
         """What the rig noticed since the last call (the supervisor records it as events):
         ``(kind, message, time_s)`` — a watchdog expiry, late samples, a driver error."""

@@ -34,12 +34,12 @@ from numba import njit
 from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import ACQ_PARAMS, position_to_volts
 from hydromodal.control.tick import AMP_PARAMS, amplifier, tick
+from hydromodal.faults import RIG_FAULTS
 from hydromodal.plant.compiled import (
     NO_COUPLING,
     NO_MODES,
     actuator_force,
     clamp_current,
-    field_arrays,
     modal_state,
     plant_params,
     plant_state,
@@ -59,7 +59,7 @@ if TYPE_CHECKING:
 LVDT_OK, LVDT_RAIL, LVDT_STUCK, LVDT_NAN = 0, 1, 2, 3
 LVDT_FAULTS = {"lvdt-loss": LVDT_RAIL, "lvdt-rail": LVDT_RAIL, "lvdt-stuck": LVDT_STUCK,
                "lvdt-nan": LVDT_NAN}
-RIG_FAULTS = ("estop", "pressure-drop", "valve-stuck", "overrun", *LVDT_FAULTS)
+assert set(LVDT_FAULTS) <= set(RIG_FAULTS)
 
 #: the twin's scheduled faults (``rp.fault``): start times [s] (inf: never) and values
 TWIN_FAULTS = np.dtype([
@@ -320,7 +320,12 @@ class SimulatedRig(Rig):
     DRIFT_UPDATE_S = 1.0
 
     def _init_field(self, st: Structure, seed: int) -> None:
-        from hydromodal.plant.field import AmbientStream, SensorChain, stationary_modal_state
+        from hydromodal.plant.field import (
+            AmbientStream,
+            SensorChain,
+            field_arrays,
+            stationary_modal_state,
+        )
 
         self.seed = seed
         self.coupling, self.gfix = field_arrays(st)
@@ -349,8 +354,7 @@ class SimulatedRig(Rig):
         self.modes["omega"] = self.modes0["omega"] * ff
         self.modes["zeta"] = self.modes0["zeta"] * fz
         if self.coupling.size:
-            from hydromodal.plant.compiled import coupling_pairs
-            from hydromodal.plant.field import coupling_matrix
+            from hydromodal.plant.field import coupling_matrix, coupling_pairs
 
             self.coupling = coupling_pairs(
                 coupling_matrix(self.structure, self.modes["omega"]), self.modes)
@@ -424,6 +428,10 @@ class SimulatedRig(Rig):
             if value is not None:
                 f.overrun_s = value
         self.faults.append((kind, time_s))
+
+    def settle_after_manifold_s(self) -> float:
+        """At least 0.3 s, and twice the twin's manifold delay."""
+        return max(0.3, 2 * self.rp.manifold_delay_s)
 
     @property
     def time_s(self) -> float:

@@ -31,7 +31,7 @@ from hydromodal.control.safety import TRIP_NAMES, TRIP_NONE
 from hydromodal.control.tick import CONFIGURE, CONTROL
 from hydromodal.errors import InputError
 from hydromodal.rig.base import Block, Rig
-from hydromodal.rig.simulated import SimulatedRig
+from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.events import Event, trip_message
 from hydromodal.runtime.faults import HostFaults
 from hydromodal.runtime.runner import LoopRunner, LoopTiming
@@ -58,8 +58,9 @@ class Controller:
         Validated configuration; its controller gains are the defaults restored on
         entering CONTROL (§2.4.2).
     rig
-        The :class:`~hydromodal.rig.base.Rig`, built by the caller (a fresh digital twin
-        of ``cfg`` if omitted).  Faults are the rig's: inject them into the twin.
+        The :class:`~hydromodal.rig.base.Rig`, built by the caller
+        (:mod:`hydromodal.rig.factory`; :meth:`on_twin` for a fresh digital twin).
+        Faults are the rig's: inject them into the twin.
     host_faults
         The host's faults to play (``gain-jump``, ``heartbeat``;
         :mod:`hydromodal.runtime.faults`).
@@ -73,12 +74,12 @@ class Controller:
         Run the tick per sample around ``read``/``write`` even on a rig with blocks.
     """
 
-    def __init__(self, cfg: RigConfig, rig: Rig | None = None, host_faults=(),
+    def __init__(self, cfg: RigConfig, rig: Rig, host_faults=(),
                  realtime: bool = False, block_s: float = 0.01,
                  on_block: Callable[[np.ndarray], None] | None = None,
                  per_sample: bool = False) -> None:
         self.cfg = cfg
-        self.rig = rig if rig is not None else SimulatedRig(cfg)
+        self.rig = rig
         self.cp = controller_params(cfg, runtime=True)
         self.cs = controller_state()
         self.rig.open()
@@ -107,8 +108,7 @@ class Controller:
         from hydromodal.runtime.faults import split_faults
 
         rig_faults, host_faults = split_faults(faults)
-        return cls(cfg, SimulatedRig(cfg, model, rig_faults), host_faults=host_faults,
-                   **kwargs)
+        return cls(cfg, make_twin(cfg, model, rig_faults), host_faults=host_faults, **kwargs)
 
     @property
     def dt(self) -> float:
@@ -521,12 +521,13 @@ class Controller:
         self.set_valve(True)
 
     def close_loop(self, offset_m: float = 0.0) -> None:
-        """The start of a run: 0.1 s at rest, :meth:`start_motion`, the manifold's delay
-        (at least 0.3 s), then the offset approached at the generator's offset rate and
-        held (``free``, ``modal run``, the calibration's replay)."""
+        """The start of a run: 0.1 s at rest, :meth:`start_motion`, the rig's settle after
+        the manifold opens (:meth:`Rig.settle_after_manifold_s`), then the offset
+        approached at the generator's offset rate and held (``free``, ``modal run``, the
+        calibration's replay)."""
         self.advance(0.1)
         self.start_motion()
-        self.advance(max(0.3, 2 * self.cfg.simulated_rig.manifold_delay_s))
+        self.advance(self.rig.settle_after_manifold_s())
         if offset_m:
             self.set_signal(Signal("hold", offset_m=offset_m))
             self.advance(abs(offset_m) / self.cfg.generator.offset_rate_m_s + 0.2)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hydromodal.jsonsafe import json_safe
+
 
 @dataclass
 class Event:
@@ -23,7 +25,7 @@ class Event:
              "trip": self.trip}
         for k in ("value1", "value2"):
             v = getattr(self, k)
-            d[k] = None if not math.isfinite(v) else v
+            d[k] = json_safe(v)
         return d
 
 

@@ -1,7 +1,7 @@
 """Injected faults: parsing ``--fault KIND@TIME[=VALUE]`` and the host's own faults.
 
 Faults of the rig (E-stop line, LVDT loss, pressure drop, a stuck spool, an overrun)
-are injected into the twin (:meth:`hydromodal.rig.simulated.SimulatedRig.inject`).
+are injected into the rig (:meth:`hydromodal.rig.base.Rig.inject`; the twin takes them).
 Two faults are the host's, not the rig's, and are played by :class:`HostFaults` on the
 loop runner: ``gain-jump`` (an unstable gain reaches the controller's settings without
 validation) and ``heartbeat`` (the supervisor stops beating: a hung host).
@@ -13,11 +13,10 @@ import math
 
 from hydromodal.control.records import Record
 from hydromodal.errors import InputError
-from hydromodal.rig.simulated import RIG_FAULTS
+from hydromodal.faults import FAULT_KINDS, HOST_FAULTS, HW_FAULTS, RIG_FAULTS
 
-HOST_FAULTS = ("gain-jump", "heartbeat")
-HW_FAULTS = ("host-stall", "late")  # of the fake NI-DAQmx hardware (rig.daqmx.HW_FAULTS)
-FAULT_KINDS = tuple(sorted((*RIG_FAULTS, *HOST_FAULTS, *HW_FAULTS)))
+__all__ = ["FAULT_KINDS", "HOST_FAULTS", "HW_FAULTS", "RIG_FAULTS", "HostFaults",
+           "parse_fault", "split_faults"]
 
 Fault = tuple  # (kind, time_s) or (kind, time_s, value)
 

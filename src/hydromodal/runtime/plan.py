@@ -13,10 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydromodal.config import RigConfig
-from hydromodal.config.limits import sine_problems
+from hydromodal.config.limits import SQRT3, sine_problems
 from hydromodal.errors import InputError
-
-SQRT3 = math.sqrt(3.0)  # as analysis.envelope (not imported: plan check needs no numpy)
 
 MAX_PLAN_BYTES = 1_000_000
 MAX_MODES = 1000

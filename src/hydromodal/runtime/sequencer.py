@@ -26,6 +26,7 @@ import numpy as np
 from hydromodal.analysis.harmonics import harmonics
 from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
+from hydromodal.jsonsafe import json_safe
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import Mode, Plan
 
@@ -81,8 +82,7 @@ class ModeResult:
             "minimum_s": d["minimum_s"],
             "note": d["note"],
         }
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in out.items()}
+        return json_safe(out)
 
     def recorder_row(self) -> dict:
         """Row of the recording's ``/modes`` table."""

@@ -269,7 +269,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     of ``fade_cycles`` seconds, during which the generator's fade-in acts on zeros, then
     the record) on the runtime controller, after the loop has closed at the offset.
     """
-    from hydromodal.rig.simulated import SimulatedRig
+    from hydromodal.rig.factory import make_twin
     from hydromodal.runtime.controller import Controller
 
     rate = cfg.controller.rate_hz
@@ -277,7 +277,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     dev = rec.reference - rec.offset_m
     w = np.concatenate([np.zeros(pad), dev / rec.amplitude_m])
     n = w.size
-    ctl = Controller(cfg, rig=SimulatedRig(cfg, model=model))
+    ctl = Controller(cfg, rig=make_twin(cfg, model=model))
     ctl.close_loop(rec.offset_m)
     ctl.set_signal(Signal("wave", rec.amplitude_m, rate / n, offset_m=rec.offset_m,
                           waveform=w))

@@ -17,7 +17,7 @@ from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.plant.linear import transfer_functions
 from hydromodal.rig.base import Rig
-from hydromodal.rig.simulated import SimulatedRig
+from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.loop_model import sampled_loop
 
@@ -42,7 +42,7 @@ def measure(cfg: RigConfig, freqs_hz: list[float], amplitude_m: float, records: 
     ``cfg``), which is made safe and closed whatever happens.
     """
     out_cs, out_sh = [], []
-    factory = rig_factory or (lambda: SimulatedRig(cfg, model))
+    factory = rig_factory or (lambda: make_twin(cfg, model))
     for k, f in enumerate(freqs_hz):
         rig = factory()
         try:

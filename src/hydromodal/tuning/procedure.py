@@ -35,11 +35,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from hydromodal.analysis.envelope import SQRT3, sp
+from hydromodal.analysis.envelope import sp
 from hydromodal.analysis.harmonics import harmonic_errors
 from hydromodal.analysis.step import step_metrics
 from hydromodal.config import RigConfig
+from hydromodal.config.limits import SQRT3
 from hydromodal.control.params import Signal
+from hydromodal.jsonsafe import json_safe
 from hydromodal.plant.linear import loop_gain, pole_summary
 from hydromodal.rig.simulate import simulate, with_gains
 
@@ -174,7 +176,7 @@ def _with_step(ev: Evaluator, kp: float | None, note: str = "") -> GainResult:
 
 
 def _nan_to_none(v):
-    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+    return json_safe(v)
 
 
 def linear_ultimate_gain(cfg: RigConfig) -> tuple[float, float]:
@@ -437,13 +439,13 @@ def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
 def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
                       kp: float, td: float) -> dict:
     """Run the mode on the runtime (fades, compensator, dwell) at the given gains."""
-    from hydromodal.rig.simulated import SimulatedRig
+    from hydromodal.rig.factory import make_twin
     from hydromodal.runtime.controller import Controller
     from hydromodal.runtime.plan import Mode, Plan
     from hydromodal.runtime.sequencer import Sequencer
 
     c = with_gains(cfg, kp=kp, ti=math.inf, td=td)
-    ctl = Controller(c, SimulatedRig(c, model))
+    ctl = Controller(c, make_twin(c, model))
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)
@@ -498,7 +500,7 @@ def _warm_up(cfg: RigConfig) -> None:
     simulate(cfg, Signal("sine", 0.001, 5.0), 0.01, "nonlinear")
     from hydromodal.runtime.controller import Controller
 
-    c = Controller(cfg)
+    c = Controller.on_twin(cfg)
     c.advance(0.02)
 
 

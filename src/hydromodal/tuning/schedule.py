@@ -80,12 +80,11 @@ def load_schedule(path: str | Path, cfg: RigConfig) -> Schedule:
         if not (math.isfinite(f) and 0 < f <= cfg.limits.max_frequency_hz):
             raise ConfigError(f"{where}: frequency_hz {f:g} outside (0, "
                               f"{cfg.limits.max_frequency_hz:g}] Hz")
-        from hydromodal.config.limits import GAIN_RANGES
+        from hydromodal.config.limits import bad_gain
 
-        for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
-            bad = GAIN_RANGES[key].problem(v)
-            if bad:
-                raise ConfigError(f"{where}: {key}: {bad}")
+        bad = bad_gain(kp, ti, td)
+        if bad is not None:
+            raise ConfigError(f"{where}: {bad[0]}: {bad[1]}")
         out.append({"frequency_hz": f, "kp": kp, "ti_s": ti, "td_s": td})
     meta = {k: v for k, v in data.items() if k != "point"}
     return Schedule(out, meta)

@@ -60,7 +60,7 @@ class Panel:
                  controller: Controller | None = None) -> None:
         self.cfg = cfg
         self.runs_dir = Path(runs_dir)
-        self.ctl = controller or Controller(cfg, realtime=realtime)
+        self.ctl = controller or Controller.on_twin(cfg, realtime=realtime)
         self._attach(self.ctl)
         self._cmds: queue.Queue = queue.Queue()
         self.fifo: deque = deque(maxlen=FIFO_SIZE)
@@ -389,12 +389,11 @@ class Panel:
             kp = _num(msg, "kp", -math.inf, math.inf)
             ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
             td = _num(msg, "td_s", -math.inf, math.inf)
-            from hydromodal.config.limits import GAIN_RANGES  # the one table of gain ranges
+            from hydromodal.config.limits import bad_gain  # the one check of the gains
 
-            for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
-                bad = GAIN_RANGES[key].problem(v)
-                if bad:
-                    raise InputError(f"{key}: {bad}")
+            bad = bad_gain(kp, ti, td)
+            if bad is not None:
+                raise InputError(f"{bad[0]}: {bad[1]}")
             if msg.get("confirm") is not True:
                 from hydromodal.runtime.preflight import gain_problem
 

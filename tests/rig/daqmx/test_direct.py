@@ -46,7 +46,7 @@ def test_watchdog_starts_before_any_task_commits_and_the_clock_is_hw_single_poin
 def test_same_samples_as_the_embedded_twin(cfg):
     rig, hw = twin_rig(cfg)
     a = _sine(Controller(cfg, rig=rig), 1.0)
-    b = _sine(Controller(cfg), 1.0)
+    b = _sine(Controller.on_twin(cfg), 1.0)
     assert a.shape == (b.shape[0] + 1, b.shape[1]) and rig.extra_fields == ("force",)
     np.testing.assert_allclose(a["feedback"], b["feedback"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a["reference"], b["reference"], rtol=0, atol=1e-15)

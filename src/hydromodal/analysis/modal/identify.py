@@ -41,6 +41,7 @@ from hydromodal.analysis.modal.stabilisation import (
     diagram,
     select,
 )
+from hydromodal.jsonsafe import json_safe
 
 
 @dataclass
@@ -81,7 +82,7 @@ class FitMode:
 
 
 def _nan_none(v: float) -> float | None:
-    return None if not math.isfinite(v) else float(v)
+    return json_safe(float(v))
 
 
 @dataclass

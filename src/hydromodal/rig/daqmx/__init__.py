@@ -11,10 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from hydromodal.errors import ConfigError, RigError
+from hydromodal.faults import HW_FAULTS, RIG_FAULTS
 from hydromodal.rig.daqmx.channels import ChannelMap, load_channel_map
 
 RIG_KINDS = ("sim", "daqmx", "daqmx-twin")
-HW_FAULTS = ("host-stall", "late")  #: faults of the fake hardware (``--rig daqmx-twin``)
 _DATA = Path(__file__).resolve().parents[2] / "data"
 EXAMPLE_MAPS = {"direct": _DATA / "rig-daqmx-x-series.toml",
                 "outer": _DATA / "rig-daqmx-cdaq-outer.toml"}
@@ -116,7 +116,6 @@ def make_rig(kind: str, cfg, chmap: ChannelMap, model: str = "nonlinear", faults
     if kind != "daqmx-twin":
         raise RigError(f"unknown rig {kind!r} (known: {', '.join(RIG_KINDS)})")
     from hydromodal.rig.daqmx.fake import FakeHardware, fake_driver
-    from hydromodal.rig.simulated import RIG_FAULTS
 
     if structure is not None:
         chmap.check_structure(structure)  # before the twin is built

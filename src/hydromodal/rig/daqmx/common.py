@@ -299,6 +299,12 @@ class DaqmxRig(Rig):
         return ev
 
     # ---- faults (the fake only) ----------------------------------------------------------------
+    def settle_after_manifold_s(self) -> float:
+        """On the fake driver the twin's behind it (its manifold's delay); 0.3 s on
+        hardware."""
+        twin = getattr(self._sink, "twin", None)
+        return twin.settle_after_manifold_s() if twin is not None else 0.3
+
     def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
         """Schedule a fault on the fake hardware (``--rig daqmx-twin``)."""
         if self._sink is None or kind not in self.fault_kinds:

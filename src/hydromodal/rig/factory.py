@@ -1,0 +1,58 @@
+"""Building a rig by name: the one place above which nobody names the twin's class.
+
+Everything above ``rig/`` (runtime, tuning, the EMA, the panel, the command line) asks for
+a rig here and then talks to it through :class:`~hydromodal.rig.base.Rig` alone:
+:func:`make_rig` for the rig of ``--rig`` (``sim``: the digital twin; ``daqmx``: an
+NI-DAQmx rig on the real driver; ``daqmx-twin``: the same backend on the fake driver with
+the twin behind its terminals), :func:`make_twin` for a simulated rig wherever the
+application simulates on purpose (tuning, calibration, the EMA's default).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from hydromodal.errors import InputError
+from hydromodal.faults import HW_FAULTS
+
+if TYPE_CHECKING:
+    from hydromodal.config import RigConfig
+    from hydromodal.plant.structure import Structure
+    from hydromodal.rig.base import Rig
+
+
+def make_twin(cfg: RigConfig, model: str = "nonlinear", faults=(),
+              structure: Structure | None = None, manifold_open: bool = False,
+              start_m: float = 0.0) -> Rig:
+    """The digital twin of ``cfg`` (:class:`hydromodal.rig.simulated.SimulatedRig`)."""
+    from hydromodal.rig.simulated import SimulatedRig
+
+    return SimulatedRig(cfg, model, list(faults), structure=structure,
+                        manifold_open=manifold_open, start_m=start_m)
+
+
+def make_rig(kind: str, cfg: RigConfig, *, model: str = "nonlinear", faults=(),
+             structure: Structure | None = None, config_path=None,
+             topology: str | None = None, pace: bool = False) -> Rig:
+    """The rig of ``--rig KIND``: the twin (``sim``) or an NI-DAQmx rig on the real
+    driver or the fake (``daqmx-twin``, paced to the wall clock with ``pace``).  With
+    ``structure`` the exciter stands on it: the twin's plant is coupled to it, and a DAQmx
+    map must measure its force and every sensor (``daqmx-twin`` without a map: the example
+    map with one accelerometer per sensor).
+
+    Raises
+    ------
+    InputError
+        A fault of the fake hardware asked of the plain twin.
+    """
+    if kind == "sim":
+        if any(f[0] in HW_FAULTS for f in faults):
+            raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
+                             "only (--rig daqmx-twin)")
+        return make_twin(cfg, model, faults, structure=structure)
+    from hydromodal.rig import daqmx
+
+    chmap = daqmx.channel_map_for(config_path, cfg, kind, topology, structure=structure)
+    rig, _ = daqmx.make_rig(kind, cfg, chmap, model=model, faults=faults, pace=pace,
+                            structure=structure)
+    return rig
