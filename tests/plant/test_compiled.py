@@ -8,6 +8,7 @@ from hydromodal.plant.compiled import (
     NO_MODE_STATE,
     NO_MODES,
     clamp_current,
+    field_terms,
     plant_params,
     plant_state,
     plant_step,
@@ -19,7 +20,7 @@ from hydromodal.plant.compiled import (
 
 def _rates(p, z, current):
     dz = plant_state()
-    rhs(z, NO_MODE_STATE, current, p, NO_MODES, NO_COUPLING, 0.0, NO_FORCES, 0, dz,
+    rhs(z, NO_MODE_STATE, current, p, NO_MODES, NO_COUPLING, field_terms(), NO_FORCES, 0, dz,
         NO_MODE_STATE)
     return dz
 
@@ -79,8 +80,8 @@ def test_end_stops_eq_2_13_and_pressure_bound_eq_2_14(model):
     z = plant_state()
     xs = []
     for _ in range(5000):  # 1 s at full current, open loop: runs into the stop
-        plant_step(z, NO_MODE_STATE, p, NO_MODES, NO_COUPLING, 0.0, NO_FORCES, 0, 1.0, 2e-4,
-                   1, plant_work(0))
+        plant_step(z, NO_MODE_STATE, p, NO_MODES, NO_COUPLING, field_terms(), NO_FORCES, 0,
+                   1.0, 2e-4, 1, plant_work(0))
         xs.append(z.x)
         assert abs(z.pl) <= p.ps
     assert max(xs) <= p.xmax

@@ -70,7 +70,7 @@ def _free(st, q0, duration, dt=1e-3, nsub=2):
     q_r')`` interleaved); returns the modal states the same way, ``(n, 2R)``."""
     p = plant_params(RigConfig())
     p.ah1 = p.ah2 = p.cl = p.kl = 0.0
-    cpl, gfix = field_arrays(st)
+    cpl, fld = field_arrays(st)
     modes = st.modal_array()
     r = modes.shape[0]
     z, qm = plant_state(), modal_state(r)
@@ -81,7 +81,7 @@ def _free(st, q0, duration, dt=1e-3, nsub=2):
     q = np.empty((n, 2 * r))
     for j in range(n):
         q[j, 0::2], q[j, 1::2] = qm["q"], qm["qd"]
-        plant_step(z, qm, p, modes, cpl, gfix, fam, 0, 0.0, dt, nsub, work)
+        plant_step(z, qm, p, modes, cpl, fld, fam, 0, 0.0, dt, nsub, work)
     return np.arange(n) * dt, q
 
 

@@ -78,6 +78,12 @@ MODE_STATE = np.dtype([
     ("qdd", np.float64),  # its acceleration at the start of the last step [m/s^2]
 ], align=True)
 
+#: the structure's field conditions as the modal equations read them
+FIELD = np.dtype([
+    ("on", np.bool_),  # any field term (the ideal structure skips them all)
+    ("gfix", np.float64),  # the fixture mass's Sherman-Morrison term [kg] (0: no fixture)
+], align=True)
+
 #: an off-diagonal modal damping term (field conditions): ``C_rs / m_r`` on mode ``r``
 #: from the velocity of mode ``s``
 COUPLING = np.dtype([
@@ -204,7 +210,7 @@ K_FLOOR = 0.25
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm):
+def modal_rates(qm, fa, modes, coupling, fld, fam, jf, dqm):
     """The structure under the actuator force ``fa``: the rates of the modal state ``qm``
     into ``dqm``; returns the mount's acceleration ``y_s'' = sum_r phi_r q_r''``.
 
@@ -215,38 +221,43 @@ def modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm):
     diag(2 zeta_r w_r m_r (1 + beta_r |q_r'|)) + C_off``; ``K(q)_r = m_r w_r^2 max(1 +
     gamma_r q_r^2, 0.25)``; ``fam[jf]`` the ambient modal forces [N] of this tick.
     ``coupling`` holds the off-diagonal damping terms (both directions of a pair).  The
-    fixture mass ``m_f`` at the mount enters by Sherman-Morrison with ``gfix = m_f / (1 +
-    m_f sum phi_r^2 / m_r)``: ``q'' = y - gfix (phi . y) phi / m`` with ``y = D^-1 rhs``.
-    Without field conditions (zero ``gamma``, ``beta``, ``fam``, ``gfix``, no coupling)
-    the terms vanish and this is the linear modal model.
+    fixture mass ``m_f`` at the mount enters by Sherman-Morrison with ``fld.gfix = m_f /
+    (1 + m_f sum phi_r^2 / m_r)``: ``q'' = y - gfix (phi . y) phi / m`` with ``y = D^-1
+    rhs``.  Without field conditions (``fld.on`` false: :data:`FIELD`) none of these terms
+    is evaluated and this is the linear modal model.
     """
     sm = 0.0  # phi . y (the mount's acceleration before the fixture's correction)
+    field = fld.on
     for r in range(modes.shape[0]):
         md = modes[r]
         w = md.omega
         qq = qm[r].q
         qd = qm[r].qd
         k = w * w * qq
-        if md.gamma != 0.0:
-            kf = 1.0 + md.gamma * qq * qq
-            if kf < K_FLOOR:
-                kf = K_FLOOR
-            k *= kf
         c = 2.0 * md.zeta * w * qd
-        if md.beta != 0.0:
-            c *= 1.0 + md.beta * abs(qd)
-        y = (fam[jf, r] - md.phi * fa) / md.mass - c - k
+        f = -md.phi * fa
+        if field:
+            if md.gamma != 0.0:
+                kf = 1.0 + md.gamma * qq * qq
+                if kf < K_FLOOR:
+                    kf = K_FLOOR
+                k *= kf
+            if md.beta != 0.0:
+                c *= 1.0 + md.beta * abs(qd)
+            f += fam[jf, r]
+        y = f / md.mass - c - k
         dqm[r].q = qd
         dqm[r].qd = y
         sm += md.phi * y
-    for i in range(coupling.shape[0]):
-        cc = coupling[i]
-        dy = cc.c_per_m * qm[cc.s].qd
-        dqm[cc.r].qd -= dy
-        sm -= modes[cc.r].phi * dy
+    if field:
+        for i in range(coupling.shape[0]):
+            cc = coupling[i]
+            dy = cc.c_per_m * qm[cc.s].qd
+            dqm[cc.r].qd -= dy
+            sm -= modes[cc.r].phi * dy
     ys_acc = sm
-    if gfix != 0.0:
-        gs = gfix * sm
+    if field and fld.gfix != 0.0:
+        gs = fld.gfix * sm
         for r in range(modes.shape[0]):
             corr = gs * modes[r].phi / modes[r].mass
             dqm[r].qd -= corr
@@ -255,7 +266,7 @@ def modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _deriv(v, x, pl, dq, q, current, p, qm, modes, coupling, gfix, fam, jf, dqm):
+def _deriv(v, x, pl, dq, q, current, p, qm, modes, coupling, fld, fam, jf, dqm):
     """Derivatives of the exciter states (returned) and of the modal ones (into ``dqm``);
     the structure's arguments are those of :func:`modal_rates`.
 
@@ -264,17 +275,17 @@ def _deriv(v, x, pl, dq, q, current, p, qm, modes, coupling, gfix, fam, jf, dqm)
     1.27-1.31 / 1.52-1.56 as they stand.
     """
     fa = actuator_force(v, x, pl, p)
-    ys_acc = modal_rates(qm, fa, modes, coupling, gfix, fam, jf, dqm)
+    ys_acc = modal_rates(qm, fa, modes, coupling, fld, fam, jf, dqm)
     ddq, dqq = valve_dynamics(dq, q, current, p)
     return fa / p.m - ys_acc, v, chamber_dpl(v, pl, q, p), ddq, dqq
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(z, qm, current, p, modes, coupling, gfix, fam, jf, dz, dqm):
+def rhs(z, qm, current, p, modes, coupling, fld, fam, jf, dz, dqm):
     """Right-hand side: the rates of the exciter's state ``z`` into ``dz`` (both
     :data:`PLANT_STATE`) and of the modal state ``qm`` into ``dqm`` (:data:`MODE_STATE`)."""
     a, b, c, d, e = _deriv(z.v, z.x, z.pl, z.dq, z.q, current, p, qm, modes, coupling,
-                           gfix, fam, jf, dqm)
+                           fld, fam, jf, dqm)
     dz.v = a
     dz.x = b
     dz.pl = c
@@ -308,6 +319,14 @@ def clamp_current(current, p):
     return current
 
 
+def field_terms(on: bool = False, gfix: float = 0.0) -> Record:
+    """The structure's field terms (:data:`FIELD`); off by default (the ideal structure)."""
+    fld = new_record(FIELD)
+    fld.on = on
+    fld.gfix = gfix
+    return fld
+
+
 def modal_state(n_modes: int) -> np.ndarray:
     """The modal state of ``n_modes`` modes at rest (:data:`MODE_STATE` rows)."""
     return np.zeros(n_modes, MODE_STATE)
@@ -336,13 +355,14 @@ def _stage(out, qm, k, c):
 
 
 @njit(cache=True, error_model="numpy")
-def plant_step(z, qm, p, modes, coupling, gfix, fam, jf, current, dt, nsub, work):
+def plant_step(z, qm, p, modes, coupling, fld, fam, jf, current, dt, nsub, work):
     """Advance the plant by ``dt`` with ``nsub`` classical RK4 sub-steps, input held.
 
     ``z`` is the exciter's state (:data:`PLANT_STATE`), ``qm`` the modal state of the
     structure's ``modes`` (:data:`MODE_STATE`, :data:`MODE`; :data:`NO_MODES`: none) with
-    its field terms: ``coupling`` (:data:`COUPLING` rows), ``gfix`` the fixture term and
-    ``fam[jf]`` the ambient modal forces ``(R,)`` held over the step (``fam`` 2-D so that
+    its field terms: ``fld`` (:data:`FIELD`: on, the fixture term), ``coupling``
+    (:data:`COUPLING` rows) and ``fam[jf]`` the ambient modal forces ``(R,)`` held over
+    the step (``fam`` 2-D so that
     the block loop makes no array view per tick; :func:`modal_rates`).  The exciter's
     states are kept in scalars, so with no modes the step costs what the plain exciter
     costs.  After every sub-step the saturations of eq. 2.13-2.14 are applied: at an end
@@ -357,7 +377,7 @@ def plant_step(z, qm, p, modes, coupling, gfix, fam, jf, current, dt, nsub, work
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     acc0 = 0.0
     for n in range(nsub):
-        a1 = _deriv(v, x, pl, dq, q, i, p, qm, modes, coupling, gfix, fam, jf, k1)
+        a1 = _deriv(v, x, pl, dq, q, i, p, qm, modes, coupling, fld, fam, jf, k1)
         if n == 0:
             acc0 = a1[0]
             for r in range(nm):
@@ -365,14 +385,14 @@ def plant_step(z, qm, p, modes, coupling, gfix, fam, jf, current, dt, nsub, work
         _stage(tmp, qm, k1, 0.5 * h)
         a2 = _deriv(v + 0.5 * h * a1[0], x + 0.5 * h * a1[1], pl + 0.5 * h * a1[2],
                     dq + 0.5 * h * a1[3], q + 0.5 * h * a1[4], i, p, tmp, modes, coupling,
-                    gfix, fam, jf, k2)
+                    fld, fam, jf, k2)
         _stage(tmp, qm, k2, 0.5 * h)
         a3 = _deriv(v + 0.5 * h * a2[0], x + 0.5 * h * a2[1], pl + 0.5 * h * a2[2],
                     dq + 0.5 * h * a2[3], q + 0.5 * h * a2[4], i, p, tmp, modes, coupling,
-                    gfix, fam, jf, k3)
+                    fld, fam, jf, k3)
         _stage(tmp, qm, k3, h)
         a4 = _deriv(v + h * a3[0], x + h * a3[1], pl + h * a3[2], dq + h * a3[3],
-                    q + h * a3[4], i, p, tmp, modes, coupling, gfix, fam, jf, k4)
+                    q + h * a3[4], i, p, tmp, modes, coupling, fld, fam, jf, k4)
         s = h / 6.0
         v += s * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
         x += s * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])

@@ -880,11 +880,13 @@ def coupling_pairs(cmat: np.ndarray, modes: np.ndarray) -> np.ndarray:
     return out
 
 
-def field_arrays(structure) -> tuple[np.ndarray, float]:
-    """``(coupling, gfix)`` of a structure for the compiled plant
+def field_arrays(structure):
+    """``(coupling, fld)`` of a structure for the compiled plant
     (:func:`~hydromodal.plant.compiled.plant_step`): the damping-coupling rows
-    (:func:`coupling_pairs`) and the fixture term (empty or zero when it has no field
-    conditions)."""
+    (:func:`coupling_pairs`) and the field record (:data:`~hydromodal.plant.compiled.FIELD`:
+    on, the fixture term, zero without a fixture)."""
+    from hydromodal.plant.compiled import field_terms
+
     md = structure.modal_array()
     cpl = coupling_pairs(coupling_matrix(structure), md)
     fc = structure.field
@@ -892,4 +894,4 @@ def field_arrays(structure) -> tuple[np.ndarray, float]:
     gfix = 0.0
     if mf > 0:
         gfix = mf / (1.0 + mf * float(np.sum(md["phi"] ** 2 / md["mass"])))
-    return cpl, gfix
+    return cpl, field_terms(True, gfix)

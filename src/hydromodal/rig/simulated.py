@@ -40,6 +40,7 @@ from hydromodal.plant.compiled import (
     NO_MODES,
     actuator_force,
     clamp_current,
+    field_terms,
     modal_state,
     plant_params,
     plant_state,
@@ -172,7 +173,7 @@ def sensor_accelerations(out, j, shapes, qm):
 
 
 @njit(cache=True, error_model="numpy")
-def run_block(cs, cp, z, qm, pp, rs, rp, modes, coupling, gfix, fam, shapes, n, nsub, work,
+def run_block(cs, cp, z, qm, pp, rs, rp, modes, coupling, fld, fam, shapes, n, nsub, work,
               out, j0, wave=None):
     """``n`` ticks of read -> tick -> amplifier -> plant on the twin, recorded into ``out``
     from its column ``j0`` on.
@@ -199,7 +200,7 @@ def run_block(cs, cp, z, qm, pp, rs, rp, modes, coupling, gfix, fam, shapes, n, 
         # (no conditional expression inside a call's arguments: numba would hold the
         # arrays before it across the branch, one incref/decref pair each per tick)
         jf = j if per_tick else 0
-        acc = plant_step(z, qm, pp, modes, coupling, gfix, fam, jf, i, dt, nsub, work)
+        acc = plant_step(z, qm, pp, modes, coupling, fld, fam, jf, i, dt, nsub, work)
         jo = j0 + j
         man_v = 1.0 if man else 0.0
         record_sample(out, jo, t, cs, u, i_meas, ps, man_v, x, v, acc, pl)
@@ -291,7 +292,7 @@ class SimulatedRig(Rig):
         nr = self.modes.shape[0]
         self.z = plant_state(start_m)
         self.qm = modal_state(nr)
-        self.coupling, self.gfix = NO_COUPLING, 0.0
+        self.coupling, self.fld = NO_COUPLING, field_terms()  # the ideal structure
         self._no_forces = np.zeros((1, nr))  # no ambient forces
         self.work = plant_work(nr)
         self._dz, self._dqm = plant_state(), modal_state(nr)  # rates at the state now
@@ -328,7 +329,7 @@ class SimulatedRig(Rig):
         )
 
         self.seed = seed
-        self.coupling, self.gfix = field_arrays(st)
+        self.coupling, self.fld = field_arrays(st)
         self.modes0 = self.modes.copy()
         fc = st.field
         self.drift = fc.drift if fc is not None else None
@@ -387,7 +388,7 @@ class SimulatedRig(Rig):
         if self.field_on:
             self._apply_drift()  # the parameters the tick at this instant runs with
         z = self.z
-        rhs(z, self.qm, 0.0, self.pp, self.modes, self.coupling, self.gfix,
+        rhs(z, self.qm, 0.0, self.pp, self.modes, self.coupling, self.fld,
             self._forces_now(), 0, self._dz, self._dqm)
         fa = actuator_force(z.v, z.x, z.pl, self.pp)
         return float(-fa), self.shapes @ self._dqm["qd"]
@@ -463,7 +464,7 @@ class SimulatedRig(Rig):
             self._apply_drift()
             if self.ambient is not None:
                 fam = np.ascontiguousarray(self.ambient.take(1)[:, 0])[None, :]
-        plant_step(self.z, self.qm, self.pp, self.modes, self.coupling, self.gfix, fam, 0,
+        plant_step(self.z, self.qm, self.pp, self.modes, self.coupling, self.fld, fam, 0,
                    i, self.dt, self.nsub, self.work)
         self.rs.t += self.dt
 
@@ -492,7 +493,7 @@ class SimulatedRig(Rig):
     def _run(self, cs: Record, cp: Record, n: int, fam: np.ndarray, out: np.ndarray,
              j0: int, wave: np.ndarray | None) -> None:
         run_block(cs, cp, self.z, self.qm, self.pp, self.rs, self.rp, self.modes,
-                  self.coupling, self.gfix, fam, self.shapes, n, self.nsub, self.work, out,
+                  self.coupling, self.fld, fam, self.shapes, n, self.nsub, self.work, out,
                   j0, wave)
 
     def _run_block_field(self, cs: Record, cp: Record, n: int, wave: np.ndarray | None,
