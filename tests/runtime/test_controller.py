@@ -15,7 +15,7 @@ F = {name: k for k, name in enumerate(RECORD_FIELDS)}
 
 def _ctl(**kw):
     blocks = []
-    ctl = Controller(RigConfig(), on_block=blocks.append, **kw)
+    ctl = Controller.on_twin(RigConfig(), on_block=blocks.append, **kw)
     return ctl, blocks
 
 
@@ -41,7 +41,7 @@ def test_switches_need_control():
 def test_entering_control_restores_default_gains_and_is_bumpless():
     cfg = RigConfig()
     ctl, blocks = _ctl()
-    ctl.rig.z[1] = 0.02  # the piston rests 20 mm off centre at power-on
+    ctl.rig.z.x = 0.02  # the piston rests 20 mm off centre at power-on
     ctl.advance(0.1)
     ctl.cp.pid.kp = 3.0  # leftover gain from an earlier session
     ctl.start_motion()
@@ -145,7 +145,7 @@ def test_switching_the_valve_on_off_centre_is_bumpless():
     closing it neither kicks the derivative nor steps the error (it was a 10 V kick
     and then an acceleration trip)."""
     ctl, blocks = _ctl()
-    ctl.rig.z[1] = 0.03
+    ctl.rig.z.x = 0.03
     ctl.advance(0.05)
     ctl.enter_control()
     ctl.set_manifold(True)

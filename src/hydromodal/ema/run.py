@@ -54,10 +54,10 @@ from hydromodal.ema.survey import (
     window_phasors,
 )
 from hydromodal.errors import RigError
-from hydromodal.plant.compiled import P_M, plant_params
+from hydromodal.plant.compiled import plant_params
 from hydromodal.plant.structure import Structure
 from hydromodal.rig.base import N_RECORD, Rig
-from hydromodal.rig.simulated import SimulatedRig
+from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
 from hydromodal.runtime.sequencer import Sequencer
@@ -280,7 +280,7 @@ def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: f
     """Share of the envelope amplitude that keeps the predicted response under the limit."""
     if fit is None or not fit.modes:
         return share
-    m_moving = float(plant_params(cfg)[P_M])
+    m_moving = plant_params(cfg).m
     w = 2 * math.pi * f
     force = m_moving * w * w * share * envelope_amplitude(cfg, f)
     resp = float(np.max(np.abs(fit.synthesise(np.array([f]))[:, 0]))) * force
@@ -295,7 +295,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ``rig`` is the exciter on ``structure`` — any rig whose :attr:`~Rig.extra_fields`
     are ``force`` and one ``acc_<sensor>`` per sensor of the structure, in its order
     (the simulated structure rig, or a DAQmx rig built for the structure: ``ema run
-    --rig``); a fresh ``SimulatedRig(cfg, structure=structure)`` when omitted.  Its
+    --rig``); a fresh twin ``make_twin(cfg, structure=structure)`` when omitted.  Its
     lifecycle is the caller's.
     """
     st = settings or EmaSettings()
@@ -303,7 +303,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     check_range(st, f_lo, f_hi)
     t_wall = time.perf_counter()
     if rig is None:
-        rig = SimulatedRig(cfg, structure=structure)
+        rig = make_twin(cfg, structure=structure)
     want = ("force", *[f"acc_{n}" for n in structure.sensor_names])
     if tuple(rig.extra_fields) != want:
         raise RigError(f"{type(rig).__name__} records {', '.join(rig.extra_fields) or 'no'} "
@@ -818,7 +818,7 @@ def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
     j = int(np.argmin(np.abs(ms.freqs - m.frequency_hz)))
     rel = float(ms.noise[k, j] / max(abs(ms.h[k, j]), 1e-300))
     w = 2 * math.pi * m.frequency_hz
-    f_dwell = float(plant_params(cfg)[P_M]) * w * w * amp_m
+    f_dwell = plant_params(cfg).m * w * w * amp_m
     t_ms = ms.periods_averaged * ms.design.period_s
     ratio = rel * float(ms.force_n[j]) / max(f_dwell, 1e-300) / math.radians(
         DWELL_PHASE_SIGMA_DEG)
@@ -851,7 +851,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                                       "identified modes")
     plan = parse_plan(plan_text, cfg, "ema-dwell-plan.txt")
     fs = cfg.controller.rate_hz
-    m_moving = float(plant_params(cfg)[P_M])
+    m_moving = plant_params(cfg).m
 
     def response(f: float, amp: float) -> np.ndarray:
         w = 2 * math.pi * f

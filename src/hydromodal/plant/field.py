@@ -837,13 +837,16 @@ def ambient_response_psd(structure: Structure, f_hz: np.ndarray, fs: float,
 
 
 def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.ndarray:
-    """Initial ``(q_r, q_r')`` (interleaved, ``(2R,)``) drawn from the stationary ambient
+    """Initial modal state ``(R,)`` of :data:`~hydromodal.plant.compiled.MODE_STATE`
+    (``q_r``, ``q_r'``; acceleration 0) drawn from the stationary ambient
     response of each mode alone (linear, mode-to-mode correlation left out), so that the
     twin's structure is already vibrating at t = 0 as a real one is before a test.
     ``sigma_q^2 = int |H_r|^2 S_fr df``, ``sigma_v^2 = int w^2 |H_r|^2 S_fr df`` with
     ``H_r = 1 / (m_r (w_r^2 - w^2 + 2 j zeta_r w_r w))``; q and q' are uncorrelated."""
+    from hydromodal.plant.compiled import modal_state
+
     modes = structure.modes
-    out = np.zeros(2 * len(modes))
+    out = modal_state(len(modes))
     if structure.field is None or not structure.field.ambient:
         return out
     rng = np.random.default_rng([seed, 19, 2000])
@@ -860,5 +863,35 @@ def stationary_modal_state(structure: Structure, fs: float, seed: int) -> np.nda
         h2 = 1.0 / np.abs(m.modal_mass_kg * (wr**2 - w**2 + 2j * z * wr * w)) ** 2
         sq = math.sqrt(float(np.trapezoid(h2 * s, f)))
         sv = math.sqrt(float(np.trapezoid(w**2 * h2 * s, f)))
-        out[2 * r], out[2 * r + 1] = rng.normal(0.0, sq), rng.normal(0.0, sv)
+        out["q"][r], out["qd"][r] = rng.normal(0.0, sq), rng.normal(0.0, sv)
     return out
+
+
+# ---- the field terms as the compiled plant reads them ----------------------------------
+def coupling_pairs(cmat: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """The non-zero off-diagonal damping ``cmat`` [N s/m] as :data:`COUPLING` rows
+    (``modes``: :data:`MODE` rows) for :func:`~hydromodal.plant.compiled.plant_step`."""
+    from hydromodal.plant.compiled import COUPLING
+
+    rs = np.argwhere(cmat != 0.0)
+    out = np.zeros(len(rs), COUPLING)
+    for k, (r, c) in enumerate(rs):
+        out[k] = (r, c, cmat[r, c] / modes[r]["mass"])
+    return out
+
+
+def field_arrays(structure):
+    """``(coupling, fld)`` of a structure for the compiled plant
+    (:func:`~hydromodal.plant.compiled.plant_step`): the damping-coupling rows
+    (:func:`coupling_pairs`) and the field record (:data:`~hydromodal.plant.compiled.FIELD`:
+    on, the fixture term, zero without a fixture)."""
+    from hydromodal.plant.compiled import field_terms
+
+    md = structure.modal_array()
+    cpl = coupling_pairs(coupling_matrix(structure), md)
+    fc = structure.field
+    mf = fc.fixture_mass_kg if fc is not None else 0.0
+    gfix = 0.0
+    if mf > 0:
+        gfix = mf / (1.0 + mf * float(np.sum(md["phi"] ** 2 / md["mass"])))
+    return cpl, field_terms(True, gfix)

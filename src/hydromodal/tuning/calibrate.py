@@ -285,8 +285,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     of ``fade_cycles`` seconds, during which the generator's fade-in acts on zeros, then
     the record) on the runtime controller, after the loop has closed at the offset.
     """
-    from hydromodal.rig.base import R_FB, R_RAW, R_REF
-    from hydromodal.rig.simulated import SimulatedRig
+    from hydromodal.rig.factory import make_twin
     from hydromodal.runtime.controller import Controller
 
     rate = cfg.controller.rate_hz
@@ -294,7 +293,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     dev = rec.reference - rec.offset_m
     w = np.concatenate([np.zeros(pad), dev / rec.amplitude_m])
     n = w.size
-    ctl = Controller(cfg, rig=SimulatedRig(cfg, model=model))
+    ctl = Controller(cfg, rig=make_twin(cfg, model=model))
     ctl.close_loop(rec.offset_m)
     if ctl.tripped:  # the loop cannot even hold still: no replay (the fit's penalty)
         raise ReplayTrip(rec.path, ctl.tripped, cfg)
@@ -304,7 +303,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     ctl.start_capture()
     ctl.advance((n + 2 * SHIFT_SEARCH) / rate)
     data = ctl.stop_capture()
-    ref, fb = data[R_REF], data[R_RAW if rec.raw else R_FB]
+    ref, fb = data["reference"], data["feedback_raw" if rec.raw else "feedback"]
     # the wave starts within a few ticks of start_signal: align on the played reference
     m = dev.size
     best, k_best = math.inf, pad

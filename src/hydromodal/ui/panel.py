@@ -41,7 +41,6 @@ import numpy as np
 from hydromodal.config import RigConfig, config_from_dict
 from hydromodal.control.params import Signal
 from hydromodal.errors import HydromodalError, InputError
-from hydromodal.rig.base import R_CMD, R_ERR, R_FB, R_I, R_REF, R_TIME
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import Plan, PlanError, parse_plan
 from hydromodal.runtime.recorder import Recorder
@@ -62,7 +61,7 @@ class Panel:
                  controller: Controller | None = None) -> None:
         self.cfg = cfg
         self.runs_dir = Path(runs_dir)
-        self.ctl = controller or Controller(cfg, realtime=realtime)
+        self.ctl = controller or Controller.on_twin(cfg, realtime=realtime)
         self._attach(self.ctl)
         self._cmds: queue.Queue = queue.Queue()
         self.fifo: deque = deque(maxlen=FIFO_SIZE)
@@ -199,7 +198,8 @@ class Panel:
         idx = np.arange((-self._decim_phase) % step, block.shape[1], step)
         self._decim_phase = (self._decim_phase + block.shape[1]) % step
         if idx.size:
-            rows = block[[R_TIME, R_REF, R_FB, R_ERR, R_CMD, R_I]][:, idx].T
+            rows = block[["time", "reference", "feedback", "error", "command",
+                          "valve_current"]][:, idx].T
             wall = self.last_block_wall
             for r in rows.tolist():
                 self.seq += 1
@@ -410,12 +410,11 @@ class Panel:
             kp = _num(msg, "kp", -math.inf, math.inf)
             ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
             td = _num(msg, "td_s", -math.inf, math.inf)
-            from hydromodal.config.limits import GAIN_RANGES  # the one table of gain ranges
+            from hydromodal.config.limits import bad_gain  # the one check of the gains
 
-            for key, v in (("kp", kp), ("ti_s", ti), ("td_s", td)):
-                bad = GAIN_RANGES[key].problem(v)
-                if bad:
-                    raise InputError(f"{key}: {bad}")
+            bad = bad_gain(kp, ti, td)
+            if bad is not None:
+                raise InputError(f"{bad[0]}: {bad[1]}")
             if msg.get("confirm") is not True:
                 from hydromodal.runtime.preflight import gain_problem
 
