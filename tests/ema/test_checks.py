@@ -54,9 +54,14 @@ def test_sensor_flags_name_dead_clipped_and_hum_channels():
     snr[1] = 50.0
     assert ("sensor-dead", "b") not in {(f.kind, f.subject) for f in checks.sensor_flags(
         names, [50.0] * 5, st, snr)}
-    # a channel at its own electrical noise is dead, whatever the others do
+    # a channel at its own electrical noise is dead, whatever the others do ...
+    snr[1] = 1.8
     flags = checks.sensor_flags(names, [50.0] * 5, st, snr, [5e-4] * 5)
     assert ("sensor-dead", "b") in {(f.kind, f.subject) for f in flags}
+    # ... unless it carries the exciter's lines (a live sensor near a node, a noisy one)
+    snr[1] = 50.0
+    flags = checks.sensor_flags(names, [50.0] * 5, st, snr, [5e-4] * 5)
+    assert ("sensor-dead", "b") not in {(f.kind, f.subject) for f in flags}
 
 
 def test_sensor_flags_quiet_on_healthy_channels_and_common_distortion():

@@ -119,7 +119,10 @@ def sensor_flags(names: list[str], ranges_m_s2: list[float], stats,
 
     A channel is dead when it never moved, when its rms is within 3x of its own
     electrical noise (``noise_rms``: the declared noise density over the recorded band;
-    a live accelerometer on a structure shows the ambient response above it), or when
+    a live accelerometer on a structure shows the ambient response above it) and its
+    excited lines do not stand 2x above its unexcited bins (a live sensor near a node,
+    or a noisy one, still carries the exciter's lines: 2 of 42 field structures had
+    such a sensor called dead), or when
     its excited lines stand less than 1.5x above its unexcited bins (``snr``,
     :func:`line_snr`) and its rms is below a tenth of the median channel's (it shows
     neither the exciter nor the ambient response the others see).  (The coherence of
@@ -134,7 +137,8 @@ def sensor_flags(names: list[str], ranges_m_s2: list[float], stats,
         if stats.std_zero[k]:
             out.append(Flag("sensor-dead", name, f"sensor {name}: the channel never moved "
                             "(a flat line): a broken cable or a dead sensor", 0.0))
-        elif own > 0 and rms[k] <= 3 * own:
+        elif own > 0 and rms[k] <= 3 * own and not (math.isfinite(snr[k])
+                                                    and snr[k] >= 2.0):
             out.append(Flag("sensor-dead", name, f"sensor {name}: an rms of {rms[k]:.2g} "
                             f"m/s², its own electrical noise ({own:.2g}): it measures "
                             "nothing of the structure (signal lost, cable broken?)",
