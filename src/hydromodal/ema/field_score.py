@@ -156,7 +156,18 @@ def score_field(structure, result, seed: int = 1) -> dict:
     names = structure.sensor_names
     lin = result.checks.get("linearity") or {}
     fs = result.multisine.design.fs if result.multisine is not None else 5000.0
-    # nonlinear modes: the truth at the survey's amplitude
+    # nonlinear modes: the truth at the survey's amplitude -- first from the truth alone
+    # (a mode softened by more than the 1 % match window would not be matched at its
+    # small-amplitude frequency), then from what the EMA measured of it
+    phis = structure.shape_matrix()
+    for t in truth:
+        if t["nonlinear"]:
+            r = t["r"]
+            k = int(np.argmax(np.abs(phis[:, r])))
+            a = math.hypot(_survey_modal_rms(structure, r, result.multisine),
+                           _ambient_modal_rms(structure, r, k, fs) / (abs(phis[k, r]) or 1.0))
+            t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(
+                structure.modes[r], a, "random", "acceleration")
     match = _match(truth, result.modes)
     for i, r in match.items():
         t = truth[r]
