@@ -76,7 +76,7 @@ def test_noise_averaging_tolerances_stay_what_the_compensator_accepts(rel):
     the whole EMA ended).  The tolerances are clamped to its ranges, and applied."""
     from hydromodal.config import RigConfig
 
-    ctl = Controller(RigConfig())
+    ctl = Controller.on_twin(RigConfig())
     seq = Sequencer(ctl)
     a = 1e-4
     seq.noise_m = rel * a
