@@ -350,3 +350,22 @@ def test_band_rms_in_groups_is_the_whole_spectrum_s():
     y = amp * np.sin(2 * math.pi * 3.0 * t) + 0.5 * np.sin(2 * math.pi * 20.0 * t) + 2.0
     np.testing.assert_allclose(checks.band_rms(y, 5000.0, 1.0, 10.0),
                                amp[:, 0] / math.sqrt(2), rtol=1e-9)
+
+
+def test_a_survey_the_ambient_drowned_says_what_it_would_take():
+    """No mode identified, lines 2x the unexcited bins per period (3 dB), 4 periods: 9 dB
+    reached, 10 dB would need 5 periods = 500 s or sqrt(10 / 8) = 1.1x the force."""
+    rng = np.random.default_rng(1)
+    noise = rng.standard_normal((4, 2, 50)) + 1j * rng.standard_normal((4, 2, 50))
+    noise *= 1.0 / np.sqrt(np.mean(np.abs(noise) ** 2, axis=(0, 2), keepdims=True))
+    acc = np.sqrt(2.0) * np.exp(1j * rng.uniform(0, 6.3, (4, 2, 40)))
+    ms = type("MS", (), dict(h=np.ones((2, 40)), period_acc=acc, period_noise=noise,
+                             periods_averaged=4, design=_Design))()
+    flags = checks.unreachable_flag(ms, [0, 1], ["S1", "S2"], 0, 600.0)
+    assert len(flags) == 1 and flags[0].subject == "survey"
+    assert flags[0].value == pytest.approx(500.0, rel=0.01)
+    assert "9.0 dB" in flags[0].message and "1.1x the force" in flags[0].message
+    # a mode identified, or lines well above the ambient: nothing to say
+    assert checks.unreachable_flag(ms, [0, 1], ["S1", "S2"], 1, 600.0) == []
+    ms.period_acc = 10 * acc
+    assert checks.unreachable_flag(ms, [0, 1], ["S1", "S2"], 0, 600.0) == []
