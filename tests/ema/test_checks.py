@@ -172,18 +172,23 @@ def _periods(structures, grid, rng, noise=1e-7):
     return fa, ya
 
 
-def test_drift_between_the_survey_halves_is_flagged_and_widens_sigma(bridge, grid):
-    rng = np.random.default_rng(5)
-    drifted = _shifted(bridge, 0, 0.001)
-    fa, ya = _periods([bridge, bridge, drifted, drifted], grid, rng)
-    noise = np.full((6, grid.size), 1e-7 / 100 / 2)
+def _drift_survey(before, after, grid, rng, noise_amp=1e-7):
+    """Four periods, two of ``before`` then two of ``after``, as a multisine survey."""
+    fa, ya = _periods([before, before, after, after], grid, rng, noise_amp)
+    noise = np.full((6, grid.size), noise_amp / 100 / 2)
     ms = type("MS", (), dict(freqs=grid, h=np.mean(ya, 0) / 100, noise=noise,
                              period_force=fa, period_acc=ya, design=_Design,
                              period_t_s=np.array([50.0, 150.0, 250.0, 350.0])))()
+    return ms, noise
 
-    def fit_fn(f, h, n):
-        return identify(f, h, noise=n, f_lo=1.0, f_hi=10.0)
 
+def fit_fn(f, h, n):
+    return identify(f, h, noise=n, f_lo=1.0, f_hi=10.0)
+
+
+def test_drift_between_the_survey_halves_is_flagged_and_widens_sigma(bridge, grid):
+    rng = np.random.default_rng(5)
+    ms, noise = _drift_survey(bridge, _shifted(bridge, 0, 0.001), grid, rng)
     # (the modes of the whole survey: a step between the halves would split a lightly
     # noisy peak in two, which a continuous drift does not)
     main = fit_fn(grid, bridge.accelerance(grid), noise)
@@ -282,16 +287,7 @@ def test_a_common_drift_no_mode_shows_alone_is_pooled_flagged_and_widens(bridge,
     drifted = bridge
     for r in range(len(bridge.modes)):
         drifted = _shifted(drifted, r, 0.0002)
-    noise_amp = 1e-3
-    fa, ya = _periods([bridge, bridge, drifted, drifted], grid, rng, noise_amp)
-    noise = np.full((6, grid.size), noise_amp / 100 / 2)
-    ms = type("MS", (), dict(freqs=grid, h=np.mean(ya, 0) / 100, noise=noise,
-                             period_force=fa, period_acc=ya, design=_Design,
-                             period_t_s=np.array([50.0, 150.0, 250.0, 350.0])))()
-
-    def fit_fn(f, h, n):
-        return identify(f, h, noise=n, f_lo=1.0, f_hi=10.0)
-
+    ms, noise = _drift_survey(bridge, drifted, grid, rng, noise_amp=1e-3)
     main = fit_fn(grid, bridge.accelerance(grid), noise)
     flags, info = checks.drift_flags(ms, main.modes, fit_fn, 3000.0, list(range(6)),
                                      fit_span_s=800.0)

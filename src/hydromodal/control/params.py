@@ -81,6 +81,25 @@ def set_signal(cp: Record, sig: Signal) -> None:
     g.t0 = sig.start_s
 
 
+def set_transducer(acq: Record, cfg: RigConfig) -> None:
+    """The LVDT's line (eq. 2.10) and conditioner range into an ``ACQ_PARAMS`` record
+    (the controller's acquisition and the twin's truth alike)."""
+    acq.kw = cfg.kw_v_m
+    acq.xmin = cfg.stroke_min_m
+    acq.xmax = cfg.stroke_max_m
+    acq.lv_min = cfg.transducer.output_min_v
+    acq.lv_max = cfg.transducer.output_max_v
+
+
+def set_amplifier(amp: Record, cfg: RigConfig) -> None:
+    """The servo-amplifier's gain and ranges into an ``AMP_PARAMS`` record (the
+    controller's model and the twin's truth alike)."""
+    amp.ksa = cfg.ksa_a_v
+    amp.in_min = cfg.amplifier.input_min_v
+    amp.out_min = cfg.amplifier.output_min_a
+    amp.out_max = cfg.amplifier.output_max_a
+
+
 def set_gains(cp: Record, kp: float, ti: float, td: float) -> None:
     """Write target PID gains into ``cp.pid`` (the tick moves to them bumplessly)."""
     cp.pid.kp = kp
@@ -110,17 +129,9 @@ def controller_params(cfg: RigConfig, sig: Signal | None = None,
     rate = c.rate_hz
     cp = new_record(CONTROLLER_PARAMS)
     cp.dt = 1.0 / rate
-    a = cp.acq
-    a.kw = cfg.kw_v_m
-    a.xmin = cfg.stroke_min_m
-    a.xmax = cfg.stroke_max_m
-    a.lv_min = t.output_min_v
-    a.lv_max = t.output_max_v
-    a.lowpass[:] = lowpass_coefficients(t.filter_cutoff_hz, rate, t.filter_order)
-    cp.amp.ksa = cfg.ksa_a_v
-    cp.amp.in_min = amp.input_min_v
-    cp.amp.out_min = amp.output_min_a
-    cp.amp.out_max = amp.output_max_a
+    set_transducer(cp.acq, cfg)
+    cp.acq.lowpass[:] = lowpass_coefficients(t.filter_cutoff_hz, rate, t.filter_order)
+    set_amplifier(cp.amp, cfg)
     p = cp.pid
     set_gains(cp, c.kp, c.ti_s, c.td_s)
     p.n = c.derivative_filter_n

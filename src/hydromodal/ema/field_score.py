@@ -171,21 +171,17 @@ def score_field(structure, result, seed: int = 1) -> dict:
     match = _match(truth, result.modes)
     for i, r in match.items():
         t = truth[r]
-        if not t["nonlinear"]:
+        if not t["nonlinear"] or i not in lin:  # one amplitude tested: as above
             continue
         m = structure.modes[r]
         k = int(np.argmax(np.abs(result.modes[i].shape)))
-        phik = abs(structure.shape_matrix()[k, r]) or 1.0
+        phik = abs(phis[k, r]) or 1.0
         # the mode vibrates under the exciter and the ambient load together: its
         # amplitude during the survey is both (an ambient-driven softening is real)
         amb = _ambient_modal_rms(structure, r, k, fs) / phik
-        exc = lin[i]["survey_response_rms_m_s2"] / phik if i in lin else \
-            _survey_modal_rms(structure, r, result.multisine)
-        a = math.hypot(exc, amb)
+        a = math.hypot(lin[i]["survey_response_rms_m_s2"] / phik, amb)
         t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(m, a, "random",
                                                                       "acceleration")
-        if i not in lin:  # one amplitude tested: nothing to compare
-            continue
         a_d = lin[i]["dwell_response_rms_m_s2"] * math.sqrt(2) / phik
         f_d, _ = fld.equivalent_linear(m, math.hypot(a_d, amb), "sine", "acceleration")
         t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]

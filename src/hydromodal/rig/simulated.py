@@ -33,6 +33,7 @@ from numba import njit
 
 from hydromodal.config import RigConfig
 from hydromodal.control.acquisition import ACQ_PARAMS, position_to_volts
+from hydromodal.control.params import set_amplifier, set_transducer
 from hydromodal.control.tick import AMP_PARAMS, amplifier, tick
 from hydromodal.faults import RIG_FAULTS
 from hydromodal.plant.compiled import (
@@ -214,17 +215,8 @@ def twin_params(cfg: RigConfig) -> Record:
     """The twin's truth (sensor, amplifier, rate) and no scheduled fault."""
     rp = new_record(TWIN_PARAMS)
     rp.dt = 1.0 / cfg.controller.rate_hz
-    acq, tr = rp.acq, cfg.transducer
-    acq.kw = cfg.kw_v_m
-    acq.xmin = cfg.stroke_min_m
-    acq.xmax = cfg.stroke_max_m
-    acq.lv_min = tr.output_min_v
-    acq.lv_max = tr.output_max_v
-    amp = rp.amp
-    amp.ksa = cfg.ksa_a_v
-    amp.in_min = cfg.amplifier.input_min_v
-    amp.out_min = cfg.amplifier.output_min_a
-    amp.out_max = cfg.amplifier.output_max_a
+    set_transducer(rp.acq, cfg)
+    set_amplifier(rp.amp, cfg)
     rp.manifold_delay_s = cfg.simulated_rig.manifold_delay_s
     rp.noise_v = cfg.simulated_rig.lvdt_noise_v
     rp.ps_nominal = cfg.hydraulics.supply_pressure_pa - cfg.hydraulics.return_pressure_pa
