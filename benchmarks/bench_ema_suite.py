@@ -84,11 +84,21 @@ def one_field(seed):
             _clean(score(st, r.modes))
         out[world] = {**sc, "rig_s": r.simulated_s, "wall_s": time.perf_counter() - t,
                       "flags_raised": [f.to_json() for f in r.flags], "name": st.name,
-                      "stages": [(s["stage"], round(s["rig_time_s"])) for s in r.stages]}
+                      "stages": [(s["stage"], round(s["rig_time_s"])) for s in r.stages],
+                      # what the EMA said, for a look at a seed without running it again
+                      "modes": [_brief(m) for m in r.modes],
+                      "candidates": [_brief(m) for m in r.candidates]}
         out[world].pop("injected", None)
         if world == "field":
             out["injected"] = sc.get("injected")
     return out
+
+
+def _brief(m) -> dict:
+    return {"frequency_hz": m.frequency_hz, "damping_ratio": m.damping_ratio,
+            "frequency_std_hz": m.frequency_std_hz, "damping_std": m.damping_std,
+            "stable_orders": m.stable_orders, "significance": m.significance,
+            "confidence": m.confidence, "mpc": m.mpc}
 
 
 def _clean(sc):

@@ -303,22 +303,37 @@ def test_a_common_drift_no_mode_shows_alone_is_pooled_flagged_and_widens(bridge,
         assert w.frequency_std_hz >= 0.99 * rate / 100 / 3600 * m.frequency_hz * 800 / 2
 
 
-def test_refinement_that_moves_a_mode_widens_its_sigma(fitted):
+def test_refinement_that_moves_a_mode_gives_the_survey_s_estimate(fitted):
     """A joint estimate that left the survey's own (a drift or an amplitude-dependent mode
-    between the survey and the stepped points) carries the move in its sigma; modes the
-    refinement left in place keep theirs."""
+    between the survey and the stepped points) is replaced by the survey's, at the
+    larger sigma of the two; modes the refinement left in place keep the joint one."""
     fit, _, _ = fitted
     moved = [dataclasses.replace(m, frequency_hz=m.frequency_hz + (
-        10 * m.frequency_std_hz if i == 0 else 0.5 * m.frequency_std_hz))
+        10 * m.frequency_std_hz if i == 0 else 0.5 * m.frequency_std_hz),
+        frequency_std_hz=0.5 * m.frequency_std_hz)
         for i, m in enumerate(fit.modes)]
     out, info = checks.consistency_widen(moved, fit.modes)
-    d0 = 10 * fit.modes[0].frequency_std_hz
-    assert out[0].frequency_std_hz == pytest.approx(math.hypot(
-        fit.modes[0].frequency_std_hz, d0), rel=1e-9)
-    assert info[0]["widened"] and info[0]["df_sigmas"] == pytest.approx(10 / math.sqrt(2))
-    for a, b in zip(out[1:], fit.modes[1:], strict=True):
-        assert a.frequency_std_hz == b.frequency_std_hz
-        assert a.damping_std == b.damping_std
+    assert out[0].frequency_hz == fit.modes[0].frequency_hz
+    assert out[0].damping_ratio == fit.modes[0].damping_ratio
+    assert out[0].frequency_std_hz == fit.modes[0].frequency_std_hz  # the larger
+    np.testing.assert_array_equal(out[0].shape, moved[0].shape)
+    assert info[0]["widened"]
+    assert info[0]["df_sigmas"] == pytest.approx(10 / math.hypot(1, 0.5))
+    for a, b in zip(out[1:], moved[1:], strict=True):
+        assert a is b
+
+
+def test_a_mode_the_data_do_not_locate_is_a_candidate():
+    """sigma_f above zeta f / 2 once the ambient's coherent factor is on it: demoted,
+    graded low; within it: kept."""
+    a = dataclasses.make_dataclass("FM", ["frequency_hz", "damping_ratio",
+                                          "frequency_std_hz", "confidence"])
+    near = a(2.0, 0.01, 0.004, "medium")  # zeta f / 2 = 0.01 Hz
+    far = a(3.0, 0.01, 0.004, "high")  # limit 0.015 Hz
+    keep, out = checks.undetermined([near, far], [3.0, 3.0])
+    assert keep == [far] and [m.frequency_hz for m in out] == [2.0]
+    assert out[0].confidence == "low"
+    assert checks.undetermined([near, far])[1] == []
 
 
 def test_a_dwell_that_clips_a_sensor_names_it():

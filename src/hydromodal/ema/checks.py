@@ -631,9 +631,12 @@ def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
     single sine at the envelope's share against one line of the multisine): a drift or
     an amplitude-dependent mode moves the joint estimate away from the survey's, by an
     amount no noise sigma carries.  Where the two differ by more than twice their
-    combined sigma, the difference is added to the sigma in quadrature (the result is
-    given for the survey's time and amplitude, the joint estimate's sharper peak kept).
-    Returns the modes and, per mode index, the differences found.
+    combined sigma, the mode is given as the survey measured it -- the table states the
+    survey's time and amplitude, and the joint estimate mixes two amplitudes (a softening
+    mode's joint pole fell 1.6 % below its survey pole, outside the truth's 1 % window)
+    -- with the larger of the two sigmas (:func:`widen` then carries the ambient load and
+    the drift).  The shape stays the joint fit's.  Returns the modes and, per mode index,
+    the differences found.
     """
     import dataclasses
 
@@ -646,14 +649,32 @@ def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
         df, dz = m.frequency_hz - a.frequency_hz, m.damping_ratio - a.damping_ratio
         sf = math.hypot(m.frequency_std_hz, a.frequency_std_hz)
         sz = math.hypot(m.damping_std, a.damping_std)
-        wf, wz = abs(df) > 2 * sf, abs(dz) > 2 * sz
+        moved = bool(abs(df) > 2 * sf or abs(dz) > 2 * sz)
         info[i] = {"df_hz": df, "df_sigmas": df / max(sf, 1e-300), "dzeta": dz,
-                   "dzeta_sigmas": dz / max(sz, 1e-300), "widened": bool(wf or wz)}
+                   "dzeta_sigmas": dz / max(sz, 1e-300), "widened": moved}
         out.append(dataclasses.replace(
-            m, frequency_std_hz=math.hypot(m.frequency_std_hz, df) if wf
-            else m.frequency_std_hz,
-            damping_std=math.hypot(m.damping_std, dz) if wz else m.damping_std))
+            m, frequency_hz=a.frequency_hz, damping_ratio=a.damping_ratio,
+            frequency_std_hz=max(m.frequency_std_hz, a.frequency_std_hz),
+            damping_std=max(m.damping_std, a.damping_std)) if moved else m)
     return out, info
+
+
+def undetermined(modes: list[FitMode], coherent: list[float] | None = None
+                 ) -> tuple[list[FitMode], list[FitMode]]:
+    """``(modes, demoted)``: a mode whose frequency sigma, once it carries the ambient
+    load (``coherent``, per mode, :func:`coherent_noise_factor`), exceeds half its
+    half-power half-width (``zeta f / 2``, the identification's own rule for a mode the
+    data do not locate) is a candidate to measure again, not a mode."""
+    import dataclasses
+
+    keep, out = [], []
+    for i, m in enumerate(modes):
+        c = coherent[i] if coherent else 1.0
+        if c * m.frequency_std_hz <= 0.5 * m.damping_ratio * m.frequency_hz:
+            keep.append(m)
+        else:
+            out.append(dataclasses.replace(m, confidence="low"))
+    return keep, out
 
 
 # ---- what the report, --json and ema.h5 carry ------------------------------------------
@@ -676,8 +697,9 @@ def field_text(result) -> list[str]:
     moved = [f"mode {i + 1} ({d['df_sigmas']:+.1f}σ in f, {d['dzeta_sigmas']:+.1f}σ in ζ)"
              for i, d in (result.checks.get("consistency") or {}).items() if d["widened"]]
     if moved:
-        out.append("σ widened where the refinement's stepped points (later, at a larger "
-                   "amplitude) moved the survey's estimate: " + ", ".join(moved))
+        out.append("given as the survey measured them, where the refinement's stepped "
+                   "points (later, at a larger amplitude) moved the joint estimate: "
+                   + ", ".join(moved))
     if not result.flags:
         what = ["sensors", "ambient", "drift"] + (["linearity"] if lin else [])
         return [f"field checks ({', '.join(what)}): nothing to flag", *out]

@@ -441,6 +441,13 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
         ctl.stop_signal()
         ctl.run_until(lambda c: not c.running, 30.0)
     modes, candidates = split_confident(fit.modes)
+    if fit is not fit_survey and modes:
+        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
+    if ms is not None:  # before the dwells: none is spent on a mode not kept
+        modes, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
+            ms, keep, m.frequency_hz, m.damping_ratio) for m in modes])
+        candidates += loose
+        info["undetermined_hz"] = [m.frequency_hz for m in loose]
     flags += checks.unreachable_flag(ms, keep, names, len(modes), st.max_survey_s)
     flags += checks.shape_flags(modes, structure, keep)
     flags += checks.driving_point_flags(modes, structure, keep)
@@ -474,8 +481,6 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             info["drift"], info["survey_mid_s"], coh)
         flags += fl
         modes = checks.widen(modes, info["drift"], coh)
-    if fit is not fit_survey and modes:
-        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
     ctl.shutdown()
     if len(keep) < ns:  # per-sensor arrays at every sensor again (0 where left out)
         modes = [_widen_to(m, keep, ns) for m in modes]

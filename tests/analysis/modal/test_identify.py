@@ -245,3 +245,21 @@ def test_mode_just_below_the_range_is_named_not_only_a_residual_term():
                      for m in st.modes[1:]])
     h2, sig2 = survey(st2, f, seed=1)
     assert identify(f, h2, noise=sig2, f_lo=1.0, f_hi=10.0).outside_modes == []
+
+
+@pytest.mark.parametrize(("args", "want"), [
+    # f, zeta, fstd, zstd, stable orders, significance
+    ((2.0, 0.01, 1e-3, 2e-4, 8, 50.0), "high"),
+    ((2.0, 0.01, 3e-3, 2e-4, 8, 50.0), "medium"),  # stable but loose: medium
+    ((2.0, 0.01, 1e-3, 2e-4, 0, 50.0), "medium"),  # precise, no diagram support
+    # a residual-check pole under an ambient load: located, significant -> medium
+    ((3.6, 0.031, 5.7e-3, 1.6e-3, 0, 10.8), "medium"),
+    ((3.6, 0.031, 0.03, 1.6e-3, 0, 10.8), "low"),  # sigma_f 0.27 zeta f
+    ((3.6, 0.031, 5.7e-3, 0.01, 0, 10.8), "low"),  # sigma_zeta a third of zeta
+    ((3.6, 0.031, 5.7e-3, 1.6e-3, 0, 1.2), "low"),  # barely significant
+    ((6.36, 2.8e-5, 2.6e-5, 4e-6, 0, 402.0), "low"),  # a tone, not a mode
+])
+def test_grade_of_a_pole(args, want):
+    from hydromodal.analysis.modal.identify import grade
+
+    assert grade(*args, min_orders=4) == want

@@ -394,6 +394,35 @@ class _Problem:
 OUTSIDE_ZETA_MAX = 0.05
 
 
+#: below this damping ratio an in-band pole is a tone (machinery, mains, a harmonic of a
+#: nonlinearity), not a mode of a large structure (their damping is 0.1-5 %)
+TONE_ZETA = 5e-4
+
+
+def grade(f: float, zeta: float, fstd: float, zstd: float, n_stable: int, sig: float,
+          min_orders: int) -> str:
+    """A mode's confidence: "high", "medium" or "low" (docs/model-notes.md §40).
+
+    * "high": stable over at least ``min_orders`` model orders, frequency within 0.1 %
+      and damping within 5 % (1 sigma), and chi^2 rising by 4 BIC penalties without it;
+    * "medium": either the stability or that precision, or -- for a pole the residual
+      check proposed (no stabilisation-diagram support: an ambient load scatters the
+      diagram's poles) -- one the data *locate*: frequency std at most a fifth of the
+      half-power half-width ``zeta f``, damping std at most a quarter of the damping,
+      significant (chi^2 without it at least 1.5 BIC penalties higher) and damped as a
+      structure is (``zeta >= TONE_ZETA``);
+    * "low": the rest -- a candidate to measure again, not a mode.
+    """
+    good_cov = fstd <= 1e-3 * f and zstd <= 0.05 * zeta
+    if n_stable >= min_orders and good_cov and sig >= 4:
+        return "high"
+    located = (zeta >= TONE_ZETA and sig >= 1.5 and fstd <= 0.2 * zeta * f
+               and zstd <= 0.25 * zeta)
+    if good_cov or n_stable >= min_orders or located:
+        return "medium"
+    return "low"
+
+
 def _mode_like(f: float, z: float, fstd: float, zstd: float, prob: _Problem) -> bool:
     """Whether an out-of-band pole is a structural mode just outside the range.
 
@@ -574,13 +603,7 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
         c = min(near, key=lambda c: abs(c.frequency_hz - fr)) if near else None
         shape, consts, m = real_shape(res[:, r], p)
         n_st = len(c.orders) if c else 0
-        good_cov = fstd <= 1e-3 * fr and zstd <= 0.05 * zr
-        if n_st >= prob.crit.min_orders and good_cov and sig[r] >= 4:
-            conf = "high"
-        elif good_cov or n_st >= prob.crit.min_orders:
-            conf = "medium"
-        else:
-            conf = "low"
+        conf = grade(fr, zr, fstd, zstd, n_st, float(sig[r]), prob.crit.min_orders)
         modes.append(FitMode(fr, zr, shape, res[:, r], consts, fstd, zstd,
                              c.frequency_std_hz if c else math.nan,
                              c.damping_std if c else math.nan, n_st, m, float(sig[r]), conf,
