@@ -87,7 +87,8 @@ def one_field(seed):
                       "stages": [(s["stage"], round(s["rig_time_s"])) for s in r.stages],
                       # what the EMA said, for a look at a seed without running it again
                       "modes": [_brief(m) for m in r.modes],
-                      "candidates": [_brief(m) for m in r.candidates]}
+                      "candidates": [_brief(m) for m in r.candidates],
+                      "linearity": r.checks.get("linearity")}
         out[world].pop("injected", None)
         if world == "field":
             out["injected"] = sc.get("injected")

@@ -545,6 +545,8 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                    "dwell_frequency_std_hz": sol["frequency_std_hz"],
                    "dwell_damping_ratio": sol["damping_ratio"],
                    "dwell_damping_std": sol["damping_std"],
+                   # the change against the survey (drift removed) and its 1-sigma
+                   "df_hz": df, "df_sigma_hz": sdf, "dzeta": dz, "dzeta_sigma": sdz,
                    "frequency_slope_pct_per_m_s2": 100 * df / m.frequency_hz / da
                    if da else math.nan,
                    "damping_slope_pct_per_m_s2": 100 * dz / m.damping_ratio / da

@@ -238,6 +238,10 @@ def score_field(structure, result, seed: int = 1) -> dict:
     got = any(k == "drift" for k, _ in raised)
     tally("drift", int(has), int(has and got), int(got and not dr))
     return {"detectable": int(det.sum()), "found": found,
+            # per identified mode index: the truth's change between the survey's and the
+            # dwell's amplitude (what the linearity check is scored against)
+            "shift_pct": {i: truth[r]["shift_pct"] for i, r in match.items()
+                          if "shift_pct" in truth[r]},
             "spurious": len(result.modes) - len(match), "rows": rows, "flags": flags,
             "missed": [t["frequency_hz"] for t in truth
                        if det[t["r"]] and t["r"] not in match.values()],
