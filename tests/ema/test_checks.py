@@ -323,6 +323,19 @@ def test_refinement_that_moves_a_mode_gives_the_survey_s_estimate(fitted):
         assert a is b
 
 
+def test_one_survey_mode_replaces_one_joint_mode_only(fitted):
+    """Two poles of the joint fit near one survey mode: the nearer one is compared with
+    it (and given as the survey measured it); the other is not made a copy of it."""
+    fit, _, _ = fitted
+    m = fit.modes[0]
+    near = dataclasses.replace(m, frequency_hz=m.frequency_hz + 10 * m.frequency_std_hz,
+                               frequency_std_hz=0.5 * m.frequency_std_hz)
+    nearer = dataclasses.replace(near, frequency_hz=m.frequency_hz + 8 * m.frequency_std_hz)
+    out, info = checks.consistency_widen([near, nearer], [m])
+    assert out[1].frequency_hz == m.frequency_hz and info[1]["widened"]
+    assert out[0] is near and 0 not in info
+
+
 def test_a_mode_the_data_do_not_locate_is_a_candidate():
     """sigma_f above zeta f / 2 once the ambient's coherent factor is on it: demoted,
     graded low; within it: kept."""

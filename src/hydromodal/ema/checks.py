@@ -643,8 +643,17 @@ def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
     import dataclasses
 
     out, info = [], {}
+    # one survey mode for one mode, the nearest pairs first (two poles of the joint fit
+    # near one survey mode would otherwise both become it)
+    pairs = sorted((abs(m.frequency_hz - a.frequency_hz), i, j)
+                   for i, m in enumerate(modes) for j, a in enumerate(survey_modes)
+                   if _match([a], m.frequency_hz, m.damping_ratio) is not None)
+    partner: dict[int, FitMode] = {}
+    for _, i, j in pairs:
+        if i not in partner and all(b is not survey_modes[j] for b in partner.values()):
+            partner[i] = survey_modes[j]
     for i, m in enumerate(modes):
-        a = _match(survey_modes, m.frequency_hz, m.damping_ratio)
+        a = partner.get(i)
         if a is None:
             out.append(m)
             continue

@@ -263,3 +263,21 @@ def test_grade_of_a_pole(args, want):
     from hydromodal.analysis.modal.identify import grade
 
     assert grade(*args, min_orders=4) == want
+
+
+def test_a_located_pole_in_a_confident_mode_s_band_is_its_shadow():
+    """A pole without diagram support within one half-power half-width of a "high" mode
+    is graded low; one further away, or one with the diagram's support, is not."""
+    import dataclasses
+
+    from hydromodal.analysis.modal.identify import FitMode, _shadows
+
+    base = FitMode(2.0, 0.03, np.ones(2), np.ones(2, complex), np.ones(2), 1e-3, 1e-4,
+                   np.nan, np.nan, 10, 1.0, 100.0, "high", "stabilisation", 0.0)
+    shadow = dataclasses.replace(base, frequency_hz=2.05, damping_ratio=0.004,
+                                 frequency_std_hz=3e-3, damping_std=5e-4,
+                                 stable_orders=0, confidence="medium")
+    apart = dataclasses.replace(shadow, frequency_hz=2.07)  # 0.07 Hz > 0.03 * 2 Hz
+    stable = dataclasses.replace(shadow, stable_orders=10)
+    out = _shadows([base, shadow, apart, stable], min_orders=4)
+    assert [m.confidence for m in out] == ["high", "low", "medium", "medium"]

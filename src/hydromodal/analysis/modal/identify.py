@@ -399,6 +399,11 @@ OUTSIDE_ZETA_MAX = 0.05
 TONE_ZETA = 5e-4
 
 
+def _precise(f: float, zeta: float, fstd: float, zstd: float) -> bool:
+    """Frequency within 0.1 % and damping within 5 % (1 sigma)."""
+    return fstd <= 1e-3 * f and zstd <= 0.05 * zeta
+
+
 def grade(f: float, zeta: float, fstd: float, zstd: float, n_stable: int, sig: float,
           min_orders: int) -> str:
     """A mode's confidence: "high", "medium" or "low" (docs/model-notes.md §40).
@@ -413,7 +418,7 @@ def grade(f: float, zeta: float, fstd: float, zstd: float, n_stable: int, sig: f
       structure is (``zeta >= TONE_ZETA``);
     * "low": the rest -- a candidate to measure again, not a mode.
     """
-    good_cov = fstd <= 1e-3 * f and zstd <= 0.05 * zeta
+    good_cov = _precise(f, zeta, fstd, zstd)
     if n_stable >= min_orders and good_cov and sig >= 4:
         return "high"
     located = (zeta >= TONE_ZETA and sig >= 1.5 and fstd <= 0.2 * zeta * f
@@ -421,6 +426,29 @@ def grade(f: float, zeta: float, fstd: float, zstd: float, n_stable: int, sig: f
     if good_cov or n_stable >= min_orders or located:
         return "medium"
     return "low"
+
+
+def _shadows(modes: list[FitMode], min_orders: int) -> list[FitMode]:
+    """Poles graded "medium" only because the data locate them (:func:`grade`) that lie
+    within one half-power half-width (``zeta f``, the larger of the two) of a "high"
+    mode are graded "low": without the stabilisation diagram's support such a pole is
+    the confident mode's shadow -- an ambient load, a drift or a nonlinearity distorting
+    one peak into two poles (3 of 3 such poles on the field suite's first seeds were) --
+    and a single-input test does not separate two modes that close anyway."""
+    import dataclasses
+
+    high = [m for m in modes if m.confidence == "high"]
+    out = []
+    for m in modes:
+        located_only = (m.confidence == "medium" and m.stable_orders < min_orders
+                        and not _precise(m.frequency_hz, m.damping_ratio,
+                                         m.frequency_std_hz, m.damping_std))
+        if located_only and any(abs(m.frequency_hz - h.frequency_hz) < max(
+                h.damping_ratio * h.frequency_hz, m.damping_ratio * m.frequency_hz)
+                for h in high):
+            m = dataclasses.replace(m, confidence="low")
+        out.append(m)
+    return out
 
 
 def _mode_like(f: float, z: float, fstd: float, zstd: float, prob: _Problem) -> bool:
@@ -609,6 +637,7 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
                              c.damping_std if c else math.nan, n_st, m, float(sig[r]), conf,
                              "stabilisation" if c else "residual",
                              mpd(2j * p.imag * res[:, r])))
+    modes = _shadows(modes, prob.crit.min_orders)
     q = prob.q(fit)
     regions = unexplained_regions(prob.f, q, names)
     n_par = fit.linear.coef.size + 2 * poles.size
