@@ -340,13 +340,14 @@ def test_a_mode_the_data_do_not_locate_is_a_candidate():
     """sigma_f above zeta f / 2 once the ambient's coherent factor is on it: demoted,
     graded low; within it: kept."""
     a = dataclasses.make_dataclass("FM", ["frequency_hz", "damping_ratio",
-                                          "frequency_std_hz", "confidence"])
+                                          "frequency_std_hz", "confidence",
+                                          ("stable_orders", int, 10)])
     near = a(2.0, 0.01, 0.004, "medium")  # zeta f / 2 = 0.01 Hz
     far = a(3.0, 0.01, 0.004, "high")  # limit 0.015 Hz
     keep, out = checks.undetermined([near, far], [3.0, 3.0])
-    assert keep == [far] and [m.frequency_hz for m in out] == [2.0]
+    assert keep == [1] and [m.frequency_hz for m in out] == [2.0]
     assert out[0].confidence == "low"
-    assert checks.undetermined([near, far])[1] == []
+    assert checks.undetermined([near, far]) == ([0, 1], [])
 
 
 def test_a_dwell_that_clips_a_sensor_names_it():
@@ -393,3 +394,17 @@ def test_a_survey_the_ambient_drowned_says_what_it_would_take():
     assert checks.unreachable_flag(ms, [0, 1], ["S1", "S2"], 1, 600.0) == []
     ms.period_acc = 10 * acc
     assert checks.unreachable_flag(ms, [0, 1], ["S1", "S2"], 0, 600.0) == []
+
+
+def test_a_pole_moved_into_a_confident_mode_s_band_is_demoted():
+    """The survey's value can put a located pole within a "high" mode's half-width
+    (ζf); the identification's shadow rule then applies to it too."""
+    from hydromodal.analysis.modal.identify import FitMode
+
+    high = FitMode(2.108, 0.0319, np.ones(2), np.ones(2, complex), np.ones(2), 3e-3, 1e-3,
+                   np.nan, np.nan, 17, 1.0, 1e4, "high", "stabilisation", 0.0)
+    moved = dataclasses.replace(high, frequency_hz=2.045, damping_ratio=0.0038,
+                                frequency_std_hz=3e-3, damping_std=7e-4, stable_orders=0,
+                                significance=26.0, confidence="medium", source="residual")
+    kept, out = checks.undetermined([moved, high])
+    assert kept == [1] and out[0].frequency_hz == 2.045 and out[0].confidence == "low"

@@ -670,22 +670,32 @@ def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
     return out, info
 
 
-def undetermined(modes: list[FitMode], coherent: list[float] | None = None
-                 ) -> tuple[list[FitMode], list[FitMode]]:
-    """``(modes, demoted)``: a mode whose frequency sigma, once it carries the ambient
-    load (``coherent``, per mode, :func:`coherent_noise_factor`), exceeds half its
-    half-power half-width (``zeta f / 2``, the identification's own rule for a mode the
-    data do not locate) is a candidate to measure again, not a mode."""
+def undetermined(modes: list[FitMode], coherent: list[float] | None = None,
+                 min_orders: int = 4) -> tuple[list[int], list[FitMode]]:
+    """``(kept, demoted)``: the indices of the modes that stay modes, and the others
+    graded "low" -- candidates to measure again.
+
+    * a mode whose frequency sigma, once it carries the ambient load (``coherent``, per
+      mode, :func:`coherent_noise_factor`), exceeds half its half-power half-width
+      (``zeta f / 2``, the identification's own rule for a mode the data do not locate);
+    * a pole without the diagram's support that :func:`consistency_widen` moved into a
+      confident mode's band (:func:`~hydromodal.analysis.modal.identify.shadows`, the
+      rule the identification applies to its own poles).
+    """
     import dataclasses
 
-    keep, out = [], []
-    for i, m in enumerate(modes):
+    from hydromodal.analysis.modal.identify import shadows
+
+    graded = shadows(modes, min_orders)
+    kept, out = [], []
+    for i, m in enumerate(graded):
         c = coherent[i] if coherent else 1.0
-        if c * m.frequency_std_hz <= 0.5 * m.damping_ratio * m.frequency_hz:
-            keep.append(m)
+        if m.confidence != "low" and \
+                c * m.frequency_std_hz <= 0.5 * m.damping_ratio * m.frequency_hz:
+            kept.append(i)
         else:
             out.append(dataclasses.replace(m, confidence="low"))
-    return keep, out
+    return kept, out
 
 
 # ---- what the report, --json and ema.h5 carry ------------------------------------------

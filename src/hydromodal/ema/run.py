@@ -444,10 +444,13 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     if fit is not fit_survey and modes:
         modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
     if ms is not None:  # before the dwells: none is spent on a mode not kept
-        modes, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
+        kept, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
             ms, keep, m.frequency_hz, m.damping_ratio) for m in modes])
-        candidates += loose
+        modes, candidates = [modes[i] for i in kept], candidates + loose
         info["undetermined_hz"] = [m.frequency_hz for m in loose]
+        if "consistency" in info:  # its keys are the modes' indices
+            info["consistency"] = {n: info["consistency"][i] for n, i in enumerate(kept)
+                                   if i in info["consistency"]}
     flags += checks.unreachable_flag(ms, keep, names, len(modes), st.max_survey_s)
     flags += checks.shape_flags(modes, structure, keep)
     flags += checks.driving_point_flags(modes, structure, keep)

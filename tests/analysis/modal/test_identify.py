@@ -270,7 +270,7 @@ def test_a_located_pole_in_a_confident_mode_s_band_is_its_shadow():
     is graded low; one further away, or one with the diagram's support, is not."""
     import dataclasses
 
-    from hydromodal.analysis.modal.identify import FitMode, _shadows
+    from hydromodal.analysis.modal.identify import FitMode, shadows
 
     base = FitMode(2.0, 0.03, np.ones(2), np.ones(2, complex), np.ones(2), 1e-3, 1e-4,
                    np.nan, np.nan, 10, 1.0, 100.0, "high", "stabilisation", 0.0)
@@ -279,5 +279,5 @@ def test_a_located_pole_in_a_confident_mode_s_band_is_its_shadow():
                                  stable_orders=0, confidence="medium")
     apart = dataclasses.replace(shadow, frequency_hz=2.07)  # 0.07 Hz > 0.03 * 2 Hz
     stable = dataclasses.replace(shadow, stable_orders=10)
-    out = _shadows([base, shadow, apart, stable], min_orders=4)
+    out = shadows([base, shadow, apart, stable], min_orders=4)
     assert [m.confidence for m in out] == ["high", "low", "medium", "medium"]

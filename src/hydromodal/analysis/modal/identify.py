@@ -428,7 +428,7 @@ def grade(f: float, zeta: float, fstd: float, zstd: float, n_stable: int, sig: f
     return "low"
 
 
-def _shadows(modes: list[FitMode], min_orders: int) -> list[FitMode]:
+def shadows(modes: list[FitMode], min_orders: int) -> list[FitMode]:
     """Poles graded "medium" only because the data locate them (:func:`grade`) that lie
     within one half-power half-width (``zeta f``, the larger of the two) of a "high"
     mode are graded "low": without the stabilisation diagram's support such a pole is
@@ -637,7 +637,7 @@ def _result(prob: _Problem, fit: lsfd.PoleFit, diag: dict, cands: list[Candidate
                              c.damping_std if c else math.nan, n_st, m, float(sig[r]), conf,
                              "stabilisation" if c else "residual",
                              mpd(2j * p.imag * res[:, r])))
-    modes = _shadows(modes, prob.crit.min_orders)
+    modes = shadows(modes, prob.crit.min_orders)
     q = prob.q(fit)
     regions = unexplained_regions(prob.f, q, names)
     n_par = fit.linear.coef.size + 2 * poles.size
