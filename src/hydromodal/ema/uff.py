@@ -1,8 +1,11 @@
 """Universal File Format exports of an EMA run (pyuff): what modal software reads.
 
 * **UFF 15** — nodes: the exciter point and every sensor, numbered by the structure
-  file's ``node`` fields (sensors ``1..S`` and the exciter ``1000`` by default; no
-  geometry is known, coordinates are 0);
+  file's ``node`` fields (sensors ``1..S`` and the exciter ``1000`` by default), and the
+  structure's fixed points (``2001, 2002, ...``), at their coordinates in m (0 when the
+  structure file gives no geometry);
+* **UFF 82** — one trace line per polyline of the structure file's ``lines`` (the
+  wireframe ME'scope, Simcenter and pyuff draw), by node number;
 * **UFF 58** — one FRF record per sensor: accelerance (m/s²)/N against the load-cell
   force at the exciter point, frequency axis in Hz (uneven spacing when the survey
   zoomed), complex double; ``id5`` holds the test's range;
@@ -25,9 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydromodal.plant.structure import Structure
-
-EXCITER_NODE = 1000
+from hydromodal.plant.structure import EXCITER_NODE, Structure, point_nodes
 
 
 def nodes(structure: Structure) -> tuple[list[int], list[int], int, int]:
@@ -73,10 +74,23 @@ def write_uff(path: str | Path, structure: Structure, freqs: np.ndarray, h: np.n
     uf = pyuff.UFF(str(path))
     sn, sd, xn, xd = nodes(structure)
     all_nodes = [*sn, xn]
+    xyz = [(0.0, 0.0, 0.0)] * len(all_nodes)
+    if structure.has_geometry:
+        xyz = [s.coordinates for s in structure.sensors] + [structure.exciter_coordinates]
+        by_name = point_nodes(structure)
+        all_nodes += [by_name[n] for n, _ in structure.fixed_points]
+        xyz += [c for _, c in structure.fixed_points]
+    x, y, z = (list(map(float, v)) for v in zip(*xyz, strict=True))
     uf.write_sets(pyuff.prepare_15(node_nums=all_nodes, def_cs=[0] * len(all_nodes),
                                    disp_cs=[0] * len(all_nodes), color=[1] * len(all_nodes),
-                                   x=[0.0] * len(all_nodes), y=[0.0] * len(all_nodes),
-                                   z=[0.0] * len(all_nodes)), mode="add")
+                                   x=x, y=y, z=z), mode="add")
+    by_name = point_nodes(structure)
+    for i, line in enumerate(structure.lines, 1):
+        trace = [by_name[n] for n in line]
+        uf.write_sets(pyuff.prepare_82(trace_num=i, n_nodes=len(trace), color=1,
+                                       id=f"{structure.name} line {i}",
+                                       nodes=np.array(trace, int)),
+                      mode="add")
     freqs = np.asarray(freqs, float)
     uniform = freqs.size > 2 and np.allclose(np.diff(freqs), freqs[1] - freqs[0],
                                              rtol=1e-6, atol=1e-9)

@@ -11,6 +11,13 @@ name, unmeasured random forces (``[[ambient]]``), amplitude-dependent modes
 (``[[damping_coupling]]``), slow drift (``[drift]``), the exciter's fixture mass
 (``fixture_mass_kg``) and sensor faults (keys of a ``[[sensor]]``, see
 :class:`~hydromodal.plant.field.SensorFault`).
+
+Optional *geometry* (issue 23, docs/model-notes.md §39): ``coordinates = [x, y, z]`` [m]
+of every sensor and ``exciter_coordinates`` of the mount (all or none), the measurement
+direction (``direction`` / ``exciter_direction``, UFF codes), points that do not move
+(``fixed_points = { name = [x, y, z] }``: supports, drawn and exported, never measured)
+and ``lines`` between named points (``[["A1", "A2", "A3"], ...]``, each a polyline).  The
+UFF export writes them as records 15 and 82; the panel's EMA page draws the wireframe.
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ class Sensor:
     node: int | None = None  #: node number in exchange files (UFF); default its index + 1
     direction: int = 3  #: UFF direction code (1..3 = +X, +Y, +Z; negative for -)
     fault: SensorFault | None = None  #: what is wrong with the channel (field condition)
+    coordinates: tuple[float, float, float] | None = None  #: position [m] (geometry)
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,33 @@ class Structure:
     unmeasured_points: tuple[str, ...] = ()
     #: structure-level field conditions (ambient, coupling, drift, fixture); None: none
     field: FieldConditions | None = None
+    #: position of the exciter mount [m] (None: no geometry given)
+    exciter_coordinates: tuple[float, float, float] | None = None
+    #: points drawn and exported that never move (supports): name -> (x, y, z) [m]
+    fixed_points: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    #: polylines between named points (exciter point, sensors, fixed points)
+    lines: tuple[tuple[str, ...], ...] = ()
+
+    @property
+    def has_geometry(self) -> bool:
+        """True when the file gives the points' coordinates."""
+        return self.exciter_coordinates is not None
+
+    def geometry_json(self) -> dict:
+        """The wireframe as the panel draws it (SI, coordinates in m; ``None`` without
+        geometry): points with their kind, UFF node and direction, and the lines."""
+
+        nodes = point_nodes(self)
+        pts = [{"name": self.exciter_point, "kind": "exciter", "node": nodes[self.exciter_point],
+                "direction": self.exciter_direction, "xyz": self.exciter_coordinates}]
+        pts += [{"name": s.name, "kind": "sensor", "node": nodes[s.name],
+                 "direction": s.direction, "xyz": s.coordinates} for s in self.sensors]
+        pts += [{"name": n, "kind": "fixed", "node": nodes[n], "direction": 0, "xyz": xyz}
+                for n, xyz in self.fixed_points]
+        return {"name": self.name, "has_geometry": self.has_geometry,
+                "driving_point_sensor": self.driving_point_sensor,
+                "points": [{**q, "xyz": list(q["xyz"]) if q["xyz"] else None} for q in pts],
+                "lines": [list(ln) for ln in self.lines]}
 
     @property
     def has_field(self) -> bool:
@@ -110,6 +145,22 @@ class Structure:
         return h
 
 
+EXCITER_NODE = 1000  #: the exciter point's node in exchange files unless ``exciter_node``
+FIXED_NODE0 = 2000  #: fixed points are nodes 2001, 2002, ... in the file's order
+
+
+def point_nodes(structure: Structure) -> dict[str, int]:
+    """Node number of every named point in exchange files (UFF): sensors their ``node``
+    or index + 1, the exciter ``exciter_node`` or :data:`EXCITER_NODE`, fixed points
+    :data:`FIXED_NODE0` + their index + 1."""
+    out = {structure.exciter_point: structure.exciter_node or EXCITER_NODE}
+    for k, s in enumerate(structure.sensors):
+        out[s.name] = s.node if s.node is not None else k + 1
+    for i, (n, _) in enumerate(structure.fixed_points):
+        out[n] = FIXED_NODE0 + i + 1
+    return out
+
+
 def default_structure_path() -> Path:
     from importlib.resources import files
 
@@ -118,11 +169,14 @@ def default_structure_path() -> Path:
 
 TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "exciter_node",
             "exciter_direction", "mode", "sensor", "unmeasured_points", "ambient",
-            "damping_coupling", "drift", "fixture_mass_kg"}
+            "damping_coupling", "drift", "fixture_mass_kg", "exciter_coordinates",
+            "fixed_points", "lines"}
 MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape",
              "cubic_stiffness_per_m2", "damping_per_m_s"}
 SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction",
-               *FAULT_KEYS}
+               "coordinates", *FAULT_KEYS}
+#: coordinates beyond this [m] are refused (a typo in mm, or a unit mix-up)
+MAX_COORDINATE_M = 1.0e5
 
 
 def read_text_file(p: Path, what: str) -> str:
@@ -232,8 +286,69 @@ def load_structure(path: str | Path | None = None) -> Structure:
     nodes = [s.node for s in sensors if s.node is not None] + ([xnode] if xnode else [])
     if len(set(nodes)) != len(nodes):
         raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node)")
+    xyz, fixed, lines = _geometry(p, data, point, sensors, extra_pts, nodes)
     return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
-                     driving, xnode, xdir, tuple(extra_pts), fc)
+                     driving, xnode, xdir, tuple(extra_pts), fc, xyz, fixed, lines)
+
+
+def _xyz(where: str, key: str, v) -> tuple[float, float, float]:
+    """``[x, y, z]`` in metres, three finite numbers within :data:`MAX_COORDINATE_M`."""
+    if not (isinstance(v, list) and len(v) == 3 and all(
+            isinstance(c, int | float) and not isinstance(c, bool) for c in v)):
+        raise ConfigError(f"{where}: {key} = {v!r} must be three numbers [x, y, z] in m")
+    if not all(math.isfinite(c) and abs(c) <= MAX_COORDINATE_M for c in v):
+        raise ConfigError(f"{where}: {key} = {v!r}: each coordinate finite and within "
+                          f"±{MAX_COORDINATE_M:g} m")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _geometry(p: Path, data: dict, point: str, sensors: list[Sensor], extra_pts: list[str],
+              nodes: list[int]):
+    """``(exciter coordinates, fixed points, lines)`` of a file, validated: coordinates
+    for the mount and every sensor or for none, fixed points with unique names, lines
+    naming known points of at least two each (and only with coordinates)."""
+    xyz = _xyz(str(p), "exciter_coordinates", data["exciter_coordinates"]) \
+        if "exciter_coordinates" in data else None
+    with_c = [s.name for s in sensors if s.coordinates is not None]
+    if (xyz is not None or with_c) and (xyz is None or len(with_c) != len(sensors)):
+        lacking = ([] if xyz is not None else ["exciter_coordinates"]) + [
+            f"sensor {s.name!r} coordinates" for s in sensors if s.coordinates is None]
+        raise ConfigError(f"{p}: geometry is all or nothing: {lacking[0]} missing (give the "
+                          "coordinates of the exciter mount and of every sensor)")
+    raw_fixed = data.get("fixed_points", {})
+    if not isinstance(raw_fixed, dict):
+        raise ConfigError(f"{p}: fixed_points must be a table of name = [x, y, z]")
+    fixed = []
+    for n, v in raw_fixed.items():
+        if not (n and n.isprintable() and "/" not in n):
+            raise ConfigError(f"{p}: fixed_points: name {n!r} must be printable, without '/'")
+        fixed.append((n, _xyz(f"{p}: fixed_points", n, v)))
+    if fixed and xyz is None:
+        raise ConfigError(f"{p}: fixed_points need the geometry (exciter_coordinates and "
+                          "every sensor's coordinates)")
+    known = [point, *[s.name for s in sensors], *[n for n, _ in fixed]]
+    _unique(p, "point", [*known, *extra_pts])
+    n_fixed = [FIXED_NODE0 + i + 1 for i in range(len(fixed))]
+    if set(n_fixed) & set(nodes):
+        raise ConfigError(f"{p}: node numbers {FIXED_NODE0 + 1}-{FIXED_NODE0 + len(fixed)} "
+                          "are the fixed points': give the sensors other node numbers")
+    raw_lines = data.get("lines", [])
+    if not isinstance(raw_lines, list):
+        raise ConfigError(f"{p}: lines must be a list of point-name lists")
+    lines = []
+    for i, ln in enumerate(raw_lines, 1):
+        if not (isinstance(ln, list) and len(ln) >= 2 and all(isinstance(n, str) for n in ln)):
+            raise ConfigError(f"{p}: lines {i}: {ln!r} must be a list of at least two point "
+                              "names")
+        bad = [n for n in ln if n not in known]
+        if bad:
+            raise ConfigError(f"{p}: lines {i}: {bad[0]!r} is not a point with coordinates "
+                              f"(the exciter point, a sensor or a fixed point)")
+        lines.append(tuple(ln))
+    if lines and xyz is None:
+        raise ConfigError(f"{p}: lines need the geometry (exciter_coordinates and every "
+                          "sensor's coordinates)")
+    return xyz, tuple(fixed), tuple(lines)
 
 
 def _field(p: Path, data: dict, points: list[str], modes: list[StructureMode]
@@ -280,7 +395,8 @@ def _sensor(where: str, s: dict) -> Sensor:
     if not rng > 0:
         raise ConfigError(f"{where}: range_m_s2 = {rng:g} must be > 0")
     node, direction = _node(where, s, "node", "direction")
-    return Sensor(s["name"], nd, rng, node, direction, parse_sensor_fault(where, s))
+    xyz = _xyz(where, "coordinates", s["coordinates"]) if "coordinates" in s else None
+    return Sensor(s["name"], nd, rng, node, direction, parse_sensor_fault(where, s), xyz)
 
 
 def _mode(p: Path, i: int, m: dict, point: str, names: list[str],
