@@ -289,14 +289,16 @@ def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: f
 
 def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float = 10.0,
             settings: EmaSettings | None = None, recorder=None, survey_recorder=None,
-            progress=None, rig: Rig | None = None) -> EmaResult:
+            progress=None, rig: Rig | None = None, on_controller=None) -> EmaResult:
     """The whole automatic test: survey, identification, refinement, tuned dwells.
 
     ``rig`` is the exciter on ``structure`` — any rig whose :attr:`~Rig.extra_fields`
     are ``force`` and one ``acc_<sensor>`` per sensor of the structure, in its order
     (the simulated structure rig, or a DAQmx rig built for the structure: ``ema run
     --rig``); a fresh twin ``make_twin(cfg, structure=structure)`` when omitted.  Its
-    lifecycle is the caller's.
+    lifecycle is the caller's.  ``on_controller`` (optional) is called with the test's
+    :class:`Controller` before anything moves (the panel's EMA page: its live view, Abort
+    and E-stop hooks).
     """
     st = settings or EmaSettings()
     st.validate()
@@ -310,6 +312,8 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
                        f"extra rows; the EMA of {structure.name!r} needs "
                        f"{', '.join(want)}")
     ctl = Controller(cfg, rig=rig)
+    if on_controller is not None:
+        on_controller(ctl)
     names = structure.sensor_names
     ns = len(names)
     say = progress or (lambda *a: None)

@@ -88,6 +88,11 @@ class Panel:
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
         self.last_block_wall = time.time()
         self.stream_times: deque = deque(maxlen=200)
+        #: other tests on this desk that move an exciter (the EMA page's run): each has
+        #: ``moving``, ``press_estop()``, ``estop_latched()`` and ``client_lost()``; the
+        #: E-stop reaches them, a lost controlling client stops them, and the controller
+        #: page's commands that move are refused while one moves (docs/model-notes.md §39)
+        self.jobs: list = []
 
     def _attach(self, ctl: Controller) -> None:
         ctl.add_before_block(self._apply_pending)
@@ -320,11 +325,22 @@ class Panel:
         """The E-stop from any thread, waiting for nothing: the settings word is written
         at once (the next tick latches it); the event is noted by the loop thread."""
         self.ctl.press_estop()
+        for job in self.jobs:
+            job.press_estop()
         source = f"panel {''.join(ch for ch in client[:8] if ch.isprintable())}"
         self._cmds.put((lambda: self.ctl.estop(source), Future()))
         seq = self.sequencer
         if seq is not None:
             seq.abort()
+
+    def estop_latched(self) -> bool:
+        """The panel's controller and every test on this desk have latched the E-stop."""
+        return self.ctl.tripped is not None and all(j.estop_latched() for j in self.jobs)
+
+    def require_rig_free(self) -> None:
+        """Refuse what would move the exciter while a test on this desk moves it."""
+        if any(j.moving for j in self.jobs):
+            raise InputError("an EMA is running on the rig: abort it on the EMA page first")
 
     def client_gone(self, client: str) -> None:
         """The controlling client disappeared: ramp out to rest, hold, release control."""
@@ -332,6 +348,8 @@ class Panel:
             self._lose_control(client)
 
     def _ramp_out(self) -> None:
+        for job in self.jobs:
+            job.client_lost()
         if self.sequencer is not None:
             self.sequencer.abort()
         if self.ctl.running:
@@ -357,6 +375,8 @@ class Panel:
             self.release(client)
             return {}
         self.require(client)
+        if cmd in ("mode", "valve", "manifold", "signal", "start", "modal_start"):
+            self.require_rig_free()
         ctl = self.ctl
         if cmd == "mode":
             value = _choice(msg, "value", ("control", "configure"))

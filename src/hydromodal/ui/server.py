@@ -498,11 +498,13 @@ class Hub:
 
 
 def create_app(panel: Panel, token: str | None = None, port: int | None = None,
-               hosts: frozenset[str] | None = None) -> FastAPI:
+               hosts: frozenset[str] | None = None, ema=None) -> FastAPI:
     """The ASGI application serving one panel.
 
     ``port`` is the panel's own port (the same-origin check); ``hosts`` the names a
-    ``Host``/``Origin`` may carry (default: loopback names and this machine's addresses).
+    ``Host``/``Origin`` may carry (default: loopback names and this machine's addresses);
+    ``ema`` the EMA page's desk (:class:`hydromodal.ema.desk.EmaDesk`, routes in
+    :mod:`hydromodal.ui.ema_routes`; None: the page shows no EMA).
     """
     app = FastAPI(title="hydromodal front panel", docs_url=None, redoc_url=None)
     policy = Policy(hosts=hosts or default_hosts(), port=port, token=token)
@@ -525,9 +527,9 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
         """The E-stop alone: no body parsed, no thread, no queue in front of it."""
         t0 = time.monotonic()
         panel.estop_now(request.headers.get("x-client", "") or "http")
-        while panel.ctl.tripped is None and time.monotonic() - t0 < ESTOP_WAIT_S:
+        while not panel.estop_latched() and time.monotonic() - t0 < ESTOP_WAIT_S:
             await asyncio.sleep(0.002)
-        latched = panel.ctl.tripped is not None
+        latched = panel.estop_latched()
         return JSONResponse({"ok": latched, "latched": latched,
                              "ms": round((time.monotonic() - t0) * 1e3, 1),
                              **({} if latched else {"error": "E-stop pressed, not yet seen "
@@ -626,6 +628,10 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
             hub.streams.discard(s)
             task.cancel()
 
+    if ema is not None:
+        from hydromodal.ui.ema_routes import add_ema_routes
+
+        add_ema_routes(app, panel, ema)
     app.add_middleware(Guard, policy=policy, panel=panel, hub=hub)
     return app
 
@@ -639,7 +645,7 @@ def uvicorn_config(app, host: str, port: int):
                           ws_ping_interval=5.0, ws_ping_timeout=GRACE_S)
 
 
-def serve(host: str, port: int, panel: Panel, token: str | None) -> None:
+def serve(host: str, port: int, panel: Panel, token: str | None, ema=None) -> None:
     """Run uvicorn until interrupted (SIGINT or SIGTERM), then leave the rig safe."""
     import signal
     import threading
@@ -653,7 +659,7 @@ def serve(host: str, port: int, panel: Panel, token: str | None) -> None:
         # uvicorn shuts down on SIGTERM, then re-raises it with the handler found at
         # start: this one, so `kill PID` ends like Ctrl-C (safe stop, recording closed)
         signal.signal(signal.SIGTERM, _term)
-    app = create_app(panel, token, port=port, hosts=default_hosts(host))
+    app = create_app(panel, token, port=port, hosts=default_hosts(host), ema=ema)
     panel.start()
     try:
         uvicorn.Server(uvicorn_config(app, host, port)).run()
