@@ -54,11 +54,16 @@ class Heartbeat:
 
 
 class Served:
-    def __init__(self, tmp_path, token=None):
+    def __init__(self, tmp_path, token=None, ema=False):
         self.panel = Panel(RigConfig(), runs_dir=tmp_path / "runs")
         self.token = token
         self.port = _free_port()
-        self.app = create_app(self.panel, token, port=self.port)
+        self.desk = None
+        if ema:  # the EMA page's desk, as `hydromodal serve` builds it
+            from hydromodal.ema.desk import EmaDesk
+
+            self.desk = EmaDesk(self.panel.cfg, tmp_path / "runs")
+        self.app = create_app(self.panel, token, port=self.port, ema=self.desk)
         self.server = uvicorn.Server(uvicorn_config(self.app, "127.0.0.1", self.port))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
@@ -86,6 +91,12 @@ class Served:
 @pytest.fixture
 def served(tmp_path):
     with Served(tmp_path) as s:
+        yield s
+
+
+@pytest.fixture
+def served_ema(tmp_path):
+    with Served(tmp_path, ema=True) as s:
         yield s
 
 
