@@ -132,7 +132,21 @@ def test_whole_ema_of_the_footbridge_from_the_page(browser, served_ema, tmp_path
           f"{b7['fps']:.0f} fps ({b7['draw_ms']:.2f} ms per frame), 200-point plate "
           f"{b200['fps']:.0f} fps ({b200['draw_ms']:.2f} ms per frame)")
     assert b200["points"] == 201 and b200["frames"] > 3
-    # downloads: report, ema.h5, UFF (with the wireframe)
+    _downloads(page, tmp_path)
+    # the past run, identified again over another range without the rig
+    page.click("#ema-runs a.ema-run")
+    page.wait_for_function("window.hmEma.opened")
+    page.fill("#ema-re-lo", "1.5")
+    page.fill("#ema-re-hi", "5")
+    page.click("#ema-reidentify")
+    page.wait_for_function("document.getElementById('ema-opened').textContent"
+                           ".includes('2 modes in 1.5')")
+    assert page.locator("#ema-modes tbody tr").count() == 2
+    ctx.close()
+
+
+def _downloads(page, tmp_path):
+    """Report, ema.h5 and UFF (with the wireframe) downloaded from the page's links."""
     got = {}
     for k in ("report", "emah5", "uff"):
         with page.expect_download() as dl:
@@ -148,13 +162,3 @@ def test_whole_ema_of_the_footbridge_from_the_page(browser, served_ema, tmp_path
         assert f["frf/frequency_hz"].shape[0] >= 180
     types = [s["type"] for s in pyuff.UFF(str(got["uff"])).read_sets()]
     assert types[:8] == [15] + [82] * 7 and types.count(55) == 4
-    # the past run, identified again over another range without the rig
-    page.click("#ema-runs a.ema-run")
-    page.wait_for_function("window.hmEma.opened")
-    page.fill("#ema-re-lo", "1.5")
-    page.fill("#ema-re-hi", "5")
-    page.click("#ema-reidentify")
-    page.wait_for_function("document.getElementById('ema-opened').textContent"
-                           ".includes('2 modes in 1.5')")
-    assert page.locator("#ema-modes tbody tr").count() == 2
-    ctx.close()

@@ -344,6 +344,7 @@ class EmaJob:
         self.wall_s = 0.0
         self.rig_time_s = 0.0
         self._abort = False
+        self._abort_reason = ""
         self._estop = False
         self._done = False
         self.live = LiveFrf(cfg, len(structure.sensors), design_multisine(
@@ -354,8 +355,9 @@ class EmaJob:
         self.thread = threading.Thread(target=self._run, name="hydromodal-ema", daemon=True)
 
     # -- operator's hands --
-    def abort(self) -> None:
+    def abort(self, reason: str = "aborted by the operator") -> None:
         """Fade the signal out and end the test (between two blocks of the test)."""
+        self._abort_reason = reason
         self._abort = True
 
     def press_estop(self) -> None:
@@ -395,7 +397,7 @@ class EmaJob:
                         ctl.stop_signal()
                         self.stage = "aborting: the signal fades out"
                     return
-                raise EmaStopped("aborted by the operator")
+                raise EmaStopped(self._abort_reason)
 
         ctl.add_before_block(before)
         ctl.add_listener(self.live.add)
@@ -596,8 +598,8 @@ class EmaDesk:
     def client_lost(self) -> None:
         """The controlling client is gone: nothing moves unasked (the test is aborted)."""
         if self.moving:
-            self.job.message = "the controlling client was lost: the test was aborted"
-            self.job.abort()
+            self.job.abort("the controlling client was lost: the test was aborted (the "
+                           "signal faded out)")
 
     # -- past runs --
     def runs(self) -> list[dict]:

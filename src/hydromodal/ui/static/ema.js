@@ -72,12 +72,18 @@ const VIEWS = { iso: [-0.6, 0.55], top: [0, Math.PI / 2], side: [0, 0], end: [-M
 function projector(G, w, h) {
   const [az, el] = VIEWS[$("ema-view").value] || VIEWS.iso;
   const ca = Math.cos(az), sa = Math.sin(az), ce = Math.cos(el), se = Math.sin(el);
-  const k = 0.8 * Math.min(w, h * 1.6) / G.size;
-  return (x, y, z) => {
+  const rot = (x, y, z) => {
     x -= G.centre[0]; y -= G.centre[1]; z -= G.centre[2];
     const xr = ca * x - sa * y, yr = sa * x + ca * y;  // about z, then tilt about the screen's x
-    return [w / 2 + k * xr, h / 2 - k * (z * ce + yr * se)];
+    return [xr, z * ce + yr * se];
   };
+  // the undeformed wireframe fills the canvas (a margin for the deformation: 15 % of the size)
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+  for (const p of G.pts) { const [u, v] = rot(...p.xyz); x0 = Math.min(x0, u); x1 = Math.max(x1, u); y0 = Math.min(y0, v); y1 = Math.max(y1, v); }
+  const m = 0.2 * G.size;
+  const k = Math.min((w - 30) / (x1 - x0 + m), (h - 30) / (y1 - y0 + 2 * m));
+  const cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
+  return (x, y, z) => { const [u, v] = rot(x, y, z); return [w / 2 + k * (u - cx), h / 2 - k * (v - cy)]; };
 }
 function drawWire(canvas, G, shape, phase, ampShare, undeformed) {
   const t0 = performance.now();
@@ -263,7 +269,7 @@ function drawMac() {
   g.font = "10px sans-serif";
   for (let i = 0; i < n; i++) for (let j = 0; j < n; j++) {
     const v = M[i][j], c = Math.round(255 * (1 - v));
-    g.fillStyle = `rgb(${c},${c},${255 - Math.round(80 * (1 - v))})`; g.fillRect(24 + j * s, 4 + i * s, s - 1, s - 1);
+    g.fillStyle = `rgb(${c},${Math.round(c * 0.9 + 25)},255)`; g.fillRect(24 + j * s, 4 + i * s, s - 1, s - 1);
     g.fillStyle = v > 0.5 ? "#fff" : "#1c2430"; g.fillText(v.toFixed(2), 24 + j * s + s / 2 - 10, 4 + i * s + s / 2 + 3);
   }
   for (let i = 0; i < n; i++) { g.fillStyle = "#1c2430"; g.fillText(String(i + 1), 8, 4 + i * s + s / 2 + 3); g.fillText(String(i + 1), 24 + i * s + s / 2 - 3, 4 + n * s + 12); }
@@ -309,6 +315,13 @@ function downloads(run, files) {
 }
 
 // ---- progress ----------------------------------------------------------------------------
+// the form shows the settings of the test that runs (after a reload, in a second tab)
+function fillForm(plan) {
+  const st = plan.settings, map = { "ema-lo": plan.range_hz[0], "ema-hi": plan.range_hz[1], "ema-spacing": st.line_spacing_hz,
+    "ema-budget": plan.budget_s, "ema-rest": st.rest_s, "ema-survey": st.survey };
+  for (const k in map) $(k).value = map[k];
+  $("ema-dwell").checked = !!st.dwell;
+}
 function showJob(j) {
   E.job = j;
   $("ema-state").textContent = j.state; $("ema-stage").textContent = j.stage + (j.stage_n ? ` ${j.stage_i}/${j.stage_n}` : "") + (j.stage_frequency_hz && j.state === "running" ? ` @ ${j.stage_frequency_hz.toFixed(2)} Hz` : "");
@@ -335,6 +348,7 @@ async function loadJob() {
   const v = await get("/api/ema/job");
   if (!v || !v.job) return v;
   showJob(v.job);
+  if (v.plan && (v.job.state === "running" || v.job.state === "starting")) fillForm(v.plan);
   if (!E.structure || E.structure.name !== v.structure.name || !E.result) setStructure(v.structure);
   if (v.result) { E.opened = null; showResult(v.result, v.structure, v.job.run); }
   downloads(v.job.run, v.job.files);
