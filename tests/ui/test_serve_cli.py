@@ -126,3 +126,32 @@ def test_sigterm_ends_serve_like_ctrl_c(tmp_path):
     run = read_run(path)
     assert code == 0 and run["complete"], (code, p.stderr.read()[-2000:])
     assert len(run["events"]) >= 2 and time.monotonic() - t0 < 30
+
+
+def test_serve_open_a_past_ema_run(tmp_path):
+    """`hydromodal serve --open RUN`: the EMA page lists that run's folder and opens it;
+    a file that is no run is refused before anything starts (exit 2, one line)."""
+    from tests.ema.test_desk import _run_file
+
+    bad = tmp_path / "nothing"
+    bad.mkdir()
+    r = subprocess.run([sys.executable, "-m", "hydromodal.cli", "serve", "--open", str(bad)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "ema.h5: no such file" in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    run = _run_file(tmp_path / "old")
+    port = _free_port()
+    p, out = _start("--port", str(port), "--open", str(run / "ema.h5"))
+    try:
+        code, body = _get(f"http://127.0.0.1:{port}/api/ema/runs")
+        assert code == 200 and body["initial_run"] == "ema-past"
+        assert [x["name"] for x in body["runs"]] == ["ema-past"]
+        req = urllib.request.Request(f"http://127.0.0.1:{port}/api/ema/open", method="POST",
+                                     data=json.dumps({"run": "ema-past"}).encode(),
+                                     headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=60) as resp:
+            view = json.loads(resp.read())
+        assert [round(m["frequency_hz"], 2) for m in view["modes"]] == [1.85, 3.4, 6.9, 8.7]
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
