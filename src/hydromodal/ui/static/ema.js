@@ -68,7 +68,7 @@ function prepareGeometry(g, sensors) {
 }
 
 // ---- the wireframe -----------------------------------------------------------------------
-const VIEWS = { iso: [-0.6, 0.55], top: [0, Math.PI / 2], side: [0, 0], end: [-Math.PI / 2, 0] };
+const VIEWS = { iso: [-0.35, 0.38], top: [0, Math.PI / 2], side: [0, 0], end: [-Math.PI / 2, 0] };
 function projector(G, w, h) {
   const [az, el] = VIEWS[$("ema-view").value] || VIEWS.iso;
   const ca = Math.cos(az), sa = Math.sin(az), ce = Math.cos(el), se = Math.sin(el);
@@ -77,10 +77,10 @@ function projector(G, w, h) {
     const xr = ca * x - sa * y, yr = sa * x + ca * y;  // about z, then tilt about the screen's x
     return [xr, z * ce + yr * se];
   };
-  // the undeformed wireframe fills the canvas (a margin for the deformation: 15 % of the size)
+  // the undeformed wireframe fills the canvas (a margin for the deformation)
   let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
   for (const p of G.pts) { const [u, v] = rot(...p.xyz); x0 = Math.min(x0, u); x1 = Math.max(x1, u); y0 = Math.min(y0, v); y1 = Math.max(y1, v); }
-  const m = 0.2 * G.size;
+  const m = 0.12 * G.size;
   const k = Math.min((w - 30) / (x1 - x0 + m), (h - 30) / (y1 - y0 + 2 * m));
   const cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
   return (x, y, z) => { const [u, v] = rot(x, y, z); return [w / 2 + k * (u - cx), h / 2 - k * (v - cy)]; };
