@@ -78,6 +78,7 @@ def test_estop_latches_the_test_and_the_controller_page_waits(served_ema):
         status, _, data = _http(port, "POST", "/api/estop", None, {"X-Client": "viewer"})
         reply = json.loads(data)
         assert status == 200 and reply["latched"], reply
+        print(f"\nE-stop during an EMA: both controllers latched, answered in {reply['ms']} ms")
         job = desk.job
         assert job.ctl.tripped == "estop"  # latched in the test's own controller
         assert _wait(lambda: job.state == "tripped", 30) is not None
