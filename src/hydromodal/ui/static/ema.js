@@ -219,7 +219,7 @@ function drawFrf() {
   });
   for (const p of points) p.abs.forEach((v, k) => { g.fillStyle = PALETTE[k % PALETTE.length]; g.beginPath(); g.arc(X(p.frequency_hz), Y(v), 3, 0, 2 * Math.PI); g.fill(); });
   names.forEach((n, k) => { if (k < 12) { g.fillStyle = PALETTE[k % PALETTE.length]; g.fillText(n, w - 40, 16 + 11 * k); } });
-  $("ema-frf-note").textContent = R ? "measured (dots) and fitted (lines)" : (L && L.frequency_hz ? `live: ${L.periods} period(s) averaged` + (points.length ? `, ${points.length} stepped points` : "") : (L ? `live: filling the first period ${fmt(100 * (L.filling || 0), 0)} %` : ""));
+  $("ema-frf-note").textContent = R ? "measured (dots) and fitted (lines)" : (L && L.frequency_hz ? (L.periods ? `live: ${L.periods} period(s) averaged` : "live: the latest whole period (not averaged yet)") + (points.length ? `, ${points.length} stepped points` : "") : (L ? `live: filling the first period ${fmt(100 * (L.filling || 0), 0)} %` : ""));
 }
 function drawCoherence() {
   const { g, w, h } = setup($("ema-coh"));
