@@ -162,3 +162,32 @@ def _downloads(page, tmp_path):
         assert f["frf/frequency_hz"].shape[0] >= 180
     types = [s["type"] for s in pyuff.UFF(str(got["uff"])).read_sets()]
     assert types[:8] == [15] + [82] * 7 and types.count(55) == 4
+
+
+def test_estop_on_the_ema_view_stops_the_test(browser, served_ema):
+    """Esc on the EMA view while a test runs: the test's rig trips (0 V, manifold
+    closed), the page says so, the header's modal LED goes out; a new test is refused
+    until the trip is reset on the controller view."""
+    ctx, page = _open_ema(browser, served_ema)
+    page.click("#take-control")
+    page.wait_for_function("window.hm.status.you_control === true")
+    for sel, v in (("#ema-lo", "1.5"), ("#ema-hi", "4"), ("#ema-spacing", "0.1"),
+                   ("#ema-budget", "200"), ("#ema-rest", "0")):
+        page.fill(sel, v)
+    page.uncheck("#ema-dwell")
+    page.click("#ema-start")
+    page.wait_for_function("window.hmEma.job && window.hmEma.job.rig && "
+                           "window.hmEma.job.rig.manifold_on && window.hmEma.job.rig_time_s > 5",
+                           timeout=120_000)
+    page.wait_for_selector("#modal-led.on")  # the header shows a modal test running
+    assert "manifold ON" in page.text_content("#ema-rig")
+    page.keyboard.press("Escape")
+    page.wait_for_function("window.hmEma.job.state === 'tripped'", timeout=30_000)
+    job = served_ema.desk.job
+    assert job.ctl.tripped == "estop" and job.ctl.cs.u == 0.0 and not job.ctl.manifold_on
+    assert "TRIP: estop" in page.text_content("#ema-rig")
+    page.wait_for_function("!document.getElementById('modal-led').classList.contains('on')")
+    page.click("#ema-start")
+    page.wait_for_function("document.getElementById('message').textContent"
+                           ".includes('a trip is latched')")
+    ctx.close()

@@ -498,6 +498,15 @@ class EmaJob:
         if (self.out / "ema.h5").exists():
             self.files = {"ema.h5": self.out / "ema.h5"}
 
+    def rig_state(self) -> dict | None:
+        """The test's own rig as the header shows the controller view's: mode, manifold,
+        servovalve, signal, trip, command (None before its controller exists)."""
+        ctl = self.ctl
+        if ctl is None:
+            return None
+        return {"mode": ctl.mode, "manifold_on": ctl.manifold_on, "valve_on": ctl.valve_on,
+                "running": ctl.running, "trip": ctl.tripped, "command_v": float(ctl.cs.u)}
+
     def status(self) -> dict:
         plan = self.plan
         left = max(plan["most_s"] - self.rig_time_s, 0.0) if self.moving else 0.0
@@ -508,7 +517,7 @@ class EmaJob:
                       "wall_s": (time.time() - self.t_wall0) if self.moving else self.wall_s,
                       "message": self.message, "run": self.out.name,
                       "structure": self.structure.name, "range_hz": [self.f_lo, self.f_hi],
-                      "files": sorted(self.files)})
+                      "files": sorted(self.files), "rig": self.rig_state()})
 
 
 def _survey_coherence(result, f: np.ndarray) -> np.ndarray | None:
@@ -594,6 +603,13 @@ class EmaDesk:
 
     def estop_latched(self) -> bool:
         return self.job is None or self.job.estop_latched()
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """The panel shuts down: a running test is aborted (faded out) and waited for."""
+        job = self.job
+        if job is not None and job.moving:
+            job.abort("the panel was shut down: the test was aborted")
+            job.thread.join(timeout=timeout_s)
 
     def client_lost(self) -> None:
         """The controlling client is gone: nothing moves unasked (the test is aborted)."""

@@ -89,7 +89,8 @@ class Panel:
         self.last_block_wall = time.time()
         self.stream_times: deque = deque(maxlen=200)
         #: other tests on this desk that move an exciter (the EMA page's run): each has
-        #: ``moving``, ``press_estop()``, ``estop_latched()`` and ``client_lost()``; the
+        #: ``moving``, ``press_estop()``, ``estop_latched()``, ``client_lost()`` and
+        #: ``close()``; the
         #: E-stop reaches them, a lost controlling client stops them, and the controller
         #: page's commands that move are refused while one moves (docs/model-notes.md §39)
         self.jobs: list = []
@@ -109,6 +110,11 @@ class Panel:
             self.call(lambda: self._safe_stop(), timeout=5.0)
         except Exception:  # noqa: BLE001 - shutting down regardless
             pass
+        for job in self.jobs:  # a test on this desk ends first (faded out, files closed)
+            try:
+                job.close()
+            except Exception:  # noqa: BLE001 - shutting down regardless
+                pass
         self._stop.set()
         self._thread.join(timeout=5.0)
         if self.recorder is not None:
@@ -602,8 +608,9 @@ class Panel:
         stream_ms = float(np.mean(np.diff(periods)) * 1e3) if len(periods) > 2 else None
         st.update({
             # off as soon as the analysis is interrupted (the fade-out may still run)
-            "modal_led": self.sequencer is not None and not self.sequencer.abort_requested
-            and not ctl.tripped,
+            "modal_led": (self.sequencer is not None and not self.sequencer.abort_requested
+                          and not ctl.tripped) or any(j.moving for j in self.jobs),
+            "ema_running": any(j.moving for j in self.jobs),
             "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
             else None,
             "modal_progress": self.modal_progress,

@@ -328,6 +328,9 @@ function showJob(j) {
   $("ema-rig-used").textContent = fmt(j.rig_time_s, 0); $("ema-rig-left").textContent = fmt(j.rig_time_left_s, 0); $("ema-wall").textContent = fmt(j.wall_s, 0);
   $("ema-bar").style.width = `${Math.min(100, 100 * j.rig_time_s / Math.max(j.most_s, 1))}%`;
   $("ema-message").textContent = j.message || "";
+  const r = j.rig;
+  $("ema-rig").textContent = r ? `${r.mode}, manifold ${r.manifold_on ? "ON" : "off"}, servovalve ${r.valve_on ? "ON" : "off"}, ` +
+    `signal ${r.running ? "running" : "stopped"}, command ${r.command_v.toFixed(3)} V` + (r.trip ? `, TRIP: ${r.trip}` : "") : "—";
   const running = j.state === "running" || j.state === "starting";
   $("ema-start").disabled = running; $("ema-abort").disabled = !running;
 }
