@@ -163,10 +163,13 @@ def add_ema_routes(app, panel, desk) -> None:
         job = desk.job
         if job is None:
             return {"job": None, "initial_run": desk.initial_run}
-        return _clean({"job": job.status(), "plan": job.plan,
-                       "structure": desk.describe(job.structure),
-                       "result": job.result_view,
-                       "events": job.events[-50:] if not job.moving else []})
+
+        def whole():  # a result of many sensors is large: off the event loop (the E-stop)
+            return _clean({"job": job.status(), "plan": job.plan,
+                           "structure": desk.describe(job.structure),
+                           "result": job.result_view,
+                           "events": job.events[-50:] if not job.moving else []})
+        return await asyncio.to_thread(whole)
 
     _past_runs(app, desk)
 
