@@ -147,6 +147,12 @@ def add_ema_routes(app, panel, desk) -> None:
         desk.job.abort()
         return {"ok": True}
 
+    _progress(app, desk)
+    _past_runs(app, desk)
+
+
+def _progress(app, desk) -> None:
+    """The routes the page polls: the test's status (and live FRFs), the test whole."""
     @app.get("/api/ema/status")
     async def status(live: int = 0):
         job = desk.job
@@ -170,8 +176,6 @@ def add_ema_routes(app, panel, desk) -> None:
                            "result": job.result_view,
                            "events": job.events[-50:] if not job.moving else []})
         return await asyncio.to_thread(whole)
-
-    _past_runs(app, desk)
 
 
 def _open_request(msg: dict) -> tuple[str, float | None, float | None, int | None]:
