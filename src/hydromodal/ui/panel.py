@@ -90,9 +90,9 @@ class Panel:
         self.stream_times: deque = deque(maxlen=200)
         #: other tests on this desk that move an exciter (the EMA page's run): each has
         #: ``moving``, ``press_estop()``, ``estop_latched()``, ``client_lost()`` and
-        #: ``close()``; the
-        #: E-stop reaches them, a lost controlling client stops them, and the controller
-        #: page's commands that move are refused while one moves (docs/model-notes.md §39)
+        #: ``close()``; the E-stop reaches them, a lost (or released) controlling client
+        #: stops them, and the controller page's commands that move are refused while
+        #: one moves (docs/model-notes.md §39)
         self.jobs: list = []
 
     def _attach(self, ctl: Controller) -> None:
@@ -316,6 +316,8 @@ class Panel:
         with self._control_lock:
             if self.controlling == client:
                 self.controlling = None
+                for job in self.jobs:  # a test on this desk needs its operator
+                    job.client_lost()
 
     def require(self, client: str) -> None:
         """Refuse commands from a client that does not have control."""
