@@ -118,7 +118,6 @@ def test_whole_ema_of_the_footbridge_from_the_page(browser, served_ema, tmp_path
     shape = page.evaluate("window.hmEma.result.modes[1].shape")
     assert shape[1] * shape[4] < 0  # A2 and B2 opposite
     page.screenshot(path=str(shots / "ema-page-mode.png"))
-    page.locator("#ema-wire").screenshot(path=str(shots / "ema-page-wireframe.png"))
     time.sleep(1.5)
     fps7 = page.evaluate("window.hmEma.fps")
     # the 200-point plate, measured in the same page

@@ -114,3 +114,11 @@ def test_abort_fades_out_and_a_lost_client_stops_the_test(served_ema):
     t_lost = _wait(lambda: desk.job.state == "aborted", 60)
     assert t_lost is not None and panel.controlling is None
     assert "controlling client was lost" in desk.job.message
+    # control given up while a test runs: it is aborted too
+    hb = Heartbeat(panel, "op2").start()
+    try:
+        _running(port, "op2")
+        assert _cmd(port, "op2", cmd="release_control")[0] == 200
+        assert _wait(lambda: desk.job.state == "aborted", 60) is not None
+    finally:
+        hb.stop()
