@@ -88,6 +88,12 @@ class Panel:
         self._thread = threading.Thread(target=self._loop, name="hydromodal-loop", daemon=True)
         self.last_block_wall = time.time()
         self.stream_times: deque = deque(maxlen=200)
+        #: other tests on this desk that move an exciter (the EMA page's run): each has
+        #: ``moving``, ``press_estop()``, ``estop_latched()``, ``client_lost()`` and
+        #: ``close()``; the E-stop reaches them, a lost (or released) controlling client
+        #: stops them, and the controller page's commands that move are refused while
+        #: one moves (docs/model-notes.md §39)
+        self.jobs: list = []
 
     def _attach(self, ctl: Controller) -> None:
         ctl.add_before_block(self._apply_pending)
@@ -104,6 +110,11 @@ class Panel:
             self.call(lambda: self._safe_stop(), timeout=5.0)
         except Exception:  # noqa: BLE001 - shutting down regardless
             pass
+        for job in self.jobs:  # a test on this desk ends first (faded out, files closed)
+            try:
+                job.close()
+            except Exception:  # noqa: BLE001 - shutting down regardless
+                pass
         self._stop.set()
         self._thread.join(timeout=5.0)
         if self.recorder is not None:
@@ -305,6 +316,8 @@ class Panel:
         with self._control_lock:
             if self.controlling == client:
                 self.controlling = None
+                for job in self.jobs:  # a test on this desk needs its operator
+                    job.client_lost()
 
     def require(self, client: str) -> None:
         """Refuse commands from a client that does not have control."""
@@ -320,11 +333,22 @@ class Panel:
         """The E-stop from any thread, waiting for nothing: the settings word is written
         at once (the next tick latches it); the event is noted by the loop thread."""
         self.ctl.press_estop()
+        for job in self.jobs:
+            job.press_estop()
         source = f"panel {''.join(ch for ch in client[:8] if ch.isprintable())}"
         self._cmds.put((lambda: self.ctl.estop(source), Future()))
         seq = self.sequencer
         if seq is not None:
             seq.abort()
+
+    def estop_latched(self) -> bool:
+        """The panel's controller and every test on this desk have latched the E-stop."""
+        return self.ctl.tripped is not None and all(j.estop_latched() for j in self.jobs)
+
+    def require_rig_free(self) -> None:
+        """Refuse what would move the exciter while a test on this desk moves it."""
+        if any(j.moving for j in self.jobs):
+            raise InputError("an EMA is running on the rig: abort it on the EMA page first")
 
     def client_gone(self, client: str) -> None:
         """The controlling client disappeared: ramp out to rest, hold, release control."""
@@ -332,6 +356,8 @@ class Panel:
             self._lose_control(client)
 
     def _ramp_out(self) -> None:
+        for job in self.jobs:
+            job.client_lost()
         if self.sequencer is not None:
             self.sequencer.abort()
         if self.ctl.running:
@@ -357,6 +383,8 @@ class Panel:
             self.release(client)
             return {}
         self.require(client)
+        if cmd in ("mode", "valve", "manifold", "signal", "start", "modal_start"):
+            self.require_rig_free()
         ctl = self.ctl
         if cmd == "mode":
             value = _choice(msg, "value", ("control", "configure"))
@@ -582,8 +610,9 @@ class Panel:
         stream_ms = float(np.mean(np.diff(periods)) * 1e3) if len(periods) > 2 else None
         st.update({
             # off as soon as the analysis is interrupted (the fade-out may still run)
-            "modal_led": self.sequencer is not None and not self.sequencer.abort_requested
-            and not ctl.tripped,
+            "modal_led": (self.sequencer is not None and not self.sequencer.abort_requested
+                          and not ctl.tripped) or any(j.moving for j in self.jobs),
+            "ema_running": any(j.moving for j in self.jobs),
             "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
             else None,
             "modal_progress": self.modal_progress,
