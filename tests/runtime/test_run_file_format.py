@@ -17,11 +17,17 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
 from hydromodal.config import RigConfig
+from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
+from hydromodal.runtime import recorder
 from hydromodal.runtime.events import Event
-from hydromodal.runtime.recorder import LAYOUT, Recorder, read_run, recover
+from hydromodal.runtime.recorder import Recorder
+from hydromodal.runtime.run_file import LAYOUT
+from hydromodal.runtime.run_reader import read_run
+from hydromodal.runtime.run_recovery import recover
 
 FIXTURE = Path(__file__).parent / "data" / "run-2.h5"
 EXTRA = ("force", "acc_s1")
@@ -134,6 +140,29 @@ def test_a_file_of_the_first_layout_is_recovered_and_read(tmp_path):
     assert run["events"][0]["kind"] == "trip" and run["events"][0]["trip"]
     with h5py.File(p, "r") as f:  # any reader opens it now
         assert f.attrs["plan"] == "3 5"
+
+
+def test_a_file_left_open_without_swmr_is_not_touched(tmp_path):
+    """The flag without SWMR was never hydromodal's: refused by name, the file unchanged."""
+    p = tmp_path / "other.h5"
+    with h5py.File(p, "w", libver="latest") as f:
+        f["time"] = np.arange(3.0)
+    raw = bytearray(p.read_bytes())
+    assert raw[8] == 3  # a version-3 superblock
+    raw[11] = 0x01
+    p.write_bytes(bytes(raw))
+    with pytest.raises(InputError, match="without SWMR"):
+        recover(p)
+    assert p.read_bytes() == bytes(raw)
+
+
+def test_the_old_import_paths_still_work():
+    """Callers that import the reader, exporter and recovery from the recorder module
+    (the EMA and the panel, model-notes §38.1) get the same functions."""
+    from hydromodal.runtime.csv_export import export_csv
+
+    assert recorder.read_run is read_run and recorder.recover is recover
+    assert recorder.export_csv is export_csv and recorder.LAYOUT == LAYOUT
 
 
 if __name__ == "__main__":

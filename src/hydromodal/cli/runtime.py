@@ -125,7 +125,7 @@ def _check_out(args: argparse.Namespace) -> None:
         raise InputError("--out '': give a file name (RUN.h5), or leave --out out to run "
                          "unrecorded")
     if args.out:
-        from hydromodal.runtime.recorder import check_output
+        from hydromodal.paths import check_output
 
         check_output(args.out, overwrite=args.overwrite)
 
@@ -346,7 +346,8 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
 
 
 def cmd_export(args: argparse.Namespace, emit) -> int:
-    from hydromodal.runtime.recorder import export_csv, read_run
+    from hydromodal.runtime.csv_export import export_csv
+    from hydromodal.runtime.run_reader import read_run
 
     if not args.csv:
         raise InputError("export: give --csv (the only format so far)")
@@ -363,7 +364,7 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
 
 
 def cmd_recover(args: argparse.Namespace, emit) -> int:
-    from hydromodal.runtime.recorder import recover
+    from hydromodal.runtime.run_recovery import recover
 
     r = recover(args.run)
     emit(r, f"{args.run}: {'flags cleared, ' if r['flags_cleared'] else ''}opens in any HDF5 "

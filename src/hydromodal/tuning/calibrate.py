@@ -142,7 +142,7 @@ def load_record(path: str | Path) -> Record:
     """
     import tomllib
 
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     p = Path(path)
     head = read_run(p, samples=slice(0, 0))

@@ -89,7 +89,7 @@ def _sine_records(cfg: RigConfig, rig: Rig, f: float, amplitude_m: float, record
 
 def from_recordings(paths: list[str | Path], frequency_hz: float) -> dict:
     """Both FRFs at one frequency from recorded HDF5 runs (one record per file)."""
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     recs_cs, recs_sh, fs = [], [], None
     for p in paths:
