@@ -20,11 +20,13 @@ from typing import Any
 
 import tomli_w
 
-from hydromodal.config.gains import GAIN_SETS, gains_for_load_mass
+from hydromodal.config.gains import gains_for_load_mass
+from hydromodal.config.limits import (  # N_ACC_RING: its old import path
+    FIELD_LIMITS,
+    INFINITE_OK,
+    N_ACC_RING,  # noqa: F401
+)
 from hydromodal.errors import ConfigError
-
-#: length of the compiled acceleration-estimate ring buffer (control.safety.RING_LEN)
-N_ACC_RING = 64
 
 
 @dataclass
@@ -356,181 +358,35 @@ class RigConfig:
 
     # ---- validation ---------------------------------------------------------------
     def validate(self, source: str = "configuration") -> None:
-        """Check every field; raise :class:`ConfigError` naming field and limit."""
+        """Check every field; raise :class:`ConfigError` naming field and limit.
+
+        Every number must be a finite number (+inf only where the table allows it), then
+        each row of :data:`~hydromodal.config.limits.FIELD_LIMITS` is checked in its order
+        and the first broken one is reported with the limit this configuration gives it.
+        """
         for sec in fields(self):
             obj = getattr(self, sec.name)
             for f in fields(obj):
-                v = getattr(obj, f.name)
-                where = f"{source}: [{sec.name}] {f.name}"
-                if isinstance(v, bool) or isinstance(v, str):
-                    continue
-                if not isinstance(v, int | float):
-                    raise ConfigError(f"{where} = {v!r} is not a number")
-                if math.isnan(v):
-                    raise ConfigError(f"{where} is NaN")
-                if math.isinf(v) and (sec.name, f.name) != ("controller", "ti_s"):
-                    raise ConfigError(f"{where} is infinite")
+                _check_number(getattr(obj, f.name), f"{sec.name}.{f.name}", source)
+        for row in FIELD_LIMITS:
+            v = getattr(getattr(self, row.section), row.name)
+            if row.broken(v, self):
+                raise ConfigError(f"{source}: [{row.section}] {row.name} = {v!r} breaks the "
+                                  f"limit {row.text(self)}")
 
-        def need(cond: bool, sec: str, name: str, limit: str) -> None:
-            if not cond:
-                val = getattr(getattr(self, sec), name)
-                raise ConfigError(f"{source}: [{sec}] {name} = {val!r} breaks the limit {limit}")
 
-        a, ld, h, sv = self.actuator, self.load, self.hydraulics, self.servovalve
-        t, amp, d, c = self.transducer, self.amplifier, self.daq, self.controller
-        for name in ("area_1_m2", "area_2_m2", "chamber_volume_m3", "stroke_m"):
-            need(getattr(a, name) > 0, "actuator", name, "> 0")
-        need(a.piston_mass_kg > 0, "actuator", "piston_mass_kg", "> 0")
-        need(a.stroke_m <= 2.0, "actuator", "stroke_m", "<= 2.0 m")
-        for name in ("mass_kg", "stiffness_n_m", "damping_n_s_m"):
-            need(getattr(ld, name) >= 0, "load", name, ">= 0")
-        for name in ("piston_stiffness_n_m", "piston_damping_n_s_m"):
-            need(getattr(a, name) >= 0, "actuator", name, ">= 0")
-        need(ld.mass_kg <= 1.0e5, "load", "mass_kg", "<= 100000 kg")
-        need(h.supply_pressure_min_pa > 0, "hydraulics", "supply_pressure_min_pa", "> 0")
-        need(
-            h.supply_pressure_max_pa > h.supply_pressure_min_pa,
-            "hydraulics",
-            "supply_pressure_max_pa",
-            f"> supply_pressure_min_pa = {h.supply_pressure_min_pa:g} Pa",
-        )
-        need(
-            h.supply_pressure_min_pa <= h.supply_pressure_pa <= h.supply_pressure_max_pa,
-            "hydraulics",
-            "supply_pressure_pa",
-            f"[{h.supply_pressure_min_pa:g}, {h.supply_pressure_max_pa:g}] Pa (§3.1.5: 20-31 MPa)",
-        )
-        need(
-            0 <= h.return_pressure_pa < h.supply_pressure_pa,
-            "hydraulics",
-            "return_pressure_pa",
-            "[0, supply_pressure_pa)",
-        )
-        need(h.bulk_modulus_pa > 0, "hydraulics", "bulk_modulus_pa", "> 0")
-        for name in ("external_leakage_m5_n_s", "internal_leakage_m5_n_s"):
-            need(getattr(h, name) >= 0, "hydraulics", name, ">= 0")
-        for name in ("rated_flow_m3_s", "rated_pressure_pa", "saturation_current_a"):
-            need(getattr(sv, name) > 0, "servovalve", name, "> 0")
-        need(sv.natural_frequency_hz > 0, "servovalve", "natural_frequency_hz", "> 0")
-        need(0 < sv.damping_ratio <= 5, "servovalve", "damping_ratio", "(0, 5]")
-        need(0.01 <= sv.flow_gain_scale <= 100, "servovalve", "flow_gain_scale", "[0.01, 100]")
-        need(abs(sv.null_bias_a) <= 0.1 * sv.saturation_current_a, "servovalve", "null_bias_a",
-             "|bias| <= 10 % of servovalve.saturation_current_a")
-        need(
-            t.output_max_v > t.output_min_v, "transducer", "output_max_v", "> output_min_v"
-        )
-        need(t.filter_order in (1, 2), "transducer", "filter_order", "1 or 2")
-        need(
-            0 < t.filter_cutoff_hz < 0.45 * c.rate_hz,
-            "transducer",
-            "filter_cutoff_hz",
-            f"(0, {0.45 * c.rate_hz:g}) Hz (below Nyquist of controller.rate_hz)",
-        )
-        need(amp.input_max_v > amp.input_min_v, "amplifier", "input_max_v", "> input_min_v")
-        need(amp.output_max_a > amp.output_min_a, "amplifier", "output_max_a", "> output_min_a")
-        need(
-            abs(amp.output_max_a) <= sv.saturation_current_a * 1.5
-            and abs(amp.output_min_a) <= sv.saturation_current_a * 1.5,
-            "amplifier",
-            "output_max_a",
-            f"|I| <= 1.5 x servovalve.saturation_current_a = {1.5 * sv.saturation_current_a:g} A",
-        )
-        need(d.ao_max_v > d.ao_min_v, "daq", "ao_max_v", "> ao_min_v")
-        need(d.ai_max_v > d.ai_min_v, "daq", "ai_max_v", "> ai_min_v")
-        need(
-            d.ai_min_v <= t.output_min_v and t.output_max_v <= d.ai_max_v,
-            "transducer",
-            "output_max_v",
-            f"inside the AI range [{d.ai_min_v:g}, {d.ai_max_v:g}] V",
-        )
-        need(100.0 <= c.rate_hz <= 100_000.0, "controller", "rate_hz", "[100, 100000] Hz")
-        from hydromodal.config.limits import GAIN_NOTES, GAIN_RANGES, bad_gain
-
-        bad = bad_gain(c.kp, c.ti_s, c.td_s)
-        if bad is not None:
-            key = bad[0]
-            need(False, "controller", key, GAIN_RANGES[key].text() + GAIN_NOTES[key])
-        need(1 <= c.derivative_filter_n <= 1000, "controller", "derivative_filter_n", "[1, 1000]")
-        need(
-            c.gain_set in GAIN_SETS, "controller", "gain_set", f"one of {GAIN_SETS}")
-        need(
-            c.derivative_on in ("error", "measurement"),
-            "controller",
-            "derivative_on",
-            "'error' or 'measurement'",
-        )
-        need(0 <= c.plant_substeps <= 100, "controller", "plant_substeps", "[0, 100]")
-        lim, sf, g, cm = self.limits, self.safety, self.generator, self.compensator
-        need(0 < lim.max_acceleration_m_s2 <= 1000, "limits", "max_acceleration_m_s2",
-             "(0, 1000] m/s^2")
-        need(0 <= lim.acceleration_tolerance <= 0.05, "limits", "acceleration_tolerance",
-             "[0, 0.05]")
-        need(0 < lim.max_frequency_hz <= 0.25 * c.rate_hz, "limits", "max_frequency_hz",
-             f"(0, {0.25 * c.rate_hz:g}] Hz")
-        need(0.01 <= lim.min_frequency_hz < lim.max_frequency_hz, "limits", "min_frequency_hz",
-             f"[0.01, {lim.max_frequency_hz:g}) Hz (below limits.max_frequency_hz)")
-        need(0 <= lim.soft_limit_margin_m < 0.25 * a.stroke_m, "limits", "soft_limit_margin_m",
-             f"[0, {0.25 * a.stroke_m:g}) m")
-        need(0 <= lim.reference_margin_m < 0.25 * a.stroke_m, "limits", "reference_margin_m",
-             f"[0, {0.25 * a.stroke_m:g}) m")
-        for name in ("following_error_abs_m", "following_error_time_s", "valve_saturation_time_s",
-                     "acceleration_time_s",
-                     "pressure_debounce_s", "overrun_limit_s", "heartbeat_timeout_s",
-                     "lvdt_stuck_time_s", "lvdt_stuck_current_a", "lvdt_rail_margin_v"):
-            need(getattr(sf, name) > 0, "safety", name, "> 0")
-        need(sf.following_error_rel >= 0, "safety", "following_error_rel", ">= 0")
-        need(sf.acceleration_trip_factor >= 1, "safety", "acceleration_trip_factor", ">= 1")
-        # upper bounds: a threshold too large to ever act is a trip silently switched off
-        for name, hi, why in (
-                ("following_error_abs_m", 0.25 * a.stroke_m, "a quarter of the stroke"),
-                ("following_error_rel", 5.0, ""),
-                ("following_error_time_s", 1.0, ""),
-                ("acceleration_trip_factor", 3.0, ""),
-                ("acceleration_time_s", 0.05, ""),
-                ("valve_saturation_time_s", 5.0, ""),
-                ("pressure_debounce_s", 1.0, ""),
-                ("overrun_limit_s", 1.0, ""),
-                ("heartbeat_timeout_s", 5.0, ""),
-                ("lvdt_stuck_time_s", 1.0, ""),
-                ("lvdt_stuck_current_a", 0.5 * sv.saturation_current_a,
-                 "half of servovalve.saturation_current_a"),
-                ("lvdt_rail_margin_v", 0.1 * (t.output_max_v - t.output_min_v),
-                 "a tenth of the conditioner span")):
-            unit = " s" if name.endswith("_s") else ""
-            need(getattr(sf, name) <= hi, "safety", name,
-                 f"<= {hi:g}{unit}" + (f" ({why})" if why else "")
-                 + ": a larger value switches the trip off")
-        need(sf.acceleration_filter_hz == 0 or
-             1.0 <= sf.acceleration_filter_hz <= 0.2 * c.rate_hz, "safety",
-             "acceleration_filter_hz", f"0 (off) or [1, {0.2 * c.rate_hz:g}] Hz")
-        lag_max = (N_ACC_RING // 2 - 1) / c.rate_hz
-        need(1.0 / c.rate_hz <= sf.acceleration_lag_s <= lag_max, "safety",
-             "acceleration_lag_s", f"[{1.0 / c.rate_hz:g}, {lag_max:g}] s")
-        # a sine started or stopped without a fade steps the velocity: an acceleration trip
-        need(1 <= g.fade_cycles <= 100, "generator", "fade_cycles",
-             "[1, 100] (0 starts the sine with a velocity step: a certain acceleration trip)")
-        need(g.offset_rate_m_s > 0, "generator", "offset_rate_m_s", "> 0")
-        need(0 <= g.gain_transition_s <= 10, "generator", "gain_transition_s", "[0, 10] s")
-        need(0 < cm.ratio_min <= 1, "compensator", "ratio_min", "(0, 1]")
-        need(1 <= cm.ratio_max <= 10, "compensator", "ratio_max", "[1, 10]")
-        need(1 <= cm.cycles_per_update <= 100, "compensator", "cycles_per_update", "[1, 100]")
-        need(0 <= cm.settle_cycles <= 100, "compensator", "settle_cycles", "[0, 100]")
-        need(0 < cm.steady_tolerance < 1, "compensator", "steady_tolerance", "(0, 1)")
-        need(0 < cm.converge_tolerance < 0.1, "compensator", "converge_tolerance", "(0, 0.1)")
-        sq = self.sequencer
-        need(0 <= sq.settle_cycles <= 1000, "sequencer", "settle_cycles", "[0, 1000]")
-        need(1 <= sq.dwell_cycles <= 10000, "sequencer", "dwell_cycles", "[1, 10000]")
-        for name in ("settle_min_s", "dwell_min_s"):
-            need(0 <= getattr(sq, name) <= 3600, "sequencer", name, "[0, 3600] s")
-        need(1 <= sq.compensate_timeout_s <= 3600, "sequencer", "compensate_timeout_s",
-             "[1, 3600] s")
-        need(1 <= sq.post_trip_record_s <= 60, "sequencer", "post_trip_record_s", "[1, 60] s")
-        need(1e-4 <= sq.tolerance_pct <= 10, "sequencer", "tolerance_pct", "[1e-4, 10] %")
-        need(1 <= sq.tolerance_sigmas <= 6, "sequencer", "tolerance_sigmas", "[1, 6]")
-        need(1 <= sq.max_averaging_s <= 3600, "sequencer", "max_averaging_s", "[1, 3600] s")
-        sr = self.simulated_rig
-        need(0 <= sr.manifold_delay_s <= 1, "simulated_rig", "manifold_delay_s", "[0, 1] s")
-        need(0 <= sr.lvdt_noise_v <= 1, "simulated_rig", "lvdt_noise_v", "[0, 1] V")
+def _check_number(v, where: str, source: str) -> None:
+    """A number field holds a finite number (+inf where the limits table allows it)."""
+    if isinstance(v, bool | str):
+        return
+    sec, name = where.split(".")
+    text = f"{source}: [{sec}] {name}"
+    if not isinstance(v, int | float):
+        raise ConfigError(f"{text} = {v!r} is not a number")
+    if math.isnan(v):
+        raise ConfigError(f"{text} is NaN")
+    if math.isinf(v) and not (v > 0 and where in INFINITE_OK):
+        raise ConfigError(f"{text} is infinite")
 
 
 def _from_mapping(data: dict[str, Any], source: str) -> RigConfig:
