@@ -31,8 +31,8 @@ def main() -> None:
     tune_campaign(cases, conds, workers=1)
     t_one = time.perf_counter() - t0
     print(f"one core: {t_one:.1f} s -> speed-up {t_one / t_all:.2f}x on {os.cpu_count()} cores")
-    worst = max(abs(c["main_harmonic_error_compensated_pct"] or 0) for r in runs
-                if r["model"] == "nonlinear" for c in r["conditions"])
+    worst = max(abs(c.compensated.main_harmonic_error_pct if c.compensated else 0)
+                for r in runs if r.model == "nonlinear" for c in r.conditions)
     print(f"non-linear model: worst compensated main-harmonic error {worst:.5f} %")
 
 

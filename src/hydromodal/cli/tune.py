@@ -47,8 +47,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
                   file=sys.stderr, flush=True)
 
     cases = [(base.with_load_mass(m), model) for m in masses for model in models]
-    runs = tune_campaign(cases, conds, compensate=not args.no_compensation,
-                         workers=args.workers, progress=progress)
+    results = tune_campaign(cases, conds, compensate=not args.no_compensation,
+                            workers=args.workers, progress=progress)
+    runs = [r.to_json() for r in results]  # the edge: thesis units, the report's rows
     if not args.quiet:
         print(file=sys.stderr)
     wall = time.perf_counter() - t0
@@ -58,11 +59,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
         from hydromodal.tuning.report import write_report
 
         files = [str(f) for f in write_report(runs, out)]
-        for run in runs:
+        for run in results:
             pts = schedule_points(run)
             if pts:
-                sp = out / f"schedule-{run['load_mass_kg']:g}kg-{run['model']}.toml"
-                Schedule(pts, {"load_mass_kg": run["load_mass_kg"], "model": run["model"],
+                sp = out / f"schedule-{run.load_mass_kg:g}kg-{run.model}.toml"
+                Schedule(pts, {"load_mass_kg": run.load_mass_kg, "model": run.model,
                                "source": "hydromodal tune: K_sine per condition"}).save(sp)
                 schedules.append(str(sp))
     conditions = [{"load_mass_kg": r["load_mass_kg"], "model": r["model"], **c}

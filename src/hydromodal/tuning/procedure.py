@@ -44,6 +44,17 @@ from hydromodal.control.params import Signal
 from hydromodal.jsonsafe import json_safe
 from hydromodal.plant.linear import loop_gain, pole_summary
 from hydromodal.rig.simulate import simulate, with_gains
+from hydromodal.tuning.condition import (
+    Compensated,
+    CompensatorNeed,
+    ConditionResult,
+    GainResult,
+    Harmonic,
+    PdResult,
+    ReferenceSine,
+    TuningRun,
+    ZieglerNichols,
+)
 
 KP_MIN = 0.2
 KP_MAX = 1000.0
@@ -157,16 +168,6 @@ def _root_gain(ev: Evaluator, quantity: Callable[[float], float], target: float,
     return float(optimize.brentq(lambda k: quantity(k) - target, a, b, xtol=1e-6, rtol=1e-5))
 
 
-@dataclass
-class GainResult:
-    """A characteristic gain and its step response."""
-
-    kp: float | None
-    sr_m_s: float | None = None
-    overshoot_pct: float | None = None
-    note: str = ""
-
-
 def _with_step(ev: Evaluator, kp: float | None, note: str = "") -> GainResult:
     if kp is None:
         return GainResult(None, note=note)
@@ -194,174 +195,160 @@ def linear_ultimate_gain(cfg: RigConfig) -> tuple[float, float]:
     return float(gm), (2 * math.pi / wcg if wcg and math.isfinite(wcg) else math.nan)
 
 
-def tune_condition(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
-                   compensate: bool = True) -> dict:
-    """Run steps 2-8 for one condition; returns the JSON row (thesis units)."""
-    t0 = time.perf_counter()
-    ev = Evaluator(cfg, model, frequency_hz, amplitude_m)
-    notes: list[str] = []
-    spv = sp(frequency_hz, amplitude_m)
-    spc = SQRT3 * spv
+def _sr(ev: Evaluator, kp: float) -> float:
+    v = ev.step(kp)[0].response_speed_m_s
+    return v if math.isfinite(v) else 0.0
 
-    def sr(kp: float) -> float:
-        v = ev.step(kp)[0].response_speed_m_s
-        return v if math.isfinite(v) else 0.0
 
-    def os_(kp: float) -> float:
-        v = ev.step(kp)[0].overshoot_pct
-        return v if math.isfinite(v) else 0.0
+def _os(ev: Evaluator, kp: float) -> float:
+    v = ev.step(kp)[0].overshoot_pct
+    return v if math.isfinite(v) else 0.0
 
-    # K_u, T_u: sustained oscillation of a P step
-    ku = tu = None
+
+def _ultimate_gain(ev: Evaluator, notes: list[str]) -> tuple[float | None, float | None]:
+    """K_u, T_u: the boundary of sustained oscillation of a P step (step 3)."""
     sus_hi = next((k for k in (10.0, 30.0, 100.0, 300.0, KP_MAX) if ev.sustained(k)[0]), None)
     if sus_hi is None:
         notes.append(f"K_u: no sustained oscillation up to Kp {KP_MAX:g}")
-    else:
-        lo = sus_hi / 3.0 if sus_hi > 10 else KP_MIN
-        while ev.sustained(lo)[0] and lo > KP_MIN:
-            lo /= 3.0
-        ku = _boundary(lambda k: ev.sustained(k)[0], lo, sus_hi)
-        tu = ev.sustained(ku * 1.002)[1]
-        tu = _nan_to_none(tu)
-    ku_lin, tu_lin = linear_ultimate_gain(cfg)
+        return None, None
+    lo = sus_hi / 3.0 if sus_hi > 10 else KP_MIN
+    while ev.sustained(lo)[0] and lo > KP_MIN:
+        lo /= 3.0
+    ku = _boundary(lambda k: ev.sustained(k)[0], lo, sus_hi)
+    return ku, _nan_to_none(ev.sustained(ku * 1.002)[1])
 
-    # the characteristic gains are searched among stable gains only (below K_u)
+
+@dataclass(frozen=True)
+class _Gains:
+    k_spc: float | None
+    k_sp: float | None
+    k_os: float | None  #: found, even above K_spc
+    os_note: str  #: not empty when K_OS is above K_spc (then not used)
+    k_cd: float | None
+
+
+def _speed_gains(ev: Evaluator, ku: float | None, spv: float, spc: float,
+                 notes: list[str]) -> _Gains:
+    """K_spc, K_sp, K_OS and K_CD, searched among stable gains only (below K_u)."""
     k_hi = ku if ku is not None else KP_MAX
     bound = f"K_u = {ku:.4g}" if ku is not None else f"Kp {KP_MAX:g}"
-    k_spc = _root_gain(ev, sr, spc, k_hi)
+    k_spc = _root_gain(ev, lambda k: _sr(ev, k), spc, k_hi)
     if k_spc is None:
-        best = max(sr(k) for k in np.geomspace(KP_MIN, k_hi * 0.999, 12))
+        best = max(_sr(ev, k) for k in np.geomspace(KP_MIN, k_hi * 0.999, 12))
         notes.append(f"K_spc: Sr never reaches sqrt(3) Sp = {spc * 1e3:.1f} mm/s below {bound} "
                      f"(largest Sr found {best * 1e3:.1f} mm/s)")
-    k_sp = _root_gain(ev, sr, spv, k_hi)
+    k_sp = _root_gain(ev, lambda k: _sr(ev, k), spv, k_hi)
     if k_sp is None:
         notes.append(f"K_sp: Sr never reaches Sp = {spv * 1e3:.1f} mm/s below {bound}")
-    k_os = _root_gain(ev, os_, OVERSHOOT_TARGET_PCT, k_hi)
+    k_os = _root_gain(ev, lambda k: _os(ev, k), OVERSHOOT_TARGET_PCT, k_hi)
     os_note = ""
     if k_os is None:
         notes.append("K_OS: no gain gives 10 % overshoot")
     elif k_spc is not None and k_os > k_spc:
         os_note = f"K_OS = {k_os:.4g} is above K_spc"
         notes.append(os_note + " (not used, §2.3.4 step 3)")
-    # K_CD: largest gain with no overshoot
-    k_cd = None
-    if os_(KP_MIN) > NO_OVERSHOOT_PCT:
-        notes.append("K_CD: overshoot even at the smallest gain")
-    else:
-        hi = k_os if k_os is not None else None
-        if hi is None:
-            br = _bracket_increasing(os_, NO_OVERSHOOT_PCT)
-            hi = br[1] if br else None
-        if hi is None:
-            notes.append("K_CD: no overshoot anywhere in the gain range")
-        else:
-            k_cd = _boundary(lambda k: os_(k) > NO_OVERSHOOT_PCT, KP_MIN, hi, last_false=True)
+    return _Gains(k_spc, k_sp, k_os, os_note, _no_overshoot_gain(ev, k_os, notes))
 
-    gains = {
-        "k_spc": _with_step(ev, k_spc),
-        "k_sp": _with_step(ev, k_sp),
-        "k_os": _with_step(ev, k_os, os_note),
-        "k_cd": _with_step(ev, k_cd),
-        "k_u": _with_step(ev, ku),
-    }
-    # Sine errors at the thesis's gain of choice (K_OS if below K_spc, else K_spc)
+
+def _no_overshoot_gain(ev: Evaluator, k_os: float | None, notes: list[str]) -> float | None:
+    """K_CD: the largest gain with no overshoot."""
+    if _os(ev, KP_MIN) > NO_OVERSHOOT_PCT:
+        notes.append("K_CD: overshoot even at the smallest gain")
+        return None
+    hi = k_os
+    if hi is None:
+        br = _bracket_increasing(lambda k: _os(ev, k), NO_OVERSHOOT_PCT)
+        hi = br[1] if br else None
+    if hi is None:
+        notes.append("K_CD: no overshoot anywhere in the gain range")
+        return None
+    return _boundary(lambda k: _os(ev, k) > NO_OVERSHOOT_PCT, KP_MIN, hi, last_false=True)
+
+
+def _reference_sine(ev: Evaluator, g: _Gains) -> ReferenceSine | None:
+    """Sine errors at the thesis's gain of choice (K_OS if below K_spc, else K_spc)."""
+    k_os, k_spc = g.k_os, g.k_spc
     k_ref = k_os if (k_os is not None and (k_spc is None or k_os <= k_spc)) else k_spc
-    ref_err = None
-    if k_ref is not None:
-        he, _ = ev.sine(k_ref)
-        ref_err = {"kp": k_ref, "gain": "k_os" if k_ref == k_os else "k_spc",
-                   "main_harmonic_error_pct": he.main_harmonic_error_pct,
-                   "static_error_pct": he.static_error_pct}
-    # K_sine: smallest |error| among gains whose steps are not oscillatory (§2.3.3): at or
-    # below K_OS (10 % overshoot) and K_spc (critical speed); K_u only if neither exists
-    caps = [k for k in (k_spc, k_os) if k is not None]
+    if k_ref is None:
+        return None
+    he, _ = ev.sine(k_ref)
+    return ReferenceSine(k_ref, "k_os" if k_ref == k_os else "k_spc",
+                         he.main_harmonic_error_pct, he.static_error_pct)
+
+
+def _sine_gain(ev: Evaluator, g: _Gains, ku: float | None, notes: list[str]):
+    """K_sine: the smallest |error| among gains whose steps are not oscillatory (§2.3.3):
+    at or below K_OS (10 % overshoot) and K_spc (critical speed); K_u only if neither
+    exists.  Returns ``(k_sine, its error, the bound, the bound's name)``."""
+    caps = [k for k in (g.k_spc, g.k_os) if k is not None]
     upper = min(caps) if caps else (ku * 0.9 if ku else None)
-    upper_name = ("K_OS" if k_os is not None and upper == k_os else "K_spc") if caps else "0.9 K_u"
-    k_sine = None
-    sine_err = None
     if upper is None:
         notes.append("K_sine: no upper bound (neither K_spc, K_OS nor K_u)")
-    else:
-        k_sine, sine_err = _search_k_sine(ev, upper, [k for k in (k_os, k_spc, k_cd)
-                                                      if k and k <= upper * (1 + 1e-12)])
-        if k_sine is None:
-            notes.append("K_sine: every gain below the bound is unstable on the sine")
-    harmonics = []
-    he_sine = None
-    if k_sine is not None:
-        he_sine, _ = ev.sine(k_sine)
-        harmonics = [{**h, "amplitude_mm": h.pop("amplitude") * 1e3}
-                     for h in he_sine.response.significant(0.02)]
+        return None, None, None, None
+    name = ("K_OS" if g.k_os is not None and upper == g.k_os else "K_spc") if caps \
+        else "0.9 K_u"
+    k_sine, err = _search_k_sine(ev, upper, [k for k in (g.k_os, g.k_spc, g.k_cd)
+                                             if k and k <= upper * (1 + 1e-12)])
+    if k_sine is None:
+        notes.append("K_sine: every gain below the bound is unstable on the sine")
+    return k_sine, err, upper, name
+
+
+def _compensator_need(cfg: RigConfig, sine_err: float | None,
+                      notes: list[str]) -> CompensatorNeed | None:
+    """What the compensator (eq. 2.23, R_c within [ratio_min, ratio_max]) has to close."""
+    if sine_err is None or not math.isfinite(sine_err):
+        return None
+    rc_needed = 1.0 / (1.0 - sine_err / 100.0) if sine_err < 100.0 else math.inf
+    cm = cfg.compensator
+    need = CompensatorNeed(sine_err, rc_needed, bool(cm.ratio_min <= rc_needed <= cm.ratio_max))
+    if not need.within_authority:
+        notes.append(f"K_sine leaves {sine_err:.3g} %: R_c = {rc_needed:.4g} is outside "
+                     f"the compensator's [{cm.ratio_min:g}, {cm.ratio_max:g}]")
+    return need
+
+
+def tune_condition(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
+                   compensate: bool = True) -> ConditionResult:
+    """Run steps 2-8 for one condition (SI inside; ``.to_json()`` is the thesis-unit row)."""
+    t0 = time.perf_counter()
+    ev = Evaluator(cfg, model, frequency_hz, amplitude_m)
+    notes: list[str] = []
+    spv = sp(frequency_hz, amplitude_m)
+    spc = SQRT3 * spv
+    ku, tu = _ultimate_gain(ev, notes)
+    ku_lin, tu_lin = linear_ultimate_gain(cfg)
+    g = _speed_gains(ev, ku, spv, spc, notes)
+    steps = {"k_spc": _with_step(ev, g.k_spc), "k_sp": _with_step(ev, g.k_sp),
+             "k_os": _with_step(ev, g.k_os, g.os_note), "k_cd": _with_step(ev, g.k_cd),
+             "k_u": _with_step(ev, ku)}
+    reference = _reference_sine(ev, g)
+    k_sine, sine_err, upper, upper_name = _sine_gain(ev, g, ku, notes)
+    he_sine = ev.sine(k_sine)[0] if k_sine is not None else None
+    harmonics = () if he_sine is None else tuple(
+        Harmonic(h["order"], h["frequency_hz"], h["amplitude"], h["phase_deg"])
+        for h in he_sine.response.significant(0.02))
     comp = None
     if compensate and k_sine is not None:
         comp = compensated_error(cfg, model, frequency_hz, amplitude_m, k_sine, 0.0)
-        if comp["status"] != "ok":
-            notes.append(f"compensation at K_sine ended with status {comp['status']}")
-    # what the compensator (eq. 2.23, R_c within [ratio_min, ratio_max]) has to close
-    comp_left = None
-    if sine_err is not None and math.isfinite(sine_err):
-        rc_needed = 1.0 / (1.0 - sine_err / 100.0) if sine_err < 100.0 else math.inf
-        cm = cfg.compensator
-        comp_left = {"error_pct": sine_err, "ratio_needed": rc_needed,
-                     "within_authority": bool(cm.ratio_min <= rc_needed <= cm.ratio_max)}
-        if not comp_left["within_authority"]:
-            notes.append(f"K_sine leaves {sine_err:.3g} %: R_c = {rc_needed:.4g} is outside "
-                         f"the compensator's [{cm.ratio_min:g}, {cm.ratio_max:g}]")
+        if comp.status != "ok":
+            notes.append(f"compensation at K_sine ended with status {comp.status}")
+    need = _compensator_need(cfg, sine_err, notes)
     sensitivity = {name: _sensitivity(ev, k) for name, k in
-                   (("k_sine", k_sine), ("k_os", k_os), ("k_spc", k_spc), ("k_cd", k_cd))}
-    pd = _pd_results(cfg, ev, k_sine or k_spc)
-    zn = None
-    if ku is not None and tu is not None:
-        zn = {"p": {"kp": 0.5 * ku}, "pi": {"kp": 0.4 * ku, "ti_s": 0.8 * tu},
-              "pid": {"kp": 0.6 * ku, "ti_s": 0.5 * tu, "td_s": 0.125 * tu}}
-    g = gains
-    row = {
-        "frequency_hz": frequency_hz,
-        "amplitude_mm": amplitude_m * 1e3,
-        "sp_mm_s": spv * 1e3,
-        "spc_mm_s": spc * 1e3,
-        "k_u": ku,
-        "t_u_s": tu,
-        "k_u_linear": ku_lin,
-        "t_u_linear_s": _nan_to_none(tu_lin),
-        "k_spc": k_spc,
-        "k_sp": k_sp,
-        "k_os": k_os if (k_os is not None and not os_note) else None,
-        "k_os_unrestricted": k_os,
-        "k_cd": k_cd,
-        "k_sine": k_sine,
-        "k_sine_upper": upper,
-        "k_sine_upper_gain": upper_name if upper is not None else None,
-        "error_left_for_compensator": comp_left,
-        "sensitivity_pct_per_pct": sensitivity,
-        "sr_at_k_spc_mm_s": _mm(g["k_spc"].sr_m_s),
-        "sr_at_k_sp_mm_s": _mm(g["k_sp"].sr_m_s),
-        "sr_at_k_os_mm_s": _mm(g["k_os"].sr_m_s),
-        "sr_at_k_cd_mm_s": _mm(g["k_cd"].sr_m_s),
-        "sr_at_k_u_mm_s": _mm(g["k_u"].sr_m_s),
-        "overshoot_at_k_spc_pct": g["k_spc"].overshoot_pct,
-        "overshoot_at_k_sp_pct": g["k_sp"].overshoot_pct,
-        "overshoot_at_k_os_pct": g["k_os"].overshoot_pct,
-        "overshoot_at_k_cd_pct": g["k_cd"].overshoot_pct,
-        "reference_gain": ref_err,
-        "main_harmonic_error_pct": sine_err,
-        "static_error_pct": he_sine.static_error_pct if he_sine else None,
-        "thd_pct": he_sine.thd_pct if he_sine else None,
-        "harmonics": harmonics,
-        "main_harmonic_error_compensated_pct": comp["main_harmonic_error_pct"] if comp else None,
-        "static_error_compensated_pct": comp["static_error_pct"] if comp else None,
-        "compensation_ratio": comp["compensation_ratio"] if comp else None,
-        "pd": pd,
-        "ziegler_nichols": zn,
-        "evaluations": ev.evaluations,
-        "wall_s": time.perf_counter() - t0,
-        "notes": notes,
-    }
-    return {k: _nan_to_none(v) for k, v in row.items()}
-
-
-def _mm(v):
-    return None if v is None else v * 1e3
+                   (("k_sine", k_sine), ("k_os", g.k_os), ("k_spc", g.k_spc), ("k_cd", g.k_cd))}
+    pd = _pd_results(cfg, ev, k_sine or g.k_spc)
+    zn = ZieglerNichols(ku, tu) if ku is not None and tu is not None else None
+    return ConditionResult(
+        frequency_hz=frequency_hz, amplitude_m=amplitude_m, sp_m_s=spv, spc_m_s=spc,
+        k_u=ku, t_u_s=tu, k_u_linear=ku_lin, t_u_linear_s=_nan_to_none(tu_lin),
+        k_spc=g.k_spc, k_sp=g.k_sp, k_os_unrestricted=g.k_os,
+        k_os_above_k_spc=bool(g.os_note), k_cd=g.k_cd, k_sine=k_sine, k_sine_upper=upper,
+        k_sine_upper_gain=upper_name, steps=steps, reference=reference,
+        compensator_need=need, sensitivity=sensitivity, main_harmonic_error_pct=sine_err,
+        static_error_pct=he_sine.static_error_pct if he_sine else None,
+        thd_pct=he_sine.thd_pct if he_sine else None, harmonics=harmonics,
+        compensated=comp, pd=pd, ziegler_nichols=zn, evaluations=ev.evaluations,
+        wall_s=time.perf_counter() - t0, notes=tuple(notes))
 
 
 def _search_k_sine(ev: Evaluator, upper: float, must: list[float]) -> tuple[float | None,
@@ -412,10 +399,10 @@ def _sensitivity(ev: Evaluator, kp: float | None, rel: float = 0.01) -> float | 
     return float(d / (2 * rel * 100.0)) if math.isfinite(d) else None
 
 
-def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
+def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> tuple[PdResult, ...]:
     """Steps 8-11: PD at Td from the feasible ranges of Table 2.5."""
     if kp is None:
-        return []
+        return ()
     ps = pole_summary(cfg)
     out = []
     td_sv, td_h1 = ps.td_limit_sv, ps.td_limit_h1
@@ -427,17 +414,15 @@ def _pd_results(cfg: RigConfig, ev: Evaluator, kp: float | None) -> list[dict]:
             continue
         m, _ = ev.step(kp, td)
         he, unstable = ev.sine(kp, td)
-        out.append({"case": name, "kp": kp, "td_s": td,
-                    "sr_mm_s": _mm(_nan_to_none(m.response_speed_m_s)),
-                    "overshoot_pct": _nan_to_none(m.overshoot_pct),
-                    "main_harmonic_error_pct": None if unstable else he.main_harmonic_error_pct,
-                    "static_error_pct": None if unstable else he.static_error_pct,
-                    "stable": not unstable})
-    return out
+        out.append(PdResult(name, kp, td, _nan_to_none(m.response_speed_m_s),
+                            _nan_to_none(m.overshoot_pct),
+                            None if unstable else he.main_harmonic_error_pct,
+                            None if unstable else he.static_error_pct, not unstable))
+    return tuple(out)
 
 
 def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude_m: float,
-                      kp: float, td: float) -> dict:
+                      kp: float, td: float) -> Compensated:
     """Run the mode on the runtime (fades, compensator, dwell) at the given gains."""
     from hydromodal.rig.factory import make_twin
     from hydromodal.runtime.controller import Controller
@@ -451,12 +436,11 @@ def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude
     ctl.advance(0.1)
     plan = Plan("tune", "", [Mode(1, 0, frequency_hz, amplitude_m)])
     r = Sequencer(ctl).run(plan)[0]
-    return {"status": r.status, "main_harmonic_error_pct": _nan_to_none(
-        r.true_main_harmonic_error_pct), "static_error_pct": _nan_to_none(r.static_error_pct),
-        "compensation_ratio": _nan_to_none(r.compensation_ratio)}
+    return Compensated(r.status, r.true_main_harmonic_error_pct, r.static_error_pct,
+                       r.compensation_ratio)
 
 
-def _task(args: tuple) -> dict:
+def _task(args: tuple) -> ConditionResult:
     cfg, model, f, a, comp = args
     return tune_condition(cfg, model, f, a, comp)
 
@@ -472,14 +456,14 @@ def _poles_json(cfg: RigConfig) -> dict:
 
 def tune(cfg: RigConfig, model: str, conditions: list[tuple[float, float]],
          compensate: bool = True, workers: int | None = None,
-         progress: Callable[[int, int], None] | None = None) -> dict:
+         progress: Callable[[int, int], None] | None = None) -> TuningRun:
     """The whole procedure for one load mass and model; conditions in (Hz, m)."""
     return tune_campaign([(cfg, model)], conditions, compensate, workers, progress)[0]
 
 
 def tune_campaign(cases: list[tuple[RigConfig, str]], conditions: list[tuple[float, float]],
                   compensate: bool = True, workers: int | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> list[dict]:
+                  progress: Callable[[int, int], None] | None = None) -> list[TuningRun]:
     """Every (configuration, model) case x condition, on one pool of processes."""
     t0 = time.perf_counter()
     _warm_up(cases[0][0])
@@ -489,9 +473,8 @@ def tune_campaign(cases: list[tuple[RigConfig, str]], conditions: list[tuple[flo
     out = []
     n = len(conditions)
     for i, (cfg, model) in enumerate(cases):
-        out.append({"load_mass_kg": cfg.load.mass_kg, "model": model,
-                    "poles": _poles_json(cfg), "conditions": rows[i * n:(i + 1) * n],
-                    "wall_s": wall})
+        out.append(TuningRun(cfg.load.mass_kg, model, _poles_json(cfg),
+                             tuple(rows[i * n:(i + 1) * n]), wall))
     return out
 
 
@@ -505,7 +488,7 @@ def _warm_up(cfg: RigConfig) -> None:
 
 
 def run_tasks(tasks: list[tuple], workers: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+              progress: Callable[[int, int], None] | None = None) -> list[ConditionResult]:
     """Run condition tasks on ``workers`` processes (default: all cores), in order."""
     workers = workers or os.cpu_count() or 1
     n = len(tasks)
@@ -535,14 +518,10 @@ def table_2_3_conditions(max_accel: float = 5.0, freqs: np.ndarray | None = None
     return [(r.frequency_hz, r.amplitude_m) for r in envelope(fr, max_accel, stroke_m)]
 
 
-def schedule_points(result: dict) -> list[dict]:
+def schedule_points(result: TuningRun) -> list[dict]:
     """Gain schedule rows (frequency -> Kp, Ti, Td) from a tuning result: K_sine, P-only."""
-    pts = []
-    for c in result["conditions"]:
-        if c["k_sine"] is not None:
-            pts.append({"frequency_hz": c["frequency_hz"], "kp": c["k_sine"],
-                        "ti_s": math.inf, "td_s": 0.0})
-    return pts
+    return [{"frequency_hz": c.frequency_hz, "kp": c.k_sine, "ti_s": math.inf, "td_s": 0.0}
+            for c in result.conditions if c.k_sine is not None]
 
 
 __all__ = ["tune", "tune_campaign", "tune_condition", "table_2_3_conditions",

@@ -1,4 +1,8 @@
-"""Tables (CSV + Markdown, the thesis's columns) and figures of a tuning campaign."""
+"""Tables (CSV + Markdown, the thesis's columns) and figures of a tuning campaign.
+
+The report is an edge: it reads the runs in their JSON form (``TuningRun.to_json()``,
+thesis units, the keys of ``tune --json``; the mapping is in
+:mod:`hydromodal.tuning.condition`)."""
 
 from __future__ import annotations
 
@@ -150,7 +154,7 @@ def plot_errors(runs: list[dict], path: Path) -> None:
 
 
 def write_report(runs: list[dict], out: Path) -> list[Path]:
-    """Every table and figure into ``out``."""
+    """Every table and figure into ``out`` (``runs``: ``TuningRun.to_json()`` each)."""
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     for run in runs:
