@@ -133,8 +133,8 @@ def test_without_noise_the_configured_averaging_stands():
     res = seq.run(parse_plan("10 1.27\n", cfg))
     assert seq.noise_m == 0.0 and res[0].status == "ok"
     avg = seq.averaging(10.0, 1.27e-3)
-    assert avg["cycles_per_update"] == cfg.compensator.cycles_per_update
-    assert avg["dwell_cycles"] == max(cfg.sequencer.dwell_cycles,
+    assert avg.cycles_per_update == cfg.compensator.cycles_per_update
+    assert avg.dwell_cycles == max(cfg.sequencer.dwell_cycles,
                                       math.ceil(cfg.sequencer.dwell_min_s * 10.0))
 
 

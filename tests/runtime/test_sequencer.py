@@ -82,12 +82,12 @@ def test_noise_averaging_tolerances_stay_what_the_compensator_accepts(rel):
     seq.noise_m = rel * a
     avg = seq.averaging(10.0, a)
     for k in ("steady_tolerance", "fine_steady_tolerance"):
-        assert 0 < avg[k] <= 1.0
+        assert 0 < getattr(avg, k) <= 1.0
     for k in ("converge_tolerance", "fine_converge_tolerance"):
-        assert 0 < avg[k] <= 0.1
+        assert 0 < getattr(avg, k) <= 0.1
     if rel >= 5:  # the unclamped spread was out of range here
-        assert avg["steady_tolerance"] == 1.0
-    ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
-                                  avg["converge_tolerance"])
-    ctl.set_compensator_averaging(max(avg["fine_cycles"], 1), avg["fine_steady_tolerance"],
-                                  avg["fine_converge_tolerance"])
+        assert avg.steady_tolerance == 1.0
+    ctl.set_compensator_averaging(avg.cycles_per_update, avg.steady_tolerance,
+                                  avg.converge_tolerance)
+    ctl.set_compensator_averaging(max(avg.fine_cycles, 1), avg.fine_steady_tolerance,
+                                  avg.fine_converge_tolerance)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -93,6 +93,35 @@ class ModeResult:
                 "main_harmonic_error_pct": self.main_harmonic_error_pct,
                 "static_error_pct": self.static_error_pct, "thd_pct": self.thd_pct,
                 "compensation_ratio": self.compensation_ratio, "status": self.status}
+
+
+@dataclass(frozen=True)
+class Averaging:
+    """The compensator's and the dwell's averaging for one mode (:meth:`Sequencer.averaging`).
+
+    The coarse estimates (``cycles_per_update`` cycles, accepted within
+    ``steady_tolerance``, converged within ``converge_tolerance``) run until converged;
+    then, if ``fine_cycles`` is not 0, one fine estimate and update; the dwell averages
+    ``dwell_cycles``.  ``standard_error`` is the dwell's relative standard error,
+    ``sigma`` the reported error's (both fractions, not %), ``minimum_s`` the shortest
+    compensate-then-measure dwell (with fades and settling).
+    """
+
+    cycles_per_update: int
+    steady_tolerance: float
+    converge_tolerance: float
+    dwell_cycles: int
+    compensate_timeout_s: float
+    fine_cycles: int
+    fine_converge_tolerance: float
+    fine_steady_tolerance: float
+    standard_error: float
+    sigma: float
+    minimum_s: float
+
+    def to_json(self) -> dict:
+        """The fields by name (JSON-safe)."""
+        return json_safe(asdict(self))
 
 
 class Sequencer:
@@ -183,7 +212,7 @@ class Sequencer:
         sq = self.settings
         return sq.tolerance_pct / 100.0 / sq.tolerance_sigmas
 
-    def averaging(self, f: float, a: float) -> dict:
+    def averaging(self, f: float, a: float) -> Averaging:
         """Compensator and dwell averaging for a mode of ``a`` [m] at ``f`` [Hz] under the
         measured noise, and what it achieves.
 
@@ -206,15 +235,15 @@ class Sequencer:
         base_dwell = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
         settle_s = max(sq.settle_cycles / f, sq.settle_min_s)
         fades_s = 2.0 * float(ctl.cp.gen.fade_cycles) / f
-        out = {"cycles_per_update": cm.cycles_per_update,
-               "steady_tolerance": cm.steady_tolerance,
-               "converge_tolerance": cm.converge_tolerance,
-               "dwell_cycles": base_dwell,
-               "compensate_timeout_s": sq.compensate_timeout_s,
-               "fine_cycles": 0, "fine_converge_tolerance": cm.converge_tolerance,
-               "fine_steady_tolerance": cm.steady_tolerance,
-               "standard_error": 0.0, "sigma": 0.0,
-               "minimum_s": fades_s + settle_s + base_dwell / f}
+        out = Averaging(cycles_per_update=cm.cycles_per_update,
+                        steady_tolerance=cm.steady_tolerance,
+                        converge_tolerance=cm.converge_tolerance,
+                        dwell_cycles=base_dwell,
+                        compensate_timeout_s=sq.compensate_timeout_s,
+                        fine_cycles=0, fine_converge_tolerance=cm.converge_tolerance,
+                        fine_steady_tolerance=cm.steady_tolerance,
+                        standard_error=0.0, sigma=0.0,
+                        minimum_s=fades_s + settle_s + base_dwell / f)
         rel = self.noise_m / a
         if rel <= 0:
             return out
@@ -237,25 +266,24 @@ class Sequencer:
         err_fine = rel * math.sqrt(2.0 / (fine * per))
         dwell = max(base_dwell, fine)
         err_dwell = rel * math.sqrt(2.0 / (dwell * per))
-        out.update({
-            "cycles_per_update": coarse,
-            "steady_tolerance": spread(coarse),
-            "converge_tolerance": min(0.1, max(cm.converge_tolerance, 2.5 * err_coarse)),
-            "fine_cycles": fine if fine > coarse else 0,
-            "fine_steady_tolerance": spread(fine),
+        return replace(
+            out,
+            cycles_per_update=coarse,
+            steady_tolerance=spread(coarse),
+            converge_tolerance=min(0.1, max(cm.converge_tolerance, 2.5 * err_coarse)),
+            fine_cycles=fine if fine > coarse else 0,
+            fine_steady_tolerance=spread(fine),
             # during the dwell: only an error well beyond the fine estimate's is corrected
-            "fine_converge_tolerance": min(0.1, max(cm.converge_tolerance, 3.0 * err_fine)),
-            "dwell_cycles": dwell,
-            "compensate_timeout_s": max(sq.compensate_timeout_s,
-                                        6.0 * (coarse + cm.settle_cycles) / f
-                                        + 3.0 * (fine + cm.settle_cycles) / f),
-            "standard_error": err_dwell,
-            "sigma": math.hypot(err_fine if fine > coarse else err_coarse, err_dwell),
+            fine_converge_tolerance=min(0.1, max(cm.converge_tolerance, 3.0 * err_fine)),
+            dwell_cycles=dwell,
+            compensate_timeout_s=max(sq.compensate_timeout_s,
+                                     6.0 * (coarse + cm.settle_cycles) / f
+                                     + 3.0 * (fine + cm.settle_cycles) / f),
+            standard_error=err_dwell,
+            sigma=math.hypot(err_fine if fine > coarse else err_coarse, err_dwell),
             # two estimates of the variance-optimal length 2 (rel / s)^2 (uncapped)
-            "minimum_s": fades_s + settle_s
-            + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
-        })
-        return out
+            minimum_s=fades_s + settle_s + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
+        )
 
     def _run_plan(self, plan: Plan) -> list[ModeResult]:
         ctl = self.ctl
@@ -297,10 +325,10 @@ class Sequencer:
             ctl.set_gains(kp, ti, td)
         gains0 = ctl.gains  # what the mode is run with; a change during it voids it
         avg = self.averaging(f, a)
-        res.sigma_pct = avg["sigma"] * 100.0
-        res.minimum_s = avg["minimum_s"]
-        ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
-                                      avg["converge_tolerance"])
+        res.sigma_pct = avg.sigma * 100.0
+        res.minimum_s = avg.minimum_s
+        ctl.set_compensator_averaging(avg.cycles_per_update, avg.steady_tolerance,
+                                      avg.converge_tolerance)
         ctl.set_signal(Signal("sine", a, f))
         ctl.reset_compensator()
         self.progress(mode.index, self.n_modes, "fade-in", info)
@@ -315,20 +343,20 @@ class Sequencer:
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
                 lambda c: c.compensator.converged or self._stopped(),
-                timeout_s=avg["compensate_timeout_s"])
-            if ok and avg["fine_cycles"] and not self._stopped():
+                timeout_s=avg.compensate_timeout_s)
+            if ok and avg.fine_cycles and not self._stopped():
                 # one fine estimate and update (a converged tolerance it cannot meet):
                 # the residual is then that estimate's error, half the variance allowed
                 self.progress(mode.index, self.n_modes, "compensate-fine", info)
                 u0 = ctl.compensator.updates
-                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
+                ctl.set_compensator_averaging(avg.fine_cycles, avg.fine_steady_tolerance,
                                               1e-12)
                 ok = ctl.run_until(
                     lambda c: c.compensator.updates > u0 or self._stopped(),
-                    timeout_s=3.0 * (avg["fine_cycles"] + ctl.cfg.compensator.settle_cycles)
+                    timeout_s=3.0 * (avg.fine_cycles + ctl.cfg.compensator.settle_cycles)
                     / f + 1.0)
-                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
-                                              avg["fine_converge_tolerance"])
+                ctl.set_compensator_averaging(avg.fine_cycles, avg.fine_steady_tolerance,
+                                              avg.fine_converge_tolerance)
                 if ok and not self._stopped():  # its settling, before the dwell
                     ctl.run_until(lambda c: self._stopped(),
                                   timeout_s=ctl.cfg.compensator.settle_cycles / f)
@@ -336,10 +364,10 @@ class Sequencer:
                 res.status = "timeout"
                 comp = ctl.compensator
                 ctl.note("compensator", f"mode {mode.index}: compensator did not converge "
-                         f"in {avg['compensate_timeout_s']:g} s (R_c {comp.ratio:.4f}, "
+                         f"in {avg.compensate_timeout_s:g} s (R_c {comp.ratio:.4f}, "
                          f"error {comp.error * 100:.4f} %)")
         if not self._stopped():
-            cycles = avg["dwell_cycles"]
+            cycles = avg.dwell_cycles
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
             res.dwell_start_s = ctl.time_s
             ctl.start_capture()
