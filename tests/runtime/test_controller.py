@@ -1,3 +1,4 @@
+import json
 import math
 
 import numpy as np
@@ -7,7 +8,7 @@ from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
-from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.controller import Controller, ControllerState
 from hydromodal.runtime.faults import parse_fault
 
 F = {name: k for k, name in enumerate(RECORD_FIELDS)}
@@ -113,10 +114,26 @@ def test_fault_spec_parsing():
 def test_status_and_timing():
     ctl, _ = _ctl()
     ctl.advance(0.2)
-    st = ctl.status()
-    assert st["mode"] == "CONFIGURE" and st["trip"] is None
-    assert st["timing"]["ticks"] == 1000
-    assert st["timing"]["mean_tick_us"] > 0
+    snap = ctl.snapshot()
+    assert snap.state is ControllerState.CONFIGURE and snap.trip is None
+    assert snap.timing["ticks"] == 1000
+    assert snap.timing["mean_tick_us"] > 0
+    st = ctl.status()  # the panel's dict: the old keys, the state as its name
+    assert st["mode"] == "CONFIGURE" and st["requested_mode"] == "CONFIGURE"
+    assert st["signal"] == {"kind": "hold", "amplitude_m": 0.0, "frequency_hz": 0.0,
+                            "offset_m": 0.0}
+    assert math.isinf(st["ti_s"]) and st["kp"] == snap.kp
+    j = snap.to_json()  # strict JSON: Ti = inf as "inf", the unset error as null
+    json.dumps(j, allow_nan=False)
+    assert j["ti_s"] == "inf" and j["compensator_error"] is None and j["mode"] == "CONFIGURE"
+
+
+def test_the_state_is_an_enum_that_reads_as_its_name():
+    ctl, _ = _ctl()
+    ctl.close_loop()
+    assert ctl.state is ControllerState.CONTROL and ctl.mode == "CONTROL"
+    assert ctl.requested_state is ControllerState.CONTROL
+    assert json.dumps({"m": ctl.state}) == '{"m": "CONTROL"}'
 
 
 def test_per_sample_path_matches_block_path():

@@ -327,7 +327,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                         "main_harmonic_error_pct": (a - h.fundamental) / a * 100,
                         "static_error_pct": (sig.offset_m - h.static) / a * 100,
                         "thd_pct": h.thd_pct,
-                        "compensation_ratio": float(ctl.status()["compensation_ratio"])})
+                        "compensation_ratio": ctl.snapshot().compensation_ratio})
             text += (f"\n  achieved {h.fundamental * 1e3:.4f} mm, main-harmonic error "
                      f"{out['main_harmonic_error_pct']:.5f} %, THD {h.thd_pct:.3f} %, "
                      f"R_c {out['compensation_ratio']:.4f}")

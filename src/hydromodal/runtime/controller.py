@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
+from enum import StrEnum
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from hydromodal.control.params import set_signal as _write_signal
 from hydromodal.control.safety import TRIP_NAMES, TRIP_NONE
 from hydromodal.control.tick import CONFIGURE, CONTROL
 from hydromodal.errors import InputError
+from hydromodal.jsonsafe import json_safe
 from hydromodal.rig.base import Block, Rig
 from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.events import Event, trip_message
@@ -47,6 +49,77 @@ class CompensatorStatus:
     updates: int
     converged: bool
     error: float  #: last averaged (A - H_res) / A
+
+
+class ControllerState(StrEnum):
+    """The controller's state (§2.4.2): CONFIGURE (settings editable, loop open) or
+    CONTROL (loop closed).  A ``str``: it equals and prints as its name, the value the
+    status, the panel and the events have always carried."""
+
+    CONFIGURE = "CONFIGURE"
+    CONTROL = "CONTROL"
+
+
+#: the status's keys that are not its field names (the panel's, since before the enum)
+STATUS_KEYS = {"state": "mode", "requested_state": "requested_mode"}
+
+
+@dataclass(frozen=True)
+class SignalStatus:
+    """The generator's target signal (SI)."""
+
+    kind: str
+    amplitude_m: float
+    frequency_hz: float
+    offset_m: float
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """Everything an operator panel shows, at one instant (SI units):
+    :meth:`Controller.snapshot`.
+
+    :meth:`to_dict` gives the panel's status keys (``state`` as ``"mode"``,
+    ``requested_state`` as ``"requested_mode"``, the signal as a nested dict; +inf kept:
+    Ti = inf is "no integral action"); :meth:`to_json` the same through the one JSON
+    helper (inf as ``"inf"``, NaN as ``null``).
+    """
+
+    time_s: float
+    state: ControllerState
+    requested_state: ControllerState
+    trip: str | None
+    valve_on: bool
+    manifold_on: bool
+    compensator_on: bool
+    analysis: str
+    running: bool
+    moving: bool
+    opening: str | None
+    reference_m: float
+    feedback_m: float
+    error_m: float
+    command_v: float
+    compensation_ratio: float
+    compensator_converged: bool
+    compensator_error: float
+    cycles: int
+    kp: float
+    ti_s: float
+    td_s: float
+    signal: SignalStatus
+    timing: dict
+
+    def to_dict(self) -> dict:
+        """The status as the panel extends it (plain values, SI)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["state"], out["requested_state"] = self.state.value, self.requested_state.value
+        out["signal"] = asdict(self.signal)
+        return {STATUS_KEYS.get(k, k): v for k, v in out.items()}
+
+    def to_json(self) -> dict:
+        """JSON-ready (:func:`hydromodal.jsonsafe.json_safe`, inf as ``"inf"``)."""
+        return json_safe(self.to_dict(), inf_as_text=True)
 
 
 class Controller:
@@ -137,9 +210,15 @@ class Controller:
         return float(self.cs.t)
 
     @property
-    def mode(self) -> str:
-        """``"CONTROL"`` or ``"CONFIGURE"`` (the active state)."""
-        return "CONTROL" if self.cs.mode == CONTROL else "CONFIGURE"
+    def state(self) -> ControllerState:
+        """The active state (CONTROL or CONFIGURE)."""
+        return ControllerState.CONTROL if self.cs.mode == CONTROL else \
+            ControllerState.CONFIGURE
+
+    @property
+    def mode(self) -> ControllerState:
+        """The active state: the old name of :attr:`state` (the panel reads it)."""
+        return self.state
 
     @property
     def tripped(self) -> str | None:
@@ -183,40 +262,27 @@ class Controller:
         return bool(self.cs.gen.running and self.cs.gen.fade == FADE_NONE
                     and self.cs.gen.env >= 1.0)
 
-    def status(self) -> dict:
-        """Everything an operator panel shows (SI units)."""
+    def snapshot(self) -> ControllerStatus:
+        """Everything an operator panel shows, now (SI units)."""
         cs, cp = self.cs, self.cp
-        return {
-            "time_s": self.time_s,
-            "mode": self.mode,
-            "requested_mode": "CONTROL" if cp.mode == CONTROL else "CONFIGURE",
-            "trip": self.tripped,
-            "valve_on": self.valve_on,
-            "manifold_on": self.manifold_on,
-            "compensator_on": self.compensator_on,
-            "analysis": self.analysis,
-            "running": self.running,
-            "moving": self.moving,
-            "opening": self.opening,
-            "reference_m": float(cs.ref),
-            "feedback_m": float(cs.fb),
-            "error_m": float(cs.err),
-            "command_v": float(cs.u),
-            "compensation_ratio": float(cs.comp.rc),
-            "compensator_converged": bool(cs.comp.converged),
-            "compensator_error": float(cs.comp.err),
-            "cycles": int(cs.gen.cycles),
-            "kp": float(cp.pid.kp),
-            "ti_s": float(cp.pid.ti),
-            "td_s": float(cp.pid.td),
-            "signal": {
-                "kind": KIND_NAME[int(cp.gen.kind)],
-                "amplitude_m": float(cp.gen.amp),
-                "frequency_hz": float(cp.gen.freq),
-                "offset_m": float(cp.gen.offset),
-            },
-            "timing": self.timing.summary(),
-        }
+        return ControllerStatus(
+            time_s=self.time_s, state=self.state, requested_state=self.requested_state,
+            trip=self.tripped, valve_on=self.valve_on, manifold_on=self.manifold_on,
+            compensator_on=self.compensator_on, analysis=self.analysis,
+            running=self.running, moving=self.moving, opening=self.opening,
+            reference_m=float(cs.ref), feedback_m=float(cs.fb), error_m=float(cs.err),
+            command_v=float(cs.u), compensation_ratio=float(cs.comp.rc),
+            compensator_converged=bool(cs.comp.converged),
+            compensator_error=float(cs.comp.err), cycles=int(cs.gen.cycles),
+            kp=float(cp.pid.kp), ti_s=float(cp.pid.ti), td_s=float(cp.pid.td),
+            signal=SignalStatus(KIND_NAME[int(cp.gen.kind)], float(cp.gen.amp),
+                                float(cp.gen.freq), float(cp.gen.offset)),
+            timing=self.timing.summary())
+
+    def status(self) -> dict:
+        """:meth:`snapshot` as the panel's dict (``ControllerStatus.to_dict``; the panel
+        adds its own keys to it)."""
+        return self.snapshot().to_dict()
 
     def note(self, kind: str, message: str, v1: float = math.nan, v2: float = math.nan,
              trip: bool = False, t: float | None = None) -> Event:
@@ -226,9 +292,15 @@ class Controller:
         return ev
 
     @property
-    def requested_mode(self) -> str:
+    def requested_state(self) -> ControllerState:
         """The state the operator asked for (the active one follows in the next tick)."""
-        return "CONTROL" if self.cp.mode == CONTROL else "CONFIGURE"
+        return ControllerState.CONTROL if self.cp.mode == CONTROL else \
+            ControllerState.CONFIGURE
+
+    @property
+    def requested_mode(self) -> ControllerState:
+        """The old name of :attr:`requested_state` (the panel reads it)."""
+        return self.requested_state
 
     @property
     def estop_pressed(self) -> bool:
@@ -463,7 +535,7 @@ class Controller:
         """The controller's settings from a new validated configuration (the panel's
         Configure tab): only in CONFIGURE with nothing moving.  The rig keeps its truth;
         controller time, events and pending counters go on."""
-        if self.mode == "CONTROL" or self.requested_mode == "CONTROL" or self.moving:
+        if ControllerState.CONTROL in (self.state, self.requested_state) or self.moving:
             raise InputError("configuration can only change in the CONFIGURE state")
         if cfg.controller.rate_hz != self.cfg.controller.rate_hz:
             raise InputError("controller.rate_hz is the rig's sample rate: it cannot change "

@@ -27,7 +27,7 @@ from hydromodal.analysis.harmonics import harmonics
 from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
 from hydromodal.jsonsafe import json_safe
-from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.controller import Controller, ControllerState
 from hydromodal.runtime.plan import Mode, Plan
 
 
@@ -187,7 +187,8 @@ class Sequencer:
         """LVDT noise [m rms]: the raw feedback's scatter about its trend while the loop
         holds at rest (nothing measured unless the loop is closed and still)."""
         ctl = self.ctl
-        if not (ctl.mode == "CONTROL" and ctl.valve_on and not ctl.moving) or ctl.tripped:
+        closed = ctl.state == ControllerState.CONTROL and ctl.valve_on
+        if not closed or ctl.moving or ctl.tripped:
             return 0.0
         ctl.start_capture()
         ctl.advance(seconds)
