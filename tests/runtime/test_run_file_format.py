@@ -26,7 +26,7 @@ from hydromodal.runtime import recorder
 from hydromodal.runtime.events import Event
 from hydromodal.runtime.recorder import Recorder
 from hydromodal.runtime.run_file import LAYOUT
-from hydromodal.runtime.run_reader import read_run
+from hydromodal.runtime.run_reader import RunData, read_run
 from hydromodal.runtime.run_recovery import recover
 
 FIXTURE = Path(__file__).parent / "data" / "run-2.h5"
@@ -154,6 +154,16 @@ def test_a_file_left_open_without_swmr_is_not_touched(tmp_path):
     with pytest.raises(InputError, match="without SWMR"):
         recover(p)
     assert p.read_bytes() == bytes(raw)
+
+
+def test_the_reader_returns_a_record_that_still_reads_as_the_old_dict():
+    run = read_run(FIXTURE, channels=["feedback"])
+    assert isinstance(run, RunData) and run.rate_hz == 5000.0 and run.path == FIXTURE
+    assert list(run.data) == ["time", "feedback"] and run["data"] is run.data
+    assert run["samples"] == run.samples == N and "events" in run and "nope" not in run
+    assert run.get("complete") is True and run.get("nope", 3) == 3
+    with pytest.raises(KeyError):
+        run["nope"]
 
 
 def test_the_old_import_paths_still_work():

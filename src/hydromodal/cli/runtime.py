@@ -355,10 +355,10 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
         raise InputError(f"{args.run}: no such file")
     samples, events = export_csv(args.run, args.out, overwrite=args.overwrite)
     run = read_run(args.run, samples=slice(0, 0))  # the counts, not the samples
-    emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
-          "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
-         f"{args.run}: {run['samples']} samples -> {samples}; {len(run['events'])} events -> "
-         f"{events}" + ("" if run["complete"] else
+    emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run.samples,
+          "events": len(run.events), "modes": run.modes, "complete": run.complete},
+         f"{args.run}: {run.samples} samples -> {samples}; {len(run.events)} events -> "
+         f"{events}" + ("" if run.complete else
                         " (the recording was not closed: cut short by a crash)"))
     return 0
 

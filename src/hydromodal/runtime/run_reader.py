@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -20,6 +21,47 @@ from hydromodal.errors import InputError
 from hydromodal.paths import HDF5_SIGNATURE, is_hdf5
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime.run_file import LAYOUT, MODE_DTYPE, decode, first_line
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A run file read back: every channel as float64 (SI, the file's units), the rows of
+    its tables, its attributes.
+
+    ``run["data"]`` (and every other field name as a key) still works: the reader
+    returned a dict of these keys before (model-notes §38.3), and the EMA and the panel
+    still read it so.
+    """
+
+    data: dict[str, np.ndarray]  #: channel -> samples (float64)
+    events: list[dict]  #: rows of /events (time_s, kind, message, value1, value2, trip)
+    modes: list[dict]  #: rows of /modes (run_file.MODE_DTYPE)
+    tables: dict[str, list[dict]]  #: /tables/<name> as rows
+    table_attrs: dict[str, dict]
+    attrs: dict  #: root attributes (config TOML, plan, rate_hz, units JSON, ...)
+    samples: int  #: the file's committed samples (whatever ``samples=`` selected)
+    storage: dict[str, str]  #: channel -> stored dtype string
+    complete: bool  #: closed by its writer (not cut short by a crash)
+    path: Path = field(default=Path())
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.attrs["rate_hz"])
+
+    def __getitem__(self, key: str):
+        """The old dict access (``run["data"]``): a field by name."""
+        if key not in self.__dataclass_fields__:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.__dataclass_fields__
+
+    def get(self, key: str, default=None):
+        return getattr(self, key) if key in self.__dataclass_fields__ else default
+
+    def keys(self):
+        return self.__dataclass_fields__.keys()
 
 
 def superblock_flags(path: Path) -> int:
@@ -54,12 +96,12 @@ def open_for_reading(path: str | Path) -> h5py.File:
 
 
 def read_run(path: str | Path, channels: Sequence[str] | None = None,
-             samples: slice | None = None) -> dict:
+             samples: slice | None = None) -> RunData:
     """Load a run file (complete, or left by a crash) into plain arrays and lists.
 
-    Returns ``{"data": {channel: float64 array}, "events": [dict], "modes": [dict],
-    "tables": {name: [dict]}, "table_attrs": {name: dict}, "attrs": dict,
-    "samples": int, "storage": {channel: dtype string}, "complete": bool}``.
+    Returns a :class:`RunData` (``data``: channel -> float64 array, ``events``,
+    ``modes``, ``tables``, ``table_attrs``, ``attrs``, ``samples``, ``storage``,
+    ``complete``; readable as the dict of those keys it was before).
     ``channels`` limits what is loaded, ``samples`` (a slice) which samples (``"samples"``
     stays the file's count; ``slice(0, 0)`` loads none, for the metadata alone).  Any
     problem is an :class:`InputError` naming the file (not HDF5, truncated, not a
@@ -115,7 +157,7 @@ def _tables(f: h5py.File) -> tuple[dict, dict]:
     return tables, table_attrs
 
 
-def _read(f: h5py.File, p: Path, channels, samples=None) -> dict:
+def _read(f: h5py.File, p: Path, channels, samples=None) -> RunData:
     if not isinstance(f.get("time"), h5py.Dataset) or f["time"].ndim != 1:
         raise InputError(f"{p}: not a hydromodal recording (no /time dataset)")
     attrs = {k: decode(v) if isinstance(v, bytes) else v for k, v in f.attrs.items()}
@@ -132,9 +174,9 @@ def _read(f: h5py.File, p: Path, channels, samples=None) -> dict:
     modes = _rows(f["modes"], MODE_DTYPE.names) \
         if isinstance(f.get("modes"), h5py.Dataset) else []
     tables, table_attrs = _tables(f)
-    return {"data": data, "events": _events(f), "modes": modes, "tables": tables,
-            "table_attrs": table_attrs, "attrs": attrs, "samples": n, "storage": storage,
-            "complete": bool(attrs.get("complete", 1))}
+    return RunData(data=data, events=_events(f), modes=modes, tables=tables,
+                   table_attrs=table_attrs, attrs=attrs, samples=n, storage=storage,
+                   complete=bool(attrs.get("complete", 1)), path=p)
 
 
 def channel_lengths(src: Path, names: list[str]) -> dict[str, int]:

@@ -50,8 +50,8 @@ def recover(path: str | Path) -> dict:
     if flags:
         _copy_afresh(p)
     run = read_run(p, samples=slice(0, 0))
-    return {"file": str(p), "flags_cleared": bool(flags), "samples": run["samples"],
-            "complete": run["complete"]}
+    return {"file": str(p), "flags_cleared": bool(flags), "samples": run.samples,
+            "complete": run.complete}
 
 
 def _copy_afresh(p: Path) -> None:

@@ -146,12 +146,12 @@ def load_record(path: str | Path) -> Record:
 
     p = Path(path)
     head = read_run(p, samples=slice(0, 0))
-    has_raw = "feedback_raw" in head["storage"]
+    has_raw = "feedback_raw" in head.storage
     chans = ["time", "reference", "feedback_raw" if has_raw else "feedback"]
-    has_mode = "mode" in head["storage"]
-    extra = ["mode"] + (["manifold"] if "manifold" in head["storage"] else [])
+    has_mode = "mode" in head.storage
+    extra = ["mode"] + (["manifold"] if "manifold" in head.storage else [])
     run = read_run(p, channels=chans + (extra if has_mode else []))
-    attrs, data = run["attrs"], run["data"]
+    attrs, data = run.attrs, run.data
     try:
         rec_cfg = _as_run(tomllib.loads(str(attrs["config"])), f"{p} (config)")
     except (KeyError, ValueError) as exc:

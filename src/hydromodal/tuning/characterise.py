@@ -94,8 +94,8 @@ def from_recordings(paths: list[str | Path], frequency_hz: float) -> dict:
     recs_cs, recs_sh, fs = [], [], None
     for p in paths:
         run = read_run(p)
-        fs = float(run["attrs"]["rate_hz"])
-        d = run["data"]
+        fs = run.rate_hz
+        d = run.data
         keep = d["mode"] > 0.5
         recs_cs.append((d["reference"][keep], d["feedback_raw"][keep]))
         recs_sh.append((d["valve_current"][keep], d["feedback_raw"][keep]))
