@@ -81,3 +81,15 @@ def test_oversized_and_binary_files(tmp_path):
     many.write_text("2 1\n" * 1001)
     with pytest.raises(PlanError, match="at most 1000"):
         load_plan(many, CFG)
+
+
+def test_a_plan_row_is_a_dwell_under_its_old_names_too():
+    """One name per idea (issue 21): a plan row is a ``Dwell``; ``Mode``, ``ModeResult``
+    and ``Plan.modes`` stay for the callers not moved yet, the JSON keeps "mode"."""
+    from hydromodal.runtime.plan import Dwell, Mode
+    from hydromodal.runtime.sequencer import DwellResult, ModeResult
+
+    plan = parse_plan("3 5\n4 2\n", RigConfig())
+    assert Mode is Dwell and ModeResult is DwellResult
+    assert plan.dwells is plan.modes and all(isinstance(d, Dwell) for d in plan.dwells)
+    assert plan.dwells[1].to_json()["mode"] == 2

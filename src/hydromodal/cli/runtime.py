@@ -50,7 +50,7 @@ def cmd_plan_check(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
             return 2
         raise
     rows = [m.to_json() | {"estimated_s": estimate_mode_s(cfg, m.frequency_hz)}
-            for m in plan.modes]
+            for m in plan.dwells]
     total = sum(r["estimated_s"] for r in rows)
     lines = [f"{path}: {len(rows)} modes, all within the limits "
              f"(a_max {cfg.limits.max_acceleration_m_s2:g} m/s^2, f_max "
@@ -224,7 +224,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "tolerance_sigmas": sq.tolerance_sigmas,
         "faults_not_applied": [{"kind": k, "time_s": t} for k, t in never],
         "load_mass_kg": cfg.load.mass_kg,
-        "n_modes": len(plan.modes),
+        "n_modes": len(plan.dwells),
         "modes": [r.to_json() for r in results],
         "events": [e.to_json() for e in ctl.events],
         "trips": [e.to_json() for e in trips],
@@ -235,7 +235,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "recording": args.out,
         "config": cfg.to_json_dict(),
     }
-    lines = [f"modal analysis: {len(plan.modes)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
+    lines = [f"modal analysis: {len(plan.dwells)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
              f"{ctl.time_s:.1f} s in {wall:.2f} s wall",
              f"{'mode':>4} {'f [Hz]':>7} {'A [mm]':>8} {'achieved':>10} {'MH err [%]':>11} "
              f"{'sigma [%]':>9} {'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}"

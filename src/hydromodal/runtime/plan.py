@@ -22,8 +22,11 @@ _SPLIT = re.compile(r"[\s,;]+")
 
 
 @dataclass(frozen=True)
-class Mode:
-    """One row of a plan, SI units."""
+class Dwell:
+    """One row of a plan: a sine dwell at one frequency and amplitude, SI units.
+
+    (Called ``Mode`` before, as the thesis's Appendix A-VI does; ``Mode`` stays as an
+    alias, and the JSON/HDF5 names keep "mode": model-notes §38.4.)"""
 
     index: int  #: 1-based
     line: int  #: line in the file
@@ -53,13 +56,23 @@ class Mode:
                 "spc_mm_s": self.spc_m_s * 1e3}
 
 
+#: the old name of :class:`Dwell`
+Mode = Dwell
+
+
 @dataclass
 class Plan:
     """A validated plan."""
 
     source: str
     text: str
-    modes: list[Mode] = field(default_factory=list)
+    modes: list[Dwell] = field(default_factory=list)  #: the dwells (the file's rows)
+
+    @property
+    def dwells(self) -> list[Dwell]:
+        """The plan's dwells (the field keeps its old name ``modes`` until the EMA, which
+        replaces it by name, moves: model-notes §38.4)."""
+        return self.modes
 
 
 @dataclass(frozen=True)
@@ -102,7 +115,7 @@ def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
     text = text.removeprefix("\ufeff")  # "UTF-8 with BOM" (Excel, Notepad)
     if len(text.encode("utf-8", "replace")) > MAX_PLAN_BYTES:
         raise PlanError(source, [PlanProblem(0, f"file larger than {MAX_PLAN_BYTES} bytes")])
-    modes: list[Mode] = []
+    modes: list[Dwell] = []
     for ln, raw in enumerate(text.splitlines(), 1):
         body = raw.split("#", 1)[0].strip()
         if not body:
@@ -135,7 +148,7 @@ def parse_plan(text: str, cfg: RigConfig, source: str = "plan") -> Plan:
         if bad:
             continue
         a = a_mm * 1e-3
-        mode = Mode(len(modes) + 1, ln, f, a)
+        mode = Dwell(len(modes) + 1, ln, f, a)
         for msg in sine_problems(cfg, f, a):
             problems.append(PlanProblem(ln, msg))
         modes.append(mode)

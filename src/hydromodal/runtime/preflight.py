@@ -178,7 +178,7 @@ def plan_problems(cfg: RigConfig, plan, gains_for=None, compensate: bool = True,
     hi = 1 + AUTHORITY_USE * (cm.ratio_max - 1)
     isat = cfg.servovalve.saturation_current_a
     trip_acc = cfg.safety.acceleration_trip_factor * cfg.limits.max_acceleration_m_s2
-    for m in plan.modes:
+    for m in plan.dwells:
         kp, ti, td = gains_for(m.frequency_hz) if gains_for else (c.kp, c.ti_s, c.td_s)
         key = (kp, ti, td)
         if key not in checked:

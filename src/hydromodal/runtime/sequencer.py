@@ -28,12 +28,13 @@ from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
 from hydromodal.jsonsafe import json_safe
 from hydromodal.runtime.controller import Controller, ControllerState
-from hydromodal.runtime.plan import Mode, Plan
+from hydromodal.runtime.plan import Dwell, Plan
 
 
 @dataclass
-class ModeResult:
-    """Outcome of one mode (SI inside; :meth:`to_json` in thesis units)."""
+class DwellResult:
+    """Outcome of one dwell of a plan (SI inside; :meth:`to_json` in thesis units, where it
+    is still a "mode": the JSON key and the HDF5 /modes table keep the name)."""
 
     index: int
     frequency_hz: float
@@ -124,6 +125,10 @@ class Averaging:
         return json_safe(asdict(self))
 
 
+#: the old name of :class:`DwellResult`
+ModeResult = DwellResult
+
+
 class Sequencer:
     """Runs a plan on a :class:`Controller` (which must be in CONTROL with motion on).
 
@@ -136,7 +141,7 @@ class Sequencer:
     progress
         Called with ``(mode_index, n_modes, phase, info)`` at each phase change.
     on_mode
-        Called with each finished :class:`ModeResult`.
+        Called with each finished :class:`DwellResult`.
     schedule
         Optional ``frequency_hz -> (kp, ti_s, td_s)`` applied bumplessly per mode.
     on_dwell
@@ -147,9 +152,9 @@ class Sequencer:
 
     def __init__(self, ctl: Controller, compensate: bool = True,
                  progress: Callable[[int, int, str, dict], None] | None = None,
-                 on_mode: Callable[[ModeResult], None] | None = None,
+                 on_mode: Callable[[DwellResult], None] | None = None,
                  schedule: Callable[[float], tuple[float, float, float]] | None = None,
-                 on_dwell: Callable[[Mode, np.ndarray], None] | None = None,
+                 on_dwell: Callable[[Dwell, np.ndarray], None] | None = None,
                  settings: SequencerConfig | None = None) -> None:
         self.ctl = ctl
         self.settings = settings or ctl.cfg.sequencer
@@ -160,7 +165,7 @@ class Sequencer:
         self.on_dwell = on_dwell
         self.current: int = 0
         self.n_modes: int = 0
-        self.results: list[ModeResult] = []
+        self.results: list[DwellResult] = []
         self.abort_requested = False
         #: LVDT noise measured at rest before the plan [m rms] (0: none seen)
         self.noise_m = 0.0
@@ -169,10 +174,10 @@ class Sequencer:
         """Finish the current mode early and run no further mode."""
         self.abort_requested = True
 
-    def run(self, plan: Plan) -> list[ModeResult]:
+    def run(self, plan: Plan) -> list[DwellResult]:
         """Run every mode; stop at the first trip (remaining modes: ``not-run``)."""
         ctl = self.ctl
-        self.n_modes = len(plan.modes)
+        self.n_modes = len(plan.dwells)
         ctl.analysis = "modal"
         ctl.set_compensator(self.compensate)
         self.noise_m = self._measure_noise()
@@ -286,12 +291,12 @@ class Sequencer:
             minimum_s=fades_s + settle_s + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
         )
 
-    def _run_plan(self, plan: Plan) -> list[ModeResult]:
+    def _run_plan(self, plan: Plan) -> list[DwellResult]:
         ctl = self.ctl
-        for mode in plan.modes:
+        for mode in plan.dwells:
             self.current = mode.index
             if ctl.tripped or self.abort_requested:
-                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                self._finish(DwellResult(mode.index, mode.frequency_hz, mode.amplitude_m,
                                         "not-run"))
                 continue
             try:
@@ -299,10 +304,10 @@ class Sequencer:
             except KeyboardInterrupt:
                 # Ctrl-C inside a mode: it is on file as interrupted, never as "ok"
                 self.abort_requested = True
-                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                self._finish(DwellResult(mode.index, mode.frequency_hz, mode.amplitude_m,
                                         "tripped" if ctl.tripped else "aborted"))
-                for rest in plan.modes[mode.index:]:
-                    self._finish(ModeResult(rest.index, rest.frequency_hz, rest.amplitude_m,
+                for rest in plan.dwells[mode.index:]:
+                    self._finish(DwellResult(rest.index, rest.frequency_hz, rest.amplitude_m,
                                             "not-run"))
                 ctl.analysis = "free"
                 raise
@@ -310,16 +315,16 @@ class Sequencer:
         ctl.analysis = "free"
         return self.results
 
-    def _finish(self, r: ModeResult) -> None:
+    def _finish(self, r: DwellResult) -> None:
         self.results.append(r)
         if self.on_mode is not None:
             self.on_mode(r)
         self.progress(r.index, self.n_modes, "done", r.to_json())
 
-    def _run_mode(self, mode: Mode) -> ModeResult:
+    def _run_mode(self, mode: Dwell) -> DwellResult:
         ctl, sq = self.ctl, self.settings
         f, a = mode.frequency_hz, mode.amplitude_m
-        res = ModeResult(mode.index, f, a, "ok", start_s=ctl.time_s)
+        res = DwellResult(mode.index, f, a, "ok", start_s=ctl.time_s)
         info = {"frequency_hz": f, "amplitude_mm": a * 1e3}
         if self.schedule is not None:
             kp, ti, td = self.schedule(f)
@@ -409,7 +414,7 @@ class Sequencer:
     def _stopped(self) -> bool:
         return self.abort_requested or self.ctl.tripped is not None
 
-    def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
+    def _analyse(self, res: DwellResult, data: np.ndarray, mode: Dwell, cycles: int) -> None:
         fs = self.ctl.cfg.controller.rate_hz
         n = math.ceil(cycles * fs / mode.frequency_hz)
         raw = data["feedback_raw"][-n:] if data.shape[1] >= n else data["feedback_raw"]

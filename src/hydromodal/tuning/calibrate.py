@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,8 +89,10 @@ class ReplayTrip(InputError):
 
 
 @dataclass
-class Record:
-    """One recording: the reference the twin replays and the response to match."""
+class TimeRecord:
+    """One recording in time: the reference the twin replays and the response to match
+    (beside :class:`FrfRecord`; named apart from ``hydromodal.typed.Record``, the typed
+    records of the controller and the twin)."""
 
     path: str
     config: RigConfig  #: the recording's configuration (experiment sections used)
@@ -134,7 +137,7 @@ def _as_run(data: dict, source: str) -> RigConfig:
     return config_from_dict(data, source)
 
 
-def load_record(path: str | Path) -> Record:
+def load_record(path: str | Path) -> TimeRecord:
     """Read a recording: its configuration, reference and feedback from the start of motion.
 
     Any problem (not a recording, no configuration, a reference that never moves,
@@ -189,7 +192,7 @@ def load_record(path: str | Path) -> Record:
         raise InputError(f"{p}: fewer than 100 samples of closed-loop motion")
     r0 = float(ref[start])
     amp = float(np.max(np.abs(ref[start:end] - r0)))
-    return Record(str(p), rec_cfg, ref[start:end].copy(), fb[start:end].copy(), r0, amp,
+    return TimeRecord(str(p), rec_cfg, ref[start:end].copy(), fb[start:end].copy(), r0, amp,
                   has_raw)
 
 
@@ -244,7 +247,7 @@ def load_frf_record(path: str | Path) -> FrfRecord:
     return FrfRecord(str(p), cfg, f, h, amp)
 
 
-def load_any(path: str | Path) -> Record | FrfRecord:
+def load_any(path: str | Path) -> TimeRecord | FrfRecord:
     """A recording (``*.h5``) or an FRF file (``*.json``)."""
     return load_frf_record(path) if str(path).lower().endswith(".json") else load_record(path)
 
@@ -265,11 +268,11 @@ def frf_residuals(cfg: RigConfig, rec: FrfRecord, model: str = "nonlinear") -> n
     return np.array(out).T.ravel()
 
 
-def _size(rec: Record | FrfRecord) -> int:
+def _size(rec: TimeRecord | FrfRecord) -> int:
     return rec.size if isinstance(rec, FrfRecord) else rec.feedback.size
 
 
-def experiment_config(start: RigConfig, rec: Record | FrfRecord) -> RigConfig:
+def experiment_config(start: RigConfig, rec: TimeRecord | FrfRecord) -> RigConfig:
     """The start's plant with the recording's experiment (controller, conditioner, load)."""
     new = dataclasses.replace(start, **{s: getattr(rec.config, s) for s in
                                         EXPERIMENT_SECTIONS})
@@ -277,7 +280,7 @@ def experiment_config(start: RigConfig, rec: Record | FrfRecord) -> RigConfig:
     return new
 
 
-def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.ndarray,
+def replay(cfg: RigConfig, rec: TimeRecord, model: str = "nonlinear") -> tuple[np.ndarray,
                                                                             np.ndarray]:
     """Run the recorded reference through the twin; returns (reference, feedback) [m].
 
@@ -316,7 +319,7 @@ def replay(cfg: RigConfig, rec: Record, model: str = "nonlinear") -> tuple[np.nd
     return ref[k_best:k_best + m], fb[k_best:k_best + m]
 
 
-def residuals_for(cfg: RigConfig, rec: Record | FrfRecord,
+def residuals_for(cfg: RigConfig, rec: TimeRecord | FrfRecord,
                   model: str = "nonlinear") -> np.ndarray:
     """Twin minus record, raw LVDT position (white noise on a rig, so the intervals hold),
     per unit of the record's amplitude; for an FRF file :func:`frf_residuals`."""
@@ -351,7 +354,141 @@ class CalibrationResult:
                 "notes": self.notes}
 
 
-def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = None,
+@dataclass(frozen=True)
+class _Unknowns:
+    """The fitted parameters as the optimiser sees them: ``x_i = log(value / base)`` (or
+    ``(value - start) / scale`` for a signed one); a double-rod cylinder's two leakages
+    tied into one factor (eq. 1.13)."""
+
+    specs: list
+    v0: np.ndarray  #: start values
+    base: np.ndarray
+    tied_leak: bool
+    v_ext0: float
+
+    @classmethod
+    def of(cls, start: RigConfig, names: list[str]) -> _Unknowns:
+        tied = INTERNAL in names and EXTERNAL in names and start.actuator.double_rod
+        fitted = [n for n in names if not (tied and n == EXTERNAL)]
+        specs = [PARAMETERS[n] for n in fitted]
+        v0 = np.array([get_value(start, n) for n in fitted])
+        # every parameter is fitted as log(value / base): the base of one that may be zero
+        # (piston stiffness, damping) is a small value of its scale (1 % of it)
+        base = np.array([v if sp.log or v > 0 else 0.01 * sp.scale
+                         for sp, v in zip(specs, v0, strict=True)])
+        for sp, v in zip(specs, v0, strict=True):
+            if sp.log and not v > 0:
+                raise InputError(f"--config: {sp.name} = {v!r} must be > 0 to be fitted")
+        return cls(specs, v0, base, tied, get_value(start, EXTERNAL))
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        out = {}
+        for sp, xi, v, v_start in zip(self.specs, x, self.base, self.v0, strict=True):
+            if sp.signed:
+                out[sp.name] = float(v_start + sp.scale * xi)
+                continue
+            out[sp.name] = float(v * math.exp(min(max(xi, -30.0), 30.0)))
+            if self.tied_leak and sp.name == INTERNAL:
+                out[EXTERNAL] = float(self.v_ext0 * math.exp(xi))
+        return out
+
+
+def _forward_jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray) -> np.ndarray:
+    """Forward differences, 1 % of a log parameter or 0.01 scale units."""
+    f0 = fun(x)
+    cols = []
+    for i in range(x.size):
+        h = 1e-2
+        xx = x.copy()
+        xx[i] += h
+        cols.append((fun(xx) - f0) / h)
+    return np.column_stack(cols)
+
+
+def _covariance(jac: np.ndarray, res: np.ndarray):
+    """Standard deviations, correlations and singular values of the fit (SVD of J)."""
+    m, n = jac.shape
+    s2 = float(res @ res) / max(m - n, 1)
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv[0] * 1e-6 if sv.size and sv[0] > 0 else 0.0
+    inv_sv2 = np.zeros_like(sv)
+    inv_sv2[sv > tol] = 1.0 / sv[sv > tol] ** 2
+    cov = (vt.T * inv_sv2) @ vt * s2
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    return sd, corr, sv
+
+
+def _not_identified(specs: list, jac: np.ndarray, sd: np.ndarray, corr: np.ndarray,
+                    sv: np.ndarray) -> list[str]:
+    """Parameters the records do not determine: no effect, tied to another, or more than
+    a factor e uncertain at 1 sigma."""
+    colnorm = np.linalg.norm(jac, axis=0)
+    n = jac.shape[1]
+    out = []
+    for i, sp in enumerate(specs):
+        weak = colnorm[i] <= 1e-6 * max(float(sv[0]) if sv.size else 0.0, 1e-300)
+        tied = [specs[j].name for j in range(n) if j != i and np.isfinite(corr[i, j])
+                and abs(corr[i, j]) > 0.999]
+        if weak or tied or sd[i] > 1.0:
+            out.append(sp.name)
+    return out
+
+
+def _refit(fun, jacobian, x_final: np.ndarray, x: np.ndarray, keep: list[int],
+           m: int, max_nfev: int):
+    """The identified parameters fitted again with the others at their start values;
+    returns their standard deviations (0 for the others) and the residuals."""
+    def fun_sub(xs: np.ndarray) -> np.ndarray:
+        xx = x_final.copy()
+        xx[keep] = xs
+        return fun(xx)
+
+    def jac_sub(xs: np.ndarray) -> np.ndarray:
+        xx = x_final.copy()
+        xx[keep] = xs
+        return jacobian(xx)[:, keep]
+
+    sol2 = optimize.least_squares(fun_sub, x[keep], jac=jac_sub, max_nfev=max_nfev,
+                                  xtol=1e-10, ftol=1e-12, gtol=1e-12)
+    x_final[keep] = sol2.x
+    j2, res = sol2.jac, sol2.fun
+    s2 = float(res @ res) / max(m - len(keep), 1)
+    cov2 = np.linalg.pinv(j2.T @ j2) * s2
+    sd = np.zeros(x.size)
+    sd[keep] = np.sqrt(np.maximum(np.diag(cov2), 0.0))
+    return sd, res
+
+
+def _parameter_table(u: _Unknowns, values: dict[str, float], sd: np.ndarray,
+                     not_id: list[str], notes: list[str]) -> dict[str, dict]:
+    """Each parameter's value, start, 95 % interval (``None`` if not identified)."""
+    params = {}
+    for i, sp in enumerate(u.specs):
+        v = values[sp.name]
+        ident = sp.name not in not_id
+        e = math.exp(min(1.96 * float(sd[i]), 700.0))
+        lo95, hi95 = v / e, v * e
+        if sp.signed:
+            lo95, hi95 = v - 1.96 * sp.scale * float(sd[i]), v + 1.96 * sp.scale * float(sd[i])
+        elif not sp.log and ident and 1.96 * sd[i] >= 1.0:
+            # the linearised interval v (1 +- 1.96 sd) reaches 0: the records allow none
+            lo95 = 0.0
+            notes.append(f"{sp.name}: consistent with 0 (95 % interval [0, {hi95:.3g}])")
+        params[sp.name] = {"value": v, "start": float(u.v0[i]),
+                           "ci95": [lo95, hi95] if ident else None,
+                           "identified": ident, "what": sp.what}
+        if u.tied_leak and sp.name == INTERNAL:
+            ve = values[EXTERNAL]
+            params[EXTERNAL] = {"value": ve, "start": u.v_ext0,
+                                "ci95": [ve / e, ve * e] if ident else None,
+                                "identified": ident,
+                                "what": PARAMETERS[EXTERNAL].what + " (same factor as C_il)"}
+    return params
+
+
+def calibrate(records: list[TimeRecord], start: RigConfig, fit: list[str] | None = None,
               model: str = "nonlinear", max_nfev: int = 30) -> CalibrationResult:
     """Fit the ``fit`` parameters of ``start`` to the records (least squares).
 
@@ -368,33 +505,14 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
     notes = []
     # a double-rod cylinder sees its leakages only through C°_1 = C_il + C_el / 2 (eq.
     # 1.13): asked for both, they are fitted as one common factor
-    tied_leak = (INTERNAL in names and EXTERNAL in names and start.actuator.double_rod)
-    if tied_leak:
+    u = _Unknowns.of(start, names)
+    if u.tied_leak:
         notes.append("double-rod cylinder: the leakages enter only as C°_1 = C_il + C_el/2 "
                      "(eq. 1.13); both were fitted as one common factor")
-    fitted = [n for n in names if not (tied_leak and n == EXTERNAL)]
-    specs = [PARAMETERS[n] for n in fitted]
-    v0 = np.array([get_value(start, n) for n in fitted])
-    # every parameter is fitted as log(value / base): the base of one that may be zero
-    # (piston stiffness, damping) is a small value of its scale (1 % of it)
-    base = np.array([v if s.log or v > 0 else 0.01 * s.scale for s, v in zip(specs, v0,
-                                                                               strict=True)])
-    v_ext0 = get_value(start, EXTERNAL)
-
-    def to_values(x: np.ndarray) -> dict[str, float]:
-        out = {}
-        for s, xi, v, v_start in zip(specs, x, base, v0, strict=True):
-            if s.signed:
-                out[s.name] = float(v_start + s.scale * xi)
-                continue
-            out[s.name] = float(v * math.exp(min(max(xi, -30.0), 30.0)))
-            if tied_leak and s.name == INTERNAL:
-                out[EXTERNAL] = float(v_ext0 * math.exp(xi))
-        return out
 
     def fun(x: np.ndarray) -> np.ndarray:
         try:
-            cfg = with_values(start, to_values(x))
+            cfg = with_values(start, u.values(x))
             return np.concatenate([residuals_for(cfg, r, model) for r in records])
         except (ConfigError, ReplayTrip):
             # a candidate outside the configuration's ranges, or one whose twin trips
@@ -402,97 +520,29 @@ def calibrate(records: list[Record], start: RigConfig, fit: list[str] | None = N
             # residual, as for a replay that trips part-way
             return np.full(sum(_size(r) for r in records), 10.0)
 
-    for s, v in zip(specs, v0, strict=True):
-        if s.log and not v > 0:
-            raise InputError(f"--config: {s.name} = {v!r} must be > 0 to be fitted")
-    x0 = np.zeros(len(specs))
     def jacobian(x: np.ndarray, *_: object) -> np.ndarray:
-        """Forward differences, 1 % of a log parameter or 0.01 scale units."""
-        f0 = fun(x)
-        cols = []
-        for i in range(x.size):
-            h = 1e-2
-            xx = x.copy()
-            xx[i] += h
-            cols.append((fun(xx) - f0) / h)
-        return np.column_stack(cols)
+        return _forward_jacobian(fun, x)
 
+    x0 = np.zeros(len(u.specs))
     # the start itself must replay every record (a penalty there would be no fit at all)
-    r0 = np.concatenate([residuals_for(with_values(start, to_values(x0)), r, model)
+    r0 = np.concatenate([residuals_for(with_values(start, u.values(x0)), r, model)
                          for r in records])
     sol = optimize.least_squares(fun, x0, jac=jacobian,
                                  max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-12)
     x, jac, res = sol.x, sol.jac, sol.fun
-    m, n = jac.shape
-    dof = max(m - n, 1)
-    s2 = float(res @ res) / dof
-    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    tol = sv[0] * 1e-6 if sv.size and sv[0] > 0 else 0.0
-    inv_sv2 = np.zeros_like(sv)
-    inv_sv2[sv > tol] = 1.0 / sv[sv > tol] ** 2
-    cov = (vt.T * inv_sv2) @ vt * s2
-    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    colnorm = np.linalg.norm(jac, axis=0)
-    not_id = []
-    for i, s in enumerate(specs):
-        weak = colnorm[i] <= 1e-6 * max(float(sv[0]) if sv.size else 0.0, 1e-300)
-        tied = [specs[j].name for j in range(n) if j != i and np.isfinite(corr[i, j])
-                and abs(corr[i, j]) > 0.999]
-        rel_unbounded = sd[i] > 1.0  # more than a factor e at 1 sigma
-        if weak or tied or rel_unbounded:
-            not_id.append(s.name)
+    sd, corr, sv = _covariance(jac, res)
+    not_id = _not_identified(u.specs, jac, sd, corr, sv)
     # the unidentified parameters stay at their start values
     x_final = x.copy()
-    for i, s in enumerate(specs):
-        if s.name in not_id:
+    for i, sp in enumerate(u.specs):
+        if sp.name in not_id:
             x_final[i] = x0[i]
-    if not_id and len(not_id) < n:
-        keep = [i for i, s in enumerate(specs) if s.name not in not_id]
-
-        def fun_sub(xs: np.ndarray) -> np.ndarray:
-            xx = x_final.copy()
-            xx[keep] = xs
-            return fun(xx)
-
-        def jac_sub(xs: np.ndarray) -> np.ndarray:
-            xx = x_final.copy()
-            xx[keep] = xs
-            return jacobian(xx)[:, keep]
-
-        sol2 = optimize.least_squares(fun_sub, x[keep], jac=jac_sub,
- max_nfev=max_nfev, xtol=1e-10,
-                                      ftol=1e-12, gtol=1e-12)
-        x_final[keep] = sol2.x
-        j2, res = sol2.jac, sol2.fun
-        s2 = float(res @ res) / max(m - len(keep), 1)
-        cov2 = np.linalg.pinv(j2.T @ j2) * s2
-        sd = np.zeros(n)
-        sd[keep] = np.sqrt(np.maximum(np.diag(cov2), 0.0))
-    values = to_values(x_final)
-    params = {}
-    for i, s in enumerate(specs):
-        v = values[s.name]
-        ident = s.name not in not_id
-        e = math.exp(min(1.96 * float(sd[i]), 700.0))
-        lo95, hi95 = v / e, v * e
-        if s.signed:
-            lo95, hi95 = v - 1.96 * s.scale * float(sd[i]), v + 1.96 * s.scale * float(sd[i])
-        elif not s.log and ident and 1.96 * sd[i] >= 1.0:
-            # the linearised interval v (1 +- 1.96 sd) reaches 0: the records allow none
-            lo95 = 0.0
-            notes.append(f"{s.name}: consistent with 0 (95 % interval [0, {hi95:.3g}])")
-        params[s.name] = {"value": v, "start": float(v0[i]),
-                          "ci95": [lo95, hi95] if ident else None,
-                          "identified": ident, "what": s.what}
-        if tied_leak and s.name == INTERNAL:
-            ve = values[EXTERNAL]
-            params[EXTERNAL] = {"value": ve, "start": v_ext0,
-                                "ci95": [ve / e, ve * e] if ident else None,
-                                "identified": ident,
-                                "what": PARAMETERS[EXTERNAL].what + " (same factor as C_il)"}
-    if tied_leak and INTERNAL in not_id:
+    if not_id and len(not_id) < x.size:
+        keep = [i for i, sp in enumerate(u.specs) if sp.name not in not_id]
+        sd, res = _refit(fun, jacobian, x_final, x, keep, jac.shape[0], max_nfev)
+    values = u.values(x_final)
+    params = _parameter_table(u, values, sd, not_id, notes)
+    if u.tied_leak and INTERNAL in not_id:
         not_id.append(EXTERNAL)
     rms = float(np.sqrt(np.mean(res ** 2))) * 100.0
     rms0 = float(np.sqrt(np.mean(r0 ** 2))) * 100.0
@@ -530,7 +580,7 @@ def dumps(result: CalibrationResult) -> str:
     return json.dumps(result.to_json(), indent=2)
 
 
-__all__ = ["PARAMETERS", "DEFAULT_FIT", "Record", "FrfRecord", "load_record",
+__all__ = ["PARAMETERS", "DEFAULT_FIT", "TimeRecord", "FrfRecord", "load_record",
            "load_frf_record", "load_any", "calibrate",
            "calibrated_toml", "report_text", "with_values", "get_value", "check_fit_names",
            "CalibrationResult"]

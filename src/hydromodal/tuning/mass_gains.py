@@ -41,7 +41,7 @@ def derive_mass_gain(cfg: RigConfig, plan: Plan, td: float = 0.002,
     for n in range(lo, 0, -1):
         kp = round(n * step, 10)
         rcs = [mode_prediction(cfg, m.frequency_hz, m.amplitude_m, kp, math.inf, td).needed_rc
-               for m in plan.modes]
+               for m in plan.dwells]
         if all(rc_lo <= r <= rc_hi for r in rcs):
             return kp
     return None

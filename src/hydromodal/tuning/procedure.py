@@ -426,7 +426,7 @@ def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude
     """Run the mode on the runtime (fades, compensator, dwell) at the given gains."""
     from hydromodal.rig.factory import make_twin
     from hydromodal.runtime.controller import Controller
-    from hydromodal.runtime.plan import Mode, Plan
+    from hydromodal.runtime.plan import Dwell, Plan
     from hydromodal.runtime.sequencer import Sequencer
 
     c = with_gains(cfg, kp=kp, ti=math.inf, td=td)
@@ -434,7 +434,7 @@ def compensated_error(cfg: RigConfig, model: str, frequency_hz: float, amplitude
     ctl.advance(0.05)
     ctl.start_motion()
     ctl.advance(0.1)
-    plan = Plan("tune", "", [Mode(1, 0, frequency_hz, amplitude_m)])
+    plan = Plan("tune", "", [Dwell(1, 0, frequency_hz, amplitude_m)])
     r = Sequencer(ctl).run(plan)[0]
     return Compensated(r.status, r.true_main_harmonic_error_pct, r.static_error_pct,
                        r.compensation_ratio)
