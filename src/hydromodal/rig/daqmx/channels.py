@@ -409,6 +409,121 @@ def _str(tab: dict, key: str, where: str, default: str | None = None) -> str:
     return v.strip()
 
 
+def _analog(key: str, val: dict, where: str, kind: str) -> AnalogChannel:
+    """One ``[daqmx.<role>]`` analogue channel."""
+    term = _str(val, "terminal", where, "default").lower()
+    if term not in TERMINALS:
+        raise ConfigError(f"{where} terminal = {term!r}: use one of "
+                          f"{', '.join(TERMINALS)}")
+    if kind == "ao" and "terminal" in val:
+        raise ConfigError(f"{where} terminal: analogue outputs have none")
+    lo = _num(val, "min_v", where, -10.0)
+    hi = _num(val, "max_v", where, 10.0)
+    if not lo < hi:
+        raise ConfigError(f"{where} min_v = {lo:g} must be below max_v = {hi:g}")
+    scale = _num(val, "scale", where, 1.0)
+    if scale == 0.0:
+        raise ConfigError(f"{where} scale = 0: must be non-zero (SI per volt; "
+                          "negative reverses the polarity)")
+    return AnalogChannel(key, _str(val, "channel", where), term, lo, hi, scale,
+                         _num(val, "offset_v", where, 0.0), ROLES[key][3])
+
+
+def _digital(key: str, val: dict, where: str, kind: str) -> DigitalLine:
+    """One ``[daqmx.<role>]`` digital line."""
+    lvl_key = "pressed_level" if kind == "di" else "active_level"
+    other = "active_level" if kind == "di" else "pressed_level"
+    if other in val:
+        raise ConfigError(f"{where} {other}: a digital "
+                          f"{'input' if kind == 'di' else 'output'} takes {lvl_key}")
+    level = _str(val, lvl_key, where, "high").lower()
+    if level not in ("high", "low"):
+        raise ConfigError(f"{where} {lvl_key} = {level!r}: use high or low")
+    return DigitalLine(key, _str(val, "line", where), level == "high")
+
+
+def _roles(table: dict, source: str, top: str):
+    """The role tables of ``[daqmx]``: ``(analog, digital)`` by role."""
+    analog: dict[str, AnalogChannel] = {}
+    digital: dict[str, DigitalLine] = {}
+    for key, val in table.items():
+        if key in _TOP_KEYS:
+            continue
+        if key not in ROLES:
+            raise ConfigError(f"{top} unknown key or role {key!r} (roles: "
+                              f"{', '.join(ROLES)}; keys: {', '.join(sorted(_TOP_KEYS))})")
+        where = f"{source}: [daqmx.{key}]"
+        if not isinstance(val, dict):
+            raise ConfigError(f"{where} must be a table")
+        kind = _kind(key)
+        allowed = _ANALOG_KEYS if kind in ("ai", "ao") else _DIGITAL_KEYS
+        for k in val:
+            if k not in allowed:
+                raise ConfigError(f"{where} unknown key {k!r} (known: "
+                                  f"{', '.join(sorted(allowed))})")
+        if kind in ("ai", "ao"):
+            analog[key] = _analog(key, val, where, kind)
+        else:
+            digital[key] = _digital(key, val, where, kind)
+    return analog, digital
+
+
+def _check_topology(analog: dict, digital: dict, topology: str, source: str) -> None:
+    """Every role the topology needs is there, none it does not use."""
+    for role, (_k, need_direct, need_outer, _) in ROLES.items():
+        need = need_direct if topology == "direct" else need_outer
+        if need and role not in analog and role not in digital:
+            what = {"estop": "the hardware E-stop line is required",
+                    "lvdt": "the position feedback is required"}.get(role, "required")
+            raise ConfigError(f"{source}: [daqmx.{role}] missing: {what} with topology = "
+                              f"{topology!r}")
+    wrong = {"direct": ("reference", "interlock"), "outer": ("command", "manifold")}[topology]
+    for role in wrong:
+        if role in analog or role in digital:
+            raise ConfigError(f"{source}: [daqmx.{role}] is not used with topology = "
+                              f"{topology!r}")
+
+
+def _check_one_role_per_line(analog: dict, digital: dict, accels, source: str) -> None:
+    seen: dict[str, str] = {}
+    for role, phys in [(f"[daqmx.{r}]", c.channel) for r, c in analog.items()] + \
+            [(f"[[daqmx.accelerometers]] #{a.index} (sensor {a.sensor!r})", a.channel)
+             for a in accels] + [(f"[daqmx.{r}]", d.line) for r, d in digital.items()]:
+        key = phys.lower()
+        if key in seen:
+            raise ConfigError(f"{source}: {role} {phys!r} is already "
+                              f"{seen[key]}: two roles on one line")
+        seen[key] = role
+
+
+def _check_lvdt_range(analog: dict, cfg, source: str) -> None:
+    """The LVDT input range covers the conditioner's output range."""
+    if cfg is None or "lvdt" not in analog:
+        return
+    lv, tr = analog["lvdt"], cfg.transducer
+    if lv.min_v > tr.output_min_v or lv.max_v < tr.output_max_v:
+        raise ConfigError(f"{source}: [daqmx.lvdt] min_v/max_v = [{lv.min_v:g}, "
+                          f"{lv.max_v:g}] V must cover the conditioner's output "
+                          f"[{tr.output_min_v:g}, {tr.output_max_v:g}] V "
+                          "([transducer] output_min_v/output_max_v)")
+
+
+def _timing(table: dict, top: str) -> tuple[float, float, float]:
+    """``(watchdog_timeout_s, wait_timeout_s, sample_rate_hz)``, each in its range."""
+    timeout = _num(table, "watchdog_timeout_s", top, 0.1)
+    if not 0.001 <= timeout <= 10.0:
+        raise ConfigError(f"{top} watchdog_timeout_s = {timeout:g} breaks the limit "
+                          "[0.001, 10] s")
+    wait = _num(table, "wait_timeout_s", top, 1.0)
+    if not 0.001 <= wait <= 60.0:
+        raise ConfigError(f"{top} wait_timeout_s = {wait:g} breaks the limit [0.001, 60] s")
+    rate = _num(table, "sample_rate_hz", top, 0.0)
+    if rate != 0.0 and not 100.0 <= rate <= 100_000.0:
+        raise ConfigError(f"{top} sample_rate_hz = {rate:g} breaks the limit 0 or "
+                          "[100, 100000] Hz")
+    return timeout, wait, rate
+
+
 def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
     """Validate a ``[daqmx]`` table into a :class:`ChannelMap`.
 
@@ -433,94 +548,15 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
     topology = _str(table, "topology", top, "direct")
     if topology not in TOPOLOGIES:
         raise ConfigError(f"{top} topology = {topology!r}: use one of {', '.join(TOPOLOGIES)}")
-    analog: dict[str, AnalogChannel] = {}
-    digital: dict[str, DigitalLine] = {}
-    for key, val in table.items():
-        if key in _TOP_KEYS:
-            continue
-        if key not in ROLES:
-            raise ConfigError(f"{top} unknown key or role {key!r} (roles: "
-                              f"{', '.join(ROLES)}; keys: {', '.join(sorted(_TOP_KEYS))})")
-        where = f"{source}: [daqmx.{key}]"
-        if not isinstance(val, dict):
-            raise ConfigError(f"{where} must be a table")
-        kind = _kind(key)
-        allowed = _ANALOG_KEYS if kind in ("ai", "ao") else _DIGITAL_KEYS
-        for k in val:
-            if k not in allowed:
-                raise ConfigError(f"{where} unknown key {k!r} (known: "
-                                  f"{', '.join(sorted(allowed))})")
-        if kind in ("ai", "ao"):
-            term = _str(val, "terminal", where, "default").lower()
-            if term not in TERMINALS:
-                raise ConfigError(f"{where} terminal = {term!r}: use one of "
-                                  f"{', '.join(TERMINALS)}")
-            if kind == "ao" and "terminal" in val:
-                raise ConfigError(f"{where} terminal: analogue outputs have none")
-            lo = _num(val, "min_v", where, -10.0)
-            hi = _num(val, "max_v", where, 10.0)
-            if not lo < hi:
-                raise ConfigError(f"{where} min_v = {lo:g} must be below max_v = {hi:g}")
-            scale = _num(val, "scale", where, 1.0)
-            if scale == 0.0:
-                raise ConfigError(f"{where} scale = 0: must be non-zero (SI per volt; "
-                                  "negative reverses the polarity)")
-            unit = ROLES[key][3]
-            analog[key] = AnalogChannel(key, _str(val, "channel", where), term, lo, hi, scale,
-                                        _num(val, "offset_v", where, 0.0), unit)
-        else:
-            lvl_key = "pressed_level" if kind == "di" else "active_level"
-            other = "active_level" if kind == "di" else "pressed_level"
-            if other in val:
-                raise ConfigError(f"{where} {other}: a digital "
-                                  f"{'input' if kind == 'di' else 'output'} takes {lvl_key}")
-            level = _str(val, lvl_key, where, "high").lower()
-            if level not in ("high", "low"):
-                raise ConfigError(f"{where} {lvl_key} = {level!r}: use high or low")
-            digital[key] = DigitalLine(key, _str(val, "line", where), level == "high")
-    for role, (_k, need_direct, need_outer, _) in ROLES.items():
-        need = need_direct if topology == "direct" else need_outer
-        if need and role not in analog and role not in digital:
-            what = {"estop": "the hardware E-stop line is required",
-                    "lvdt": "the position feedback is required"}.get(role, "required")
-            raise ConfigError(f"{source}: [daqmx.{role}] missing: {what} with topology = "
-                              f"{topology!r}")
-    wrong = {"direct": ("reference", "interlock"), "outer": ("command", "manifold")}[topology]
-    for role in wrong:
-        if role in analog or role in digital:
-            raise ConfigError(f"{source}: [daqmx.{role}] is not used with topology = "
-                              f"{topology!r}")
+    analog, digital = _roles(table, source, top)
+    _check_topology(analog, digital, topology, source)
     accels = _accelerometers(table.get("accelerometers", []), source)
-    seen: dict[str, str] = {}
-    for role, phys in [(f"[daqmx.{r}]", c.channel) for r, c in analog.items()] + \
-            [(f"[[daqmx.accelerometers]] #{a.index} (sensor {a.sensor!r})", a.channel)
-             for a in accels] + [(f"[daqmx.{r}]", d.line) for r, d in digital.items()]:
-        key = phys.lower()
-        if key in seen:
-            raise ConfigError(f"{source}: {role} {phys!r} is already "
-                              f"{seen[key]}: two roles on one line")
-        seen[key] = role
-    if cfg is not None and "lvdt" in analog:
-        lv, tr = analog["lvdt"], cfg.transducer
-        if lv.min_v > tr.output_min_v or lv.max_v < tr.output_max_v:
-            raise ConfigError(f"{source}: [daqmx.lvdt] min_v/max_v = [{lv.min_v:g}, "
-                              f"{lv.max_v:g}] V must cover the conditioner's output "
-                              f"[{tr.output_min_v:g}, {tr.output_max_v:g}] V "
-                              "([transducer] output_min_v/output_max_v)")
+    _check_one_role_per_line(analog, digital, accels, source)
+    _check_lvdt_range(analog, cfg, source)
     wd_default = digital["manifold" if topology == "direct" else "interlock"].line \
         if ("manifold" in digital or "interlock" in digital) else ""
     wd_dev = _str(table, "watchdog_device", top, wd_default.split("/", 1)[0] or None)
-    timeout = _num(table, "watchdog_timeout_s", top, 0.1)
-    if not 0.001 <= timeout <= 10.0:
-        raise ConfigError(f"{top} watchdog_timeout_s = {timeout:g} breaks the limit "
-                          "[0.001, 10] s")
-    wait = _num(table, "wait_timeout_s", top, 1.0)
-    if not 0.001 <= wait <= 60.0:
-        raise ConfigError(f"{top} wait_timeout_s = {wait:g} breaks the limit [0.001, 60] s")
-    rate = _num(table, "sample_rate_hz", top, 0.0)
-    if rate != 0.0 and not 100.0 <= rate <= 100_000.0:
-        raise ConfigError(f"{top} sample_rate_hz = {rate:g} breaks the limit 0 or "
-                          "[100, 100000] Hz")
+    timeout, wait, rate = _timing(table, top)
     return ChannelMap(source, topology, wd_dev, timeout,
                       _int(table, "late_trip_count", top, 5, 1, 1000000), wait,
                       _int(table, "block_samples", top, 0, 0, 1000000),
