@@ -150,6 +150,27 @@ def _acceleration(s, p, dt, x_raw):
 
 
 @njit(cache=True, error_model="numpy")
+def _count_every_tick(s, p, raw_v, current, lv_min, lv_max):
+    """The monitors that count in CONFIGURE too: LVDT at a rail, LVDT stuck (the same
+    reading while the valve is driven), heartbeat."""
+    margin = p.rail_margin
+    if raw_v >= lv_max - margin or raw_v <= lv_min + margin:
+        s.rail_cnt += 1
+    else:
+        s.rail_cnt = 0
+    if raw_v == s.last_raw_v and abs(current) > p.stuck_i:
+        s.stuck_cnt += 1
+    else:
+        s.stuck_cnt = 0
+    s.last_raw_v = raw_v
+    if p.heartbeat != s.hb_last:
+        s.hb_last = p.heartbeat
+        s.hb_cnt = 0
+    else:
+        s.hb_cnt += 1
+
+
+@njit(cache=True, error_model="numpy")
 def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active, estop_in):
     """Return ``(code, value1, value2)`` of the first trip condition met, else code 0.
 
@@ -164,26 +185,9 @@ def check(cs, cp, raw_v, raw_x, fb, ref, u, current, supply, cycle_s, active, es
         if active:
             return TRIP_LVDT_NAN, raw_v, 0.0
         return TRIP_NONE, 0.0, 0.0
-    # rails
-    margin = p.rail_margin
-    if raw_v >= lv_max - margin or raw_v <= lv_min + margin:
-        s.rail_cnt += 1
-    else:
-        s.rail_cnt = 0
-    # stuck
-    if raw_v == s.last_raw_v and abs(current) > p.stuck_i:
-        s.stuck_cnt += 1
-    else:
-        s.stuck_cnt = 0
-    s.last_raw_v = raw_v
+    _count_every_tick(s, p, raw_v, current, lv_min, lv_max)
     acc = _acceleration(s, p, dt, raw_x)
     s.acc_est = acc
-    # heartbeat
-    if p.heartbeat != s.hb_last:
-        s.hb_last = p.heartbeat
-        s.hb_cnt = 0
-    else:
-        s.hb_cnt += 1
     if not active:
         return TRIP_NONE, 0.0, 0.0
     if s.rail_cnt >= 1:
