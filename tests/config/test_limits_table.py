@@ -15,7 +15,7 @@ import tomli_w
 
 from hydromodal.cli import main
 from hydromodal.config import RigConfig
-from hydromodal.config.limits import FIELD_LIMITS, FieldLimit, _value
+from hydromodal.config.limits import FIELD_LIMITS, FieldLimit
 from hydromodal.errors import ConfigError
 
 CFG = RigConfig()
@@ -36,7 +36,7 @@ def _cases():
             out.append((i, "choice", bad, row.choices[0]))
             continue
         for side in ("lo", "hi"):
-            b = _value(row.lo if side == "lo" else row.hi, CFG)
+            b = row.bounds(CFG)[0 if side == "lo" else 1]
             if b is None or (side == "hi" and b == math.inf):
                 continue
             is_open = row.lo_open if side == "lo" else row.hi_open
@@ -74,7 +74,7 @@ def test_a_value_just_outside_is_refused_naming_field_and_limit(tmp_path, capsys
     assert str(p) in err and f"[{row.section}] {row.name} = {bad!r}" in err, err
     assert err.endswith(f"breaks the limit {row.text(CFG)}"), err
     if side != "choice":  # the bound itself is in the message, as this file gives it
-        b = _value(row.lo if side == "lo" else row.hi, CFG)
+        b = row.bounds(CFG)[0 if side == "lo" else 1]
         assert f"{b:g}" in err
     code, err, _ = _run(tmp_path, capsys, row, good)
     assert f"[{row.section}] {row.name} =" not in err, err

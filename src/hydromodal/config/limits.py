@@ -180,13 +180,17 @@ class FieldLimit:
     def name(self) -> str:
         return self.field.split(".")[1]
 
+    def bounds(self, cfg: RigConfig) -> tuple[float | None, float | None]:
+        """``(lo, hi)`` as this configuration gives them (``None``: unbounded)."""
+        return _value(self.lo, cfg), _value(self.hi, cfg)
+
     def broken(self, v, cfg: RigConfig) -> bool:
         """True if ``v`` is outside this limit (with ``cfg`` for the relative bounds)."""
         if self.choices:
             return v not in self.choices
         if self.off is not None and v == self.off:
             return False
-        lo, hi = _value(self.lo, cfg), _value(self.hi, cfg)
+        lo, hi = self.bounds(cfg)
         x = abs(v) if self.magnitude else v
         if lo is not None and (x < lo or (self.lo_open and x == lo)):
             return True
@@ -199,7 +203,7 @@ class FieldLimit:
         if self.choices:
             out = " or ".join(repr(c) for c in self.choices)
         else:
-            out = self._range(_value(self.lo, cfg), _value(self.hi, cfg))
+            out = self._range(*self.bounds(cfg))
             if self.unit:
                 out += f" {self.unit}"
         if self.off is not None:
