@@ -13,13 +13,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-from hydromodal.config import RigConfig
+from hydromodal.config import RigConfig, config_from_dict
 from hydromodal.errors import InputError
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime import recorder
@@ -32,8 +33,9 @@ from hydromodal.runtime.run_recovery import recover
 FIXTURE = Path(__file__).parent / "data" / "run-2.h5"
 EXTRA = ("force", "acc_s1")
 N = 1000
-#: attributes that differ between two writes of the same run
-VOLATILE = {"created", "software"}
+#: attributes that differ between two writes of the same run (the configuration's TOML
+#: follows today's defaults: it is checked to load, not compared)
+VOLATILE = {"created", "software", "config"}
 
 
 def fixture_block(n: int = N) -> np.ndarray:
@@ -100,6 +102,8 @@ def test_the_old_file_reads_back_what_it_holds():
     assert pts[0]["ok"] == 1 and pts[1]["n"] == 2 and np.isnan(pts[1]["x"])
     assert run["table_attrs"]["points"] == {"window": "hann", "levels": "[1, 2]"}
     assert run["attrs"]["structure"] == "footbridge"
+    cfg = config_from_dict(tomllib.loads(run["attrs"]["config"]), str(FIXTURE))
+    assert cfg.controller.rate_hz == run["attrs"]["rate_hz"] == 5000.0
     assert json.loads(run["attrs"]["sensors"]) == ["s1"]
 
 
