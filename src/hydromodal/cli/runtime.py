@@ -50,7 +50,7 @@ def cmd_plan_check(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
             return 2
         raise
     rows = [m.to_json() | {"estimated_s": estimate_mode_s(cfg, m.frequency_hz)}
-            for m in plan.modes]
+            for m in plan.dwells]
     total = sum(r["estimated_s"] for r in rows)
     lines = [f"{path}: {len(rows)} modes, all within the limits "
              f"(a_max {cfg.limits.max_acceleration_m_s2:g} m/s^2, f_max "
@@ -125,7 +125,7 @@ def _check_out(args: argparse.Namespace) -> None:
         raise InputError("--out '': give a file name (RUN.h5), or leave --out out to run "
                          "unrecorded")
     if args.out:
-        from hydromodal.runtime.recorder import check_output
+        from hydromodal.paths import check_output
 
         check_output(args.out, overwrite=args.overwrite)
 
@@ -224,7 +224,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "tolerance_sigmas": sq.tolerance_sigmas,
         "faults_not_applied": [{"kind": k, "time_s": t} for k, t in never],
         "load_mass_kg": cfg.load.mass_kg,
-        "n_modes": len(plan.modes),
+        "n_modes": len(plan.dwells),
         "modes": [r.to_json() for r in results],
         "events": [e.to_json() for e in ctl.events],
         "trips": [e.to_json() for e in trips],
@@ -235,7 +235,7 @@ def cmd_modal_run(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
         "recording": args.out,
         "config": cfg.to_json_dict(),
     }
-    lines = [f"modal analysis: {len(plan.modes)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
+    lines = [f"modal analysis: {len(plan.dwells)} modes from {path}, load {cfg.load.mass_kg:g} kg, "
              f"{ctl.time_s:.1f} s in {wall:.2f} s wall",
              f"{'mode':>4} {'f [Hz]':>7} {'A [mm]':>8} {'achieved':>10} {'MH err [%]':>11} "
              f"{'sigma [%]':>9} {'static [%]':>10} {'THD [%]':>8} {'R_c':>7} {'t [s]':>6}"
@@ -327,7 +327,7 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
                         "main_harmonic_error_pct": (a - h.fundamental) / a * 100,
                         "static_error_pct": (sig.offset_m - h.static) / a * 100,
                         "thd_pct": h.thd_pct,
-                        "compensation_ratio": float(ctl.status()["compensation_ratio"])})
+                        "compensation_ratio": ctl.snapshot().compensation_ratio})
             text += (f"\n  achieved {h.fundamental * 1e3:.4f} mm, main-harmonic error "
                      f"{out['main_harmonic_error_pct']:.5f} %, THD {h.thd_pct:.3f} %, "
                      f"R_c {out['compensation_ratio']:.4f}")
@@ -346,7 +346,8 @@ def cmd_free(args: argparse.Namespace, cfg: RigConfig, emit) -> int:
 
 
 def cmd_export(args: argparse.Namespace, emit) -> int:
-    from hydromodal.runtime.recorder import export_csv, read_run
+    from hydromodal.runtime.csv_export import export_csv
+    from hydromodal.runtime.run_reader import read_run
 
     if not args.csv:
         raise InputError("export: give --csv (the only format so far)")
@@ -354,16 +355,16 @@ def cmd_export(args: argparse.Namespace, emit) -> int:
         raise InputError(f"{args.run}: no such file")
     samples, events = export_csv(args.run, args.out, overwrite=args.overwrite)
     run = read_run(args.run, samples=slice(0, 0))  # the counts, not the samples
-    emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run["samples"],
-          "events": len(run["events"]), "modes": run["modes"], "complete": run["complete"]},
-         f"{args.run}: {run['samples']} samples -> {samples}; {len(run['events'])} events -> "
-         f"{events}" + ("" if run["complete"] else
+    emit({"samples_csv": str(samples), "events_csv": str(events), "samples": run.samples,
+          "events": len(run.events), "modes": run.modes, "complete": run.complete},
+         f"{args.run}: {run.samples} samples -> {samples}; {len(run.events)} events -> "
+         f"{events}" + ("" if run.complete else
                         " (the recording was not closed: cut short by a crash)"))
     return 0
 
 
 def cmd_recover(args: argparse.Namespace, emit) -> int:
-    from hydromodal.runtime.recorder import recover
+    from hydromodal.runtime.run_recovery import recover
 
     r = recover(args.run)
     emit(r, f"{args.run}: {'flags cleared, ' if r['flags_cleared'] else ''}opens in any HDF5 "

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -27,13 +27,14 @@ from hydromodal.analysis.harmonics import harmonics
 from hydromodal.config.rig import SequencerConfig
 from hydromodal.control.params import Signal
 from hydromodal.jsonsafe import json_safe
-from hydromodal.runtime.controller import Controller
-from hydromodal.runtime.plan import Mode, Plan
+from hydromodal.runtime.controller import Controller, ControllerState
+from hydromodal.runtime.plan import Dwell, Plan
 
 
 @dataclass
-class ModeResult:
-    """Outcome of one mode (SI inside; :meth:`to_json` in thesis units)."""
+class DwellResult:
+    """Outcome of one dwell of a plan (SI inside; :meth:`to_json` in thesis units, where it
+    is still a "mode": the JSON key and the HDF5 /modes table keep the name)."""
 
     index: int
     frequency_hz: float
@@ -95,6 +96,39 @@ class ModeResult:
                 "compensation_ratio": self.compensation_ratio, "status": self.status}
 
 
+@dataclass(frozen=True)
+class Averaging:
+    """The compensator's and the dwell's averaging for one mode (:meth:`Sequencer.averaging`).
+
+    The coarse estimates (``cycles_per_update`` cycles, accepted within
+    ``steady_tolerance``, converged within ``converge_tolerance``) run until converged;
+    then, if ``fine_cycles`` is not 0, one fine estimate and update; the dwell averages
+    ``dwell_cycles``.  ``standard_error`` is the dwell's relative standard error,
+    ``sigma`` the reported error's (both fractions, not %), ``minimum_s`` the shortest
+    compensate-then-measure dwell (with fades and settling).
+    """
+
+    cycles_per_update: int
+    steady_tolerance: float
+    converge_tolerance: float
+    dwell_cycles: int
+    compensate_timeout_s: float
+    fine_cycles: int
+    fine_converge_tolerance: float
+    fine_steady_tolerance: float
+    standard_error: float
+    sigma: float
+    minimum_s: float
+
+    def to_json(self) -> dict:
+        """The fields by name (JSON-safe)."""
+        return json_safe(asdict(self))
+
+
+#: the old name of :class:`DwellResult`
+ModeResult = DwellResult
+
+
 class Sequencer:
     """Runs a plan on a :class:`Controller` (which must be in CONTROL with motion on).
 
@@ -107,7 +141,7 @@ class Sequencer:
     progress
         Called with ``(mode_index, n_modes, phase, info)`` at each phase change.
     on_mode
-        Called with each finished :class:`ModeResult`.
+        Called with each finished :class:`DwellResult`.
     schedule
         Optional ``frequency_hz -> (kp, ti_s, td_s)`` applied bumplessly per mode.
     on_dwell
@@ -118,9 +152,9 @@ class Sequencer:
 
     def __init__(self, ctl: Controller, compensate: bool = True,
                  progress: Callable[[int, int, str, dict], None] | None = None,
-                 on_mode: Callable[[ModeResult], None] | None = None,
+                 on_mode: Callable[[DwellResult], None] | None = None,
                  schedule: Callable[[float], tuple[float, float, float]] | None = None,
-                 on_dwell: Callable[[Mode, np.ndarray], None] | None = None,
+                 on_dwell: Callable[[Dwell, np.ndarray], None] | None = None,
                  settings: SequencerConfig | None = None) -> None:
         self.ctl = ctl
         self.settings = settings or ctl.cfg.sequencer
@@ -131,7 +165,7 @@ class Sequencer:
         self.on_dwell = on_dwell
         self.current: int = 0
         self.n_modes: int = 0
-        self.results: list[ModeResult] = []
+        self.results: list[DwellResult] = []
         self.abort_requested = False
         #: LVDT noise measured at rest before the plan [m rms] (0: none seen)
         self.noise_m = 0.0
@@ -140,10 +174,10 @@ class Sequencer:
         """Finish the current mode early and run no further mode."""
         self.abort_requested = True
 
-    def run(self, plan: Plan) -> list[ModeResult]:
+    def run(self, plan: Plan) -> list[DwellResult]:
         """Run every mode; stop at the first trip (remaining modes: ``not-run``)."""
         ctl = self.ctl
-        self.n_modes = len(plan.modes)
+        self.n_modes = len(plan.dwells)
         ctl.analysis = "modal"
         ctl.set_compensator(self.compensate)
         self.noise_m = self._measure_noise()
@@ -158,7 +192,8 @@ class Sequencer:
         """LVDT noise [m rms]: the raw feedback's scatter about its trend while the loop
         holds at rest (nothing measured unless the loop is closed and still)."""
         ctl = self.ctl
-        if not (ctl.mode == "CONTROL" and ctl.valve_on and not ctl.moving) or ctl.tripped:
+        closed = ctl.state == ControllerState.CONTROL and ctl.valve_on
+        if not closed or ctl.moving or ctl.tripped:
             return 0.0
         ctl.start_capture()
         ctl.advance(seconds)
@@ -183,7 +218,7 @@ class Sequencer:
         sq = self.settings
         return sq.tolerance_pct / 100.0 / sq.tolerance_sigmas
 
-    def averaging(self, f: float, a: float) -> dict:
+    def averaging(self, f: float, a: float) -> Averaging:
         """Compensator and dwell averaging for a mode of ``a`` [m] at ``f`` [Hz] under the
         measured noise, and what it achieves.
 
@@ -206,15 +241,15 @@ class Sequencer:
         base_dwell = max(sq.dwell_cycles, math.ceil(sq.dwell_min_s * f))
         settle_s = max(sq.settle_cycles / f, sq.settle_min_s)
         fades_s = 2.0 * float(ctl.cp.gen.fade_cycles) / f
-        out = {"cycles_per_update": cm.cycles_per_update,
-               "steady_tolerance": cm.steady_tolerance,
-               "converge_tolerance": cm.converge_tolerance,
-               "dwell_cycles": base_dwell,
-               "compensate_timeout_s": sq.compensate_timeout_s,
-               "fine_cycles": 0, "fine_converge_tolerance": cm.converge_tolerance,
-               "fine_steady_tolerance": cm.steady_tolerance,
-               "standard_error": 0.0, "sigma": 0.0,
-               "minimum_s": fades_s + settle_s + base_dwell / f}
+        out = Averaging(cycles_per_update=cm.cycles_per_update,
+                        steady_tolerance=cm.steady_tolerance,
+                        converge_tolerance=cm.converge_tolerance,
+                        dwell_cycles=base_dwell,
+                        compensate_timeout_s=sq.compensate_timeout_s,
+                        fine_cycles=0, fine_converge_tolerance=cm.converge_tolerance,
+                        fine_steady_tolerance=cm.steady_tolerance,
+                        standard_error=0.0, sigma=0.0,
+                        minimum_s=fades_s + settle_s + base_dwell / f)
         rel = self.noise_m / a
         if rel <= 0:
             return out
@@ -237,32 +272,31 @@ class Sequencer:
         err_fine = rel * math.sqrt(2.0 / (fine * per))
         dwell = max(base_dwell, fine)
         err_dwell = rel * math.sqrt(2.0 / (dwell * per))
-        out.update({
-            "cycles_per_update": coarse,
-            "steady_tolerance": spread(coarse),
-            "converge_tolerance": min(0.1, max(cm.converge_tolerance, 2.5 * err_coarse)),
-            "fine_cycles": fine if fine > coarse else 0,
-            "fine_steady_tolerance": spread(fine),
+        return replace(
+            out,
+            cycles_per_update=coarse,
+            steady_tolerance=spread(coarse),
+            converge_tolerance=min(0.1, max(cm.converge_tolerance, 2.5 * err_coarse)),
+            fine_cycles=fine if fine > coarse else 0,
+            fine_steady_tolerance=spread(fine),
             # during the dwell: only an error well beyond the fine estimate's is corrected
-            "fine_converge_tolerance": min(0.1, max(cm.converge_tolerance, 3.0 * err_fine)),
-            "dwell_cycles": dwell,
-            "compensate_timeout_s": max(sq.compensate_timeout_s,
-                                        6.0 * (coarse + cm.settle_cycles) / f
-                                        + 3.0 * (fine + cm.settle_cycles) / f),
-            "standard_error": err_dwell,
-            "sigma": math.hypot(err_fine if fine > coarse else err_coarse, err_dwell),
+            fine_converge_tolerance=min(0.1, max(cm.converge_tolerance, 3.0 * err_fine)),
+            dwell_cycles=dwell,
+            compensate_timeout_s=max(sq.compensate_timeout_s,
+                                     6.0 * (coarse + cm.settle_cycles) / f
+                                     + 3.0 * (fine + cm.settle_cycles) / f),
+            standard_error=err_dwell,
+            sigma=math.hypot(err_fine if fine > coarse else err_coarse, err_dwell),
             # two estimates of the variance-optimal length 2 (rel / s)^2 (uncapped)
-            "minimum_s": fades_s + settle_s
-            + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
-        })
-        return out
+            minimum_s=fades_s + settle_s + max(base_dwell / f, 2.0 * 2.0 * (rel / s) ** 2 / fs),
+        )
 
-    def _run_plan(self, plan: Plan) -> list[ModeResult]:
+    def _run_plan(self, plan: Plan) -> list[DwellResult]:
         ctl = self.ctl
-        for mode in plan.modes:
+        for mode in plan.dwells:
             self.current = mode.index
             if ctl.tripped or self.abort_requested:
-                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                self._finish(DwellResult(mode.index, mode.frequency_hz, mode.amplitude_m,
                                         "not-run"))
                 continue
             try:
@@ -270,10 +304,10 @@ class Sequencer:
             except KeyboardInterrupt:
                 # Ctrl-C inside a mode: it is on file as interrupted, never as "ok"
                 self.abort_requested = True
-                self._finish(ModeResult(mode.index, mode.frequency_hz, mode.amplitude_m,
+                self._finish(DwellResult(mode.index, mode.frequency_hz, mode.amplitude_m,
                                         "tripped" if ctl.tripped else "aborted"))
-                for rest in plan.modes[mode.index:]:
-                    self._finish(ModeResult(rest.index, rest.frequency_hz, rest.amplitude_m,
+                for rest in plan.dwells[mode.index:]:
+                    self._finish(DwellResult(rest.index, rest.frequency_hz, rest.amplitude_m,
                                             "not-run"))
                 ctl.analysis = "free"
                 raise
@@ -281,26 +315,26 @@ class Sequencer:
         ctl.analysis = "free"
         return self.results
 
-    def _finish(self, r: ModeResult) -> None:
+    def _finish(self, r: DwellResult) -> None:
         self.results.append(r)
         if self.on_mode is not None:
             self.on_mode(r)
         self.progress(r.index, self.n_modes, "done", r.to_json())
 
-    def _run_mode(self, mode: Mode) -> ModeResult:
+    def _run_mode(self, mode: Dwell) -> DwellResult:
         ctl, sq = self.ctl, self.settings
         f, a = mode.frequency_hz, mode.amplitude_m
-        res = ModeResult(mode.index, f, a, "ok", start_s=ctl.time_s)
+        res = DwellResult(mode.index, f, a, "ok", start_s=ctl.time_s)
         info = {"frequency_hz": f, "amplitude_mm": a * 1e3}
         if self.schedule is not None:
             kp, ti, td = self.schedule(f)
             ctl.set_gains(kp, ti, td)
         gains0 = ctl.gains  # what the mode is run with; a change during it voids it
         avg = self.averaging(f, a)
-        res.sigma_pct = avg["sigma"] * 100.0
-        res.minimum_s = avg["minimum_s"]
-        ctl.set_compensator_averaging(avg["cycles_per_update"], avg["steady_tolerance"],
-                                      avg["converge_tolerance"])
+        res.sigma_pct = avg.sigma * 100.0
+        res.minimum_s = avg.minimum_s
+        ctl.set_compensator_averaging(avg.cycles_per_update, avg.steady_tolerance,
+                                      avg.converge_tolerance)
         ctl.set_signal(Signal("sine", a, f))
         ctl.reset_compensator()
         self.progress(mode.index, self.n_modes, "fade-in", info)
@@ -315,20 +349,20 @@ class Sequencer:
             self.progress(mode.index, self.n_modes, "compensate", info)
             ok = ctl.run_until(
                 lambda c: c.compensator.converged or self._stopped(),
-                timeout_s=avg["compensate_timeout_s"])
-            if ok and avg["fine_cycles"] and not self._stopped():
+                timeout_s=avg.compensate_timeout_s)
+            if ok and avg.fine_cycles and not self._stopped():
                 # one fine estimate and update (a converged tolerance it cannot meet):
                 # the residual is then that estimate's error, half the variance allowed
                 self.progress(mode.index, self.n_modes, "compensate-fine", info)
                 u0 = ctl.compensator.updates
-                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
+                ctl.set_compensator_averaging(avg.fine_cycles, avg.fine_steady_tolerance,
                                               1e-12)
                 ok = ctl.run_until(
                     lambda c: c.compensator.updates > u0 or self._stopped(),
-                    timeout_s=3.0 * (avg["fine_cycles"] + ctl.cfg.compensator.settle_cycles)
+                    timeout_s=3.0 * (avg.fine_cycles + ctl.cfg.compensator.settle_cycles)
                     / f + 1.0)
-                ctl.set_compensator_averaging(avg["fine_cycles"], avg["fine_steady_tolerance"],
-                                              avg["fine_converge_tolerance"])
+                ctl.set_compensator_averaging(avg.fine_cycles, avg.fine_steady_tolerance,
+                                              avg.fine_converge_tolerance)
                 if ok and not self._stopped():  # its settling, before the dwell
                     ctl.run_until(lambda c: self._stopped(),
                                   timeout_s=ctl.cfg.compensator.settle_cycles / f)
@@ -336,10 +370,10 @@ class Sequencer:
                 res.status = "timeout"
                 comp = ctl.compensator
                 ctl.note("compensator", f"mode {mode.index}: compensator did not converge "
-                         f"in {avg['compensate_timeout_s']:g} s (R_c {comp.ratio:.4f}, "
+                         f"in {avg.compensate_timeout_s:g} s (R_c {comp.ratio:.4f}, "
                          f"error {comp.error * 100:.4f} %)")
         if not self._stopped():
-            cycles = avg["dwell_cycles"]
+            cycles = avg.dwell_cycles
             self.progress(mode.index, self.n_modes, "dwell", {**info, "cycles": cycles})
             res.dwell_start_s = ctl.time_s
             ctl.start_capture()
@@ -380,7 +414,7 @@ class Sequencer:
     def _stopped(self) -> bool:
         return self.abort_requested or self.ctl.tripped is not None
 
-    def _analyse(self, res: ModeResult, data: np.ndarray, mode: Mode, cycles: int) -> None:
+    def _analyse(self, res: DwellResult, data: np.ndarray, mode: Dwell, cycles: int) -> None:
         fs = self.ctl.cfg.controller.rate_hz
         n = math.ceil(cycles * fs / mode.frequency_hz)
         raw = data["feedback_raw"][-n:] if data.shape[1] >= n else data["feedback_raw"]
