@@ -31,7 +31,7 @@ def test_plan_parser_accepts_only_valid_modes_or_names_lines(lines, nl, bom):
         for p in exc.problems:
             assert "\n" not in p.message
         return
-    for m in plan.modes:  # everything accepted is inside the envelope
+    for m in plan.dwells:  # everything accepted is inside the envelope
         assert 0 < m.frequency_hz <= CFG.limits.max_frequency_hz
         assert 0 < m.amplitude_m <= CFG.usable_half_stroke_m + 1e-12
         assert m.acceleration_m_s2 <= CFG.limits.max_acceleration_m_s2 * (

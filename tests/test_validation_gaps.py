@@ -38,7 +38,7 @@ def test_safety_threshold_that_switches_a_trip_off_refused(name):
 def test_bom_plan_and_config_are_read(tmp_path):
     plan = tmp_path / "plan.txt"
     plan.write_bytes("\ufeff# Excel\n3\t5\n".encode())
-    assert len(load_plan(plan, RigConfig()).modes) == 1
+    assert len(load_plan(plan, RigConfig()).dwells) == 1
     cfg = tmp_path / "c.toml"
     cfg.write_bytes("\ufeff[load]\nmass_kg = 12.0\n".encode())
     assert load_config(cfg).load.mass_kg == 12.0

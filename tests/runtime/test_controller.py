@@ -23,7 +23,7 @@ def _ctl(**kw):
 def test_power_on_state():
     ctl, blocks = _ctl()
     ctl.advance(0.1)
-    assert ctl.mode == "CONFIGURE"
+    assert ctl.state == "CONFIGURE"
     assert not ctl.valve_on and not ctl.manifold_on and not ctl.compensator_on
     d = np.concatenate(blocks, axis=1)
     assert np.all(d[F["command"]] == 0.0) and np.all(d[F["manifold"]] == 0.0)

@@ -48,7 +48,7 @@ def assert_safe_stop(ctl, d, kind, cfg=None, max_delay_s=0.02):
     trips = [e for e in ctl.events if e.trip]
     assert len(trips) == 1 and trips[0].kind == kind
     assert trips[0].time_s == pytest.approx(t_trip, abs=1e-9)
-    assert ctl.mode == "CONFIGURE" and ctl.tripped == kind
+    assert ctl.state == "CONFIGURE" and ctl.tripped == kind
     return k
 
 
@@ -166,7 +166,7 @@ def test_estop_in_configure_latches_and_blocks_control():
     assert ctl.tripped is None
     ctl.enter_control()
     ctl.advance(0.05)
-    assert ctl.mode == "CONTROL"
+    assert ctl.state == "CONTROL"
 
 
 def test_hardware_estop_line_cannot_be_reset_while_pressed():

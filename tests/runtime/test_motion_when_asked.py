@@ -93,7 +93,7 @@ def test_opening_the_loop_while_moving_fades_out_first(how):
     assert ctl.tripped is None, ctl.events[-1]
     assert ctl.opening is None and not ctl.valve_on and not ctl.running
     if how == "configure":
-        assert ctl.mode == "CONFIGURE"
+        assert ctl.state == "CONFIGURE"
     if how != "valve":
         assert not ctl.manifold_on
     d = _data(blocks)

@@ -15,15 +15,15 @@ def _problems(text):
 
 def test_default_plan_is_table_2_3():
     plan = load_plan(default_plan_path(), CFG)
-    assert [(m.frequency_hz, round(m.amplitude_m * 1e3, 2)) for m in plan.modes] == [
+    assert [(m.frequency_hz, round(m.amplitude_m * 1e3, 2)) for m in plan.dwells] == [
         (f, a) for f, a, _ in TABLE_2_3]
 
 
 def test_comments_blank_lines_and_separators():
     plan = parse_plan("# title\n\n2.0 10  # a comment\n3,5\n4;2\n5\t1\n", CFG)
-    assert [m.frequency_hz for m in plan.modes] == [2.0, 3.0, 4.0, 5.0]
-    assert [m.line for m in plan.modes] == [3, 4, 5, 6]
-    assert plan.modes[0].amplitude_m == pytest.approx(0.010)
+    assert [m.frequency_hz for m in plan.dwells] == [2.0, 3.0, 4.0, 5.0]
+    assert [m.line for m in plan.dwells] == [3, 4, 5, 6]
+    assert plan.dwells[0].amplitude_m == pytest.approx(0.010)
 
 
 @pytest.mark.parametrize(
@@ -91,5 +91,5 @@ def test_a_plan_row_is_a_dwell_under_its_old_names_too():
 
     plan = parse_plan("3 5\n4 2\n", RigConfig())
     assert Mode is Dwell and ModeResult is DwellResult
-    assert plan.dwells is plan.modes and all(isinstance(d, Dwell) for d in plan.dwells)
+    assert plan.modes is plan.dwells and all(isinstance(d, Dwell) for d in plan.dwells)
     assert plan.dwells[1].to_json()["mode"] == 2

@@ -48,7 +48,7 @@ def test_run_a_sine_see_it_move_then_estop(browser, served, tmp_path):
     page.wait_for_selector("#state-configure-led.on")
     page.wait_for_function("document.getElementById('command-value').textContent === '0.000'")
     assert "TRIP: estop" in page.text_content("#trip")
-    assert served.panel.ctl.cs.u == 0.0 and served.panel.ctl.mode == "CONFIGURE"
+    assert served.panel.ctl.cs.u == 0.0 and served.panel.ctl.state == "CONFIGURE"
     assert not page.locator("#manifold-led").get_attribute("class").endswith(" on")
     assert "emergency stop" in page.text_content("#events")
     ctx.close()
@@ -143,7 +143,7 @@ def test_controlling_client_lost_during_motion_ramps_out_and_holds(browser, serv
     while served.panel.ctl.running and time.monotonic() - t0 < 10:
         time.sleep(0.1)
     ctl = served.panel.ctl
-    assert not ctl.running and ctl.mode == "CONTROL" and ctl.tripped is None
+    assert not ctl.running and ctl.state == "CONTROL" and ctl.tripped is None
     assert served.panel.controlling is None
     r = np.concatenate(refs)
     # no step: the reference moved at most one sample's worth of the sine's slope

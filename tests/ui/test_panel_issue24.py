@@ -291,7 +291,7 @@ def test_a_plan_cannot_be_loaded_while_another_runs(served):
         assert _wait(lambda: panel.sequencer is not None, 5) is not None
         with pytest.raises(InputError, match="abort it before loading another plan"):
             panel.command("me", {"cmd": "plan", "name": "b.txt", "text": "5 1\n6 1\n"})
-        assert panel.plan_name == "a.txt" and len(panel.plan.modes) == 1
+        assert panel.plan_name == "a.txt" and len(panel.plan.dwells) == 1
         panel.command("me", {"cmd": "modal_abort"})
     finally:
         beat.stop()

@@ -504,7 +504,7 @@ class EmaJob:
         ctl = self.ctl
         if ctl is None:
             return None
-        return {"mode": ctl.mode, "manifold_on": ctl.manifold_on, "valve_on": ctl.valve_on,
+        return {"mode": ctl.state, "manifold_on": ctl.manifold_on, "valve_on": ctl.valve_on,
                 "running": ctl.running, "trip": ctl.tripped, "command_v": float(ctl.cs.u)}
 
     def status(self) -> dict:

@@ -877,25 +877,25 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     fade_s = cfg.generator.fade_cycles
     # highest mode first: a dwelled mode rings on after its fade-out with its own time
     # constant, and the higher the mode the shorter that is
-    for mode, m in sorted(zip(plan.modes, modes, strict=True),
+    for dwell, m in sorted(zip(plan.dwells, modes, strict=True),
                           key=lambda p: -p[0].frequency_hz):
         k = int(np.argmax(np.abs(m.shape)))  # of the fit's (kept) sensors
-        cyc = dwell_windows(m, mode.frequency_hz, min(_noise_time(
-            ms, cfg, m, k if keep is None else keep[k], mode.amplitude_m), DWELL_NOISE_MAX_S))
-        settle = neighbour_settle(fit, m, mode.frequency_hz, cyc)
+        cyc = dwell_windows(m, dwell.frequency_hz, min(_noise_time(
+            ms, cfg, m, k if keep is None else keep[k], dwell.amplitude_m), DWELL_NOISE_MAX_S))
+        settle = neighbour_settle(fit, m, dwell.frequency_hz, cyc)
         if prev is not None:  # the previous dwell's mode, still ringing
             pm, resp_prev, t_end = prev
             eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
-            a = resp_prev[k] / max(response(mode.frequency_hz, mode.amplitude_m)[k],
+            a = resp_prev[k] / max(response(dwell.frequency_hz, dwell.amplitude_m)[k],
                                    1e-300) * window_leakage(pm.frequency_hz,
-                                                            mode.frequency_hz, cyc)
+                                                            dwell.frequency_hz, cyc)
             tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
             if a > eps:
                 settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
         settle = min(max(settle, 0.0), 300.0)
-        cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / mode.frequency_hz
+        cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / dwell.frequency_hz
         if ctl.time_s - t_start + cost > budget:
-            dwells[mode.index - 1] = {
+            dwells[dwell.index - 1] = {
                 "status": "skipped", "predicted_s": cost,
                 "reason": f"not dwelled: its dwell would take ≈{cost:.0f} s, beyond the "
                           f"dwell budget ({st.dwell_budget:g} x the survey's "
@@ -928,8 +928,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                         on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder
                         else None)
         # after a trip the sequencer marks the remaining modes not-run
-        results += seq.run(dataclasses.replace(plan, modes=[mode]))
-        prev = (m, response(mode.frequency_hz, mode.amplitude_m), ctl.time_s)
+        results += seq.run(dataclasses.replace(plan, dwells=[dwell]))
+        prev = (m, response(dwell.frequency_hz, dwell.amplitude_m), ctl.time_s)
     results.sort(key=lambda r: r.index)
     return plan_text, [r.to_json() for r in results]
 

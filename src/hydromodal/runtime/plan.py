@@ -66,13 +66,12 @@ class Plan:
 
     source: str
     text: str
-    modes: list[Dwell] = field(default_factory=list)  #: the dwells (the file's rows)
+    dwells: list[Dwell] = field(default_factory=list)  #: the dwells (the file's rows)
 
     @property
-    def dwells(self) -> list[Dwell]:
-        """The plan's dwells (the field keeps its old name ``modes`` until the EMA, which
-        replaces it by name, moves: model-notes §38.4)."""
-        return self.modes
+    def modes(self) -> list[Dwell]:
+        """The old name of :attr:`dwells` (the file format and JSON keep "mode")."""
+        return self.dwells
 
 
 @dataclass(frozen=True)

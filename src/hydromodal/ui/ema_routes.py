@@ -225,7 +225,7 @@ def rig_problems(panel, desk) -> list[str]:
         out.append("a modal analysis is running on the controller page")
     if ctl.running:
         out.append("a signal is running on the controller page: stop it")
-    if ctl.mode == "CONTROL" or ctl.requested_mode == "CONTROL":
+    if ctl.state == "CONTROL" or ctl.requested_state == "CONTROL":
         out.append("the controller page's rig is in CONTROL: switch to Configure first")
     if panel.recorder is not None:
         out.append(f"the controller page is recording ({panel.recording_name}): stop it")

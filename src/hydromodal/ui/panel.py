@@ -476,7 +476,7 @@ class Panel:
 
     def _configure(self, values: dict) -> None:
         """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
-        if self.ctl.requested_mode == "CONTROL" or self.ctl.mode == "CONTROL":
+        if self.ctl.requested_state == "CONTROL" or self.ctl.state == "CONTROL":
             raise InputError("configuration can only change in the CONFIGURE state")
         # (section, field, scale, lo, hi): an NI board's ranges are at most +-10 V
         fields = {
@@ -516,8 +516,8 @@ class Panel:
             raise PanelPlanError(exc) from None
         self.plan = plan
         self.plan_name = name
-        self.ctl.note("plan", f"modal-analysis file {name}: {len(plan.modes)} modes")
-        return {"modes": [m.to_json() for m in plan.modes]}
+        self.ctl.note("plan", f"modal-analysis file {name}: {len(plan.dwells)} modes")
+        return {"modes": [m.to_json() for m in plan.dwells]}
 
     def _modal_start(self) -> None:
         ctl = self.ctl
@@ -527,7 +527,7 @@ class Panel:
             raise InputError("select Modal analysis first")
         if self.sequencer is not None or self._modal_requested:
             raise InputError("a modal analysis is already running")
-        if ctl.mode != "CONTROL" or not ctl.valve_on or not ctl.manifold_on:
+        if ctl.state != "CONTROL" or not ctl.valve_on or not ctl.manifold_on:
             raise InputError("modal analysis needs CONTROL with servovalve and manifold ON")
         if ctl.running:
             raise InputError("stop the running signal first")
@@ -613,7 +613,7 @@ class Panel:
             "modal_led": (self.sequencer is not None and not self.sequencer.abort_requested
                           and not ctl.tripped) or any(j.moving for j in self.jobs),
             "ema_running": any(j.moving for j in self.jobs),
-            "plan": {"name": self.plan_name, "n_modes": len(self.plan.modes)} if self.plan
+            "plan": {"name": self.plan_name, "n_modes": len(self.plan.dwells)} if self.plan
             else None,
             "modal_progress": self.modal_progress,
             "results": self.results,
