@@ -14,7 +14,7 @@ from hydromodal.ema.run import (
     settled_phasor,
 )
 from hydromodal.plant.structure import Sensor, Structure, StructureMode
-from hydromodal.rig.base import N_RECORD
+from hydromodal.rig.base import N_RECORD, RECORD_FIELDS, Block
 
 FS = 1000.0
 
@@ -60,7 +60,7 @@ def _steady_capture(st, f, seconds=40.0):
     data[N_RECORD] = 1000.0 * np.cos(2 * math.pi * f * t)
     for k, v in enumerate(h):
         data[N_RECORD + 1 + k] = np.real(1000.0 * v * np.exp(2j * math.pi * f * t))
-    return data
+    return Block(data, RECORD_FIELDS + ("force",) + tuple(f"acc_{n}" for n in st.sensor_names))
 
 
 def test_dwell_on_the_mode_passes_and_confirms_the_frequency():

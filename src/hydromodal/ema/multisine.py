@@ -33,7 +33,7 @@ import numpy as np
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
 from hydromodal.ema.survey import rig_limits
-from hydromodal.rig.base import N_RECORD
+from hydromodal.rig.base import extra_rows
 
 
 @dataclass
@@ -297,7 +297,7 @@ def run_multisine(ctl, design: MultisineDesign, n_sensors: int, min_average: int
             if ctl.tripped:
                 raise RuntimeError("the rig tripped during the multisine survey: "
                                    f"{ctl.tripped}")
-            x = blk[N_RECORD:N_RECORD + 1 + n_sensors]
+            x = extra_rows(blk)[:1 + n_sensors]  # force, then the accelerometers
             i = 0
             while i < x.shape[1]:
                 n = min(m - filled, x.shape[1] - i)

@@ -56,7 +56,7 @@ from hydromodal.ema.survey import (
 from hydromodal.errors import RigError
 from hydromodal.plant.compiled import plant_params
 from hydromodal.plant.structure import Structure
-from hydromodal.rig.base import N_RECORD, Rig
+from hydromodal.rig.base import Rig, extra_rows
 from hydromodal.rig.factory import make_twin
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan, plan_from_table
@@ -342,8 +342,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
             ctl.start_capture()
             ctl.advance(st.rest_s / n_pieces)
             blk = ctl.stop_capture()
-            power += checks.band_rms(blk[N_RECORD + 1:N_RECORD + 1 + ns], fs, f_lo,
-                                     f_hi) ** 2
+            power += checks.band_rms(extra_rows(blk)[1:1 + ns], fs, f_lo, f_hi) ** 2
             del blk
         rest_rms = np.sqrt(power / n_pieces)
         _stage(survey, "at rest", ctl, t0, 0, w0)
@@ -909,7 +908,7 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                                       tolerance_pct=3.0, max_averaging_s=1.0)
 
         def on_dwell(md, data, m=m, cyc=cyc):
-            acc = data[N_RECORD + 1:N_RECORD + 1 + ns]
+            acc = extra_rows(data)[1:1 + ns]
             share = checks.flat_top_share(acc)
             d = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc, keep,
                                delay(md.frequency_hz)),

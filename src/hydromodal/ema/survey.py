@@ -30,7 +30,7 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
-from hydromodal.rig.base import N_RECORD
+from hydromodal.rig.base import Block, extra_rows
 
 
 @dataclass
@@ -111,7 +111,7 @@ def envelope_amplitude(cfg: RigConfig, f: float) -> float:
     return min(x_lim, v_lim / w, a_lim / w**2)
 
 
-def window_phasors(seg: np.ndarray, ns: int, fs: float, f: float
+def window_phasors(seg: Block, ns: int, fs: float, f: float
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Complex amplitude phasors ``(1 + S,)`` of force and accelerations over one window
     (``y = Re(c e^{j w t})``, least squares with a mean) and their standard deviations
@@ -120,7 +120,7 @@ def window_phasors(seg: np.ndarray, ns: int, fs: float, f: float
     t = np.arange(n) / fs
     basis = np.column_stack([np.cos(2 * math.pi * f * t), np.sin(2 * math.pi * f * t),
                              np.ones(n)])
-    ys = seg[N_RECORD:N_RECORD + 1 + ns].T
+    ys = extra_rows(seg)[:1 + ns].T
     coef, *_ = np.linalg.lstsq(basis, ys, rcond=None)
     res = ys - basis @ coef
     var = np.sum(res**2, axis=0) / max(n - 3, 1)

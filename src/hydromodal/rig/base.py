@@ -276,6 +276,13 @@ class Block(np.ndarray):
         return Block, (self.view(np.ndarray).copy(), self.names)
 
 
+def extra_rows(block: np.ndarray) -> np.ndarray:
+    """The rig's extra rows (load cell, accelerometers) of a recorded block: its
+    :attr:`Block.extra`, or the rows after :data:`RECORD_FIELDS` of a plain array laid
+    out the same way (a capture built by hand, a test's)."""
+    return block.extra if isinstance(block, Block) else np.asarray(block)[N_RECORD:]
+
+
 @njit(cache=True, error_model="numpy")
 def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
     """Column ``j`` of a recorded block (rows :data:`~hydromodal.rig.base.RECORD_FIELDS`)."""
