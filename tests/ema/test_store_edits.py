@@ -134,3 +134,18 @@ def test_zero_inside_the_range_only(good, tmp_path, capsys):
             f["frf"][k][...] = a
     assert main(["ema", "identify", str(path), "--range", "2:3"]) == 2
     assert "the FRFs are zero at every point in 2-3 Hz" in capsys.readouterr().err
+
+
+def test_load_frf_gives_a_typed_record_that_still_answers_to_its_keys(good):
+    """FrfData: attributes in SI, and the old dict keys for callers not yet moved."""
+    from hydromodal.ema.frf_data import FrfData
+    from hydromodal.ema.store import load_frf
+
+    d = load_frf(good)
+    assert isinstance(d, FrfData)
+    assert d.h.shape == (len(d.sensor_names), d.frequency_hz.size) and d.noise is not None
+    assert d["sensor_names"] is d.sensor_names and "noise" in d and "nope" not in d
+    assert d.range_hz == (1.0, 10.0) and d.get("kinds") == [] and d.get("nope", 3) == 3
+    assert d.structure_name == "footbridge" and "[[mode]]" in d.structure
+    with pytest.raises(KeyError):
+        d["nope"]

@@ -308,12 +308,12 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
 
     uff_in = is_uff(args.run)
     data = read_uff_frf(args.run) if uff_in else load_frf(args.run)
-    lo, hi = _range(args.range) if args.range else data["range_hz"]
-    f = data["frequency_hz"]
+    lo, hi = _range(args.range) if args.range else data.range_hz
+    f = data.frequency_hz
     if not (f.min() <= hi and f.max() >= lo) or ((f >= lo) & (f <= hi)).sum() < 8:
         raise InputError(f"--range {lo:g}:{hi:g}: fewer than 8 survey points inside "
                          f"(the survey covers {f.min():g}-{f.max():g} Hz)")
-    if not (data["h"][:, (f >= lo) & (f <= hi)] != 0).any():
+    if not (data.h[:, (f >= lo) & (f <= hi)] != 0).any():
         raise InputError(f"{args.run}: the FRFs are zero at every point in {lo:g}-{hi:g} Hz: "
                          "nothing to identify there")
     if args.max_modes is not None and not 1 <= args.max_modes <= 60:
@@ -323,8 +323,8 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
     from hydromodal.analysis.modal import identify
 
     t = time.perf_counter()
-    fit = identify(f, data["h"], noise=data["noise"], f_lo=lo, f_hi=hi,
-                   sensor_names=data["sensor_names"], max_modes=args.max_modes)
+    fit = identify(f, data.h, noise=data.noise, f_lo=lo, f_hi=hi,
+                   sensor_names=data.sensor_names, max_modes=args.max_modes)
     wall = time.perf_counter() - t
     from hydromodal.ema.report import candidates_text, outside_modes, outside_text
     from hydromodal.ema.run import split_confident
@@ -342,27 +342,27 @@ def cmd_ema_identify(args: argparse.Namespace) -> int:
             from hydromodal.plant.structure import load_structure
 
             tmp = out / "structure.toml"
-            tmp.write_text(data["structure"])
+            tmp.write_text(data.structure)
             st = load_structure(tmp)
             sel = (f >= lo) & (f <= hi)
-            files.append(str(write_uff(out / "ema.uff", st, f[sel], data["h"][:, sel],
+            files.append(str(write_uff(out / "ema.uff", st, f[sel], data.h[:, sel],
                                        modes, f_range=(lo, hi))))
         (out / "fit.json").write_text(json.dumps(fit.to_json(), indent=1))
         files.append(str(out / "fit.json"))
     n_pts = int(((f >= lo) & (f <= hi)).sum())
-    what = (f"UFF FRFs ({', '.join(data['kinds'])}, reference {data['reference']}, "
-            f"{len(data['sensor_names'])} channels)" if uff_in else "recorded FRF points")
-    lines = [f"{data['structure_name']}: {len(rows)} modes in {lo:g}-{hi:g} Hz from "
+    what = (f"UFF FRFs ({', '.join(data.kinds)}, reference {data.reference}, "
+            f"{len(data.sensor_names)} channels)" if uff_in else "recorded FRF points")
+    lines = [f"{data.structure_name}: {len(rows)} modes in {lo:g}-{hi:g} Hz from "
              f"{n_pts} {what} ({wall:.1f} s)", *_mode_lines(rows, False)]
     lines += [f"unexplained response near {u['f_center_hz']:.2f} Hz on "
               f"{', '.join(u['sensors'])}" for u in unexpl]
     lines += outside_text(outside, lo, hi)
     lines += candidates_text(candidates)
-    lines += [f"note: {n}" for n in data.get("notes", [])]
-    emit({"structure": data["structure_name"], "source": "uff" if uff_in else "ema.h5",
+    lines += [f"note: {n}" for n in data.notes]
+    emit({"structure": data.structure_name, "source": "uff" if uff_in else "ema.h5",
           "range_hz": [lo, hi], "modes": rows, "unexplained": unexpl,
           "outside_range": outside,
           "candidates": [m.to_json() for m in candidates],
-          "chi2_reduced": fit.chi2_reduced, "wall_s": wall, "notes": data.get("notes", []),
+          "chi2_reduced": fit.chi2_reduced, "wall_s": wall, "notes": data.notes,
           "files": files}, args.json, "\n".join(lines))
     return 0

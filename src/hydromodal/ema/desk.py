@@ -652,27 +652,27 @@ class EmaDesk:
 
         d = self.run_dir(name)
         data = load_frf(d / "ema.h5")
-        lo0, hi0 = data["range_hz"]
+        lo0, hi0 = data.range_hz
         lo, hi = (lo0 if f_lo is None else f_lo), (hi0 if f_hi is None else f_hi)
-        f = data["frequency_hz"]
+        f = data.frequency_hz
         sel = (f >= lo) & (f <= hi)
         if not 0 < lo < hi or sel.sum() < 8:
             raise InputError(f"range {lo:g}-{hi:g} Hz: fewer than 8 survey points inside "
                              f"(the run covers {f.min():g}-{f.max():g} Hz)")
         if max_modes is not None and not 1 <= max_modes <= 60:
             raise InputError("max modes: 1 to 60")
-        fit = identify(f, data["h"], noise=data["noise"], f_lo=lo, f_hi=hi,
-                       sensor_names=data["sensor_names"], max_modes=max_modes)
+        fit = identify(f, data.h, noise=data.noise, f_lo=lo, f_hi=hi,
+                       sensor_names=data.sensor_names, max_modes=max_modes)
         modes, candidates = split_confident(fit.modes)
         try:
-            st = parse_structure("structure.toml", data["structure"])
+            st = parse_structure("structure.toml", data.structure)
             geometry = st.geometry_json()
         except (ConfigError, InputError):
             geometry = None
-        return {**fit_view(fit, modes, candidates, f[sel], data["h"][:, sel]),
+        return {**fit_view(fit, modes, candidates, f[sel], data.h[:, sel]),
                 "run": name, "range_hz": [lo, hi], "recorded_range_hz": [lo0, hi0],
-                "structure": data["structure_name"], "geometry": _json(geometry),
-                "notes": data.get("notes", []),
+                "structure": data.structure_name, "geometry": _json(geometry),
+                "notes": data.notes,
                 "files": sorted(n for n in ("report", "ema.h5", "uff") if (d / {
                     "report": "report.md", "ema.h5": "ema.h5", "uff": "ema.uff"}[n]
                 ).is_file())}

@@ -32,6 +32,7 @@ import numpy as np
 from scipy import signal as sps
 
 from hydromodal import __version__
+from hydromodal.ema.frf_data import FrfData
 from hydromodal.errors import InputError
 
 STAGE_DTYPE = np.dtype([("stage", "S32"), ("f_lo_hz", "f8"), ("f_hi_hz", "f8"),
@@ -156,7 +157,7 @@ class SurveyStore:
             self.f = None
 
 
-def load_frf(path: str | Path) -> dict:
+def load_frf(path: str | Path) -> FrfData:
     """The FRF points an ``ema run`` stored: frequency, H, noise, sensor names, range.
 
     A file edited by hand is checked before anything is identified (docs/model-notes.md
@@ -194,8 +195,8 @@ def load_frf(path: str | Path) -> dict:
         raise InputError(f"{p}: not a readable HDF5 file ({exc})") from None
     except KeyError as exc:
         raise InputError(f"{p}: incomplete `ema run` file (missing {exc})") from None
-    return {**_checked_frf(p, arrays, names, data["range_hz"]),
-            **{k: v for k, v in data.items() if k != "range_hz"}}
+    return FrfData(**_checked_frf(p, arrays, names, data["range_hz"]),
+                   **{k: v for k, v in data.items() if k != "range_hz"})
 
 
 def _numeric(p: Path, g, key: str) -> np.ndarray:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydromodal.ema.frf_data import FrfData
 from hydromodal.plant.structure import EXCITER_NODE, Structure, point_nodes
 
 
@@ -142,7 +143,7 @@ def _dir_name(d: int) -> str:
     return {1: "+X", 2: "+Y", 3: "+Z", -1: "-X", -2: "-Y", -3: "-Z", 0: ""}.get(int(d), f"{d:+d}")
 
 
-def read_uff_frf(path: str | Path) -> dict:
+def read_uff_frf(path: str | Path) -> FrfData:
     """The FRFs of a UFF file (type-58 records of function type 4) as accelerance.
 
     Any sensible set of FRF records is read: accelerance, mobility or receptance
@@ -157,7 +158,8 @@ def read_uff_frf(path: str | Path) -> dict:
     where any channel is not finite are left out.  Records of other dataset types and
     type-58 records of other function types (time histories, spectra) are skipped.
 
-    Returns the dict :func:`hydromodal.ema.store.load_frf` returns (``noise`` None: the
+    Returns the :class:`~hydromodal.ema.frf_data.FrfData` that
+    :func:`hydromodal.ema.store.load_frf` returns (``noise`` None: the
     identification estimates it), plus ``notes`` and ``reference``.
 
     Raises
@@ -277,11 +279,10 @@ def read_uff_frf(path: str | Path) -> dict:
     if own:
         r = _range_of(str(own[0].get("id5", "")))
         rng = r or rng
-    return {"frequency_hz": f, "h": h, "noise": None, "sensor_names": names,
-            "range_hz": rng, "structure": "",
-            "structure_name": (str(own[0].get("id2", "")).strip() if own else "") or p.stem,
-            "stages": [], "notes": notes, "units": sorted(set(units)),
-            "reference": f"{ref[0]}{_dir_name(ref[1])}", "kinds": sorted(set(kinds))}
+    return FrfData(f, h, None, names, rng, structure="",
+                   structure_name=(str(own[0].get("id2", "")).strip() if own else "")
+                   or p.stem, stages=[], notes=notes, units=sorted(set(units)),
+                   reference=f"{ref[0]}{_dir_name(ref[1])}", kinds=sorted(set(kinds)))
 
 
 def _range_of(text: str) -> tuple[float, float] | None:
