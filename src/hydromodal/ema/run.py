@@ -287,6 +287,48 @@ def response_share(fit: ModalFit | None, cfg: RigConfig, f: float, limit_m_s2: f
     return share * min(1.0, limit_m_s2 / resp) if resp > 0 else share
 
 
+@dataclass
+class _Run:
+    """What the stages of one :func:`run_ema` share: the rig's controller, the settings,
+    the survey so far, the sensors kept and the field checks' flags and figures."""
+
+    cfg: RigConfig
+    structure: Structure
+    st: EmaSettings
+    ctl: Controller
+    survey: Survey
+    f_lo: float
+    f_hi: float
+    say: object
+    survey_recorder: object = None
+    keep: list[int] = field(default_factory=list)
+    flags: list[Flag] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+    ms: MultisineSurvey | None = None
+    nominal_s: float = 0.0  #: the multisine at its least (budgets are shares of it)
+    extra_s: float = 0.0  #: the averaging an ambient load asked for beyond it
+    t_ms0: float = 0.0  #: the multisine's start [s of rig time]
+    lscf: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return self.structure.sensor_names
+
+    @property
+    def fs(self) -> float:
+        return self.cfg.controller.rate_hz
+
+    def fit_kept(self, f, h, noise) -> ModalFit:
+        """Identify on the sensors kept (the modes' per-sensor arrays are theirs until
+        the end of the run, when they are given back at every sensor)."""
+        return identify(f, h[self.keep], noise=noise[self.keep], f_lo=self.f_lo,
+                        f_hi=self.f_hi, sensor_names=[self.names[k] for k in self.keep])
+
+    def identify_all(self, f, h, noise) -> ModalFit:
+        """Identify on every channel given (the survey's own checks)."""
+        return identify(f, h, noise=noise, f_lo=self.f_lo, f_hi=self.f_hi)
+
+
 def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float = 10.0,
             settings: EmaSettings | None = None, recorder=None, survey_recorder=None,
             progress=None, rig: Rig | None = None, on_controller=None) -> EmaResult:
@@ -323,140 +365,24 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     ctl.start_motion()
     ctl.advance(0.1)
     survey = Survey(input_delay_s=rig.input_delay_s() if st.correct_input_delay else ())
-    ms: MultisineSurvey | None = None
-    nominal_s = extra_s = 0.0
-    lscf: dict = {}
-    flags: list[Flag] = []
-    info: dict = {}
-    fs = cfg.controller.rate_hz
+    run = _Run(cfg, structure, st, ctl, survey, f_lo, f_hi, say, survey_recorder,
+               keep=list(range(ns)))
     # ---- 0. at rest: what the structure does without the exciter (ambient) ---------
-    rest_rms = np.zeros(ns)
-    if st.rest_s > 0:
-        t0, w0 = ctl.time_s, time.perf_counter()
-        say("at rest", 0, 1, f_lo)
-        # in pieces of at most REST_PIECE_S, the band power averaged over them (500
-        # sensors for 20 s at 5 kHz would hold 0.4 GB of record and its spectrum)
-        n_pieces = max(1, math.ceil(st.rest_s / REST_PIECE_S))
-        power = np.zeros(ns)
-        for _ in range(n_pieces):
-            ctl.start_capture()
-            ctl.advance(st.rest_s / n_pieces)
-            blk = ctl.stop_capture()
-            power += checks.band_rms(extra_rows(blk)[1:1 + ns], fs, f_lo, f_hi) ** 2
-            del blk
-        rest_rms = np.sqrt(power / n_pieces)
-        _stage(survey, "at rest", ctl, t0, 0, w0)
-    keep = list(range(ns))
-
-    def fit_kept(f, h, noise):
-        """Identify on the sensors kept (the modes' per-sensor arrays are theirs until
-        the end of the run, when they are given back at every sensor)."""
-        return identify(f, h[keep], noise=noise[keep], f_lo=f_lo, f_hi=f_hi,
-                        sensor_names=[names[k] for k in keep])
-
+    rest_rms = _at_rest(run)
     # ---- 1. survey ------------------------------------------------------------------
-    t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
-    if st.survey in ("auto", "multisine"):
-        say("multisine", 0, 1, f_lo)
-        design = design_multisine(cfg, f_lo, f_hi, st.line_spacing_hz)
-        if survey_recorder is not None:
-            survey_recorder.mark("multisine", f_lo, f_hi, design=design)
-        target = _SigmaTarget(st, design.period_s, lambda f, h, n: identify(
-            f, h, noise=n, f_lo=f_lo, f_hi=f_hi))
-        t_ms0 = ctl.time_s
-        ms = run_multisine(ctl, design, ns, max_time_s=st.max_survey_s, enough=target)
-        info["survey_mid_s"] = t_ms0 + float(np.mean(ms.period_t_s))
-        # the survey at its least: a transient period and the minimum averaged
-        nominal_s = min(ms.rig_time_s, NOMINAL_PERIODS * design.period_s)
-        extra_s = ms.rig_time_s - nominal_s  # the averaging the ambient asked for
-        for j, f in enumerate(ms.freqs):
-            survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
-                np.min(ms.coherence[:, j])), 0.0, "multisine")
-        _stage(survey, "multisine", ctl, t0, n0, w0)
-        say("multisine", 1, 1, f_hi)
-        # sensors first: a dead or clipped channel is left out of every fit
-        flags += checks.sensor_flags(names, [s.range_m_s2 for s in structure.sensors],
-                                     ms.channels, checks.line_snr(ms),
-                                     [s.noise_density * math.sqrt(fs / 2)
-                                      for s in structure.sensors])
-        bad = {fl.subject for fl in flags if fl.kind in checks.EXCLUDING}
-        keep = [k for k in range(ns) if names[k] not in bad]
-        if not keep:
-            raise RigError("every accelerometer channel is dead or clipped: "
-                           + "; ".join(fl.message for fl in flags))
-        amb, info["ambient"] = checks.ambient_flags(names, rest_rms, ms, keep)
-        flags += amb
-        info["sigma_target"] = target.summary(ms)
-        flags += target.flags
-        lscf = lscf_check(ms.freqs, ms.h[keep])
-    else:
-        grid = coarse_grid(f_lo, f_hi, st.stepped_rel_step)
-        if survey_recorder is not None:
-            survey_recorder.mark("stepped", f_lo, f_hi)
-        stepped_sine(ctl, grid, ns, survey, lambda f: 2.0,
-                     progress=lambda i, n, f: say("stepped", i, n, f))
-        _stage(survey, "stepped", ctl, t0, n0, w0)
+    _survey_stage(run, rest_rms)
     f, h, noise = survey.arrays()
-    fit = fit_kept(f, h, noise)
+    fit = run.fit_kept(f, h, noise)
     fit_survey = fit  # the survey's own fit: the refinement's points come later and
     # at another amplitude (see checks.consistency_widen)
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
-        t_refine = ctl.time_s
-        # after a broadband survey the zoom may cost at most half what it cost: under
-        # an ambient load no stepped point reaches the clean world's sigma, and the
-        # rounds would go on asking for more (a 0.35 ambient ratio: 57 min of zoom)
-        # -- of what the survey costs at its least (the averaging an ambient load asks
-        # for is not a reason to zoom longer: field and clean tests stay comparable)
-        budget = st.max_refine_s if ms is None else min(st.max_refine_s,
-                                                         0.5 * nominal_s)
-        for it in range(st.max_refinements):
-            if ctl.time_s - t_refine > budget:
-                break
-            targets = plan_refinement(fit, f, f_lo, f_hi,
-                                      remeasure_near_modes=st.survey == "stepped" and it == 0)
-            if not targets:
-                break
-            t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
-            if survey_recorder is not None:
-                survey_recorder.mark(f"refine {it + 1}", targets[0], targets[-1])
-            settle = settle_rule(fit.modes)
-            for tf in targets:
-                # a point is measured only when it fits the budget whole (its settle at
-                # a lightly damped mode can be minutes)
-                cost = min(settle(tf), 180.0) + 3 * max(2, math.ceil(0.5 * tf)) / tf
-                if ctl.time_s - t_refine + cost > budget:
-                    break
-                share = response_share(fit, cfg, tf, st.max_response_m_s2)
-                # and it may not run past it: a point that does not converge (an
-                # ambient load) ends at the budget, its scatter in its noise
-                stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
-                             source=f"refine {it + 1}", max_settle_s=min(
-                                 180.0, budget - (ctl.time_s - t_refine)))
-                say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
-            if len(survey.freqs) == n0:  # the budget left held no point: done
-                break
-            _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
-            f, h, noise = survey.arrays()
-            fit = fit_kept(f, h, noise)
-    info["fit_end_s"] = ctl.time_s  # the fitted data's last point
+        fit = _refine(run, fit, f)
+    run.info["fit_end_s"] = ctl.time_s  # the fitted data's last point
     if ctl.running:
         ctl.stop_signal()
         ctl.run_until(lambda c: not c.running, 30.0)
-    modes, candidates = split_confident(fit.modes)
-    if fit is not fit_survey and modes:
-        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
-    if ms is not None:  # before the dwells: none is spent on a mode not kept
-        kept, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
-            ms, keep, m.frequency_hz, m.damping_ratio) for m in modes])
-        modes, candidates = [modes[i] for i in kept], candidates + loose
-        info["undetermined_hz"] = [m.frequency_hz for m in loose]
-        if "consistency" in info:  # its keys are the modes' indices
-            info["consistency"] = {n: info["consistency"][i] for n, i in enumerate(kept)
-                                   if i in info["consistency"]}
-    flags += checks.unreachable_flag(ms, keep, names, len(modes), st.max_survey_s)
-    flags += checks.shape_flags(modes, structure, keep)
-    flags += checks.driving_point_flags(modes, structure, keep)
+    modes, candidates = _modes_of(run, fit, fit_survey)
     # ---- 3. tuned dwells ----------------------------------------------------------------
     dwells: list[dict] = [{} for _ in modes]
     dwell_results: list[dict] = []
@@ -464,30 +390,16 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     if st.dwell and modes:
         t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
         plan_text, dwell_results = _tuned_dwells(ctl, cfg, fit, modes, dwells, ns, st,
-                                                 recorder, say, ms, keep,
-                                                 survey.delay_correction, extra_s)
+                                                 recorder, say, run.ms, run.keep,
+                                                 survey.delay_correction, run.extra_s)
         _stage(survey, "dwells", ctl, t0, n0, w0)
-        flags += checks.dwell_clip_flags(names, dwells, {
-            fl.subject for fl in flags if fl.kind == "sensor-clipped"})
-    test_s = ctl.time_s
+        run.flags += checks.dwell_clip_flags(names, dwells, {
+            fl.subject for fl in run.flags if fl.kind == "sensor-clipped"})
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
-    if ms is not None and modes:
-        # an ambient load's noise is the same on every channel: every sigma of a fit
-        # over the channels is too small by this factor (the drift and linearity tests
-        # compare such sigmas too)
-        coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
-               for m in modes]
-        info["coherent_noise_factor"] = coh
-        dr, info["drift"] = checks.drift_flags(
-            ms, modes, lambda f_, h_, n_: identify(f_, h_, noise=n_, f_lo=f_lo, f_hi=f_hi),
-            test_s, keep, coh, fit_span_s=info.get("fit_end_s", t_ms0) - t_ms0)
-        flags += dr
-        fl, info["linearity"] = checks.linearity_flags(
-            fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
-            info["drift"], info["survey_mid_s"], coh)
-        flags += fl
-        modes = checks.widen(modes, info["drift"], coh)
+    if run.ms is not None and modes:
+        modes = _field_checks(run, fit, modes, dwells, test_s=ctl.time_s)
     ctl.shutdown()
+    keep = run.keep
     if len(keep) < ns:  # per-sensor arrays at every sensor again (0 where left out)
         modes = [_widen_to(m, keep, ns) for m in modes]
         candidates = [_widen_to(m, keep, ns) for m in candidates]
@@ -496,8 +408,169 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     return EmaResult(structure.name, names, f_lo, f_hi, st, survey, fit, modes, dwells,
                      dwell_results, plan_text, [e.to_json() for e in ctl.events],
                      [e.to_json() for e in ctl.events if e.trip], ctl.time_s,
-                     time.perf_counter() - t_wall, ms, lscf, candidates, flags, info,
-                     [n for k, n in enumerate(names) if k not in keep])
+                     time.perf_counter() - t_wall, run.ms, run.lscf, candidates, run.flags,
+                     run.info, [n for k, n in enumerate(names) if k not in keep])
+
+
+def _at_rest(run: _Run) -> np.ndarray:
+    """(S,) rms acceleration in the band with the exciter at rest (zeros when the
+    settings ask for no rest record)."""
+    ctl, st, ns = run.ctl, run.st, len(run.names)
+    if st.rest_s <= 0:
+        return np.zeros(ns)
+    t0, w0 = ctl.time_s, time.perf_counter()
+    run.say("at rest", 0, 1, run.f_lo)
+    # in pieces of at most REST_PIECE_S, the band power averaged over them (500
+    # sensors for 20 s at 5 kHz would hold 0.4 GB of record and its spectrum)
+    n_pieces = max(1, math.ceil(st.rest_s / REST_PIECE_S))
+    power = np.zeros(ns)
+    for _ in range(n_pieces):
+        ctl.start_capture()
+        ctl.advance(st.rest_s / n_pieces)
+        blk = ctl.stop_capture()
+        power += checks.band_rms(extra_rows(blk)[1:1 + ns], run.fs, run.f_lo,
+                                 run.f_hi) ** 2
+        del blk
+    _stage(run.survey, "at rest", ctl, t0, 0, w0)
+    return np.sqrt(power / n_pieces)
+
+
+def _survey_stage(run: _Run, rest_rms: np.ndarray) -> None:
+    """The broadband survey (multisine, with the sensor and ambient checks that choose
+    the sensors kept) or the stepped one, into ``run.survey``."""
+    ctl, st, survey, say = run.ctl, run.st, run.survey, run.say
+    f_lo, f_hi, names, ns = run.f_lo, run.f_hi, run.names, len(run.names)
+    t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
+    if st.survey not in ("auto", "multisine"):
+        grid = coarse_grid(f_lo, f_hi, st.stepped_rel_step)
+        if run.survey_recorder is not None:
+            run.survey_recorder.mark("stepped", f_lo, f_hi)
+        stepped_sine(ctl, grid, ns, survey, lambda f: 2.0,
+                     progress=lambda i, n, f: say("stepped", i, n, f))
+        _stage(survey, "stepped", ctl, t0, n0, w0)
+        return
+    say("multisine", 0, 1, f_lo)
+    design = design_multisine(run.cfg, f_lo, f_hi, st.line_spacing_hz)
+    if run.survey_recorder is not None:
+        run.survey_recorder.mark("multisine", f_lo, f_hi, design=design)
+    target = _SigmaTarget(st, design.period_s, run.identify_all)
+    run.t_ms0 = ctl.time_s
+    ms = run.ms = run_multisine(ctl, design, ns, max_time_s=st.max_survey_s, enough=target)
+    run.info["survey_mid_s"] = run.t_ms0 + float(np.mean(ms.period_t_s))
+    # the survey at its least: a transient period and the minimum averaged
+    run.nominal_s = min(ms.rig_time_s, NOMINAL_PERIODS * design.period_s)
+    run.extra_s = ms.rig_time_s - run.nominal_s  # the averaging the ambient asked for
+    for j, f in enumerate(ms.freqs):
+        survey.add(f, ms.h[:, j], ms.noise[:, j], ms.force_n[j], 1.0 - float(
+            np.min(ms.coherence[:, j])), 0.0, "multisine")
+    _stage(survey, "multisine", ctl, t0, n0, w0)
+    say("multisine", 1, 1, f_hi)
+    # sensors first: a dead or clipped channel is left out of every fit
+    sensors = run.structure.sensors
+    run.flags += checks.sensor_flags(names, [s.range_m_s2 for s in sensors], ms.channels,
+                                     checks.line_snr(ms),
+                                     [s.noise_density * math.sqrt(run.fs / 2)
+                                      for s in sensors])
+    bad = {fl.subject for fl in run.flags if fl.kind in checks.EXCLUDING}
+    run.keep = [k for k in range(ns) if names[k] not in bad]
+    if not run.keep:
+        raise RigError("every accelerometer channel is dead or clipped: "
+                       + "; ".join(fl.message for fl in run.flags))
+    amb, run.info["ambient"] = checks.ambient_flags(names, rest_rms, ms, run.keep)
+    run.flags += amb
+    run.info["sigma_target"] = target.summary(ms)
+    run.flags += target.flags
+    run.lscf = lscf_check(ms.freqs, ms.h[run.keep])
+
+
+def _refine(run: _Run, fit: ModalFit, f: np.ndarray) -> ModalFit:
+    """Stepped sines where the fit asks for them (near the modes, the unexplained
+    regions), round after round within the refinement's budget; the fit on it all."""
+    ctl, st, survey, say = run.ctl, run.st, run.survey, run.say
+    t_refine = ctl.time_s
+    # after a broadband survey the zoom may cost at most half what it cost: under
+    # an ambient load no stepped point reaches the clean world's sigma, and the
+    # rounds would go on asking for more (a 0.35 ambient ratio: 57 min of zoom)
+    # -- of what the survey costs at its least (the averaging an ambient load asks
+    # for is not a reason to zoom longer: field and clean tests stay comparable)
+    budget = st.max_refine_s if run.ms is None else min(st.max_refine_s,
+                                                         0.5 * run.nominal_s)
+    ns = len(run.names)
+    for it in range(st.max_refinements):
+        if ctl.time_s - t_refine > budget:
+            break
+        targets = plan_refinement(fit, f, run.f_lo, run.f_hi,
+                                  remeasure_near_modes=st.survey == "stepped" and it == 0)
+        if not targets:
+            break
+        t0, n0, w0 = ctl.time_s, len(survey.freqs), time.perf_counter()
+        if run.survey_recorder is not None:
+            run.survey_recorder.mark(f"refine {it + 1}", targets[0], targets[-1])
+        settle = settle_rule(fit.modes)
+        for tf in targets:
+            # a point is measured only when it fits the budget whole (its settle at
+            # a lightly damped mode can be minutes)
+            cost = min(settle(tf), 180.0) + 3 * max(2, math.ceil(0.5 * tf)) / tf
+            if ctl.time_s - t_refine + cost > budget:
+                break
+            share = response_share(fit, run.cfg, tf, st.max_response_m_s2)
+            # and it may not run past it: a point that does not converge (an
+            # ambient load) ends at the budget, its scatter in its noise
+            stepped_sine(ctl, [tf], ns, survey, settle, amplitude_share=share,
+                         source=f"refine {it + 1}", max_settle_s=min(
+                             180.0, budget - (ctl.time_s - t_refine)))
+            say(f"refine {it + 1}", len(survey.freqs) - n0, len(targets), tf)
+        if len(survey.freqs) == n0:  # the budget left held no point: done
+            break
+        _stage(survey, f"refine {it + 1}", ctl, t0, n0, w0)
+        f, h, noise = survey.arrays()
+        fit = run.fit_kept(f, h, noise)
+    return fit
+
+
+def _modes_of(run: _Run, fit: ModalFit, fit_survey: ModalFit
+              ) -> tuple[list[FitMode], list[FitMode]]:
+    """``(modes, candidates)`` of the fit, after the survey's consistency and the
+    location checks (model-notes §40), with the flags that need the modes."""
+    modes, candidates = split_confident(fit.modes)
+    info, ms = run.info, run.ms
+    if fit is not fit_survey and modes:
+        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
+    if ms is not None:  # before the dwells: none is spent on a mode not kept
+        kept, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
+            ms, run.keep, m.frequency_hz, m.damping_ratio) for m in modes])
+        modes, candidates = [modes[i] for i in kept], candidates + loose
+        info["undetermined_hz"] = [m.frequency_hz for m in loose]
+        if "consistency" in info:  # its keys are the modes' indices
+            info["consistency"] = {n: info["consistency"][i] for n, i in enumerate(kept)
+                                   if i in info["consistency"]}
+    run.flags += checks.unreachable_flag(ms, run.keep, run.names, len(modes),
+                                         run.st.max_survey_s)
+    run.flags += checks.shape_flags(modes, run.structure, run.keep)
+    run.flags += checks.driving_point_flags(modes, run.structure, run.keep)
+    return modes, candidates
+
+
+def _field_checks(run: _Run, fit: ModalFit, modes: list[FitMode], dwells: list[dict],
+                  test_s: float) -> list[FitMode]:
+    """Drift and linearity flags, and the modes with sigmas that carry the ambient load
+    and the drift (:func:`checks.widen`)."""
+    ms, keep, info = run.ms, run.keep, run.info
+    # an ambient load's noise is the same on every channel: every sigma of a fit
+    # over the channels is too small by this factor (the drift and linearity tests
+    # compare such sigmas too)
+    coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
+           for m in modes]
+    info["coherent_noise_factor"] = coh
+    dr, info["drift"] = checks.drift_flags(
+        ms, modes, run.identify_all, test_s, keep, coh,
+        fit_span_s=info.get("fit_end_s", run.t_ms0) - run.t_ms0)
+    run.flags += dr
+    fl, info["linearity"] = checks.linearity_flags(
+        fit, modes, [_kept_dwell(d, keep) for d in dwells], ms.freqs, ms.force_n,
+        info["drift"], info["survey_mid_s"], coh)
+    run.flags += fl
+    return checks.widen(modes, info["drift"], coh)
 
 
 def _widen_to(m: FitMode, keep: list[int], ns: int) -> FitMode:
