@@ -336,12 +336,41 @@ def test_one_survey_mode_replaces_one_joint_mode_only(fitted):
     assert out[0] is near and 0 not in info
 
 
+def test_a_tone_or_a_candidate_of_the_survey_never_stands_in_for_a_mode(fitted):
+    """The survey's own fit may hold a low-graded pole or a tone right beside a mode:
+    the mode is compared with the survey's *mode*, never replaced by those."""
+    fit, _, _ = fitted
+    m = fit.modes[0]
+    joint = dataclasses.replace(m, frequency_hz=m.frequency_hz + 10 * m.frequency_std_hz)
+    tone = dataclasses.replace(m, frequency_hz=joint.frequency_hz + 1e-6,
+                               damping_ratio=3e-5)
+    low = dataclasses.replace(m, frequency_hz=joint.frequency_hz - 1e-6, confidence="low")
+    out, info = checks.consistency_widen([joint], [tone, low, m])
+    assert info[0]["survey_frequency_hz"] == m.frequency_hz and info[0]["widened"]
+    assert out[0].frequency_hz == m.frequency_hz and out[0].damping_ratio == m.damping_ratio
+    assert checks.consistency_widen([joint], [tone, low]) == ([joint], {})
+
+
+def test_the_moved_test_carries_the_ambient_s_coherent_factor(fitted):
+    """3 sigma apart without the ambient's factor; with a factor 2 it is 1.5 sigma: the
+    refinement did not move the mode beyond what the ambient explains."""
+    fit, _, _ = fitted
+    m = fit.modes[0]
+    joint = dataclasses.replace(m, frequency_hz=m.frequency_hz
+                                + 3 * math.sqrt(2) * m.frequency_std_hz)
+    assert checks.consistency([joint], [m])[0]["widened"]
+    d = checks.consistency([joint], [m], [2.0])[0]
+    assert not d["widened"] and d["df_sigmas"] == pytest.approx(1.5)
+    assert checks.given_as_surveyed([joint], {0: d}) == [joint]
+
+
 def test_a_mode_the_data_do_not_locate_is_a_candidate():
     """sigma_f above zeta f / 2 once the ambient's coherent factor is on it: demoted,
     graded low; within it: kept."""
     a = dataclasses.make_dataclass("FM", ["frequency_hz", "damping_ratio",
                                           "frequency_std_hz", "confidence",
-                                          ("stable_orders", int, 10)])
+                                          ("stable_orders", int, 10),
+                                          ("damping_std", float, 1e-4)])
     near = a(2.0, 0.01, 0.004, "medium")  # zeta f / 2 = 0.01 Hz
     far = a(3.0, 0.01, 0.004, "high")  # limit 0.015 Hz
     keep, out = checks.undetermined([near, far], [3.0, 3.0])

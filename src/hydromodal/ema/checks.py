@@ -625,49 +625,85 @@ def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
     return out
 
 
-def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode]
-                      ) -> tuple[list[FitMode], dict]:
+def consistency(modes: list[FitMode], survey_modes: list[FitMode],
+                coherent: list[float] | None = None) -> dict:
     """Each mode against the survey's own fit, before the refinement's points joined.
 
     The stepped points come minutes after the survey and at a larger amplitude (a
     single sine at the envelope's share against one line of the multisine): a drift or
     an amplitude-dependent mode moves the joint estimate away from the survey's, by an
-    amount no noise sigma carries.  Where the two differ by more than twice their
-    combined sigma, the mode is given as the survey measured it -- the table states the
-    survey's time and amplitude, and the joint estimate mixes two amplitudes (a softening
-    mode's joint pole fell 1.6 % below its survey pole, outside the truth's 1 % window)
-    -- with the larger of the two sigmas (:func:`widen` then carries the ambient load and
-    the drift).  The shape stays the joint fit's.  Returns the modes and, per mode index,
-    the differences found.
+    amount no noise sigma carries.  Each mode is paired with one survey mode (nearest
+    pairs first; only survey modes that are modes -- not graded "low", damped as a
+    structure is -- so that a tone or a candidate never stands in for a mode).  Where
+    the two differ by more than twice their combined sigma (each times the ambient's
+    channel-coherent factor ``coherent``, :func:`coherent_noise_factor`), the mode is
+    "moved": :func:`given_as_surveyed` then gives it as the survey measured it.
+    Returns, per mode index, the differences and the survey's values.
     """
-    import dataclasses
+    from hydromodal.analysis.modal.identify import TONE_ZETA
 
-    out, info = [], {}
-    # one survey mode for one mode, the nearest pairs first (two poles of the joint fit
-    # near one survey mode would otherwise both become it)
+    usable = [a for a in survey_modes
+              if a.confidence != "low" and a.damping_ratio >= TONE_ZETA]
     pairs = sorted((abs(m.frequency_hz - a.frequency_hz), i, j)
-                   for i, m in enumerate(modes) for j, a in enumerate(survey_modes)
+                   for i, m in enumerate(modes) for j, a in enumerate(usable)
                    if _match([a], m.frequency_hz, m.damping_ratio) is not None)
     partner: dict[int, FitMode] = {}
     for _, i, j in pairs:
-        if i not in partner and all(b is not survey_modes[j] for b in partner.values()):
-            partner[i] = survey_modes[j]
+        if i not in partner and all(b is not usable[j] for b in partner.values()):
+            partner[i] = usable[j]
+    info = {}
     for i, m in enumerate(modes):
         a = partner.get(i)
         if a is None:
+            continue
+        c = coherent[i] if coherent else 1.0
+        df, dz = m.frequency_hz - a.frequency_hz, m.damping_ratio - a.damping_ratio
+        sf = c * math.hypot(m.frequency_std_hz, a.frequency_std_hz)
+        sz = c * math.hypot(m.damping_std, a.damping_std)
+        info[i] = {"df_hz": df, "df_sigmas": df / max(sf, 1e-300), "dzeta": dz,
+                   "dzeta_sigmas": dz / max(sz, 1e-300),
+                   "widened": bool(abs(df) > 2 * sf or abs(dz) > 2 * sz),
+                   "survey_frequency_hz": a.frequency_hz,
+                   "survey_damping_ratio": a.damping_ratio,
+                   "survey_frequency_std_hz": a.frequency_std_hz,
+                   "survey_damping_std": a.damping_std}
+    return info
+
+
+def given_as_surveyed(modes: list[FitMode], info: dict,
+                      coherent: list[float] | None = None) -> list[FitMode]:
+    """The modes :func:`consistency` found moved, as the survey measured them.
+
+    The table states the survey's time and amplitude, and the joint estimate mixes two
+    amplitudes (a softening mode's joint pole fell 1.6 % below its survey pole, outside
+    the truth's 1 % window): the survey's frequency and damping, with the larger of the
+    two sigmas (the survey's times ``coherent``; the mode's own as it is, already
+    widened for the ambient and the drift where it was).  The shape stays the joint
+    fit's.
+    """
+    import dataclasses
+
+    out = []
+    for i, m in enumerate(modes):
+        d = info.get(i)
+        if not d or not d["widened"]:
             out.append(m)
             continue
-        df, dz = m.frequency_hz - a.frequency_hz, m.damping_ratio - a.damping_ratio
-        sf = math.hypot(m.frequency_std_hz, a.frequency_std_hz)
-        sz = math.hypot(m.damping_std, a.damping_std)
-        moved = bool(abs(df) > 2 * sf or abs(dz) > 2 * sz)
-        info[i] = {"df_hz": df, "df_sigmas": df / max(sf, 1e-300), "dzeta": dz,
-                   "dzeta_sigmas": dz / max(sz, 1e-300), "widened": moved}
+        c = coherent[i] if coherent else 1.0
         out.append(dataclasses.replace(
-            m, frequency_hz=a.frequency_hz, damping_ratio=a.damping_ratio,
-            frequency_std_hz=max(m.frequency_std_hz, a.frequency_std_hz),
-            damping_std=max(m.damping_std, a.damping_std)) if moved else m)
-    return out, info
+            m, frequency_hz=d["survey_frequency_hz"],
+            damping_ratio=d["survey_damping_ratio"],
+            frequency_std_hz=max(m.frequency_std_hz, c * d["survey_frequency_std_hz"]),
+            damping_std=max(m.damping_std, c * d["survey_damping_std"])))
+    return out
+
+
+def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode],
+                      coherent: list[float] | None = None) -> tuple[list[FitMode], dict]:
+    """:func:`consistency` and :func:`given_as_surveyed` in one: the modes and, per mode
+    index, the differences found."""
+    info = consistency(modes, survey_modes, coherent)
+    return given_as_surveyed(modes, info, coherent), info
 
 
 def undetermined(modes: list[FitMode], coherent: list[float] | None = None,

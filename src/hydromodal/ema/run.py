@@ -398,6 +398,9 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     # ---- 4. field checks that need the fit: drift, linearity; honest sigmas --------
     if run.ms is not None and modes:
         modes = _field_checks(run, fit, modes, dwells, test_s=ctl.time_s)
+    if run.info.get("consistency"):  # moved by the refinement: as the survey measured it
+        modes = checks.given_as_surveyed(modes, run.info["consistency"],
+                                         run.info.get("coherent_noise_factor"))
     ctl.shutdown()
     keep = run.keep
     if len(keep) < ns:  # per-sensor arrays at every sensor again (0 where left out)
@@ -534,11 +537,15 @@ def _modes_of(run: _Run, fit: ModalFit, fit_survey: ModalFit
     location checks (model-notes §40), with the flags that need the modes."""
     modes, candidates = split_confident(fit.modes)
     info, ms = run.info, run.ms
+    coh = None if ms is None else [checks.coherent_noise_factor(
+        ms, run.keep, m.frequency_hz, m.damping_ratio) for m in modes]
     if fit is not fit_survey and modes:
-        modes, info["consistency"] = checks.consistency_widen(modes, fit_survey.modes)
+        info["consistency"] = checks.consistency(modes, fit_survey.modes, coh)
     if ms is not None:  # before the dwells: none is spent on a mode not kept
-        kept, loose = checks.undetermined(modes, [checks.coherent_noise_factor(
-            ms, run.keep, m.frequency_hz, m.damping_ratio) for m in modes])
+        # judged as they will be given (the dwells and the field checks use the joint
+        # fit's poles; the survey's values replace them at the end, run_ema)
+        kept, loose = checks.undetermined(checks.given_as_surveyed(
+            modes, info.get("consistency", {})), coh)
         modes, candidates = [modes[i] for i in kept], candidates + loose
         info["undetermined_hz"] = [m.frequency_hz for m in loose]
         if "consistency" in info:  # its keys are the modes' indices
