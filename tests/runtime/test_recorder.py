@@ -308,11 +308,13 @@ def test_recover_clears_the_flag_of_an_old_swmr_file(tmp_path):
         "d.resize((500,)); d[:] = np.arange(500) / 5000; d.flush(); f.flush()\n"
         "os._exit(0)\n")
     subprocess.run([sys.executable, "-c", code, str(p)], check=True)
+    p.chmod(0o640)
     with pytest.raises(OSError):
         h5py.File(p, "r")
     with pytest.raises(InputError, match="hydromodal recover"):
         read_run(p)
     r = recover(p)
+    assert p.stat().st_mode & 0o777 == 0o640  # the copy keeps the file's permissions
     assert r["flags_cleared"] and r["samples"] == 500
     with h5py.File(p, "r") as f:
         assert f["time"].shape == (500,)

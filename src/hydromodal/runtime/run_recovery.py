@@ -67,8 +67,10 @@ def _copy_afresh(p: Path) -> None:
                 dst.attrs[k] = v
             for name in src:
                 src.copy(src[name], dst, name=name)
+        mode = p.stat().st_mode
         os.replace(tmp, p)
-    except OSError as exc:
+        os.chmod(p, mode & 0o7777)  # the file keeps its permissions
+    except (OSError, KeyError, RuntimeError, ValueError) as exc:  # h5py's, on damage
         raise InputError(f"{p}: cannot be copied afresh ({first_line(exc)}); "
                          "not changed") from None
     finally:
