@@ -65,9 +65,14 @@ def parse_structure(name: str, text: str) -> Structure:
     if len(text.encode("utf-8", "replace")) > MAX_STRUCTURE_BYTES:
         raise InputError(f"{name}: larger than {MAX_STRUCTURE_BYTES} bytes")
     safe = "".join(c for c in Path(name).name if c.isalnum() or c in "-_.") or "structure"
+    try:
+        data = text.encode("utf-8")
+    except UnicodeEncodeError as exc:  # a lone surrogate (JSON's "\ud800") is no text
+        raise InputError(f"{safe}: not UTF-8 text (character {exc.start} is a lone "
+                         "surrogate)") from None
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / safe
-        p.write_text(text, encoding="utf-8")
+        p.write_bytes(data)
         try:
             return load_structure(p)
         except ConfigError as exc:  # the message names the temporary path: name the upload
@@ -336,7 +341,7 @@ class EmaJob:
         self.f_lo, self.f_hi, self.settings, self.plan, self.out = (f_lo, f_hi, settings,
                                                                     plan, out)
         self.client = client
-        self.state = "starting"  # running, finished, aborted, tripped, failed
+        self.state = "starting"  # running, writing, finished, aborted, tripped, failed
         self.stage, self.stage_i, self.stage_n, self.stage_f = "starting", 0, 0, f_lo
         self.message = ""
         self.ctl = None
@@ -347,6 +352,11 @@ class EmaJob:
         self._abort_reason = ""
         self._estop = False
         self._done = False
+        #: the test's thread is inside a controller block (between its before-block hook
+        #: and its listeners): only then can a tick move the twin (docs/model-notes.md §39)
+        self._in_block = False
+        #: the tuned dwells run: a trip there ends them, the test keeps what it has
+        self._dwelling = False
         self.live = LiveFrf(cfg, len(structure.sensors), design_multisine(
             cfg, f_lo, f_hi, settings.line_spacing_hz))
         self.result_view: dict | None = None
@@ -373,9 +383,14 @@ class EmaJob:
         return self.state in ("starting", "running")
 
     def estop_latched(self) -> bool:
+        """The test cannot move the exciter: it is over (or writing its files), its trip
+        is latched, or the E-stop word is written and no block is under way (the test's
+        thread identifies between multisine periods, or its controller is shut down):
+        the next tick, if any, latches it before anything moves."""
         ctl = self.ctl
-        return not self.moving or (ctl is not None and ctl.tripped is not None) or \
-            (ctl is None and self._estop)
+        if not self.moving or (ctl is not None and ctl.tripped is not None):
+            return True
+        return self._estop and (ctl is None or not self._in_block)
 
     # -- the thread --
     def _hooks(self, ctl) -> None:
@@ -389,7 +404,9 @@ class EmaJob:
             self.rig_time_s = ctl.time_s
             if self._estop:
                 ctl.press_estop()
-            if ctl.tripped is not None:
+            if ctl.tripped is not None and not self._dwelling:
+                # (a trip in the dwells ends them: the test keeps what it has, as
+                # `ema run` does)
                 raise EmaStopped(f"the rig tripped: {ctl.tripped}")
             if self._abort:
                 if ctl.running:
@@ -398,11 +415,18 @@ class EmaJob:
                         self.stage = "aborting: the signal fades out"
                     return
                 raise EmaStopped(self._abort_reason)
+            self._in_block = True
+
+        def after(_block) -> None:
+            self._in_block = False
 
         ctl.add_before_block(before)
+        ctl.add_listener(after)
         ctl.add_listener(self.live.add)
 
     def _progress(self, stage: str, i: int, n: int, f: float) -> None:
+        if stage.startswith("dwell"):
+            self._dwelling = True
         if stage == "multisine":
             (self.live.start_multisine if i == 0 else self.live.end_multisine)()
         if stage.startswith("refine") and i > 0:
@@ -433,6 +457,10 @@ class EmaJob:
             result = run_ema(cfg, st, self.f_lo, self.f_hi, self.settings, recorder=rec,
                              survey_recorder=store, progress=self._progress, rig=rig,
                              on_controller=self._hooks)
+            # run_ema has shut its controller down: nothing moves from here on
+            self.state = "writing"
+            self.stage = "writing the files"
+            self._in_block = False
             store.write_frf(result.survey, st.sensor_names)
             store.write_fit(result.fit.to_json())
             store.write_field_checks(field_json(result))
@@ -466,7 +494,10 @@ class EmaJob:
             self.files = {"report": self.out / "report.md", "ema.h5": self.out / "ema.h5",
                           "uff": uff}
             self.state = "finished" if not result.trips else "tripped"
-            self.stage = "finished"
+            self.stage = self.state
+            if result.trips:
+                self.message = (f"the rig tripped ({result.trips[0].get('kind')}) during "
+                                "the dwells: the identification so far is kept")
         except Exception as exc:  # noqa: BLE001
             self.message = f"the test ran; its files failed: {type(exc).__name__}: {exc}"
             self.state = "failed"
@@ -520,6 +551,17 @@ class EmaJob:
                       "files": sorted(self.files), "rig": self.rig_state()})
 
 
+def _has_frf(path: Path) -> bool:
+    """The file holds a survey's FRFs (``/frf``): a test stopped before it does not."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return "frf" in f
+    except (OSError, ValueError):
+        return False
+
+
 def _survey_coherence(result, f: np.ndarray) -> np.ndarray | None:
     """The multisine's coherence at the survey points (NaN at stepped points)."""
     ms = result.multisine
@@ -565,24 +607,47 @@ class EmaDesk:
                       "geometry": st.geometry_json()})
 
     # -- the test --
-    def preflight(self, st: Structure, msg: dict) -> tuple[object, dict]:
+    def preflight(self, st: Structure, msg: dict,
+                  cfg: RigConfig | None = None) -> tuple[object, dict]:
+        """The settings and plan of a test (``cfg``: the panel's configuration now, the
+        Configure tab's changes in it; the desk's own when omitted)."""
         f_lo, f_hi = msg["f_lo_hz"], msg["f_hi_hz"]
-        settings, plan = plan_settings(self.cfg, st, f_lo, f_hi, msg["budget_s"],
+        settings, plan = plan_settings(cfg or self.cfg, st, f_lo, f_hi, msg["budget_s"],
                                        msg.get("line_spacing_hz", 0.02),
                                        msg.get("dwell", True), msg.get("survey", "auto"),
                                        msg.get("rest_s", 20.0))
         return settings, plan
 
-    def start(self, st: Structure, text: str, msg: dict, client: str) -> EmaJob:
+    def start(self, st: Structure, text: str, msg: dict, client: str,
+              cfg: RigConfig | None = None, check=None) -> EmaJob:
+        """Start a test (``cfg``: as :meth:`preflight`).
+
+        ``check()`` (the panel's: the client has control, the rig is free, no trip or
+        E-stop) raises if the test may not start; it is called under the desk's lock
+        once the new job is the desk's, so an E-stop or a control release that comes
+        after it reaches the job (they write their word first, then look for the job),
+        and one that came before it refuses the start.
+        """
+        cfg = cfg or self.cfg
         with self.lock:
             if self.job is not None and self.job.moving:
                 raise InputError("an EMA is already running: abort it first")
-            settings, plan = self.preflight(st, msg)
+            settings, plan = self.preflight(st, msg, cfg)
             out = self._new_run_dir()
-            self.job = EmaJob(self.cfg, st, text, msg["f_lo_hz"], msg["f_hi_hz"], settings,
-                              plan, out, client)
-            self.job.thread.start()
-            return self.job
+            job = EmaJob(cfg, st, text, msg["f_lo_hz"], msg["f_hi_hz"], settings, plan, out,
+                         client)
+            old, self.job = self.job, job
+            try:
+                if check is not None:
+                    check()
+                if job._estop or job._abort:  # pressed while it was being made
+                    raise InputError("the E-stop was pressed (or control given up): "
+                                     "nothing was started")
+            except BaseException:
+                self.job = old
+                raise
+            job.thread.start()
+            return job
 
     def _new_run_dir(self) -> Path:
         self.runs_dir.mkdir(parents=True, exist_ok=True)
@@ -609,6 +674,7 @@ class EmaDesk:
         job = self.job
         if job is not None and job.moving:
             job.abort("the panel was shut down: the test was aborted")
+        if job is not None and job.thread.is_alive():  # (or writing its files)
             job.thread.join(timeout=timeout_s)
 
     def client_lost(self) -> None:
@@ -628,6 +694,7 @@ class EmaDesk:
             if d.is_dir() and not d.is_symlink() and p.is_file():
                 running = self.job is not None and self.job.moving and self.job.out == d
                 out.append({"name": d.name, "mtime": p.stat().st_mtime, "running": running,
+                            "openable": not running and _has_frf(p),
                             "files": sorted(n for n in ("report.md", "ema.h5", "ema.uff")
                                             if (d / n).is_file())})
         return sorted(out, key=lambda r: r["mtime"], reverse=True)
@@ -651,6 +718,9 @@ class EmaDesk:
         from hydromodal.ema.store import load_frf
 
         d = self.run_dir(name)
+        if not _has_frf(d / "ema.h5"):
+            raise InputError(f"run {name}: its ema.h5 holds no FRFs (the test ended before "
+                             "its survey was done): nothing to identify")
         data = load_frf(d / "ema.h5")
         lo0, hi0 = data.range_hz
         lo, hi = (lo0 if f_lo is None else f_lo), (hi0 if f_hi is None else f_hi)

@@ -34,8 +34,15 @@ def _clean(obj):
     return json_safe(obj, inf_as_text=True)
 
 
+#: what a route refuses with a one-line 422 (bad input, an unreadable upload or file, a
+#: runs folder that cannot be written, an identification that cannot be made)
+REFUSED = (HydromodalError, ValueError, UnicodeError, OSError)
+
+
 def _refused(exc: Exception, status: int = 422) -> JSONResponse:
-    return JSONResponse({"ok": False, "error": str(exc)}, status_code=status)
+    msg = str(exc) if isinstance(exc, HydromodalError) else f"{type(exc).__name__}: {exc}"
+    return JSONResponse({"ok": False, "error": (msg.splitlines() or [""])[0][:300]},
+                        status_code=status)
 
 
 async def _body(request: Request) -> dict:
@@ -101,7 +108,7 @@ def add_ema_routes(app, panel, desk) -> None:
     async def structure(request: Request):
         try:
             st, _, name = await asyncio.to_thread(structure_of, await _body(request))
-        except HydromodalError as exc:
+        except REFUSED as exc:
             return _refused(exc)
         return _clean({"ok": True, "file": name, **desk.describe(st)})
 
@@ -111,8 +118,8 @@ def add_ema_routes(app, panel, desk) -> None:
             msg = await _body(request)
             req = ema_request(msg)
             st, _, name = await asyncio.to_thread(structure_of, msg)
-            _, plan = await asyncio.to_thread(desk.preflight, st, req)
-        except HydromodalError as exc:
+            _, plan = await asyncio.to_thread(desk.preflight, st, req, panel.cfg)
+        except REFUSED as exc:
             return _refused(exc)
         problems = rig_problems(panel, desk)
         return _clean({"ok": True, "file": name, "plan": plan, "problems": problems,
@@ -129,8 +136,16 @@ def add_ema_routes(app, panel, desk) -> None:
             if bad:
                 raise InputError(f"pre-flight: {bad[0]}; nothing was started")
             st, text, _ = await asyncio.to_thread(structure_of, msg)
-            job = await asyncio.to_thread(desk.start, st, text, req, client)
-        except HydromodalError as exc:
+
+            def check() -> None:  # again, once the job is the desk's (its lock held)
+                panel.require(client)
+                bad = rig_problems(panel, None)
+                if bad:
+                    raise InputError(f"pre-flight: {bad[0]}; nothing was started")
+            # the panel's configuration now (the Configure tab's changes in it)
+            job = await asyncio.to_thread(desk.start, st, text, req, client, panel.cfg,
+                                          check)
+        except REFUSED as exc:
             return _refused(exc)
         panel.ctl.note("ema", f"EMA of {st.name} started from the panel "
                               f"({req['f_lo_hz']:g}-{req['f_hi_hz']:g} Hz, run {job.out.name})")
@@ -140,7 +155,7 @@ def add_ema_routes(app, panel, desk) -> None:
     async def abort(request: Request):
         try:
             panel.require(request.headers.get("x-client", ""))
-        except HydromodalError as exc:
+        except REFUSED as exc:
             return _refused(exc)
         if not desk.moving:
             return _refused(InputError("no EMA is running"), 409)
@@ -200,7 +215,7 @@ def _past_runs(app, desk) -> None:
         try:
             args = _open_request(await _body(request))
             view = await asyncio.to_thread(desk.open_run, *args)
-        except HydromodalError as exc:
+        except REFUSED as exc:
             return _refused(exc)
         return _clean({"ok": True, **view})
 
@@ -208,19 +223,22 @@ def _past_runs(app, desk) -> None:
     async def download(run: str, kind: str):
         try:
             p = desk.file(run, kind)
-        except HydromodalError as exc:
+        except REFUSED as exc:
             return _refused(exc, 404)
         return FileResponse(p, media_type=MEDIA[kind], filename=f"{run}-{p.name}")
 
 
 def rig_problems(panel, desk) -> list[str]:
-    """Why a test may not start now (the one exciter is busy), in words; empty: it may."""
+    """Why a test may not start now (the one exciter is busy), in words; empty: it may
+    (``desk`` None: the desk's own test is not asked about)."""
     ctl = panel.ctl
     out = []
-    if desk.moving:
+    if desk is not None and desk.moving:
         out.append("an EMA is already running")
     if ctl.tripped:
         out.append(f"a trip is latched ({ctl.tripped}): reset it on the controller page")
+    elif ctl.cp.safety.estop:  # pressed, its tick still to come
+        out.append("the E-stop is pressed: reset it on the controller page")
     if panel.sequencer is not None:
         out.append("a modal analysis is running on the controller page")
     if ctl.running:

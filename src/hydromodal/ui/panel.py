@@ -133,8 +133,14 @@ class Panel:
 
     def _loop_failed(self, exc: BaseException) -> None:
         """Trip safely on a loop-thread exception: E-stop latched in the next tick, the
-        recording closed with what was written, the cause shown."""
+        recording closed with what was written, the cause shown; every test on this desk
+        is E-stopped too (the EMA page's runs on its own controller)."""
         self.ctl.press_estop()
+        for job in self.jobs:
+            try:
+                job.press_estop()
+            except Exception:  # noqa: BLE001 - the panel's own E-stop is written regardless
+                pass
         if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
             cause = f"disk full ({exc.strerror or exc})"
         else:
@@ -306,6 +312,11 @@ class Panel:
         if self.controlling != client:
             return
         self.controlling = None
+        for job in self.jobs:  # at once: the loop thread's call below may time out
+            try:
+                job.client_lost()
+            except Exception:  # noqa: BLE001 - the ramp-out below runs regardless
+                pass
         try:
             self.call(self._ramp_out)
         except Exception:  # noqa: BLE001

@@ -365,9 +365,10 @@ async function listRuns() {
   const ul = $("ema-runs"); ul.innerHTML = "";
   for (const run of r.runs) {
     const li = document.createElement("li");
-    const b = document.createElement("a"); b.href = "#"; b.textContent = run.name; b.className = "ema-run";
-    b.onclick = (ev) => { ev.preventDefault(); openRun(run.name); };
-    li.appendChild(b); li.appendChild(document.createTextNode(run.running ? " (running)" : ` ${run.files.join(", ")}`));
+    // a run stopped before its survey was done holds no FRFs: listed, not openable
+    const b = document.createElement(run.openable ? "a" : "span"); b.textContent = run.name; b.className = "ema-run";
+    if (run.openable) { b.href = "#"; b.onclick = (ev) => { ev.preventDefault(); openRun(run.name); }; }
+    li.appendChild(b); li.appendChild(document.createTextNode(run.running ? " (running)" : ` ${run.files.join(", ")}${run.openable ? "" : " (no FRFs: stopped before its survey was done)"}`));
     ul.appendChild(li);
   }
   return r;
