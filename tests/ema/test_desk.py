@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hydromodal.config import load_config
-from hydromodal.ema.desk import EmaDesk, LiveFrf, parse_structure, plan_settings
+from hydromodal.ema.desk import EmaDesk, EmaJob, LiveFrf, parse_structure, plan_settings
 from hydromodal.ema.multisine import design_multisine
 from hydromodal.ema.run import NOMINAL_PERIODS
 from hydromodal.ema.store import SurveyStore
@@ -140,3 +140,125 @@ def test_a_past_run_is_identified_again_with_other_settings(tmp_path):
     with pytest.raises(InputError, match="has no report.md"):
         desk.file("ema-past", "report")
     assert desk.file("ema-past", "ema.h5").name == "ema.h5"
+
+
+# ---- the review's fixes (docs/model-notes.md §39.9): each fault injected ------------------
+FOOT = {"f_lo_hz": 1.5, "f_hi_hz": 4.0, "budget_s": 200, "line_spacing_hz": 0.1,
+        "rest_s": 0.0, "dwell": False, "survey": "auto"}
+
+
+def _foot():
+    from hydromodal.ema.desk import bundled_structures
+
+    p = bundled_structures()["footbridge"]
+    return load_structure(p), p.read_text()
+
+
+def test_the_estop_counts_as_latched_while_the_test_cannot_move(tmp_path, monkeypatch):
+    """Between multisine periods (the test's thread identifies) and once run_ema has
+    returned (the files are written) no tick runs: the E-stop word pressed then is
+    latched as far as the rig is concerned, and the job is no longer 'moving'."""
+    import hydromodal.ema.run as run_mod
+    import hydromodal.ema.uff as uff_mod
+
+    desk = EmaDesk(CFG, tmp_path / "runs")
+    st, text = _foot()
+    seen = {}
+    write_uff = uff_mod.write_uff
+
+    def writing(*a, **k):  # the files are written: the controller is shut down
+        job = desk.job
+        seen["writing"] = (job.state, job.moving, job.estop_latched(), job.ctl.tripped)
+        return write_uff(*a, **k)
+
+    monkeypatch.setattr(uff_mod, "write_uff", writing)
+    job = desk.start(st, text, FOOT, "op")
+    job.thread.join(120)
+    assert job.state == "finished", job.message
+    # moving no more; nothing latched, yet nothing can move: the E-stop answers at once
+    assert seen["writing"] == ("writing", False, True, None)
+    # the E-stop pressed while the test's thread identifies between two periods
+    identify = run_mod.identify
+
+    def between(*a, **k):
+        if "latched" not in seen and desk.job.stage == "multisine":
+            desk.press_estop()
+            seen["latched"] = (desk.job.moving, desk.estop_latched(), desk.job.ctl.tripped)
+        return identify(*a, **k)
+
+    monkeypatch.setattr(run_mod, "identify", between)
+    job = desk.start(st, text, FOOT, "op")
+    job.thread.join(120)
+    assert seen["latched"] == (True, True, None)  # moving, latched, no tick yet
+    assert job.state == "tripped" and job.ctl.tripped == "estop"  # its next tick latched it
+
+
+def test_a_trip_in_the_dwells_keeps_the_identification(tmp_path, monkeypatch):
+    """An E-stop during the tuned dwells ends them; the test keeps and reports what `ema
+    run` would: the modes identified, the report, state 'tripped'."""
+    desk = EmaDesk(CFG, tmp_path / "runs")
+    st, text = _foot()
+    progress = EmaJob._progress
+
+    def tripping(self, stage, i, n, f):
+        progress(self, stage, i, n, f)
+        # once a dwell's signal runs (a trip latches in its next tick)
+        if stage.startswith("dwell") and stage not in ("dwell fade-in", "dwell done") \
+                and not self._estop:
+            self.press_estop()
+
+    monkeypatch.setattr(EmaJob, "_progress", tripping)
+    job = desk.start(st, text, {**FOOT, "dwell": True, "budget_s": 600}, "op")
+    job.thread.join(300)
+    assert job._estop, "no dwell was reached"
+    assert job.state == "tripped" and "during the dwells" in job.message, job.message
+    v = job.result_view
+    assert v is not None and len(v["modes"]) >= 1
+    assert sorted(job.files) == ["ema.h5", "report", "uff"]
+    assert (job.out / "report.md").is_file()
+    assert [r["openable"] for r in desk.runs()] == [True]
+
+
+def test_a_run_without_frfs_is_listed_but_not_openable(tmp_path):
+    d = tmp_path / "runs" / "ema-stopped"
+    d.mkdir(parents=True)
+    SurveyStore(d / "ema.h5", CFG, BRIDGE, default_structure_path().read_text(),
+                f_range=(1.0, 10.0)).close()  # stopped before the survey was done
+    _run_file(tmp_path / "runs")
+    desk = EmaDesk(CFG, tmp_path / "runs")
+    assert {r["name"]: r["openable"] for r in desk.runs()} == {"ema-stopped": False,
+                                                                "ema-past": True}
+    with pytest.raises(InputError, match="^run ema-stopped: its ema.h5 holds no FRFs"):
+        desk.open_run("ema-stopped")
+
+
+def test_an_upload_with_a_lone_surrogate_is_refused_in_one_line():
+    text = default_structure_path().read_text().replace("footbridge", "foot\ud800bridge", 1)
+    with pytest.raises(InputError, match=r"^up.toml: not UTF-8 text \(character \d+ is a "
+                                         "lone surrogate\\)$"):
+        parse_structure("up.toml", text)
+
+
+def test_start_checks_again_under_the_lock_and_a_late_estop_refuses(tmp_path):
+    """The panel's check runs once the job is the desk's: a refusal, or an E-stop pressed
+    meanwhile, leaves nothing started; the panel's configuration is the test's."""
+    import dataclasses
+
+    desk = EmaDesk(CFG, tmp_path / "runs")
+    st, text = _foot()
+
+    def refuse():
+        raise InputError("take control first")
+
+    with pytest.raises(InputError, match="take control first"):
+        desk.start(st, text, FOOT, "op", check=refuse)
+    assert desk.job is None and not list((tmp_path / "runs").glob("ema-*"))
+    with pytest.raises(InputError, match="E-stop was pressed"):
+        desk.start(st, text, FOOT, "op", check=desk.press_estop)
+    assert desk.job is None
+    # the Configure tab's configuration, not the desk's startup one
+    lim = dataclasses.replace(CFG.limits, max_acceleration_m_s2=3.0)
+    cfg2 = dataclasses.replace(CFG, limits=lim)
+    _, plan = desk.preflight(st, FOOT, cfg2)
+    assert plan["peaks"]["max_acceleration_m_s2"] == 3.0
+    assert plan["peaks"]["acceleration_m_s2"] <= 0.7 * 3.0 + 1e-9
