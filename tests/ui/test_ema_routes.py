@@ -122,3 +122,121 @@ def test_abort_fades_out_and_a_lost_client_stops_the_test(served_ema):
         assert _wait(lambda: desk.job.state == "aborted", 60) is not None
     finally:
         hb.stop()
+
+
+# ---- the review's fixes (docs/model-notes.md §39.9): each fault injected ------------------
+def test_the_estop_or_a_release_in_starts_gap_leaves_nothing_started(served_ema):
+    """Start checks control and the rig again once the job is the desk's: an E-stop
+    pressed, or control given up, while the route reads the structure refuses it."""
+    port, desk, panel = served_ema.port, served_ema.desk, served_ema.panel
+    structure = desk.structure
+    hb = Heartbeat(panel, "op").start()
+    try:
+        assert _cmd(port, "op", cmd="take_control")[0] == 200
+
+        def released(*a):  # control given up in the gap
+            panel.release("op")
+            return structure(*a)
+
+        desk.structure = released
+        status, body = _post(port, "/api/ema/start", REQ, "op")
+        assert status == 422 and "take control first" in body["error"], body
+        assert desk.job is None
+        assert _cmd(port, "op", cmd="take_control")[0] == 200
+
+        def pressed(*a):  # the E-stop pressed in the gap (its tick still to come)
+            panel.estop_now("viewer")
+            return structure(*a)
+
+        desk.structure = pressed
+        status, body = _post(port, "/api/ema/start", REQ, "op")
+        assert status == 422 and "nothing was started" in body["error"], body
+        assert desk.job is None and panel.ctl.tripped == "estop"
+    finally:
+        desk.structure = structure
+        hb.stop()
+
+
+def test_the_configure_tabs_changes_reach_the_ema(served_ema):
+    port, desk, panel = served_ema.port, served_ema.desk, served_ema.panel
+    hb = Heartbeat(panel, "op").start()
+    try:
+        assert _cmd(port, "op", cmd="take_control")[0] == 200
+        assert _cmd(port, "op", cmd="config", values={"max_accel_g": 0.5})[0] == 200
+    finally:
+        hb.stop()
+    status, body = _post(port, "/api/ema/preflight", REQ, "viewer")
+    assert status == 200
+    assert abs(body["plan"]["peaks"]["max_acceleration_m_s2"] - 0.5 * 9.80665) < 1e-9
+    assert desk.cfg is not panel.cfg  # the desk's own is the startup one
+
+
+def test_bad_uploads_and_unwritable_folders_are_one_line_422s(served_ema, tmp_path):
+    port, desk, panel = served_ema.port, served_ema.desk, served_ema.panel
+    from hydromodal.ema.desk import bundled_structures
+
+    text = bundled_structures()["footbridge"].read_text().replace("[", "[\ud800", 1)
+    for path in ("/api/ema/structure", "/api/ema/preflight"):
+        status, body = _post(port, path, {**REQ, "name": "up.toml", "text": text})
+        assert status == 422 and body["error"].startswith("up.toml: not UTF-8 text"), body
+    # a runs folder that cannot be made: the start refused, nothing moves
+    (tmp_path / "afile").write_text("")
+    desk.runs_dir = tmp_path / "afile" / "runs"
+    hb = Heartbeat(panel, "op").start()
+    try:
+        assert _cmd(port, "op", cmd="take_control")[0] == 200
+        status, body = _post(port, "/api/ema/start", REQ, "op")
+    finally:
+        hb.stop()
+    assert status == 422 and body["error"].startswith(("NotADirectoryError",
+                                                       "FileExistsError")), body
+    assert "\n" not in body["error"] and desk.job is None
+    # an identification that cannot be made: one line, no 500
+
+    def fails(*a):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    desk.open_run = fails
+    status, body = _post(port, "/api/ema/open", {"run": "x"})
+    assert status == 422 and body["error"] == "LinAlgError: SVD did not converge"
+
+
+class _Job:
+    """A test on the desk, as the panel sees it (what it was told)."""
+    moving = True
+
+    def __init__(self):
+        self.told = []
+
+    def press_estop(self):
+        self.told.append("estop")
+
+    def client_lost(self):
+        self.told.append("client_lost")
+
+    def estop_latched(self):
+        return True
+
+    def close(self):
+        pass
+
+
+def test_a_loop_failure_and_a_lost_client_reach_the_test(served_ema):
+    panel = served_ema.panel
+    job = _Job()
+    panel.jobs.append(job)
+    try:
+        panel._loop_failed(RuntimeError("injected"))
+        assert job.told == ["estop"]
+        # the loop thread's call fails (a timeout): the test is told regardless
+
+        def timeout(*a, **k):
+            raise TimeoutError("the loop thread did not answer")
+
+        panel.controlling = "op"
+        panel.call = timeout
+        panel._lose_control("op")
+        assert job.told == ["estop", "client_lost"] and panel.controlling is None
+    finally:
+        del panel.call
+        panel.jobs.remove(job)
