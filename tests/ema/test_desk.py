@@ -218,6 +218,20 @@ def test_a_trip_in_the_dwells_keeps_the_identification(tmp_path, monkeypatch):
     assert (job.out / "report.md").is_file()
     assert [r["openable"] for r in desk.runs()] == [True]
 
+    # the E-stop pressed as a dwell's signal is about to start: the start is refused by
+    # the word before a tick latched it; the test was E-stopped, it did not fail
+
+    def at_fade_in(self, stage, i, n, f):
+        progress(self, stage, i, n, f)
+        if stage == "dwell fade-in" and not self._estop:
+            self.press_estop()
+
+    monkeypatch.setattr(EmaJob, "_progress", at_fade_in)
+    job = desk.start(st, text, {**FOOT, "dwell": True, "budget_s": 600}, "op")
+    job.thread.join(300)
+    assert job.state == "tripped" and job.message == "the E-stop was pressed", job.message
+    assert job.files == {"ema.h5": job.out / "ema.h5"}
+
 
 def test_a_run_without_frfs_is_listed_but_not_openable(tmp_path):
     d = tmp_path / "runs" / "ema-stopped"

@@ -468,7 +468,10 @@ class EmaJob:
             self._ended(exc, rig)
             return
         except Exception as exc:  # noqa: BLE001 - shown on the page, the rig left safe
-            self._ended(exc, rig, failed=True)
+            # the E-stop word refuses what came next before a tick latched it (a signal's
+            # start): the test was E-stopped, it did not fail
+            self._ended(EmaStopped("the E-stop was pressed") if self._estop else exc, rig,
+                        failed=not self._estop)
             return
         finally:
             for h in (rec, store):
