@@ -34,6 +34,8 @@ SLOW_TESTS = (
     "test_tune_cli_writes_tables_figures_schedule_and_modal_run_uses_it",
     "test_table_2_3_plan_on_a_noisy_lvdt_with_default_settings",
     "test_published_uff_from_another_system_free_free_beam",  # a 1000-point hammer set
+    "test_the_estop_counts_as_latched_while_the_test_cannot_move",  # two EMAs on the twin
+    "test_a_trip_in_the_dwells_keeps_the_identification",  # two EMAs with dwells
 )
 
 
