@@ -399,6 +399,7 @@ class EmaJob:
             ctl.press_estop()
 
         def before() -> None:
+            self._in_block = True  # a block follows (its ticks may move the twin)
             if self._done:  # the test is over: the desk's shutdown runs on
                 return
             self.rig_time_s = ctl.time_s
@@ -415,7 +416,6 @@ class EmaJob:
                         self.stage = "aborting: the signal fades out"
                     return
                 raise EmaStopped(self._abort_reason)
-            self._in_block = True
 
         def after(_block) -> None:
             self._in_block = False
