@@ -142,7 +142,7 @@ def test_a_past_run_is_identified_again_with_other_settings(tmp_path):
     assert desk.file("ema-past", "ema.h5").name == "ema.h5"
 
 
-# ---- the review's fixes (docs/model-notes.md §39.9): each fault injected ------------------
+# ---- the review's fixes (docs/model-notes.md §39.11): each fault injected ------------------
 FOOT = {"f_lo_hz": 1.5, "f_hi_hz": 4.0, "budget_s": 200, "line_spacing_hz": 0.1,
         "rest_s": 0.0, "dwell": False, "survey": "auto"}
 

@@ -124,7 +124,7 @@ def test_abort_fades_out_and_a_lost_client_stops_the_test(served_ema):
         hb.stop()
 
 
-# ---- the review's fixes (docs/model-notes.md §39.9): each fault injected ------------------
+# ---- the review's fixes (docs/model-notes.md §39.11): each fault injected ------------------
 def test_the_estop_or_a_release_in_starts_gap_leaves_nothing_started(served_ema):
     """Start checks control and the rig again once the job is the desk's: an E-stop
     pressed, or control given up, while the route reads the structure refuses it."""
