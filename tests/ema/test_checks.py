@@ -351,19 +351,6 @@ def test_a_tone_or_a_candidate_of_the_survey_never_stands_in_for_a_mode(fitted):
     assert checks.consistency_widen([joint], [tone, low]) == ([joint], {})
 
 
-def test_the_moved_test_carries_the_ambient_s_coherent_factor(fitted):
-    """3 sigma apart without the ambient's factor; with a factor 2 it is 1.5 sigma: the
-    refinement did not move the mode beyond what the ambient explains."""
-    fit, _, _ = fitted
-    m = fit.modes[0]
-    joint = dataclasses.replace(m, frequency_hz=m.frequency_hz
-                                + 3 * math.sqrt(2) * m.frequency_std_hz)
-    assert checks.consistency([joint], [m])[0]["widened"]
-    d = checks.consistency([joint], [m], [2.0])[0]
-    assert not d["widened"] and d["df_sigmas"] == pytest.approx(1.5)
-    assert checks.given_as_surveyed([joint], {0: d}) == [joint]
-
-
 def test_a_mode_the_data_do_not_locate_is_a_candidate():
     """sigma_f above zeta f / 2 once the ambient's coherent factor is on it: demoted,
     graded low; within it: kept."""

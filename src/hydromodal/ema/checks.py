@@ -625,8 +625,7 @@ def widen(modes: list[FitMode], drift: dict, coherent: list[float] | None = None
     return out
 
 
-def consistency(modes: list[FitMode], survey_modes: list[FitMode],
-                coherent: list[float] | None = None) -> dict:
+def consistency(modes: list[FitMode], survey_modes: list[FitMode]) -> dict:
     """Each mode against the survey's own fit, before the refinement's points joined.
 
     The stepped points come minutes after the survey and at a larger amplitude (a
@@ -635,9 +634,10 @@ def consistency(modes: list[FitMode], survey_modes: list[FitMode],
     amount no noise sigma carries.  Each mode is paired with one survey mode (nearest
     pairs first; only survey modes that are modes -- not graded "low", damped as a
     structure is -- so that a tone or a candidate never stands in for a mode).  Where
-    the two differ by more than twice their combined sigma (each times the ambient's
-    channel-coherent factor ``coherent``, :func:`coherent_noise_factor`), the mode is
-    "moved": :func:`given_as_surveyed` then gives it as the survey measured it.
+    the two differ by more than twice their combined sigma (the fits' own: a move
+    within an ambient load's scatter only swaps in the survey's own estimate, with its
+    larger sigma), the mode is "moved": :func:`given_as_surveyed` then gives it as the
+    survey measured it.
     Returns, per mode index, the differences and the survey's values.
     """
     from hydromodal.analysis.modal.identify import TONE_ZETA
@@ -656,10 +656,9 @@ def consistency(modes: list[FitMode], survey_modes: list[FitMode],
         a = partner.get(i)
         if a is None:
             continue
-        c = coherent[i] if coherent else 1.0
         df, dz = m.frequency_hz - a.frequency_hz, m.damping_ratio - a.damping_ratio
-        sf = c * math.hypot(m.frequency_std_hz, a.frequency_std_hz)
-        sz = c * math.hypot(m.damping_std, a.damping_std)
+        sf = math.hypot(m.frequency_std_hz, a.frequency_std_hz)
+        sz = math.hypot(m.damping_std, a.damping_std)
         info[i] = {"df_hz": df, "df_sigmas": df / max(sf, 1e-300), "dzeta": dz,
                    "dzeta_sigmas": dz / max(sz, 1e-300),
                    "widened": bool(abs(df) > 2 * sf or abs(dz) > 2 * sz),
@@ -702,7 +701,7 @@ def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode],
                       coherent: list[float] | None = None) -> tuple[list[FitMode], dict]:
     """:func:`consistency` and :func:`given_as_surveyed` in one: the modes and, per mode
     index, the differences found."""
-    info = consistency(modes, survey_modes, coherent)
+    info = consistency(modes, survey_modes)
     return given_as_surveyed(modes, info, coherent), info
 
 

@@ -540,7 +540,10 @@ def _modes_of(run: _Run, fit: ModalFit, fit_survey: ModalFit
     coh = None if ms is None else [checks.coherent_noise_factor(
         ms, run.keep, m.frequency_hz, m.damping_ratio) for m in modes]
     if fit is not fit_survey and modes:
-        info["consistency"] = checks.consistency(modes, fit_survey.modes, coh)
+        # the fit's own sigmas, not the ambient's coherent factor: a move within the
+        # ambient's scatter only gives the survey's own estimate, with its larger sigma
+        # (with the factor: 1 spurious mode and 3 coverage losses on 8 field seeds)
+        info["consistency"] = checks.consistency(modes, fit_survey.modes)
     if ms is not None:  # before the dwells: none is spent on a mode not kept
         # judged as they will be given (the dwells and the field checks use the joint
         # fit's poles; the survey's values replace them at the end, run_ema)
