@@ -168,11 +168,44 @@ def read_uff_frf(path: str | Path) -> FrfData:
         A file that is not UFF, holds no FRF record, or whose FRF records cannot be read
         or combined: the message names the file and the record (1-based, in file order).
     """
+    p = Path(path)
+    recs = _frf_records(p)
+    notes: list[str] = []
+    x0 = None
+    channels, kinds, units, rsp, refs = [], [], [], [], []
+    for i, d in recs:
+        x, y, kind, factor = _frf_record(p, i, d, x0, notes)
+        x0 = x if x0 is None else x0
+        with np.errstate(all="ignore"):
+            channels.append(np.asarray(y, complex) * factor(2j * np.pi * x))
+        kinds.append(kind)
+        units.append(f"{d.get('ordinate_axis_units_lab', 'NONE').strip()}/"
+                     f"{d.get('orddenom_axis_units_lab', 'NONE').strip()}")
+        rsp.append((int(d.get("rsp_node", 0)), int(d.get("rsp_dir", 0)),
+                    str(d.get("rsp_ent_name", "")).strip()))
+        refs.append((int(d.get("ref_node", 0)), int(d.get("ref_dir", 0)),
+                     str(d.get("ref_ent_name", "")).strip()))
+    points, ref = _one_reference(p, rsp, refs, notes)
+    f, h = _usable_points(p, x0, np.array(channels), notes)
+    if len(set(kinds)) > 1 or kinds[0] != "accelerance":
+        notes.append("converted to accelerance from " + ", ".join(sorted(set(kinds))))
+    rng = (float(f[0]), float(f[-1]))
+    own = [d for _, d in recs if str(d.get("id4", "")).strip() == "hydromodal"]
+    if own:
+        r = _range_of(str(own[0].get("id5", "")))
+        rng = r or rng
+    return FrfData(f, h, None, _channel_names(points), rng, structure="",
+                   structure_name=(str(own[0].get("id2", "")).strip() if own else "")
+                   or p.stem, stages=[], notes=notes, units=sorted(set(units)),
+                   reference=f"{ref[0]}{_dir_name(ref[1])}", kinds=sorted(set(kinds)))
+
+
+def _frf_records(p: Path) -> list[tuple[int, dict]]:
+    """The FRF records (type 58, function type 4) of a UFF file, with their 0-based index."""
     import pyuff
 
     from hydromodal.errors import InputError
 
-    p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
     try:
@@ -184,7 +217,6 @@ def read_uff_frf(path: str | Path) -> FrfData:
     if not idx:
         raise InputError(f"{p}: no type-58 record (function data) in {types.size} "
                          "UFF dataset(s)")
-    notes: list[str] = []
     recs = []
     for i in idx:
         try:
@@ -198,61 +230,69 @@ def read_uff_frf(path: str | Path) -> FrfData:
     if not recs:
         raise InputError(f"{p}: none of its {len(idx)} type-58 record(s) is an FRF "
                          f"(function type {FRF_FUNCTION})")
-    x0 = None
-    channels, names, kinds, units, rsp, refs = [], [], [], [], [], []
-    for i, d in recs:
-        where = f"{p}: record {i + 1} (dataset 58, {d.get('id1', '').strip() or 'FRF'})"
-        x = np.asarray(d.get("x", ()), float)
-        y = np.asarray(d.get("data", ()))
-        if x.size < 2 or y.size != x.size:
-            raise InputError(f"{where}: {y.size} values for {x.size} abscissa points")
-        if not np.iscomplexobj(y) or int(d.get("ord_data_type", 6)) not in (5, 6):
-            raise InputError(f"{where}: real ordinates (data type "
-                             f"{d.get('ord_data_type')}); an FRF needs complex values")
-        ax = int(d.get("abscissa_spec_data_type", 0))
-        if ax not in (0, FREQUENCY_AXIS):
-            raise InputError(f"{where}: abscissa of data type {ax}, not frequency (18)")
-        num = int(d.get("ordinate_spec_data_type", 0))
-        den = int(d.get("orddenom_spec_data_type", 0))
-        if num == 0:
-            num = 12
-            notes.append(f"record {i + 1}: response type unspecified, read as acceleration")
-        if num not in RESPONSE_TYPES:
-            raise InputError(f"{where}: response of data type {num}; readable are "
-                             "displacement (8), velocity (11) and acceleration (12)")
-        if den not in (0, FORCE):
-            raise InputError(f"{where}: denominator of data type {den}, not force (13)")
-        if x0 is None:
-            x0 = x
-        elif x.size != x0.size or not np.allclose(x, x0, rtol=1e-9, atol=1e-12):
-            raise InputError(f"{where}: its frequency axis differs from the first FRF's "
-                             f"({x.size} points {x[0]:g}-{x[-1]:g} Hz against "
-                             f"{x0.size} points {x0[0]:g}-{x0[-1]:g} Hz)")
-        kind, factor = RESPONSE_TYPES[num]
-        jw = 2j * np.pi * x
-        with np.errstate(all="ignore"):
-            channels.append(np.asarray(y, complex) * factor(jw))
-        kinds.append(kind)
-        units.append(f"{d.get('ordinate_axis_units_lab', 'NONE').strip()}/"
-                     f"{d.get('orddenom_axis_units_lab', 'NONE').strip()}")
-        rsp.append((int(d.get("rsp_node", 0)), int(d.get("rsp_dir", 0)),
-                    str(d.get("rsp_ent_name", "")).strip()))
-        refs.append((int(d.get("ref_node", 0)), int(d.get("ref_dir", 0)),
-                     str(d.get("ref_ent_name", "")).strip()))
+    return recs
+
+
+def _frf_record(p: Path, i: int, d: dict, x0: np.ndarray | None, notes: list[str]):
+    """One FRF record checked: its abscissa, ordinates, response kind and the factor to
+    accelerance (a note added when its response type is unspecified)."""
+    from hydromodal.errors import InputError
+
+    where = f"{p}: record {i + 1} (dataset 58, {d.get('id1', '').strip() or 'FRF'})"
+    x = np.asarray(d.get("x", ()), float)
+    y = np.asarray(d.get("data", ()))
+    if x.size < 2 or y.size != x.size:
+        raise InputError(f"{where}: {y.size} values for {x.size} abscissa points")
+    if not np.iscomplexobj(y) or int(d.get("ord_data_type", 6)) not in (5, 6):
+        raise InputError(f"{where}: real ordinates (data type "
+                         f"{d.get('ord_data_type')}); an FRF needs complex values")
+    ax = int(d.get("abscissa_spec_data_type", 0))
+    if ax not in (0, FREQUENCY_AXIS):
+        raise InputError(f"{where}: abscissa of data type {ax}, not frequency (18)")
+    num = int(d.get("ordinate_spec_data_type", 0))
+    den = int(d.get("orddenom_spec_data_type", 0))
+    if num == 0:
+        num = 12
+        notes.append(f"record {i + 1}: response type unspecified, read as acceleration")
+    if num not in RESPONSE_TYPES:
+        raise InputError(f"{where}: response of data type {num}; readable are "
+                         "displacement (8), velocity (11) and acceleration (12)")
+    if den not in (0, FORCE):
+        raise InputError(f"{where}: denominator of data type {den}, not force (13)")
+    if x0 is not None and (x.size != x0.size
+                           or not np.allclose(x, x0, rtol=1e-9, atol=1e-12)):
+        raise InputError(f"{where}: its frequency axis differs from the first FRF's "
+                         f"({x.size} points {x[0]:g}-{x[-1]:g} Hz against "
+                         f"{x0.size} points {x0[0]:g}-{x0[-1]:g} Hz)")
+    kind, factor = RESPONSE_TYPES[num]
+    return x, y, kind, factor
+
+
+def _one_reference(p: Path, rsp: list[tuple], refs: list[tuple], notes: list[str]):
+    """The channel points and the one reference of a SIMO set (a roving-hammer set read as
+    its reciprocal, and said so)."""
+    from hydromodal.errors import InputError
+
     ref_set = sorted({r[:2] for r in refs})
     rsp_set = sorted({r[:2] for r in rsp})
     if len(ref_set) == 1:
-        points, ref = rsp, ref_set[0]
-    elif len(rsp_set) == 1:
-        points, ref = refs, rsp_set[0]
+        return rsp, ref_set[0]
+    if len(rsp_set) == 1:
+        ref = rsp_set[0]
         notes.append(f"one response ({ref[0]}{_dir_name(ref[1])}), {len(ref_set)} "
                      "references: a roving-hammer set, read as its reciprocal (the "
                      "references become the channels)")
-    else:
-        listed = ", ".join(f"{n}{_dir_name(dd)}" for n, dd in ref_set[:6])
-        raise InputError(f"{p}: FRFs for {len(ref_set)} references ({listed}) and "
-                         f"{len(rsp_set)} responses; `ema identify` reads one reference "
-                         "(or one response)")
+        return refs, ref
+    listed = ", ".join(f"{n}{_dir_name(dd)}" for n, dd in ref_set[:6])
+    raise InputError(f"{p}: FRFs for {len(ref_set)} references ({listed}) and "
+                     f"{len(rsp_set)} responses; `ema identify` reads one reference "
+                     "(or one response)")
+
+
+def _channel_names(points: list[tuple]) -> list[str]:
+    """A unique name per channel: its entity name when that is unique, else node and
+    direction (``12+Z``), repeats numbered ``#2``, ``#3``."""
+    names = []
     for n, dd, ent in points:
         base = f"{n}{_dir_name(dd)}"
         names.append(ent if ent and ent.upper() != "NONE" and sum(
@@ -262,7 +302,14 @@ def read_uff_frf(path: str | Path) -> FrfData:
         seen[n] = seen.get(n, 0) + 1
         if seen[n] > 1:
             names[k] = f"{n}#{seen[n]}"
-    h = np.array(channels)
+    return names
+
+
+def _usable_points(p: Path, x0: np.ndarray, h: np.ndarray, notes: list[str]):
+    """The points above 0 Hz where every channel is finite, sorted by frequency (at least
+    8 of them)."""
+    from hydromodal.errors import InputError
+
     keep = (x0 > 0) & np.all(np.isfinite(h), axis=0)
     dropped = int(x0.size - keep.sum())
     if dropped:
@@ -271,18 +318,7 @@ def read_uff_frf(path: str | Path) -> FrfData:
     if f.size < 8:
         raise InputError(f"{p}: only {f.size} usable FRF points (8 needed)")
     order = np.argsort(f)
-    f, h = f[order], h[:, order]
-    if len(set(kinds)) > 1 or kinds[0] != "accelerance":
-        notes.append("converted to accelerance from " + ", ".join(sorted(set(kinds))))
-    rng = (float(f[0]), float(f[-1]))
-    own = [d for _, d in recs if str(d.get("id4", "")).strip() == "hydromodal"]
-    if own:
-        r = _range_of(str(own[0].get("id5", "")))
-        rng = r or rng
-    return FrfData(f, h, None, names, rng, structure="",
-                   structure_name=(str(own[0].get("id2", "")).strip() if own else "")
-                   or p.stem, stages=[], notes=notes, units=sorted(set(units)),
-                   reference=f"{ref[0]}{_dir_name(ref[1])}", kinds=sorted(set(kinds)))
+    return f[order], h[:, order]
 
 
 def _range_of(text: str) -> tuple[float, float] | None:
