@@ -116,20 +116,39 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    files = []
+    files = [_write_frf_csv(result, out), _plot_frfs(plt, result, structure, out)]
+    files += [p for p in (_plot_stabilisation(plt, result, out),
+                          _plot_mode_shapes(plt, result, structure, truth, out)) if p]
+    p = out / "report.md"
+    p.write_text("\n".join(report_markdown(result, structure, truth)) + "\n")
+    files.append(p)
+    if result.plan_text:
+        p = out / "dwell-plan.txt"
+        p.write_text(result.plan_text)
+        files.append(p)
+    return files
+
+
+def _write_frf_csv(result, out: Path) -> Path:
+    """``frf.csv``: one row per kept survey point, real, imaginary and noise per sensor."""
     f, h, noise = result.survey.arrays()
     names = result.sensor_names
-    keep = result.survey.kept()
     p = out / "frf.csv"
     with open(p, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["frequency_hz", "source", "force_n", *[f"{n}_re" for n in names],
                     *[f"{n}_im" for n in names], *[f"{n}_noise" for n in names]])
-        for col, j in enumerate(keep):
+        for col, j in enumerate(result.survey.kept()):
             w.writerow([f[col], result.survey.source[j], result.survey.force_n[j],
                         *h[:, col].real, *h[:, col].imag, *noise[:, col]])
-    files.append(p)
-    # FRFs, the fit and the truth
+    return p
+
+
+def _plot_frfs(plt, result, structure: Structure, out: Path) -> Path:
+    """``frf.png``: the measured FRFs, the fitted model, the truth, the modes and the
+    unexplained bands."""
+    f, h, _ = result.survey.arrays()
+    names = result.sensor_names
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     fg = np.linspace(f[0], f[-1], 4000)
     hs = result.fit.synthesise(fg)
@@ -162,77 +181,113 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
     p = out / "frf.png"
     fig.savefig(p, dpi=110)
     plt.close(fig)
-    files.append(p)
-    # stabilisation diagram of our own estimator
+    return p
+
+
+def _plot_stabilisation(plt, result, out: Path) -> Path | None:
+    """``stabilisation.png``: our own estimator's stabilisation diagram (None without one)."""
     stab = result.fit.stabilisation
-    if stab and len(stab.get("order", [])):
-        fig, ax = plt.subplots(figsize=(10, 4))
-        o = np.asarray(stab["order"])
-        fr = np.asarray(stab["frequency_hz"])
-        st = np.asarray(stab["stable"], bool)
-        ax.plot(fr[~st], o[~st], "o", mfc="none", ms=3, color="0.6", label="new / unstable")
-        ax.plot(fr[st], o[st], "k+", ms=4, label="stable in f, ζ and shape")
-        for m in result.modes:
-            ax.axvline(m.frequency_hz, color="r", lw=0.6, ls=":")
-        ax2 = ax.twinx()
-        ax2.semilogy(f, np.sum(np.abs(h) ** 2, axis=0), "C0-", lw=0.7)
-        ax.set_xlim(f[0], f[-1])
-        ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("model order")
-        ax2.set_ylabel("Σ|H|²")
-        ax.set_title("stabilisation diagram; selected modes dotted")
-        ax.legend(fontsize=7, loc="upper left")
-        fig.tight_layout()
-        p = out / "stabilisation.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+    if not (stab and len(stab.get("order", []))):
+        return None
+    f, h, _ = result.survey.arrays()
+    fig, ax = plt.subplots(figsize=(10, 4))
+    o = np.asarray(stab["order"])
+    fr = np.asarray(stab["frequency_hz"])
+    st = np.asarray(stab["stable"], bool)
+    ax.plot(fr[~st], o[~st], "o", mfc="none", ms=3, color="0.6", label="new / unstable")
+    ax.plot(fr[st], o[st], "k+", ms=4, label="stable in f, ζ and shape")
+    for m in result.modes:
+        ax.axvline(m.frequency_hz, color="r", lw=0.6, ls=":")
+    ax2 = ax.twinx()
+    ax2.semilogy(f, np.sum(np.abs(h) ** 2, axis=0), "C0-", lw=0.7)
+    ax.set_xlim(f[0], f[-1])
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("model order")
+    ax2.set_ylabel("Σ|H|²")
+    ax.set_title("stabilisation diagram; selected modes dotted")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    p = out / "stabilisation.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def _plot_mode_shapes(plt, result, structure: Structure, truth: list[dict] | None,
+                      out: Path) -> Path | None:
+    """``mode-shapes.png``: each identified shape beside the model's truth (None without
+    modes)."""
     nm = len(result.modes)
-    if nm:
-        fig, axes = plt.subplots(1, nm, figsize=(max(3.2 * nm, 5), 3.2), squeeze=False)
-        truth_s = structure.shape_matrix() if structure is not None else None
-        for i, (ax, m) in enumerate(zip(axes[0], result.modes, strict=True)):
-            x = np.arange(len(names))
-            ax.bar(x - 0.18, m.shape, 0.36, label="identified")
-            if truth_s is not None and truth:
-                r = int(np.argmin([abs(t.frequency_hz - m.frequency_hz)
-                                   for t in structure.modes]))
-                t = truth_s[:, r] / np.linalg.norm(truth_s[:, r])
-                t = t * np.sign(np.dot(t, m.shape) or 1.0)
-                ax.bar(x + 0.18, t, 0.36, label="model truth")
-                ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz (MAC {truth[i]['mac']:.3f})",
-                             fontsize=8)
-            else:
-                ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz", fontsize=8)
-            ax.set_xticks(x, names, fontsize=6, rotation=90)
-            ax.axhline(0, color="k", lw=0.6)
-        axes[0][0].legend(fontsize=6)
-        fig.tight_layout()
-        p = out / "mode-shapes.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+    if not nm:
+        return None
+    names = result.sensor_names
+    fig, axes = plt.subplots(1, nm, figsize=(max(3.2 * nm, 5), 3.2), squeeze=False)
+    truth_s = structure.shape_matrix() if structure is not None else None
+    for i, (ax, m) in enumerate(zip(axes[0], result.modes, strict=True)):
+        x = np.arange(len(names))
+        ax.bar(x - 0.18, m.shape, 0.36, label="identified")
+        if truth_s is not None and truth:
+            r = int(np.argmin([abs(t.frequency_hz - m.frequency_hz)
+                               for t in structure.modes]))
+            t = truth_s[:, r] / np.linalg.norm(truth_s[:, r])
+            t = t * np.sign(np.dot(t, m.shape) or 1.0)
+            ax.bar(x + 0.18, t, 0.36, label="model truth")
+            ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz (MAC {truth[i]['mac']:.3f})",
+                         fontsize=8)
+        else:
+            ax.set_title(f"{i + 1}: {m.frequency_hz:.3f} Hz", fontsize=8)
+        ax.set_xticks(x, names, fontsize=6, rotation=90)
+        ax.axhline(0, color="k", lw=0.6)
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    p = out / "mode-shapes.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def report_markdown(result, structure: Structure, truth: list[dict] | None) -> list[str]:
+    """The lines of ``report.md``: summary, findings, field checks, mode, MAC and dwell
+    tables, figures and how to read them."""
     rows = mode_rows(result, truth)
+    return (_summary_md(result, structure, len(rows)) + _findings_md(result)
+            + _mode_table_md(rows) + _mac_md(result, rows) + _dwell_table_md(result)
+            + _skipped_md(result) + _closing_md())
+
+
+def _summary_md(result, structure: Structure, n_modes: int) -> list[str]:
+    """Title, the test in one sentence, the stages' rig time and the fit's reduced χ²."""
+    n_points = len(result.survey.arrays()[0])
     md = [f"# Automatic modal test: {structure.name if structure else result.structure}", "",
-          f"{len(f)} FRF points ({result.settings.survey} survey), {len(rows)} modes found "
+          f"{n_points} FRF points ({result.settings.survey} survey), {n_modes} modes found "
           f"without being told where they are; {result.simulated_s:.0f} s of test "
           f"({result.simulated_s / 60:.1f} min) simulated in {result.wall_s:.1f} s.", "",
           "| stage | rig time [s] | points |", "|---|---|---|"]
     md += [f"| {s['stage']} | {s['rig_time_s']:.0f} | {s['points']} |" for s in result.stages]
     md += ["", f"Fit: reduced χ² {result.fit.chi2_reduced:.2f} (1 = the data explained to its "
            "noise).", ""]
+    return md
+
+
+def _findings_md(result) -> list[str]:
+    """What the fit leaves unexplained, the modes outside the range, the candidates, the
+    flagged dwells, then the field checks."""
+    from hydromodal.ema.checks import field_text
+
     unexpl = (unexplained_text(result)
               + outside_text(outside_modes(result.fit), result.f_lo_hz, result.f_hi_hz)
               + candidates_text(result.candidates) + dwell_text(result))
-    md += ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
+    md = ([f"- **{u}**" for u in unexpl] + [""]) if unexpl else \
         ["The fit explains every channel to its noise over the whole range.", ""]
-    from hydromodal.ema.checks import field_text
+    return md + ["## Field checks", ""] + [f"- {t}" for t in field_text(result)] + [""]
 
-    md += ["## Field checks", ""] + [f"- {t}" for t in field_text(result)] + [""]
-    md += ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | MPD [°] | "
-           "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | dwell | true mode | Δf [%] | Δζ [%] | "
-           "MAC |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+def _mode_table_md(rows: list[dict]) -> list[str]:
+    """The mode table: the fit, its σ, complexity, LSCF cross-check, dwell and truth."""
+    md = ["| mode | f [Hz] | ±σ f [Hz] | ζ [%] | ±σ ζ [%] | confidence | MPC | MPD [°] | "
+          "LSCF f [Hz] | LSCF ζ [%] | dwell phase [°] | dwell | true mode | Δf [%] | Δζ [%] | "
+          "MAC |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['frequency_std_hz']:.2g} | "
                   f"{r['damping_pct']:.3f} | {r['damping_std_pct']:.2g} | {r['confidence']} | "
@@ -244,52 +299,66 @@ def write_report(result, structure: Structure, out: Path, truth: list[dict] | No
                   f"{_fmt(r.get('frequency_error_pct'), '+.3f')} | "
                   f"{_fmt(r.get('damping_error_pct'), '+.2f')} | "
                   f"{_fmt(r.get('mac_vs_truth'), '.4f')} |")
-    if rows:
-        md += ["", "MAC between identified modes:", "",
-               "| | " + " | ".join(str(i + 1) for i in range(len(rows))) + " |",
-               "|---|" + "---|" * len(rows)]
-        for i, line in enumerate(result.mac_matrix):
-            md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
-    if result.dwell_results:
-        md += ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, one short dwell per mode "
-               "settled from the identified poles, amplitude compensator off; phase "
-               "tolerance ±10° about -90°):", "",
-               "| mode | f [Hz] | A [mm] | achieved [mm] | rig time [s] | phase [°] | "
-               "mode alone [°] | ±σ [°] | check | refined f [Hz] | note |",
-               "|---|---|---|---|---|---|---|---|---|---|---|"]
-        for d in result.dwell_results:
-            i = d["mode"] - 1
-            c = result.dwells[i] if 0 <= i < len(result.dwells) else {}
-            note = c.get("reason") or c.get("refined_note") or ""
-            md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
-                      f"{_fmt(d['achieved_amplitude_mm'], '.4f')} | "
-                      f"{_fmt(d['duration_s'], '.1f')} | {_fmt(c.get('phase_deg'), '.1f')} | "
-                      f"{_fmt(c.get('mode_phase_deg'), '.1f')} | "
-                      f"{_fmt(c.get('phase_std_deg'), '.2f')} | "
-                      f"{c.get('status') or d['status']} | "
-                      f"{_fmt(c.get('refined_frequency_hz'), '.5f')} | {note} |")
+    return md
+
+
+def _mac_md(result, rows: list[dict]) -> list[str]:
+    """The MAC matrix between the identified modes (nothing without modes)."""
+    if not rows:
+        return []
+    md = ["", "MAC between identified modes:", "",
+          "| | " + " | ".join(str(i + 1) for i in range(len(rows))) + " |",
+          "|---|" + "---|" * len(rows)]
+    for i, line in enumerate(result.mac_matrix):
+        md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
+    return md
+
+
+def _dwell_table_md(result) -> list[str]:
+    """The tuned-sinusoidal dwells and their phase-resonance checks (nothing without)."""
+    if not result.dwell_results:
+        return []
+    md = ["", "Tuned-sinusoidal dwells (plan `dwell-plan.txt`, one short dwell per mode "
+          "settled from the identified poles, amplitude compensator off; phase "
+          "tolerance ±10° about -90°):", "",
+          "| mode | f [Hz] | A [mm] | achieved [mm] | rig time [s] | phase [°] | "
+          "mode alone [°] | ±σ [°] | check | refined f [Hz] | note |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for d in result.dwell_results:
+        i = d["mode"] - 1
+        c = result.dwells[i] if 0 <= i < len(result.dwells) else {}
+        note = c.get("reason") or c.get("refined_note") or ""
+        md.append(f"| {d['mode']} | {d['frequency_hz']:.4f} | {d['amplitude_mm']:.3f} | "
+                  f"{_fmt(d['achieved_amplitude_mm'], '.4f')} | "
+                  f"{_fmt(d['duration_s'], '.1f')} | {_fmt(c.get('phase_deg'), '.1f')} | "
+                  f"{_fmt(c.get('mode_phase_deg'), '.1f')} | "
+                  f"{_fmt(c.get('phase_std_deg'), '.2f')} | "
+                  f"{c.get('status') or d['status']} | "
+                  f"{_fmt(c.get('refined_frequency_hz'), '.5f')} | {note} |")
+    return md
+
+
+def _skipped_md(result) -> list[str]:
+    """The modes left without a dwell by the dwell budget (nothing when none)."""
     skipped = [(i + 1, c) for i, c in enumerate(result.dwells)
                if c.get("status") == "skipped"]
-    if skipped:
-        md += ["", "Modes not dwelled (the dwell budget, `--dwell-budget`): " + "; ".join(
-            f"mode {i} ({c['reason']})" for i, c in skipped)]
-    md += ["", "![FRFs](frf.png)", "", "![stabilisation](stabilisation.png)", "",
-           "![mode shapes](mode-shapes.png)", "",
-           "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable over "
-           "many model orders and its σ are small, 'low' when it rests on few orders or its "
-           "residues are barely significant.  Complexity: MPC 1 and MPD 0° for a normal "
-           "(real) mode; a lower MPC and a larger MPD (the magnitude-weighted mean phase "
-           "deviation of the modal constants from their best straight line) for a complex "
-           "one (non-proportional damping).  Phase resonance: at a mode the displacement "
-           "at the sensor of largest modal constant lags the force by 90°; a dwell whose "
-           "phase is more than the tolerance from -90° is flagged, and its refined "
-           "frequency is published only when it agrees with the fit (docs/model-notes.md "
-           "§26); the fitted frequency is the result."]
-    p = out / "report.md"
-    p.write_text("\n".join(md) + "\n")
-    files.append(p)
-    if result.plan_text:
-        p = out / "dwell-plan.txt"
-        p.write_text(result.plan_text)
-        files.append(p)
-    return files
+    if not skipped:
+        return []
+    return ["", "Modes not dwelled (the dwell budget, `--dwell-budget`): " + "; ".join(
+        f"mode {i} ({c['reason']})" for i, c in skipped)]
+
+
+def _closing_md() -> list[str]:
+    """The figures and how to read confidence, complexity and phase resonance."""
+    return ["", "![FRFs](frf.png)", "", "![stabilisation](stabilisation.png)", "",
+            "![mode shapes](mode-shapes.png)", "",
+            "Confidence: σ from the joint fit's covariance; 'high' when the pole is stable "
+            "over many model orders and its σ are small, 'low' when it rests on few orders or "
+            "its residues are barely significant.  Complexity: MPC 1 and MPD 0° for a normal "
+            "(real) mode; a lower MPC and a larger MPD (the magnitude-weighted mean phase "
+            "deviation of the modal constants from their best straight line) for a complex "
+            "one (non-proportional damping).  Phase resonance: at a mode the displacement "
+            "at the sensor of largest modal constant lags the force by 90°; a dwell whose "
+            "phase is more than the tolerance from -90° is flagged, and its refined "
+            "frequency is published only when it agrees with the fit (docs/model-notes.md "
+            "§26); the fitted frequency is the result."]
