@@ -385,94 +385,130 @@ class Panel:
         self.require(client)
         if cmd in ("mode", "valve", "manifold", "signal", "start", "modal_start"):
             self.require_rig_free()
-        ctl = self.ctl
-        if cmd == "mode":
-            value = _choice(msg, "value", ("control", "configure"))
-            if value == "configure" and self.sequencer is not None:
-                self.sequencer.abort()  # the mode is reported "aborted", then the loop opens
-            self.call(ctl.enter_control if value == "control" else ctl.enter_configure)
-        elif cmd == "reset":
-            self.call(ctl.reset)
-        elif cmd in ("valve", "manifold", "compensator"):
-            on = _bool(msg, "on")
-            if cmd != "compensator" and not on and self.sequencer is not None:
-                self.sequencer.abort()
-            fn = {"valve": ctl.set_valve, "manifold": ctl.set_manifold,
-                  "compensator": ctl.set_compensator}[cmd]
-            self.call(lambda: fn(on))
-        elif cmd == "analysis":
-            value = _choice(msg, "value", ("free", "modal"))
-            if self.sequencer is not None:
-                raise InputError("a modal analysis is running: abort it first")
-            if value == "modal" and self.plan is None:
-                raise InputError("load a modal-analysis file in the Configure tab first")
-
-            def set_analysis():
-                if ctl.running:
-                    raise InputError("stop the signal before switching analysis")
-                ctl.analysis = value
-            self.call(set_analysis)
-        elif cmd == "signal":
-            if self.sequencer is not None or ctl.analysis == "modal":
-                raise InputError("modal analysis: the signal comes from the plan")
-            kind = _choice(msg, "kind", ("sine", "step"))
-            amp = _num(msg, "amplitude_mm", -1000, 1000) * 1e-3
-            off = _num(msg, "offset_mm", -1000, 1000, default=0.0) * 1e-3
-            freq = _num(msg, "frequency_hz", 0, 1000, default=0.0) if kind == "sine" else 0.0
-            sig = Signal(kind, amp, freq, off)
-            sig.validate(self.cfg)
-            if kind == "sine":  # the envelope plans are checked against
-                from hydromodal.config.limits import sine_problems
-
-                bad = sine_problems(self.cfg, freq, amp, off)
-                if bad:
-                    raise InputError("; ".join(bad))
-            self.call(lambda: ctl.set_signal(sig))
-        elif cmd == "start":
-            if ctl.analysis == "modal":
-                raise InputError("modal analysis: use modal_start")
-            self.call(ctl.start_signal)
-        elif cmd == "stop":
-            self.call(ctl.stop_signal)
-        elif cmd == "gains":
-            kp = _num(msg, "kp", -math.inf, math.inf)
-            ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
-            td = _num(msg, "td_s", -math.inf, math.inf)
-            from hydromodal.config.limits import bad_gain  # the one check of the gains
-
-            bad = bad_gain(kp, ti, td)
-            if bad is not None:
-                raise InputError(f"{bad[0]}: {bad[1]}")
-            if msg.get("confirm") is not True:
-                from hydromodal.runtime.preflight import gain_problem
-
-                bad = gain_problem(self.cfg, kp, ti, td)
-                if bad:
-                    raise InputError(bad + " (send confirm: true to apply them anyway)")
-            self.call(lambda: ctl.set_gains(kp, ti, td))
-        elif cmd == "stream_rate":
-            hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
-            self.stream_hz = hz
-        elif cmd == "config":
-            values = msg.get("values") or {}
-            if not isinstance(values, dict):
-                raise InputError("values: an object of configuration fields required")
-            self._configure(values)
-        elif cmd == "plan":
-            return self._load_plan(str(msg.get("name") or "plan.txt"), str(msg.get("text", "")))
-        elif cmd == "modal_start":
-            self._modal_start()
-        elif cmd == "modal_abort":
-            if self.sequencer is not None:
-                self.sequencer.abort()
-                self.call(ctl.stop_signal)
-        elif cmd == "record_start":
-            return self._record_start(str(msg.get("name") or ""))
-        elif cmd == "record_stop":
-            return self._record_stop()
-        else:
+        handler = _COMMANDS.get(cmd) if isinstance(cmd, str) else None
+        if handler is None:
             raise InputError(f"unknown command {cmd!r}")
-        return {}
+        reply = getattr(self, handler)(cmd, msg)
+        return {} if reply is None else reply
+
+    def _cmd_mode(self, cmd: str, msg: dict) -> None:
+        """CONTROL or CONFIGURE (a running modal analysis aborted on the way to CONFIGURE)."""
+        ctl = self.ctl
+        value = _choice(msg, "value", ("control", "configure"))
+        if value == "configure" and self.sequencer is not None:
+            self.sequencer.abort()  # the mode is reported "aborted", then the loop opens
+        self.call(ctl.enter_control if value == "control" else ctl.enter_configure)
+
+    def _cmd_reset(self, cmd: str, msg: dict) -> None:
+        """Reset a latched trip."""
+        self.call(self.ctl.reset)
+
+    def _cmd_switch(self, cmd: str, msg: dict) -> None:
+        """Servovalve, manifold or compensator on or off (valve or manifold off aborts a
+        running modal analysis)."""
+        ctl = self.ctl
+        on = _bool(msg, "on")
+        if cmd != "compensator" and not on and self.sequencer is not None:
+            self.sequencer.abort()
+        fn = {"valve": ctl.set_valve, "manifold": ctl.set_manifold,
+              "compensator": ctl.set_compensator}[cmd]
+        self.call(lambda: fn(on))
+
+    def _cmd_analysis(self, cmd: str, msg: dict) -> None:
+        """Free or modal analysis (modal needs a loaded plan; not while a signal runs)."""
+        ctl = self.ctl
+        value = _choice(msg, "value", ("free", "modal"))
+        if self.sequencer is not None:
+            raise InputError("a modal analysis is running: abort it first")
+        if value == "modal" and self.plan is None:
+            raise InputError("load a modal-analysis file in the Configure tab first")
+
+        def set_analysis():
+            if ctl.running:
+                raise InputError("stop the signal before switching analysis")
+            ctl.analysis = value
+        self.call(set_analysis)
+
+    def _cmd_signal(self, cmd: str, msg: dict) -> None:
+        """The free analysis's sine or step, mm and Hz at the edge, within the envelope."""
+        ctl = self.ctl
+        if self.sequencer is not None or ctl.analysis == "modal":
+            raise InputError("modal analysis: the signal comes from the plan")
+        kind = _choice(msg, "kind", ("sine", "step"))
+        amp = _num(msg, "amplitude_mm", -1000, 1000) * 1e-3
+        off = _num(msg, "offset_mm", -1000, 1000, default=0.0) * 1e-3
+        freq = _num(msg, "frequency_hz", 0, 1000, default=0.0) if kind == "sine" else 0.0
+        sig = Signal(kind, amp, freq, off)
+        sig.validate(self.cfg)
+        if kind == "sine":  # the envelope plans are checked against
+            from hydromodal.config.limits import sine_problems
+
+            bad = sine_problems(self.cfg, freq, amp, off)
+            if bad:
+                raise InputError("; ".join(bad))
+        self.call(lambda: ctl.set_signal(sig))
+
+    def _cmd_start(self, cmd: str, msg: dict) -> None:
+        """Start the free analysis's signal."""
+        if self.ctl.analysis == "modal":
+            raise InputError("modal analysis: use modal_start")
+        self.call(self.ctl.start_signal)
+
+    def _cmd_stop(self, cmd: str, msg: dict) -> None:
+        """Fade the signal out."""
+        self.call(self.ctl.stop_signal)
+
+    def _cmd_gains(self, cmd: str, msg: dict) -> None:
+        """New PID gains: refused outside their ranges, and when unstable unless confirmed."""
+        kp = _num(msg, "kp", -math.inf, math.inf)
+        ti = _num(msg, "ti_s", -math.inf, math.inf, allow_inf=True)
+        td = _num(msg, "td_s", -math.inf, math.inf)
+        from hydromodal.config.limits import bad_gain  # the one check of the gains
+
+        bad = bad_gain(kp, ti, td)
+        if bad is not None:
+            raise InputError(f"{bad[0]}: {bad[1]}")
+        if msg.get("confirm") is not True:
+            from hydromodal.runtime.preflight import gain_problem
+
+            bad = gain_problem(self.cfg, kp, ti, td)
+            if bad:
+                raise InputError(bad + " (send confirm: true to apply them anyway)")
+        ctl = self.ctl
+        self.call(lambda: ctl.set_gains(kp, ti, td))
+
+    def _cmd_stream_rate(self, cmd: str, msg: dict) -> None:
+        """The stream's frame rate [Hz]."""
+        self.stream_hz = _num(msg, "hz", 1, MAX_STREAM_HZ)
+
+    def _cmd_config(self, cmd: str, msg: dict) -> None:
+        """The Configure tab's fields (an object of them)."""
+        values = msg.get("values") or {}
+        if not isinstance(values, dict):
+            raise InputError("values: an object of configuration fields required")
+        self._configure(values)
+
+    def _cmd_plan(self, cmd: str, msg: dict) -> dict:
+        """Load a modal-analysis file's text."""
+        return self._load_plan(str(msg.get("name") or "plan.txt"), str(msg.get("text", "")))
+
+    def _cmd_modal_start(self, cmd: str, msg: dict) -> None:
+        """Ask the loop to start the loaded plan."""
+        self._modal_start()
+
+    def _cmd_modal_abort(self, cmd: str, msg: dict) -> None:
+        """Abort the running modal analysis and fade its signal out."""
+        if self.sequencer is not None:
+            self.sequencer.abort()
+            self.call(self.ctl.stop_signal)
+
+    def _cmd_record_start(self, cmd: str, msg: dict) -> dict:
+        """Start a recording in the runs folder."""
+        return self._record_start(str(msg.get("name") or ""))
+
+    def _cmd_record_stop(self, cmd: str, msg: dict) -> dict:
+        """Stop the recording."""
+        return self._record_stop()
 
     def _configure(self, values: dict) -> None:
         """Configure tab: ranges, stroke, maximum acceleration (only in CONFIGURE, at rest)."""
@@ -647,6 +683,16 @@ class Panel:
         """Events after ``cursor`` (a client's own position in the log)."""
         evs = self.ctl.events[cursor:]
         return [e.to_json() for e in evs], cursor + len(evs)
+
+
+#: the commands that need control, by name: the :class:`Panel` method that applies each
+_COMMANDS = {"mode": "_cmd_mode", "reset": "_cmd_reset", "valve": "_cmd_switch",
+             "manifold": "_cmd_switch", "compensator": "_cmd_switch",
+             "analysis": "_cmd_analysis", "signal": "_cmd_signal", "start": "_cmd_start",
+             "stop": "_cmd_stop", "gains": "_cmd_gains", "stream_rate": "_cmd_stream_rate",
+             "config": "_cmd_config", "plan": "_cmd_plan", "modal_start": "_cmd_modal_start",
+             "modal_abort": "_cmd_modal_abort", "record_start": "_cmd_record_start",
+             "record_stop": "_cmd_record_stop"}
 
 
 class PanelPlanError(InputError):

@@ -512,11 +512,30 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
     app.state.hub = hub
     app.state.policy = policy
 
+    _add_page_routes(app)
+    _add_control_routes(app, panel)
+    _add_recording_routes(app, panel)
+    _add_stream_route(app, panel, hub)
+    if ema is not None:
+        from hydromodal.ui.ema_routes import add_ema_routes
+
+        add_ema_routes(app, panel, ema)
+    app.add_middleware(Guard, policy=policy, panel=panel, hub=hub)
+    return app
+
+
+def _add_page_routes(app: FastAPI) -> None:
+    """The page (``/``) and its static files."""
+
     @app.get("/")
     async def index():
         return FileResponse(STATIC / "index.html")
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+
+def _add_control_routes(app: FastAPI, panel: Panel) -> None:
+    """``/api/status``, the E-stop (``/api/estop``) and the commands (``/api/command``)."""
 
     @app.get("/api/status")
     async def status():
@@ -561,6 +580,10 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
                                 status_code=503)
         return _clean({"ok": True, **(result or {})})
 
+
+def _add_recording_routes(app: FastAPI, panel: Panel) -> None:
+    """The recordings' list and downloads, and the (empty) favicon."""
+
     @app.get("/api/recordings")
     async def recordings():
         return {"recordings": panel.recordings()}
@@ -578,6 +601,11 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
     @app.get("/favicon.ico")
     async def favicon():
         return Response(status_code=204)
+
+
+def _add_stream_route(app: FastAPI, panel: Panel, hub: Hub) -> None:
+    """The WebSocket stream (``/ws``): the event history first, then the hub's frames;
+    the client's acknowledgements keep its control alive."""
 
     @app.websocket("/ws")
     async def stream(ws: WebSocket):
@@ -627,13 +655,6 @@ def create_app(panel: Panel, token: str | None = None, port: int | None = None,
         finally:
             hub.streams.discard(s)
             task.cancel()
-
-    if ema is not None:
-        from hydromodal.ui.ema_routes import add_ema_routes
-
-        add_ema_routes(app, panel, ema)
-    app.add_middleware(Guard, policy=policy, panel=panel, hub=hub)
-    return app
 
 
 def uvicorn_config(app, host: str, port: int):
