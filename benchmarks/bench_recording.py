@@ -28,9 +28,12 @@ import numpy as np
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
+from hydromodal.runtime.chunk_filters import FILTERS
 from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.csv_export import export_csv
 from hydromodal.runtime.plan import default_plan_path, load_plan
-from hydromodal.runtime.recorder import FILTERS, Recorder, export_csv, read_run
+from hydromodal.runtime.recorder import Recorder
+from hydromodal.runtime.run_reader import read_run
 from hydromodal.runtime.sequencer import Sequencer
 
 

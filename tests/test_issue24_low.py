@@ -65,7 +65,7 @@ def _small_run(path):
 def test_export_refuses_unequal_channels_instead_of_cutting_them(tmp_path):
     import h5py
 
-    from hydromodal.runtime.recorder import export_csv
+    from hydromodal.runtime.csv_export import export_csv
 
     p = _small_run(tmp_path / "r.h5")
     with h5py.File(p, "a") as f:
@@ -75,7 +75,7 @@ def test_export_refuses_unequal_channels_instead_of_cutting_them(tmp_path):
 
 
 def test_export_out_replaces_an_existing_csv_only_with_overwrite(tmp_path):
-    from hydromodal.runtime.recorder import export_csv
+    from hydromodal.runtime.csv_export import export_csv
 
     p = _small_run(tmp_path / "r.h5")
     mine = tmp_path / "mine.csv"

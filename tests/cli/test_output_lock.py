@@ -14,7 +14,7 @@ import pytest
 
 from hydromodal.errors import InputError
 from hydromodal.paths import OutputLock, is_hdf5
-from hydromodal.runtime.recorder import read_run
+from hydromodal.runtime.run_reader import read_run
 from tests.conftest import default_sigint
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hydromodal.cli import main
-from hydromodal.runtime.recorder import read_run
+from hydromodal.runtime.run_reader import read_run
 
 
 def run(capsys, *argv):

@@ -99,7 +99,7 @@ def test_ema_run_finds_every_mode(capsys, tmp_path):
     for name in ("report.md", "frf.png", "mode-shapes.png", "frf.csv", "stabilisation.png",
                  "dwell-plan.txt", "dwells.h5", "ema.h5", "ema.uff"):
         assert (out / name).stat().st_size > 100
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     run = read_run(out / "dwells.h5")
     assert len(run["modes"]) == 4 and run["samples"] > 100_000

@@ -8,7 +8,7 @@ import pytest
 from hydromodal.config import RigConfig
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.plan import parse_plan
-from hydromodal.runtime.recorder import read_run
+from hydromodal.runtime.run_reader import read_run
 from hydromodal.runtime.sequencer import Sequencer
 from hydromodal.ui.panel import Panel
 

@@ -14,8 +14,12 @@ from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
 from hydromodal.rig.base import N_RECORD, RECORD_FIELDS
 from hydromodal.runtime.controller import Controller
+from hydromodal.runtime.csv_export import export_csv
 from hydromodal.runtime.plan import parse_plan
-from hydromodal.runtime.recorder import LAYOUT, Recorder, export_csv, read_run, recover
+from hydromodal.runtime.recorder import Recorder
+from hydromodal.runtime.run_file import LAYOUT
+from hydromodal.runtime.run_reader import read_run
+from hydromodal.runtime.run_recovery import recover
 from hydromodal.runtime.sequencer import Sequencer
 
 #: the row of each record field in a raw block

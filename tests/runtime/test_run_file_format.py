@@ -170,13 +170,13 @@ def test_the_reader_returns_a_record_that_still_reads_as_the_old_dict():
         run["nope"]
 
 
-def test_the_old_import_paths_still_work():
-    """Callers that import the reader, exporter and recovery from the recorder module
-    (the EMA and the panel, model-notes §38.1) get the same functions."""
-    from hydromodal.runtime.csv_export import export_csv
-
-    assert recorder.read_run is read_run and recorder.recover is recover
-    assert recorder.export_csv is export_csv and recorder.LAYOUT == LAYOUT
+def test_the_recorder_module_is_the_writer_alone():
+    """The reader, exporter, recovery and layout live in their own modules only (their
+    callers import them from there, model-notes §38.7): the recorder module holds the
+    writer and re-exports nothing."""
+    assert recorder.__all__ == ["Recorder"]
+    for name in ("read_run", "export_csv", "recover"):
+        assert not hasattr(recorder, name), name
 
 
 if __name__ == "__main__":

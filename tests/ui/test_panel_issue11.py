@@ -3,7 +3,7 @@ token page, units, recordings."""
 
 import time
 
-from hydromodal.runtime.recorder import read_run
+from hydromodal.runtime.run_reader import read_run
 from tests.ui.conftest import Served
 
 

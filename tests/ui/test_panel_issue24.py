@@ -13,7 +13,8 @@ from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect as ws_connect
 
 from hydromodal.errors import InputError
-from hydromodal.runtime.recorder import Recorder, read_run
+from hydromodal.runtime.recorder import Recorder
+from hydromodal.runtime.run_reader import read_run
 from hydromodal.ui import server as srv
 from tests.ui.conftest import Heartbeat, Served
 

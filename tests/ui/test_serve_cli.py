@@ -105,7 +105,7 @@ def _recording_serve(tmp_path):
 
 
 def test_sigkill_keeps_the_panel_recordings_events(tmp_path):
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     p, path = _recording_serve(tmp_path)
     p.kill()
@@ -117,7 +117,7 @@ def test_sigkill_keeps_the_panel_recordings_events(tmp_path):
 
 
 def test_sigterm_ends_serve_like_ctrl_c(tmp_path):
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     p, path = _recording_serve(tmp_path)
     t0 = time.monotonic()

@@ -3,10 +3,10 @@ everywhere.
 
 The file's layout is :mod:`hydromodal.runtime.run_file`; the filters and the direct
 deflate of whole chunks :mod:`hydromodal.runtime.chunk_filters`.  This module is the
-writer; the reader (:func:`read_run`), the CSV exporter (:func:`export_csv`) and the
-recovery of a file of hydromodal < 0.2 (:func:`recover`) are modules of their own,
-imported here too so that ``from hydromodal.runtime.recorder import read_run`` keeps
-working (model-notes §38.1).
+writer; the reader (:func:`~hydromodal.runtime.run_reader.read_run`), the CSV exporter
+(:func:`~hydromodal.runtime.csv_export.export_csv`) and the recovery of a file of
+hydromodal < 0.2 (:func:`~hydromodal.runtime.run_recovery.recover`) are modules of their
+own, imported from there (model-notes §38.1, §38.7).
 
 Crash safety.  Blocks are buffered in memory and written at most every ``flush_s`` of
 wall time (0.5 s): complete chunks compressed (in a worker thread, written whole), the
@@ -34,10 +34,9 @@ import numpy as np
 from hydromodal import __version__
 from hydromodal.config import RigConfig
 from hydromodal.errors import InputError
-from hydromodal.paths import OutputLock, check_output, is_hdf5
+from hydromodal.paths import OutputLock, check_output
 from hydromodal.rig.base import RECORD_FIELDS, RECORD_UNITS
-from hydromodal.runtime.chunk_filters import FILTERS, filter_kwargs, shuffle_deflate, to_storage
-from hydromodal.runtime.csv_export import export_csv
+from hydromodal.runtime.chunk_filters import filter_kwargs, shuffle_deflate, to_storage
 from hydromodal.runtime.run_file import (
     CHUNK_SAMPLES,
     EVENT_DTYPE,
@@ -47,11 +46,8 @@ from hydromodal.runtime.run_file import (
     first_line,
     storage_dtype,
 )
-from hydromodal.runtime.run_reader import read_run
-from hydromodal.runtime.run_recovery import recover
 
-__all__ = ["Recorder", "read_run", "export_csv", "recover", "check_output", "is_hdf5",
-           "CHUNK_SAMPLES", "EVENT_DTYPE", "FILTERS", "LAYOUT", "MODE_DTYPE", "storage_dtype"]
+__all__ = ["Recorder"]
 
 
 class Recorder:
@@ -77,7 +73,8 @@ class Recorder:
     overwrite
         Replace an existing file (otherwise refused).
     compression
-        One of :data:`FILTERS` (default gzip: every HDF5 reader has it).
+        One of :data:`~hydromodal.runtime.chunk_filters.FILTERS` (default gzip: every HDF5
+        reader has it).
 
     Use::
 

@@ -94,7 +94,7 @@ def test_ema_through_the_daqmx_twin_finds_the_modes_of_the_simulated_rig(
         assert abs(m["frequency_error_pct"]) < 0.1 and abs(m["damping_error_pct"]) < 3.0
         assert m["mac_vs_truth"] > 0.99
     # the recording holds the force and the accelerometers of the structure's sensors
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     run = read_run(tmp_path / "ema" / "dwells.h5", samples=slice(0, 0))
     assert list(run["data"])[-3:] == ["force", "acc_S1", "acc_S2"]

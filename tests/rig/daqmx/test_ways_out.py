@@ -134,7 +134,7 @@ def test_outer_loop_normal_end_and_ctrl_c(captured, monkeypatch, capsys):
 
 
 def test_stall_event_is_in_the_recording(captured, tmp_path, capsys):
-    from hydromodal.runtime.recorder import read_run
+    from hydromodal.runtime.run_reader import read_run
 
     out = tmp_path / "run.h5"
     code = main([*FREE, "--fault", "host-stall@0.9=0.5", "--out", str(out)])
