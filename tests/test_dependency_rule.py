@@ -10,7 +10,7 @@ ROOT = Path(hydromodal.__file__).parent
 
 #: layer of each top-level module or package; lower numbers are lower layers
 LAYER = {
-    "errors": 0, "config": 0, "paths": 0, "faults": 0, "jsonsafe": 0, "typed": 0,
+    "errors": 0, "config": 0, "paths": 0, "faults": 0, "jsonsafe": 0, "keyed": 0, "typed": 0,
     "__init__": 0,
     "analysis": 1,
     "control": 2, "plant": 2,

@@ -303,6 +303,12 @@ def test_a_common_drift_no_mode_shows_alone_is_pooled_flagged_and_widens(bridge,
         assert w.frequency_std_hz >= 0.99 * rate / 100 / 3600 * m.frequency_hz * 800 / 2
 
 
+def _as_surveyed(modes, survey_modes):
+    """The run's two steps: the comparison, and the moved modes as the survey gave them."""
+    info = checks.consistency(modes, survey_modes)
+    return checks.given_as_surveyed(modes, info), info
+
+
 def test_refinement_that_moves_a_mode_gives_the_survey_s_estimate(fitted):
     """A joint estimate that left the survey's own (a drift or an amplitude-dependent mode
     between the survey and the stepped points) is replaced by the survey's, at the
@@ -312,7 +318,7 @@ def test_refinement_that_moves_a_mode_gives_the_survey_s_estimate(fitted):
         10 * m.frequency_std_hz if i == 0 else 0.5 * m.frequency_std_hz),
         frequency_std_hz=0.5 * m.frequency_std_hz)
         for i, m in enumerate(fit.modes)]
-    out, info = checks.consistency_widen(moved, fit.modes)
+    out, info = _as_surveyed(moved, fit.modes)
     assert out[0].frequency_hz == fit.modes[0].frequency_hz
     assert out[0].damping_ratio == fit.modes[0].damping_ratio
     assert out[0].frequency_std_hz == fit.modes[0].frequency_std_hz  # the larger
@@ -331,7 +337,7 @@ def test_one_survey_mode_replaces_one_joint_mode_only(fitted):
     near = dataclasses.replace(m, frequency_hz=m.frequency_hz + 10 * m.frequency_std_hz,
                                frequency_std_hz=0.5 * m.frequency_std_hz)
     nearer = dataclasses.replace(near, frequency_hz=m.frequency_hz + 8 * m.frequency_std_hz)
-    out, info = checks.consistency_widen([near, nearer], [m])
+    out, info = _as_surveyed([near, nearer], [m])
     assert out[1].frequency_hz == m.frequency_hz and info[1]["widened"]
     assert out[0] is near and 0 not in info
 
@@ -345,10 +351,10 @@ def test_a_tone_or_a_candidate_of_the_survey_never_stands_in_for_a_mode(fitted):
     tone = dataclasses.replace(m, frequency_hz=joint.frequency_hz + 1e-6,
                                damping_ratio=3e-5)
     low = dataclasses.replace(m, frequency_hz=joint.frequency_hz - 1e-6, confidence="low")
-    out, info = checks.consistency_widen([joint], [tone, low, m])
+    out, info = _as_surveyed([joint], [tone, low, m])
     assert info[0]["survey_frequency_hz"] == m.frequency_hz and info[0]["widened"]
     assert out[0].frequency_hz == m.frequency_hz and out[0].damping_ratio == m.damping_ratio
-    assert checks.consistency_widen([joint], [tone, low]) == ([joint], {})
+    assert _as_surveyed([joint], [tone, low]) == ([joint], {})
 
 
 def test_a_mode_the_data_do_not_locate_is_a_candidate():

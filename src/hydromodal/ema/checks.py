@@ -697,14 +697,6 @@ def given_as_surveyed(modes: list[FitMode], info: dict,
     return out
 
 
-def consistency_widen(modes: list[FitMode], survey_modes: list[FitMode],
-                      coherent: list[float] | None = None) -> tuple[list[FitMode], dict]:
-    """:func:`consistency` and :func:`given_as_surveyed` in one: the modes and, per mode
-    index, the differences found."""
-    info = consistency(modes, survey_modes)
-    return given_as_surveyed(modes, info, coherent), info
-
-
 def undetermined(modes: list[FitMode], coherent: list[float] | None = None,
                  min_orders: int = 4) -> tuple[list[int], list[FitMode]]:
     """``(kept, demoted)``: the indices of the modes that stay modes, and the others
@@ -713,7 +705,7 @@ def undetermined(modes: list[FitMode], coherent: list[float] | None = None,
     * a mode whose frequency sigma, once it carries the ambient load (``coherent``, per
       mode, :func:`coherent_noise_factor`), exceeds half its half-power half-width
       (``zeta f / 2``, the identification's own rule for a mode the data do not locate);
-    * a pole without the diagram's support that :func:`consistency_widen` moved into a
+    * a pole without the diagram's support that :func:`given_as_surveyed` moved into a
       confident mode's band (:func:`~hydromodal.analysis.modal.identify.shadows`, the
       rule the identification applies to its own poles).
     """

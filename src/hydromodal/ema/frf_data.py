@@ -8,9 +8,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hydromodal.keyed import KeyedFields
+
 
 @dataclass(frozen=True)
-class FrfData:
+class FrfData(KeyedFields):
     """SIMO accelerance points at one exciter, SI: ``h`` in (m/s^2)/N.
 
     ``data["h"]`` (every field name as a key) still works: the readers returned a dict of
@@ -29,14 +31,3 @@ class FrfData:
     units: list[str] = field(default_factory=list)  #: UFF: the records' units
     reference: str = ""  #: UFF: the reference point and direction
     kinds: list[str] = field(default_factory=list)  #: UFF: the FRF kinds read
-
-    def __getitem__(self, key: str):
-        if key not in self.__dataclass_fields__:
-            raise KeyError(key)
-        return getattr(self, key)
-
-    def __contains__(self, key: str) -> bool:
-        return key in self.__dataclass_fields__
-
-    def get(self, key: str, default=None):
-        return getattr(self, key) if key in self.__dataclass_fields__ else default

@@ -309,6 +309,8 @@ class _Run:
     extra_s: float = 0.0  #: the averaging an ambient load asked for beyond it
     t_ms0: float = 0.0  #: the multisine's start [s of rig time]
     lscf: dict = field(default_factory=dict)
+    #: per mode kept, the ambient's channel-coherent noise factor (multisine only)
+    coh: list[float] = field(default_factory=list)
 
     @property
     def names(self) -> list[str]:
@@ -374,7 +376,7 @@ def run_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0, f_hi: float
     f, h, noise = survey.arrays()
     fit = run.fit_kept(f, h, noise)
     fit_survey = fit  # the survey's own fit: the refinement's points come later and
-    # at another amplitude (see checks.consistency_widen)
+    # at another amplitude (see checks.consistency)
     # ---- 2. refinement ----------------------------------------------------------------
     if st.survey != "multisine":
         fit = _refine(run, fit, f)
@@ -550,6 +552,7 @@ def _modes_of(run: _Run, fit: ModalFit, fit_survey: ModalFit
         kept, loose = checks.undetermined(checks.given_as_surveyed(
             modes, info.get("consistency", {})), coh)
         modes, candidates = [modes[i] for i in kept], candidates + loose
+        run.coh = [coh[i] for i in kept]
         info["undetermined_hz"] = [m.frequency_hz for m in loose]
         if "consistency" in info:  # its keys are the modes' indices
             info["consistency"] = {n: info["consistency"][i] for n, i in enumerate(kept)
@@ -568,10 +571,8 @@ def _field_checks(run: _Run, fit: ModalFit, modes: list[FitMode], dwells: list[d
     ms, keep, info = run.ms, run.keep, run.info
     # an ambient load's noise is the same on every channel: every sigma of a fit
     # over the channels is too small by this factor (the drift and linearity tests
-    # compare such sigmas too)
-    coh = [checks.coherent_noise_factor(ms, keep, m.frequency_hz, m.damping_ratio)
-           for m in modes]
-    info["coherent_noise_factor"] = coh
+    # compare such sigmas too); computed for these modes by _modes_of
+    coh = info["coherent_noise_factor"] = run.coh
     dr, info["drift"] = checks.drift_flags(
         ms, modes, run.identify_all, test_s, keep, coh,
         fit_span_s=info.get("fit_end_s", run.t_ms0) - run.t_ms0)

@@ -59,6 +59,11 @@ class ControllerState(StrEnum):
     CONFIGURE = "CONFIGURE"
     CONTROL = "CONTROL"
 
+    @classmethod
+    def of(cls, code: int) -> ControllerState:
+        """The state of the tick's integer code (``cp.mode``/``cs.mode``)."""
+        return cls.CONTROL if code == CONTROL else cls.CONFIGURE
+
 
 #: the status's keys that are not its field names (the panel's, since before the enum)
 STATUS_KEYS = {"state": "mode", "requested_state": "requested_mode"}
@@ -212,8 +217,7 @@ class Controller:
     @property
     def state(self) -> ControllerState:
         """The active state (CONTROL or CONFIGURE)."""
-        return ControllerState.CONTROL if self.cs.mode == CONTROL else \
-            ControllerState.CONFIGURE
+        return ControllerState.of(self.cs.mode)
 
     @property
     def mode(self) -> ControllerState:
@@ -294,8 +298,7 @@ class Controller:
     @property
     def requested_state(self) -> ControllerState:
         """The state the operator asked for (the active one follows in the next tick)."""
-        return ControllerState.CONTROL if self.cp.mode == CONTROL else \
-            ControllerState.CONFIGURE
+        return ControllerState.of(self.cp.mode)
 
     @property
     def requested_mode(self) -> ControllerState:

@@ -18,13 +18,14 @@ import h5py
 import numpy as np
 
 from hydromodal.errors import InputError
+from hydromodal.keyed import KeyedFields
 from hydromodal.paths import HDF5_SIGNATURE, is_hdf5
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.runtime.run_file import LAYOUT, MODE_DTYPE, decode, first_line
 
 
 @dataclass(frozen=True)
-class RunData:
+class RunData(KeyedFields):
     """A run file read back: every channel as float64 (SI, the file's units), the rows of
     its tables, its attributes.
 
@@ -47,21 +48,6 @@ class RunData:
     @property
     def rate_hz(self) -> float:
         return float(self.attrs["rate_hz"])
-
-    def __getitem__(self, key: str):
-        """The old dict access (``run["data"]``): a field by name."""
-        if key not in self.__dataclass_fields__:
-            raise KeyError(key)
-        return getattr(self, key)
-
-    def __contains__(self, key: str) -> bool:
-        return key in self.__dataclass_fields__
-
-    def get(self, key: str, default=None):
-        return getattr(self, key) if key in self.__dataclass_fields__ else default
-
-    def keys(self):
-        return self.__dataclass_fields__.keys()
 
 
 def superblock_flags(path: Path) -> int:
