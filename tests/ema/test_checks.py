@@ -161,6 +161,34 @@ def test_linearity_flags_only_the_mode_that_moved(bridge, fitted, grid):
     assert info[1]["dwell_response_rms_m_s2"] > info[1]["survey_response_rms_m_s2"]
 
 
+def test_two_force_levels_flag_what_the_survey_cannot_resolve(bridge, fitted, grid):
+    """The homogeneity check (model-notes §43): under an ambient load the survey's
+    sigma hides a 1.8 % softening against the dwell; the two dwell levels show it."""
+    fit, _, _ = fitted
+    hi, lo = _shifted(bridge, 1, -0.02), _shifted(bridge, 1, -0.002)
+    dwells = []
+    for m in fit.modes:
+        f = np.array([m.frequency_hz])
+        d = {"frequency_hz": m.frequency_hz, "force_n": 2000.0,
+             "accelerance": hi.accelerance(f)[:, 0], "noise": np.full(6, 1e-8)}
+        d["low"] = {"frequency_hz": m.frequency_hz, "force_n": 2000.0 / 3,
+                    "accelerance": lo.accelerance(f)[:, 0], "noise": np.full(6, 3e-8)}
+        dwells.append(d)
+    # the survey's sigma under an ambient load: 1 % of f
+    modes = [dataclasses.replace(m, frequency_std_hz=0.01 * m.frequency_hz)
+             for m in fit.modes]
+    one = [{k: v for k, v in d.items() if k != "low"} for d in dwells]
+    flags, _ = checks.linearity_flags(fit, modes, one, grid, np.full(grid.size, 50.0))
+    assert flags == []  # one level: not resolved
+    flags, info = checks.linearity_flags(fit, modes, dwells, grid, np.full(grid.size, 50.0))
+    assert [f.subject for f in flags] == ["mode 2"]
+    assert "second force level" in flags[0].message
+    f2 = fit.modes[1].frequency_hz
+    assert info[1]["levels_df_hz"] / f2 == pytest.approx(-0.018, abs=0.001)
+    assert info[1]["frequency_slope_pct_per_m_s2"] < 0
+    assert abs(info[0]["levels_df_hz"]) < 1e-4 * fit.modes[0].frequency_hz
+
+
 class _Design:
     period_s = 100.0
 

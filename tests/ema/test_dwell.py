@@ -103,3 +103,28 @@ def test_dwell_length_and_settle_from_the_identified_poles():
     # the neighbour's transient is waited for (its tau times the log of its share)
     t = neighbour_settle(fit, m, m.frequency_hz)
     assert 0.0 < t < 8.0 * tau
+
+
+def test_residual_pseudo_poles_do_not_ring_before_a_dwell():
+    """Out-of-band poles that stand for residual terms are not waited for; a mode just
+    outside the range is (model-notes §43: a 0.3 Hz pseudo-pole asked for an hour)."""
+    import dataclasses
+
+    st = _pair()
+    fit = _fit(st)
+    m = fit.modes[0]
+    t0 = neighbour_settle(fit, m, m.frequency_hz)
+    # a lightly damped pole at 0.3 Hz (outside 0.5-2 Hz) with a large residue
+    lam = 2 * math.pi * 0.3 * (-0.008 + 1j * math.sqrt(1 - 0.008**2))
+    big = 1e3 * np.abs(fit.coef).max()
+    coef = np.hstack([fit.coef[:, :-2], np.full((fit.coef.shape[0], 2), big),
+                      fit.coef[:, -2:]])
+    extra = dataclasses.replace(fit, poles=np.append(fit.poles, lam), coef=coef,
+                                residual_poles=[])
+    # (its response at the dwell adds to the total, so the neighbour's share is smaller)
+    assert neighbour_settle(extra, m, m.frequency_hz) <= t0 + 1e-9
+    # the same pole taken for a mode just outside the range rings, and is waited for
+    outside = dataclasses.replace(extra, residual_poles=[
+        {"frequency_hz": abs(lam) / (2 * math.pi), "damping_ratio": 0.008,
+         "mode_like": True}])
+    assert neighbour_settle(outside, m, m.frequency_hz) > t0 + 20.0

@@ -62,6 +62,11 @@ def add_parser(sub, number) -> None:
                     help="rig time of the tuned dwells, at most this share of the test's "
                          "time before them; modes that do not fit are named, not dwelled "
                          "(default 0.4)")
+    er.add_argument("--linearity-budget", type=number(0, 10), default=0.0, metavar="SHARE",
+                    help="dwell every dwelled mode again at a third of the force (the "
+                         "homogeneity check), within this share of the survey's rig time; "
+                         "its frequency and damping at both levels are compared "
+                         "(default 0: one level)")
     er.add_argument("--sigma-target", default="0.1,10", metavar="F%,Z%",
                     help="2-sigma uncertainty target, relative, of frequency and damping: "
                          "the survey averages under ambient load until it is reached "
@@ -142,6 +147,7 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
                            stepped_rel_step=args.step, max_response_m_s2=args.max_response,
                            dwell=not args.no_dwell, max_survey_s=args.max_survey,
                            dwell_budget=args.dwell_budget,
+                           linearity_budget=args.linearity_budget,
                            rest_s=args.rest,
                            correct_input_delay=not args.no_delay_correction)
     settings.sigma_target_f_pct, settings.sigma_target_zeta_pct = _pair(

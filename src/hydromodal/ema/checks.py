@@ -516,6 +516,13 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
     them).  The
     slope is per rms response of the mode at its strongest sensor.  Returns the flags
     and per mode index what :func:`widen` and the report need.
+
+    Where the mode was dwelled at a second, lower force level (``dwell["low"]``, the
+    homogeneity check: model-notes §43), its pole there is solved the same way and the
+    two dwell poles are compared by the same rule: both come minutes apart at one
+    frequency with the same residues, so the residues' error and the drift largely
+    cancel, and each pole has a sigma of 0.03-0.2 % where the survey's under an ambient
+    load has 0.3-2 %.  The slope is then the two levels'.
     """
     flags, info = [], {}
     for i, (m, d) in enumerate(zip(modes, dwells, strict=True)):
@@ -553,15 +560,48 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                    if da else math.nan}
         f_sig = abs(df) > 3 * sdf and abs(df) > min_shift * m.frequency_hz
         z_sig = abs(dz) > 3 * sdz and abs(dz) > min_damping_change * m.damping_ratio
+        levels = ""
+        low = d.get("low") or {}
+        sol_l = dwell_pole(fit, m, low["frequency_hz"], np.asarray(low["accelerance"]),
+                           np.asarray(low["noise"])) if low.get("accelerance") is not None and \
+            low.get("noise") is not None else None
+        if sol_l is not None:
+            a_l = abs(np.asarray(low["accelerance"])[k]) * low["force_n"] / math.sqrt(2)
+            df2 = sol["frequency_hz"] - sol_l["frequency_hz"]
+            sdf2 = c * math.hypot(sol["frequency_std_hz"], sol_l["frequency_std_hz"])
+            dz2 = sol["damping_ratio"] - sol_l["damping_ratio"]
+            sdz2 = c * math.hypot(sol["damping_std"], sol_l["damping_std"])
+            da2 = a_d - a_l
+            info[i].update({
+                "low_response_rms_m_s2": a_l, "low_frequency_hz": sol_l["frequency_hz"],
+                "low_frequency_std_hz": sol_l["frequency_std_hz"],
+                "low_damping_ratio": sol_l["damping_ratio"],
+                "low_damping_std": sol_l["damping_std"],
+                "levels_df_hz": df2, "levels_df_sigma_hz": sdf2,
+                "levels_dzeta": dz2, "levels_dzeta_sigma": sdz2})
+            f2 = abs(df2) > 3 * sdf2 and abs(df2) > min_shift * m.frequency_hz
+            z2 = abs(dz2) > 3 * sdz2 and abs(dz2) > min_damping_change * m.damping_ratio
+            if (f2 or z2) and da2:
+                # the two levels are the cleaner measurement: their change and slope
+                info[i]["frequency_slope_pct_per_m_s2"] = 100 * df2 / m.frequency_hz / da2
+                info[i]["damping_slope_pct_per_m_s2"] = 100 * dz2 / m.damping_ratio / da2
+                levels = (f"; at the second force level ({a_l:.3g} m/s²) "
+                          f"{sol_l['frequency_hz']:.4g} Hz, damping "
+                          f"{100 * sol_l['damping_ratio']:.3g} %: "
+                          f"{100 * df2 / sol_l['frequency_hz']:+.2f} % and "
+                          f"{100 * dz2 / sol_l['damping_ratio']:+.0f} % between the levels")
+                if not (f_sig or z_sig):
+                    df = df2 * m.frequency_hz / sol_l["frequency_hz"]
+                f_sig, z_sig = f_sig or f2, z_sig or z2
         if f_sig or z_sig:
             flags.append(Flag("amplitude-dependent", f"mode {i + 1}", f"mode {i + 1} "
                               f"({m.frequency_hz:.4g} Hz at {a_s:.3g} m/s² rms): "
                               f"{sol['frequency_hz']:.4g} Hz "
-                              f"({100 * df / m.frequency_hz:+.2f} %"
+                              f"({100 * (sol['frequency_hz'] - f_ref) / m.frequency_hz:+.2f} %"
                               f"{', drift removed' if f_ref != m.frequency_hz else ''}), damping "
                               f"{100 * sol['damping_ratio']:.3g} % "
-                              f"({100 * dz / m.damping_ratio:+.0f} %) at the dwell's "
-                              f"{a_d:.3g} m/s²: "
+                              f"({100 * dz / m.damping_ratio:+.0f} %) "
+                              f"at the dwell's {a_d:.3g} m/s²{levels}: "
                               f"{info[i]['frequency_slope_pct_per_m_s2']:+.3g} %/(m/s²); "
                               "the table gives the survey's amplitude", 100 * df /
                               m.frequency_hz))

@@ -16,8 +16,9 @@ Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth
 * **flags**: a sensor fault of kind dead / clipped / flipped / gain / hum injected on a
   sensor expects a flag of the matching kind naming it (a clip level the test never
   reached, :func:`_true_peak`, counts neither way); an amplitude-dependent mode
-  whose frequency moves by 1 % or more between the survey's and the dwell's amplitudes
-  expects an ``amplitude-dependent`` flag on the identified mode matched to it; a drift
+  whose frequency moves by 1 % or more over the tested amplitudes (the survey's, the
+  dwell's and, with a second force level, the low dwell's: the largest change between
+  any two) expects an ``amplitude-dependent`` flag on the identified mode matched to it; a drift
   of 0.2 % or more of any mode's frequency over the test expects a ``drift`` flag.  A
   flag is false when nothing of its kind was injected there.
 """
@@ -185,6 +186,15 @@ def score_field(structure, result, seed: int = 1) -> dict:
         a_d = lin[i]["dwell_response_rms_m_s2"] * math.sqrt(2) / phik
         f_d, _ = fld.equivalent_linear(m, math.hypot(a_d, amb), "sine", "acceleration")
         t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]
+        if "low_response_rms_m_s2" in lin[i]:  # a second force level was tested too
+            a_l = lin[i]["low_response_rms_m_s2"] * math.sqrt(2) / phik
+            f_l, _ = fld.equivalent_linear(m, math.hypot(a_l, amb), "sine", "acceleration")
+            # the change over the tested amplitudes: the largest between any two
+            fs_ = (t["frequency_hz"], f_d, f_l)
+            lo_, hi_ = min(fs_), max(fs_)
+            if 100 * (hi_ - lo_) / t["frequency_hz"] > abs(t["shift_pct"]):
+                t["shift_pct"] = 100 * (lo_ - hi_) / t["frequency_hz"] if f_d <= f_l \
+                    else 100 * (hi_ - lo_) / t["frequency_hz"]
     match = _match(truth, result.modes)
     det = detectable(structure, result)
     rows = []

@@ -86,6 +86,9 @@ class EmaSettings:
     #: rest, the survey at its least and its refinement); a mode whose dwell would not
     #: fit is left undwelled and named (docs/model-notes.md §37)
     dwell_budget: float = 0.4
+    #: the second force level's dwells (the homogeneity check), at most this share of
+    #: the same time; 0: one level, the survey against the dwell (model-notes §43)
+    linearity_budget: float = 0.0
     rest_s: float = 20.0  #: ambient measured at rest, the exciter holding still
     correct_input_delay: bool = True  #: take ``Rig.input_delay_s`` out of the FRF phase
 
@@ -111,6 +114,9 @@ class EmaSettings:
         if not 0 <= self.dwell_budget <= 10:
             raise InputError(f"--dwell-budget {self.dwell_budget:g} outside [0, 10] (a "
                              "share of the survey's rig time)")
+        if not 0 <= self.linearity_budget <= 10:
+            raise InputError(f"--linearity-budget {self.linearity_budget:g} outside "
+                             "[0, 10] (a share of the survey's rig time)")
         if not 0 <= self.rest_s <= 600:
             raise InputError(f"--rest {self.rest_s:g} s outside [0, 600] s")
         if not 0.01 <= self.max_response_m_s2 <= 100:
@@ -736,8 +742,15 @@ def neighbour_settle(fit: ModalFit, m: FitMode, f: float, cycles: int = 1) -> fl
     times it -- and decays with ``tau_q = 1 / (zeta_q omega_q)``; it is waited for until
     that is below the phase-sigma target's share of the response at the reference
     sensor: ``tau_q ln(a_q / tan sigma)``, the longest over the other modes, ``a_q``
-    scaled by the windows' leakage (:func:`window_leakage`, ``cycles`` a window)."""
+    scaled by the windows' leakage (:func:`window_leakage`, ``cycles`` a window).
+
+    Only the fit's modes ring: poles in the band, and out-of-band poles that are modes
+    just outside it (:attr:`ModalFit.outside_modes`).  The other out-of-band poles are
+    residual terms (the mass and stiffness lines of the modes beyond the range, fitted
+    as pseudo-poles), not free vibrations; a lightly damped one at 0.3 Hz asked for
+    an hour of settling before each dwell (model-notes §43)."""
     k = int(np.argmax(np.abs(m.shape)))
+    outside = [o["frequency_hz"] for o in fit.outside_modes]
     r = mode_index(fit, m)
     total = abs(fit.synthesise(np.array([f]))[k, 0])
     eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
@@ -747,6 +760,9 @@ def neighbour_settle(fit: ModalFit, m: FitMode, f: float, cycles: int = 1) -> fl
             continue
         fq, zq = abs(p) / (2 * math.pi), -p.real / abs(p)
         if not 0 < zq < 0.5:
+            continue
+        if not fit.f_lo_hz <= fq <= fit.f_hi_hz and not any(
+                abs(fq - fo) <= 1e-6 * fo for fo in outside):
             continue
         a = abs(mode_contribution(fit, q, f)[k]) * (fq / f) ** 2 / max(total, 1e-300) \
             * window_leakage(fq, f, cycles)
@@ -920,6 +936,10 @@ def _noise_time(ms: MultisineSurvey | None, cfg: RigConfig, m: FitMode, k: int,
     return float(t_ms * ratio * ratio)
 
 
+#: the second force level of the homogeneity check, a share of the first dwell's
+LOW_LEVEL = 1.0 / 3.0
+
+
 def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[FitMode],
                   dwells: list[dict], ns: int, st: EmaSettings, recorder, say,
                   ms: MultisineSurvey | None = None, keep: list[int] | None = None,
@@ -935,6 +955,12 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     (:func:`dwell_windows`) from which the settled response is extrapolated
     (:func:`settled_phasor`).  The phase-resonance check is :func:`dwell_check`
     (docs/model-notes.md §26).
+
+    With ``st.linearity_budget`` > 0 every dwelled mode is dwelled a second time, after
+    all first dwells, at :data:`LOW_LEVEL` of the force (the homogeneity check at two
+    force levels), within that share of the survey's rig time: its pole at both
+    amplitudes is what :func:`checks.linearity_flags` compares.  It is stored as
+    ``dwells[i]["low"]``, its data recorded (model-notes §43).
     """
     rows = []
     for m in modes:
@@ -958,13 +984,54 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     budget = st.dwell_budget * (ctl.time_s - extra_s)
     t_start = ctl.time_s
     fade_s = cfg.generator.fade_cycles
+    second = []  # (dwell, mode, its reference sensor) to dwell at the second level
+
+    def run_one(dwell, m, cyc, settle, store) -> None:
+        # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
+        # is not what these dwells measure: a loose tolerance, one second at most
+        seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
+                                      dwell_cycles=DWELL_WINDOWS * cyc, dwell_min_s=0.0,
+                                      tolerance_pct=3.0, max_averaging_s=1.0)
+
+        def on_dwell(md, data):
+            acc = extra_rows(data)[1:1 + ns]
+            share = checks.flat_top_share(acc)
+            d = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc, keep,
+                               delay(md.frequency_hz)),
+                 "time_s": ctl.time_s, "flat_top_share": share.tolist(),
+                 "peak_m_s2": np.max(np.abs(acc), axis=1).tolist()}
+            clipped = share >= checks.DWELL_CLIP_SHARE
+            if clipped.any() and d.get("noise") is not None:  # no weight in the checks
+                d["noise"] = np.where(clipped, np.inf, np.asarray(d["noise"], float))
+            store(md, d)
+            if recorder is not None:
+                recorder.append(data)
+
+        seq = Sequencer(ctl, compensate=False, on_dwell=on_dwell, settings=seq_cfg,
+                        progress=lambda i, n, ph, info: say(f"dwell {ph}", i, len(modes),
+                                                            info.get("frequency_hz", 0.0)),
+                        on_mode=(lambda r: recorder.add_mode(r.recorder_row()))
+                        if recorder and store is store_main else None)
+        # after a trip the sequencer marks the remaining modes not-run
+        out = seq.run(dataclasses.replace(plan, dwells=[dwell]))
+        if store is store_main:
+            results.extend(out)
+
+    def store_main(md, d) -> None:
+        dwells[md.index - 1] = d
+
+    def store_low(md, d) -> None:
+        if dwells[md.index - 1]:
+            dwells[md.index - 1]["low"] = {**d, "level": LOW_LEVEL}
+
     # highest mode first: a dwelled mode rings on after its fade-out with its own time
     # constant, and the higher the mode the shorter that is
     for dwell, m in sorted(zip(plan.dwells, modes, strict=True),
                           key=lambda p: -p[0].frequency_hz):
         k = int(np.argmax(np.abs(m.shape)))  # of the fit's (kept) sensors
+        kk = k if keep is None else keep[k]
         cyc = dwell_windows(m, dwell.frequency_hz, min(_noise_time(
-            ms, cfg, m, k if keep is None else keep[k], dwell.amplitude_m), DWELL_NOISE_MAX_S))
+            ms, cfg, m, kk, dwell.amplitude_m), DWELL_NOISE_MAX_S))
         settle = neighbour_settle(fit, m, dwell.frequency_hz, cyc)
         if prev is not None:  # the previous dwell's mode, still ringing
             pm, resp_prev, t_end = prev
@@ -985,34 +1052,39 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
                           f"{t_start - extra_s:.0f} s, {budget - (ctl.time_s - t_start):.0f}"
                           " s left; --dwell-budget)"}
             continue
-        # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
-        # is not what these dwells measure: a loose tolerance, one second at most
-        seq_cfg = dataclasses.replace(cfg.sequencer, settle_cycles=2, settle_min_s=settle,
-                                      dwell_cycles=DWELL_WINDOWS * cyc, dwell_min_s=0.0,
-                                      tolerance_pct=3.0, max_averaging_s=1.0)
-
-        def on_dwell(md, data, m=m, cyc=cyc):
-            acc = extra_rows(data)[1:1 + ns]
-            share = checks.flat_top_share(acc)
-            d = {**dwell_check(data, ns, fs, md.frequency_hz, fit, m, cyc, keep,
-                               delay(md.frequency_hz)),
-                 "time_s": ctl.time_s, "flat_top_share": share.tolist(),
-                 "peak_m_s2": np.max(np.abs(acc), axis=1).tolist()}
-            clipped = share >= checks.DWELL_CLIP_SHARE
-            if clipped.any() and d.get("noise") is not None:  # no weight in the checks
-                d["noise"] = np.where(clipped, np.inf, np.asarray(d["noise"], float))
-            dwells[md.index - 1] = d
-            if recorder is not None:
-                recorder.append(data)
-
-        seq = Sequencer(ctl, compensate=False, on_dwell=on_dwell, settings=seq_cfg,
-                        progress=lambda i, n, ph, info: say(f"dwell {ph}", i, len(modes),
-                                                            info.get("frequency_hz", 0.0)),
-                        on_mode=(lambda r: recorder.add_mode(r.recorder_row())) if recorder
-                        else None)
-        # after a trip the sequencer marks the remaining modes not-run
-        results += seq.run(dataclasses.replace(plan, dwells=[dwell]))
+        run_one(dwell, m, cyc, settle, store_main)
         prev = (m, response(dwell.frequency_hz, dwell.amplitude_m), ctl.time_s)
+        if st.linearity_budget > 0 and "accelerance" in dwells[dwell.index - 1]:
+            second.append((dwell, m, kk))
+    # the second force level, after every first one, on its own budget: the same
+    # frequency, the mode's own transient extrapolated as at the first level
+    t_low, budget_low = ctl.time_s, st.linearity_budget * (t_start - extra_s)
+    for dwell, m, kk in second:
+        if ctl.tripped:
+            break
+        low = dataclasses.replace(dwell, amplitude_m=dwell.amplitude_m * LOW_LEVEL)
+        cyc = dwell_windows(m, low.frequency_hz, min(_noise_time(
+            ms, cfg, m, kk, low.amplitude_m), DWELL_NOISE_MAX_S))
+        settle = neighbour_settle(fit, m, low.frequency_hz, cyc)
+        k = kk if keep is None else keep.index(kk)
+        pm, resp_prev, t_end = prev
+        eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
+        a = resp_prev[k] / max(response(low.frequency_hz, low.amplitude_m)[k], 1e-300) \
+            * window_leakage(pm.frequency_hz, low.frequency_hz, cyc)
+        tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
+        if pm is not m and a > eps:
+            settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
+        settle = min(max(settle, 0.0), 300.0)
+        cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / low.frequency_hz
+        if ctl.time_s - t_low + cost > budget_low:
+            dwells[dwell.index - 1]["low"] = {
+                "status": "skipped", "predicted_s": cost, "level": LOW_LEVEL,
+                "reason": f"no second force level: it would take ≈{cost:.0f} s, beyond "
+                          f"the linearity budget ({st.linearity_budget:g} x the survey's "
+                          f"{t_start - extra_s:.0f} s; --linearity-budget)"}
+            continue
+        run_one(low, m, cyc, settle, store_low)
+        prev = (m, response(low.frequency_hz, low.amplitude_m), ctl.time_s)
     results.sort(key=lambda r: r.index)
     return plan_text, [r.to_json() for r in results]
 
