@@ -62,8 +62,9 @@ def one(args):
             "unexplained": r.unexplained, "trips": r.trips}
 
 
-def one_field(seed):
-    """One structure in field conditions and the same one in the clean world."""
+def one_field(seed, linearity_budget=0.0):
+    """One structure in field conditions and the same one in the clean world
+    (``linearity_budget``: :attr:`EmaSettings.linearity_budget`, both worlds)."""
     from hydromodal.config import load_config
     from hydromodal.ema import generator as gen
     from hydromodal.ema.field_score import score_field
@@ -76,7 +77,7 @@ def one_field(seed):
                       ("clean", gen.random_structure(seed))):
         t = time.perf_counter()
         try:
-            r = run_ema(cfg, st, 1.0, 10.0, EmaSettings())
+            r = run_ema(cfg, st, 1.0, 10.0, EmaSettings(linearity_budget=linearity_budget))
         except Exception as exc:  # noqa: BLE001 - a failed structure is a result
             out[world] = {"error": repr(exc)}
             continue
@@ -107,14 +108,14 @@ def _clean(sc):
             "rows": sc.rows, "missed": sc.missed, "flags": {}}
 
 
-def _cached(out: str | None, seed: int):
+def _cached(out: str | None, seed: int, lin: float = 0.0):
     """Function computing one seed, reading and writing ``OUT/seed-N.json`` when ``out``."""
     if out is None:
-        return one_field(seed)
+        return one_field(seed, lin)
     path = Path(out) / f"seed-{seed}.json"
     if path.exists():
         return json.loads(path.read_text())
-    r = one_field(seed)
+    r = one_field(seed, lin)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(r, default=_plain))
     return json.loads(path.read_text())
@@ -137,7 +138,7 @@ def field_main(a) -> None:
         res = [json.loads(p.read_text()) for p in sorted(
             Path(a.out).glob("seed-*.json"), key=lambda p: int(p.stem.split("-")[1]))]
     with ProcessPoolExecutor(max(1, a.jobs)) as ex:
-        for r in ex.map(_cached, [a.out] * len(jobs), jobs):
+        for r in ex.map(_cached, [a.out] * len(jobs), jobs, [a.linearity_budget] * len(jobs)):
             res.append(r)
             if a.verbose:
                 f = r.get("field", {})
@@ -228,6 +229,8 @@ def main() -> None:
     ap.add_argument("--field", action="store_true",
                     help="field conditions drawn per structure, scored beside the clean world")
     ap.add_argument("--json", action="store_true", help="with --field: one JSON object")
+    ap.add_argument("--linearity-budget", type=float, default=0.0,
+                    help="with --field: the EMA's second force level (both worlds)")
     ap.add_argument("--summary-only", action="store_true",
                     help="with --field --out: summarise the seeds kept in OUT, run nothing")
     ap.add_argument("--out", default=None,
