@@ -108,6 +108,38 @@ def test_shape_flags_find_a_flipped_and_a_mis_scaled_sensor(bridge, grid, fitted
     assert checks.shape_flags(fit.modes, bridge, list(range(6))) == []
 
 
+def test_a_flipped_sensor_large_in_one_confident_mode_only(bridge, grid, fitted):
+    """Model-notes §43: a "medium" mode with a real shape counts, and the sign is judged
+    where the model is at least 10 % of its largest (the amplitude where 30 %)."""
+    fit, h, sig = fitted
+    h2 = h.copy()
+    h2[1] *= -1  # A2 upside down: large (1.0) in bending 1 and torsion 1 only
+    fit2 = identify(grid, h2, noise=sig, f_lo=1.0, f_hi=10.0)
+
+    def graded(conf, mpc):
+        return [dataclasses.replace(m, confidence=conf, mpc=mpc) if i == 1 else m
+                for i, m in enumerate(fit2.modes)]
+
+    def subjects(modes, st=bridge):
+        return {(f.kind, f.subject) for f in checks.shape_flags(modes, st, list(range(6)))}
+
+    assert ("sensor-polarity", "A2") in subjects(fit2.modes)
+    assert ("sensor-polarity", "A2") in subjects(graded("medium", 1.0))
+    assert subjects(graded("medium", 0.5)) == set()  # a complex, unclear shape: not
+    assert subjects(graded("low", 1.0)) == set()
+    # A2 at 20 % of the model's largest in bending 2: its sign there counts
+    modes = list(bridge.modes)
+    modes[2] = dataclasses.replace(modes[2], shape={**modes[2].shape, "A2": 0.2, "B2": 0.2})
+    st = dataclasses.replace(bridge, modes=tuple(modes))
+    h3, sig3 = gen.synthetic_survey(st, grid, np.random.default_rng(3))
+    h3[1] *= -1
+    fit3 = identify(grid, h3, noise=sig3, f_lo=1.0, f_hi=10.0)
+    low = [dataclasses.replace(m, confidence="low") if i == 1 else m
+           for i, m in enumerate(fit3.modes)]
+    assert ("sensor-polarity", "A2") in subjects(low, st)
+    assert subjects([m for i, m in enumerate(low) if i != 2], st) == set()
+
+
 def test_driving_point_polarity(bridge, grid):
     st = dataclasses.replace(bridge, driving_point_sensor="A1")
     rng = np.random.default_rng(1)

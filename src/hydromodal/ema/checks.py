@@ -161,6 +161,13 @@ def sensor_flags(names: list[str], ranges_m_s2: list[float], stats,
     return out
 
 
+#: the least modal phase collinearity of a "medium" mode whose shape may accuse a sensor
+SHAPE_MPC_MIN = 0.9
+#: the model shape's least share of its largest at a sensor whose sign is judged (its
+#: amplitude only where it is at least 30 %)
+SIGN_SHARE = 0.1
+
+
 def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     """Polarity and sensitivity suspects from the model shapes of the structure file.
 
@@ -171,17 +178,24 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     model is the median, over the sensors where the model shape is at least 30 % of
     its largest, of the ratio identified / model -- robust to a bad sensor or two among
     three or more.  A sensor whose ratio to that scale is negative in every paired mode
-    where it is large is polarity-suspect; one whose ratio is off by more than 25 %
-    (median over those modes) is sensitivity-suspect.  Needs two such modes for a
-    sensor (one mode cannot tell a sensor's fault from the mode's own shape).
+    where it is large -- or in every one where the model is at least
+    :data:`SIGN_SHARE` of its largest -- is polarity-suspect; one whose ratio is off by
+    more than 25 % (median over the modes where it is large) is sensitivity-suspect.
+    Needs two such modes for a sensor (one mode cannot tell a sensor's fault from the
+    mode's own shape).  The modes are the "high" ones and the "medium" ones whose shape
+    is real (MPC at least :data:`SHAPE_MPC_MIN`), paired in that order.
     """
     names = [structure.sensor_names[k] for k in keep]
     model = structure.shape_matrix()[keep]  # (S, R)
     mf = np.array([m.frequency_hz for m in structure.modes])
     used: set[int] = set()
     ratios: list[list[float]] = [[] for _ in names]
-    for m in modes:
-        if m.confidence != "high":  # a barely determined shape cannot accuse a sensor
+    signs: list[list[float]] = [[] for _ in names]  # where the model is >= 10 % of its max
+    # "high" modes pair first; a "medium" one only with a real, clean shape (MPC at
+    # least SHAPE_MPC_MIN): a flipped sensor large in one high mode only is otherwise
+    # never accused (model-notes §43); a barely determined shape accuses no sensor
+    for m in sorted(modes, key=lambda m: m.confidence != "high"):
+        if m.confidence == "low" or (m.confidence == "medium" and m.mpc < SHAPE_MPC_MIN):
             continue
         d = np.abs(mf - m.frequency_hz) / m.frequency_hz
         r = int(np.argmin(d))
@@ -197,22 +211,25 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
             continue
         for k in np.flatnonzero(big):
             ratios[k].append(float(shape[k] / phi[k] / scale))
+        for k in np.flatnonzero(np.abs(phi) >= SIGN_SHARE * np.max(np.abs(phi))):
+            signs[k].append(float(shape[k] / phi[k] / scale))
     out = []
     for k, name in enumerate(names):
-        r = np.array(ratios[k])
-        if r.size < 2:
-            continue
-        if np.median(np.abs(r)) < 0.1:
+        r, g = np.array(ratios[k]), np.array(signs[k])
+        # the sign is judged where the model is >= SIGN_SHARE of its largest, the
+        # amplitude where it is >= 30 %; each needs two paired modes
+        if r.size >= 2 and np.median(np.abs(r)) < 0.1:
             out.append(Flag("sensor-dead", name, f"sensor {name}: {np.median(np.abs(r)):.2f}"
                             f"x the model shape in {r.size} paired modes: it does not see "
                             "the modes (dead, disconnected, or not where the file says)",
                             float(np.median(np.abs(r)))))
-        elif np.all(r < 0):
+        elif (g.size >= 2 and np.all(g < 0)) or (r.size >= 2 and np.all(r < 0)):
+            g = g if g.size >= 2 and np.all(g < 0) else r
             out.append(Flag("sensor-polarity", name, f"sensor {name}: opposite in sign to "
-                            f"the model shape in all {r.size} paired modes (ratio "
-                            f"{np.median(r):+.2f}): mounted upside down or wired reversed?",
-                            float(np.median(r))))
-        elif abs(np.median(np.abs(r)) - 1.0) > 0.25:
+                            f"the model shape in all {g.size} paired modes (ratio "
+                            f"{np.median(g):+.2f}): mounted upside down or wired reversed?",
+                            float(np.median(g))))
+        elif r.size >= 2 and abs(np.median(np.abs(r)) - 1.0) > 0.25:
             out.append(Flag("sensor-sensitivity", name, f"sensor {name}: its amplitude is "
                             f"{np.median(np.abs(r)):.2f}x the model shape's in {r.size} "
                             "paired modes: check the sensitivity typed for it",
