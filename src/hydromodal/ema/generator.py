@@ -467,3 +467,29 @@ def zoomed_survey(structure: Structure, rng: np.random.Generator, identify_fn,
             f, h, sig = f[o], h[:, o], sig[:, o]
         fit = identify_fn(f, h, sig)
     return f, h, sig, fit
+
+
+# ---- several exciters (issue 22) ---------------------------------------------------------
+def mimo_accelerance(structure: Structure, exciter_points, f_hz: np.ndarray) -> np.ndarray:
+    """``(S, N, F)`` true accelerance, sensor acceleration over the force at each of the
+    ``N`` exciter points, from the modes (the formula of
+    :meth:`~hydromodal.plant.structure.Structure.accelerance` for every column):
+
+        ``H_si(w) = sum_r -w^2 phi_s,r phi_i,r / (m_r (w_r^2 - w^2 + 2 j zeta_r w_r w))``
+
+    An exciter point is the structure's ``exciter_point`` or any point its shapes name
+    (an ``unmeasured_points`` entry, until the structure file has several exciter
+    points)."""
+    pts = list(exciter_points)
+    w = 2 * math.pi * np.asarray(f_hz, float)
+    h = np.zeros((len(structure.sensors), len(pts), w.size), complex)
+    for m in structure.modes:
+        missing = [p for p in pts if p not in m.shape]
+        if missing:
+            raise ValueError(f"mode {m.name!r} has no shape value at {missing[0]!r}")
+        wr = 2 * math.pi * m.frequency_hz
+        rec = -(w**2) / (m.modal_mass_kg * (wr**2 - w**2 + 2j * m.damping_ratio * wr * w))
+        phi_s = np.array([m.shape[s.name] for s in structure.sensors])
+        phi_i = np.array([m.shape[p] for p in pts])
+        h += np.outer(phi_s, phi_i)[:, :, None] * rec[None, None, :]
+    return h
