@@ -493,3 +493,115 @@ def mimo_accelerance(structure: Structure, exciter_points, f_hz: np.ndarray) -> 
         phi_i = np.array([m.shape[p] for p in pts])
         h += np.outer(phi_s, phi_i)[:, :, None] * rec[None, None, :]
     return h
+
+
+@dataclass(frozen=True)
+class SymmetricCase:
+    """A seeded symmetric structure with a repeated or close pair and two exciters."""
+
+    structure: Structure  #: exciter point ``X``, the second exciter point ``X2`` unmeasured
+    exciter_points: tuple[str, ...]  #: ("X", "X2")
+    pair: tuple[int, int]  #: indices of the pair's modes in ``structure.modes``
+    kind: str  #: "repeated" (equal frequencies) or "split" (0.1 % apart)
+
+
+#: relative frequency split of the "split" pair
+PAIR_SPLIT = 0.001
+
+
+def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
+    """A square plate-like deck with a repeated (or 0.1 %-split) pair of modes.
+
+    Deterministic for a seed (``default_rng([seed, 22])``; not the stream of
+    :func:`random_structure`).  A unit square deck, sensors (6-12) and two exciter points
+    at random places.  The pair is the degenerate ``(m, n)`` / ``(n, m)`` plate pair
+    (``sin(m pi x) sin(n pi y)`` and its mirror, ``m != n``), rotated within its plane
+    so that the two shapes are exactly orthogonal at the sensors (any combination of a
+    degenerate pair is a mode; this one has MAC 0).  ``kind`` (default: ``"repeated"`` for
+    an even seed, ``"split"`` for an odd one): equal frequencies, the damping ratios
+    20-50 % apart (equal poles would make the pair's basis arbitrary: docs/model-notes.md
+    §42), or frequencies :data:`PAIR_SPLIT` apart with damping ratios within +-20 %.
+    Besides the pair 1-3 other modes (``m = n`` or another pair's single member), at
+    least 3 half-power bandwidths from every other mode; frequencies 1.5-9 Hz, damping
+    0.5-2 % (log-uniform; the pair's second mode up to 3 %), modal masses 10-300 t, sensor
+    noise 1e-5-1e-4
+    (m/s^2)/sqrt(Hz).  The exciter points are redrawn (up to 500 times) until the pair's
+    2 x 2 participation matrix has a condition number below 4 and every mode reaches 0.3
+    of its largest entry at one exciter point: two exciters can separate the pair.
+    """
+    rng = np.random.default_rng([seed, 22])
+    kind = kind or ("repeated" if seed % 2 == 0 else "split")
+    if kind not in ("repeated", "split"):
+        raise ValueError(f"kind = {kind!r} must be 'repeated' or 'split'")
+    n_sens = int(rng.integers(6, 13))
+    n_other = int(rng.integers(1, 4))
+    sens = rng.uniform(0.05, 0.95, (n_sens, 2))
+    pm, pn = [(1, 2), (1, 3), (2, 3)][int(rng.integers(0, 3))]
+    singles = [(1, 1), (2, 2), (3, 3), (1, 4), (4, 1), (2, 4)]
+    others = [singles[i] for i in rng.choice(len(singles), n_other, replace=False)]
+
+    def plate(mn, xy):
+        return np.sin(mn[0] * math.pi * xy[:, 0]) * np.sin(mn[1] * math.pi * xy[:, 1])
+
+    for _ in range(500):
+        exc = rng.uniform(0.05, 0.95, (2, 2))
+        pts = np.vstack([exc, sens])  # X, X2, sensors
+        pa, pb = plate((pm, pn), pts), plate((pn, pm), pts)
+        g = np.array([[pa[2:] @ pa[2:], pa[2:] @ pb[2:]], [pb[2:] @ pa[2:], pb[2:] @ pb[2:]]])
+        q = np.linalg.eigh(g)[1]
+        pair = np.column_stack([pa, pb]) @ q  # orthogonal at the sensors
+        shapes = [pair[:, 0], pair[:, 1]] + [plate(mn, pts) for mn in others]
+        shapes = [v / np.max(np.abs(v)) for v in shapes]
+        part = np.array([[v[0], v[1]] for v in shapes[:2]])
+        ok = np.linalg.cond(part) < 4 and all(
+            max(abs(v[0]), abs(v[1])) >= 0.3 for v in shapes)
+        if ok:
+            break
+    else:
+        raise RuntimeError(f"seed {seed}: no exciter points separate the pair")
+    z_pair = math.exp(rng.uniform(math.log(0.005), math.log(0.02)))
+    f_pair = float(rng.uniform(2.5, 7.0))
+    if kind == "repeated":
+        f2, z2 = f_pair, z_pair * float(rng.uniform(1.2, 1.5))
+    else:
+        f2, z2 = f_pair * (1 + PAIR_SPLIT), z_pair * float(rng.uniform(0.8, 1.25))
+    freqs, zetas = [f_pair, f2], [z_pair, z2]
+    for _ in range(n_other):
+        z = math.exp(rng.uniform(math.log(0.005), math.log(0.02)))
+        for _ in range(1000):
+            fo = math.exp(rng.uniform(math.log(1.5), math.log(9.0)))
+            if all(abs(fo - fx) >= 3 * (z + zx) * max(fo, fx)
+                   for fx, zx in zip(freqs, zetas, strict=True)):
+                break
+        freqs.append(fo)
+        zetas.append(z)
+    masses = np.exp(rng.uniform(math.log(1e4), math.log(3e5), len(freqs)))
+    names = [f"S{k + 1}" for k in range(n_sens)]
+    modes = []
+    for r, v in enumerate(shapes):
+        nm = "pair a" if r == 0 else "pair b" if r == 1 else f"mode {r - 1}"
+        modes.append(StructureMode(nm, float(freqs[r]), float(zetas[r]), float(masses[r]),
+                                   {"X": float(v[0]), "X2": float(v[1]),
+                                    **{s: float(v[2 + k]) for k, s in enumerate(names)}}))
+    order = np.argsort([m.frequency_hz for m in modes], kind="stable")
+    modes = [modes[i] for i in order]
+    pair_idx = (int(np.nonzero(order == 0)[0][0]), int(np.nonzero(order == 1)[0][0]))
+    noise = np.exp(rng.uniform(math.log(1e-5), math.log(1e-4), n_sens))
+    sensors = tuple(Sensor(nm, float(noise[k]), 100.0) for k, nm in enumerate(names))
+    st = Structure(f"symmetric-{seed}", "X", tuple(modes), sensors, unmeasured_points=("X2",))
+    return SymmetricCase(st, ("X", "X2"), pair_idx, kind)
+
+
+def synthetic_mimo_survey(structure: Structure, exciter_points, f_hz: np.ndarray,
+                          rng: np.random.Generator, exciter: Exciter | None = None,
+                          noise_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy FRF matrix ``(S, N, F)`` and its std ``(S, N, F)``: the true accelerance
+    (:func:`mimo_accelerance`) plus complex Gaussian noise of the std of one stepped-sine
+    survey point per column (:func:`noise_std`: each exciter at the 450 kg preset's
+    envelope, the sensors' noise density), times ``noise_scale``."""
+    f = np.asarray(f_hz, float)
+    h = mimo_accelerance(structure, exciter_points, f)
+    sig = noise_scale * np.broadcast_to(noise_std(structure, f, exciter)[:, None, :],
+                                        h.shape)
+    n = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / math.sqrt(2)
+    return h + sig * n, np.array(sig)
