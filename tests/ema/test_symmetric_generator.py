@@ -24,8 +24,8 @@ def test_the_pair(cases):
         a, b = (c.structure.modes[i] for i in c.pair)
         if c.kind == "repeated":
             assert a.frequency_hz == b.frequency_hz
-            assert 1.2 <= max(a.damping_ratio, b.damping_ratio) / min(
-                a.damping_ratio, b.damping_ratio) <= 1.5
+            assert 1.05 <= max(a.damping_ratio, b.damping_ratio) / min(
+                a.damping_ratio, b.damping_ratio) <= 1.15
         else:
             assert b.frequency_hz / a.frequency_hz - 1 == pytest.approx(gen.PAIR_SPLIT,
                                                                         rel=1e-9)

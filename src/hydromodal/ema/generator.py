@@ -519,7 +519,7 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
     so that the two shapes are exactly orthogonal at the sensors (any combination of a
     degenerate pair is a mode; this one has MAC 0).  ``kind`` (default: ``"repeated"`` for
     an even seed, ``"split"`` for an odd one): equal frequencies, the damping ratios
-    20-50 % apart (equal poles would make the pair's basis arbitrary: docs/model-notes.md
+    5-15 % apart (equal poles would make the pair's basis arbitrary: docs/model-notes.md
     §42), or frequencies :data:`PAIR_SPLIT` apart with damping ratios within +-20 %.
     Besides the pair 1-3 other modes (``m = n`` or another pair's single member), at
     least 3 half-power bandwidths from every other mode; frequencies 1.5-9 Hz, damping
@@ -562,7 +562,7 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
     z_pair = math.exp(rng.uniform(math.log(0.005), math.log(0.02)))
     f_pair = float(rng.uniform(2.5, 7.0))
     if kind == "repeated":
-        f2, z2 = f_pair, z_pair * float(rng.uniform(1.2, 1.5))
+        f2, z2 = f_pair, z_pair * float(rng.uniform(1.05, 1.15))
     else:
         f2, z2 = f_pair * (1 + PAIR_SPLIT), z_pair * float(rng.uniform(0.8, 1.25))
     freqs, zetas = [f_pair, f2], [z_pair, z2]
@@ -594,14 +594,16 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
 
 def synthetic_mimo_survey(structure: Structure, exciter_points, f_hz: np.ndarray,
                           rng: np.random.Generator, exciter: Exciter | None = None,
-                          noise_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                          noise_scale: float = 1.0, rel_error: float = 0.0
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """Noisy FRF matrix ``(S, N, F)`` and its std ``(S, N, F)``: the true accelerance
     (:func:`mimo_accelerance`) plus complex Gaussian noise of the std of one stepped-sine
     survey point per column (:func:`noise_std`: each exciter at the 450 kg preset's
-    envelope, the sensors' noise density), times ``noise_scale``."""
+    envelope, the sensors' noise density) times ``noise_scale``, and an independent error
+    of std ``rel_error |H|`` per point (as :func:`synthetic_survey`), both in the std."""
     f = np.asarray(f_hz, float)
     h = mimo_accelerance(structure, exciter_points, f)
-    sig = noise_scale * np.broadcast_to(noise_std(structure, f, exciter)[:, None, :],
-                                        h.shape)
+    sig = np.hypot(noise_scale * noise_std(structure, f, exciter)[:, None, :],
+                   rel_error * np.abs(h))
     n = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / math.sqrt(2)
     return h + sig * n, np.array(sig)

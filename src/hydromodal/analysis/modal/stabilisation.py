@@ -59,8 +59,12 @@ def _fz(poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def diagram(orders: list[OrderPoles], f_lo: float, f_hi: float,
-            crit: StabilityCriteria) -> dict:
+            crit: StabilityCriteria, by_shape: bool = False) -> dict:
     """Stabilisation-diagram data: per order the physical poles and their stability.
+
+    ``by_shape``: compare a pole with the lower order's pole of the highest shape MAC
+    among those within the frequency tolerance (default: the nearest in frequency) -- for
+    poly-reference poles, where a repeated pair sits at one frequency with two shapes.
 
     Returns a dict of flat arrays ``order``, ``frequency_hz``, ``damping_ratio``,
     ``stable_f``, ``stable_zeta``, ``stable_shape``, ``stable`` (all three) and the
@@ -78,6 +82,11 @@ def diagram(orders: list[OrderPoles], f_lo: float, f_hi: float,
             sf = sz = ss = False
             if prev is not None and prev[0].size:
                 j = int(np.argmin(np.abs(prev[0] - f[i])))
+                if by_shape:
+                    near = np.nonzero(np.abs(prev[0] - f[i]) <= crit.df * f[i])[0]
+                    if near.size > 1:
+                        j = int(near[np.argmax([mac(prev[2][:, q], sh[:, i])
+                                                for q in near])])
                 d = abs(prev[0][j] - f[i])
                 sf = bool(d <= crit.df * f[i] and d <= crit.df_bw * z[i] * f[i] + 1e-4 * f[i])
                 sz = bool(abs(prev[1][j] - z[i]) <= crit.dzeta * z[i])

@@ -1,0 +1,438 @@
+"""Poly-reference modal identification: pLSCF poles and participation, poly-reference LSFD.
+
+The ``S x N`` accelerance matrix of ``N`` references (exciters) and ``S`` sensors is
+identified in three steps (docs/model-notes.md §42):
+
+1. **pLSCF** (poly-reference least-squares complex frequency domain estimator; Guillaume,
+   Verboven, Vanlanduit, Van der Auweraer & Peeters 2003; Peeters, Van der Auweraer,
+   Guillaume & Leuridan 2004, "The PolyMAX frequency-domain method").  Per output ``o``
+   the row ``H_o(w)`` ``(1 x N)`` is a right matrix-fraction model
+
+       ``H_o(w) = N_o(z) D(z)^-1``,  ``D(z) = sum_k alpha_k z^k``,  ``N_o(z) = sum_k
+       beta_ok z^k``,  ``z = exp(j w dt)``,
+
+   with real ``N x N`` matrices ``alpha_k`` common to all outputs and real ``1 x N``
+   ``beta_ok``.  The linearised weighted equations ``W_o (N_o - H_o D) = 0`` are reduced
+   to the normal equations of ``alpha`` alone, ``M = sum_o (T_o - S_o^T R_o^-1 S_o)``,
+   solved with the constraint ``alpha_n = I`` (PolyMAX's least-squares solution).  As the
+   one-reference :func:`~hydromodal.analysis.modal.lscf.lscf` it works on any grid, and
+   all orders come from one assembly (leading sub-blocks).  The poles are the
+   eigenvalues of the block companion matrix of ``D(z)^T``; its eigenvectors' first
+   block are the *participation factors* ``L_r`` (left null vectors of ``D(z_r)``), the
+   last block of its left eigenvectors the right null vectors ``v_r``, and ``N_o(z_r)
+   v_r`` the shape ``psi_r``: the pole's residue matrix is ``psi_r L_r^T`` (rank one).
+   A pole of ``D`` may have multiplicity up to ``N``: two modes at one frequency are two
+   eigenvalues with different participation vectors.
+2. **Stabilisation** as for one reference (:mod:`.stabilisation`), the shape compared
+   between orders being the vectorised residue matrix ``vec(psi_r L_r^T)`` (shape *and*
+   participation) and the lower order's pole matched by shape among those within the
+   frequency tolerance (``diagram(by_shape=True)``): a repeated pair is two clusters.
+3. **Poly-reference LSFD** with the poles and participation factors: per output the
+   model
+
+       ``H_oi(w) = sum_r (jw)^2 [psi_or L_ri / (jw - l_r) + conj(psi_or L_ri) /
+       (jw - conj(l_r))] + LR_oi - UR_oi (w / w_ref)^2``
+
+   is linear in the shapes ``psi_or`` and the residual terms (lower and upper, per output
+   and reference, as :mod:`.lsfd`); then the poles and the participation factors are
+   refined together by variable projection (shapes and residual terms eliminated,
+   ``scipy.optimize.least_squares``), and modes whose removal does not raise chi^2 by
+   the BIC penalty ``(2 + 2 (N - 1) + 2 S) ln(2 F S N) / 2`` are dropped one at a time.
+
+Weights: the pLSCF takes one weight per output and line (``1 / rms_i sigma_oi``), the
+LSFD ``1 / sigma_oi`` per point.  Noise convention of :mod:`.lsfd`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy import optimize
+from threadpoolctl import threadpool_limits
+
+from hydromodal.analysis.modal import lsfd
+from hydromodal.analysis.modal.lscf import OrderPoles
+from hydromodal.analysis.modal.shapes import real_shape
+from hydromodal.analysis.modal.stabilisation import StabilityCriteria, diagram, select
+from hydromodal.errors import InputError
+
+DEFAULT_ORDERS = tuple(range(2, 41, 2))
+#: the stabilisation tolerances of the poly-reference: as for one reference, but a MAC of
+#: 0.8 between orders (the residue vector ``vec(psi L^T)`` of one member of a close pair
+#: scatters more between orders than a one-reference shape: 0.95 lost the 5.192 Hz
+#: member of symmetric seed 3 at a 1 % error, docs/model-notes.md §42)
+POLY_CRITERIA = StabilityCriteria(mac_min=0.8)
+
+
+@dataclass
+class PolyOrderPoles(OrderPoles):
+    """Poles of one pLSCF order, with their participation factors and shapes."""
+
+    participation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (N, m)
+    psi: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (S, m)
+
+
+def plscf(w: np.ndarray, h: np.ndarray, weight: np.ndarray, orders: list[int],
+          w_max: float) -> list[PolyOrderPoles]:
+    """Poles, participation factors and shapes for every model order (pLSCF).
+
+    Parameters
+    ----------
+    w : (F,) angular frequencies [rad/s], any spacing, below ``w_max``.
+    h : (S, N, F) complex FRF matrix (outputs, references, lines).
+    weight : (S, F) weight per output and line (``1 / sigma``).
+    orders : matrix-polynomial orders ``n`` (``n N`` poles, half of them pairs).
+    w_max : the basis' Nyquist frequency [rad/s] (``dt = pi / w_max``).
+
+    Returns
+    -------
+    list of PolyOrderPoles, ``shapes`` holding ``vec(psi_r L_r^T)`` ``(S N, m)``.
+    """
+    h = np.asarray(h, complex)
+    s_n, n_in, _ = h.shape
+    dt = np.pi / w_max
+    kmax = max(orders) + 1
+    z = np.exp(1j * w * dt)
+    om = z[:, None] ** np.arange(kmax)[None, :]  # (F, K)
+    wot = om.conj().T[None]  # (1, K, F)
+    w2 = weight**2
+    rr = ((wot * w2[:, None, :]) @ om).real  # (S, K, K)
+    # S_o[k, (l, j)] = -Re sum_f w2 conj(z^k) z^l H_oj
+    ss = np.stack([-((wot * (w2 * h[:, j])[:, None, :]) @ om).real for j in range(n_in)],
+                  axis=-1).reshape(s_n, kmax, kmax * n_in)
+    tt = np.zeros((s_n, kmax, n_in, kmax, n_in))
+    for i in range(n_in):
+        for j in range(n_in):
+            p = w2 * np.conj(h[:, i]) * h[:, j]
+            tt[:, :, i, :, j] = ((wot * p[:, None, :]) @ om).real
+    tt = tt.reshape(s_n, kmax * n_in, kmax * n_in)
+    out = []
+    for n in orders:
+        k, kn = n + 1, (n + 1) * n_in
+        r, sx, t = rr[:, :k, :k], ss[:, :k, :kn], tt[:, :kn, :kn]
+        try:
+            rinv_s = np.linalg.solve(r, sx)
+        except np.linalg.LinAlgError:
+            rinv_s = np.stack([np.linalg.lstsq(r[o], sx[o], rcond=None)[0]
+                               for o in range(s_n)])
+        m = np.sum(t - np.einsum("okl,okm->olm", sx, rinv_s), axis=0)
+        nn = n * n_in
+        try:
+            a_low = np.linalg.solve(m[:nn, :nn], -m[:nn, nn:])
+        except np.linalg.LinAlgError:
+            a_low = np.linalg.lstsq(m[:nn, :nn], -m[:nn, nn:], rcond=None)[0]
+        alpha = np.vstack([a_low, np.eye(n_in)])  # ((n + 1) N, N), rows (k, i)
+        beta = -(rinv_s @ alpha)  # (S, k, N)
+        out.append(_order_poles(n, alpha, beta, dt, n_in))
+    return out
+
+
+def _order_poles(n: int, alpha: np.ndarray, beta: np.ndarray, dt: float,
+                 n_in: int) -> PolyOrderPoles:
+    """Poles, participation and shapes from the matrix polynomials of one order."""
+    blocks = alpha.reshape(n + 1, n_in, n_in)  # alpha_k[i, j]
+    comp = np.zeros((n * n_in, n * n_in))
+    if n > 1:
+        comp[:-n_in, n_in:] = np.eye((n - 1) * n_in)
+    comp[-n_in:, :] = -np.hstack([blocks[k].T for k in range(n)])
+    zr, vl, vr = scipy.linalg.eig(comp, left=True, right=True)
+    lam = np.log(zr.astype(complex)) / dt
+    keep = (lam.imag > 0) & np.isfinite(lam)
+    lam, zr, vl, vr = lam[keep], zr[keep], vl[:, keep], vr[:, keep]
+    part = vr[:n_in]  # (N, m): u_r, D(z_r)^T u_r = 0
+    v = np.conj(vl[-n_in:])  # (N, m): D(z_r) v_r = 0
+    zk = zr[None, :] ** np.arange(n + 1)[:, None]  # (k, m)
+    num = np.einsum("skj,km->sjm", beta, zk)  # N_o(z_r) (S, N, m)
+    psi = np.einsum("sjm,jm->sm", num, v)
+    shapes = (psi[:, None, :] * part[None, :, :]).reshape(-1, lam.size)
+    return PolyOrderPoles(n, lam, shapes, part, psi)
+
+
+# ---- poly-reference LSFD ------------------------------------------------------------------
+@dataclass
+class PolyLinear:
+    """Shapes and residual terms of every output for fixed poles and participation."""
+
+    psi: np.ndarray  #: (S, R) complex shapes (receptance residue ``psi L^T``)
+    residual: np.ndarray  #: (S, N, 2) real lower and upper residual per output, reference
+    resid: np.ndarray  #: (S, 2 N F) weighted real residual
+    chi2: float  #: sum |H - H_fit|^2 / sigma^2
+
+
+def _design(w: np.ndarray, poles: np.ndarray, part: np.ndarray, w_ref: float) -> np.ndarray:
+    """``(N, F, 2R + 2N)`` complex design of the poly-reference model (per reference's
+    rows): the Re/Im-shape columns of each mode, then lower/upper residual per reference."""
+    n_in = part.shape[1]
+    g = lsfd.mode_columns(w, poles)  # (F, 2R): G1 = g + gt, G2 = j (g - gt)
+    g1, g2 = g[:, 0::2], g[:, 1::2]
+    r = poles.size
+    d = np.zeros((n_in, w.size, 2 * r + 2 * n_in), complex)
+    c, e = part.real.T, part.imag.T  # (N, R)
+    d[:, :, 0:2 * r:2] = c[:, None, :] * g1[None] + e[:, None, :] * g2[None]
+    d[:, :, 1:2 * r:2] = -e[:, None, :] * g1[None] + c[:, None, :] * g2[None]
+    for i in range(n_in):
+        d[i, :, 2 * r + 2 * i] = 1.0
+        d[i, :, 2 * r + 2 * i + 1] = -((w / w_ref) ** 2)
+    return d
+
+
+def solve_polyref(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.ndarray,
+                  part: np.ndarray, w_ref: float) -> PolyLinear:
+    """Poly-reference LSFD: shapes and residual terms for fixed poles and participation.
+
+    Parameters
+    ----------
+    w : (F,) [rad/s]; h : (S, N, F) accelerance; weight : (S, N, F) ``1 / sigma``.
+    poles : (R,) complex, ``Im > 0``; part : (R, N) complex participation factors.
+    w_ref : scale of the upper residual term [rad/s].
+    """
+    s_n, n_in, nf = h.shape
+    d = _design(w, np.asarray(poles, complex), np.asarray(part, complex), w_ref)
+    a = weight[:, :, :, None] * d[None]  # (S, N, F, P)
+    a = np.concatenate([a.real, a.imag], axis=2).reshape(s_n, 2 * n_in * nf, -1)
+    b = np.concatenate([(weight * h).real, (weight * h).imag], axis=2).reshape(s_n, -1)
+    norms = np.linalg.norm(a, axis=1)
+    norms[norms == 0] = 1.0
+    q, rr = np.linalg.qr(a / norms[:, None, :])
+    qtb = np.einsum("snp,sn->sp", q, b)
+    try:
+        cn = np.linalg.solve(rr, qtb[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        cn = np.stack([np.linalg.lstsq(rr[k], qtb[k], rcond=None)[0] for k in range(s_n)])
+    coef = cn / norms
+    resid = b - np.einsum("snp,sp->sn", q, qtb)
+    r = poles.size
+    psi = coef[:, 0:2 * r:2] + 1j * coef[:, 1:2 * r:2]
+    return PolyLinear(psi, coef[:, 2 * r:].reshape(s_n, n_in, 2), resid,
+                      float(np.sum(resid**2)))
+
+
+def synthesise_polyref(w: np.ndarray, poles: np.ndarray, part: np.ndarray, psi: np.ndarray,
+                       residual: np.ndarray, w_ref: float) -> np.ndarray:
+    """``(S, N, F)`` complex model accelerance of the poly-reference modal model."""
+    d = _design(w, np.asarray(poles, complex), np.asarray(part, complex), w_ref)
+    r = poles.size
+    coef = np.concatenate([np.stack([psi.real, psi.imag], axis=-1).reshape(psi.shape[0], -1),
+                           residual.reshape(residual.shape[0], -1)], axis=1)  # (S, P)
+    full = np.einsum("ifp,sp->sif", d[:, :, :2 * r], coef[:, :2 * r])
+    n_in = part.shape[1]
+    for i in range(n_in):
+        full[:, i] += np.einsum("fp,sp->sf", d[i, :, 2 * r + 2 * i:2 * r + 2 * i + 2],
+                                residual[:, i])
+    return full
+
+
+# ---- the identification -------------------------------------------------------------------
+@dataclass
+class PolyMode:
+    """One mode of the poly-reference identification."""
+
+    frequency_hz: float  #: undamped natural frequency |lambda| / 2 pi
+    damping_ratio: float
+    shape: np.ndarray  #: (S,) real, unit norm, largest entry positive
+    participation: np.ndarray  #: (N,) complex, unit norm, largest entry real positive
+    residues: np.ndarray  #: (S, N) complex receptance residues psi L^T [m/N/s]
+    mpc: float  #: modal phase collinearity of the residues of the strongest reference
+    significance: float  #: chi^2 increase without the mode / BIC penalty
+    stable_orders: int  #: orders of the stabilisation cluster (0: none)
+
+    def to_json(self) -> dict:
+        return {"frequency_hz": self.frequency_hz, "damping_ratio": self.damping_ratio,
+                "shape": [float(v) for v in self.shape],
+                "participation_re": [float(v) for v in self.participation.real],
+                "participation_im": [float(v) for v in self.participation.imag],
+                "mpc": self.mpc, "significance": self.significance,
+                "stable_orders": self.stable_orders}
+
+
+@dataclass
+class PolyFit:
+    """The poly-reference identification result."""
+
+    modes: list[PolyMode]
+    poles: np.ndarray  #: (R,) complex [rad/s], the modes' poles by frequency
+    participation: np.ndarray  #: (R, N) complex
+    linear: PolyLinear
+    w_ref: float
+    freqs_hz: np.ndarray  #: the points used (in the band)
+    f_lo_hz: float
+    f_hi_hz: float
+    stabilisation: dict
+    log: list[str] = field(default_factory=list)
+
+    def synthesise(self, freqs_hz: np.ndarray) -> np.ndarray:
+        """``(S, N, F)`` complex accelerance of the fitted model."""
+        w = 2 * np.pi * np.asarray(freqs_hz, float)
+        return synthesise_polyref(w, self.poles, self.participation, self.linear.psi,
+                                  self.linear.residual, self.w_ref)
+
+    def to_json(self) -> dict:
+        return {"f_lo_hz": self.f_lo_hz, "f_hi_hz": self.f_hi_hz,
+                "modes": [m.to_json() for m in self.modes], "chi2": self.linear.chi2,
+                "log": list(self.log)}
+
+
+def _fz(p: complex) -> tuple[float, float]:
+    wn = abs(p)
+    return wn / (2 * math.pi), -p.real / wn
+
+
+class _PolyProblem:
+    def __init__(self, f, h, sigma, f_lo, f_hi, crit):
+        self.f, self.h, self.w = f, h, 2 * math.pi * f
+        self.weight = 1.0 / sigma
+        self.w_ref = 2 * math.pi * f_hi
+        self.f_lo, self.f_hi, self.crit = f_lo, f_hi, crit
+        s_n, n_in, nf = h.shape
+        self.n_in = n_in
+        self.penalty = 0.5 * (2 + 2 * (n_in - 1) + 2 * s_n) * math.log(2 * nf * s_n * n_in)
+        self.f_bounds = (0.3 * f_lo, 3.0 * f_hi)
+
+    def solve(self, poles, part) -> PolyLinear:
+        return solve_polyref(self.w, self.h, self.weight, np.asarray(poles, complex),
+                             np.asarray(part, complex), self.w_ref)
+
+    def refine(self, poles, part, max_nfev: int = 40):
+        """Poles and participation together (variable projection, numeric Jacobian);
+        each mode's largest participation entry is held at 1."""
+        poles, part = np.asarray(poles, complex), np.asarray(part, complex)
+        r, n_in = part.shape
+        if r == 0:
+            return poles, part
+        piv = np.argmax(np.abs(part), axis=1)
+        part = part / part[np.arange(r), piv][:, None]
+        free = np.ones((r, n_in), bool)
+        free[np.arange(r), piv] = False
+        x0p = lsfd.x_from_poles(poles)
+        lo = np.tile([1e-6, self.f_bounds[0]], r)
+        hi = np.tile([0.5 * self.f_bounds[1], self.f_bounds[1]], r)
+        x0p = np.clip(x0p, lo * (1 + 1e-9) + 1e-12, hi * (1 - 1e-9))
+        lf = part[free]
+        x0 = np.concatenate([x0p, lf.real, lf.imag])
+        nl = lf.size
+        lo_all = np.concatenate([lo, np.full(2 * nl, -np.inf)])
+        hi_all = np.concatenate([hi, np.full(2 * nl, np.inf)])
+        scale = np.concatenate([np.repeat(np.maximum(x0p[0::2], 2e-4 * x0p[1::2]), 2),
+                                np.full(2 * nl, 0.1)])
+
+        def unpack(x):
+            p = lsfd.poles_from_x(x[:2 * r])
+            lv = part.copy()
+            lv[free] = x[2 * r:2 * r + nl] + 1j * x[2 * r + nl:]
+            return p, lv
+
+        def fun(x):
+            return self.solve(*unpack(x)).resid.ravel()
+
+        sol = optimize.least_squares(fun, x0, bounds=(lo_all, hi_all), x_scale=scale,
+                                     method="trf", jac="2-point", xtol=1e-8, ftol=1e-8,
+                                     max_nfev=max_nfev)
+        return unpack(sol.x)
+
+    def significance(self, poles, part, chi2) -> np.ndarray:
+        return np.array([(self.solve(np.delete(poles, k), np.delete(part, k, axis=0)).chi2
+                          - chi2) / self.penalty for k in range(poles.size)])
+
+    def prune(self, poles, part, log):
+        while poles.size:
+            fz = [_fz(p) for p in poles]
+            bad = [k for k, (f, z) in enumerate(fz)
+                   if not (self.f_lo <= f <= self.f_hi and 0 < z < self.crit.zeta_max)]
+            if bad:
+                log.append(f"drop {fz[bad[0]][0]:.4g} Hz: outside the band or unphysical")
+                poles, part = self.refine(np.delete(poles, bad[0]),
+                                          np.delete(part, bad[0], axis=0))
+                continue
+            sig = self.significance(poles, part, self.solve(poles, part).chi2)
+            k = int(np.argmin(sig))
+            if sig[k] >= 1.0:
+                return poles, part, sig
+            log.append(f"drop {fz[k][0]:.4g} Hz: significance {sig[k]:.2g}")
+            poles, part = self.refine(np.delete(poles, k), np.delete(part, k, axis=0))
+        return poles, part, np.zeros(0)
+
+
+def _as_sigma(noise, h: np.ndarray) -> np.ndarray:
+    if noise is None:
+        raise InputError("identify_polyref: the noise (sigma per point) is required")
+    sig = np.broadcast_to(np.asarray(noise, float), h.shape).copy()
+    if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+        raise InputError("identify_polyref: noise must be finite and > 0 at every point")
+    return sig
+
+
+def identify_polyref(freqs_hz, H, noise, f_lo: float | None = None,
+                     f_hi: float | None = None, orders: list[int] | None = None,
+                     criteria: StabilityCriteria | None = None) -> PolyFit:
+    """Identify the modes of an ``S x N`` accelerance FRF matrix (poly-reference).
+
+    Parameters
+    ----------
+    freqs_hz : (F,) frequencies [Hz], any spacing (sorted here).
+    H : (S, N, F) complex accelerance, sensor acceleration / force of each reference.
+    noise : (S, N, F) (or broadcastable) std of the complex FRF value.
+    f_lo, f_hi : band [Hz] (default: the data's range).
+    orders : pLSCF matrix-polynomial orders (default 2, 4, ..., 40: up to 40 N poles).
+    criteria : stabilisation and selection tolerances (default :data:`POLY_CRITERIA`).
+
+    Returns
+    -------
+    PolyFit
+    """
+    with threadpool_limits(1, user_api="blas"):
+        return _identify(freqs_hz, H, noise, f_lo, f_hi, orders, criteria)
+
+
+def _identify(freqs_hz, H, noise, f_lo, f_hi, orders, criteria) -> PolyFit:
+    f = np.asarray(freqs_hz, float)
+    h = np.asarray(H, complex)
+    if h.ndim != 3 or h.shape[2] != f.size:
+        raise InputError(f"identify_polyref: H {h.shape} must be (S, N, F) with F = "
+                         f"{f.size} frequencies")
+    sig = _as_sigma(noise, h)
+    o = np.argsort(f)
+    f, h, sig = f[o], h[:, :, o], sig[:, :, o]
+    f_lo = float(f[0]) if f_lo is None else float(f_lo)
+    f_hi = float(f[-1]) if f_hi is None else float(f_hi)
+    band = (f >= f_lo) & (f <= f_hi)
+    f, h, sig = f[band], h[:, :, band], sig[:, :, band]
+    crit = criteria or POLY_CRITERIA
+    orders = list(orders) if orders is not None else list(DEFAULT_ORDERS)
+    log: list[str] = []
+    prob = _PolyProblem(f, h, sig, f_lo, f_hi, crit)
+    w_out = 1.0 / np.sqrt(np.mean(sig**2, axis=1))  # (S, F)
+    ops = plscf(prob.w, h, w_out, orders, 1.1 * 2 * math.pi * max(f_hi, float(f[-1])))
+    diag = diagram(ops, f_lo, f_hi, crit, by_shape=True)
+    cands = select(diag, crit)
+    log.append(f"stabilisation: {len(cands)} candidate(s) "
+               + ", ".join(f"{c.frequency_hz:.4g} Hz" for c in cands))
+    n_in = h.shape[1]
+    part0 = []
+    for c in cands:
+        res = c.shape.reshape(h.shape[0], n_in)
+        part0.append(np.linalg.svd(res)[2][0])  # residue = psi u^T: u^T the first row
+    poles = np.array([c.pole for c in cands], complex)
+    part = np.array(part0, complex).reshape(len(cands), n_in)
+    poles, part = prob.refine(poles, part)
+    poles, part, sig_m = prob.prune(poles, part, log)
+    order = np.argsort(np.abs(poles))
+    poles, part, sig_m = poles[order], part[order], sig_m[order]
+    lin = prob.solve(poles, part)
+    modes = []
+    for k, p in enumerate(poles):
+        fr, zr = _fz(p)
+        res = lin.psi[:, k, None] * part[k][None, :]
+        i_max = int(np.argmax(np.abs(part[k])))
+        shape, _, m = real_shape(res[:, i_max], p)
+        lv = part[k] / np.linalg.norm(part[k])
+        lv = lv * np.exp(-1j * np.angle(lv[np.argmax(np.abs(lv))]))
+        near = [c for c in cands if abs(c.frequency_hz - fr) <= crit.cluster_bw
+                * max(zr, 1e-3) * fr]
+        n_st = max((len(c.orders) for c in near), default=0)
+        modes.append(PolyMode(fr, zr, shape, lv, res, m,
+                              float(sig_m[k]), n_st))
+    return PolyFit(modes, poles, part, lin, prob.w_ref, f, f_lo, f_hi,
+                   {k: v for k, v in diag.items() if k != "shape"}, log)
