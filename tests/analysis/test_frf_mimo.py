@@ -11,19 +11,7 @@ from hydromodal.config import load_config
 from hydromodal.ema.generator import mimo_accelerance
 from hydromodal.ema.mimo_multisine import design_mimo_multisine, hadamard_signs
 from hydromodal.errors import InputError
-from hydromodal.plant.structure import load_structure
-
-
-def _footbridge_two():
-    """The footbridge with a second exciter point XB on edge B (opposite the mount)."""
-    import dataclasses
-
-    st = load_structure()
-    modes = []
-    for m in st.modes:
-        sign = 1.0 if m.shape["B1"] * m.shape["A1"] >= 0 else -1.0
-        modes.append(dataclasses.replace(m, shape={**m.shape, "XB": sign * m.shape["X"]}))
-    return dataclasses.replace(st, modes=tuple(modes), unmeasured_points=("XB",))
+from tests.analysis.modal.helpers import footbridge_two
 
 
 def _forces(design, cfg):
@@ -36,7 +24,7 @@ def _forces(design, cfg):
 def test_h1_recovers_a_known_matrix_exactly(kind):
     cfg = load_config("450kg")
     d = design_mimo_multisine(cfg, 1.0, 10.0, 0.05, 2, kind=kind, seed=3)
-    st = _footbridge_two()
+    st = footbridge_two()
     h = mimo_accelerance(st, ["X", "XB"], d.lines_hz)
     x = _forces(d, cfg)
     est = h1_mimo(x, mimo_response(h, x), d.lines_hz)

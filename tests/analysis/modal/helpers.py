@@ -36,3 +36,22 @@ def match(fit, st: Structure):
         ok = best is not None and abs(best.frequency_hz / t.frequency_hz - 1) < 0.01
         out.append(best if ok else None)
     return out
+
+
+#: the uniform line grid of the multi-input tests (1-10 Hz, 5 mHz)
+MIMO_GRID = np.round(np.arange(1.0, 10.0 + 1e-9, 0.005), 6)
+
+
+def footbridge_two() -> Structure:
+    """The footbridge with a second exciter point ``XB`` on edge B opposite the mount
+    (an unmeasured point: same value as at ``X`` for bending, opposite for torsion)."""
+    import dataclasses
+
+    from hydromodal.plant.structure import load_structure
+
+    st = load_structure()
+    modes = []
+    for m in st.modes:
+        sign = 1.0 if m.shape["B1"] * m.shape["A1"] >= 0 else -1.0
+        modes.append(dataclasses.replace(m, shape={**m.shape, "XB": sign * m.shape["X"]}))
+    return dataclasses.replace(st, modes=tuple(modes), unmeasured_points=("XB",))

@@ -23,19 +23,9 @@ from hydromodal.ema.generator import (
     synthetic_mimo_survey,
 )
 from hydromodal.errors import InputError
-from hydromodal.plant.structure import load_structure
+from tests.analysis.modal.helpers import MIMO_GRID, footbridge_two
 
-GRID = np.round(np.arange(1.0, 10.0 + 1e-9, 0.005), 6)
-
-
-def footbridge_two():
-    """The footbridge with a second exciter point XB on edge B opposite the mount."""
-    st = load_structure()
-    modes = []
-    for m in st.modes:
-        sign = 1.0 if m.shape["B1"] * m.shape["A1"] >= 0 else -1.0
-        modes.append(dataclasses.replace(m, shape={**m.shape, "XB": sign * m.shape["X"]}))
-    return dataclasses.replace(st, modes=tuple(modes), unmeasured_points=("XB",))
+GRID = MIMO_GRID
 
 
 def _pole(f, z):

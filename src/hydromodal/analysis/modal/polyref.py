@@ -269,6 +269,14 @@ class PolyFit:
         return synthesise_polyref(w, self.poles, self.participation, self.linear.psi,
                                   self.linear.residual, self.w_ref)
 
+    def mode_contribution(self, freqs_hz: np.ndarray, k: int) -> np.ndarray:
+        """``(S, N, F)`` complex accelerance of mode ``k`` alone (no residual terms)."""
+        w = 2 * np.pi * np.asarray(freqs_hz, float)
+        s_n, n_in = self.linear.psi.shape[0], self.participation.shape[1]
+        return synthesise_polyref(w, self.poles[k:k + 1], self.participation[k:k + 1],
+                                  self.linear.psi[:, k:k + 1], np.zeros((s_n, n_in, 2)),
+                                  self.w_ref)
+
     def to_json(self) -> dict:
         return {"f_lo_hz": self.f_lo_hz, "f_hi_hz": self.f_hi_hz,
                 "modes": [m.to_json() for m in self.modes], "chi2": self.linear.chi2,
