@@ -142,3 +142,37 @@ def test_refusals():
         identify_polyref(GRID, np.ones((3, GRID.size)), 1.0)
     with pytest.raises(InputError, match="noise"):
         identify_polyref(GRID, np.ones((3, 2, GRID.size)), None)
+
+
+def test_vp_jacobian_matches_finite_differences():
+    """Kaufman's Jacobian of the poly-reference residual (poles and free participation
+    entries) against central differences, at the optimum of noise-free data (where
+    Kaufman's dropped term vanishes): agreement to 1e-4."""
+    from hydromodal.analysis.modal import lsfd
+    from hydromodal.analysis.modal.polyref import _vp_jacobian
+
+    rng = np.random.default_rng(0)
+    w = 2 * math.pi * np.linspace(1, 10, 200)
+    poles = np.array([_pole(3, 0.02), _pole(7, 0.03)])
+    part = np.array([[1.0, 0.3 + 0.1j], [0.5 - 0.2j, 1.0]])
+    psi = (rng.standard_normal((4, 2)) + 1j * rng.standard_normal((4, 2))) * 1e-4
+    h = synthesise_polyref(w, poles, part, psi, np.zeros((4, 2, 2)), w[-1])
+    weight = np.ones(h.shape) / (1e-3 * np.abs(h).max())
+    free = np.array([[False, True], [True, False]])
+
+    def unpack(x):
+        lv = part.copy()
+        lv[free] = x[4:6] + 1j * x[6:8]
+        return lsfd.poles_from_x(x[:4]), lv
+
+    def fun(x):
+        return solve_polyref(w, h, weight, *unpack(x), w[-1]).resid.ravel()
+
+    x0 = np.concatenate([lsfd.x_from_poles(poles), part[free].real, part[free].imag])
+    jac = _vp_jacobian(w, weight, poles, part, free,
+                       solve_polyref(w, h, weight, poles, part, w[-1]))
+    for k in range(8):
+        e = np.zeros(8)
+        e[k] = 1e-6 * max(abs(x0[k]), 1e-2)
+        num = (fun(x0 + e) - fun(x0 - e)) / (2 * e[k])
+        assert np.linalg.norm(jac[:, k] - num) <= 1e-4 * np.linalg.norm(num)

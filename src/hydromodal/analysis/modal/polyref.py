@@ -158,8 +158,12 @@ class PolyLinear:
 
     psi: np.ndarray  #: (S, R) complex shapes (receptance residue ``psi L^T``)
     residual: np.ndarray  #: (S, N, 2) real lower and upper residual per output, reference
-    resid: np.ndarray  #: (S, 2 N F) weighted real residual
+    resid: np.ndarray  #: (S, 2 N F) weighted real residual ([Re, Im] per reference)
     chi2: float  #: sum |H - H_fit|^2 / sigma^2
+    #: (S, N F, P) complex weighted design and (S, P, P) inverse of its real Gram matrix
+    #: (for the variable-projection Jacobian)
+    wd: np.ndarray | None = None
+    gram_inv: np.ndarray | None = None
 
 
 def _design(w: np.ndarray, poles: np.ndarray, part: np.ndarray, w_ref: float) -> np.ndarray:
@@ -179,9 +183,18 @@ def _design(w: np.ndarray, poles: np.ndarray, part: np.ndarray, w_ref: float) ->
     return d
 
 
+def _stack(v: np.ndarray) -> np.ndarray:
+    """``(S, N, F, ...)`` complex to ``(S, 2 N F, ...)`` real, ``[Re, Im]`` per reference."""
+    out = np.concatenate([v.real, v.imag], axis=2)
+    return out.reshape(v.shape[0], -1, *v.shape[3:])
+
+
 def solve_polyref(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.ndarray,
                   part: np.ndarray, w_ref: float) -> PolyLinear:
     """Poly-reference LSFD: shapes and residual terms for fixed poles and participation.
+
+    Weighted linear least squares per output, solved by its normal equations with the
+    columns scaled to unit norm (``P = 2R + 2N`` unknowns).
 
     Parameters
     ----------
@@ -191,23 +204,57 @@ def solve_polyref(w: np.ndarray, h: np.ndarray, weight: np.ndarray, poles: np.nd
     """
     s_n, n_in, nf = h.shape
     d = _design(w, np.asarray(poles, complex), np.asarray(part, complex), w_ref)
-    a = weight[:, :, :, None] * d[None]  # (S, N, F, P)
-    a = np.concatenate([a.real, a.imag], axis=2).reshape(s_n, 2 * n_in * nf, -1)
-    b = np.concatenate([(weight * h).real, (weight * h).imag], axis=2).reshape(s_n, -1)
-    norms = np.linalg.norm(a, axis=1)
-    norms[norms == 0] = 1.0
-    q, rr = np.linalg.qr(a / norms[:, None, :])
-    qtb = np.einsum("snp,sn->sp", q, b)
+    wd = (weight[:, :, :, None] * d[None]).reshape(s_n, n_in * nf, -1)  # (S, NF, P)
+    wh = (weight * h).reshape(s_n, n_in * nf)
+    wdh = np.conj(np.swapaxes(wd, 1, 2))
+    gram = (wdh @ wd).real  # (S, P, P)
+    rhs = (wdh @ wh[:, :, None])[:, :, 0].real
+    nrm = np.sqrt(np.maximum(np.einsum("spp->sp", gram), 1e-300))
+    gs = gram / (nrm[:, :, None] * nrm[:, None, :])
     try:
-        cn = np.linalg.solve(rr, qtb[:, :, None])[:, :, 0]
+        gs_inv = np.linalg.inv(gs)
     except np.linalg.LinAlgError:
-        cn = np.stack([np.linalg.lstsq(rr[k], qtb[k], rcond=None)[0] for k in range(s_n)])
-    coef = cn / norms
-    resid = b - np.einsum("snp,sp->sn", q, qtb)
+        gs_inv = np.linalg.pinv(gs)
+    gram_inv = gs_inv / (nrm[:, :, None] * nrm[:, None, :])
+    coef = (gram_inv @ rhs[:, :, None])[:, :, 0]
+    e = wh - (wd @ coef[:, :, None].astype(complex))[:, :, 0]
+    resid = _stack(e.reshape(s_n, n_in, nf))
     r = poles.size
     psi = coef[:, 0:2 * r:2] + 1j * coef[:, 1:2 * r:2]
     return PolyLinear(psi, coef[:, 2 * r:].reshape(s_n, n_in, 2), resid,
-                      float(np.sum(resid**2)))
+                      float(np.sum(resid**2)), wd, gram_inv)
+
+
+def _vp_jacobian(w: np.ndarray, weight: np.ndarray, poles: np.ndarray, part: np.ndarray,
+                 free: np.ndarray, lin: PolyLinear) -> np.ndarray:
+    """Kaufman's variable-projection Jacobian of the weighted residual with respect to
+    ``[a_r / 2pi, b_r / 2pi]`` per pole (``l = 2 pi (-a + j b)``), then the real and then
+    the imaginary parts of the free participation entries (``free``, row-major)."""
+    s_n, n_in, nf = weight.shape
+    jw = 1j * w
+    den = jw[None, :] - poles[:, None]
+    dent = jw[None, :] - np.conj(poles)[:, None]
+    g, gt = jw**2 / den, jw**2 / dent  # (R, F)
+    gp, gtp = jw**2 / den**2, jw**2 / dent**2
+    psi = lin.psi  # (S, R)
+    cols = []
+    for r in range(poles.size):
+        a = psi[:, r, None] * part[r][None, :]  # (S, N)
+        t1 = a[:, :, None] * gp[r][None, None]
+        t2 = np.conj(a)[:, :, None] * gtp[r][None, None]
+        cols.append(-2 * np.pi * (t1 + t2))  # d m / d (a / 2pi)
+        cols.append(2j * np.pi * (t1 - t2))  # d m / d (b / 2pi)
+    for imag in (False, True):
+        for r, i in zip(*np.nonzero(free), strict=True):
+            v = np.zeros((s_n, n_in, nf), complex)
+            u1 = psi[:, r, None] * g[r][None]
+            u2 = np.conj(psi[:, r])[:, None] * gt[r][None]
+            v[:, i] = 1j * (u1 - u2) if imag else u1 + u2
+            cols.append(v)
+    dm = (np.stack(cols, axis=-1) * weight[..., None]).reshape(s_n, n_in * nf, -1)
+    proj = (np.conj(np.swapaxes(lin.wd, 1, 2)) @ dm).real
+    dm = dm - lin.wd @ (lin.gram_inv @ proj).astype(complex)
+    return -_stack(dm.reshape(s_n, n_in, nf, -1)).reshape(-1, dm.shape[-1])
 
 
 def synthesise_polyref(w: np.ndarray, poles: np.ndarray, part: np.ndarray, psi: np.ndarray,
@@ -303,9 +350,9 @@ class _PolyProblem:
         return solve_polyref(self.w, self.h, self.weight, np.asarray(poles, complex),
                              np.asarray(part, complex), self.w_ref)
 
-    def refine(self, poles, part, max_nfev: int = 40):
-        """Poles and participation together (variable projection, numeric Jacobian);
-        each mode's largest participation entry is held at 1."""
+    def refine(self, poles, part, max_nfev: int = 60):
+        """Poles and participation together (variable projection, Kaufman's Jacobian:
+        :func:`_vp_jacobian`); each mode's largest participation entry is held at 1."""
         poles, part = np.asarray(poles, complex), np.asarray(part, complex)
         r, n_in = part.shape
         if r == 0:
@@ -332,12 +379,25 @@ class _PolyProblem:
             lv[free] = x[2 * r:2 * r + nl] + 1j * x[2 * r + nl:]
             return p, lv
 
-        def fun(x):
-            return self.solve(*unpack(x)).resid.ravel()
+        cache: dict = {}
 
-        sol = optimize.least_squares(fun, x0, bounds=(lo_all, hi_all), x_scale=scale,
-                                     method="trf", jac="2-point", xtol=1e-8, ftol=1e-8,
-                                     max_nfev=max_nfev)
+        def lin(x):
+            key = x.tobytes()
+            if key not in cache:
+                cache.clear()
+                cache[key] = self.solve(*unpack(x))
+            return cache[key]
+
+        def fun(x):
+            return lin(x).resid.ravel()
+
+        def jac(x):
+            p, lv = unpack(x)
+            return _vp_jacobian(self.w, self.weight, p, lv, free, lin(x))
+
+        sol = optimize.least_squares(fun, x0, jac=jac, bounds=(lo_all, hi_all),
+                                     x_scale=scale, method="trf", xtol=1e-8, ftol=1e-9,
+                                     gtol=1e-9, max_nfev=max_nfev)
         return unpack(sol.x)
 
     def significance(self, poles, part, chi2) -> np.ndarray:
