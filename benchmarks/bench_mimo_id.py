@@ -124,6 +124,19 @@ def pair_row(case, got):
     return n, m
 
 
+def pair_errors(case, got) -> list[tuple[float, float, float]]:
+    """``(|df| %, |dzeta| %, MAC)`` of the pair's members that were found."""
+    st, sh = case.structure, case.structure.shape_matrix()
+    out = []
+    for r in case.pair:
+        if r in got:
+            t, m = st.modes[r], got[r]
+            out.append((100 * abs(m.frequency_hz / t.frequency_hz - 1),
+                        100 * abs(m.damping_ratio / t.damping_ratio - 1),
+                        mac(m.shape, sh[:, r])))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=20)
@@ -161,7 +174,7 @@ def main() -> None:
         for key, modes in results:
             got, spur = match(st, modes)
             n, m = pair_row(case, got)
-            tot[key].append((n, m, spur, len(got), len(st.modes)))
+            tot[key].append((n, m, spur, len(got), len(st.modes), pair_errors(case, got)))
             row.append((n, m, spur, len(got)))
         cells = []
         for i, (n, m, spur, found) in enumerate(row):
@@ -192,6 +205,13 @@ def main() -> None:
               f"both found and pair MAC <= 0.1 {sep}/{len(v)}, at most one found "
               f"{at_most_one}/{len(v)}; all modes found {found}/{modes}{sp}; "
               f"{times[key]:.1f} s")
+        errs = [e for x in v for e in x[5]]
+        pm = [m for n, m, *_ in v if n == 2]
+        if errs:
+            print(f"    pair members found: |df| max {max(e[0] for e in errs):.3g} %, "
+                  f"|dzeta| max {max(e[1] for e in errs):.3g} %, MAC to truth min "
+                  f"{min(e[2] for e in errs):.4f}" + (f"; MAC between the pair's shapes "
+                                                      f"max {max(pm):.3g}" if pm else ""))
 
 
 if __name__ == "__main__":

@@ -102,3 +102,35 @@ def test_refusals():
         h1_mimo(np.ones((2, 3)), np.ones((2, 4, 3)))
     with pytest.raises(InputError, match="kind"):
         design_mimo_multisine(load_config("450kg"), 1, 10, 0.1, 2, kind="chirp")
+
+
+def test_survey_to_identification_footbridge_two_exciters():
+    """End to end without the rig: Hadamard blocks over 3 periods each for 2 exciters on
+    the footbridge (forces of the 450 kg preset's moving mass, sensor noise of one period
+    per block), MIMO H1 with its own sigma, then the poly-reference identification: the
+    four modes within 0.5 % in f, 10 % in zeta, MAC >= 0.95, nothing spurious."""
+    from hydromodal.analysis.modal import mac
+    from hydromodal.analysis.modal.polyref import identify_polyref
+
+    cfg = load_config("450kg")
+    d = design_mimo_multisine(cfg, 1.0, 10.0, 0.01, 2, kind="hadamard")
+    st = footbridge_two()
+    f = d.lines_hz
+    h = mimo_accelerance(st, ["X", "XB"], f)
+    x1 = _forces(d, cfg)  # (K, N, F)
+    periods = 3
+    x = np.concatenate([x1] * periods)
+    rng = np.random.default_rng(11)
+    nd = np.array([s.noise_density for s in st.sensors])
+    sig_y = nd[None, :, None] * math.sqrt(2 / d.period_s)
+    noise = sig_y * (rng.standard_normal((x.shape[0], 6, f.size))
+                     + 1j * rng.standard_normal((x.shape[0], 6, f.size))) / math.sqrt(2)
+    est = h1_mimo(x, mimo_response(h, x) + noise, f)
+    assert est.blocks == 6 and np.all(np.isfinite(est.sigma))
+    fit = identify_polyref(f, est.h, est.sigma)
+    sh = st.shape_matrix()
+    assert len(fit.modes) == 4
+    for r, (m, t) in enumerate(zip(fit.modes, st.modes, strict=True)):
+        assert abs(m.frequency_hz / t.frequency_hz - 1) <= 0.005
+        assert abs(m.damping_ratio / t.damping_ratio - 1) <= 0.10
+        assert mac(m.shape, sh[:, r]) >= 0.95
