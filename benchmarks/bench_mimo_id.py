@@ -20,7 +20,9 @@ estimators on the same FRFs:
   (the truth picked its poles) and is not printed.
 
 Scoring per true mode: found when an identified mode is within 0.5 % in frequency, 10 %
-in damping and has MAC >= 0.95 with the true shape at the sensors.  Per pair: members
+in damping and has MAC >= 0.95 with the true shape at the sensors (``--kind degenerate``,
+equal poles: for the pair's members, with the shape's projection on the pair's span --
+any basis of it is a valid pair of modes).  Per pair: members
 found (0-2) and the MAC between the identified shapes of the two members (when both are
 found); spurious: identified modes in the band matched to no true mode by that rule.
 
@@ -51,19 +53,23 @@ class _Mode:
         self.frequency_hz, self.damping_ratio, self.shape = f, z, shape
 
 
-def match(structure, modes) -> tuple[dict[int, object], int]:
-    """``({true index: identified mode}, spurious)`` by the 0.5 % / 10 % / 0.95 rule."""
+def match(structure, modes, subspace=()) -> tuple[dict[int, object], int]:
+    """``({true index: identified mode}, spurious)`` by the 0.5 % / 10 % / 0.95 rule;
+    for the true modes in ``subspace`` (a degenerate pair) the MAC is the one with the
+    shape's projection on the pair's span."""
     sh = structure.shape_matrix()
+    q_sub = np.linalg.qr(sh[:, list(subspace)])[0] if subspace else None
     got, used = {}, set()
     for r, t in enumerate(structure.modes):
         best = None
         for k, m in enumerate(modes):
             if k in used:
                 continue
+            ref = q_sub @ (q_sub.T @ m.shape) if r in subspace else sh[:, r]
             if (abs(m.frequency_hz / t.frequency_hz - 1) <= 0.005
                     and abs(m.damping_ratio / t.damping_ratio - 1) <= 0.10
-                    and mac(m.shape, sh[:, r]) >= 0.95):
-                q = mac(m.shape, sh[:, r])
+                    and mac(m.shape, ref) >= 0.95):
+                q = mac(m.shape, ref)
                 if best is None or q > best[0]:
                     best = (q, k)
         if best is not None:
@@ -133,7 +139,7 @@ def pair_errors(case, got) -> list[tuple[float, float, float]]:
             t, m = st.modes[r], got[r]
             out.append((100 * abs(m.frequency_hz / t.frequency_hz - 1),
                         100 * abs(m.damping_ratio / t.damping_ratio - 1),
-                        mac(m.shape, sh[:, r])))
+                        mac(m.shape, sh[:, r]) if case.kind != "degenerate" else math.nan))
     return out
 
 
@@ -144,18 +150,26 @@ def main() -> None:
     ap.add_argument("--rel-error", type=float, default=0.01,
                     help="independent complex error of this fraction of |H| per line")
     ap.add_argument("--no-peer", action="store_true", help="skip sdypy-EMA")
+    ap.add_argument("--kind", choices=gen.PAIR_KINDS, default=None,
+                    help="every structure's pair of this kind (default: repeated for even "
+                         "seeds, split for odd ones); 'degenerate' (equal poles) is scored "
+                         "in the pair's subspace")
     args = ap.parse_args()
-    print(f"{args.n} symmetric structures from seed {args.seed}; grid 1-10 Hz at 5 mHz; "
+    print(f"{args.n} symmetric structures from seed {args.seed} (pairs: "
+          f"{args.kind or 'repeated/split by seed parity'}); grid 1-10 Hz at 5 mHz; "
           f"noise: sensor noise of one stepped-sine point + {100 * args.rel_error:g} % "
           "of |H| per line")
     print(f"{'seed':>4} {'kind':>8} {'modes':>5} | {'SIMO pair':>9} {'MAC':>5} {'spur':>4} "
           f"{'all':>4} | {'MIMO pair':>9} {'MAC':>5} {'spur':>4} {'all':>4} | "
           f"{'sdypy pair':>10} {'MAC':>5} {'all':>4}")
     tot = {k: [] for k in ("simo", "mimo", "peer")}
+    kinds = []
     times = {k: 0.0 for k in tot}
     for seed in range(args.seed, args.seed + args.n):
-        case = gen.symmetric_structure(seed)
+        case = gen.symmetric_structure(seed, args.kind)
         st = case.structure
+        sub = case.pair if case.kind == "degenerate" else ()
+        kinds.append(case.kind)
         h, s = gen.synthetic_mimo_survey(st, case.exciter_points, GRID,
                                          np.random.default_rng([seed, 6]),
                                          rel_error=args.rel_error)
@@ -172,7 +186,7 @@ def main() -> None:
             results.append(("peer", sdypy_modes(st, h)))
             times["peer"] += time.perf_counter() - t0
         for key, modes in results:
-            got, spur = match(st, modes)
+            got, spur = match(st, modes, sub)
             n, m = pair_row(case, got)
             tot[key].append((n, m, spur, len(got), len(st.modes), pair_errors(case, got)))
             row.append((n, m, spur, len(got)))
@@ -196,22 +210,23 @@ def main() -> None:
         spur = sum(x[2] for x in v)
         found = sum(x[3] for x in v)
         modes = sum(x[4] for x in v)
-        rep = [x for x, seed in zip(v, range(args.seed, args.seed + args.n), strict=True)
-               if gen.symmetric_structure(seed).kind == "repeated"]
-        rep_both = sum(n == 2 for n, *_ in rep)
+        by_kind = {}
+        for x, kind in zip(v, kinds, strict=True):
+            by_kind.setdefault(kind, []).append(x[0] == 2)
+        per = ", ".join(f"{k} {sum(b)}/{len(b)}" for k, b in by_kind.items())
         sp = "" if key == "peer" else f", spurious {spur}"
-        print(f"{name}: pairs with both members found {both}/{len(v)} (repeated "
-              f"{rep_both}/{len(rep)}, split {both - rep_both}/{len(v) - len(rep)}), "
+        print(f"{name}: pairs with both members found {both}/{len(v)} ({per}), "
               f"both found and pair MAC <= 0.1 {sep}/{len(v)}, at most one found "
               f"{at_most_one}/{len(v)}; all modes found {found}/{modes}{sp}; "
               f"{times[key]:.1f} s")
         errs = [e for x in v for e in x[5]]
         pm = [m for n, m, *_ in v if n == 2]
         if errs:
+            macs = [e[2] for e in errs if not math.isnan(e[2])]
             print(f"    pair members found: |df| max {max(e[0] for e in errs):.3g} %, "
-                  f"|dzeta| max {max(e[1] for e in errs):.3g} %, MAC to truth min "
-                  f"{min(e[2] for e in errs):.4f}" + (f"; MAC between the pair's shapes "
-                                                      f"max {max(pm):.3g}" if pm else ""))
+                  f"|dzeta| max {max(e[1] for e in errs):.3g} %"
+                  + (f", MAC to truth min {min(macs):.4f}" if macs else "")
+                  + (f"; MAC between the pair's shapes max {max(pm):.3g}" if pm else ""))
 
 
 if __name__ == "__main__":

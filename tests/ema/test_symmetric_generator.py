@@ -59,3 +59,12 @@ def test_mimo_accelerance_columns_match_the_structure():
     assert h.shape == (len(c.structure.sensors), 2, 50)
     with pytest.raises(ValueError, match="no shape value"):
         gen.mimo_accelerance(c.structure, ["X", "nowhere"], f)
+
+
+def test_degenerate_kind_has_equal_poles():
+    c = gen.symmetric_structure(5, "degenerate")
+    a, b = (c.structure.modes[i] for i in c.pair)
+    assert c.kind == "degenerate"
+    assert (a.frequency_hz, a.damping_ratio) == (b.frequency_hz, b.damping_ratio)
+    with pytest.raises(ValueError, match="must be one of"):
+        gen.symmetric_structure(5, "triple")

@@ -507,6 +507,8 @@ class SymmetricCase:
 
 #: relative frequency split of the "split" pair
 PAIR_SPLIT = 0.001
+#: the kinds of pair :func:`symmetric_structure` makes
+PAIR_KINDS = ("repeated", "split", "degenerate")
 
 
 def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
@@ -520,19 +522,20 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
     degenerate pair is a mode; this one has MAC 0).  ``kind`` (default: ``"repeated"`` for
     an even seed, ``"split"`` for an odd one): equal frequencies, the damping ratios
     5-15 % apart (equal poles would make the pair's basis arbitrary: docs/model-notes.md
-    §42), or frequencies :data:`PAIR_SPLIT` apart with damping ratios within +-20 %.
-    Besides the pair 1-3 other modes (``m = n`` or another pair's single member), at
-    least 3 half-power bandwidths from every other mode; frequencies 1.5-9 Hz, damping
-    0.5-2 % (log-uniform; the pair's second mode up to 3 %), modal masses 10-300 t, sensor
-    noise 1e-5-1e-4
-    (m/s^2)/sqrt(Hz).  The exciter points are redrawn (up to 500 times) until the pair's
-    2 x 2 participation matrix has a condition number below 4 and every mode reaches 0.3
+    §42), or frequencies :data:`PAIR_SPLIT` apart with damping ratios within +-20 %, or
+    (``"degenerate"``, only on request) equal frequencies and damping: a two-dimensional
+    eigenspace, scored by subspace.  Besides the pair 1-3 other modes (``m = n`` or
+    another pair's single member), at least 3 half-power bandwidths from every other
+    mode; frequencies 1.5-9 Hz, damping 0.5-2 % (log-uniform; the pair's second mode up
+    to 3 %), modal masses 10-300 t, sensor noise 1e-5-1e-4 (m/s^2)/sqrt(Hz).  The
+    exciter points are redrawn (up to 500 times) until the pair's 2 x 2 participation
+    matrix has a condition number below 4 and every mode reaches 0.3
     of its largest entry at one exciter point: two exciters can separate the pair.
     """
     rng = np.random.default_rng([seed, 22])
     kind = kind or ("repeated" if seed % 2 == 0 else "split")
-    if kind not in ("repeated", "split"):
-        raise ValueError(f"kind = {kind!r} must be 'repeated' or 'split'")
+    if kind not in PAIR_KINDS:
+        raise ValueError(f"kind = {kind!r} must be one of {', '.join(PAIR_KINDS)}")
     n_sens = int(rng.integers(6, 13))
     n_other = int(rng.integers(1, 4))
     sens = rng.uniform(0.05, 0.95, (n_sens, 2))
@@ -563,6 +566,8 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
     f_pair = float(rng.uniform(2.5, 7.0))
     if kind == "repeated":
         f2, z2 = f_pair, z_pair * float(rng.uniform(1.05, 1.15))
+    elif kind == "degenerate":
+        f2, z2 = f_pair, z_pair
     else:
         f2, z2 = f_pair * (1 + PAIR_SPLIT), z_pair * float(rng.uniform(0.8, 1.25))
     freqs, zetas = [f_pair, f2], [z_pair, z2]

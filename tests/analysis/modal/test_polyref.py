@@ -176,3 +176,29 @@ def test_vp_jacobian_matches_finite_differences():
         e[k] = 1e-6 * max(abs(x0[k]), 1e-2)
         num = (fun(x0 + e) - fun(x0 - e)) / (2 * e[k])
         assert np.linalg.norm(jac[:, k] - num) <= 1e-4 * np.linalg.norm(num)
+
+
+def test_a_degenerate_pair_is_its_subspace_in_the_principal_basis():
+    """Equal poles (symmetric seed 0, kind "degenerate"): two modes at the root, flagged
+    ``repeated_root``, each shape inside the true pair's span (MAC with its projection
+    >= 0.99), the two shapes orthogonal (the SVD basis), f and zeta within 0.5 % / 10 %;
+    the poles of the other modes are not grouped."""
+    from hydromodal.analysis.modal.polyref import repeated_roots
+
+    c = symmetric_structure(0, "degenerate")
+    st = c.structure
+    a = st.modes[c.pair[0]]
+    assert (a.frequency_hz, a.damping_ratio) == (st.modes[c.pair[1]].frequency_hz,
+                                                 st.modes[c.pair[1]].damping_ratio)
+    h, s = synthetic_mimo_survey(st, c.exciter_points, GRID, np.random.default_rng(0),
+                                 rel_error=0.01)
+    fit = identify_polyref(GRID, h, s)
+    assert len(fit.modes) == len(st.modes)
+    rr = [m for m in fit.modes if m.repeated_root]
+    assert len(rr) == 2 and repeated_roots(fit.poles) == [[c.pair[0], c.pair[1]]]
+    q = np.linalg.qr(st.shape_matrix()[:, list(c.pair)])[0]
+    for m in rr:
+        assert mac(m.shape, q @ (q.T @ m.shape)) >= 0.99
+        assert abs(m.frequency_hz / a.frequency_hz - 1) <= 0.005
+        assert abs(m.damping_ratio / a.damping_ratio - 1) <= 0.10
+    assert mac(rr[0].shape, rr[1].shape) <= 0.01

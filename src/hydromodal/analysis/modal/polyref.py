@@ -285,6 +285,9 @@ class PolyMode:
     mpc: float  #: modal phase collinearity of the residues of the strongest reference
     significance: float  #: chi^2 increase without the mode / BIC penalty
     stable_orders: int  #: orders of the stabilisation cluster (0: none)
+    #: one of a repeated root (:func:`repeated_roots`): its shape is one vector of the
+    #: principal basis of the root's residues, the pair's subspace is what is determined
+    repeated_root: bool = False
 
     def to_json(self) -> dict:
         return {"frequency_hz": self.frequency_hz, "damping_ratio": self.damping_ratio,
@@ -292,7 +295,7 @@ class PolyMode:
                 "participation_re": [float(v) for v in self.participation.real],
                 "participation_im": [float(v) for v in self.participation.imag],
                 "mpc": self.mpc, "significance": self.significance,
-                "stable_orders": self.stable_orders}
+                "stable_orders": self.stable_orders, "repeated_root": self.repeated_root}
 
 
 @dataclass
@@ -423,6 +426,47 @@ class _PolyProblem:
         return poles, part, np.zeros(0)
 
 
+#: poles within this share of ``zeta`` in damping and of ``zeta f`` in frequency of each
+#: other are one repeated root (docs/model-notes.md §42)
+REPEATED_TOL = 0.02
+
+
+def repeated_roots(poles: np.ndarray, tol: float = REPEATED_TOL) -> list[list[int]]:
+    """Groups of pole indices that are one repeated root: every member within ``tol
+    zeta f`` in frequency and ``tol zeta`` in damping of the group's first pole."""
+    groups, used = [], set()
+    for a in range(len(poles)):
+        if a in used:
+            continue
+        fa, za = _fz(poles[a])
+        g = [a] + [b for b in range(a + 1, len(poles)) if b not in used
+                   and abs(_fz(poles[b])[0] - fa) <= tol * za * fa
+                   and abs(_fz(poles[b])[1] - za) <= tol * za]
+        if len(g) > 1:
+            groups.append(g)
+            used.update(g)
+    return groups
+
+
+def _principal_basis(prob: _PolyProblem, poles: np.ndarray, part: np.ndarray,
+                     group: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """One repeated root in the principal basis of its summed residue matrix.
+
+    With equal poles only the sum ``R = sum_k psi_k L_k^T`` is determined (any basis of
+    its column space is a valid set of modes); the SVD ``R = U S V^H`` gives the basis
+    with shapes orthogonal at the sensors and participations orthogonal: the members get
+    the group's mean pole and ``L_k = (V^H)_k``, and the shapes are solved again."""
+    lin = prob.solve(poles, part)
+    res = sum(lin.psi[:, k, None] * part[k][None, :] for k in group)
+    vh = np.linalg.svd(res)[2]
+    poles, part = poles.copy(), part.copy()
+    mean = np.mean(poles[group])
+    for j, k in enumerate(group):
+        poles[k] = mean
+        part[k] = vh[j]
+    return poles, part
+
+
 def _as_sigma(noise, h: np.ndarray) -> np.ndarray:
     if noise is None:
         raise InputError("identify_polyref: the noise (sigma per point) is required")
@@ -488,7 +532,13 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, orders, criteria) -> PolyFit:
     poles, part, sig_m = prob.prune(poles, part, log)
     order = np.argsort(np.abs(poles))
     poles, part, sig_m = poles[order], part[order], sig_m[order]
+    groups = repeated_roots(poles)
+    for g in groups:
+        poles, part = _principal_basis(prob, poles, part, g)
+        log.append("repeated root at " + ", ".join(f"{_fz(poles[k])[0]:.4g}" for k in g)
+                   + " Hz: the principal basis of its residues")
     lin = prob.solve(poles, part)
+    in_group = {k for g in groups for k in g}
     modes = []
     for k, p in enumerate(poles):
         fr, zr = _fz(p)
@@ -501,6 +551,6 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, orders, criteria) -> PolyFit:
                 * max(zr, 1e-3) * fr]
         n_st = max((len(c.orders) for c in near), default=0)
         modes.append(PolyMode(fr, zr, shape, lv, res, m,
-                              float(sig_m[k]), n_st))
+                              float(sig_m[k]), n_st, k in in_group))
     return PolyFit(modes, poles, part, lin, prob.w_ref, f, f_lo, f_hi,
                    {k: v for k, v in diag.items() if k != "shape"}, log)
