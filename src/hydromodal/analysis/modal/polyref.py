@@ -407,6 +407,39 @@ class _PolyProblem:
         return np.array([(self.solve(np.delete(poles, k), np.delete(part, k, axis=0)).chi2
                           - chi2) / self.penalty for k in range(poles.size)])
 
+    def split_repeated(self, poles, part, sig, log):
+        """A second mode at a mode's pole, where the data need it.
+
+        The stabilisation may see a repeated root as one pole (the residue vectors of an
+        equal-pole pair are arbitrary combinations of the two modes, and wander between
+        orders).  For each mode a copy of its pole with a participation vector orthogonal
+        to its own is tried (linear fit first); it is kept when chi^2 drops by more than
+        the BIC penalty and, after the joint refinement, every mode stays significant.
+        """
+        tried = 0
+        k = 0
+        while k < poles.size and tried < 2 * max(poles.size, 1):
+            lk = part[k]
+            u = scipy.linalg.null_space(lk.conj()[None, :])
+            if u.shape[1] == 0:
+                k += 1
+                continue
+            chi2 = self.solve(poles, part).chi2
+            p_try = np.append(poles, poles[k])
+            l_try = np.vstack([part, u[:, 0]])
+            if chi2 - self.solve(p_try, l_try).chi2 <= self.penalty:
+                k += 1
+                continue
+            tried += 1
+            p_new, l_new = self.refine(p_try, l_try)
+            sig_new = self.significance(p_new, l_new, self.solve(p_new, l_new).chi2)
+            if np.all(sig_new >= 1.0):
+                log.append(f"second mode at {_fz(poles[k])[0]:.4g} Hz (a repeated root: "
+                           "chi^2 needs it)")
+                poles, part, sig = p_new, l_new, sig_new
+            k += 1
+        return poles, part, sig
+
     def prune(self, poles, part, log):
         while poles.size:
             fz = [_fz(p) for p in poles]
@@ -446,6 +479,20 @@ def repeated_roots(poles: np.ndarray, tol: float = REPEATED_TOL) -> list[list[in
             groups.append(g)
             used.update(g)
     return groups
+
+
+def _beyond_multiplicity(prob: _PolyProblem, poles: np.ndarray, part: np.ndarray,
+                         groups: list[list[int]]) -> list[int]:
+    """Members of repeated roots beyond the ``N`` modes ``N`` references can separate (the
+    weakest residues ``||psi|| ||L||`` of each group)."""
+    n_in = part.shape[1]
+    lin = prob.solve(poles, part)
+    out = []
+    for g in groups:
+        if len(g) > n_in:
+            size = [np.linalg.norm(lin.psi[:, k]) * np.linalg.norm(part[k]) for k in g]
+            out += [g[i] for i in np.argsort(size)[:len(g) - n_in]]
+    return sorted(out)
 
 
 def _principal_basis(prob: _PolyProblem, poles: np.ndarray, part: np.ndarray,
@@ -530,9 +577,19 @@ def _identify(freqs_hz, H, noise, f_lo, f_hi, orders, criteria) -> PolyFit:
     part = np.array(part0, complex).reshape(len(cands), n_in)
     poles, part = prob.refine(poles, part)
     poles, part, sig_m = prob.prune(poles, part, log)
+    poles, part, sig_m = prob.split_repeated(poles, part, sig_m, log)
     order = np.argsort(np.abs(poles))
     poles, part, sig_m = poles[order], part[order], sig_m[order]
     groups = repeated_roots(poles)
+    extra = _beyond_multiplicity(prob, poles, part, groups)
+    if extra:
+        log.append("drop " + ", ".join(f"{_fz(poles[k])[0]:.4g}" for k in extra)
+                   + f" Hz: a repeated root has at most {n_in} modes (the references)")
+        poles, part = prob.refine(np.delete(poles, extra), np.delete(part, extra, axis=0))
+        order = np.argsort(np.abs(poles))
+        poles, part = poles[order], part[order]
+        sig_m = prob.significance(poles, part, prob.solve(poles, part).chi2)
+        groups = repeated_roots(poles)
     for g in groups:
         poles, part = _principal_basis(prob, poles, part, g)
         log.append("repeated root at " + ", ".join(f"{_fz(poles[k])[0]:.4g}" for k in g)
