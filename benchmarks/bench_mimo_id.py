@@ -28,7 +28,12 @@ found); spurious: identified modes in the band matched to no true mode by that r
 
 Prints the figures; asserts nothing.
 
-Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_mimo_id.py [--n 20] [--seed 0]``
+``--footbridge``: instead, the footbridge with a second exciter on edge B -- per mode the
+force appropriated from the poly-reference fit, its MIF and purity on the true FRFs, and
+the MIF one exciter reaches.
+
+Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_mimo_id.py [--n 20] [--seed 0]
+[--kind degenerate] [--footbridge]``
 """
 
 from __future__ import annotations
@@ -143,6 +148,41 @@ def pair_errors(case, got) -> list[tuple[float, float, float]]:
     return out
 
 
+def footbridge_appropriation(rel_error: float) -> None:
+    """The footbridge with a second exciter XB on edge B opposite the mount: forces
+    appropriated from the poly-reference fit of noisy FRFs, their MIF and purity on the
+    true FRFs, and the MIF of the mount's exciter alone."""
+    import dataclasses
+
+    from hydromodal.analysis.modal.appropriation import appropriate_modes
+    from hydromodal.analysis.modal.mif import mif
+    from hydromodal.plant.structure import load_structure
+
+    st = load_structure()
+    modes = [dataclasses.replace(m, shape={**m.shape, "XB": (
+        1.0 if m.shape["B1"] * m.shape["A1"] >= 0 else -1.0) * m.shape["X"]})
+        for m in st.modes]
+    st = dataclasses.replace(st, modes=tuple(modes), unmeasured_points=("XB",))
+    pts = ["X", "XB"]
+    h, s = gen.synthetic_mimo_survey(st, pts, GRID, np.random.default_rng(1),
+                                     rel_error=rel_error)
+    fit = identify_polyref(GRID, h, s)
+    print(f"footbridge, exciters X and XB, {100 * rel_error:g} % error: "
+          f"{len(fit.modes)} modes identified")
+    for r, a in enumerate(appropriate_modes(fit)):
+        m = st.modes[r]
+        ht = gen.mimo_accelerance(st, pts, [a.frequency_hz])
+        only = gen.mimo_accelerance(dataclasses.replace(st, modes=(m,)), pts,
+                                    [a.frequency_hz])
+        y, yo = ht[:, :, 0] @ a.force, (ht - only)[:, :, 0] @ a.force
+        f1 = m.frequency_hz * (1 + m.damping_ratio * np.linspace(-2, 2, 401))
+        one = float(np.max(mif(gen.mimo_accelerance(st, ["X"], f1), [1.0])))
+        print(f"  {m.name:10s} {a.frequency_hz:7.4f} Hz  force {a.force[0]:+.3f} "
+              f"{a.force[1]:+.3f}  MIF {mif(ht, a.force)[0]:.5f}  purity "
+              f"{1 - np.sum(abs(yo) ** 2) / np.sum(abs(y) ** 2):.5f}  "
+              f"(one exciter: MIF {one:.4f})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=20)
@@ -154,7 +194,12 @@ def main() -> None:
                     help="every structure's pair of this kind (default: repeated for even "
                          "seeds, split for odd ones); 'degenerate' (equal poles) is scored "
                          "in the pair's subspace")
+    ap.add_argument("--footbridge", action="store_true",
+                    help="only the footbridge's appropriated forces with two exciters")
     args = ap.parse_args()
+    if args.footbridge:
+        footbridge_appropriation(args.rel_error)
+        return
     print(f"{args.n} symmetric structures from seed {args.seed} (pairs: "
           f"{args.kind or 'repeated/split by seed parity'}); grid 1-10 Hz at 5 mHz; "
           f"noise: sensor noise of one stepped-sine point + {100 * args.rel_error:g} % "
