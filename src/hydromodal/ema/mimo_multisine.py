@@ -18,9 +18,9 @@ gives the lines and the per-line amplitudes):
   the sign ``W_bi`` of a Hadamard matrix in block ``b`` (``K`` blocks, ``K`` the
   smallest Hadamard order ``>= N``, :func:`scipy.linalg.hadamard`).  Then
   ``G_xx = sum_b x_b x_b^H = K diag(|x_i|^2)`` exactly at every line (the columns of
-  ``W`` are orthogonal): condition number 1 for equal amplitudes and the
-  least variance of ``H`` for the force spent (Dossogne et al. 2015 / the orthogonal
-  multisine of Pintelon & Schoukens ch. 3.7).
+  ``W`` are orthogonal): condition number 1 for equal amplitudes, so every line gets
+  the least variance of ``H`` for the force spent (the orthogonal multi-input
+  multisines of Pintelon & Schoukens, *System Identification*).
 
 The waveforms are scaled together (one factor for every exciter and block) so that the
 peak displacement, velocity and acceleration of each stay within ``margin`` of the rig's
@@ -140,7 +140,7 @@ def design_mimo_multisine(cfg: RigConfig, f_lo: float, f_hi: float, line_spacing
     else:
         w = hadamard_signs(n_exciters)
         k = np.arange(nf)
-        # Schroeder phases, shifted per exciter by a quarter of a period of lines
+        # Schroeder phases, shifted by i F / (2 N) lines for exciter i (distinct waveforms)
         sch = np.array([-math.pi * (k + i * nf // (2 * n_exciters)) * (
             k + i * nf // (2 * n_exciters) + 1) / nf for i in range(n_exciters)])
         phases = sch[None] + np.where(w < 0, math.pi, 0.0)[:, :, None]

@@ -39,11 +39,15 @@ damped (complex) modes, which a dwell cannot isolate by that criterion anyway
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 
 from hydromodal.errors import InputError
+
+if TYPE_CHECKING:
+    from hydromodal.analysis.modal.polyref import PolyFit
 
 
 @dataclass
@@ -144,7 +148,7 @@ def pure_force(h_line: np.ndarray, h_other: np.ndarray) -> tuple[np.ndarray, flo
     return f, 1.0 - float(np.sum(y.real**2)) / tot, 1.0 - float(np.sum(np.abs(yo) ** 2)) / tot
 
 
-def appropriate_modes(fit, half_widths: float = 2.0, points: int = 201
+def appropriate_modes(fit: PolyFit, half_widths: float = 2.0, points: int = 201
                       ) -> list[Appropriation]:
     """The appropriated force of every mode of a poly-reference fit.
 
