@@ -61,3 +61,8 @@ def test_both_levels_measure_the_change_the_truth_makes(softening):
     assert abs(w["levels_df_hz"]) < 0.002 * res.modes[j].frequency_hz
     assert not any(f.kind == "amplitude-dependent" and f.subject == f"mode {j + 1}"
                    for f in res.flags)
+    # the report says what the second level measured
+    from hydromodal.ema.checks import field_text
+
+    line = [t for t in field_text(res) if t.startswith("frequency change from the second")]
+    assert line and f"mode {i + 1} (-0." in line[0]

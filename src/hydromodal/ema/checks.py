@@ -21,7 +21,8 @@ here looks at what the test measured (never at the twin's truth) and returns
 * **linearity** (:func:`dwell_pole`, :func:`linearity_flags`): each tuned dwell is a
   second, much larger response of its mode; the mode's pole at the dwell amplitude is
   solved from the dwell's FRF (the other modes and residual terms of the fit taken
-  out) and compared with the survey's;
+  out) and compared with the survey's; with a second force level
+  (``--linearity-budget``) the two dwells' poles are compared too (model-notes §43);
 * **uncertainty** (:func:`widen`): what drift and amplitude dependence do to an
   estimate is added to its standard deviation, so the interval means what it says.
 """
@@ -801,6 +802,13 @@ def field_text(result) -> list[str]:
                           "dwells (run without --no-dwell)"]
     moved = [f"mode {i + 1} ({d['df_sigmas']:+.1f}σ in f, {d['dzeta_sigmas']:+.1f}σ in ζ)"
              for i, d in (result.checks.get("consistency") or {}).items() if d["widened"]]
+    levels = [f"mode {i + 1} ({100 * d['levels_df_hz'] / d['low_frequency_hz']:+.2f} % "
+              f"± {100 * d['levels_df_sigma_hz'] / d['low_frequency_hz']:.2f} %)"
+              for i, d in (result.checks.get("linearity") or {}).items()
+              if "levels_df_hz" in d]
+    if levels:
+        out.append("frequency change from the second force level (a third of the force) to "
+                   "the first: " + ", ".join(levels))
     if moved:
         out.append("given as the survey measured them, where the refinement's stepped "
                    "points (later, at a larger amplitude) moved the joint estimate: "
