@@ -18,6 +18,14 @@ direction (``direction`` / ``exciter_direction``, UFF codes), points that do not
 (``fixed_points = { name = [x, y, z] }``: supports, drawn and exported, never measured)
 and ``lines`` between named points (``[["A1", "A2", "A3"], ...]``, each a polyline).  The
 UFF export writes them as records 15 and 82; the panel's EMA page draws the wireframe.
+
+Optional *further exciter points* (issue 22, docs/model-notes.md §41): ``[[exciter]]``
+tables (``name``, and optionally ``coordinates``, ``node``, ``direction``) instead of or
+besides ``exciter_point``.  The first exciter point is ``exciter_point`` (given at the
+top, or the first ``[[exciter]]`` when the top names none); every mode's shape must name
+every exciter point and be non-zero at one of them at least.
+:attr:`Structure.exciter_points` lists them, :meth:`Structure.accelerance` gives one
+column of the FRF matrix and :meth:`Structure.accelerance_matrix` all of them.
 """
 
 from __future__ import annotations
@@ -67,6 +75,17 @@ class Sensor:
 
 
 @dataclass(frozen=True)
+class ExciterPoint:
+    """A point an exciter drives (issue 22): the mount's name, node, direction and
+    position."""
+
+    name: str
+    node: int | None = None  #: node in exchange files; default :func:`point_nodes`'
+    direction: int = 3  #: UFF direction code of the force
+    coordinates: tuple[float, float, float] | None = None  #: position [m] (geometry)
+
+
+@dataclass(frozen=True)
 class Structure:
     name: str
     exciter_point: str
@@ -87,6 +106,39 @@ class Structure:
     fixed_points: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     #: polylines between named points (exciter point, sensors, fixed points)
     lines: tuple[tuple[str, ...], ...] = ()
+    #: the exciter points after the first (``[[exciter]]`` tables; issue 22): one exciter
+    #: each, driven in lockstep with the first (docs/model-notes.md §41)
+    extra_exciters: tuple[ExciterPoint, ...] = ()
+
+    @property
+    def exciters(self) -> tuple[ExciterPoint, ...]:
+        """Every exciter point, the first (``exciter_point``) first."""
+        first = ExciterPoint(self.exciter_point, self.exciter_node, self.exciter_direction,
+                             self.exciter_coordinates)
+        return (first, *self.extra_exciters)
+
+    @property
+    def exciter_points(self) -> tuple[str, ...]:
+        """The names of the exciter points, ``exciter_point`` first."""
+        return (self.exciter_point, *[e.name for e in self.extra_exciters])
+
+    def exciter_index(self, exciter: str | int = 0) -> int:
+        """The index of an exciter point given by name or index (0: the first)."""
+        names = self.exciter_points
+        if isinstance(exciter, str):
+            if exciter not in names:
+                raise KeyError(f"{exciter!r} is not an exciter point of {self.name!r} "
+                               f"({', '.join(names)})")
+            return names.index(exciter)
+        k = int(exciter)
+        if not 0 <= k < len(names):
+            raise IndexError(f"exciter {k} of {self.name!r}: it has {len(names)}")
+        return k
+
+    def mount_shapes(self) -> np.ndarray:
+        """``(R, N)`` mode shapes at the exciter points (column ``k``: exciter ``k``)."""
+        return np.array([[m.shape[e] for e in self.exciter_points] for m in self.modes],
+                        float).reshape(len(self.modes), len(self.exciter_points))
 
     @property
     def has_geometry(self) -> bool:
@@ -98,14 +150,15 @@ class Structure:
         geometry): points with their kind, UFF node and direction, and the lines."""
 
         nodes = point_nodes(self)
-        pts = [{"name": self.exciter_point, "kind": "exciter", "node": nodes[self.exciter_point],
-                "direction": self.exciter_direction, "xyz": self.exciter_coordinates}]
+        pts = [{"name": e.name, "kind": "exciter", "node": nodes[e.name],
+                "direction": e.direction, "xyz": e.coordinates} for e in self.exciters]
         pts += [{"name": s.name, "kind": "sensor", "node": nodes[s.name],
                  "direction": s.direction, "xyz": s.coordinates} for s in self.sensors]
         pts += [{"name": n, "kind": "fixed", "node": nodes[n], "direction": 0, "xyz": xyz}
                 for n, xyz in self.fixed_points]
         return {"name": self.name, "has_geometry": self.has_geometry,
                 "driving_point_sensor": self.driving_point_sensor,
+                "exciter_points": list(self.exciter_points),
                 "points": [{**q, "xyz": list(q["xyz"]) if q["xyz"] else None} for q in pts],
                 "lines": [list(ln) for ln in self.lines]}
 
@@ -119,30 +172,49 @@ class Structure:
     def sensor_names(self) -> list[str]:
         return [s.name for s in self.sensors]
 
-    def modal_array(self) -> np.ndarray:
+    def modal_array(self, exciter: str | int = 0) -> np.ndarray:
         """The modes as the compiled plant reads them: ``(R,)`` rows of
         :data:`hydromodal.plant.compiled.MODE` (frequency, damping, modal mass, shape at
-        the mount and the field terms)."""
+        the mount of ``exciter`` — the first by default — and the field terms)."""
         from hydromodal.plant.compiled import MODE
 
+        point = self.exciter_points[self.exciter_index(exciter)]
         return np.array([(2 * math.pi * m.frequency_hz, m.damping_ratio, m.modal_mass_kg,
-                          m.shape[self.exciter_point], m.cubic_stiffness_per_m2,
+                          m.shape[point], m.cubic_stiffness_per_m2,
                           m.damping_per_m_s) for m in self.modes], MODE)
 
     def shape_matrix(self) -> np.ndarray:
         """``(S, R)`` mode shapes at the sensors."""
         return np.array([[m.shape[s.name] for m in self.modes] for s in self.sensors])
 
-    def accelerance(self, f_hz: np.ndarray) -> np.ndarray:
-        """True FRF sensor acceleration / force at the mount, ``(S, F)`` complex."""
+    def accelerance(self, f_hz: np.ndarray, exciter: str | int = 0) -> np.ndarray:
+        """True FRF sensor acceleration / force at the mount of ``exciter`` (name or
+        index; the first by default), ``(S, F)`` complex: one column of
+        :meth:`accelerance_matrix`."""
+        point = self.exciter_points[self.exciter_index(exciter)]
         w = 2 * math.pi * np.asarray(f_hz)
         h = np.zeros((len(self.sensors), w.size), complex)
         for m in self.modes:
             wr = 2 * math.pi * m.frequency_hz
             rec = 1.0 / (m.modal_mass_kg * (wr**2 - w**2 + 2j * m.damping_ratio * wr * w))
             for k, s in enumerate(self.sensors):
-                h[k] += -(w**2) * m.shape[s.name] * m.shape[self.exciter_point] * rec
+                h[k] += -(w**2) * m.shape[s.name] * m.shape[point] * rec
         return h
+
+    def accelerance_matrix(self, f_hz: np.ndarray) -> np.ndarray:
+        """The true FRF matrix, ``(S, N, F)`` complex: ``[s, k, i]`` is sensor ``s``'s
+        acceleration per newton at exciter point ``k`` (:attr:`exciter_points` order) at
+        ``f_hz[i]``, ``sum_r -w^2 phi_s,r phi_k,r / (m_r (w_r^2 - w^2 + 2j zeta_r w_r w))``
+        — symmetric in the points (reciprocity) by construction."""
+        w = 2 * math.pi * np.atleast_1d(np.asarray(f_hz, float))
+        phs = self.shape_matrix()  # (S, R)
+        phx = self.mount_shapes()  # (R, N)
+        wr = np.array([2 * math.pi * m.frequency_hz for m in self.modes])
+        zr = np.array([m.damping_ratio for m in self.modes])
+        mr = np.array([m.modal_mass_kg for m in self.modes])
+        rec = -(w**2)[None, :] / (mr[:, None] * (wr[:, None]**2 - w[None, :]**2
+                                                 + 2j * (zr * wr)[:, None] * w[None, :]))
+        return np.einsum("sr,rk,rf->skf", phs, phx, rec)
 
 
 EXCITER_NODE = 1000  #: the exciter point's node in exchange files unless ``exciter_node``
@@ -151,9 +223,12 @@ FIXED_NODE0 = 2000  #: fixed points are nodes 2001, 2002, ... in the file's orde
 
 def point_nodes(structure: Structure) -> dict[str, int]:
     """Node number of every named point in exchange files (UFF): sensors their ``node``
-    or index + 1, the exciter ``exciter_node`` or :data:`EXCITER_NODE`, fixed points
+    or index + 1, the exciter ``exciter_node`` or :data:`EXCITER_NODE` (a further exciter
+    point ``k`` its ``node`` or :data:`EXCITER_NODE` + ``k``), fixed points
     :data:`FIXED_NODE0` + their index + 1."""
     out = {structure.exciter_point: structure.exciter_node or EXCITER_NODE}
+    for k, e in enumerate(structure.extra_exciters, 1):
+        out[e.name] = e.node or EXCITER_NODE + k
     for k, s in enumerate(structure.sensors):
         out[s.name] = s.node if s.node is not None else k + 1
     for i, (n, _) in enumerate(structure.fixed_points):
@@ -170,7 +245,8 @@ def default_structure_path() -> Path:
 TOP_KEYS = {"name", "exciter_point", "driving_point_sensor", "exciter_node",
             "exciter_direction", "mode", "sensor", "unmeasured_points", "ambient",
             "damping_coupling", "drift", "fixture_mass_kg", "exciter_coordinates",
-            "fixed_points", "lines"}
+            "fixed_points", "lines", "exciter"}
+EXCITER_KEYS = {"name", "coordinates", "node", "direction"}
 MODE_KEYS = {"name", "frequency_hz", "damping_ratio", "modal_mass_kg", "shape",
              "cubic_stiffness_per_m2", "damping_per_m_s"}
 SENSOR_KEYS = {"name", "noise_density_m_s2_rthz", "range_m_s2", "node", "direction",
@@ -256,17 +332,19 @@ def load_structure(path: str | Path | None = None) -> Structure:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     _unknown(str(p), data, TOP_KEYS)
-    point = data.get("exciter_point")
-    if not isinstance(point, str) or not point:
-        raise ConfigError(f"{p}: exciter_point (the mount point's name) is required")
+    exciters = _exciters(p, data)
+    point = exciters[0].name
+    xpoints = [e.name for e in exciters]
     sensors = [_sensor(f"{p}: sensor {i}", s) for i, s in _tables(p, data, "sensor")]
     if not sensors:
         raise ConfigError(f"{p}: at least one [[sensor]] is required")
     names = [s.name for s in sensors]
     _unique(p, "sensor", names)
-    if point in names:
-        raise ConfigError(f"{p}: sensor name {point!r} is the exciter point's name; name the "
-                          "sensor at the mount differently and give it as driving_point_sensor")
+    for x in xpoints:
+        if x in names:
+            raise ConfigError(f"{p}: sensor name {x!r} is the exciter point's name; name "
+                              "the sensor at the mount differently and give it as "
+                              "driving_point_sensor")
     driving = data.get("driving_point_sensor")
     if driving is not None and driving not in names:
         raise ConfigError(f"{p}: driving_point_sensor {driving!r} is not one of the sensors "
@@ -275,20 +353,77 @@ def load_structure(path: str | Path | None = None) -> Structure:
     if not (isinstance(extra_pts, list) and all(isinstance(x, str) and x and x.isprintable()
                                                 for x in extra_pts)):
         raise ConfigError(f"{p}: unmeasured_points must be a list of point names")
-    _unique(p, "point", [point, *names, *extra_pts])
-    modes = [_mode(p, i, m, point, names, extra_pts) for i, m in _tables(p, data, "mode")]
+    _unique(p, "point", [*xpoints, *names, *extra_pts])
+    modes = [_mode(p, i, m, tuple(xpoints), names, extra_pts)
+             for i, m in _tables(p, data, "mode")]
     if not modes:
         raise ConfigError(f"{p}: at least one [[mode]] is required")
     mode_names = [m.name for m in modes]
     _unique(p, "mode", mode_names)
-    fc = _field(p, data, [point, *names, *extra_pts], modes)
-    xnode, xdir = _node(str(p), data, "exciter_node", "exciter_direction")
-    nodes = [s.node for s in sensors if s.node is not None] + ([xnode] if xnode else [])
+    fc = _field(p, data, [*xpoints, *names, *extra_pts], modes)
+    xnode, xdir = exciters[0].node, exciters[0].direction
+    nodes = [s.node for s in sensors if s.node is not None] + [
+        e.node for e in exciters if e.node]
     if len(set(nodes)) != len(nodes):
-        raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node)")
-    xyz, fixed, lines = _geometry(p, data, point, sensors, extra_pts, nodes)
-    return Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
-                     driving, xnode, xdir, tuple(extra_pts), fc, xyz, fixed, lines)
+        raise ConfigError(f"{p}: node numbers must be unique (sensors and exciter_node"
+                          f"{'' if len(exciters) == 1 else ', the [[exciter]] nodes'})")
+    xyz, fixed, lines = _geometry(p, data, exciters, sensors, extra_pts, nodes)
+    st = Structure(str(data.get("name", p.stem)), point, tuple(modes), tuple(sensors),
+                   driving, xnode, xdir, tuple(extra_pts), fc, xyz, fixed, lines,
+                   tuple(exciters[1:]))
+    if len(exciters) > 1:
+        by = point_nodes(st)
+        used = [by[n] for n in [*xpoints, *names]]
+        dup = sorted({n for n in used if used.count(n) > 1})
+        if dup:
+            who = [n for n in [*xpoints, *names] if by[n] == dup[0]]
+            raise ConfigError(f"{p}: node {dup[0]} is both {who[0]!r} and {who[1]!r}: every "
+                              "exciter point needs a node of its own (give node = ... in its "
+                              "[[exciter]] table or the sensor's)")
+    return st
+
+
+def _exciter_name(where: str, name) -> str:
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}: name (the mount point's name) is required")
+    if not name.isprintable() or "/" in name:
+        raise ConfigError(f"{where}: name = {name!r} must be printable text on one line, "
+                          "without '/'")
+    return name
+
+
+def _exciters(p: Path, data: dict) -> list[ExciterPoint]:
+    """The exciter points of a file: ``exciter_point`` (with ``exciter_node``,
+    ``exciter_direction``, ``exciter_coordinates``) first when given, then every
+    ``[[exciter]]`` table (``name``, ``node``, ``direction``, ``coordinates``)."""
+    out = []
+    point = data.get("exciter_point")
+    tables = list(_tables(p, data, "exciter"))
+    if point is None and not tables:
+        raise ConfigError(f"{p}: exciter_point (the mount point's name) is required (or "
+                          "[[exciter]] tables, one per exciter point)")
+    if point is not None:
+        if not isinstance(point, str) or not point:
+            raise ConfigError(f"{p}: exciter_point (the mount point's name) is required")
+        xnode, xdir = _node(str(p), data, "exciter_node", "exciter_direction")
+        xyz = _xyz(str(p), "exciter_coordinates", data["exciter_coordinates"]) \
+            if "exciter_coordinates" in data else None
+        out.append(ExciterPoint(point, xnode, xdir, xyz))
+    else:
+        top = sorted({"exciter_node", "exciter_direction", "exciter_coordinates"} & set(data))
+        if top:
+            raise ConfigError(f"{p}: {top[0]} without exciter_point: give the first exciter "
+                              "point's node, direction and coordinates in its [[exciter]] "
+                              "table")
+    for i, t in tables:
+        name = _exciter_name(f"{p}: exciter {i}", t.get("name"))
+        where = f"{p}: exciter {i} ({name})"
+        _unknown(where, t, EXCITER_KEYS)
+        node, d = _node(where, t, "node", "direction")
+        xyz = _xyz(where, "coordinates", t["coordinates"]) if "coordinates" in t else None
+        out.append(ExciterPoint(name, node, d, xyz))
+    _unique(p, "exciter point", [e.name for e in out])
+    return out
 
 
 def _xyz(where: str, key: str, v) -> tuple[float, float, float]:
@@ -302,17 +437,21 @@ def _xyz(where: str, key: str, v) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-def _geometry(p: Path, data: dict, point: str, sensors: list[Sensor], extra_pts: list[str],
-              nodes: list[int]):
-    """``(exciter coordinates, fixed points, lines)`` of a file, validated: coordinates
-    for the mount and every sensor or for none, fixed points with unique names, lines
-    naming known points of at least two each (and only with coordinates)."""
-    xyz = _xyz(str(p), "exciter_coordinates", data["exciter_coordinates"]) \
-        if "exciter_coordinates" in data else None
+def _geometry(p: Path, data: dict, exciters: list[ExciterPoint], sensors: list[Sensor],
+              extra_pts: list[str], nodes: list[int]):
+    """``(first exciter's coordinates, fixed points, lines)`` of a file, validated:
+    coordinates for every exciter mount and every sensor or for none, fixed points with
+    unique names, lines naming known points of at least two each (and only with
+    coordinates)."""
+    xyz = exciters[0].coordinates
+    first = "exciter_coordinates" if "exciter_point" in data else \
+        f"exciter {exciters[0].name!r} coordinates"
     with_c = [s.name for s in sensors if s.coordinates is not None]
-    if (xyz is not None or with_c) and (xyz is None or len(with_c) != len(sensors)):
-        lacking = ([] if xyz is not None else ["exciter_coordinates"]) + [
-            f"sensor {s.name!r} coordinates" for s in sensors if s.coordinates is None]
+    with_x = [e.name for e in exciters if e.coordinates is not None]
+    if (with_x or with_c) and (len(with_x) != len(exciters) or len(with_c) != len(sensors)):
+        lacking = ([] if xyz is not None else [first]) + [
+            f"exciter {e.name!r} coordinates" for e in exciters[1:] if e.coordinates is None
+        ] + [f"sensor {s.name!r} coordinates" for s in sensors if s.coordinates is None]
         raise ConfigError(f"{p}: geometry is all or nothing: {lacking[0]} missing (give the "
                           "coordinates of the exciter mount and of every sensor)")
     raw_fixed = data.get("fixed_points", {})
@@ -326,7 +465,8 @@ def _geometry(p: Path, data: dict, point: str, sensors: list[Sensor], extra_pts:
     if fixed and xyz is None:
         raise ConfigError(f"{p}: fixed_points need the geometry (exciter_coordinates and "
                           "every sensor's coordinates)")
-    known = [point, *[s.name for s in sensors], *[n for n, _ in fixed]]
+    known = [*[e.name for e in exciters], *[s.name for s in sensors],
+             *[n for n, _ in fixed]]
     _unique(p, "point", [*known, *extra_pts])
     n_fixed = [FIXED_NODE0 + i + 1 for i in range(len(fixed))]
     if set(n_fixed) & set(nodes):
@@ -343,7 +483,7 @@ def _geometry(p: Path, data: dict, point: str, sensors: list[Sensor], extra_pts:
         bad = [n for n in ln if n not in known]
         if bad:
             raise ConfigError(f"{p}: lines {i}: {bad[0]!r} is not a point with coordinates "
-                              f"(the exciter point, a sensor or a fixed point)")
+                              f"(an exciter point, a sensor or a fixed point)")
         lines.append(tuple(ln))
     if lines and xyz is None:
         raise ConfigError(f"{p}: lines need the geometry (exciter_coordinates and every "
@@ -399,7 +539,7 @@ def _sensor(where: str, s: dict) -> Sensor:
     return Sensor(s["name"], nd, rng, node, direction, parse_sensor_fault(where, s), xyz)
 
 
-def _mode(p: Path, i: int, m: dict, point: str, names: list[str],
+def _mode(p: Path, i: int, m: dict, point: str | tuple[str, ...], names: list[str],
           extra_pts: list[str] = ()) -> StructureMode:
     name = m.get("name", f"mode {i}")
     if not isinstance(name, str) or not name:
@@ -421,16 +561,21 @@ def _mode(p: Path, i: int, m: dict, point: str, names: list[str],
     if not isinstance(raw_shape, dict):
         raise ConfigError(f"{where}: shape (a table of point = value) is required")
     shape = {str(k): _number(f"{where}: shape", raw_shape, k) for k in raw_shape}
-    missing = [n for n in [point, *names, *extra_pts] if n not in shape]
+    xs = (point,) if isinstance(point, str) else tuple(point)
+    missing = [n for n in [*xs, *names, *extra_pts] if n not in shape]
     if missing:
         raise ConfigError(f"{where}: shape lacks {', '.join(missing)}")
-    unknown = [k for k in shape if k != point and k not in names and k not in extra_pts]
+    unknown = [k for k in shape if k not in xs and k not in names and k not in extra_pts]
     if unknown:
-        raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither the "
-                          "exciter point, a sensor nor an unmeasured point")
-    if shape[point] == 0.0:
-        raise ConfigError(f"{where}: shape is 0 at the exciter point {point!r}: the "
+        raise ConfigError(f"{where}: shape names {unknown[0]!r}, which is neither "
+                          f"{'the exciter point' if len(xs) == 1 else 'an exciter point'}, "
+                          "a sensor nor an unmeasured point")
+    if len(xs) == 1 and shape[xs[0]] == 0.0:
+        raise ConfigError(f"{where}: shape is 0 at the exciter point {xs[0]!r}: the "
                           "exciter cannot excite this mode")
+    if all(shape[x] == 0.0 for x in xs):
+        raise ConfigError(f"{where}: shape is 0 at every exciter point "
+                          f"({', '.join(xs)}): no exciter can excite this mode")
     if all(shape[n] == 0.0 for n in names):
         raise ConfigError(f"{where}: shape is 0 at every sensor: no sensor can see it")
     gamma = _number(where, m, "cubic_stiffness_per_m2", 0.0)
