@@ -106,7 +106,7 @@ def test_nothing_above_rig_imports_the_twin():
         if LAYER[_top(p)] <= LAYER["rig"]:
             continue
         for line, m in _runtime_imports(p, modules):
-            if m == "hydromodal.rig.simulated":
+            if m in ("hydromodal.rig.simulated", "hydromodal.rig.simulated_group"):
                 bad.append(f"{p.relative_to(ROOT)}:{line} imports {m}")
     assert not bad, "\n".join(bad)
 

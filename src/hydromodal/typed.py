@@ -116,3 +116,25 @@ def _typeof_record(val, c):
 def new_record(dtype: np.dtype) -> Record:
     """A zeroed record of ``dtype``."""
     return _record(np.zeros(1, dtype))
+
+
+def record_rows(array: np.ndarray) -> list[Record]:
+    """A :class:`Record` viewing each row of the ``(N,)`` structured ``array``: compiled
+    code takes the whole array (``array[k]`` is a record by reference there), the slow
+    side reads and writes each row by name, in the same memory (a lockstep group's
+    controllers and exciters, issue 22)."""
+    if array.ndim != 1 or not array.flags.c_contiguous:
+        raise ValueError("record_rows needs a contiguous (N,) structured array")
+    return [_record(array[k:k + 1]) for k in range(array.shape[0])]
+
+
+def stack_records(records: list[Record]) -> tuple[np.ndarray, list[Record]]:
+    """The ``records`` (one dtype) copied into one ``(N,)`` array, and a
+    :func:`record_rows` view of each row."""
+    if not records or len({r.dtype for r in records}) != 1:
+        raise ValueError("stack_records needs records of one dtype")
+    a = np.zeros(len(records), records[0].dtype)
+    rows = a.view(np.uint8).reshape(len(records), -1)
+    for k, r in enumerate(records):
+        rows[k] = r.data
+    return a, record_rows(a)

@@ -1,7 +1,8 @@
 """Signal generator: hold, step and sine references in metres (§2.3.1, Fig. A-V.1).
 
 * Sine: ``r = offset + s5(p) * A_act * sin(phi)`` with its own phase accumulator, so a
-  frequency change never steps the reference.  It starts at phase 0 and fades in over
+  frequency change never steps the reference.  It starts at phase ``phase0`` (0 but in
+  a lockstep group's phased sines, issue 22) and fades in over
   ``fade_cycles`` whole cycles; a stop waits for the next cycle boundary and fades out
   over as many cycles.  The envelope ``s5`` is the quintic smoothstep, so reference,
   velocity and acceleration are continuous at start and stop.
@@ -46,6 +47,7 @@ GEN_PARAMS = np.dtype([
     ("ref_min", np.float64),  # reference limits [m] (inside the soft stroke limits)
     ("ref_max", np.float64),
     ("step_rise", np.float64),  # rise time of a shaped step [s] (0: a true step)
+    ("phase0", np.float64),  # start phase of a sine or wave [rad] in [0, 2 pi) (issue 22)
 ], align=True)
 
 #: a smoothstep ramp of ``value`` from ``start`` to ``target``, ``progress`` 0..1
@@ -132,10 +134,11 @@ def _ramp(r, target, dtau):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _start(g, nf):
-    """A sine or wave starts: phase 0, envelope fading in (at once when ``nf`` is 0)."""
+def _start(g, nf, phase0):
+    """A sine or wave starts: at ``phase0`` (0 unless a lockstep group sets the phases
+    of its exciters' sines, issue 22), envelope fading in (at once when ``nf`` is 0)."""
     g.running = True
-    g.phase = 0.0
+    g.phase = phase0
     g.cycles = 0
     g.env = 0.0 if nf > 0.0 else 1.0
     g.fade = FADE_IN if nf > 0.0 else FADE_NONE
@@ -206,7 +209,7 @@ def generate(g, p, dt, t, amplitude):
         f = p.freq
         nf = p.fade_cycles
         if run and not g.running:
-            _start(g, nf)
+            _start(g, nf, p.phase0)
             _hold(g.amp, amplitude)
         if g.running:
             if not run and g.fade >= FADE_NONE:
@@ -261,7 +264,7 @@ def generate_wave(g, p, dt, amplitude, wave):
         g.running = False
         return off
     if run and not g.running:
-        _start(g, nf)
+        _start(g, nf, p.phase0)
     if not g.running:
         return off
     if not run and g.fade >= FADE_NONE:

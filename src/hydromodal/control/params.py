@@ -28,12 +28,15 @@ class Signal:
     offset_m: float = 0.0
     start_s: float = 0.0
     waveform: np.ndarray | None = field(default=None, compare=False, repr=False)
+    #: start phase [rad] of a sine (or a wave): ``r = A sin(2 pi f (t - t0) + phase)``
+    #: from the tick it starts in; what a lockstep group's exciters differ by (issue 22)
+    phase_rad: float = 0.0
 
     def validate(self, cfg: RigConfig) -> None:
         """Refuse settings that would drive the reference past the stroke."""
         if self.kind not in KIND_CODE:
             raise InputError(f"signal kind must be hold, step, sine or wave, not {self.kind!r}")
-        for name in ("amplitude_m", "frequency_hz", "offset_m", "start_s"):
+        for name in ("amplitude_m", "frequency_hz", "offset_m", "start_s", "phase_rad"):
             v = getattr(self, name)
             if not math.isfinite(v):
                 raise InputError(f"signal {name} = {v!r} must be finite")
@@ -79,6 +82,7 @@ def set_signal(cp: Record, sig: Signal) -> None:
     g.freq = sig.frequency_hz
     g.offset = sig.offset_m
     g.t0 = sig.start_s
+    g.phase0 = sig.phase_rad % (2 * math.pi)
 
 
 def set_transducer(acq: Record, cfg: RigConfig) -> None:

@@ -17,6 +17,8 @@ valve saturation      ``|I| >= 0.98 Isat`` or command at the AO rail for ``sat_t
 supply pressure       outside ``[ps_min, ps_max]`` for ``ps_ticks``
 overrun               a cycle longer than ``overrun_s``
 heartbeat             supervisor silent for ``hb_ticks``
+group                 another exciter of a lockstep group tripped (issue 22): latched
+                      by :func:`hydromodal.control.tick.group_trip` in the same tick
 ====================  ============================================================
 """
 
@@ -42,6 +44,9 @@ TRIP_VALVE_SAT = 8
 TRIP_PRESSURE = 9
 TRIP_OVERRUN = 10
 TRIP_HEARTBEAT = 11
+#: another exciter of the same lockstep group tripped (docs/model-notes.md §41):
+#: ``trip_v1`` is that exciter's number (1-based), ``trip_v2`` its trip code
+TRIP_GROUP = 12
 TRIP_NAMES = {
     TRIP_ESTOP: "estop",
     TRIP_STROKE: "stroke",
@@ -54,6 +59,7 @@ TRIP_NAMES = {
     TRIP_PRESSURE: "supply-pressure",
     TRIP_OVERRUN: "overrun",
     TRIP_HEARTBEAT: "heartbeat",
+    TRIP_GROUP: "group",
 }
 
 #: length of the ring buffer of filtered positions behind the acceleration estimate

@@ -39,7 +39,7 @@ from hydromodal.control.generator import (
     reset_generator,
 )
 from hydromodal.control.pid import follow_gains, pid_update, reset_pid, track
-from hydromodal.control.safety import TRIP_NONE, check, reset_monitors
+from hydromodal.control.safety import TRIP_GROUP, TRIP_NONE, check, reset_monitors
 
 #: controller modes (``cp.mode`` requested, ``cs.mode`` active), Appendix A-VI
 CONFIGURE, CONTROL = 0, 1
@@ -196,3 +196,42 @@ def tick(cs, cp, lvdt_v, supply_pa, cycle_s, estop_in=False, wave=None, valve_i=
     cs.init = True
     cs.t += cp.dt
     return u
+
+
+@njit(cache=True, error_model="numpy")
+def group_trip(css):
+    """Shared safety of a lockstep group (issue 22, docs/model-notes.md §41): when one
+    exciter's trip is latched, latch :data:`~hydromodal.control.safety.TRIP_GROUP` on
+    every other one, in the same tick.
+
+    ``css`` are the group's controller states (an ``(N,)`` array of ``cs`` rows), each
+    just ticked for this sample and before any output reaches an amplifier.  An exciter
+    latched here gets what its own trip would have given it: command 0 V, CONFIGURE,
+    the loop open, the PID at rest and the manifold closed; ``trip_t`` is the tripping
+    exciter's, ``trip_v1`` its number (1-based) and ``trip_v2`` its trip code.  While
+    the first exciter (in order) with a trip of its own stays latched no other exciter
+    can stay in CONTROL.  Returns that exciter's index, -1 when none has tripped.
+    """
+    src = -1
+    for k in range(css.shape[0]):
+        code = css[k].safety.trip
+        if code != TRIP_NONE and code != TRIP_GROUP:
+            src = k
+            break
+    if src < 0:
+        return -1
+    s0 = css[src].safety
+    for k in range(css.shape[0]):
+        cs = css[k]
+        sf = cs.safety
+        if sf.trip == TRIP_NONE:
+            sf.trip = TRIP_GROUP
+            sf.trip_t = s0.trip_t
+            sf.trip_v1 = src + 1.0
+            sf.trip_v2 = float(s0.trip)
+            cs.u = 0.0
+            cs.mode = CONFIGURE
+            cs.loop_closed = False
+            reset_pid(cs.pid)
+            cs.manifold = False
+    return src

@@ -409,3 +409,149 @@ def plant_step(z, qm, p, modes, coupling, fld, fam, jf, current, dt, nsub, work)
     z.dq = dq
     z.q = q
     return acc0
+
+
+# ---- several exciters on one structure (issue 22, docs/model-notes.md §41) ----------------
+#: the exciter states of one RK4 stage as a float array ``(N, 5)``, columns in the order of
+#: :data:`PLANT_STATE` (v, x, pl, dq, q)
+N_EXCITER_STATES = 5
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys):
+    """:func:`modal_rates` under the forces ``fa`` ``(N,)`` of N exciters at mounts whose
+    shapes are the columns of ``phis`` ``(R, N)``: each mode takes ``-sum_k phi_rk F_k``;
+    ``ys[k]`` receives the acceleration of mount ``k``, ``sum_r phi_rk q_r''``.
+
+    The field terms are those of :func:`modal_rates`; the fixture mass (``fld.gfix``)
+    stands at the first mount, whose shapes ``modes.phi`` must equal ``phis[:, 0]``.
+    """
+    nx = fa.shape[0]
+    for k in range(nx):
+        ys[k] = 0.0
+    field = fld.on
+    for r in range(modes.shape[0]):
+        md = modes[r]
+        w = md.omega
+        qq = qm[r].q
+        qd = qm[r].qd
+        kk = w * w * qq
+        c = 2.0 * md.zeta * w * qd
+        f = 0.0
+        for k in range(nx):
+            f -= phis[r, k] * fa[k]
+        if field:
+            if md.gamma != 0.0:
+                kf = 1.0 + md.gamma * qq * qq
+                if kf < K_FLOOR:
+                    kf = K_FLOOR
+                kk *= kf
+            if md.beta != 0.0:
+                c *= 1.0 + md.beta * abs(qd)
+            f += fam[jf, r]
+        y = f / md.mass - c - kk
+        dqm[r].q = qd
+        dqm[r].qd = y
+        for k in range(nx):
+            ys[k] += phis[r, k] * y
+    if field:
+        for i in range(coupling.shape[0]):
+            cc = coupling[i]
+            dy = cc.c_per_m * qm[cc.s].qd
+            dqm[cc.r].qd -= dy
+            for k in range(nx):
+                ys[k] -= phis[cc.r, k] * dy
+    if field and fld.gfix != 0.0:
+        gs = fld.gfix * ys[0]
+        for r in range(modes.shape[0]):
+            corr = gs * modes[r].phi / modes[r].mass
+            dqm[r].qd -= corr
+            for k in range(nx):
+                ys[k] -= phis[r, k] * corr
+
+
+@njit(cache=True, error_model="numpy")
+def rates_multi(y, ci, pps, qm, modes, phis, coupling, fld, fam, jf, dy, dqm, fa, ys):
+    """The rates of N exciters on one structure: ``y``/``dy`` the exciters' states
+    ``(N, 5)`` (:data:`N_EXCITER_STATES`), ``ci`` their valve currents (clamped), ``pps``
+    their :data:`PLANT_PARAMS` rows; the modal rates into ``dqm``; ``fa``/``ys`` receive
+    each actuator's force and each mount's acceleration.  Each piston moves with ``x_k''
+    = F_k / M_k - y_k''`` (:func:`_deriv` per exciter, the mounts coupled through the
+    modes)."""
+    nx = y.shape[0]
+    for k in range(nx):
+        fa[k] = actuator_force(y[k, 0], y[k, 1], y[k, 2], pps[k])
+    modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys)
+    for k in range(nx):
+        p = pps[k]
+        ddq, dqq = valve_dynamics(y[k, 3], y[k, 4], ci[k], p)
+        dy[k, 0] = fa[k] / p.m - ys[k]
+        dy[k, 1] = y[k, 0]
+        dy[k, 2] = chamber_dpl(y[k, 0], y[k, 2], y[k, 4], p)
+        dy[k, 3] = ddq
+        dy[k, 4] = dqq
+
+
+def exciter_work(n_exciters: int) -> tuple[np.ndarray, np.ndarray]:
+    """Scratch for :func:`plant_step_multi`: the exciters' state and its four RK4 stages'
+    rates and a stage's state ``(6, N, 5)``, and the forces, mount accelerations and
+    clamped currents ``(3, N)``."""
+    return (np.zeros((6, n_exciters, N_EXCITER_STATES)), np.zeros((3, n_exciters)))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _stage_x(out, y, k, c):
+    """``out = y + c k`` over the exciters' states (an RK4 stage)."""
+    for i in range(y.shape[0]):
+        for m in range(N_EXCITER_STATES):
+            out[i, m] = y[i, m] + c * k[i, m]
+
+
+@njit(cache=True, error_model="numpy")
+def plant_step_multi(zs, qm, pps, modes, phis, coupling, fld, fam, jf, currents, dt, nsub,
+                     work, ew, fw, acc0):
+    """:func:`plant_step` for N exciters on one structure: ``zs`` their states
+    (:data:`PLANT_STATE` rows), ``pps`` their parameters, ``currents`` their commanded
+    valve currents (clamped here, eq. 2.15), one set of modal states ``qm`` taking the
+    sum of the exciters' modal forces (:func:`modal_rates_multi`, mounts ``phis``
+    ``(R, N)``).  ``work`` is :func:`plant_work`'s, ``ew``/``fw`` :func:`exciter_work`'s.
+    Each piston's acceleration at the start of the step goes into ``acc0[k]``; ``qm.qdd``
+    then holds the modal accelerations there.  The saturations of eq. 2.13-2.14 act per
+    exciter after every sub-step."""
+    nx = zs.shape[0]
+    nm = qm.shape[0]
+    h = dt / nsub
+    y, k1, k2, k3, k4, yt = ew[0], ew[1], ew[2], ew[3], ew[4], ew[5]
+    fa, ys, ci = fw[0], fw[1], fw[2]
+    w1, w2, w3, w4, tmp = work[0], work[1], work[2], work[3], work[4]
+    for k in range(nx):
+        z = zs[k]
+        y[k, 0], y[k, 1], y[k, 2], y[k, 3], y[k, 4] = z.v, z.x, z.pl, z.dq, z.q
+        ci[k] = clamp_current(currents[k], pps[k])
+    for n in range(nsub):
+        rates_multi(y, ci, pps, qm, modes, phis, coupling, fld, fam, jf, k1, w1, fa, ys)
+        if n == 0:
+            for k in range(nx):
+                acc0[k] = k1[k, 0]
+            for r in range(nm):
+                qm[r].qdd = w1[r].qd
+        _stage(tmp, qm, w1, 0.5 * h)
+        _stage_x(yt, y, k1, 0.5 * h)
+        rates_multi(yt, ci, pps, tmp, modes, phis, coupling, fld, fam, jf, k2, w2, fa, ys)
+        _stage(tmp, qm, w2, 0.5 * h)
+        _stage_x(yt, y, k2, 0.5 * h)
+        rates_multi(yt, ci, pps, tmp, modes, phis, coupling, fld, fam, jf, k3, w3, fa, ys)
+        _stage(tmp, qm, w3, h)
+        _stage_x(yt, y, k3, h)
+        rates_multi(yt, ci, pps, tmp, modes, phis, coupling, fld, fam, jf, k4, w4, fa, ys)
+        s = h / 6.0
+        for k in range(nx):
+            for m in range(N_EXCITER_STATES):
+                y[k, m] += s * (k1[k, m] + 2.0 * k2[k, m] + 2.0 * k3[k, m] + k4[k, m])
+            y[k, 0], y[k, 1], y[k, 2] = saturate(y[k, 0], y[k, 1], y[k, 2], pps[k])
+        for r in range(nm):
+            qm[r].q += s * (w1[r].q + 2.0 * w2[r].q + 2.0 * w3[r].q + w4[r].q)
+            qm[r].qd += s * (w1[r].qd + 2.0 * w2[r].qd + 2.0 * w3[r].qd + w4[r].qd)
+    for k in range(nx):
+        z = zs[k]
+        z.v, z.x, z.pl, z.dq, z.q = y[k, 0], y[k, 1], y[k, 2], y[k, 3], y[k, 4]

@@ -302,3 +302,96 @@ def record_sample(out, j, t, cs, u, i, ps, man, x, v, acc, pl):
     out[R_V, j] = v
     out[R_A, j] = acc
     out[R_PL, j] = pl
+
+
+class RigGroup(ABC):
+    """Several exciters on one structure, run in lockstep on one clock (issue 22,
+    docs/model-notes.md §41).
+
+    Each exciter is a :class:`Rig` of its own (:attr:`ports`, in the order of
+    :attr:`names`: the structure's exciter points) with its own controller, gains and
+    safety; the group runs their ticks together, one sample at a time for all of them,
+    through :meth:`run_block`.  A port refuses to run a block alone.  The group's shared
+    safety (:func:`hydromodal.control.tick.group_trip`) stops every exciter in the tick in
+    which any of them trips.
+    """
+
+    #: the exciters' names (the structure's exciter points)
+    names: tuple[str, ...]
+    #: one rig per exciter, :attr:`names` order
+    ports: tuple[Rig, ...]
+    rate_hz: float
+    #: rows of every port's block after :data:`RECORD_FIELDS` (its load cell, then every
+    #: accelerometer of the structure, the same in each port's block)
+    extra_fields: tuple[str, ...] = ()
+    extra_units: tuple[str, ...] = ()
+    #: the accelerometers' rows among :attr:`extra_fields` (the same in every port's block)
+    sensor_fields: tuple[str, ...] = ()
+
+    is_open: bool = False
+
+    @property
+    def record_fields(self) -> tuple[str, ...]:
+        """The rows of each port's block: :data:`RECORD_FIELDS` then :attr:`extra_fields`."""
+        return (*RECORD_FIELDS, *self.extra_fields)
+
+    def open(self) -> None:
+        """Acquire every exciter (idempotent)."""
+        self.is_open = True
+
+    def service(self) -> None:  # noqa: B027 - optional hook
+        """Called once per lockstep block (hardware: reset the watchdogs)."""
+
+    def safe(self) -> None:
+        """0 V and the manifold closed on every exciter."""
+        for p in self.ports:
+            p.safe()
+
+    def close(self) -> None:
+        """Make every exciter safe and release the group (idempotent)."""
+        if self.is_open:
+            self.safe()
+        for p in self.ports:
+            p.is_open = False
+        self.is_open = False
+
+    def pop_events(self) -> list[tuple[str, str, float]]:
+        """What the group noticed since the last call (as :meth:`Rig.pop_events`)."""
+        return []
+
+    @abstractmethod
+    def run_block(self, css: np.ndarray, cps: np.ndarray, n: int, waves: np.ndarray,
+                  wave_len: np.ndarray) -> list[Block]:
+        """Run ``n`` lockstep ticks of every exciter: ``css``/``cps`` the controllers'
+        state and settings rows ``(N,)`` (:func:`hydromodal.typed.stack_records`),
+        ``waves[k, :wave_len[k]]`` exciter ``k``'s ``"wave"`` period (length 0: none).
+        Returns one :class:`Block` per exciter (rows :attr:`record_fields`)."""
+
+
+def group_fields(names: tuple[str, ...], extra_fields: tuple[str, ...],
+                 sensor_fields: tuple[str, ...]) -> tuple[str, ...]:
+    """The rows of a lockstep group's block (:func:`group_block`): ``time``, then for
+    every exciter ``name`` its ``name.<field>`` rows (:data:`RECORD_FIELDS` after
+    ``time``, then its own extra rows: the load cell ``name.force``), then the
+    accelerometers once (``acc_<sensor>``)."""
+    own = [f for f in extra_fields if f not in sensor_fields]
+    rows = ["time"]
+    for n in names:
+        rows += [f"{n}.{f}" for f in (*RECORD_FIELDS[1:], *own)]
+    return (*rows, *sensor_fields)
+
+
+def group_block(names: tuple[str, ...], blocks: list[Block],
+                sensor_fields: tuple[str, ...]) -> Block:
+    """One :class:`Block` of a lockstep group's per-exciter blocks (same columns, one
+    clock): rows :func:`group_fields`, e.g. ``blk["XB.force"]``, ``blk["X.command"]``,
+    ``blk["acc_A1"]``."""
+    b0 = blocks[0]
+    sens = [b0.row(f) for f in sensor_fields]
+    parts = [b0.view(np.ndarray)[:1]]
+    for b in blocks:
+        keep = [i for i in range(1, len(b.names)) if b.names[i] not in sensor_fields]
+        parts.append(b.view(np.ndarray)[keep])
+    parts.append(b0.view(np.ndarray)[sens])
+    return Block(np.concatenate(parts, axis=0),
+                 group_fields(names, b0.names[N_RECORD:], sensor_fields))

@@ -18,7 +18,7 @@ from hydromodal.faults import HW_FAULTS
 if TYPE_CHECKING:
     from hydromodal.config import RigConfig
     from hydromodal.plant.structure import Structure
-    from hydromodal.rig.base import Rig
+    from hydromodal.rig.base import Rig, RigGroup
 
 
 def make_twin(cfg: RigConfig, model: str = "nonlinear", faults=(),
@@ -56,3 +56,36 @@ def make_rig(kind: str, cfg: RigConfig, *, model: str = "nonlinear", faults=(),
     rig, _ = daqmx.make_rig(kind, cfg, chmap, model=model, faults=faults, pace=pace,
                             structure=structure)
     return rig
+
+
+def make_twin_group(cfgs, structure: Structure, model: str = "nonlinear",
+                    faults: dict | None = None, manifold_open: bool = False,
+                    start_m: float = 0.0) -> RigGroup:
+    """The digital twin of several exciters on ``structure`` (one per exciter point;
+    :class:`hydromodal.rig.simulated_group.SimulatedRigGroup`): ``cfgs`` one
+    configuration per exciter or one for all, ``faults`` ``{exciter: [(kind, time_s[,
+    value]), ...]}``."""
+    from hydromodal.rig.simulated_group import SimulatedRigGroup
+
+    return SimulatedRigGroup(cfgs, structure, model, faults, manifold_open=manifold_open,
+                             start_m=start_m)
+
+
+def make_rig_group(kind: str, cfgs, structure: Structure, *, model: str = "nonlinear",
+                   faults: dict | None = None) -> RigGroup:
+    """The lockstep group of ``--rig KIND`` for the exciters of ``structure``: the twin
+    (``sim``).
+
+    Raises
+    ------
+    InputError
+        A rig kind that has no group yet, or a fault of the fake hardware on the twin.
+    """
+    if kind != "sim":
+        raise InputError(f"--rig {kind}: several exciters run on the twin (--rig sim) "
+                         "only so far")
+    for fs in (faults or {}).values():
+        if any(f[0] in HW_FAULTS for f in fs):
+            raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
+                             "only (--rig daqmx-twin)")
+    return make_twin_group(cfgs, structure, model, faults)

@@ -228,6 +228,28 @@ def twin_params(cfg: RigConfig) -> Record:
     return rp
 
 
+def schedule_fault(f: Record, kind: str, time_s: float, value: float | None = None) -> None:
+    """Schedule the fault ``kind`` at ``time_s`` in ``f``, a twin's :data:`TWIN_FAULTS`
+    record (``rp.fault``): its start time and value."""
+    if kind not in RIG_FAULTS:
+        raise ValueError(f"unknown rig fault {kind!r}")
+    if kind == "estop":
+        f.estop_t = time_s
+    elif kind in LVDT_FAULTS:
+        f.lvdt_t = time_s
+        f.lvdt = LVDT_FAULTS[kind]
+    elif kind == "pressure-drop":
+        f.pdrop_t = time_s
+        if value is not None:
+            f.pdrop_pa = value
+    elif kind == "valve-stuck":
+        f.stuck_t = time_s
+    elif kind == "overrun":
+        f.overrun_t = time_s
+        if value is not None:
+            f.overrun_s = value
+
+
 class SimulatedRig(Rig):
     """Digital twin of the rig (the embedded default).
 
@@ -402,24 +424,7 @@ class SimulatedRig(Rig):
 
     def inject(self, kind: str, time_s: float, value: float | None = None) -> None:
         """Schedule a fault on the twin."""
-        if kind not in RIG_FAULTS:
-            raise ValueError(f"unknown rig fault {kind!r}")
-        f = self.rp.fault
-        if kind == "estop":
-            f.estop_t = time_s
-        elif kind in LVDT_FAULTS:
-            f.lvdt_t = time_s
-            f.lvdt = LVDT_FAULTS[kind]
-        elif kind == "pressure-drop":
-            f.pdrop_t = time_s
-            if value is not None:
-                f.pdrop_pa = value
-        elif kind == "valve-stuck":
-            f.stuck_t = time_s
-        elif kind == "overrun":
-            f.overrun_t = time_s
-            if value is not None:
-                f.overrun_s = value
+        schedule_fault(self.rp.fault, kind, time_s, value)
         self.faults.append((kind, time_s))
 
     def settle_after_manifold_s(self) -> float:

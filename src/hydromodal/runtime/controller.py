@@ -150,16 +150,25 @@ class Controller:
         Called with each recorded block (``RECORD_FIELDS`` rows), e.g. a recorder.
     per_sample
         Run the tick per sample around ``read``/``write`` even on a rig with blocks.
+    records
+        ``(cs, cp)``: the records to hold the controller's state and settings in (a
+        lockstep group's rows, :class:`hydromodal.runtime.group.ControllerGroup`),
+        initialised here; fresh ones by default.
     """
 
     def __init__(self, cfg: RigConfig, rig: Rig, host_faults=(),
                  realtime: bool = False, block_s: float = 0.01,
                  on_block: Callable[[np.ndarray], None] | None = None,
-                 per_sample: bool = False) -> None:
+                 per_sample: bool = False, records=None) -> None:
         self.cfg = cfg
         self.rig = rig
         self.cp = controller_params(cfg, runtime=True)
         self.cs = controller_state()
+        if records is not None:
+            cs, cp = records
+            cs.data[:] = self.cs.data
+            cp.data[:] = self.cp.data
+            self.cs, self.cp = cs, cp
         self.rig.open()
         block_ticks = max(1, round(block_s * cfg.controller.rate_hz))
         self.runner = LoopRunner(self.rig, self.cs, self.cp, block_ticks, realtime,
@@ -641,9 +650,18 @@ class Controller:
                      names)
 
     def _one_block(self) -> np.ndarray:
+        self._before_block()
+        block, said = self.runner.block()
+        return self._after_block(block, said)
+
+    def _before_block(self) -> None:
+        """What runs before each block: the before-block hooks (a UI's queued commands)."""
         for fn in self._before:
             fn()
-        block, said = self.runner.block()
+
+    def _after_block(self, block: np.ndarray, said: list[str]) -> np.ndarray:
+        """What follows each block: host-fault and rig events, the trip check, a pending
+        opening of the loop, the capture and the listeners."""
         for msg in said:
             self.note("fault", msg)
         for kind, msg, t in self.rig.pop_events():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hydromodal.control.safety import TRIP_NAMES
 from hydromodal.jsonsafe import json_safe
 
 
@@ -53,4 +54,8 @@ def trip_message(name: str, v1: float, v2: float) -> str:
         return f"no supervisor heartbeat for {v1:.3f} s (limit {v2:.3f} s)"
     if name == "estop":
         return "emergency stop (hardware line)" if v2 > 0.5 else "emergency stop"
+    if name == "group":
+        other = TRIP_NAMES.get(int(v2), f"trip-{int(v2)}") if math.isfinite(v2) else "?"
+        return (f"stopped with the group: exciter {int(v1) if math.isfinite(v1) else '?'} "
+                f"tripped ({other}) in this tick")
     return name

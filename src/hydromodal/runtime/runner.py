@@ -139,8 +139,7 @@ class LoopRunner:
         """Run one block (paced if realtime): ``(recorded block, host-fault messages)``."""
         said = self.host_faults.apply(float(self.cs.t), self.cp)
         self.rig.service()
-        if self.host_faults.heartbeat_alive:
-            self.cp.safety.heartbeat += 1
+        self.beat()
         n = self.block_ticks
         sample_paced = self.per_sample or self.rig.clocked
         if self.realtime and not sample_paced and self._t_wall0 is None:
@@ -157,6 +156,11 @@ class LoopRunner:
         if self.realtime and not sample_paced:
             self._sleep_until_due()
         return out, said
+
+    def beat(self) -> None:
+        """The supervisor's heartbeat of one block (none once a host fault hung it)."""
+        if self.host_faults.heartbeat_alive:
+            self.cp.safety.heartbeat += 1
 
     def _sleep_until_due(self) -> None:
         due = self._t_wall0 + (float(self.cs.t) - self._sim_t0)
