@@ -2,6 +2,7 @@
 the structure taking every exciter's force at its mount."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.group import ControllerGroup
 
 TWO_X = default_structure_path().with_name("structure-footbridge-2x.toml")
+#: the footbridge in field conditions: ambient, drift, coupling, fixture, sensor faults
+FIELD = Path(__file__).resolve().parents[2] / "benchmarks" / "structure-footbridge-field.toml"
 
 
 def _quiet(st):
@@ -24,11 +27,14 @@ def _quiet(st):
                                                  for s in st.sensors))
 
 
-def test_a_group_of_one_is_the_one_exciter_twin():
+@pytest.mark.parametrize("path", [None, FIELD], ids=["ideal", "field"])
+def test_a_group_of_one_is_the_one_exciter_twin(path):
     """One exciter point: the lockstep loop gives the samples of the one-exciter twin
-    (the same records, plant step and accelerometer noise)."""
+    (the same records, plant step and accelerometer noise; in field conditions the same
+    ambient forces, drift, damping coupling, fixture and sensor faults)."""
     cfg = RigConfig()
-    st = load_structure()
+    st = load_structure(path)
+    assert st.has_field == (path is not None)
     ctl = Controller(cfg, make_twin(cfg, structure=st))
     grp = ControllerGroup(cfg, make_rig_group("sim", cfg, st))
     for c in (ctl, grp):
@@ -136,3 +142,31 @@ def test_a_port_runs_nothing_alone_and_groups_need_one_clock():
         make_rig_group("sim", [cfg] * 3, st)
     with pytest.raises(InputError, match="only so far"):
         make_rig_group("daqmx", cfg, st)
+
+
+def test_two_exciters_in_field_conditions():
+    """The field conditions of the one-exciter twin hold for a group: the ambient forces
+    (at a sensor point here), the drift, the damping coupling and the fixture (at the
+    first mount) act on the one structure both exciters drive."""
+    field = load_structure(FIELD).field
+    st = load_structure(TWO_X)
+    amb = dataclasses.replace(field.ambient[0], point="A2", rms_n=field.ambient[0].rms_n * 1e-3)
+    st = dataclasses.replace(st, field=dataclasses.replace(field, ambient=(amb,)))
+    assert st.has_field
+    cfg = RigConfig()
+    grp = ControllerGroup(cfg, make_rig_group("sim", cfg, st))
+    grp.close_loop()
+    grp.start_capture()
+    grp.advance(2.0)
+    rest = grp.stop_capture()
+    # at rest the deck moves under the ambient forces alone (the noise-free load cells
+    # hold still without them: 0.0 N exactly), and both load cells feel it
+    assert np.std(rest["XB.force"]) > 1e-3 and np.std(rest["X.force"]) > 1e-3
+    grp.set_sines(3.4, [0.002, 0.002], [0.0, np.pi])
+    grp.start_signals()
+    grp.start_capture()
+    grp.advance(3.0)
+    b = grp.stop_capture()
+    assert np.all(np.isfinite(b.view(np.ndarray)))
+    assert grp.tripped == {"X": None, "XB": None}
+    assert np.std(b["acc_B2"][-5000:]) > 10 * np.std(rest["acc_B2"])
