@@ -470,7 +470,7 @@ def modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys):
                 ys[k] -= phis[r, k] * corr
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rates_multi(y, ci, pps, qm, modes, phis, coupling, fld, fam, jf, dy, dqm, fa, ys):
     """The rates of N exciters on one structure: ``y``/``dy`` the exciters' states
     ``(N, 5)`` (:data:`N_EXCITER_STATES`), ``ci`` their valve currents (clamped), ``pps``

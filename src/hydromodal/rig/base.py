@@ -387,11 +387,26 @@ def group_block(names: tuple[str, ...], blocks: list[Block],
     clock): rows :func:`group_fields`, e.g. ``blk["XB.force"]``, ``blk["X.command"]``,
     ``blk["acc_A1"]``."""
     b0 = blocks[0]
-    sens = [b0.row(f) for f in sensor_fields]
-    parts = [b0.view(np.ndarray)[:1]]
-    for b in blocks:
-        keep = [i for i in range(1, len(b.names)) if b.names[i] not in sensor_fields]
-        parts.append(b.view(np.ndarray)[keep])
-    parts.append(b0.view(np.ndarray)[sens])
-    return Block(np.concatenate(parts, axis=0),
-                 group_fields(names, b0.names[N_RECORD:], sensor_fields))
+    fields, take = _group_layout(tuple(names), b0.names, tuple(sensor_fields))
+    data = np.stack([b.view(np.ndarray) for b in blocks]).reshape(-1, b0.shape[1])
+    return Block(data[take], fields)
+
+
+_LAYOUTS: dict[tuple, tuple[tuple[str, ...], np.ndarray]] = {}
+
+
+def _group_layout(names: tuple[str, ...], rows: tuple[str, ...],
+                  sensor_fields: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray]:
+    """The group block's row names and, for each, its row in the stacked per-exciter
+    blocks ``(N * rows, n)`` (computed once per layout)."""
+    key = (names, rows, sensor_fields)
+    hit = _LAYOUTS.get(key)
+    if hit is None:
+        m = len(rows)
+        take = [0]
+        for k in range(len(names)):
+            take += [k * m + i for i in range(1, m) if rows[i] not in sensor_fields]
+        take += [rows.index(f) for f in sensor_fields]
+        hit = _LAYOUTS[key] = (group_fields(names, rows[N_RECORD:], sensor_fields),
+                               np.array(take))
+    return hit
