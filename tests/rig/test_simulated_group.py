@@ -170,3 +170,27 @@ def test_two_exciters_in_field_conditions():
     assert np.all(np.isfinite(b.view(np.ndarray)))
     assert grp.tripped == {"X": None, "XB": None}
     assert np.std(b["acc_B2"][-5000:]) > 10 * np.std(rest["acc_B2"])
+
+
+def test_the_per_sample_path_matches_the_block_path():
+    """Each sample in Python around the ports' read/write and the group's step (the
+    hardware-like path) gives the compiled loop's samples, a trip included."""
+    cfg = RigConfig()
+    st = _quiet(load_structure(TWO_X))  # the per-sample path draws its noise apart
+    out = []
+    for per_sample in (False, True):
+        grp = ControllerGroup(cfg, make_rig_group(
+            "sim", cfg, st, faults={"XB": [("lvdt-nan", 1.2)]}), per_sample=per_sample)
+        grp.close_loop()
+        grp.set_sines(3.4, [0.002, 0.003], [0.0, 2.0])
+        grp.start_signals()
+        grp.start_capture()
+        grp.advance(1.0)
+        out.append((grp.stop_capture(), grp.tripped))
+    (a, ta), (b, tb) = out
+    assert ta == tb == {"X": "group", "XB": "lvdt-nan"}
+    skip = ("position", "velocity", "acceleration", "load_pressure")  # NaN per sample
+    rows = [r for r in a.names if r.split(".")[-1] not in skip]
+    assert "XB.force" in rows and "acc_B2" in rows
+    for r in rows:
+        np.testing.assert_allclose(b[r], a[r], rtol=1e-12, atol=1e-12, err_msg=r)

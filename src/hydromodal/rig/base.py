@@ -359,6 +359,12 @@ class RigGroup(ABC):
         """What the group noticed since the last call (as :meth:`Rig.pop_events`)."""
         return []
 
+    def step(self) -> None:
+        """The per-sample path (hardware-like): after every port's :meth:`Rig.read` and
+        :meth:`Rig.write` of one sample, apply all the outputs at once and go on to the
+        next sample.  A group without one raises."""
+        raise NotImplementedError(f"{type(self).__name__} runs whole blocks only")
+
     @abstractmethod
     def run_block(self, css: np.ndarray, cps: np.ndarray, n: int, waves: np.ndarray,
                   wave_len: np.ndarray) -> list[Block]:

@@ -185,6 +185,10 @@ class SimulatedRigGroup(RigGroup):
         self.extra_units = ("N", *["m/s^2"] * len(structure.sensors))
         self.faults: list[tuple[str, str, float]] = []
         self.ports = tuple(TwinPort(self, k) for k in range(nx))
+        #: the per-sample path: each port's command and manifold of this sample
+        self._pending_u, self._pending_man = np.zeros(nx), np.zeros(nx, bool)
+        self._read_cache: tuple[float, tuple] | None = None
+        self._fam1 = np.zeros((1, len(structure.modes)))
         for who, fs in (faults or {}).items():
             for f in fs:
                 self.inject(who, *f)
@@ -218,6 +222,42 @@ class SimulatedRigGroup(RigGroup):
         _truth(self.zs, b.qm, self.pps, b.modes, self.phis, b.coupling, b.fld,
                b._forces_now(), self.ew, self.fw, b.work)
         return -self.fw[0].copy(), b.shapes @ b.work[0]["qd"]
+
+    def structure_reading(self) -> tuple[np.ndarray, np.ndarray]:
+        """The load cells [N] and the accelerometers [m/s^2] at the state now, as the
+        per-sample path reads them (:meth:`SimulatedRig.structure_reading`: the sensors'
+        noise from a generator of its own), once per sample."""
+        t = self.time_s
+        if self._read_cache is not None and self._read_cache[0] == t:
+            return self._read_cache[1]
+        forces, acc = self.structure_truth()
+        b = self.base
+        acc = acc[:, None]
+        draws = b._rng_ps.standard_normal((acc.shape[0], 1)) if b.noise.any() else None
+        b._measure(acc, t, draws)
+        out = (forces, acc[:, 0].copy())
+        self._read_cache = (t, out)
+        return out
+
+    def step(self) -> None:
+        """Every port's command and manifold of this sample at once (the amplifiers, the
+        manifold valves), one plant step for all, the next sample."""
+        b = self.base
+        for k in range(len(self.names)):
+            self.cur[k] = apply_outputs(self.pp_rows[k], self.rs_rows[k], self.rp_rows[k],
+                                        float(self._pending_u[k]),
+                                        bool(self._pending_man[k]))
+        fam = b._no_forces
+        if b.field_on:
+            b._apply_drift()
+            if b.ambient is not None:
+                self._fam1[0] = b.ambient.take(1)[:, 0]
+                fam = self._fam1
+        plant_step_multi(self.zs, b.qm, self.pps, b.modes, self.phis, b.coupling, b.fld, fam,
+                         0, self.cur, self.dt, self.nsub, b.work, self.ew, self.fw,
+                         self.acc0)
+        for rs in self.rs_rows:
+            rs.t += self.dt
 
     # ---- blocks -------------------------------------------------------------------------
     def run_block(self, css: np.ndarray, cps: np.ndarray, n: int, waves: np.ndarray,
@@ -295,17 +335,20 @@ class TwinPort(Rig):
         return max(0.3, 2 * self.group.rp_rows[self.k].manifold_delay_s)
 
     def read(self) -> Measurement:
-        """This exciter's inputs at the state now (no time passes)."""
+        """This exciter's inputs at the state now (the per-sample path: no time passes
+        until the group's :meth:`SimulatedRigGroup.step`)."""
         g, k = self.group, self.k
         lv, ps, cycle, estop, i_meas = rig_read(g.z_rows[k], g.pp_rows[k], self.rs,
                                                 g.rp_rows[k])
-        forces, acc = g.structure_truth()
+        forces, acc = g.structure_reading()
         return Measurement(self.time_s, lv, ps, cycle, i_meas, self.manifold_open,
                            bool(estop), (float(forces[k]), *map(float, acc)))
 
     def write(self, command_v: float, manifold_on: bool) -> None:
-        raise RigError(f"exciter {self.name!r} is one of a lockstep group: its samples "
-                       "are run by the group (runtime.group.ControllerGroup)")
+        """This exciter's command and manifold of this sample; applied, with every other
+        exciter's, by the group's :meth:`SimulatedRigGroup.step`."""
+        self.group._pending_u[self.k] = command_v
+        self.group._pending_man[self.k] = manifold_on
 
     def run_block(self, cs, cp, n, wave=None):
         raise RigError(f"exciter {self.name!r} is one of a lockstep group: run it through "

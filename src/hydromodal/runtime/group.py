@@ -38,8 +38,9 @@ from hydromodal.config import RigConfig
 from hydromodal.config.limits import sine_problems
 from hydromodal.control.params import Signal, controller_params, controller_state
 from hydromodal.control.safety import TRIP_GROUP, TRIP_NAMES, TRIP_NONE
+from hydromodal.control.tick import group_trip, tick
 from hydromodal.errors import InputError, RigError
-from hydromodal.rig.base import Block, RigGroup, group_block
+from hydromodal.rig.base import N_RECORD, Block, RigGroup, group_block, record_sample
 from hydromodal.runtime.controller import Controller
 from hydromodal.runtime.events import Event
 from hydromodal.typed import record_rows
@@ -73,11 +74,16 @@ class ControllerGroup:
         Slow-side period (one lockstep block).
     realtime
         Pace the blocks to the wall clock.
+    per_sample
+        Run each sample in Python around the ports' ``read``/``write`` and the group's
+        :meth:`~hydromodal.rig.base.RigGroup.step` (every exciter's read and tick, the
+        group trip, every write, one step: the same order as the compiled block loop),
+        the hardware-like path.
     """
 
     def __init__(self, cfgs: RigConfig | list[RigConfig], rig: RigGroup,
                  host_faults: dict | None = None, block_s: float = 0.01,
-                 realtime: bool = False) -> None:
+                 realtime: bool = False, per_sample: bool = False) -> None:
         names = rig.names
         nx = len(names)
         cfgs = [cfgs] * nx if isinstance(cfgs, RigConfig) else list(cfgs)
@@ -100,6 +106,7 @@ class ControllerGroup:
         self.block_ticks = self.controllers[0].block_ticks
         self.dt = 1.0 / rig.rate_hz
         self.realtime = realtime
+        self.per_sample = per_sample
         self.notes: list[Event] = []
         self._listeners: list[Callable[[Block], None]] = []
         self._capture: list[Block] | None = None
@@ -337,7 +344,8 @@ class ControllerGroup:
         if self.realtime and self._t_wall0 is None:
             self._t_wall0, self._sim_t0 = time.perf_counter(), self.time_s
         w0 = time.perf_counter()
-        blocks = self.rig.run_block(self.css, self.cps, n, waves, wl)
+        blocks = (self._per_sample(n) if self.per_sample
+                  else self.rig.run_block(self.css, self.cps, n, waves, wl))
         wall = time.perf_counter() - w0
         for c, b, s in zip(ctls, blocks, said, strict=True):
             c.runner.timing.add_block(n, wall)
@@ -355,6 +363,31 @@ class ControllerGroup:
             if now < due:
                 time.sleep(due - now)
         return blk
+
+    def _per_sample(self, n: int) -> list[Block]:
+        """``n`` samples: each exciter's read and tick, the group trip, each exciter's
+        write, the group's step; the plant's truth rows NaN (as on hardware)."""
+        rig, ctls = self.rig, self.controllers
+        blocks = [Block(np.full((len(rig.record_fields), n), math.nan), rig.record_fields)
+                  for _ in ctls]
+        outs = [b.view(np.ndarray) for b in blocks]
+        nan = math.nan
+        for j in range(n):
+            ms = []
+            for c, p in zip(ctls, rig.ports, strict=True):
+                m = p.read()
+                tick(c.cs, c.cp, m.lvdt_v, m.supply_pa, m.cycle_s, m.estop_pressed,
+                     c.runner.waveform, m.valve_current_a)
+                ms.append(m)
+            group_trip(self.css)
+            for c, p in zip(ctls, rig.ports, strict=True):
+                p.write(float(c.cs.u), bool(c.cs.manifold))
+            rig.step()
+            for c, m, out in zip(ctls, ms, outs, strict=True):
+                record_sample(out, j, m.time_s, c.cs, float(c.cs.u), m.valve_current_a,
+                              m.supply_pa, float(m.manifold_on), nan, nan, nan, nan)
+                out[N_RECORD:, j] = m.extra
+        return blocks
 
     def _note_group_trip(self) -> None:
         origin = self.trip_origin
