@@ -49,11 +49,14 @@ def test_a_group_of_one_is_the_one_exciter_twin(path):
     grp.advance(2.0)
     a, b = ctl.stop_capture(), grp.stop_capture()
     assert b.shape == a.shape and b.shape[1] == 10000
-    for f in RECORD_FIELDS[1:]:
-        np.testing.assert_allclose(b[f"X.{f}"], a[f], rtol=1e-12, atol=1e-15, err_msg=f)
-    np.testing.assert_allclose(b["X.force"], a["force"], rtol=1e-12, atol=1e-9)
-    for s in st.sensor_names:
-        np.testing.assert_allclose(b[f"acc_{s}"], a[f"acc_{s}"], rtol=1e-12, atol=1e-15)
+    # to rounding: the N-exciter modal rates sum in another order (bit-identical without
+    # field terms; in field conditions within 1e-10 of each row's range)
+    for f in (*[f"X.{f}" for f in RECORD_FIELDS[1:]], "X.force",
+              *[f"acc_{s}" for s in st.sensor_names]):
+        want = a[f.removeprefix("X.")]
+        np.testing.assert_allclose(b[f], want, rtol=0,
+                                   atol=1e-10 * max(np.max(np.abs(want)), 1e-300),
+                                   err_msg=f)
     assert np.max(np.abs(a["acc_A2"])) > 1e-3  # it moved
 
 

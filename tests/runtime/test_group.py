@@ -146,9 +146,7 @@ def test_a_multisine_wave_per_exciter_on_one_clock():
                      "XB": Signal("wave", 0.001, 1.0, waveform=w2)})
     grp.start_signals()
     grp.advance(3.0)  # fade-in (fade_cycles seconds) done
-    grp.start_capture()
-    grp.advance(2.0)
-    b = grp.stop_capture()
+    b = grp.record(2.0)
     assert b.shape[1] == 2 * n
     # one period later the references repeat, and each is its own table
     for name, a, w in (("X", 0.002, w1), ("XB", 0.001, w2)):
@@ -158,3 +156,16 @@ def test_a_multisine_wave_per_exciter_on_one_clock():
         idx = (np.arange(2 * n) - 2 * n + k0) % n
         np.testing.assert_allclose(r, a * w[idx], atol=a * 1e-6)
     assert b.names.count("acc_A1") == 1 and "XB.force" in b.names
+
+
+def test_the_preflight_of_every_exciter_names_the_one_that_fails():
+    grp = _group()
+    sig = {"X": Signal("sine", 0.002, 3.0), "XB": Signal("sine", 0.002, 3.0)}
+    assert grp.preflight(sig) == []
+    c = grp["XB"].cfg.controller
+    grp["XB"].set_gains(20.0, c.ti_s, c.td_s)  # inside the gain range, beyond K_u
+    bad = grp.preflight({**sig, "X": Signal("sine", 0.02, 9.0)})
+    assert len(bad) == 3  # the gains of XB; the acceleration and critical speed of X
+    assert bad[0].startswith("exciter 'XB': Kp 20") and "ultimate gain" in bad[0]
+    assert bad[1].startswith("exciter 'X': acceleration")
+    assert bad[2].startswith("exciter 'X': critical speed")

@@ -425,12 +425,15 @@ def modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys):
 
     The field terms are those of :func:`modal_rates`; the fixture mass (``fld.gfix``)
     stands at the first mount, whose shapes ``modes.phi`` must equal ``phis[:, 0]``.
+    The mounts' accelerations are summed last, from the modal accelerations (a loop that
+    stores only into ``dqm`` first: what keeps this within reach of the one-exciter
+    step's cost).
     """
     nx = fa.shape[0]
-    for k in range(nx):
-        ys[k] = 0.0
+    nm = modes.shape[0]
     field = fld.on
-    for r in range(modes.shape[0]):
+    sm = 0.0  # the first mount's acceleration before the fixture's correction
+    for r in range(nm):
         md = modes[r]
         w = md.omega
         qq = qm[r].q
@@ -452,22 +455,22 @@ def modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys):
         y = f / md.mass - c - kk
         dqm[r].q = qd
         dqm[r].qd = y
-        for k in range(nx):
-            ys[k] += phis[r, k] * y
+        sm += md.phi * y
     if field:
         for i in range(coupling.shape[0]):
             cc = coupling[i]
             dy = cc.c_per_m * qm[cc.s].qd
             dqm[cc.r].qd -= dy
-            for k in range(nx):
-                ys[k] -= phis[cc.r, k] * dy
-    if field and fld.gfix != 0.0:
-        gs = fld.gfix * ys[0]
-        for r in range(modes.shape[0]):
-            corr = gs * modes[r].phi / modes[r].mass
-            dqm[r].qd -= corr
-            for k in range(nx):
-                ys[k] -= phis[r, k] * corr
+            sm -= modes[cc.r].phi * dy
+        if fld.gfix != 0.0:
+            gs = fld.gfix * sm
+            for r in range(nm):
+                dqm[r].qd -= gs * modes[r].phi / modes[r].mass
+    for k in range(nx):
+        a = 0.0
+        for r in range(nm):
+            a += phis[r, k] * dqm[r].qd
+        ys[k] = a
 
 
 @njit(cache=True, inline="always", error_model="numpy")

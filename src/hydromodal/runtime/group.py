@@ -17,7 +17,7 @@ What a multi-input test asks of it::
     grp.set_signals({"X": Signal("wave", a, 1 / T, waveform=w1),
                      "XB": Signal("wave", a, 1 / T, waveform=w2)})
     grp.start_signals()                                # in the same tick
-    grp.start_capture(); grp.advance(4 * T); blk = grp.stop_capture()
+    blk = grp.record(4 * T)                            # start_capture, advance, stop
     blk["X.force"], blk["XB.command"], blk["acc_A1"]   # named rows, one clock
 
 A sine per exciter with its amplitude and phase: :meth:`ControllerGroup.set_sines`.
@@ -195,6 +195,20 @@ class ControllerGroup:
                                                sig.offset_m)]
         return out
 
+    def preflight(self, signals: dict | None = None) -> list[str]:
+        """The pre-flight of every exciter, named: its present gains on its own linear
+        model (:func:`~hydromodal.runtime.preflight.gain_problem`: beyond the ultimate
+        gain the loop would oscillate and trip) and, given ``signals``,
+        :meth:`signal_problems`.  Empty when every exciter may run them."""
+        from hydromodal.runtime.preflight import gain_problem
+
+        out = []
+        for n, cfg, c in zip(self.names, self.cfgs, self.controllers, strict=True):
+            bad = gain_problem(cfg, *c.gains)
+            if bad:
+                out.append(f"exciter {n!r}: {bad}")
+        return out + (self.signal_problems(signals) if signals else [])
+
     def set_signals(self, signals: dict) -> None:
         """Signals per exciter ``{name or index: Signal}``, all or none: refused
         (:class:`InputError` naming every exciter's problem) before any is written."""
@@ -315,6 +329,13 @@ class ControllerGroup:
             names = group_fields(self.names, self.rig.extra_fields, self.rig.sensor_fields)
             return Block(np.empty((len(names), 0)), names)
         return Block(np.concatenate(blocks, axis=1), blocks[0].names)
+
+    def record(self, seconds: float) -> Block:
+        """Run ``seconds`` and hand back what was recorded (:meth:`start_capture`,
+        :meth:`advance`, :meth:`stop_capture`): whole blocks, at least ``seconds``."""
+        self.start_capture()
+        self.advance(seconds)
+        return self.stop_capture()
 
     def _wave_tables(self) -> tuple[np.ndarray, np.ndarray]:
         """The running waves, one row each (rebuilt only when a waveform changes)."""
