@@ -156,6 +156,11 @@ def test_a_multisine_wave_per_exciter_on_one_clock():
         idx = (np.arange(2 * n) - 2 * n + k0) % n
         np.testing.assert_allclose(r, a * w[idx], atol=a * 1e-6)
     assert b.names.count("acc_A1") == 1 and "XB.force" in b.names
+    assert grp.force_fields == ("X.force", "XB.force")
+    assert grp.command_fields == ("X.command", "XB.command")
+    assert grp.sensor_fields == tuple(f"acc_{s}" for s in ("A1", "A2", "A3", "B1", "B2",
+                                                           "B3"))
+    assert set(grp.force_fields + grp.sensor_fields) <= set(b.names)
 
 
 def test_the_preflight_of_every_exciter_names_the_one_that_fails():

@@ -132,6 +132,22 @@ class ControllerGroup:
             raise InputError(f"exciter {exciter} of {len(self.names)}")
         return int(exciter)
 
+    @property
+    def force_fields(self) -> tuple[str, ...]:
+        """The group block's load-cell rows, one per exciter (``X.force``, ...)."""
+        return tuple(f"{n}.force" for n in self.names)
+
+    @property
+    def command_fields(self) -> tuple[str, ...]:
+        """The group block's command rows [V], one per exciter."""
+        return tuple(f"{n}.command" for n in self.names)
+
+    @property
+    def sensor_fields(self) -> tuple[str, ...]:
+        """The group block's accelerometer rows (``acc_<sensor>``, the structure's
+        order)."""
+        return tuple(self.rig.sensor_fields)
+
     # ---- state -------------------------------------------------------------------------
     @property
     def time_s(self) -> float:
