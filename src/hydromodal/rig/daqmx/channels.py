@@ -449,6 +449,10 @@ def _roles(table: dict, source: str, top: str):
     for key, val in table.items():
         if key in _TOP_KEYS:
             continue
+        if key == "exciters":
+            raise ConfigError(f"{top} exciters: a map of several exciters; it runs as a "
+                              "lockstep group on a structure with as many exciter points "
+                              "(rig/daqmx/group_map.py), not as one exciter's rig")
         if key not in ROLES:
             raise ConfigError(f"{top} unknown key or role {key!r} (roles: "
                               f"{', '.join(ROLES)}; keys: {', '.join(sorted(_TOP_KEYS))})")
