@@ -174,3 +174,21 @@ def test_the_preflight_of_every_exciter_names_the_one_that_fails():
     assert bad[0].startswith("exciter 'XB': Kp 20") and "ultimate gain" in bad[0]
     assert bad[1].startswith("exciter 'X': acceleration")
     assert bad[2].startswith("exciter 'X': critical speed")
+
+
+def test_a_host_fault_on_one_exciter_stops_both():
+    """A hung supervisor of XB alone (its heartbeat stops): XB trips after its timeout
+    and X with it, in that tick."""
+    cfg = RigConfig()
+    st = load_structure(TWO_X)
+    grp = ControllerGroup(cfg, make_rig_group("sim", cfg, st),
+                          host_faults={"XB": [("heartbeat", T_FAULT)]})
+    grp.close_loop()
+    grp.set_sines(3.4, [0.002, 0.002])
+    grp.start_signals()
+    b = grp.record(T_FAULT + 1.0 - grp.time_s)
+    assert grp.tripped == {"X": "group", "XB": "heartbeat"}
+    k = int(np.argmax(b["XB.trip"] > 0))
+    assert b["time"][k] - T_FAULT == pytest.approx(cfg.safety.heartbeat_timeout_s, abs=0.011)
+    assert int(np.argmax(b["X.trip"] > 0)) == k
+    assert np.all(b["X.command", k:] == 0.0) and b["X.command", k - 1] != 0.0
