@@ -72,7 +72,7 @@ def one_field(seed, linearity_budget=0.0):
     from hydromodal.ema.validation import score
 
     cfg = load_config("450kg")
-    out = {"seed": seed}
+    out = {"seed": seed, "linearity_budget": linearity_budget}
     for world, st in (("field", gen.random_structure(seed, field=True)),
                       ("clean", gen.random_structure(seed))):
         t = time.perf_counter()
@@ -114,7 +114,12 @@ def _cached(out: str | None, seed: int, lin: float = 0.0):
         return one_field(seed, lin)
     path = Path(out) / f"seed-{seed}.json"
     if path.exists():
-        return json.loads(path.read_text())
+        r = json.loads(path.read_text())
+        if r.get("linearity_budget", 0.0) != lin:  # a cache of other settings
+            raise SystemExit(f"{path}: kept with --linearity-budget "
+                             f"{r.get('linearity_budget', 0.0):g}, asked {lin:g}: use "
+                             "another --out")
+        return r
     r = one_field(seed, lin)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(r, default=_plain))

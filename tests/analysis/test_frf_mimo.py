@@ -30,7 +30,11 @@ def test_h1_recovers_a_known_matrix_exactly(kind):
     est = h1_mimo(x, mimo_response(h, x), d.lines_hz)
     assert est.h.shape == (6, 2, d.lines_hz.size)
     np.testing.assert_allclose(est.h, h, rtol=1e-9, atol=1e-12 * np.abs(h).max())
-    np.testing.assert_allclose(est.multiple_coherence, 1.0, atol=1e-9)
+    if est.blocks > 2:  # noise-free: every response explained
+        np.testing.assert_allclose(est.multiple_coherence, 1.0, atol=1e-9)
+    else:  # as many blocks as inputs: the coherences cannot be estimated
+        assert np.all(np.isnan(est.multiple_coherence))
+        assert np.all(np.isnan(est.partial_coherence))
     if kind == "hadamard":  # orthogonal blocks, equal amplitudes: G_xx = K diag(|x|^2)
         np.testing.assert_allclose(est.condition, 1.0, atol=1e-9)
     else:

@@ -59,6 +59,16 @@ def test_a_wrong_sensitivity_and_a_flipped_sensor_are_seen(data):
     assert not dp[0].ok and dp[0].worst_deg > 80 and dp[1].ok
 
 
+def test_a_phase_just_past_180_degrees_is_not_an_excursion():
+    """Below the first mode a driving point sits near 180 deg: noise takes lines just
+    past it, which (-180, 180] would wrap to -179 deg, a 'worst' of 179 deg."""
+    st = _with_driving_sensors()
+    h, s = synthetic_mimo_survey(st, ["X", "XB"], MIMO_GRID, np.random.default_rng(4),
+                                 rel_error=0.03)
+    for c in driving_point_phase(MIMO_GRID, h, [6, 7], (), s):
+        assert c.ok and c.share_in_range > 0.99 and c.worst_deg < 20.0
+
+
 def test_refusals_and_missing_driving_points(data):
     st, h, s, modes = data
     assert reciprocity(MIMO_GRID, h, [6, None], modes) == []

@@ -219,6 +219,20 @@ def test_two_force_levels_flag_what_the_survey_cannot_resolve(bridge, fitted, gr
     assert info[1]["levels_df_hz"] / f2 == pytest.approx(-0.018, abs=0.001)
     assert info[1]["frequency_slope_pct_per_m_s2"] < 0
     assert abs(info[0]["levels_df_hz"]) < 1e-4 * fit.modes[0].frequency_hz
+    # a drift the survey's halves showed is carried over the time between the levels:
+    # the low level 300 s later and 1 % lower because of it alone is not a change
+    f2 = fit.modes[1].frequency_hz
+    late = _shifted(bridge, 1, -0.02 - 0.01)
+    for d in dwells:
+        d["time_s"] = 100.0
+        d["low"]["time_s"] = 400.0
+        d["low"]["accelerance"] = late.accelerance(np.array([d["frequency_hz"]]))[:, 0] \
+            if d is dwells[1] else hi.accelerance(np.array([d["frequency_hz"]]))[:, 0]
+    drift = {1: {"rate_hz_per_s": -0.01 * f2 / 300.0, "rate_sigma_hz_per_s": 0.0}}
+    flags, info = checks.linearity_flags(fit, modes, dwells, grid, np.full(grid.size, 50.0),
+                                         drift=drift)
+    assert flags == []
+    assert abs(info[1]["levels_df_hz"]) < 5e-4 * f2
 
 
 class _Design:

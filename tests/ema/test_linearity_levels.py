@@ -21,6 +21,18 @@ def test_a_bad_linearity_budget_is_refused(capsys, tmp_path):
         EmaSettings(linearity_budget=11.0).validate()
 
 
+def test_the_second_level_is_cut_to_the_kept_sensors_as_the_first():
+    """A sensor left out of the fit (dead, clipped) is left out of both levels."""
+    from hydromodal.ema.run import _kept_dwell
+
+    d = {"frequency_hz": 2.0, "accelerance": [1j, 2j, 3j], "noise": [0.1, 0.2, 0.3],
+         "low": {"frequency_hz": 2.0, "accelerance": [4j, 5j, 6j], "noise": [1.0, 2.0, 3.0]}}
+    out = _kept_dwell(d, [0, 2])
+    assert list(out["accelerance"]) == [1j, 3j] and list(out["low"]["accelerance"]) == [4j, 6j]
+    assert list(out["low"]["noise"]) == [1.0, 3.0]
+    assert list(d["low"]["accelerance"]) == [4j, 5j, 6j]  # the run's own record untouched
+
+
 @pytest.fixture(scope="module")
 def softening():
     """A softening, velocity-damped mode at 2.84 Hz (3.5 %) and a linear one at 8.3 Hz:

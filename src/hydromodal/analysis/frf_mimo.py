@@ -48,8 +48,8 @@ class MimoFrf:
     h: np.ndarray  #: (S, N, F) complex, output / input (e.g. accelerance [m/s^2/N])
     sigma: np.ndarray  #: (S, N, F) std of ``h`` from the block residual (nan if B = N)
     condition: np.ndarray  #: (F,) 2-norm condition number of G_xx
-    multiple_coherence: np.ndarray  #: (S, F)
-    partial_coherence: np.ndarray  #: (S, N, F)
+    multiple_coherence: np.ndarray  #: (S, F) (nan if B = N: it would be 1 whatever the noise)
+    partial_coherence: np.ndarray  #: (S, N, F) (nan if B = N)
     blocks: int  #: B, the blocks averaged
 
     @property
@@ -112,6 +112,10 @@ def h1_mimo(x: np.ndarray, y: np.ndarray, freqs_hz: np.ndarray | None = None) ->
         s2 = np.sum(np.abs(res) ** 2, axis=1) / dof if dof > 0 else np.full(gyy.shape, np.nan)
     var = s2[:, :, None] * np.real(np.diagonal(gxx_inv, axis1=1, axis2=2))[:, None, :]
     pcoh = _partial_coherence(gxx, gyx, gyy)
+    if dof <= 0:  # as many blocks as inputs: H fits every block exactly, and the
+        # coherences (1 whatever the noise) say nothing, as the variance does not
+        mcoh = np.full(mcoh.shape, np.nan)
+        pcoh = np.full(pcoh.shape, np.nan)
     return MimoFrf(f, np.moveaxis(h, 0, 2), np.moveaxis(np.sqrt(var), 0, 2), cond,
                    mcoh.T, np.moveaxis(pcoh, 0, 2), b)
 

@@ -78,11 +78,7 @@ def reciprocity(freqs_hz: np.ndarray, h: np.ndarray, driving_sensors: Sequence[i
     sigma : (S, N, F) std of ``h`` (optional).
     half_widths : the band is ``f_r (1 +- half_widths zeta_r)``.
     """
-    f = np.asarray(freqs_hz, float)
-    h = np.asarray(h, complex)
-    if len(driving_sensors) != h.shape[1]:
-        raise InputError(f"reciprocity: {len(driving_sensors)} driving sensors for "
-                         f"{h.shape[1]} exciters")
+    f, h = _checked("reciprocity", freqs_hz, h, driving_sensors)
     out = []
     refs = [i for i, s in enumerate(driving_sensors) if s is not None]
     for ia, a in enumerate(refs):
@@ -99,6 +95,15 @@ def reciprocity(freqs_hz: np.ndarray, h: np.ndarray, driving_sensors: Sequence[i
                     exp = float(np.sqrt(np.sum(s2)) / max(mean, 1e-300))
                 out.append(ReciprocityCheck(a, b, float(fr), d, exp))
     return out
+
+
+def _checked(what: str, freqs_hz, h, driving_sensors) -> tuple[np.ndarray, np.ndarray]:
+    """``(f, h)`` as arrays, with one driving sensor (or None) per exciter of ``h``."""
+    h = np.asarray(h, complex)
+    if len(driving_sensors) != h.shape[1]:
+        raise InputError(f"{what}: {len(driving_sensors)} driving sensors for "
+                         f"{h.shape[1]} exciters")
+    return np.asarray(freqs_hz, float), h
 
 
 @dataclass
@@ -129,18 +134,16 @@ def driving_point_phase(freqs_hz: np.ndarray, h: np.ndarray,
 
     Parameters as :func:`reciprocity`; ``tol_deg`` the phase tolerance for noise.
     """
-    f = np.asarray(freqs_hz, float)
-    h = np.asarray(h, complex)
-    if len(driving_sensors) != h.shape[1]:
-        raise InputError(f"driving_point_phase: {len(driving_sensors)} driving sensors "
-                         f"for {h.shape[1]} exciters")
+    f, h = _checked("driving_point_phase", freqs_hz, h, driving_sensors)
     out = []
     for i, s in enumerate(driving_sensors):
         if s is None:
             continue
         hd = h[s, i]
         use = np.abs(hd) >= 3 * sigma[s, i] if sigma is not None else np.ones(f.size, bool)
-        ph = np.degrees(np.angle(hd[use]))
+        # in [-90, 270): a driving-point accelerance runs from about 180 deg (below the
+        # first mode) to 0, and np.angle's (-180, 180] would wrap a line just past 180
+        ph = np.mod(np.degrees(np.angle(hd[use])) + 90.0, 360.0) - 90.0
         outside = np.maximum(-ph, ph - 180.0)  # > 0 outside [0, 180]
         share = float(np.mean(outside <= tol_deg)) if ph.size else 0.0
         worst = float(max(0.0, np.max(outside))) if ph.size else 0.0

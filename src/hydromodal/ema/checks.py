@@ -183,8 +183,9 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
     :data:`SIGN_SHARE` of its largest -- is polarity-suspect; one whose ratio is off by
     more than 25 % (median over the modes where it is large) is sensitivity-suspect.
     Needs two such modes for a sensor (one mode cannot tell a sensor's fault from the
-    mode's own shape).  The modes are the "high" ones and the "medium" ones whose shape
-    is real (MPC at least :data:`SHAPE_MPC_MIN`), paired in that order.
+    mode's own shape).  The amplitude is judged on the "high" modes; the sign on those
+    and on the "medium" ones whose shape is real (MPC at least :data:`SHAPE_MPC_MIN`),
+    paired after them, where the sensor's median ratio is at least 0.1.
     """
     names = [structure.sensor_names[k] for k in keep]
     model = structure.shape_matrix()[keep]  # (S, R)
@@ -210,8 +211,9 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
         scale = float(np.median(shape[big] / phi[big]))
         if scale == 0:
             continue
-        for k in np.flatnonzero(big):
-            ratios[k].append(float(shape[k] / phi[k] / scale))
+        if m.confidence == "high":  # the amplitude (dead, sensitivity): high modes only
+            for k in np.flatnonzero(big):
+                ratios[k].append(float(shape[k] / phi[k] / scale))
         for k in np.flatnonzero(np.abs(phi) >= SIGN_SHARE * np.max(np.abs(phi))):
             signs[k].append(float(shape[k] / phi[k] / scale))
     out = []
@@ -224,7 +226,9 @@ def shape_flags(modes: list[FitMode], structure, keep: list[int]) -> list[Flag]:
                             f"x the model shape in {r.size} paired modes: it does not see "
                             "the modes (dead, disconnected, or not where the file says)",
                             float(np.median(np.abs(r)))))
-        elif (g.size >= 2 and np.all(g < 0)) or (r.size >= 2 and np.all(r < 0)):
+        elif (g.size >= 2 and np.all(g < 0) and np.median(np.abs(g)) >= 0.1) or (
+                r.size >= 2 and np.all(r < 0)):
+            # (a sign needs an amplitude: a channel reading about 0 has random signs)
             g = g if g.size >= 2 and np.all(g < 0) else r
             out.append(Flag("sensor-polarity", name, f"sensor {name}: opposite in sign to "
                             f"the model shape in all {g.size} paired modes (ratio "
@@ -537,10 +541,11 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
 
     Where the mode was dwelled at a second, lower force level (``dwell["low"]``, the
     homogeneity check: model-notes §43), its pole there is solved the same way and the
-    two dwell poles are compared by the same rule: both come minutes apart at one
-    frequency with the same residues, so the residues' error and the drift largely
-    cancel, and each pole has a sigma of 0.03-0.2 % where the survey's under an ambient
-    load has 0.3-2 %.  The slope is then the two levels'.
+    two dwell poles are compared by the same rule: both at one frequency with the same
+    residues, so the residues' error largely cancels (a drift the survey's halves show is
+    carried over the time between them, as for the survey), and each pole has a sigma
+    of 0.01-0.2 % where the survey's under an ambient load has 0.3-2 %.  The slope is
+    then the two levels'.
     """
     flags, info = [], {}
     for i, (m, d) in enumerate(zip(modes, dwells, strict=True)):
@@ -587,6 +592,10 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
             a_l = abs(np.asarray(low["accelerance"])[k]) * low["force_n"] / math.sqrt(2)
             df2 = sol["frequency_hz"] - sol_l["frequency_hz"]
             sdf2 = c * math.hypot(sol["frequency_std_hz"], sol_l["frequency_std_hz"])
+            if dr and "time_s" in d and "time_s" in low:  # the low dwell comes later
+                lag2 = low["time_s"] - d["time_s"]
+                df2 += dr["rate_hz_per_s"] * lag2
+                sdf2 = math.hypot(sdf2, dr["rate_sigma_hz_per_s"] * lag2)
             dz2 = sol["damping_ratio"] - sol_l["damping_ratio"]
             sdz2 = c * math.hypot(sol["damping_std"], sol_l["damping_std"])
             da2 = a_d - a_l

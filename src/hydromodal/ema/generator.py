@@ -578,6 +578,9 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
             if all(abs(fo - fx) >= 3 * (z + zx) * max(fo, fx)
                    for fx, zx in zip(freqs, zetas, strict=True)):
                 break
+        else:
+            raise RuntimeError(f"symmetric_structure({seed}): no frequency 3 half-power "
+                               "bandwidths from the others in 1000 draws")
         freqs.append(fo)
         zetas.append(z)
     masses = np.exp(rng.uniform(math.log(1e4), math.log(3e5), len(freqs)))

@@ -89,6 +89,12 @@ def dwell_text(result) -> list[str]:
         elif d and d.get("status") not in (None, "ok"):
             out.append(f"dwell on mode {i + 1} ({result.modes[i].frequency_hz:.4f} Hz) "
                        f"flagged {d['status']}: {d.get('reason', '')}")
+    low = [f"{i + 1} (≈{d['low']['predicted_s']:.0f} s)" for i, d in enumerate(result.dwells)
+           if d and isinstance(d.get("low"), dict) and d["low"].get("status") == "skipped"]
+    if low:
+        out.append(f"modes dwelled at one force level only, their second level beyond the "
+                   f"linearity budget (--linearity-budget "
+                   f"{result.settings.linearity_budget:g}): {', '.join(low)}")
     if skipped:
         out.append(f"modes not dwelled, their dwells beyond the dwell budget "
                    f"(--dwell-budget {result.settings.dwell_budget:g}): "

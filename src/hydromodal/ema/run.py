@@ -611,6 +611,8 @@ def _kept_dwell(d: dict, keep: list[int]) -> dict:
     out["accelerance"] = np.asarray(d["accelerance"])[keep]
     if d.get("noise") is not None:
         out["noise"] = np.asarray(d["noise"])[keep]
+    if isinstance(d.get("low"), dict):  # the second force level's dwell, the same way
+        out["low"] = _kept_dwell(d["low"], keep)
     return out
 
 
