@@ -210,6 +210,25 @@ K_FLOOR = 0.25
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _mode_terms(md, qq, qd, field):
+    """``(k, c)``: one mode's restoring and damping accelerations ``w^2 q`` and
+    ``2 zeta w q'``, with the field terms when ``field`` (softening cubic stiffness,
+    floored at K_FLOOR; damping rising with |q'|): one place for both plant steps."""
+    w = md.omega
+    k = w * w * qq
+    c = 2.0 * md.zeta * w * qd
+    if field:
+        if md.gamma != 0.0:
+            kf = 1.0 + md.gamma * qq * qq
+            if kf < K_FLOOR:
+                kf = K_FLOOR
+            k *= kf
+        if md.beta != 0.0:
+            c *= 1.0 + md.beta * abs(qd)
+    return k, c
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def modal_rates(qm, fa, modes, coupling, fld, fam, jf, dqm):
     """The structure under the actuator force ``fa``: the rates of the modal state ``qm``
     into ``dqm``; returns the mount's acceleration ``y_s'' = sum_r phi_r q_r''``.
@@ -230,20 +249,10 @@ def modal_rates(qm, fa, modes, coupling, fld, fam, jf, dqm):
     field = fld.on
     for r in range(modes.shape[0]):
         md = modes[r]
-        w = md.omega
-        qq = qm[r].q
         qd = qm[r].qd
-        k = w * w * qq
-        c = 2.0 * md.zeta * w * qd
+        k, c = _mode_terms(md, qm[r].q, qd, field)
         f = -md.phi * fa
         if field:
-            if md.gamma != 0.0:
-                kf = 1.0 + md.gamma * qq * qq
-                if kf < K_FLOOR:
-                    kf = K_FLOOR
-                k *= kf
-            if md.beta != 0.0:
-                c *= 1.0 + md.beta * abs(qd)
             f += fam[jf, r]
         y = f / md.mass - c - k
         dqm[r].q = qd
@@ -435,22 +444,12 @@ def modal_rates_multi(qm, fa, phis, modes, coupling, fld, fam, jf, dqm, ys):
     sm = 0.0  # the first mount's acceleration before the fixture's correction
     for r in range(nm):
         md = modes[r]
-        w = md.omega
-        qq = qm[r].q
         qd = qm[r].qd
-        kk = w * w * qq
-        c = 2.0 * md.zeta * w * qd
+        kk, c = _mode_terms(md, qm[r].q, qd, field)
         f = 0.0
         for k in range(nx):
             f -= phis[r, k] * fa[k]
         if field:
-            if md.gamma != 0.0:
-                kf = 1.0 + md.gamma * qq * qq
-                if kf < K_FLOOR:
-                    kf = K_FLOOR
-                kk *= kf
-            if md.beta != 0.0:
-                c *= 1.0 + md.beta * abs(qd)
             f += fam[jf, r]
         y = f / md.mass - c - kk
         dqm[r].q = qd
