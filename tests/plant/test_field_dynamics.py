@@ -22,7 +22,7 @@ from hydromodal.plant.field import (
     modal_matrices,
     true_modes,
 )
-from hydromodal.plant.structure import load_structure
+from hydromodal.plant.structure import StructureMode, load_structure
 
 TOML = """name = "dyn"
 exciter_point = "X"
@@ -224,3 +224,22 @@ def test_modal_matrices_of_a_plain_structure_are_diagonal(tmp_path):
     assert tm.frequency_hz == pytest.approx([m.frequency_hz for m in st.modes], rel=1e-12)
     assert tm.damping_ratio == pytest.approx([m.damping_ratio for m in st.modes], rel=1e-9)
     assert injected_truth(st) == {}
+
+
+def test_sine_on_random_is_each_alone_at_its_ends_and_both_together():
+    """The dwell under an ambient load (field_score): the combined describing function
+    reduces to the sine's harmonic balance without the random part and to the random
+    part's statistical linearisation without the sine."""
+    from hydromodal.plant.field import equivalent_linear_sine_random
+
+    m = StructureMode("soft", 2.0, 0.02, 1e4, {"X": 1.0, "S": 1.0},
+                      cubic_stiffness_per_m2=-2e5, damping_per_m_s=30.0)
+    q, s = 1e-3, 5e-4
+    assert equivalent_linear_sine_random(m, q, 0.0) == pytest.approx(
+        equivalent_linear(m, q, "sine"), rel=1e-12)
+    assert equivalent_linear_sine_random(m, 0.0, s) == pytest.approx(
+        equivalent_linear(m, s, "random"), rel=1e-12)
+    f, _ = equivalent_linear_sine_random(m, q, s)
+    w0 = 2 * math.pi * 2.0
+    assert (2 * math.pi * f) ** 2 == pytest.approx(w0**2 * (1 - 2e5 * (0.75 * q * q
+                                                                        + 3 * s * s)))

@@ -151,6 +151,15 @@ def detectable(structure, result) -> np.ndarray:
     return np.array(out)
 
 
+def _at_dwell(mode, rms_m_s2: float, phik: float, w_dw: float, s_amb: float) -> float:
+    """True frequency [Hz] of ``mode`` during a dwell at ``w_dw`` [rad/s] whose rms
+    response at the sensor of shape ``phik`` is ``rms_m_s2``, under an ambient random
+    response of rms displacement ``s_amb`` (:func:`fld.equivalent_linear_sine_random`;
+    the sine's peak displacement from the dwell's own frequency)."""
+    q = rms_m_s2 * math.sqrt(2) / phik / w_dw**2
+    return fld.equivalent_linear_sine_random(mode, q, s_amb)[0]
+
+
 def score_field(structure, result, seed: int = 1) -> dict:
     """Found, spurious, interval coverage and flags of one run (see the module text)."""
     truth = true_table(structure, result, seed)
@@ -183,12 +192,17 @@ def score_field(structure, result, seed: int = 1) -> dict:
         a = math.hypot(lin[i]["survey_response_rms_m_s2"] / phik, amb)
         t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(m, a, "random",
                                                                       "acceleration")
-        a_d = lin[i]["dwell_response_rms_m_s2"] * math.sqrt(2) / phik
-        f_d, _ = fld.equivalent_linear(m, math.hypot(a_d, amb), "sine", "acceleration")
+        # the dwell: a sine at the dwell's own frequency (not at the softened
+        # resonance) on top of the ambient's random response, whose rms displacement
+        # the survey's truth carries as well (so it cancels in the change)
+        w_dw = 2 * math.pi * (result.dwells[i].get("frequency_hz") or
+                              result.modes[i].frequency_hz)
+        s_amb = amb / (2 * math.pi * t["frequency_hz"]) ** 2
+
+        f_d = _at_dwell(m, lin[i]["dwell_response_rms_m_s2"], phik, w_dw, s_amb)
         t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]
         if "low_response_rms_m_s2" in lin[i]:  # a second force level was tested too
-            a_l = lin[i]["low_response_rms_m_s2"] * math.sqrt(2) / phik
-            f_l, _ = fld.equivalent_linear(m, math.hypot(a_l, amb), "sine", "acceleration")
+            f_l = _at_dwell(m, lin[i]["low_response_rms_m_s2"], phik, w_dw, s_amb)
             # the change over the tested amplitudes: the largest between any two
             fs_ = (t["frequency_hz"], f_d, f_l)
             lo_, hi_ = min(fs_), max(fs_)

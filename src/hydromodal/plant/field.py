@@ -687,6 +687,27 @@ def true_modes(structure: Structure, t_s: float | None = None, seed: int = 1,
                                for j in range(shapes.shape[1])]))
 
 
+def equivalent_linear_sine_random(mode: StructureMode, sine_q: float, random_s: float
+                                  ) -> tuple[float, float]:
+    """Equivalent-linear ``(frequency_hz, damping_ratio)`` seen by the sine component of
+    ``q = Q cos(w t) + x(t)``, ``x`` Gaussian of rms ``s`` (a dwell under an ambient load).
+
+    Combined describing function of the cubic term (Gelb & Vander Velde, sine plus
+    Gaussian input): ``w_eq^2 = w^2 (1 + gamma (3/4 Q^2 + 3 s^2))``, floored as in the
+    twin; the velocity-dependent damping takes the sine's ``8 / (3 pi) beta w_eq Q``
+    plus the random part's ``2 sqrt(2 / pi) beta w_eq s`` (an approximation: the exact
+    mixed mean of ``|q'|`` lies between their larger and their sum).  ``sine_q`` and
+    ``random_s`` are displacements at unit shape [m]; with ``random_s = 0`` this is
+    :func:`equivalent_linear`'s ``"sine"`` case.
+    """
+    w0 = 2 * math.pi * mode.frequency_hz
+    g, b = mode.cubic_stiffness_per_m2, mode.damping_per_m_s
+    q, sd = abs(sine_q), abs(random_s)
+    weq = w0 * math.sqrt(max(1 + g * (0.75 * q * q + 3.0 * sd * sd), STIFFNESS_FLOOR))
+    ceq = 1 + b * weq * (8 / (3 * math.pi) * q + 2 * math.sqrt(2 / math.pi) * sd)
+    return weq / (2 * math.pi), mode.damping_ratio * ceq * w0 / weq
+
+
 def equivalent_linear(mode: StructureMode, amplitude: float, kind: str = "sine",
                       measure: str = "displacement") -> tuple[float, float]:
     """Equivalent-linear ``(frequency_hz, damping_ratio)`` of an amplitude-dependent mode.
