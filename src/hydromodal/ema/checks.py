@@ -457,6 +457,7 @@ def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.
     order); ``l`` is solved by weighted least squares over the sensors.  Its 1-sigma
     from the dwell's noise through the Jacobian.  None when the dwell does not pin the
     pole (a residual at several sigma: the neighbours or a transient spoil it).
+    ``mode_accelerance`` is the mode alone at the sensors, ``h`` less the others.
     """
     from scipy import optimize
 
@@ -498,7 +499,9 @@ def dwell_pole(fit: ModalFit, m: FitMode, f_hz: float, h: np.ndarray, noise: np.
     return {"frequency_hz": f, "damping_ratio": zeta,
             "frequency_std_hz": math.sqrt(max(gf @ cov @ gf, 0.0) * max(chi2, 1.0)),
             "damping_std": math.sqrt(max(gz @ cov @ gz, 0.0) * max(chi2, 1.0)),
-            "chi2_reduced": chi2}
+            "chi2_reduced": chi2,
+            # the mode's own response at the dwell (the others' fitted part taken out)
+            "mode_accelerance": y}
 
 
 def strongest_sensor(fit: ModalFit, m: FitMode) -> int:
@@ -557,7 +560,9 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
             continue
         k = strongest_sensor(fit, m)
         a_s = mode_response_rms(fit, m, survey_freqs, survey_force, k)
-        a_d = abs(np.asarray(d["accelerance"])[k]) * d["force_n"] / math.sqrt(2)
+        # the mode's own rms response at its strongest sensor, as the survey's a_s is
+        # (a close neighbour's share of the sensor's response is not this mode's)
+        a_d = abs(sol["mode_accelerance"][k]) * d["force_n"] / math.sqrt(2)
         c = coherent[i] if coherent else 1.0  # channel-coherent noise (ambient)
         f_ref, s_ref = m.frequency_hz, c * m.frequency_std_hz
         dr = (drift or {}).get(i)
@@ -589,7 +594,7 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                            np.asarray(low["noise"])) if low.get("accelerance") is not None and \
             low.get("noise") is not None else None
         if sol_l is not None:
-            a_l = abs(np.asarray(low["accelerance"])[k]) * low["force_n"] / math.sqrt(2)
+            a_l = abs(sol_l["mode_accelerance"][k]) * low["force_n"] / math.sqrt(2)
             df2 = sol["frequency_hz"] - sol_l["frequency_hz"]
             sdf2 = c * math.hypot(sol["frequency_std_hz"], sol_l["frequency_std_hz"])
             if dr and "time_s" in d and "time_s" in low:  # the low dwell comes later
