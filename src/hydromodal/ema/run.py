@@ -988,6 +988,19 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
     fade_s = cfg.generator.fade_cycles
     second = []  # (dwell, mode, its reference sensor) to dwell at the second level
 
+    def ringing(dwell, m, k: int, cyc: int) -> float:
+        """Settle [s] for the previous dwell's mode, still ringing at sensor ``k`` (0:
+        none, or the same mode, whose transient the windows extrapolate)."""
+        if prev is None or prev[0] is m:
+            return 0.0
+        pm, resp_prev, t_end = prev
+        eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
+        a = resp_prev[k] / max(response(dwell.frequency_hz, dwell.amplitude_m)[k],
+                               1e-300) * window_leakage(pm.frequency_hz, dwell.frequency_hz,
+                                                        cyc)
+        tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
+        return tau_p * math.log(a / eps) - (ctl.time_s - t_end) if a > eps else 0.0
+
     def run_one(dwell, m, cyc, settle, store) -> None:
         # the sequencer's own LVDT-noise averaging (for the plan's amplitude tolerance)
         # is not what these dwells measure: a loose tolerance, one second at most
@@ -1034,16 +1047,8 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         kk = k if keep is None else keep[k]
         cyc = dwell_windows(m, dwell.frequency_hz, min(_noise_time(
             ms, cfg, m, kk, dwell.amplitude_m), DWELL_NOISE_MAX_S))
-        settle = neighbour_settle(fit, m, dwell.frequency_hz, cyc)
-        if prev is not None:  # the previous dwell's mode, still ringing
-            pm, resp_prev, t_end = prev
-            eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
-            a = resp_prev[k] / max(response(dwell.frequency_hz, dwell.amplitude_m)[k],
-                                   1e-300) * window_leakage(pm.frequency_hz,
-                                                            dwell.frequency_hz, cyc)
-            tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
-            if a > eps:
-                settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
+        settle = max(neighbour_settle(fit, m, dwell.frequency_hz, cyc),
+                     ringing(dwell, m, k, cyc))
         settle = min(max(settle, 0.0), 300.0)
         cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / dwell.frequency_hz
         if ctl.time_s - t_start + cost > budget:
@@ -1067,15 +1072,9 @@ def _tuned_dwells(ctl: Controller, cfg: RigConfig, fit: ModalFit, modes: list[Fi
         low = dataclasses.replace(dwell, amplitude_m=dwell.amplitude_m * LOW_LEVEL)
         cyc = dwell_windows(m, low.frequency_hz, min(_noise_time(
             ms, cfg, m, kk, low.amplitude_m), DWELL_NOISE_MAX_S))
-        settle = neighbour_settle(fit, m, low.frequency_hz, cyc)
         k = kk if keep is None else keep.index(kk)
-        pm, resp_prev, t_end = prev
-        eps = math.tan(math.radians(DWELL_PHASE_SIGMA_DEG))
-        a = resp_prev[k] / max(response(low.frequency_hz, low.amplitude_m)[k], 1e-300) \
-            * window_leakage(pm.frequency_hz, low.frequency_hz, cyc)
-        tau_p = 1.0 / (2 * math.pi * pm.frequency_hz * max(pm.damping_ratio, 1e-4))
-        if pm is not m and a > eps:
-            settle = max(settle, tau_p * math.log(a / eps) - (ctl.time_s - t_end))
+        settle = max(neighbour_settle(fit, m, low.frequency_hz, cyc),
+                     ringing(low, m, k, cyc))
         settle = min(max(settle, 0.0), 300.0)
         cost = settle + (2 * fade_s + 2 + DWELL_WINDOWS * cyc) / low.frequency_hz
         if ctl.time_s - t_low + cost > budget_low:

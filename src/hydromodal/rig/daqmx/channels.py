@@ -568,8 +568,9 @@ def parse_channel_map(table: Any, source: str, cfg=None) -> ChannelMap:
                       accels)
 
 
-def load_channel_map(path: str | Path, cfg=None) -> ChannelMap | None:
-    """The ``[daqmx]`` table of a rig TOML file, validated; ``None`` if it has none."""
+def read_daqmx_table(path: str | Path) -> dict | None:
+    """The raw ``[daqmx]`` table of a rig TOML file (``None`` if it has none); a file
+    that cannot be read or is not TOML is refused with its path."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -577,6 +578,10 @@ def load_channel_map(path: str | Path, cfg=None) -> ChannelMap | None:
         raise ConfigError(f"{p}: cannot read configuration ({exc.strerror})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    if "daqmx" not in data:
-        return None
-    return parse_channel_map(data["daqmx"], str(p), cfg)
+    return data.get("daqmx")
+
+
+def load_channel_map(path: str | Path, cfg=None) -> ChannelMap | None:
+    """The ``[daqmx]`` table of a rig TOML file, validated; ``None`` if it has none."""
+    table = read_daqmx_table(path)
+    return None if table is None else parse_channel_map(table, str(Path(path)), cfg)

@@ -36,7 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from hydromodal.errors import ConfigError
-from hydromodal.rig.daqmx.channels import ChannelMap, parse_channel_map
+from hydromodal.rig.daqmx.channels import ChannelMap, parse_channel_map, read_daqmx_table
 
 #: the roles a further exciter takes from the first when it does not give its own
 SHARED_ROLES = ("supply_pressure", "estop")
@@ -151,16 +151,7 @@ def _check_across(source: str, names, maps: list[ChannelMap], shared) -> None:
 def load_group_map(path, structure, cfg=None) -> GroupChannelMap | None:
     """The ``[daqmx]`` table of a rig TOML file for the exciters of ``structure``,
     validated; ``None`` if the file has none."""
-    import tomllib
     from pathlib import Path
 
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read configuration ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    if "daqmx" not in data:
-        return None
-    return parse_group_map(data["daqmx"], str(p), structure, cfg)
+    table = read_daqmx_table(path)
+    return None if table is None else parse_group_map(table, str(Path(path)), structure, cfg)
