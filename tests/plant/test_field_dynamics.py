@@ -243,3 +243,73 @@ def test_sine_on_random_is_each_alone_at_its_ends_and_both_together():
     w0 = 2 * math.pi * 2.0
     assert (2 * math.pi * f) ** 2 == pytest.approx(w0**2 * (1 - 2e5 * (0.75 * q * q
                                                                         + 3 * s * s)))
+
+
+def _forced(m, force_n, w, duration, fade_s, dt=2e-4):
+    """The twin's modal equation of ``m`` (unit shape at the force) driven by
+    ``force_n sin(w t)`` faded in over ``fade_s``, integrated with a fixed-step RK4;
+    returns the peak displacement over the last tenth of ``duration``."""
+    w0, z = 2 * math.pi * m.frequency_hz, m.damping_ratio
+    g, b, mm = m.cubic_stiffness_per_m2, m.damping_per_m_s, m.modal_mass_kg
+
+    def rate(t, y):
+        q, v = y
+        f = force_n * min(t / fade_s, 1.0) * math.sin(w * t) / mm
+        kf = max(1 + g * q * q, 0.25)
+        return np.array([v, f - 2 * z * w0 * v * (1 + b * abs(v)) - w0 * w0 * kf * q])
+
+    y, t, n = np.zeros(2), 0.0, int(duration / dt)
+    peak = 0.0
+    for j in range(n):
+        k1 = rate(t, y)
+        k2 = rate(t + dt / 2, y + dt / 2 * k1)
+        k3 = rate(t + dt / 2, y + dt / 2 * k2)
+        k4 = rate(t + dt, y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += dt
+        if j > 0.9 * n:
+            peak = max(peak, abs(y[0]))
+    return peak
+
+
+@pytest.mark.parametrize(("detune", "force"), [(0.0, 400.0), (-0.02, 400.0), (0.03, 1500.0)])
+def test_forced_sine_amplitude_against_the_modal_equation(detune, force):
+    """Harmonic balance of a driven softening, velocity-damped mode
+    (plant.field.forced_sine_amplitude) against the time integration of the twin's
+    modal equation: the steady peak within 2 % (the describing function's error is
+    O((gamma Q^2)^2) and the third harmonic's), at resonance, below it and above it
+    where the softened mode is far from the drive (1-6 % softening)."""
+    from hydromodal.plant.field import forced_sine_amplitude
+
+    m = StructureMode("m", 2.0, 0.02, 1e4, {"X": 1.0}, cubic_stiffness_per_m2=-4e3,
+                      damping_per_m_s=2.0)
+    w = 2 * math.pi * m.frequency_hz * (1 + detune)
+    q = forced_sine_amplitude(m, force, w)
+    got = _forced(m, force, w, duration=60.0, fade_s=5.0, dt=1e-3)
+    assert got == pytest.approx(q, rel=0.02)
+    f_eq, _ = equivalent_linear(m, q, "sine")
+    assert f_eq < m.frequency_hz * 0.995  # the drive does soften the mode
+
+
+def test_forced_sine_amplitude_takes_the_branch_reached_from_rest():
+    """Below the resonance of a softening mode, driven hard enough, harmonic balance has
+    three amplitudes (the Duffing fold: here about 1.1, 2.4 and 3.3 mm); a sine faded
+    in from rest stays on the smallest, which is returned (the RK4 integration of the
+    twin's equation agrees within 3 %)."""
+    from hydromodal.plant.field import equivalent_linear_sine_random, forced_sine_amplitude
+
+    m = StructureMode("m", 2.0, 0.01, 1e4, {"X": 1.0}, cubic_stiffness_per_m2=-2e4)
+    w = 2 * math.pi * m.frequency_hz * 0.93
+    q = forced_sine_amplitude(m, 200.0, w)
+
+    def excess(x):
+        fe, ze = equivalent_linear_sine_random(m, x, 0.0)
+        we = 2 * math.pi * fe
+        return x * abs(complex(we * we - w * w, 2 * ze * we * w)) - 200.0 / 1e4
+
+    grid = np.geomspace(1e-5, 1e-2, 4000)
+    roots = grid[np.flatnonzero(np.diff(np.sign([excess(x) for x in grid])))]
+    assert len(roots) == 3 and q == pytest.approx(roots[0], rel=2e-3)
+    got = _forced(m, 200.0, w, duration=80.0, fade_s=10.0, dt=1e-3)
+    assert got == pytest.approx(q, rel=0.03)
+    assert got < 0.5 * roots[-1]

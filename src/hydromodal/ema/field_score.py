@@ -7,9 +7,10 @@ Used by ``benchmarks/bench_ema_suite.py --field`` and its tests.  What the truth
   averaged over the survey's time under the structure's drift, and for an
   amplitude-dependent mode taken at the amplitude the survey tested it at (the
   equivalent-linear values of :func:`~hydromodal.plant.field.equivalent_linear` for the
-  rms modal acceleration of the mode during the survey: its response to the exciter,
-  estimated from the fit (the EMA's ``checks["linearity"]`` figure divided by the true
-  shape at that sensor), and its ambient response in its band, together);
+  rms modal acceleration of the mode during the survey: its response to the survey's
+  lines and its ambient response in its band, together, both from the truth); at a
+  dwell, the amplitude by harmonic balance of the mode's true equation under the
+  dwell's measured force (:func:`_at_dwell`): no sensor reading enters the truth;
 * **detectable**: a mode whose resonant response at the survey's force on its best
   sensor stands 10 dB above the ambient and sensor noise there, in the bandwidth of the
   survey time the settings allow (:func:`detectable`);
@@ -151,13 +152,17 @@ def detectable(structure, result) -> np.ndarray:
     return np.array(out)
 
 
-def _at_dwell(mode, rms_m_s2: float, phik: float, w_dw: float, s_amb: float) -> float:
-    """True frequency [Hz] of ``mode`` during a dwell at ``w_dw`` [rad/s] whose rms
-    response at the sensor of shape ``phik`` is ``rms_m_s2``, under an ambient random
-    response of rms displacement ``s_amb`` (:func:`fld.equivalent_linear_sine_random`;
-    the sine's peak displacement from the dwell's own frequency)."""
-    q = rms_m_s2 * math.sqrt(2) / phik / w_dw**2
-    return fld.equivalent_linear_sine_random(mode, q, s_amb)[0]
+def _at_dwell(structure, r: int, dwell: dict, w_dw: float, s_amb: float) -> float:
+    """True frequency [Hz] of mode ``r`` during ``dwell`` (its measured force amplitude
+    ``force_n`` at ``w_dw`` [rad/s]) under an ambient random response of rms displacement
+    ``s_amb``: the mode's amplitude by harmonic balance of its true equation under that
+    force (:func:`fld.forced_sine_amplitude`), then the sine-on-random describing
+    function (:func:`fld.equivalent_linear_sine_random`).  No sensor reading enters: a
+    sensor with a wrong sensitivity would carry its error into the truth."""
+    m = structure.modes[r]
+    f_modal = abs(m.shape[structure.exciter_point]) * float(dwell["force_n"])
+    q = fld.forced_sine_amplitude(m, f_modal, w_dw, s_amb)
+    return fld.equivalent_linear_sine_random(m, q, s_amb)[0]
 
 
 def score_field(structure, result, seed: int = 1) -> dict:
@@ -181,28 +186,24 @@ def score_field(structure, result, seed: int = 1) -> dict:
     match = _match(truth, result.modes)
     for i, r in match.items():
         t = truth[r]
-        if not t["nonlinear"] or i not in lin:  # one amplitude tested: as above
-            continue
+        d = result.dwells[i] if i < len(result.dwells) else None
+        if not t["nonlinear"] or i not in lin or not d or "force_n" not in d:
+            continue  # one amplitude tested: as above
         m = structure.modes[r]
-        k = int(np.argmax(np.abs(result.modes[i].shape)))
+        k = int(np.argmax(np.abs(phis[:, r])))
         phik = abs(phis[k, r]) or 1.0
-        # the mode vibrates under the exciter and the ambient load together: its
-        # amplitude during the survey is both (an ambient-driven softening is real)
-        amb = _ambient_modal_rms(structure, r, k, fs) / phik
-        a = math.hypot(lin[i]["survey_response_rms_m_s2"] / phik, amb)
-        t["frequency_hz"], t["damping_ratio"] = fld.equivalent_linear(m, a, "random",
-                                                                      "acceleration")
         # the dwell: a sine at the dwell's own frequency (not at the softened
         # resonance) on top of the ambient's random response, whose rms displacement
         # the survey's truth carries as well (so it cancels in the change)
-        w_dw = 2 * math.pi * (result.dwells[i].get("frequency_hz") or
-                              result.modes[i].frequency_hz)
+        w_dw = 2 * math.pi * (d.get("frequency_hz") or result.modes[i].frequency_hz)
+        amb = _ambient_modal_rms(structure, r, k, fs) / phik
         s_amb = amb / (2 * math.pi * t["frequency_hz"]) ** 2
-
-        f_d = _at_dwell(m, lin[i]["dwell_response_rms_m_s2"], phik, w_dw, s_amb)
+        f_d = _at_dwell(structure, r, d, w_dw, s_amb)
         t["shift_pct"] = 100 * (f_d - t["frequency_hz"]) / t["frequency_hz"]
-        if "low_response_rms_m_s2" in lin[i]:  # a second force level was tested too
-            f_l = _at_dwell(m, lin[i]["low_response_rms_m_s2"], phik, w_dw, s_amb)
+        low = d.get("low") or {}
+        if "force_n" in low and "low_response_rms_m_s2" in lin[i]:
+            # a second force level was tested too
+            f_l = _at_dwell(structure, r, low, w_dw, s_amb)
             # the change over the tested amplitudes: the largest between any two
             fs_ = (t["frequency_hz"], f_d, f_l)
             lo_, hi_ = min(fs_), max(fs_)

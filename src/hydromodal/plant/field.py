@@ -708,6 +708,42 @@ def equivalent_linear_sine_random(mode: StructureMode, sine_q: float, random_s: 
     return weq / (2 * math.pi), mode.damping_ratio * ceq * w0 / weq
 
 
+def forced_sine_amplitude(mode: StructureMode, modal_force_n: float, w: float,
+                          random_s: float = 0.0) -> float:
+    """Peak modal displacement ``Q`` [m at unit shape] of ``mode`` driven by a sine of
+    modal force amplitude ``modal_force_n`` [N] (the force times the shape at its point)
+    at ``w`` [rad/s], on top of a Gaussian response of rms ``random_s`` [m].
+
+    Harmonic balance of the twin's modal equation (:func:`equivalent_linear`) with the
+    sine-plus-random describing function of :func:`equivalent_linear_sine_random`:
+    ``Q |w_eq(Q)^2 - w^2 + 2 j zeta_eq(Q) w_eq(Q) w| = modal_force_n / m``.  A strongly
+    softening mode driven above its resonance has up to three such amplitudes (the
+    Duffing jump); the smallest is returned, the branch a sine faded in from rest at a
+    fixed frequency stays on.  It is the truth of a dwell's amplitude that no sensor's
+    reading enters (a sensor with a wrong sensitivity would carry its error into it).
+    """
+    a = abs(modal_force_n) / mode.modal_mass_kg
+    if a == 0.0:
+        return 0.0
+
+    def excess(q: float) -> float:
+        fe, ze = equivalent_linear_sine_random(mode, q, random_s)
+        we = 2 * math.pi * fe
+        return q * abs(complex(we * we - w * w, 2 * ze * we * w)) - a
+
+    w0 = 2 * math.pi * mode.frequency_hz
+    # zeta_eq w_eq >= zeta w0: the damping term alone exceeds the force beyond q_hi
+    q_hi = 1.01 * a / (2 * max(mode.damping_ratio, 1e-9) * w0 * max(w, 1e-9))
+    grid = np.geomspace(min(a / (w0 * w0 + w * w) * 1e-3, q_hi * 1e-6), q_hi, 2000)
+    vals = np.array([excess(float(q)) for q in grid])
+    j = int(np.flatnonzero(vals >= 0.0)[0])
+    if j == 0:
+        return float(grid[0])
+    from scipy.optimize import brentq
+
+    return float(brentq(excess, grid[j - 1], grid[j], xtol=1e-15, rtol=1e-12))
+
+
 def equivalent_linear(mode: StructureMode, amplitude: float, kind: str = "sine",
                       measure: str = "displacement") -> tuple[float, float]:
     """Equivalent-linear ``(frequency_hz, damping_ratio)`` of an amplitude-dependent mode.
