@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hydromodal.analysis.modal import identify
-from hydromodal.ema import checks
+from hydromodal.ema import checks, report
 from hydromodal.ema import generator as gen
 from hydromodal.ema.multisine import ChannelMonitor, ChannelStats
 from hydromodal.plant.structure import load_structure
@@ -210,10 +210,21 @@ def test_two_force_levels_flag_what_the_survey_cannot_resolve(bridge, fitted, gr
     modes = [dataclasses.replace(m, frequency_std_hz=0.01 * m.frequency_hz)
              for m in fit.modes]
     one = [{k: v for k, v in d.items() if k != "low"} for d in dwells]
-    flags, _ = checks.linearity_flags(fit, modes, one, grid, np.full(grid.size, 50.0))
+    flags, info = checks.linearity_flags(fit, modes, one, grid, np.full(grid.size, 50.0))
     assert flags == []  # one level: not resolved
+    # ... and the check says how coarse it was: 3 sigma of the survey's 1 %
+    assert info[1]["frequency_resolution_pct"] == pytest.approx(3.0, rel=0.02)
+    result = type("R", (), {"checks": {"linearity": info}, "flags": flags,
+                            "dwells": [{"status": "ok"}] * len(modes), "modes": modes,
+                            "settings": None})()
+    (line,) = [t for t in report.dwell_text(result) if "coarsely" in t]
+    assert "2 (±3 %)" in line and "1 (±3 %)" in line
     flags, info = checks.linearity_flags(fit, modes, dwells, grid, np.full(grid.size, 50.0))
     assert [f.subject for f in flags] == ["mode 2"]
+    # the two levels resolve to the 0.5 % floor; the flagged mode is not called coarse
+    assert info[0]["frequency_resolution_pct"] == pytest.approx(0.5, rel=1e-6)
+    result.checks, result.flags = {"linearity": info}, flags
+    assert not [t for t in report.dwell_text(result) if "coarsely" in t]
     assert "second force level" in flags[0].message
     f2 = fit.modes[1].frequency_hz
     assert info[1]["levels_df_hz"] / f2 == pytest.approx(-0.018, abs=0.001)

@@ -588,6 +588,10 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                    if da else math.nan}
         f_sig = abs(df) > 3 * sdf and abs(df) > min_shift * m.frequency_hz
         z_sig = abs(dz) > 3 * sdz and abs(dz) > min_damping_change * m.damping_ratio
+        # the smallest change of frequency the check could flag [% of f]: what "no
+        # amplitude flag" is worth (model-notes §47)
+        info[i]["frequency_resolution_pct"] = 100 * max(3 * sdf, min_shift * m.frequency_hz
+                                                        ) / m.frequency_hz
         levels = ""
         low = d.get("low") or {}
         sol_l = dwell_pole(fit, m, low["frequency_hz"], np.asarray(low["accelerance"]),
@@ -612,6 +616,9 @@ def linearity_flags(fit: ModalFit, modes: list[FitMode], dwells: list[dict],
                 "levels_df_hz": df2, "levels_df_sigma_hz": sdf2,
                 "levels_dzeta": dz2, "levels_dzeta_sigma": sdz2})
             f2 = abs(df2) > 3 * sdf2 and abs(df2) > min_shift * m.frequency_hz
+            info[i]["frequency_resolution_pct"] = min(
+                info[i]["frequency_resolution_pct"],
+                100 * max(3 * sdf2, min_shift * m.frequency_hz) / m.frequency_hz)
             z2 = abs(dz2) > 3 * sdz2 and abs(dz2) > min_damping_change * m.damping_ratio
             if (f2 or z2) and da2:
                 # the two levels are the cleaner measurement: their change and slope

@@ -80,6 +80,10 @@ def outside_text(outside: list[dict], f_lo: float, f_hi: float) -> list[str]:
     return out
 
 
+#: a linearity check coarser than this [% of f] is named in the report (the issue's 1 %)
+LINEARITY_RESOLUTION_PCT = 1.0
+
+
 def dwell_text(result) -> list[str]:
     """One sentence per flagged dwell (empty when every phase-resonance check passed)."""
     out, skipped = [], []
@@ -95,6 +99,18 @@ def dwell_text(result) -> list[str]:
         out.append(f"modes dwelled at one force level only, their second level beyond the "
                    f"linearity budget (--linearity-budget "
                    f"{result.settings.linearity_budget:g}): {', '.join(low)}")
+    flagged = {f.subject for f in getattr(result, "flags", []) if f.kind == "amplitude-dependent"}
+    coarse = [f"{i + 1} (±{v['frequency_resolution_pct']:.2g} %)"
+              for i, v in sorted((int(k), v) for k, v in
+                                 (result.checks.get("linearity") or {}).items())
+              if f"mode {i + 1}" not in flagged
+              and v.get("frequency_resolution_pct", 0.0) > LINEARITY_RESOLUTION_PCT]
+    if coarse:
+        out.append(f"linearity resolved only coarsely (the smallest change of frequency "
+                   f"between the tested amplitudes the check could flag, 3σ) on modes "
+                   f"{', '.join(coarse)}: an amplitude dependence below that is not "
+                   "excluded; more force, a longer dwell or a second force level "
+                   "(--linearity-budget) resolves it")
     if skipped:
         out.append(f"modes not dwelled, their dwells beyond the dwell budget "
                    f"(--dwell-budget {result.settings.dwell_budget:g}): "
