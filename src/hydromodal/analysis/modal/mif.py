@@ -43,3 +43,32 @@ def mif(h: np.ndarray, force: np.ndarray) -> np.ndarray:
     y = np.einsum("sif,if->sf", h, f)
     den = np.sum(np.abs(y) ** 2, axis=0)
     return 1.0 - np.sum(y.real**2, axis=0) / np.maximum(den, 1e-300)
+
+
+def dwell_mif(response: np.ndarray, force: np.ndarray, ratio: np.ndarray
+              ) -> tuple[float, float]:
+    """The MIF of one multi-exciter sine dwell from its measured phasors.
+
+    A dwell measures the response ``Y = H F_m`` to one force vector, not ``H``: the MIF
+    of :func:`mif` is then ``1 - ||Re(Y e^{-j theta})||^2 / ||Y||^2`` with ``theta`` the
+    measured force vector's phase, the argument of its projection on the real target
+    ratio, ``theta = arg(ratio^T F_m)`` (the forces of an appropriated dwell are in phase
+    or in antiphase up to what the rig achieves; the share of ``F_m`` out of that phase is
+    the force ratio's error, reported apart).
+
+    Parameters
+    ----------
+    response : (S,) complex response phasors (accelerance or receptance units alike).
+    force : (N,) complex force phasors measured.
+    ratio : (N,) real target force ratios.
+
+    Returns
+    -------
+    mif : float, 1 for a normal mode alone at its undamped natural frequency.
+    theta : the force reference phase [rad].
+    """
+    y = np.asarray(response, complex)
+    theta = float(np.angle(np.asarray(ratio, float) @ np.asarray(force, complex)))
+    yr = y * np.exp(-1j * theta)
+    den = float(np.sum(np.abs(y) ** 2))
+    return 1.0 - float(np.sum(yr.real**2)) / max(den, 1e-300), theta
