@@ -94,6 +94,8 @@ class AppropriatedSettings:
     compensate_timeout_s: float = 30.0
     own_settle_tau: float = 1.0  #: the dwelled mode's time constants before its windows
     max_settle_s: float = 300.0
+    #: which of the fit's modes (indices) to dwell on; ``None``: every one
+    modes: tuple[int, ...] | None = None
 
     def validate(self) -> None:
         """Refuse settings outside their meaning (one line naming the field)."""
@@ -125,6 +127,7 @@ class DwellPoint:
     ratio_error: float  #: ``||F_m / c - s F|| / ||s F||``
     mif: float  #: of the dwell, from the measured forces and responses
     modal_phase_deg: float  #: the response on the mode's shape, displacement to force
+    probe: bool = False  #: a point of the commands-to-forces matrix's measurement
 
     def to_json(self) -> dict:
         return {"frequency_hz": self.frequency_hz,
@@ -133,7 +136,7 @@ class DwellPoint:
                 "force_amplitude_n": np.abs(self.force_n).tolist(),
                 "force_phase_deg": np.degrees(np.angle(self.force_n)).tolist(),
                 "ratio_error": self.ratio_error, "mif": self.mif,
-                "modal_phase_deg": self.modal_phase_deg}
+                "modal_phase_deg": self.modal_phase_deg, "probe": self.probe}
 
 
 @dataclass
@@ -267,11 +270,18 @@ def run_appropriated_dwells(group: ControllerGroup, fit: PolyFit,
         raise InputError(f"the fit has {s_n} outputs but the group {len(group.sensor_fields)}"
                          " sensors")
     apps = appropriations if appropriations is not None else appropriate_modes(fit)
-    run = _Runner(group, fit, st, say)
+    todo = range(len(fit.modes)) if st.modes is None else st.modes
+    bad = [k for k in todo if not 0 <= k < len(fit.modes)]
+    if bad:
+        raise InputError(f"appropriated dwell setting modes: {bad} not among the fit's "
+                         f"{len(fit.modes)} modes")
+    if len(apps) != len(fit.modes):
+        raise InputError(f"{len(apps)} appropriations for the fit's {len(fit.modes)} modes")
+    run = _Runner(group, fit, st, lambda msg: say(f"[{group.time_s:.1f} s] {msg}"))
     out: dict[int, AppropriatedDwell] = {}
     # highest mode first: a dwelled mode rings on after its fade-out, the higher the
     # shorter
-    for r in sorted(range(len(fit.modes)), key=lambda k: -fit.modes[k].frequency_hz):
+    for r in sorted(set(todo), key=lambda k: -fit.modes[k].frequency_hz):
         d = run.one(r, apps[r])
         out[r] = d
         if d.status == "tripped":
@@ -288,6 +298,7 @@ class _Runner:
         self.prev: tuple[int, float, float] | None = None  # (mode, response, end time)
         self.sensors = tuple(s.removeprefix("acc_") for s in group.sensor_fields)
         self.rows = group.force_fields + group.sensor_fields
+        self.shape = np.zeros(len(self.sensors))  # the dwelled mode's, signed to its force
 
     # ---- the model's view --------------------------------------------------------------
     def response(self, f: float, force: np.ndarray) -> np.ndarray:
@@ -365,9 +376,14 @@ class _Runner:
         if not self.st.compensate:
             return
         ctl = [c for c, w in zip(self.g.controllers, weights, strict=True) if w >= 0.1]
+
+        def done(c) -> bool:  # converged, or at its clamp (it can do no more)
+            rc, p = float(c.cs.comp.rc), c.cp.comp
+            return (c.compensator.converged or c.compensator.updates > 0
+                    and not float(p.rc_min) < rc < float(p.rc_max))
+
         self.g.run_until(lambda g: all(c.signal_at_full_amplitude for c in g.controllers)
-                         and all(c.compensator.converged for c in ctl),
-                         self.st.compensate_timeout_s)
+                         and all(done(c) for c in ctl), self.st.compensate_timeout_s)
         self._check()
 
     def measure(self, f: float, cycles: int) -> tuple[np.ndarray, np.ndarray]:
@@ -375,8 +391,11 @@ class _Runner:
         ``cycles`` whole cycles each (the dwelled mode's transient extrapolated)."""
         n_cyc = int(round(self.fs / f * cycles))
         n_w = DWELL_WINDOWS
-        blk = self.g.record(n_w * n_cyc / self.fs)
-        self._check()
+        self.g.start_capture()
+        try:
+            self.advance(n_w * n_cyc / self.fs)  # a trip ends it at once
+        finally:
+            blk = self.g.stop_capture()
         data = np.asarray(blk[list(self.rows)], float)
         tt = np.asarray(blk["time"], float)
         n_have = data.shape[1]
@@ -476,7 +495,7 @@ class _Runner:
         own = -(self.fit.mode_contribution(np.array([f]), r)[:, :, 0] @ force)
         if float(np.imag(shape @ own)) > 0:
             shape = -shape
-        k_ref = int(np.argmax(np.abs(shape)))
+        self.shape = shape
         d.judged = np.abs(shape) >= st.node_share * np.max(np.abs(shape))
         self.say(f"mode {r + 1} ({m.frequency_hz:.4g} Hz): forces {_ratios(force)} x "
                  f"{s:.3g} N ({d.level_limit})")
@@ -491,26 +510,42 @@ class _Runner:
         g.start_signals()
         weights = np.abs(force) / np.max(np.abs(force))
         tuned = 0
-        while True:
-            # settle: fade-in or ramp, the compensators, the other modes' transients, then
+        jac = None  # the commands-to-forces matrix at this frequency
+        last = None  # (u, forces) of the previous correction's point
+
+        def settled() -> tuple[np.ndarray, np.ndarray]:
+            # fade-in or ramp, the compensators, the other modes' transients, then the
             # windows from which the mode's own is extrapolated
             self.wait_compensators(weights)
             settle = max(self.others_settle(r, f, force, cycles),
                          st.own_settle_tau * self._tau(r))
             self.advance(min(settle, st.max_settle_s))
-            fm, y = self.measure(f, cycles)
-            p = self._point(d, f, u, fm, y, s, force, shape, k_ref)
+            return self.measure(f, cycles)
+
+        n_corr = 0
+        while True:
+            fm, y = settled()
+            p = self._point(d, f, u, fm, y, s)
             self.say(f"mode {r + 1} at {f:.5g} Hz: ratio error {p.ratio_error:.2%}, MIF "
                      f"{p.mif:.4f}, modal phase {p.modal_phase_deg:.2f} deg")
-            n_corr = sum(1 for q in d.points if q.frequency_hz == f) - 1
             if p.ratio_error > st.ratio_tol and n_corr < st.force_iterations:
-                u_new = self._correct(u, fm, force, s)
+                if jac is None:
+                    jac, u, fm = self._probe(d, r, f, u, fm, settled)
+                else:
+                    du, df = u - last[0], fm - last[1]
+                    n2 = float(np.real(np.vdot(du, du)))
+                    if n2 > 0:  # Broyden's update
+                        jac = jac + np.outer(df - jac @ du, du.conj()) / n2
+                last = (u.copy(), fm.copy())
+                c = complex(force @ fm)
+                u_new = u + np.linalg.solve(jac, s * force * (c / abs(c)) - fm)
                 u_new, s = self._fit_envelope(d, f, u_new, s)
                 d.force_level_n = s
                 dphi = np.angle(u_new / np.where(u == 0, 1, u))
                 self.set_all(f, np.abs(u_new) * np.exp(1j * np.angle(u)))
                 self.shift_phases(f, np.abs(u_new) * np.exp(1j * np.angle(u)), dphi)
                 u = u_new
+                n_corr += 1
                 continue
             dev = p.modal_phase_deg + 90.0
             if abs(dev) > st.tune_tol_deg and tuned < st.tune_steps:
@@ -522,6 +557,7 @@ class _Runner:
                 f = f_new
                 self.set_all(f, u)
                 tuned += 1
+                jac, last, n_corr = None, None, 0
                 continue
             break
         self._finish(d, r, p, shape)
@@ -532,21 +568,38 @@ class _Runner:
         self._check()
         self.prev = (r, resp, g.time_s)
 
-    def _correct(self, u: np.ndarray, fm: np.ndarray, force: np.ndarray, s: float
-                 ) -> np.ndarray:
-        """Each exciter's command by its own measured gain toward ``s F`` at the force
-        vector's present phase (a diagonal Newton step)."""
-        c = complex(force @ fm)
-        target = s * force * (c / abs(c))
-        gain = np.where(np.abs(u) > 0, fm / np.where(u == 0, 1, u), 0)
-        out = u.copy()
-        ok = np.abs(gain) > 0
-        out[ok] = target[ok] / gain[ok]
-        return out
+    def _probe(self, d: AppropriatedDwell, r: int, f: float, u: np.ndarray,
+               fm: np.ndarray, settled) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The commands-to-forces matrix ``dF / du`` ``(N, N)`` complex, measured: each
+        exciter's command in turn changed in amplitude by a quarter (down if up would
+        leave its envelope), a settled point each.  The structure couples the exciters
+        (a heavy moving mass on a resonating mount reads mostly the structure's motion:
+        its own gain alone is far from the matrix), so one column per exciter.  Returns
+        the matrix and the last probe's commands and forces."""
+        n = u.size
+        jac = np.zeros((n, n), complex)
+        env = np.array([envelope_amplitude(c, f) for c in self.g.cfgs])
+        big = float(np.max(np.abs(u)))
+        for k in range(n):
+            mag = max(abs(u[k]), 0.1 * big * self.masses.max() / self.masses[k])
+            ph = np.exp(1j * np.angle(u[k])) if abs(u[k]) > 1e-6 else 1.0
+            step = 0.25 * mag * ph
+            if abs(u[k] + step) > env[k]:
+                step = -step if abs(u[k] - step) > 1e-6 else 0.5 * step
+            u2 = u.copy()
+            u2[k] = u[k] + step
+            # a probe moves the amplitude only (a phase of 0 or pi: the sign flips none)
+            self.set_all(f, u2)
+            f2, y2 = settled()
+            self._point(d, f, u2, f2, y2, d.force_level_n, probe=True)
+            jac[:, k] = (f2 - fm) / step
+            u, fm = u2, f2
+        self.say(f"mode {r + 1}: commands-to-forces matrix probed ({n} points)")
+        return jac, u, fm
 
     def _point(self, d: AppropriatedDwell, f: float, u: np.ndarray, fm: np.ndarray,
-               y: np.ndarray, s: float, force: np.ndarray, shape: np.ndarray, k_ref: int
-               ) -> DwellPoint:
+               y: np.ndarray, s: float, probe: bool = False) -> DwellPoint:
+        force, shape = d.target_ratio, self.shape
         c = complex(force @ fm) / s
         err = float(np.linalg.norm(fm / c - s * force) / s)
         mi, theta = dwell_mif(y, fm, force)
@@ -555,7 +608,7 @@ class _Runner:
         d.sensor_phase_deg = _wrap_deg(np.degrees(np.angle(disp * sgn)))
         modal = complex(shape @ disp)
         p = DwellPoint(f, u.copy(), fm, y, err, mi, float(_wrap_deg(math.degrees(
-            np.angle(modal)))))
+            np.angle(modal)))), probe)
         d.points.append(p)
         d.mif = mi
         return p
@@ -568,7 +621,7 @@ class _Runner:
         # the damping from two points of different phase (the last two frequencies)
         pts = {}
         for q in d.points:
-            if q.ratio_error <= st.ratio_tol or q is p:
+            if not q.probe and (q.ratio_error <= st.ratio_tol or q is p):
                 pts[q.frequency_hz] = q
         fr = sorted(pts.values(), key=lambda q: abs(q.modal_phase_deg + 90.0))
         notes = []
