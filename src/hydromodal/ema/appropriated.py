@@ -189,8 +189,8 @@ class AppropriatedDwell:
     @property
     def max_phase_dev_deg(self) -> float:
         """The largest ``|phase + 90|`` over the judged sensors."""
-        if not self.judged.any():
-            return math.nan
+        if not self.judged.any() or self.sensor_phase_deg.size != self.judged.size:
+            return math.nan  # nothing measured (yet)
         return float(np.max(np.abs(self.sensor_phase_deg[self.judged] + 90.0)))
 
     def to_json(self) -> dict:
