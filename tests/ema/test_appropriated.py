@@ -58,6 +58,7 @@ def footbridge():
     return st, _fit(st)
 
 
+@pytest.mark.slow
 def test_every_mode_of_the_two_exciter_footbridge_reaches_mif_095(footbridge):
     st, fit = footbridge
     grp = _group(st)
@@ -84,6 +85,7 @@ def test_every_mode_of_the_two_exciter_footbridge_reaches_mif_095(footbridge):
     assert not grp.any_tripped and not grp.running
 
 
+@pytest.mark.slow
 def test_a_heavy_exciter_has_its_force_ratio_held(footbridge):
     """XB carries 450 kg: its load cell reads mostly the structure's motion at its mount,
     so the commands from the moving masses miss the ratio by ~70 %.  The measured

@@ -18,13 +18,15 @@ of the force vector.  Per dwell:
    antiphase by the sign of ``F_k``; each exciter's amplitude compensator (eq. 2.23) holds
    its displacement amplitude against that target, as the thesis's dwell does.
 3. **The force ratio, held.**  The load cells' settled phasors ``F_m`` are compared with
-   the target (``c`` the complex least-squares scale of ``F_m`` on ``s F``; the ratio
-   error ``||F_m / c - s F|| / ||s F||``).  Beyond ``ratio_tol`` each exciter's command is
-   corrected by its own measured gain ``F_m,k / u_k`` (a diagonal Newton step: the
-   amplitude through the generator's one-cycle ramp, the phase by running that exciter
-   ``delta f`` off the dwell frequency for a whole number of blocks, which shifts its
-   phase accumulator by exactly ``2 pi delta f T`` without a step), at most
-   ``force_iterations`` times.
+   the target (``c`` the complex least-squares scale of ``F_m`` on ``F``; the ratio error
+   ``||F_m / c - s F|| / s``).  Beyond ``ratio_tol`` the commands-to-forces matrix ``J``
+   is measured (each exciter's amplitude in turn a quarter larger, a settled point each:
+   the structure couples the exciters, a heavy moving mass reads mostly its mount's
+   motion) and Newton steps ``u += J^-1 (s F e^{j arg c} - F_m)`` follow, ``J``
+   Broyden-updated, at most ``force_iterations``: the amplitude through the generator's
+   one-cycle ramp, the phase by running that exciter ``delta f`` off the dwell frequency
+   for a whole number of blocks, which moves its phase accumulator by exactly ``2 pi
+   delta f T`` without a step.
 4. **Settle** (the SIMO dwell's rule, :func:`hydromodal.ema.run.neighbour_settle`, with
    the appropriated force): the other modes' transients are waited for, ``tau_q ln(a_q /
    tan 0.5 deg)`` with ``a_q`` their share at the reference sensor; the dwelled mode's own
@@ -364,10 +366,11 @@ class _Runner:
         blk = self.g.block_ticks / self.fs
         # at most 0.5 % off the dwell frequency, at least two cycles
         t = max(2.0 / f, big / (2 * math.pi * 0.005 * f))
-        t = math.ceil(t / blk - 1e-9) * blk
-        self.set_all(f + dphi / (2 * math.pi * t), u)
-        self.g.advance(t)
-        self._check()
+        nb = math.ceil(t / blk - 1e-9)
+        self.set_all(f + dphi / (2 * math.pi * nb * blk), u)
+        for _ in range(nb):  # whole blocks, counted: the phase gained is exact
+            self.g.advance(blk)
+            self._check()
         self.set_all(f, u)
 
     def wait_compensators(self, weights: np.ndarray) -> None:

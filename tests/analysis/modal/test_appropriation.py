@@ -85,3 +85,20 @@ def test_real_force_of_one_mode_and_refusals():
         real_force(np.ones((1, 2), complex))
     with pytest.raises(InputError, match="no line"):
         appropriate(GRID, np.ones((3, 2, GRID.size)), 20.0, 30.0)
+
+
+def test_dwell_mif_from_measured_phasors():
+    """One dwell's MIF: the response's share in quadrature with the force vector's phase,
+    whatever that common phase (the rig's lag), 0 for a response in phase with it."""
+    from hydromodal.analysis.modal.mif import dwell_mif
+
+    shape, ratio = np.array([1.0, -0.5, 0.3]), np.array([0.8, -0.6])
+    for lag in (0.0, -1.7, 2.9):
+        fm = 40.0 * ratio * np.exp(1j * lag)
+        m, theta = dwell_mif(1j * shape * np.exp(1j * lag), fm, ratio)
+        assert m == pytest.approx(1.0, abs=1e-12)
+        assert theta == pytest.approx(lag, abs=1e-12)
+        assert dwell_mif(shape * np.exp(1j * lag), fm, ratio)[0] == pytest.approx(0.0, abs=1e-12)
+    # 10 % of the response in phase: MIF 1 - 0.1^2 / (1 + 0.1^2)
+    m, _ = dwell_mif((1j + 0.1) * shape, 40.0 * ratio + 0j, ratio)
+    assert m == pytest.approx(1 - 0.01 / 1.01, rel=1e-12)
