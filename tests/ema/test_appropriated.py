@@ -171,6 +171,8 @@ def test_a_trip_on_one_exciter_mid_dwell_stops_all_and_returns_what_it_has(footb
     assert grp.tripped == {"X": "group", "XB": "estop"}
     assert 10.0 <= d.time_s <= 11.0
     assert d.to_json()["trip"] == ["XB", "estop"]
+    with pytest.raises(InputError, match="tripped .exciter 'XB': estop.; reset it first"):
+        run_appropriated_dwells(grp, fit)
 
 
 def test_refusals():

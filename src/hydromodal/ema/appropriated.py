@@ -259,11 +259,16 @@ def run_appropriated_dwells(group: ControllerGroup, fit: PolyFit,
     Raises
     ------
     InputError
-        The fit's references or sensors are not the group's.
+        The fit's references or sensors are not the group's, a setting is out of range,
+        or the group is tripped.
     """
     st = settings or AppropriatedSettings()
     st.validate()
     say = log or (lambda _m: None)
+    if group.any_tripped:
+        o = group.trip_origin
+        raise InputError("appropriated dwells refused: the group is tripped"
+                         + (f" (exciter {o[0]!r}: {o[1]})" if o else "") + "; reset it first")
     s_n, n_in = fit.linear.psi.shape[0], fit.participation.shape[1]
     if n_in != len(group.names):
         raise InputError(f"the fit has {n_in} references but the group {len(group.names)} "
