@@ -187,3 +187,39 @@ def test_refusals():
     fit1 = identify_polyref(GRID, h, 1e-3 * np.abs(h) + 1e-9)
     with pytest.raises(InputError, match="1 references but the group 2"):
         run_appropriated_dwells(grp, fit1)
+
+
+def test_the_force_vector_is_scaled_as_a_whole_never_one_exciter():
+    """XB allowed half the acceleration of X: XB's envelope sets the level and X runs
+    below its own, the ratio unchanged; at the full envelope (share 1) a tuning step
+    that needs 1 % more stroke scales the whole vector down and says so."""
+    from hydromodal.ema.survey import envelope_amplitude
+
+    st = _two_x()
+    fit = _fit(st)
+    cfg = RigConfig()
+    half = dataclasses.replace(cfg, limits=dataclasses.replace(
+        cfg.limits, max_acceleration_m_s2=0.5 * cfg.limits.max_acceleration_m_s2))
+    d = run_appropriated_dwells(_group(st, [cfg, half]), fit,
+                                AppropriatedSettings(modes=(1,)))[0]
+    assert d.status == "ok", d.reason
+    assert d.level_limit == "exciter 'XB' at 0.6 of its envelope"
+    amp = np.abs(d.last.command_m)
+    assert amp[1] == pytest.approx(0.6 * envelope_amplitude(half, d.last.frequency_hz),
+                                   rel=1e-3)
+    assert amp[0] == pytest.approx(amp[1], rel=1e-3)  # equal forces: X at 0.3 of its own
+    assert d.last.ratio_error <= 0.02
+    # a stroke-limited envelope (80 mm of stroke: 31 mm at 1.85 Hz, both frequencies),
+    # the full envelope and a fit 0.5 % high: the step down in frequency needs more
+    # stroke for the same force, and the whole vector is scaled down
+    short = dataclasses.replace(cfg, actuator=dataclasses.replace(cfg.actuator,
+                                                                  stroke_m=0.08))
+    fit_hi = _fit(_variant(st, 0, frequency_hz=1.86))
+    d = run_appropriated_dwells(_group(st, short), fit_hi, AppropriatedSettings(
+        modes=(0,), share=1.0, max_response_m_s2=100.0))[0]
+    f0, f1 = d.points[0].frequency_hz, d.last.frequency_hz
+    assert (f1 / f0) ** 2 == pytest.approx(0.989, abs=5e-4)
+    assert len(d.scaled) == 1 and "force vector scaled to 98.9%" in d.scaled[0]
+    env = envelope_amplitude(short, f1)
+    assert np.abs(d.last.command_m) == pytest.approx([env, env], rel=1e-6)
+    assert d.last.ratio_error <= 0.02 and d.status == "ok", d.reason
