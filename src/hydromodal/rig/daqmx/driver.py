@@ -34,6 +34,9 @@ class Driver:
     AnalogSingleChannelWriter: Any = None
     DigitalSingleChannelReader: Any = None
     DigitalSingleChannelWriter: Any = None
+    #: several exciters (issue 22): one AO task of N commands, one DI task of E-stop lines
+    AnalogMultiChannelWriter: Any = None
+    DigitalMultiChannelReader: Any = None
     #: ``(task) -> None``: DAQmxSetRealTimeConvLateErrorsToWarnings(task, True)
     convert_late_errors_to_warnings: Any = None
     DaqWarning: type = Warning  #: ``nidaqmx.errors.DaqWarning``
@@ -53,9 +56,11 @@ def real_driver() -> Driver:
         import nidaqmx.errors
         from nidaqmx.stream_readers import (
             AnalogMultiChannelReader,
+            DigitalMultiChannelReader,
             DigitalSingleChannelReader,
         )
         from nidaqmx.stream_writers import (
+            AnalogMultiChannelWriter,
             AnalogSingleChannelWriter,
             DigitalSingleChannelWriter,
         )
@@ -80,6 +85,8 @@ def real_driver() -> Driver:
                   AnalogSingleChannelWriter=AnalogSingleChannelWriter,
                   DigitalSingleChannelReader=DigitalSingleChannelReader,
                   DigitalSingleChannelWriter=DigitalSingleChannelWriter,
+                  AnalogMultiChannelWriter=AnalogMultiChannelWriter,
+                  DigitalMultiChannelReader=DigitalMultiChannelReader,
                   convert_late_errors_to_warnings=convert_late_errors_to_warnings,
                   DaqWarning=nidaqmx.errors.DaqWarning)
 

@@ -327,6 +327,23 @@ class FakeHardware:
                  clock: str = "samples", commit_s: float = 0.0) -> None:
         from hydromodal.rig.simulated import SimulatedRig
 
+        self._init_bus(cfg, chmap, (chmap,), devices, pace, clock, commit_s)
+        twin_faults = [f for f in faults if f[0] not in HW_FAULTS]
+        self.twin = SimulatedRig(cfg, model, twin_faults, structure=structure)
+        self.structure = structure
+        # the wiring: physical input -> role and its channel-map entry
+        self._wire.update({c.channel: (r, c) for r, c in chmap.analog.items()})
+        self._wire_structure(chmap, structure)
+        self._noise_rng = np.random.default_rng(cfg.simulated_rig.seed + 1)
+        self.m = self.twin.read()
+        self._sense()
+        self._x_prev = [self.twin.position_m] * 2
+        self._init_delays(faults)
+
+    def _init_bus(self, cfg, chmap: ChannelMap, maps, devices, pace: bool, clock: str,
+                  commit_s: float) -> None:
+        """The devices, their outputs (every map's), the clock, the watchdogs: what does
+        not depend on the twin behind the terminals."""
         if clock not in ("samples", "wall"):
             raise ValueError(f"clock {clock!r}: samples or wall")
         self.cfg, self.chmap = cfg, chmap
@@ -336,42 +353,27 @@ class FakeHardware:
         self.devices = {n: FakeDevice(n, p) for n, p in devices}
         for d in self.devices.values():
             d.hw = self
-        twin_faults = [f for f in faults if f[0] not in HW_FAULTS]
-        self.twin = SimulatedRig(cfg, model, twin_faults, structure=structure)
-        self.structure = structure
         #: IEPE channel settings as created: physical channel -> excitation, sensitivity
         self.iepe: dict[str, dict[str, Any]] = {}
-        # the wiring: physical input -> role and its channel-map entry
-        self._wire: dict[str, tuple[str, Any]] = {c.channel: (r, c)
-                                                  for r, c in chmap.analog.items()}
-        self._wire.update({a.channel: (a.role, a) for a in chmap.accelerometers})
-        names = structure.sensor_names if structure is not None else []
-        self._sensor = {a.channel: names.index(a.sensor) for a in chmap.accelerometers
-                        if a.sensor in names}
-        self._measure_structure = "load_cell" in chmap.analog or bool(chmap.accelerometers)
-        self.acc = np.zeros(len(names))
-        self.force_n = 0.0
-        self._noise_rng = np.random.default_rng(cfg.simulated_rig.seed + 1)
+        self._wire: dict[str, tuple[str, Any]] = {}
         self.rate = chmap.sample_rate_hz or cfg.controller.rate_hz
         self.dt = 1.0 / self.rate
         self.log: list[tuple] = []  #: every call but the per-sample reads/writes
         self.counts = {"read": 0, "write": 0, "wait": 0, "attr_queries": 0}
         self.outputs: dict[str, float] = {}  #: physical AO channel/DO line -> value
-        for r, c in chmap.analog.items():
-            if r in ("command", "reference"):
-                self.outputs[c.channel] = 0.0
-        for d in chmap.digital.values():
-            if d.role != "estop":
-                self.outputs[d.line] = 0.0
+        for m in maps:
+            for r, c in m.analog.items():
+                if r in ("command", "reference"):
+                    self.outputs[c.channel] = 0.0
+            for d in m.digital.values():
+                if d.role != "estop":
+                    self.outputs[d.line] = 0.0
         self.reserved: dict[str, str] = {}
         self.k = 0  #: sample clocks since the clock started
         self.clock_running = False
         self._t_wall0 = 0.0
         self.watchdogs: list[FakeWatchdogTask] = []
         self.expirations: list[dict] = []  #: hardware time and outputs at each expiry
-        self.m = self.twin.read()
-        self._sense()
-        self._x_prev = [self.twin.position_m] * 2
         self._late_pending = 0
         self._stalls: list[tuple[float, float]] = []
         self._lates: list[tuple[float, int]] = []
@@ -382,6 +384,25 @@ class FakeHardware:
         self._ai_task: FakeTask | None = None  #: the running buffered AI task
         self.locked_devices: set[str] = set()  #: chassis locked by a watchdog expiry
         self._ext = {"d": 0.0, "e_prev": 0.0}
+        #: IEPE channel -> hardware sample index at which its excitation came on
+        self._iepe_on: dict[str, int] = {}
+        self._iepe_settled: set[str] = set()  #: excitation on, the bias step gone
+        self.tasks: list[FakeTask] = []  #: every task created (for resets)
+
+    def _wire_structure(self, chmap: ChannelMap, structure) -> None:
+        """The accelerometers' wiring to the structure's sensors."""
+        self._wire.update({a.channel: (a.role, a) for a in chmap.accelerometers})
+        names = structure.sensor_names if structure is not None else []
+        self._sensor = {a.channel: names.index(a.sensor) for a in chmap.accelerometers
+                        if a.sensor in names}
+        self._measure_structure = "load_cell" in chmap.analog or bool(chmap.accelerometers)
+        self.acc = np.zeros(len(names))
+        self.force_n = 0.0
+
+    def _init_delays(self, faults) -> None:
+        """The accelerometers' input delays (at the twin's state now), the hardware
+        faults, the first compiled step off the wall clock."""
+        chmap = self.chmap
         # delta-sigma input delay (NI 9234: 38.4 / fs + 3 us) of each accelerometer on
         # such a module, at the rate the module commits for the fake's clock
         self.input_delay_s: dict[str, float] = {}
@@ -397,10 +418,6 @@ class FakeHardware:
         self._history = {p: deque(maxlen=depth) for p in self.input_delay_s}
         for p, h in self._history.items():
             h.extend([self._acceleration(p)] * h.maxlen)
-        #: IEPE channel -> hardware sample index at which its excitation came on
-        self._iepe_on: dict[str, int] = {}
-        self._iepe_settled: set[str] = set()  #: excitation on, the bias step gone
-        self.tasks: list[FakeTask] = []  #: every task created (for resets)
         for f in faults:
             if f[0] in HW_FAULTS:
                 self.inject(*f)

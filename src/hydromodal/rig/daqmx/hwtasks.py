@@ -48,20 +48,26 @@ def add_inputs(ni: Driver, task, chmap: ChannelMap) -> None:
     excitation (``ExcitationSource.INTERNAL``, ``iepe_current_ma``), its sensitivity in
     mV/g and the values in m/s^2.
     """
-    c = ni.constants
     for ch in chmap.ai():
-        term = getattr(c.TerminalConfiguration, _TERM[ch.terminal])
-        if isinstance(ch, Accelerometer) and ch.iepe:
-            task.ai_channels.add_ai_accel_chan(
-                ch.channel, ch.role, terminal_config=term, min_val=-ch.range_g * G,
-                max_val=ch.range_g * G, units=c.AccelUnits.METERS_PER_SECOND_SQUARED,
-                sensitivity=ch.sensitivity_mv_per_g,
-                sensitivity_units=c.AccelSensitivityUnits.MILLIVOLTS_PER_G,
-                current_excit_source=c.ExcitationSource.INTERNAL,
-                current_excit_val=ch.iepe_current_ma * 1e-3)
-        else:
-            task.ai_channels.add_ai_voltage_chan(ch.channel, ch.role, terminal_config=term,
-                                                 min_val=ch.min_v, max_val=ch.max_v)
+        add_input(ni, task, ch, ch.role)
+
+
+def add_input(ni: Driver, task, ch, name: str) -> None:
+    """One analogue input ``ch`` (a map entry) on ``task``, named ``name`` (see
+    :func:`add_inputs`)."""
+    c = ni.constants
+    term = getattr(c.TerminalConfiguration, _TERM[ch.terminal])
+    if isinstance(ch, Accelerometer) and ch.iepe:
+        task.ai_channels.add_ai_accel_chan(
+            ch.channel, name, terminal_config=term, min_val=-ch.range_g * G,
+            max_val=ch.range_g * G, units=c.AccelUnits.METERS_PER_SECOND_SQUARED,
+            sensitivity=ch.sensitivity_mv_per_g,
+            sensitivity_units=c.AccelSensitivityUnits.MILLIVOLTS_PER_G,
+            current_excit_source=c.ExcitationSource.INTERNAL,
+            current_excit_val=ch.iepe_current_ma * 1e-3)
+    else:
+        task.ai_channels.add_ai_voltage_chan(ch.channel, name, terminal_config=term,
+                                             min_val=ch.min_v, max_val=ch.max_v)
 
 
 class HardwareTasks:
