@@ -72,20 +72,30 @@ def make_twin_group(cfgs, structure: Structure, model: str = "nonlinear",
 
 
 def make_rig_group(kind: str, cfgs, structure: Structure, *, model: str = "nonlinear",
-                   faults: dict | None = None) -> RigGroup:
+                   faults: dict | None = None, config_path=None,
+                   pace: bool = False) -> RigGroup:
     """The lockstep group of ``--rig KIND`` for the exciters of ``structure``: the twin
-    (``sim``).
+    (``sim``), or every exciter on one NI-DAQmx card on the real driver (``daqmx``: the
+    configuration file's ``[daqmx]`` map with ``[daqmx.exciters]``) or the fake with the
+    twin of the group behind its terminals (``daqmx-twin``, without a map the bundled
+    X Series example with further exciters on free channels; paced with ``pace``).
 
     Raises
     ------
     InputError
-        A rig kind that has no group yet, or a fault of the fake hardware on the twin.
+        A fault of the fake hardware on the twin.
+    ConfigError
+        A bad group map (file, exciter, table, key and limit named), none for
+        ``daqmx``, or one the group rig does not run.
     """
-    if kind != "sim":
-        raise InputError(f"--rig {kind}: several exciters run on the twin (--rig sim) "
-                         "only so far")
     for fs in (faults or {}).values():
-        if any(f[0] in HW_FAULTS for f in fs):
+        if kind == "sim" and any(f[0] in HW_FAULTS for f in fs):
             raise InputError("--fault host-stall and late act on the fake NI-DAQmx driver "
                              "only (--rig daqmx-twin)")
-    return make_twin_group(cfgs, structure, model, faults)
+    if kind == "sim":
+        return make_twin_group(cfgs, structure, model, faults)
+    from hydromodal.rig.daqmx.group import group_map_for, make_group
+
+    gmap = group_map_for(config_path, cfgs, kind, structure)
+    grp, _ = make_group(kind, cfgs, gmap, structure, model=model, faults=faults, pace=pace)
+    return grp

@@ -189,6 +189,11 @@ E_CHASSIS_WD = -201478  # CHASSIS_WATCHDOG_TIMER_EXPIRED
 E_WD_RESERVE = -201477  # CANT_RESERVE_WATCHDOG_TASK_WHILE_OTHER_TASKS_RESERVED
 E_MISSED_3 = -201027  # WAIT_FOR_NEXT_SAMPLE_CLOCK_OR_READ_DETECTED_3_OR_MORE_MISSED_...
 E_READ_LATE = -200843  # READ_NOT_COMPLETE_BEFORE_3_SAMP_CLK_EDGES
+E_ROUTE_TERM = -89120  # INVALID_ROUTING_SOURCE_TERMINAL_NAME_ROUTING
+E_NO_ROUTE = -200395  # NO_COMMON_TRIG_LINE_FOR_TASK_ROUTE
+E_TRIG_HWTSP = -200812  # TRIG_WHEN_AOHW_TIMED_SINGLE_PT_SAMP_MODE
+#: the AI's terminals an output task may follow (its sample clock, its start trigger)
+AI_TERMINALS = ("ai/SampleClock", "ai/StartTrigger")
 #: volts of an IEPE sensor's bias step on the AC-coupled input when the excitation
 #: comes on (it decays with the coupling's time constant, clipped at the range)
 IEPE_BIAS_V = 10.0
@@ -852,6 +857,7 @@ class _Timing:
                                    f"{dev.product_type}", E_BAD_VALUE, t.name)
             committed = max(committed, coerced_rate(dev.product_type, rate))
         t.mode, t.rate, t.buffer = sample_mode, committed, samps_per_chan
+        t.clock_source = source
         hw.log.append(("timing", t.name, sample_mode.name, rate, source))
 
     @property
@@ -886,6 +892,7 @@ class _StartTrigger:
         self.task = task
 
     def cfg_dig_edge_start_trig(self, trigger_source, trigger_edge=Edge.RISING):
+        self.task.start_trigger = trigger_source
         self.task.hw.log.append(("start_trigger", self.task.name, trigger_source))
 
 
@@ -913,6 +920,8 @@ class FakeTask:
         self.first_wait = True
         self.missed = 0  #: sample clocks the last wait found missed
         self.late_warnings = False  #: ConvertLateErrorsToWarnings
+        self.clock_source = ""  #: the sample clock's source terminal ("": its own)
+        self.start_trigger = ""  #: the digital start trigger's source ("": none)
         self.ai_channels, self.ao_channels = _AIChannels(self, "ai"), _AOChannels(self, "ao")
         self.do_channels, self.di_channels = _DOChannels(self, "do"), _DIChannels(self, "di")
         self.timing = _Timing(self)
@@ -936,6 +945,7 @@ class FakeTask:
             self._commit()
         elif action is TaskMode.TASK_VERIFY:
             self.hw.check_chassis(self._phys(), self.name)
+            self._check_sync(starting=False)
         else:
             raise FakeDaqError(f"the fake models TASK_VERIFY and TASK_COMMIT only, not "
                                f"{action.name}", E_BAD_VALUE, self.name)
@@ -957,9 +967,65 @@ class FakeTask:
         self.committed = True
         hw.poll()
 
+    def _ai_running(self) -> bool:
+        """A timed AI task runs: the one sample clock has started."""
+        return any(t.running and t.mode is not None and not t.closed and
+                   any(c[0] == "ai" for c in t.channels) for t in self.hw.tasks)
+
+    def _check_sync(self, starting: bool) -> None:
+        """One sample clock and one start for the inputs and the outputs, as the fake
+        models a card or chassis (its one clock is the AI task's).
+
+        A timed AO task follows the AI: its sample clock is the AI's
+        (``/<dev>/ai/SampleClock``, hardware-timed single point) or its start trigger is
+        the AI's (``/<dev>/ai/StartTrigger``, buffered), on the device or chassis of its
+        channels, and it is started before the AI (armed).  As NI-DAQmx refuses: a
+        terminal that is no device's (-89120), a route to another device (-200395), a
+        start trigger on a hardware-timed single-point AO (-200812), at verifying and at
+        starting.  The fake's own refusals (-200077), at starting: an AO on a clock of its
+        own (NI-DAQmx would run it, unsynchronised with the inputs) or started after the
+        AI (it would miss the start and its first clocks).
+        """
+        kinds = {c[0] for c in self.channels}
+        if self.mode is None or "ao" not in kinds:
+            return
+        hw = self.hw
+        if self.start_trigger and self.mode is AcquisitionType.HW_TIMED_SINGLE_POINT:
+            raise FakeDaqError("Triggers are not supported for analog output tasks in "
+                               "hardware-timed single-point sample mode", E_TRIG_HWTSP,
+                               self.name)
+        follows = []
+        for term in (self.clock_source, self.start_trigger):
+            if not term:
+                continue
+            dev, _, sig = term.strip("/").partition("/")
+            if dev not in hw.devices or sig not in AI_TERMINALS:
+                raise FakeDaqError(f"Source terminal to be routed could not be found on "
+                                   f"the device: {term}", E_ROUTE_TERM, self.name)
+            away = [p for p in self._phys() if hw.chassis_of(p) != dev]
+            if away:
+                raise FakeDaqError(f"No registered trigger lines could be found between "
+                                   f"the devices in the route: {term} -> {away[0]}",
+                                   E_NO_ROUTE, self.name)
+            follows.append(term)
+        if not starting:  # verified: the fake's own refusals come at the start
+            return
+        if not follows:
+            raise FakeDaqError("the fake runs one sample clock, the AI task's: a timed AO "
+                               "task takes the AI's sample clock (/<dev>/ai/SampleClock) or "
+                               "its start trigger (/<dev>/ai/StartTrigger); on its own "
+                               "clock NI-DAQmx would run it unsynchronised with the inputs",
+                               E_BAD_VALUE, self.name)
+        if self._ai_running():
+            raise FakeDaqError(f"AO task started after the AI task it follows "
+                               f"({', '.join(follows)}): it missed the start and the first "
+                               "sample clocks (start the outputs first, the AI last)",
+                               E_BAD_VALUE, self.name)
+
     def start(self) -> None:
         hw = self.hw
         hw.poll()
+        self._check_sync(starting=True)
         self._commit()
         kinds = {c[0] for c in self.channels}
         if self.mode is not None and abs(self.rate - hw.rate) > 1e-9 * hw.rate:
@@ -1154,6 +1220,28 @@ class DigitalSingleChannelReader:
         data[:] = bool(self._task._read(None)[0])
 
 
+class AnalogMultiChannelWriter:
+    """``nidaqmx.stream_writers.AnalogMultiChannelWriter``: one value per channel."""
+
+    def __init__(self, task_out_stream, auto_start=None) -> None:
+        self._task = task_out_stream.task
+        self.verify_array_shape = True
+
+    def write_one_sample(self, data, timeout=10):
+        return self._task._write([float(v) for v in data])
+
+
+class DigitalMultiChannelReader:
+    """``nidaqmx.stream_readers.DigitalMultiChannelReader``: one line per channel."""
+
+    def __init__(self, task_in_stream) -> None:
+        self._task = task_in_stream.task
+        self.verify_array_shape = True
+
+    def read_one_sample_one_line(self, data, timeout=10):
+        data[:] = [bool(v) for v in self._task._read(None)]
+
+
 class DigitalSingleChannelWriter:
     """``nidaqmx.stream_writers.DigitalSingleChannelWriter``."""
 
@@ -1316,5 +1404,7 @@ def fake_driver(hw: FakeHardware) -> Driver:
                   AnalogSingleChannelWriter=AnalogSingleChannelWriter,
                   DigitalSingleChannelReader=DigitalSingleChannelReader,
                   DigitalSingleChannelWriter=DigitalSingleChannelWriter,
+                  AnalogMultiChannelWriter=AnalogMultiChannelWriter,
+                  DigitalMultiChannelReader=DigitalMultiChannelReader,
                   convert_late_errors_to_warnings=convert_late_errors_to_warnings,
                   DaqWarning=FakeDaqWarning)
