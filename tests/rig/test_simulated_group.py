@@ -9,7 +9,7 @@ import pytest
 
 from hydromodal.config import RigConfig
 from hydromodal.control.params import Signal
-from hydromodal.errors import InputError, RigError
+from hydromodal.errors import ConfigError, InputError, RigError
 from hydromodal.plant.structure import default_structure_path, load_structure
 from hydromodal.rig.base import RECORD_FIELDS
 from hydromodal.rig.factory import make_rig_group, make_twin
@@ -143,7 +143,7 @@ def test_a_port_runs_nothing_alone_and_groups_need_one_clock():
         make_rig_group("sim", [cfg, fast], st)
     with pytest.raises(InputError, match="2 exciter points .* 3 configurations"):
         make_rig_group("sim", [cfg] * 3, st)
-    with pytest.raises(InputError, match="only so far"):
+    with pytest.raises(ConfigError, match=r"--rig daqmx .* needs one with \[daqmx.exciters\]"):
         make_rig_group("daqmx", cfg, st)
 
 

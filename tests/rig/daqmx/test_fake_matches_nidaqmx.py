@@ -103,7 +103,9 @@ def test_real_driver_wraps_nidaqmx_and_the_ctypes_wait():
     ("AnalogMultiChannelReader", "read_many_sample"),
     ("DigitalSingleChannelReader", "read_one_sample_multi_line"),
     ("AnalogSingleChannelWriter", "write_one_sample"),
-    ("AnalogSingleChannelWriter", "write_many_sample")])
+    ("AnalogSingleChannelWriter", "write_many_sample"),
+    ("AnalogMultiChannelWriter", "write_one_sample"),
+    ("DigitalMultiChannelReader", "read_one_sample_one_line")])
 def test_stream_readers_and_writers_take_the_real_parameters(cls, meth):
     import nidaqmx.stream_readers as readers
     import nidaqmx.stream_writers as writers
