@@ -44,6 +44,7 @@ from hydromodal.config import RigConfig
 from hydromodal.control.tick import group_trip, tick
 from hydromodal.errors import ConfigError, RigError
 from hydromodal.rig.base import N_RECORD, Block, Measurement, Rig, RigGroup, record_sample
+from hydromodal.rig.daqmx.channels import Accelerometer
 from hydromodal.rig.daqmx.common import check_capabilities
 from hydromodal.rig.daqmx.direct import WD_WRITE_CODES, arm_problem
 from hydromodal.rig.daqmx.driver import Driver, device_table
@@ -77,6 +78,38 @@ def tick_group(css, cps, lv, ps, cycle, estop, cur, man, t, waves, wave_len, ext
                       nan, nan)
         for i in range(extra.shape[1]):
             out[k, N_RECORD + i, j] = extra[k, i]
+
+
+def conversion_table(entries) -> tuple[np.ndarray, ...]:
+    """The arrays :func:`convert` takes for ``entries`` (``(AI index, map entry)`` or
+    ``None``: not measured, NaN)."""
+    idx = np.array([-1 if e is None else e[0] for e in entries], np.int64)
+    acc = np.array([e is not None and isinstance(e[1], Accelerometer) for e in entries])
+    off, sc, pol, div = (np.zeros(len(entries)) for _ in range(4))
+    for i, e in enumerate(entries):
+        if e is None:
+            continue
+        ch = e[1]
+        if acc[i]:
+            pol[i], div[i] = ch.polarity, 1.0 if ch.iepe else ch.volts_per_m_s2
+        else:
+            off[i], sc[i] = ch.offset_v, ch.scale
+    return idx, off, sc, pol, div, acc
+
+
+@njit(cache=True, error_model="numpy")
+def convert(vals, idx, off, sc, pol, div, acc, out):
+    """``out[i]``: the AI task's value ``vals[idx[i]]`` in SI, as the map entry's
+    ``to_si`` computes it (an analogue role ``(v - offset_v) * scale``, an accelerometer
+    ``polarity * v / (V per m/s^2)``, 1 for IEPE); NaN where ``idx[i] < 0``."""
+    for i in range(idx.size):
+        j = idx[i]
+        if j < 0:
+            out[i] = math.nan
+        elif acc[i]:
+            out[i] = pol[i] * vals[j] / div[i]
+        else:
+            out[i] = (vals[j] - off[i]) * sc[i]
 
 
 @dataclass(frozen=True)
@@ -350,10 +383,17 @@ class DaqmxRigGroup(RigGroup):
         self._extra = [[(ix[k]["load_cell"], by[k]["load_cell"])] +
                        [(ix[0][f], by[0][f]) for f in self.sensor_fields]
                        for k in range(nx)]
-        self._lv, self._ps, self._cur = np.zeros(nx), np.zeros(nx), np.full(nx, math.nan)
+        # every value of a sample from the AI task's in one compiled pass: LVDT, supply,
+        # valve current of each exciter, then each exciter's extra rows
+        rows = [e[0] for e in self._own] + [e[1] for e in self._own] + \
+            [e[2] for e in self._own] + [e for ex in self._extra for e in ex]
+        self._conv = conversion_table(rows)
+        self._si = np.zeros(len(rows))
+        self._lv, self._ps, self._cur = (self._si[i * nx:(i + 1) * nx] for i in range(3))
         self._est = np.zeros(nx, dtype=bool)
+        self._est_idx = np.array(self.hw.estop_index)
         self._man = np.zeros(nx)  #: each manifold DO as commanded (the recorded row)
-        self._ex = np.zeros((nx, len(self.extra_fields)))
+        self._ex = self._si[3 * nx:].reshape(nx, len(self.extra_fields))
         self._vals = None
         self.samples = 0
         self.late_total = self.late_run = self.max_late_run = 0
@@ -563,14 +603,8 @@ class DaqmxRigGroup(RigGroup):
                 self.late_run = 0
             if k_prev >= 0:
                 cycle = self.dt * (self._k - k_prev)
-        for k, (lv, ps, cur) in enumerate(self._own):
-            self._lv[k] = lv[1].to_si(vals[lv[0]])
-            self._ps[k] = ps[1].to_si(vals[ps[0]])
-            self._cur[k] = cur[1].to_si(vals[cur[0]]) if cur is not None else math.nan
-            self._est[k] = lines[hw.estop_index[k]]
-            ex = self._ex[k]
-            for i, (ai, ch) in enumerate(self._extra[k]):
-                ex[i] = ch.to_si(vals[ai])
+        convert(vals, *self._conv, self._si)
+        self._est[:] = lines[self._est_idx]
         if wait:
             self._deliver_trip()
         return self._now_s(), cycle
