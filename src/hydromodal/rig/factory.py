@@ -5,7 +5,8 @@ a rig here and then talks to it through :class:`~hydromodal.rig.base.Rig` alone:
 :func:`make_rig` for the rig of ``--rig`` (``sim``: the digital twin; ``daqmx``: an
 NI-DAQmx rig on the real driver; ``daqmx-twin``: the same backend on the fake driver with
 the twin behind its terminals), :func:`make_twin` for a simulated rig wherever the
-application simulates on purpose (tuning, calibration, the EMA's default).
+application simulates on purpose (tuning, calibration, the EMA's default);
+:func:`make_rig_group` / :func:`make_twin_group` for several exciters on one structure.
 """
 
 from __future__ import annotations

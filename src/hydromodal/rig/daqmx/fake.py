@@ -16,6 +16,9 @@ What it models
   close, on-demand and hardware-timed single-point reads/writes and buffered
   (continuous) input/output without regeneration (an underflow is error -200290);
   outputs keep their last value after a task stops, as real ones do;
+* **one clock and one start**: a timed AO follows the AI task (its sample clock or its
+  start trigger, on the same device) and is started before it; anything else is refused
+  (:meth:`FakeTask._check_sync`: NI-DAQmx's codes where NI-DAQmx refuses);
 * **the sample clock**: hardware time advances one period per clock; the latched
   outputs are applied to the twin at each clock and the twin's sensors read back;
   run as fast as possible, or paced to the wall clock (``pace=True``: a host that

@@ -28,7 +28,7 @@ one-exciter map, the exciter named); then, across exciters: one clock (every ana
 input on the device or chassis of the first exciter's LVDT, every analogue output on
 the one of its command), no physical channel or line of two exciters (the shared roles
 aside), and the exciters are the structure's exciter points.  This module validates;
-the rig that runs such a map is not built yet (docs/model-notes.md §41.8).
+:mod:`hydromodal.rig.daqmx.group` runs such a map (docs/model-notes.md §44).
 """
 
 from __future__ import annotations
