@@ -62,9 +62,11 @@ def one(args):
             "unexplained": r.unexplained, "trips": r.trips}
 
 
-def one_field(seed, linearity_budget=0.0):
+def one_field(seed, linearity_budget=0.0, nonlinear=False):
     """One structure in field conditions and the same one in the clean world
-    (``linearity_budget``: :attr:`EmaSettings.linearity_budget`, both worlds)."""
+    (``linearity_budget``: :attr:`EmaSettings.linearity_budget`, both worlds); with
+    ``nonlinear`` the field world only, 1-2 modes made amplitude-dependent at the dwells'
+    amplitude (:func:`generator.nonlinear_at_test`)."""
     from hydromodal.config import load_config
     from hydromodal.ema import generator as gen
     from hydromodal.ema.field_score import score_field
@@ -72,9 +74,12 @@ def one_field(seed, linearity_budget=0.0):
     from hydromodal.ema.validation import score
 
     cfg = load_config("450kg")
-    out = {"seed": seed, "linearity_budget": linearity_budget}
-    for world, st in (("field", gen.random_structure(seed, field=True)),
-                      ("clean", gen.random_structure(seed))):
+    out = {"seed": seed, "linearity_budget": linearity_budget, "nonlinear": nonlinear}
+    worlds = [("field", gen.random_structure(seed, field=True)),
+              ("clean", gen.random_structure(seed))]
+    if nonlinear:
+        worlds = [("field", gen.nonlinear_at_test(worlds[0][1], seed))]
+    for world, st in worlds:
         t = time.perf_counter()
         try:
             r = run_ema(cfg, st, 1.0, 10.0, EmaSettings(linearity_budget=linearity_budget))
@@ -108,19 +113,21 @@ def _clean(sc):
             "rows": sc.rows, "missed": sc.missed, "flags": {}}
 
 
-def _cached(out: str | None, seed: int, lin: float = 0.0):
+def _cached(out: str | None, seed: int, lin: float = 0.0, nonlinear: bool = False):
     """Function computing one seed, reading and writing ``OUT/seed-N.json`` when ``out``."""
     if out is None:
-        return one_field(seed, lin)
+        return one_field(seed, lin, nonlinear)
     path = Path(out) / f"seed-{seed}.json"
     if path.exists():
         r = json.loads(path.read_text())
-        if r.get("linearity_budget", 0.0) != lin:  # a cache of other settings
+        if r.get("linearity_budget", 0.0) != lin or r.get("nonlinear", False) != nonlinear:
             raise SystemExit(f"{path}: kept with --linearity-budget "
-                             f"{r.get('linearity_budget', 0.0):g}, asked {lin:g}: use "
+                             f"{r.get('linearity_budget', 0.0):g}"
+                             f"{' --nonlinear' if r.get('nonlinear') else ''}, asked "
+                             f"{lin:g}{' --nonlinear' if nonlinear else ''}: use "
                              "another --out")
         return r
-    r = one_field(seed, lin)
+    r = one_field(seed, lin, nonlinear)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(r, default=_plain))
     return json.loads(path.read_text())
@@ -143,7 +150,8 @@ def field_main(a) -> None:
         res = [json.loads(p.read_text()) for p in sorted(
             Path(a.out).glob("seed-*.json"), key=lambda p: int(p.stem.split("-")[1]))]
     with ProcessPoolExecutor(max(1, a.jobs)) as ex:
-        for r in ex.map(_cached, [a.out] * len(jobs), jobs, [a.linearity_budget] * len(jobs)):
+        for r in ex.map(_cached, [a.out] * len(jobs), jobs, [a.linearity_budget] * len(jobs),
+                        [a.nonlinear] * len(jobs)):
             res.append(r)
             if a.verbose:
                 f = r.get("field", {})
@@ -153,7 +161,8 @@ def field_main(a) -> None:
                       f"{[x['kind'] + ':' + x['subject'] for x in f.get('flags_raised', [])]}"
                       f" injected {r.get('injected')}", flush=True)
     summary = {}
-    for world in ("field", "clean"):
+    worlds = ("field",) if a.nonlinear else ("field", "clean")
+    for world in worlds:
         ok = [r[world] for r in res if "error" not in r.get(world, {"error": 1})]
         rows = [x for r in ok for x in r["rows"]]
         flags: dict = {}
@@ -185,18 +194,18 @@ def field_main(a) -> None:
     summary["field"]["rig_time_ratio_median"] = float(np.median(ratio)) if ratio else None
     summary["wall_s"] = time.perf_counter() - t0
     if a.json:
-        print(json.dumps({**summary["field"], "clean": summary["clean"],
+        print(json.dumps({**summary["field"], "clean": summary.get("clean"),
                           "wall_s": summary["wall_s"]}))
         return
     for r in res:
-        for world in ("field", "clean"):
+        for world in worlds:
             w = r.get(world, {})
             if "error" in w:
                 print(f"seed {r['seed']} {world}: ERROR {w['error']}")
             elif w.get("missed") or w.get("spurious"):
                 print(f"seed {r['seed']} {world}: found {w['found']}/{w['detectable']}, "
                       f"spurious {w['spurious']}, missed {w['missed']}")
-    for world in ("field", "clean"):
+    for world in worlds:
         s = summary[world]
         print(f"[{world}] structures {s['structures']} ({s['failed']} failed), detectable "
               f"{s['detectable']}, found {s['found']} "
@@ -206,10 +215,12 @@ def field_main(a) -> None:
               f"{s['damping_error_pct_median']:.3g} %; rig time median "
               f"{s['rig_time_s_median']:.0f} s")
         if world == "field":
+            rt = (f"; rig time field/clean median {s['rig_time_ratio_median']:.2f} max "
+                  f"{s['rig_time_ratio_max']:.2f}" if s["rig_time_ratio_max"] is not None
+                  else "")
             print(f"[field] 95 % interval coverage: frequency "
                   f"{100 * s['coverage_frequency']:.1f} %, damping "
-                  f"{100 * s['coverage_damping']:.1f} %; rig time field/clean median "
-                  f"{s['rig_time_ratio_median']:.2f} max {s['rig_time_ratio_max']:.2f}")
+                  f"{100 * s['coverage_damping']:.1f} %{rt}")
             for k, v in sorted(s["flags"].items()):
                 print(f"[field] flag {k:20s} injected {v['injected']:3d}  detected "
                       f"{v['detected']:3d}  false {v['false']:3d}")
@@ -236,6 +247,10 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="with --field: one JSON object")
     ap.add_argument("--linearity-budget", type=float, default=0.0,
                     help="with --field: the EMA's second force level (both worlds)")
+    ap.add_argument("--nonlinear", action="store_true",
+                    help="with --field: 1-2 modes of every structure amplitude-dependent "
+                         "at the dwells' amplitude (generator.nonlinear_at_test), the "
+                         "field world only: the amplitude-dependent flag's validation")
     ap.add_argument("--summary-only", action="store_true",
                     help="with --field --out: summarise the seeds kept in OUT, run nothing")
     ap.add_argument("--out", default=None,

@@ -342,6 +342,43 @@ def draw_field(structure: Structure, seed: int, exciter: Exciter | None = None
                                field=fc)
 
 
+def nonlinear_at_test(structure: Structure, seed: int, exciter: Exciter | None = None,
+                      drop: tuple[float, float] = (0.015, 0.04), dwell_share: float = 0.6,
+                      max_response_m_s2: float = 2.0) -> Structure:
+    """``structure`` with 1-2 of its modes made amplitude-dependent where the EMA tests
+    them: a frequency drop drawn in ``drop`` and a damping rise of 0-50 % at the mode's
+    expected *dwell* amplitude (the validation of the amplitude-dependent flag,
+    docs/model-notes.md §47).
+
+    :func:`draw_field` calibrates its nonlinearity at the resonant amplitude under the
+    exciter's whole envelope force, which the EMA never reaches: its dwells drive at
+    ``dwell_share`` of the envelope and keep the predicted response under
+    ``max_response_m_s2`` at every sensor (``EmaSettings``' defaults), so its drawn
+    changes are mostly well under 1 % over the tested amplitudes.  Here the peak modal
+    acceleration of the dwell is taken as ``min(dwell_share a_r, max_response_m_s2 /
+    max_k |phi_kr|)`` (``a_r`` of :func:`resonant_amplitudes`) and the softening and the
+    velocity damping are solved there by harmonic balance, as :func:`draw_field` does.
+    The modes are drawn by ``default_rng([seed, 47])``; everything else of
+    ``structure`` (its field conditions included) is kept.
+    """
+    rng = np.random.default_rng([seed, 47])
+    modes = list(structure.modes)
+    amp = resonant_amplitudes(structure, exciter)
+    phis = structure.shape_matrix()
+    for r in rng.choice(len(modes), min(len(modes), int(rng.integers(1, 3))), replace=False):
+        m = modes[r]
+        a = min(dwell_share * amp[r], max_response_m_s2 / float(np.max(np.abs(phis[:, r]))))
+        d = rng.uniform(*drop)
+        e = rng.uniform(0.0, 0.5)
+        weq = 2 * math.pi * m.frequency_hz * (1 - d)
+        q = a / weq**2
+        gamma = ((1 - d) ** 2 - 1) / (0.75 * q * q)
+        beta = e / (8 / (3 * math.pi) * weq * q)
+        modes[r] = dataclasses.replace(m, cubic_stiffness_per_m2=float(gamma),
+                                       damping_per_m_s=float(beta))
+    return dataclasses.replace(structure, modes=tuple(modes))
+
+
 def stepped_sine_sigma(f_hz: np.ndarray, force_n: np.ndarray,
                        noise_density: np.ndarray) -> np.ndarray:
     """``(S, F)`` complex std of stepped-sine FRF points from the sensor noise.
