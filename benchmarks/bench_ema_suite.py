@@ -22,15 +22,32 @@ object: ``detectable``, ``found``, ``spurious``, ``coverage_frequency``,
 ``coverage_damping``, ``flags`` = {kind: {injected, detected, false}} and the clean-world
 figures beside them.
 
+``--exciters 2`` (issue 22): instead, the symmetric structures of
+:func:`hydromodal.ema.generator.symmetric_structure` (seeds ``seed .. seed + n - 1``: even
+seeds a repeated pair, odd seeds a 0.1 %-split pair; exciter points ``X`` and ``X2``),
+each tested twice on the twin: **SIMO** -- ``run_ema`` as ``ema run`` on a one-exciter
+structure (``X`` alone: the one-exciter twin drives the first exciter point; ``--survey
+auto``, no dwells) -- and **MIMO** -- ``run_mimo_ema`` on the two-exciter twin group (the
+Hadamard multisine survey, H1 MIMO, poly-reference); **sdypy-EMA** 0.31 is run on the
+MIMO run's FRF matrix as the peer (its ``lscf`` on every FRF stacked, one scalar
+denominator: it has no matrix-denominator poly-reference estimator; poles picked with the
+truth's help; ``bench_mimo_id.sdypy_modes``).  Scored by ``bench_mimo_id.match``: a true
+mode found within 0.5 % in frequency, 10 % in damping, MAC >= 0.95; per pair the members
+found and the MAC between their identified shapes (<= 0.1 to count as separated);
+spurious: identified modes matched to no true mode.  ``--json``: one object per seed
+and the totals.
+
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_ema_suite.py [--n 50] [--jobs 2]
-[--field] [--json] [--out DIR]`` (``--out``: each seed's result kept as ``DIR/seed-N.json``
-and reused, so a long field suite can be resumed; delete the folder after a code change).
+[--field] [--json] [--out DIR] [--exciters 2]`` (``--out``: each seed's result kept as
+``DIR/seed-N.json`` and reused, so a long field suite can be resumed; delete the folder
+after a code change).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -216,6 +233,131 @@ def field_main(a) -> None:
     print(f"suite wall time: {summary['wall_s']:.0f} s on {a.jobs} process(es)")
 
 
+def one_mimo(seed: int) -> dict:
+    """One symmetric structure: SIMO (``run_ema``, exciter X) and MIMO (``run_mimo_ema``,
+    X and X2) on the twin, sdypy-EMA on the MIMO FRFs; scored per true mode."""
+    import bench_mimo_id as bm
+
+    from hydromodal.config import load_config
+    from hydromodal.ema import generator as gen
+    from hydromodal.ema.mimo_run import run_mimo_ema
+    from hydromodal.ema.run import EmaSettings, run_ema
+
+    case = gen.symmetric_structure(seed)
+    st = case.structure
+    cfg = load_config("450kg")
+    out = {"seed": seed, "kind": case.kind, "modes": len(st.modes),
+           "sensors": len(st.sensors), "pair_hz": [st.modes[r].frequency_hz
+                                                   for r in case.pair]}
+    runs = {}
+    t = time.perf_counter()
+    try:
+        r1 = run_ema(cfg, st, 1.0, 10.0, EmaSettings(dwell=False))
+        runs["simo"] = (r1.modes, r1.simulated_s, time.perf_counter() - t)
+    except Exception as exc:  # noqa: BLE001 - a failed structure is a result
+        out["simo"] = {"error": repr(exc)}
+    t = time.perf_counter()
+    try:
+        r2 = run_mimo_ema(cfg, st, 1.0, 10.0, dwell=False)
+        runs["mimo"] = (r2.modes, r2.simulated_s, time.perf_counter() - t)
+        t = time.perf_counter()
+        runs["peer"] = (bm.sdypy_modes(st, r2.frf.h, r2.frf.freqs_hz), 0.0,
+                        time.perf_counter() - t)
+        out["mimo_survey"] = r2.survey_json()
+    except Exception as exc:  # noqa: BLE001
+        out["mimo"] = {"error": repr(exc)}
+    for key, (modes, rig_s, wall_s) in runs.items():
+        got, spur = bm.match(st, modes)
+        n, m = bm.pair_row(case, got)
+        out[key] = {"pair_found": n, "pair_mac": None if math.isnan(m) else m,
+                    "spurious": spur, "found": len(got), "rig_s": rig_s, "wall_s": wall_s,
+                    "identified": len(modes), "pair_errors": bm.pair_errors(case, got)}
+    return out
+
+
+def mimo_main(a) -> None:
+    """``--exciters 2``: SIMO vs MIMO on the twin, sdypy-EMA on the MIMO FRFs."""
+    seeds = [a.seed + k for k in range(a.n)]
+    t0 = time.perf_counter()
+    res = []
+    if not a.json:
+        print(f"{a.n} symmetric structures from seed {a.seed} on the twin (450 kg preset, "
+              "1-10 Hz); SIMO: run_ema with X alone; MIMO: run_mimo_ema with X and X2; "
+              "sdypy-EMA 0.31 lscf on the MIMO FRFs (truth-assisted poles)")
+        print(f"{'seed':>4} {'kind':>8} {'modes':>5} | {'SIMO pair':>9} {'MAC':>5} "
+              f"{'spur':>4} {'all':>4} {'rig s':>6} | {'MIMO pair':>9} {'MAC':>5} {'spur':>4} "
+              f"{'all':>4} {'rig s':>6} | {'sdypy pair':>10} {'all':>4}")
+    with ProcessPoolExecutor(max(1, a.jobs)) as ex:
+        for r in ex.map(one_mimo, seeds):
+            res.append(r)
+            if a.json:
+                continue
+            cells = []
+            for key in ("simo", "mimo", "peer"):
+                v = r.get(key, {"error": "-"})
+                if "error" in v:
+                    cells.append(f"{'ERROR':>24}")
+                    continue
+                pm = v["pair_mac"]
+                ms = f"{pm:5.3f}" if pm is not None else "    -"
+                cells.append(f"{v['pair_found']:>8}/2 {ms} {v['spurious']:>4} "
+                             f"{v['found']:>4} {v['rig_s']:6.0f}" if key != "peer" else
+                             f"{v['pair_found']:>9}/2 {v['found']:>4}")
+            print(f"{r['seed']:>4} {r['kind']:>8} {r['modes']:>5} | " + " | ".join(cells),
+                  flush=True)
+    tot = {}
+    for key in ("simo", "mimo", "peer"):
+        v = [r[key] for r in res if key in r and "error" not in r[key]]
+        pe = [e for x in v for e in x["pair_errors"]]
+        tot[key] = {
+            "structures": len(v), "failed": len(res) - len(v),
+            "pairs_both": sum(x["pair_found"] == 2 for x in v),
+            "pairs_separated": sum(x["pair_found"] == 2 and x["pair_mac"] is not None
+                                   and x["pair_mac"] <= 0.1 for x in v),
+            "pairs_at_most_one": sum(x["pair_found"] <= 1 for x in v),
+            "modes_found": sum(x["found"] for x in v),
+            "modes": sum(r["modes"] for r in res if key in r and "error" not in r[key]),
+            "spurious": sum(x["spurious"] for x in v),
+            "rig_s_median": float(np.median([x["rig_s"] for x in v])) if v else None,
+            "wall_s_median": float(np.median([x["wall_s"] for x in v])) if v else None,
+            "pair_df_pct_max": max((e[0] for e in pe), default=None),
+            "pair_dzeta_pct_max": max((e[1] for e in pe), default=None),
+            "pair_mac_truth_min": min((e[2] for e in pe), default=None),
+            "pair_mac_between_max": max((x["pair_mac"] for x in v
+                                         if x["pair_mac"] is not None), default=None)}
+        by = {}
+        for r in res:
+            if key in r and "error" not in r[key]:
+                by.setdefault(r["kind"], []).append(r[key]["pair_found"] == 2)
+        tot[key]["pairs_both_by_kind"] = {k: f"{sum(b)}/{len(b)}" for k, b in by.items()}
+    wall = time.perf_counter() - t0
+    if a.json:
+        print(json.dumps({"seeds": res, "totals": tot, "wall_s": wall}, default=_plain))
+        return
+    print()
+    for key, name in (("simo", "SIMO (run_ema, exciter X)"),
+                      ("mimo", "MIMO (run_mimo_ema, X and X2)"),
+                      ("peer", "sdypy-EMA 0.31 lscf on the MIMO FRFs, truth-assisted")):
+        t = tot[key]
+        sp = "" if key == "peer" else f", spurious {t['spurious']}"
+        print(f"{name}: pairs both found {t['pairs_both']}/{t['structures']} "
+              f"({', '.join(f'{k} {v}' for k, v in t['pairs_both_by_kind'].items())}), "
+              f"both and pair MAC <= 0.1 {t['pairs_separated']}/{t['structures']}, at most "
+              f"one {t['pairs_at_most_one']}/{t['structures']}; modes found "
+              f"{t['modes_found']}/{t['modes']}{sp}; failed {t['failed']}"
+              + (f"; rig time median {t['rig_s_median']:.0f} s" if key != "peer" and
+                 t["rig_s_median"] is not None else "")
+              + (f", wall median {t['wall_s_median']:.1f} s" if t["wall_s_median"]
+                 is not None else ""))
+        if t["pair_df_pct_max"] is not None:
+            print(f"    pair members found: |df| max {t['pair_df_pct_max']:.3g} %, |dzeta| "
+                  f"max {t['pair_dzeta_pct_max']:.3g} %, MAC to truth min "
+                  f"{t['pair_mac_truth_min']:.4f}"
+                  + (f"; MAC between the pair's shapes max {t['pair_mac_between_max']:.3g}"
+                     if t["pair_mac_between_max"] is not None else ""))
+    print(f"suite wall time: {wall:.0f} s on {a.jobs} process(es)")
+
+
 def stats(v):
     v = np.abs(np.asarray(v, float))
     if v.size == 0:
@@ -241,7 +383,12 @@ def main() -> None:
     ap.add_argument("--out", default=None,
                     help="with --field: keep each seed's result in OUT/seed-N.json and reuse "
                          "it (a long suite can be resumed)")
+    ap.add_argument("--exciters", type=int, choices=(1, 2), default=1,
+                    help="2: the symmetric structures, SIMO vs MIMO side by side (issue 22)")
     a = ap.parse_args()
+    if a.exciters == 2:
+        mimo_main(a)
+        return
     if a.field:
         field_main(a)
         return

@@ -83,18 +83,33 @@ def match(structure, modes, subspace=()) -> tuple[dict[int, object], int]:
     return got, len(modes) - len(used)
 
 
-def sdypy_modes(structure, h):
+def sdypy_modes(structure, h, freqs=None):
     """The peer: sdypy-EMA's lscf on all FRFs stacked, truth-assisted pole selection,
-    its LSFD."""
+    its LSFD.
+
+    ``freqs`` (default :data:`GRID`): the FRFs' grid.  sdypy-EMA models the grid ``k df``
+    from 0; a grid offset from it (the multisine's odd-bin lines at ``(k + 1/2) df``) is
+    handed over lowered by the offset and the offset added back to every pole frequency
+    (as :func:`hydromodal.ema.run.lscf_check` does)."""
     from sdypy import EMA
 
+    freqs = GRID if freqs is None else np.asarray(freqs, float)
+    df = float(np.median(np.diff(freqs)))
+    offset = float(freqs[0] - math.floor(freqs[0] / df + 1e-6) * df)
+    if offset > 0.5 * df:
+        offset -= df
+    grid = freqs - offset
     s_n, n_in, nf = h.shape
-    model = EMA.Model(frf=h.reshape(s_n * n_in, nf), freq=GRID, lower=1.0, upper=10.0,
-                      pol_order_high=30, frf_form="accelerance")
+    model = EMA.Model(frf=h.reshape(s_n * n_in, nf), freq=grid, lower=float(grid[0]),
+                      upper=float(grid[-1]), pol_order_high=30, frf_form="accelerance")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model.get_poles("lscf", show_progress=False)
     n_ord = len(model.all_poles)
+    if offset:  # the decay rate stays; the frequency moves by the offset
+        model.pole_xi = [np.asarray(z) * np.asarray(f) / (np.asarray(f) + offset)
+                         for f, z in zip(model.pole_freq, model.pole_xi, strict=True)]
+        model.pole_freq = [np.asarray(f) + offset for f in model.pole_freq]
     picks = []
     for t in structure.modes:
         best = None

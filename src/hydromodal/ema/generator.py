@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydromodal.plant.structure import Sensor, Structure, StructureMode
+from hydromodal.plant.structure import ExciterPoint, Sensor, Structure, StructureMode
 
 F_LO, F_HI = 1.0, 10.0
 
@@ -499,7 +499,7 @@ def mimo_accelerance(structure: Structure, exciter_points, f_hz: np.ndarray) -> 
 class SymmetricCase:
     """A seeded symmetric structure with a repeated or close pair and two exciters."""
 
-    structure: Structure  #: exciter point ``X``, the second exciter point ``X2`` unmeasured
+    structure: Structure  #: exciter points ``X`` and ``X2`` (``[[exciter]]``: both driven)
     exciter_points: tuple[str, ...]  #: ("X", "X2")
     pair: tuple[int, int]  #: indices of the pair's modes in ``structure.modes``
     kind: str  #: "repeated" (equal frequencies) or "split" (0.1 % apart)
@@ -596,7 +596,8 @@ def symmetric_structure(seed: int, kind: str | None = None) -> SymmetricCase:
     pair_idx = (int(np.nonzero(order == 0)[0][0]), int(np.nonzero(order == 1)[0][0]))
     noise = np.exp(rng.uniform(math.log(1e-5), math.log(1e-4), n_sens))
     sensors = tuple(Sensor(nm, float(noise[k]), 100.0) for k, nm in enumerate(names))
-    st = Structure(f"symmetric-{seed}", "X", tuple(modes), sensors, unmeasured_points=("X2",))
+    st = Structure(f"symmetric-{seed}", "X", tuple(modes), sensors,
+                   extra_exciters=(ExciterPoint("X2"),))
     return SymmetricCase(st, ("X", "X2"), pair_idx, kind)
 
 
