@@ -78,6 +78,15 @@ def add_parser(sub, number) -> None:
     er.add_argument("--no-delay-correction", action="store_true",
                     help="leave the acquisition's input delays (NI 9234: 38.4/fs + 3 us) in "
                          "the FRF phase; the report shows the phase error they make")
+    er.add_argument("--single-exciter", action="store_true",
+                    help="a structure of several [[exciter]] points: test it with the first "
+                         "exciter alone (the one-exciter EMA); default: every exciter, the "
+                         "multi-input test")
+    er.add_argument("--mimo-design", choices=("hadamard", "random"), default="hadamard",
+                    help="several exciters: orthogonal Hadamard phase blocks (default) or "
+                         "random-phase realisations")
+    er.add_argument("--mimo-periods", type=int, default=3, metavar="P",
+                    help="several exciters: steady periods averaged per block (default 3)")
     er.add_argument("--config", metavar="F", help="rig configuration (default: 450kg preset)")
     er.add_argument("--out", default="ema", metavar="DIR")
     er.add_argument("--overwrite", action="store_true",
@@ -143,6 +152,8 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
     if hi > cfg.limits.max_frequency_hz:
         raise InputError(f"--range: {hi:g} Hz above limits.max_frequency_hz "
                          f"{cfg.limits.max_frequency_hz:g}")
+    if len(st.exciter_points) > 1 and not args.single_exciter:
+        return _ema_run_mimo(args, cfg, st, spath, lo, hi)
     settings = EmaSettings(survey=args.survey, line_spacing_hz=args.line_spacing,
                            stepped_rel_step=args.step, max_response_m_s2=args.max_response,
                            dwell=not args.no_dwell, max_survey_s=args.max_survey,
@@ -163,6 +174,86 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
         return _ema_run(args, cfg, st, spath, lo, hi, settings, rig)
     finally:
         rig.close()  # every way out: AO 0 V, DO low, every task closed (DAQmx)
+
+
+def _ema_run_mimo(args, cfg, st, spath, lo: float, hi: float) -> int:
+    """``ema run`` of a structure with several exciter points: the multi-input test
+    (:func:`hydromodal.ema.mimo_run.run_mimo_ema`), every argument validated and the rig
+    group built before any output exists (docs/model-notes.md §45)."""
+    from hydromodal.ema.mimo_run import MimoSettings, check_mimo_range, check_mimo_structure
+    from hydromodal.paths import OutputLock
+    from hydromodal.rig.factory import make_rig_group
+
+    n = len(st.exciter_points)
+    if args.survey == "stepped":
+        raise InputError(f"--survey stepped: {spath} has {n} exciter points "
+                         f"({', '.join(st.exciter_points)}); the multi-input test is a "
+                         "multisine survey (--survey auto or multisine), or give "
+                         "--single-exciter for the one-exciter EMA")
+    if args.linearity_budget > 0:
+        raise InputError("--linearity-budget: the multi-input test has no second force "
+                         "level yet (give --single-exciter for the one-exciter EMA's)")
+    ms = MimoSettings(line_spacing_hz=args.line_spacing, design=args.mimo_design,
+                      periods=args.mimo_periods, rest_s=0.0)
+    ms.validate()
+    check_mimo_structure(st, f"--structure {spath}")
+    check_mimo_range(ms, lo, hi)
+    check_band_modes(st, spath, lo, hi)
+    rig = make_rig_group(args.rig, cfg, st)  # refused (--rig daqmx) before any output
+    try:
+        out = Path(args.out)
+        _check_out(out, args.overwrite, ("ema.h5", "report.md"))
+        with OutputLock(out, lock_name=".ema-run.lock"):
+            return _ema_run_mimo_locked(args, cfg, st, spath, lo, hi, ms, rig, out)
+    finally:
+        rig.close()
+
+
+def _ema_run_mimo_locked(args, cfg, st, spath, lo, hi, ms, rig, out: Path) -> int:
+    from hydromodal.ema.mimo_run import MimoTripped, compare_mimo_with_truth, run_mimo_ema
+    from hydromodal.ema.report import mimo_mode_rows, mimo_text, write_mimo_report
+    from hydromodal.ema.store import SurveyStore
+    from hydromodal.plant.structure import read_text_file
+
+    if (out / "ema.h5").exists():
+        (out / "ema.h5").unlink()
+    store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
+                        settings=ms, f_range=(lo, hi), exciters=st.exciter_points)
+    t0 = time.perf_counter()
+    last = [0.0]
+
+    def progress(stage, i, n, f):
+        if args.quiet:
+            return
+        now = time.perf_counter()
+        if now - last[0] > 0.5 or i == n:
+            last[0] = now
+            print(f"{now - t0:7.1f}s {stage:16s} period {i:3d}/{n:<3d}", file=sys.stderr,
+                  flush=True)
+
+    try:
+        result = run_mimo_ema(cfg, st, lo, hi, ms, rig=rig, survey_recorder=store,
+                              progress=progress, dwell=not args.no_dwell)
+        store.write_mimo(result)
+    except MimoTripped as exc:  # every exciter stopped: what was measured stays on disk
+        store.write_trip(str(exc), exc.events)
+        print(f"hydromodal: {exc}; the data measured so far is in {out / 'ema.h5'}",
+              file=sys.stderr)
+        return 1
+    finally:
+        store.close()
+    truth = compare_mimo_with_truth(result, st)
+    files = [str(p) for p in write_mimo_report(result, st, out, truth)] + [
+        str(out / "ema.h5")]
+    rows = mimo_mode_rows(result, truth)
+    lines = [*mimo_text(result, rows, True), f"report: {out / 'report.md'}"]
+    emit({"structure": st.name, "rig": {"kind": args.rig}, "exciters": result.exciter_names,
+          "survey": result.survey_json(), "modes": rows, "stages": result.stages,
+          "mac_matrix": result.mac_matrix.tolist(), "checks": result.checks_json(),
+          "dwells": result.dwells, "trips": result.trips, "log": result.fit.log,
+          "simulated_s": result.simulated_s, "wall_s": result.wall_s, "files": files},
+         args.json, "\n".join(lines))
+    return 1 if result.trips else 0
 
 
 def check_band_modes(st, spath, lo: float, hi: float) -> None:

@@ -368,3 +368,177 @@ def _closing_md() -> list[str]:
             "phase is more than the tolerance from -90° is flagged, and its refined "
             "frequency is published only when it agrees with the fit (docs/model-notes.md "
             "§26); the fitted frequency is the result."]
+
+
+# ---- a multi-input test (issue 22, docs/model-notes.md §45) -------------------------------
+def mimo_mode_rows(result, truth: list[dict] | None) -> list[dict]:
+    """One JSON-able row per mode of a multi-input test
+    (:class:`hydromodal.ema.mimo_run.MimoResult`): pole, participation per exciter,
+    shape per sensor, CMIF ratio, significance, and the truth where the twin knows it."""
+    rows = []
+    for i, m in enumerate(result.modes):
+        pm = m.mode
+        row = {"mode": i + 1, "frequency_hz": pm.frequency_hz,
+               "damping_pct": pm.damping_ratio * 100,
+               "participation": {x: {"re": float(v.real), "im": float(v.imag)}
+                                 for x, v in zip(result.exciter_names, pm.participation,
+                                                 strict=True)},
+               "shape": {s: float(v) for s, v in zip(result.sensor_names, pm.shape,
+                                                     strict=True)},
+               "mpc": pm.mpc, "significance": pm.significance,
+               "stable_orders": pm.stable_orders, "repeated_root": pm.repeated_root,
+               "cmif_ratio": m.cmif_ratio}
+        if truth:
+            t = truth[i]
+            row.update({"true_mode": t["true_mode"], "frequency_error_pct":
+                        t["frequency_error_pct"], "damping_error_pct": t["damping_error_pct"],
+                        "mac_vs_truth": t["mac"]})
+        rows.append(row)
+    return rows
+
+
+def _participation_text(row: dict) -> str:
+    return " ".join(f"{x} {v['re']:+.3f}{v['im']:+.3f}j" for x, v in
+                    row["participation"].items())
+
+
+def mimo_check_text(result) -> list[str]:
+    """The reciprocity and driving-point checks in sentences (what applies)."""
+    ex, sn = result.exciter_names, result.sensor_names
+    ds = result.driving_sensors
+    out = []
+    if sum(s is not None for s in ds) < 2:
+        have = [f"{ex[i]} ({sn[s]})" for i, s in enumerate(ds) if s is not None]
+        out.append("reciprocity: not checked (it needs two exciter points that carry a "
+                   f"sensor; {'only ' + ', '.join(have) if have else 'none'} does)")
+    else:
+        worst = max(result.reciprocity, key=lambda c: c.relative_difference)
+        bad = [c for c in result.reciprocity if not c.ok]
+        out.append(f"reciprocity: {len(result.reciprocity)} mode band(s), largest "
+                   f"difference {100 * worst.relative_difference:.2f} % "
+                   f"({ex[worst.ref_a]}/{ex[worst.ref_b]} at {worst.frequency_hz:.3f} Hz); "
+                   + (f"{len(bad)} beyond the 2 % limit and the noise" if bad else
+                      "every band within the 2 % limit"))
+    for c in result.driving_point:
+        out.append(f"driving point {ex[c.ref]} ({sn[ds[c.ref]]}): {100 * c.share_in_range:.0f}"
+                   f" % of the lines in [0°, 180°], worst excursion {c.worst_deg:.1f}°, "
+                   "phase at the modes " + ", ".join(f"{p:.0f}°" for p in c.phase_at_modes_deg)
+                   + ("" if c.ok else " -- a sensor or load cell polarity to check"))
+    if not result.driving_point:
+        out.append("driving-point phase: not checked (no exciter point carries a sensor)")
+    return out
+
+
+def mimo_text(result, rows: list[dict], truth: bool) -> list[str]:
+    """The command line's lines of a multi-input test."""
+    sv = result.survey_json()
+    head = (f"{'mode':>4} {'f [Hz]':>9} {'ζ [%]':>7} {'CMIF σ2/σ1':>10} "
+            f"{'participation':>30}")
+    if truth:
+        head += f" {'Δf [%]':>8} {'Δζ [%]':>7} {'MAC':>7}"
+    lines = [f"EMA of {result.structure} with {len(result.exciter_names)} exciters "
+             f"({', '.join(result.exciter_names)}): {sv['lines']} lines, {sv['blocks']} "
+             f"{sv['design']} blocks of {sv['periods_averaged']} periods of "
+             f"{sv['period_s']:.0f} s; {len(rows)} modes; whole test "
+             f"{result.simulated_s:.0f} s of rig time, simulated in {result.wall_s:.1f} s",
+             f"input condition number median {sv['condition_median']:.2f}, max "
+             f"{sv['condition_max']:.2f}; multiple coherence median "
+             f"{_fmt(sv['multiple_coherence_median'], '.5f')}, min "
+             f"{_fmt(sv['multiple_coherence_min'], '.4f')}", head]
+    for r in rows:
+        s = (f"{r['mode']:4d} {r['frequency_hz']:9.4f} {r['damping_pct']:7.3f} "
+             f"{r['cmif_ratio']:10.3f} {_participation_text(r):>30}")
+        if truth:
+            s += (f" {r['frequency_error_pct']:+8.3f} {r['damping_error_pct']:+7.2f} "
+                  f"{r['mac_vs_truth']:7.4f}")
+        lines.append(s)
+    if not rows:
+        lines.append(f"no mode in {result.f_lo_hz:g}-{result.f_hi_hz:g} Hz")
+    lines += mimo_check_text(result)
+    lines.append("appropriated dwells: " + (f"{len(result.dwells)}" if result.dwells
+                                            else "none run"))
+    return lines
+
+
+def write_mimo_report(result, structure: Structure, out: Path, truth: list[dict] | None
+                      ) -> list[Path]:
+    """``report.md`` and ``cmif.png`` of a multi-input test in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows = mimo_mode_rows(result, truth)
+    frf = result.frf
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    for k, s in enumerate(result.cmif):
+        axes[0].semilogy(frf.freqs_hz, s, lw=0.9, label=f"σ{k + 1}")
+    for m in result.modes:
+        for ax in axes:
+            ax.axvline(m.frequency_hz, color="k", lw=0.5, ls="--", alpha=0.5)
+    axes[0].set_ylabel("CMIF [(m/s²)/N]")
+    axes[0].legend(fontsize=8)
+    axes[1].semilogy(frf.freqs_hz, frf.condition, lw=0.9, color="C3")
+    axes[1].set_ylabel("cond(G_xx)")
+    axes[1].set_xlabel("frequency [Hz]")
+    axes[0].set_title(f"{result.structure}: CMIF (singular values of H per line), "
+                      "identified modes (dashed)")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    png = out / "cmif.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    sv = result.survey_json()
+    ex = result.exciter_names
+    md = [f"# Automatic modal test with {len(ex)} exciters: {result.structure}", "",
+          f"Exciters {', '.join(ex)} in lockstep on one clock; {sv['design']} multisine, "
+          f"{sv['blocks']} blocks of {sv['periods_averaged']} averaged periods of "
+          f"{sv['period_s']:.0f} s ({sv['lines']} lines, "
+          f"{_fmt(sv['line_spacing_hz'], '.3g')} Hz apart; transient periods discarded "
+          f"{sv['periods_discarded']}); H1 MIMO per line, poly-reference identification "
+          f"(pLSCF, poly-reference LSFD); {result.simulated_s:.0f} s of test simulated in "
+          f"{result.wall_s:.1f} s.", "",
+          "| stage | rig time [s] |", "|---|---|"]
+    md += [f"| {s['stage']} | {s['rig_time_s']:.0f} |" for s in result.stages]
+    md += ["", f"Input spectral matrix condition number: median {sv['condition_median']:.2f}"
+           f", max {sv['condition_max']:.2f}.  Multiple coherence: median "
+           f"{_fmt(sv['multiple_coherence_median'], '.5f')}, min "
+           f"{_fmt(sv['multiple_coherence_min'], '.4f')}.", "", "## Modes", "",
+           "| mode | f [Hz] | ζ [%] | " + " | ".join(f"L {x}" for x in ex)
+           + " | CMIF σ2/σ1 | MPC | significance | repeated root | true mode | Δf [%] | "
+           "Δζ [%] | MAC |", "|---|---|---|" + "---|" * len(ex) + "---|---|---|---|---|---|"
+           "---|---|"]
+    for r in rows:
+        md.append(f"| {r['mode']} | {r['frequency_hz']:.4f} | {r['damping_pct']:.3f} | "
+                  + " | ".join(f"{v['re']:+.3f}{v['im']:+.3f}j"
+                               for v in r["participation"].values())
+                  + f" | {r['cmif_ratio']:.3f} | {r['mpc']:.3f} | {r['significance']:.3g} | "
+                  f"{'yes' if r['repeated_root'] else 'no'} | {r.get('true_mode', '—')} | "
+                  f"{_fmt(r.get('frequency_error_pct'), '+.3f')} | "
+                  f"{_fmt(r.get('damping_error_pct'), '+.2f')} | "
+                  f"{_fmt(r.get('mac_vs_truth'), '.4f')} |")
+    if rows:
+        md += ["", "Shapes (real, unit norm):", "",
+               "| sensor | " + " | ".join(str(r["mode"]) for r in rows) + " |",
+               "|---|" + "---|" * len(rows)]
+        for s in result.sensor_names:
+            md.append(f"| {s} | " + " | ".join(f"{r['shape'][s]:+.4f}" for r in rows) + " |")
+        md += ["", "MAC between identified modes:", "",
+               "| | " + " | ".join(str(i + 1) for i in range(len(rows))) + " |",
+               "|---|" + "---|" * len(rows)]
+        for i, line in enumerate(result.mac_matrix):
+            md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
+    md += ["", "## Checks", ""] + [f"- {t}" for t in mimo_check_text(result)]
+    md += ["", "## Appropriated dwells", "", f"{len(result.dwells)} dwells." if result.dwells
+           else "None run."]
+    md += ["", "## Identification log", ""] + [f"- {t}" for t in result.fit.log]
+    md += ["", "![CMIF](cmif.png)", "",
+           "CMIF: a mode shows as a peak of the first singular value; a repeated or close "
+           "pair as peaks of the first and the second at one frequency (σ2/σ1 near 1 at "
+           "the mode).  Participation L: how much each exciter drives the mode (unit norm; "
+           "equal magnitudes in phase or in antiphase for a symmetric structure's modes)."]
+    p = out / "report.md"
+    p.write_text("\n".join(md) + "\n")
+    return [p, png]

@@ -16,6 +16,24 @@ Layout::
     attributes: config (TOML), structure (TOML text), sensor_names (JSON), range_hz,
                 settings (JSON), software
 
+A multi-input test (several exciters, :class:`SurveyStore` with ``exciters``; issue 22,
+docs/model-notes.md §45) records ``/raw/<exciter>.reference``, ``<exciter>.feedback``,
+``<exciter>.force`` per exciter, then ``/raw/acc_<sensor>``, and adds::
+
+    /mimo/frequency_hz              (F,)       the survey's lines
+    /mimo/h_re, /mimo/h_im          (S, N, F)  the FRF matrix [(m/s²)/N]
+    /mimo/sigma                     (S, N, F)  its standard deviation
+    /mimo/condition                 (F,)       cond(G_xx) per line
+    /mimo/multiple_coherence        (S, F)
+    /mimo/partial_coherence         (S, N, F)
+    /mimo/cmif                      (min(S, N), F)
+    /mimo/participation_re, _im     (R, N)     the modes' participation factors
+    /mimo/shapes                    (S, R)     the modes' real shapes
+    attributes of /mimo: exciter_names, sensor_names, modes, checks, survey, log (JSON)
+
+and ``/frf`` holds the first exciter's column (``ema identify`` reads it as a
+one-reference survey).
+
 Plain h5py, HDFView and MATLAB read it: no compression filter beyond gzip, which every
 HDF5 build has.  ``load_frf`` reads the FRF points back for ``ema identify``.
 """
@@ -43,15 +61,24 @@ class SurveyStore:
     """Streams an EMA run's channels into ``path`` (see the module notes)."""
 
     def __init__(self, path: str | Path, cfg, structure, structure_text: str = "",
-                 raw_rate_hz: float = 200.0, settings=None, f_range=(0.0, 0.0)) -> None:
+                 raw_rate_hz: float = 200.0, settings=None, f_range=(0.0, 0.0),
+                 exciters: tuple[str, ...] | None = None) -> None:
         self.path = Path(path)
         fs = cfg.controller.rate_hz
         self.decim = max(1, round(fs / raw_rate_hz))
         self.rate = fs / self.decim
         self.sos = sps.butter(8, 0.4 * self.rate, fs=fs, output="sos")
-        self.names = ["reference", "feedback", "force",
-                      *[f"acc_{n}" for n in structure.sensor_names]]
-        self.units = ["m", "m", "N", *["m/s^2"] * len(structure.sensor_names)]
+        #: several exciters: the group block's rows (``X.force``, ...) are recorded
+        self.exciters = tuple(exciters) if exciters else None
+        if self.exciters:
+            self.names = [f"{x}.{f}" for x in self.exciters
+                          for f in ("reference", "feedback", "force")]
+            self.units = ["m", "m", "N"] * len(self.exciters)
+        else:
+            self.names = ["reference", "feedback", "force"]
+            self.units = ["m", "m", "N"]
+        self.names += [f"acc_{n}" for n in structure.sensor_names]
+        self.units += ["m/s^2"] * len(structure.sensor_names)
         self.zi = None
         self.phase = 0
         self.t0: float | None = None
@@ -101,7 +128,10 @@ class SurveyStore:
 
     def append(self, block: np.ndarray) -> None:
         """A recorded block of the structure rig (record fields, force, accelerations)."""
-        rows = np.vstack([block["reference"], block["feedback"], block.extra])
+        if self.exciters:  # a lockstep group's block: rows by name
+            rows = np.vstack([block[n] for n in self.names])
+        else:
+            rows = np.vstack([block["reference"], block["feedback"], block.extra])
         if self.zi is None:
             # start in the steady state of the first sample: no filter transient
             self.zi = sps.sosfilt_zi(self.sos)[:, None, :] * rows[None, :, :1]
@@ -142,6 +172,55 @@ class SurveyStore:
         g["source"] = np.array([survey.source[j].encode() for j in keep], "S16")
         g.attrs["sensor_names"] = json.dumps(sensor_names)
         g.attrs["stages"] = json.dumps(survey.stages)
+
+    def write_mimo(self, result) -> None:
+        """A multi-input test's results (:class:`hydromodal.ema.mimo_run.MimoResult`):
+        ``/mimo`` (see the module notes) and the first exciter's column as ``/frf``."""
+        from hydromodal.jsonsafe import json_safe
+
+        frf = result.frf
+        g = self.f.require_group("mimo")
+        for k in list(g):
+            del g[k]
+        g["frequency_hz"] = frf.freqs_hz
+        g["h_re"], g["h_im"] = frf.h.real, frf.h.imag
+        g["sigma"] = frf.sigma
+        g["condition"] = frf.condition
+        g["multiple_coherence"] = frf.multiple_coherence
+        g["partial_coherence"] = frf.partial_coherence
+        g["cmif"] = result.cmif
+        part = np.array([m.participation for m in result.modes], complex).reshape(
+            len(result.modes), len(result.exciter_names))
+        g["participation_re"], g["participation_im"] = part.real, part.imag
+        g["shapes"] = np.array([m.shape for m in result.modes], float).reshape(
+            len(result.modes), len(result.sensor_names)).T
+        g.attrs["exciter_names"] = json.dumps(result.exciter_names)
+        g.attrs["sensor_names"] = json.dumps(result.sensor_names)
+        g.attrs["modes"] = json.dumps(json_safe([m.to_json() for m in result.modes]))
+        g.attrs["checks"] = json.dumps(json_safe(result.checks_json()))
+        g.attrs["survey"] = json.dumps(json_safe(result.survey_json()))
+        g.attrs["log"] = json.dumps(list(result.fit.log))
+        g.attrs["dwells"] = json.dumps(json_safe(list(result.dwells)))
+        f = self.f.require_group("frf")
+        for k in ("frequency_hz", "h_re", "h_im", "noise", "source"):
+            if k in f:
+                del f[k]
+        f["frequency_hz"] = frf.freqs_hz
+        f["h_re"], f["h_im"] = frf.h[:, 0].real, frf.h[:, 0].imag
+        f["noise"] = frf.sigma[:, 0]
+        f["source"] = np.array([b"mimo"] * frf.freqs_hz.size, "S16")
+        f.attrs["sensor_names"] = json.dumps(result.sensor_names)
+        f.attrs["stages"] = json.dumps(json_safe(result.stages))
+        f.attrs["reference"] = result.exciter_names[0]
+        self.f.attrs["fit"] = json.dumps(json_safe(result.fit.to_json()))
+
+    def write_trip(self, message: str, events: list[dict]) -> None:
+        """A test stopped by a trip: why, and every event (``/`` attributes ``trip``,
+        ``events``)."""
+        from hydromodal.jsonsafe import json_safe
+
+        self.f.attrs["trip"] = message
+        self.f.attrs["events"] = json.dumps(json_safe(events))
 
     def write_fit(self, fit_json: dict) -> None:
         self.f.attrs["fit"] = json.dumps(fit_json)
