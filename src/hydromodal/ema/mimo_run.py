@@ -88,6 +88,9 @@ class MimoSettings:
     seed: int = 0  #: the random design's phases
     margin: float = 0.7  #: share of the rig's limits the largest waveform reaches
     rest_s: float = 0.0  #: rest before the survey (the group holding still) [s]
+    #: the slow side's period [s]: one lockstep block (the trips are the compiled tick's,
+    #: in the tick they happen in, whatever the block; model-notes §45)
+    block_s: float = 0.05
 
     def validate(self) -> None:
         if self.design not in KINDS:
@@ -107,6 +110,9 @@ class MimoSettings:
             raise InputError(f"margin {self.margin:g} outside [0.05, 1]")
         if not 0 <= self.rest_s <= 600:
             raise InputError(f"--rest {self.rest_s:g} s outside [0, 600] s")
+        if not 0.001 <= self.block_s <= 0.2:
+            raise InputError(f"block_s {self.block_s:g} s outside [0.001, 0.2] s (below "
+                             "the heartbeat's timeout)")
 
 
 class MimoTripped(RuntimeError):
@@ -507,9 +513,9 @@ def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,
                        f"{', '.join(want)}")
     design = design_mimo_multisine(cfg, f_lo, f_hi, st.line_spacing_hz, len(names),
                                    st.design, st.realisations, st.seed, st.margin)
-    grp = ControllerGroup(cfg, rig)
+    grp = ControllerGroup(cfg, rig, block_s=st.block_s)
     signals = _block_signals(design, names)
-    bad = sorted({p for s in signals for p in grp.preflight(s)})
+    bad = grp.preflight() + sorted({p for s in signals for p in grp.signal_problems(s)})
     if bad:
         raise InputError("pre-flight of the multi-input survey: " + "; ".join(bad))
     if survey_recorder is not None:
