@@ -34,8 +34,9 @@ denominator: it has no matrix-denominator poly-reference estimator; poles picked
 truth's help; ``bench_mimo_id.sdypy_modes``).  Scored by ``bench_mimo_id.match``: a true
 mode found within 0.5 % in frequency, 10 % in damping, MAC >= 0.95; per pair the members
 found and the MAC between their identified shapes (<= 0.1 to count as separated);
-spurious: identified modes matched to no true mode.  ``--json``: one object per seed
-and the totals.
+spurious: identified modes matched to no true mode.  ``--kind degenerate``: equal poles
+(a two-dimensional eigenspace), the pair's members scored with the shape's projection on
+the pair's span.  ``--json``: one object per seed and the totals.
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_ema_suite.py [--n 50] [--jobs 2]
 [--field] [--json] [--out DIR] [--exciters 2]`` (``--out``: each seed's result kept as
@@ -233,9 +234,10 @@ def field_main(a) -> None:
     print(f"suite wall time: {summary['wall_s']:.0f} s on {a.jobs} process(es)")
 
 
-def one_mimo(seed: int) -> dict:
+def one_mimo(seed: int, kind: str | None = None) -> dict:
     """One symmetric structure: SIMO (``run_ema``, exciter X) and MIMO (``run_mimo_ema``,
-    X and X2) on the twin, sdypy-EMA on the MIMO FRFs; scored per true mode."""
+    X and X2) on the twin, sdypy-EMA on the MIMO FRFs; scored per true mode (``kind``
+    "degenerate", equal poles: the pair's members in the pair's subspace)."""
     import bench_mimo_id as bm
 
     from hydromodal.config import load_config
@@ -243,8 +245,9 @@ def one_mimo(seed: int) -> dict:
     from hydromodal.ema.mimo_run import run_mimo_ema
     from hydromodal.ema.run import EmaSettings, run_ema
 
-    case = gen.symmetric_structure(seed)
+    case = gen.symmetric_structure(seed, kind)
     st = case.structure
+    sub = case.pair if case.kind == "degenerate" else ()
     cfg = load_config("450kg")
     out = {"seed": seed, "kind": case.kind, "modes": len(st.modes),
            "sensors": len(st.sensors), "pair_hz": [st.modes[r].frequency_hz
@@ -267,7 +270,7 @@ def one_mimo(seed: int) -> dict:
     except Exception as exc:  # noqa: BLE001
         out["mimo"] = {"error": repr(exc)}
     for key, (modes, rig_s, wall_s) in runs.items():
-        got, spur = bm.match(st, modes)
+        got, spur = bm.match(st, modes, sub)
         n, m = bm.pair_row(case, got)
         out[key] = {"pair_found": n, "pair_mac": None if math.isnan(m) else m,
                     "spurious": spur, "found": len(got), "rig_s": rig_s, "wall_s": wall_s,
@@ -288,7 +291,7 @@ def mimo_main(a) -> None:
               f"{'spur':>4} {'all':>4} {'rig s':>6} | {'MIMO pair':>9} {'MAC':>5} {'spur':>4} "
               f"{'all':>4} {'rig s':>6} | {'sdypy pair':>10} {'all':>4}")
     with ProcessPoolExecutor(max(1, a.jobs)) as ex:
-        for r in ex.map(one_mimo, seeds):
+        for r in ex.map(one_mimo, seeds, [a.kind] * len(seeds)):
             res.append(r)
             if a.json:
                 continue
@@ -385,6 +388,10 @@ def main() -> None:
                          "it (a long suite can be resumed)")
     ap.add_argument("--exciters", type=int, choices=(1, 2), default=1,
                     help="2: the symmetric structures, SIMO vs MIMO side by side (issue 22)")
+    ap.add_argument("--kind", choices=("repeated", "split", "degenerate"), default=None,
+                    help="with --exciters 2: every pair of this kind (default: repeated for "
+                         "even seeds, split for odd ones; degenerate: equal poles, scored "
+                         "in the pair's subspace)")
     a = ap.parse_args()
     if a.exciters == 2:
         mimo_main(a)
