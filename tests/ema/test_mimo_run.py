@@ -157,6 +157,21 @@ def test_two_exciter_footbridge_finds_its_modes(footbridge_run):
 
 
 @pytest.mark.slow
+def test_shipped_two_exciter_footbridge_finds_its_four_modes():
+    """data/structure-footbridge-2x.toml (no sensor on a mount): its four modes, and no
+    fifth (a null member of a repeated root is not a mode: model-notes §45.5)."""
+    st = load_structure(TWO_X)
+    r = run_mimo_ema(CFG, st, 1.0, 10.0)
+    truth = compare_mimo_with_truth(r, st)
+    assert [t["true_mode"] for t in truth] == [m.name for m in st.modes]
+    for t in truth:
+        assert abs(t["frequency_error_pct"]) < 0.05 and abs(t["damping_error_pct"]) < 2.0
+        assert t["mac"] > 0.999
+    assert r.reciprocity == [] and r.driving_point == []  # no mount carries a sensor
+    assert len(r.modes) == 4
+
+
+@pytest.mark.slow
 def test_reciprocity_and_driving_point_phase(footbridge_run):
     st, r, _ = footbridge_run
     assert len(r.reciprocity) == 4  # one band per mode, X/XB
