@@ -26,9 +26,10 @@ What :func:`run_mimo_ema` does on a :class:`~hydromodal.runtime.group.Controller
    factors, shapes at every sensor; the CMIF (:func:`hydromodal.analysis.modal.mif.cmif`).
 5. **Checks** -- reciprocity between every two exciters whose points carry a sensor, and
    the driving-point phase of each such exciter (:mod:`hydromodal.analysis.mimo_checks`).
-6. **Appropriated dwells** -- not here: :func:`_appropriated_dwells` is the place where
-   the lead calls helper C's dwell function (``ema/appropriated.py``); the result's
-   ``dwells`` list is empty until then.
+6. **Appropriated dwells** (:func:`_appropriated_dwells`, ``ema/appropriated.py``,
+   docs/model-notes.md §46): per kept mode a multi-exciter sine dwell with the force
+   ratios of the identification, each exciter's amplitude compensator on; its MIF,
+   sensor phases and achieved ratio in ``result.dwells``.
 
 A trip of any exciter stops every one in the tick it happens in (the group trip,
 docs/model-notes.md §41); the survey then ends with :class:`MimoTripped`, the samples
@@ -38,6 +39,7 @@ recorded so far being in the ``survey_recorder`` (``ema.h5``'s ``/raw``).
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -207,7 +209,7 @@ class MimoResult:
     trips: list[dict]
     simulated_s: float
     wall_s: float
-    #: the appropriated dwells (helper C's ``ema/appropriated.py``); empty: none ran
+    #: the appropriated dwells (``AppropriatedDwell.to_json()`` each); empty: none ran
     dwells: list = field(default_factory=list)
 
     @property
@@ -455,16 +457,32 @@ def kept_modes(fit: PolyFit) -> list[PolyMode]:
     return [m for k, m in enumerate(fit.modes) if k not in drop]
 
 
-def _appropriated_dwells(grp: ControllerGroup, result: MimoResult, say) -> list:
-    """THE PLACE FOR HELPER C's APPROPRIATED DWELLS (``ema/appropriated.py``).
-
-    After the identification, with the group still in CONTROL and no signal running:
-    the lead calls C's dwell function here (the group, ``result.fit`` -- poles,
-    participation and the FRF matrix it needs for the force ratios -- and ``say``) and
-    returns its list of dwells (one per mode: force ratios, MIF, phase per sensor, the
-    amplitude compensator's outcome).  Until then: none, an empty list.
+def _appropriated_dwells(grp: ControllerGroup, result: MimoResult, say) -> list[dict]:
+    """The appropriated multi-exciter sine dwells on the identified modes
+    (:func:`hydromodal.ema.appropriated.run_appropriated_dwells`, docs/model-notes.md
+    §46), after the identification with the group in CONTROL and no signal running: one
+    dwell per kept mode (a null member of a repeated root that :func:`kept_modes` dropped
+    is not dwelled), as JSON-able dicts in the order of ``result.modes`` (each with
+    ``mode``, its index in the fit's modes).  A trip ends them: what was measured before
+    it is kept and the caller raises :class:`MimoTripped`.
     """
-    return []
+    from hydromodal.ema.appropriated import AppropriatedSettings, run_appropriated_dwells
+
+    fit = result.fit
+    index = {id(m): k for k, m in enumerate(fit.modes)}
+    todo = tuple(index[id(m.mode)] for m in result.modes if id(m.mode) in index)
+    if not todo:
+        return []
+    seen: list[str] = []
+
+    def log(msg: str) -> None:  # "[t s] mode r (...)": progress per mode begun
+        hit = re.search(r"\bmode (\d+)", msg)
+        if hit and hit.group(1) not in seen:
+            seen.append(hit.group(1))
+        say("appropriated dwell", len(seen), len(todo), 0.0)
+
+    dwells = run_appropriated_dwells(grp, fit, AppropriatedSettings(modes=todo), log=log)
+    return [d.to_json() for d in dwells]
 
 
 def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,

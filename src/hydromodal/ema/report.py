@@ -471,9 +471,30 @@ def mimo_text(result, rows: list[dict], truth: bool) -> list[str]:
     if not rows:
         lines.append(f"no mode in {result.f_lo_hz:g}-{result.f_hi_hz:g} Hz")
     lines += mimo_check_text(result)
-    lines.append("appropriated dwells: " + (f"{len(result.dwells)}" if result.dwells
-                                            else "none run"))
+    lines += mimo_dwell_text(result) or ["appropriated dwells: none run"]
     return lines
+
+
+def mimo_dwell_text(result) -> list[str]:
+    """One line per appropriated dwell (docs/model-notes.md §46): status, the dwell's MIF,
+    the largest sensor phase deviation from -90°, the force ratio and what set the level."""
+    out = []
+    for d in result.dwells:
+        ratio = ", ".join(f"{x} {v:+.3f}" for x, v in zip(d["exciters"], d["target_ratio"],
+                                                         strict=False))
+        line = (f"appropriated dwell, mode at {d['frequency_hz']:.4f} Hz: {d['status']}; "
+                f"MIF {_fmt(d.get('mif'), '.4f')} (predicted "
+                f"{_fmt(d.get('predicted_mif'), '.4f')}), largest phase deviation "
+                f"{_fmt(d.get('max_phase_dev_deg'), '.2f')}° from -90°, force ratio "
+                f"{ratio or '—'}")
+        if d.get("ratio_error") is not None:
+            line += f" (achieved within {100 * d['ratio_error']:.2f} %)"
+        if d.get("refined_frequency_hz"):
+            line += f"; tuned to {d['refined_frequency_hz']:.5f} Hz"
+        if d.get("reason"):
+            line += f" -- {d['reason']}"
+        out.append(line)
+    return out
 
 
 def write_mimo_report(result, structure: Structure, out: Path, truth: list[dict] | None
@@ -547,8 +568,23 @@ def write_mimo_report(result, structure: Structure, out: Path, truth: list[dict]
         for i, line in enumerate(result.mac_matrix):
             md.append(f"| {i + 1} | " + " | ".join(f"{v:.3f}" for v in line) + " |")
     md += ["", "## Checks", ""] + [f"- {t}" for t in mimo_check_text(result)]
-    md += ["", "## Appropriated dwells", "", f"{len(result.dwells)} dwells." if result.dwells
-           else "None run."]
+    md += ["", "## Appropriated dwells", ""]
+    if result.dwells:
+        md += ["| mode f [Hz] | status | MIF | predicted MIF | max |phase + 90°| | "
+               + " | ".join(f"F {x}" for x in ex) + " | ratio error | tuned f [Hz] |",
+               "|---|---|---|---|---|" + "---|" * len(ex) + "---|---|"]
+        for d in result.dwells:
+            md.append(f"| {d['frequency_hz']:.4f} | {d['status']} | {_fmt(d.get('mif'), '.4f')}"
+                      f" | {_fmt(d.get('predicted_mif'), '.4f')} | "
+                      f"{_fmt(d.get('max_phase_dev_deg'), '.2f')} | "
+                      + " | ".join(f"{v:+.3f}" for v in d["target_ratio"])
+                      + f" | {_fmt(d.get('ratio_error'), '.2%')} | "
+                      f"{_fmt(d.get('refined_frequency_hz'), '.5f')} |")
+        md += ["", "Force ratios from the identification (unit norm, real: in phase or in "
+               "antiphase), each exciter's amplitude compensator holding its share; MIF of "
+               "the dwell from the measured forces and responses (1: the mode alone)."]
+    else:
+        md.append("None run.")
     md += ["", "## Identification log", ""] + [f"- {t}" for t in result.fit.log]
     md += ["", "![CMIF](cmif.png)", "",
            "CMIF: a mode shows as a peak of the first singular value; a repeated or close "
