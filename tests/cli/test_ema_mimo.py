@@ -15,7 +15,7 @@ DRIVING = Path(__file__).parents[1] / "ema" / "data" / "structure-footbridge-2x-
 
 @pytest.mark.parametrize(("extra", "needle"), [
     (["--survey", "stepped"], "--survey stepped"),
-    (["--rig", "daqmx-twin"], "--rig daqmx-twin"),
+    (["--rig", "daqmx"], "needs one with [daqmx.exciters]"),  # no group map
     (["--mimo-periods", "1"], "--mimo-periods 1"),
     (["--linearity-budget", "0.5"], "--linearity-budget"),
     (["--range", "1:1.1"], "survey lines"),
@@ -51,11 +51,13 @@ def test_ema_run_with_two_exciters_json_report_and_file(capsys, tmp_path):
     rec = d["checks"]["reciprocity"]
     assert len(rec) == 4 and all(c["ok"] and c["relative_difference"] < 0.02 for c in rec)
     assert [c["exciter"] for c in d["checks"]["driving_point"]] == ["X", "XB"]
-    assert d["dwells"] == []
+    assert [dw["status"] for dw in d["dwells"]] == ["ok"] * 4
+    assert min(dw["mif"] for dw in d["dwells"]) >= 0.95
     for name in ("report.md", "cmif.png", "ema.h5"):
         assert (out / name).stat().st_size > 100
     text = (out / "report.md").read_text()
     assert "| L X | L XB |" in text and "reciprocity" in text
+    assert "## Appropriated dwells" in text and "| F X | F XB |" in text
     # the first exciter's column is identified again as a one-reference survey
     code = main(["ema", "identify", str(out), "--json"])
     again = json.loads(capsys.readouterr().out)

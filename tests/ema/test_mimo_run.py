@@ -153,7 +153,14 @@ def test_two_exciter_footbridge_finds_its_modes(footbridge_run):
     # the input matrix: Hadamard blocks, well conditioned everywhere
     assert float(np.max(r.frf.condition)) < 10.0
     assert float(np.nanmin(r.frf.multiple_coherence)) > 0.99
-    assert r.dwells == [] and r.trips == []
+    assert r.trips == []
+    # the appropriated dwells on the identified modes (model-notes §46, the issue's
+    # MIF >= 0.95 on every footbridge mode with two exciters)
+    assert [d["frequency_hz"] for d in r.dwells] == pytest.approx([1.85, 3.4, 6.9, 8.7],
+                                                                 rel=1e-3)
+    for d in r.dwells:
+        assert d["status"] == "ok" and d["mif"] >= 0.95, d
+        assert d["max_phase_dev_deg"] < 5.0 and d["ratio_error"] < 0.02
 
 
 @pytest.mark.slow
@@ -169,6 +176,15 @@ def test_shipped_two_exciter_footbridge_finds_its_four_modes():
         assert t["mac"] > 0.999
     assert r.reciprocity == [] and r.driving_point == []  # no mount carries a sensor
     assert len(r.modes) == 4
+    # the appropriated dwells of the identified fit: every mode alone (MIF >= 0.95), in
+    # phase or in antiphase as the structure's symmetry says
+    assert [d["status"] for d in r.dwells] == ["ok"] * 4
+    assert [d["mode"] for d in r.dwells] == [1, 2, 3, 4]
+    for d, m in zip(r.dwells, st.modes, strict=True):
+        assert d["mif"] >= 0.95 and d["max_phase_dev_deg"] < 5.0
+        x, xb = d["target_ratio"]
+        want = np.sign(m.shape["XB"] / m.shape["X"])
+        assert abs(abs(x) - abs(xb)) < 0.02 and np.sign(xb / x) == want
 
 
 @pytest.mark.slow
@@ -259,3 +275,24 @@ def test_a_trip_mid_survey_stops_every_exciter_and_keeps_the_data(tmp_path):
         assert "XB" in f.attrs["trip"]
     t = np.arange(n) / rate
     assert np.max(np.abs(cmd_x[t < 149.0])) > 1e-4  # the survey ran before the trip
+
+
+@pytest.mark.slow
+def test_a_trip_in_the_dwells_keeps_the_identification_and_the_dwells_before_it():
+    """An E-stop on XB during the appropriated dwells (the survey ends at ~805 s): every
+    exciter stops, and the modes identified and the dwells done before it are kept
+    (``MimoTripped.result``), the stopped dwell marked tripped; the dwells are numbered
+    as the result's modes."""
+    st = load_structure(TWO_X)
+    rig = make_twin_group(CFG, st, faults={"XB": [("estop", 860.0)]})
+    with pytest.raises(MimoTripped, match="exciter 'XB' tripped") as exc:
+        run_mimo_ema(CFG, st, 1.0, 10.0, rig=rig)
+    r = exc.value.result
+    assert r is not None and len(r.modes) == 4 and r.trips
+    assert r.stages[-1]["stage"] == "dwells"
+    status = [d["status"] for d in r.dwells]
+    assert status[-1] == "tripped" and "ok" in status  # highest first: some done
+    number = {id(m.mode): m.index for m in r.modes}
+    assert all(d["mode"] == number[id(r.fit.modes[d["fit_mode"]])] for d in r.dwells)
+    done = [d for d in r.dwells if d["status"] == "ok"]
+    assert all(d["mif"] >= 0.95 for d in done)

@@ -193,13 +193,23 @@ def _ema_run_mimo(args, cfg, st, spath, lo: float, hi: float) -> int:
     if args.linearity_budget > 0:
         raise InputError("--linearity-budget: the multi-input test has no second force "
                          "level yet (give --single-exciter for the one-exciter EMA's)")
+    unused = [opt for opt, v, d in (("--max-survey", args.max_survey, 600.0),
+                                    ("--sigma-target", args.sigma_target, "0.1,10"),
+                                    ("--dwell-budget", args.dwell_budget, 0.4)) if v != d]
+    if unused:
+        raise InputError(f"{', '.join(unused)}: the multi-input test has no such budget "
+                         "or target yet (give --single-exciter for the one-exciter EMA's)")
     ms = MimoSettings(line_spacing_hz=args.line_spacing, design=args.mimo_design,
-                      periods=args.mimo_periods, rest_s=0.0)
+                      periods=args.mimo_periods, rest_s=args.rest,
+                      max_response_m_s2=args.max_response)
     ms.validate()
     check_mimo_structure(st, f"--structure {spath}")
     check_mimo_range(ms, lo, hi)
     check_band_modes(st, spath, lo, hi)
-    rig = make_rig_group(args.rig, cfg, st)  # refused (--rig daqmx) before any output
+    # a bad group map (--rig daqmx / daqmx-twin: §44) refused before any output exists
+    rig = make_rig_group(args.rig, cfg, st, model=getattr(args, "model", "nonlinear"),
+                         config_path=getattr(args, "config", None),
+                         pace=getattr(args, "realtime", False))
     try:
         out = Path(args.out)
         _check_out(out, args.overwrite, ("ema.h5", "report.md"))
@@ -231,17 +241,24 @@ def _ema_run_mimo_locked(args, cfg, st, spath, lo, hi, ms, rig, out: Path) -> in
             print(f"{now - t0:7.1f}s {stage:16s} period {i:3d}/{n:<3d}", file=sys.stderr,
                   flush=True)
 
+    tripped = None
     try:
-        result = run_mimo_ema(cfg, st, lo, hi, ms, rig=rig, survey_recorder=store,
-                              progress=progress, dwell=not args.no_dwell)
+        try:
+            result = run_mimo_ema(cfg, st, lo, hi, ms, rig=rig, survey_recorder=store,
+                                  progress=progress, dwell=not args.no_dwell)
+        except MimoTripped as exc:  # every exciter stopped: what was measured stays on disk
+            store.write_trip(str(exc), exc.events)
+            if exc.result is None:  # in the survey: no identification to keep
+                print(f"hydromodal: {exc}; the data measured so far is in "
+                      f"{out / 'ema.h5'}", file=sys.stderr)
+                return 1
+            result, tripped = exc.result, exc  # in the dwells: the fit and dwells so far
         store.write_mimo(result)
-    except MimoTripped as exc:  # every exciter stopped: what was measured stays on disk
-        store.write_trip(str(exc), exc.events)
-        print(f"hydromodal: {exc}; the data measured so far is in {out / 'ema.h5'}",
-              file=sys.stderr)
-        return 1
     finally:
         store.close()
+    if tripped is not None:
+        print(f"hydromodal: {tripped}; the identification and the dwells before it are "
+              f"in {out / 'ema.h5'} and the report", file=sys.stderr)
     truth = compare_mimo_with_truth(result, st)
     files = [str(p) for p in write_mimo_report(result, st, out, truth)] + [
         str(out / "ema.h5")]

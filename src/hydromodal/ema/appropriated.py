@@ -511,7 +511,8 @@ class _Runner:
             c.set_compensator(st.compensate)
             c.reset_compensator()
         self.set_all(f, u)
-        wait = self.ringing(r, f, force, cycles)
+        # the force in newtons, as the previous dwell's response is in m/s^2
+        wait = self.ringing(r, f, s * force, cycles)
         if wait > 0:
             self.say(f"mode {r + 1}: {wait:.1f} s for the previous mode's ringing")
             self.advance(min(wait, st.max_settle_s))

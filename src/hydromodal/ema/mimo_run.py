@@ -90,6 +90,8 @@ class MimoSettings:
     seed: int = 0  #: the random design's phases
     margin: float = 0.7  #: share of the rig's limits the largest waveform reaches
     rest_s: float = 0.0  #: rest before the survey (the group holding still) [s]
+    #: the appropriated dwells keep the predicted response under this at every sensor
+    max_response_m_s2: float = 2.0
     #: the slow side's period [s]: one lockstep block (the trips are the compiled tick's,
     #: in the tick they happen in, whatever the block; model-notes §45)
     block_s: float = 0.05
@@ -110,6 +112,9 @@ class MimoSettings:
             raise InputError(f"realisations {self.realisations} outside [0, 64]")
         if not 0.05 <= self.margin <= 1.0:
             raise InputError(f"margin {self.margin:g} outside [0.05, 1]")
+        if not 0.01 <= self.max_response_m_s2 <= 100:
+            raise InputError(f"--max-response {self.max_response_m_s2:g} m/s² outside "
+                             "[0.01, 100]")
         if not 0 <= self.rest_s <= 600:
             raise InputError(f"--rest {self.rest_s:g} s outside [0, 600] s")
         if not 0.001 <= self.block_s <= 0.2:
@@ -121,10 +126,13 @@ class MimoTripped(RuntimeError):
     """A trip of an exciter during the multi-input test: every exciter stopped in the
     same tick; what was recorded so far is on disk (the survey recorder)."""
 
-    def __init__(self, message: str, events: list[dict], survey: MimoSurvey | None):
+    def __init__(self, message: str, events: list[dict], survey: MimoSurvey | None,
+                 result: MimoResult | None = None):
         super().__init__(message)
         self.events = events
         self.survey = survey
+        #: the identification and the dwells before the trip, when it came in the dwells
+        self.result = result
 
 
 @dataclass
@@ -481,8 +489,28 @@ def _appropriated_dwells(grp: ControllerGroup, result: MimoResult, say) -> list[
             seen.append(hit.group(1))
         say("appropriated dwell", len(seen), len(todo), 0.0)
 
-    dwells = run_appropriated_dwells(grp, fit, AppropriatedSettings(modes=todo), log=log)
-    return [d.to_json() for d in dwells]
+    st = AppropriatedSettings(modes=todo,
+                              max_response_m_s2=result.settings.max_response_m_s2)
+    number = {index[id(m.mode)]: m.index for m in result.modes if id(m.mode) in index}
+    out = []
+    for d in run_appropriated_dwells(grp, fit, st, log=log):
+        j = d.to_json()
+        # numbered as the result's modes (1-based, kept modes), the fit's index beside it
+        j["fit_mode"], j["mode"] = j["mode"], number[j["mode"]]
+        out.append(j)
+    return out
+
+
+def _dwell_stage(grp: ControllerGroup, result: MimoResult, say) -> str:
+    """The appropriated dwells as a stage of ``result``; the trip's message if one ended
+    them ("" if none: the fit and the dwells before a trip are kept either way)."""
+    t0, w0 = grp.time_s, time.perf_counter()
+    result.dwells = _appropriated_dwells(grp, result, say)
+    if result.dwells:
+        result.stages.append({"stage": "dwells", "rig_time_s": grp.time_s - t0,
+                              "points": len(result.dwells),
+                              "wall_s": time.perf_counter() - w0})
+    return _trip_message(grp, "the appropriated dwells") if grp.any_tripped else ""
 
 
 def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,
@@ -540,6 +568,7 @@ def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,
         grp.add_listener(survey_recorder.append)
     stages: list[dict] = []
     survey = MimoSurvey(design, design.lines_hz)
+    dwell_trip = ""
     try:
         grp.close_loop()
         if grp.any_tripped:
@@ -587,15 +616,7 @@ def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,
                             f_hi, st, survey, fit, modes, cm, ds, rec, dpp, stages, [], [],
                             0.0, 0.0)
         if dwell and modes:
-            t0, w0 = grp.time_s, time.perf_counter()
-            result.dwells = _appropriated_dwells(grp, result, say)
-            if result.dwells:
-                stages.append({"stage": "dwells", "rig_time_s": grp.time_s - t0,
-                               "points": len(result.dwells),
-                               "wall_s": time.perf_counter() - w0})
-            if grp.any_tripped:
-                raise MimoTripped(_trip_message(grp, "the appropriated dwells"),
-                                  [e.to_json() for e in grp.events], survey)
+            dwell_trip = _dwell_stage(grp, result, say)
     finally:
         grp.shutdown()
     events = [e.to_json() for e in grp.events]
@@ -603,6 +624,8 @@ def run_mimo_ema(cfg: RigConfig, structure: Structure, f_lo: float = 1.0,
     result.trips = [e for e in events if e.get("trip")]
     result.simulated_s = grp.time_s
     result.wall_s = time.perf_counter() - t_wall
+    if dwell_trip:
+        raise MimoTripped(dwell_trip, events, survey, result)
     return result
 
 

@@ -570,7 +570,7 @@ def write_mimo_report(result, structure: Structure, out: Path, truth: list[dict]
     md += ["", "## Checks", ""] + [f"- {t}" for t in mimo_check_text(result)]
     md += ["", "## Appropriated dwells", ""]
     if result.dwells:
-        md += ["| mode f [Hz] | status | MIF | predicted MIF | max |phase + 90°| | "
+        md += ["| mode f [Hz] | status | MIF | predicted MIF | max \\|phase + 90°\\| [°] | "
                + " | ".join(f"F {x}" for x in ex) + " | ratio error | tuned f [Hz] |",
                "|---|---|---|---|---|" + "---|" * len(ex) + "---|---|"]
         for d in result.dwells:

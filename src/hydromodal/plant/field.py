@@ -716,8 +716,10 @@ def forced_sine_amplitude(mode: StructureMode, modal_force_n: float, w: float,
 
     Harmonic balance of the twin's modal equation (:func:`equivalent_linear`) with the
     sine-plus-random describing function of :func:`equivalent_linear_sine_random`:
-    ``Q |w_eq(Q)^2 - w^2 + 2 j zeta_eq(Q) w_eq(Q) w| = modal_force_n / m``.  A strongly
-    softening mode driven above its resonance has up to three such amplitudes (the
+    ``Q |w_eq(Q)^2 - w^2 + 2 j zeta_eq(Q) w_eq(Q) w| = modal_force_n / m`` (the velocity
+    damping's amplitude taken as ``w_eq Q``, exact at resonance: within 2 % of the
+    integrated equation 3 % off it, the tests).  A strongly softening mode driven below
+    its resonance has up to three such amplitudes (the
     Duffing jump); the smallest is returned, the branch a sine faded in from rest at a
     fixed frequency stays on.  It is the truth of a dwell's amplitude that no sensor's
     reading enters (a sensor with a wrong sensitivity would carry its error into it).
