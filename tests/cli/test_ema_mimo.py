@@ -18,6 +18,7 @@ DRIVING = Path(__file__).parents[1] / "ema" / "data" / "structure-footbridge-2x-
     (["--rig", "daqmx"], "needs one with [daqmx.exciters]"),  # no group map
     (["--mimo-periods", "1"], "--mimo-periods 1"),
     (["--linearity-budget", "0.5"], "--linearity-budget"),
+    (["--dwell-budget", "0.5", "--max-survey", "900"], "--max-survey, --dwell-budget"),
     (["--range", "1:1.1"], "survey lines"),
 ])
 def test_bad_input_refused_before_any_output(capsys, tmp_path, extra, needle):

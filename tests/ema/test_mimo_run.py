@@ -291,7 +291,9 @@ def test_a_trip_in_the_dwells_keeps_the_identification_and_the_dwells_before_it(
     assert r is not None and len(r.modes) == 4 and r.trips
     assert r.stages[-1]["stage"] == "dwells"
     status = [d["status"] for d in r.dwells]
-    assert status[-1] == "tripped" and "ok" in status  # highest first: some done
+    # run from the highest mode down (listed in the fit's order): at 860 s the three
+    # upper ones are done, bending 1's is the one the trip stopped
+    assert status == ["tripped", "ok", "ok", "ok"]
     number = {id(m.mode): m.index for m in r.modes}
     assert all(d["mode"] == number[id(r.fit.modes[d["fit_mode"]])] for d in r.dwells)
     done = [d for d in r.dwells if d["status"] == "ok"]
