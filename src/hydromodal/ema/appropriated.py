@@ -670,6 +670,10 @@ class _Runner:
         if bad:
             d.status = "mif-low" if not p.mif >= st.mif_min else "phase-off"
             d.reason = "; ".join(bad)
+            # a dwell that fails its checks does not vouch for a frequency (issue 19's
+            # third defect, as the one-exciter dwell: model-notes §46)
+            d.refined_frequency_hz = d.refined_damping_ratio = None
+            d.refined_note = "not published: the dwell failed its checks"
 
 
 def _phasors(seg: np.ndarray, t: np.ndarray, f: float) -> tuple[np.ndarray, np.ndarray]:

@@ -490,7 +490,7 @@ def mimo_dwell_text(result) -> list[str]:
         if d.get("ratio_error") is not None:
             line += f" (achieved within {100 * d['ratio_error']:.2f} %)"
         if d.get("refined_frequency_hz"):
-            line += f"; tuned to {d['refined_frequency_hz']:.5f} Hz"
+            line += f"; natural frequency from the phase {d['refined_frequency_hz']:.5f} Hz"
         if d.get("reason"):
             line += f" -- {d['reason']}"
         out.append(line)
@@ -571,7 +571,7 @@ def write_mimo_report(result, structure: Structure, out: Path, truth: list[dict]
     md += ["", "## Appropriated dwells", ""]
     if result.dwells:
         md += ["| mode f [Hz] | status | MIF | predicted MIF | max \\|phase + 90°\\| [°] | "
-               + " | ".join(f"F {x}" for x in ex) + " | ratio error | tuned f [Hz] |",
+               + " | ".join(f"F {x}" for x in ex) + " | ratio error | f from the phase [Hz] |",
                "|---|---|---|---|---|" + "---|" * len(ex) + "---|---|"]
         for d in result.dwells:
             md.append(f"| {d['frequency_hz']:.4f} | {d['status']} | {_fmt(d.get('mif'), '.4f')}"
