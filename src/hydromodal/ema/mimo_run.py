@@ -471,8 +471,9 @@ def _appropriated_dwells(grp: ControllerGroup, result: MimoResult, say) -> list[
     §46), after the identification with the group in CONTROL and no signal running: one
     dwell per kept mode (a null member of a repeated root that :func:`kept_modes` dropped
     is not dwelled), as JSON-able dicts in the order of ``result.modes`` (each with
-    ``mode``, its index in the fit's modes).  A trip ends them: what was measured before
-    it is kept and the caller raises :class:`MimoTripped`.
+    ``mode``, the 1-based number of the result's mode, and ``fit_mode``, its index in the
+    fit's modes).  A trip ends them: what was measured before it is kept and the caller
+    raises :class:`MimoTripped` with the result.
     """
     from hydromodal.ema.appropriated import AppropriatedSettings, run_appropriated_dwells
 
