@@ -223,3 +223,31 @@ def test_the_force_vector_is_scaled_as_a_whole_never_one_exciter():
     env = envelope_amplitude(short, f1)
     assert np.abs(d.last.command_m) == pytest.approx([env, env], rel=1e-6)
     assert d.last.ratio_error <= 0.02 and d.status == "ok", d.reason
+
+
+def test_a_singular_force_correction_refuses_that_mode_only(footbridge, monkeypatch):
+    """A commands-to-forces matrix that cannot be inverted (np.linalg raising in the
+    correction) refuses that mode's dwell with the reason named, the signals stopped,
+    and the next mode is dwelled: no traceback, nothing lost (review, session 9)."""
+    from hydromodal.ema import appropriated
+
+    st, fit = footbridge
+    grp = _group(st)
+    real = appropriated._Runner._dwell
+    calls = []
+
+    def failing(self, d, r, app):
+        calls.append(r)
+        if len(calls) == 1:
+            grp.start_signals()  # running when it fails, as in a correction step
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real(self, d, r, app)
+
+    monkeypatch.setattr(appropriated._Runner, "_dwell", failing)
+    res = run_appropriated_dwells(grp, fit, AppropriatedSettings(modes=(3, 2)))
+    by_mode = {d.mode: d for d in res}  # run from the highest down: mode 3 first
+    assert calls[0] == 3 and {k: d.status for k, d in by_mode.items()} == {
+        3: "refused", 2: "ok"}
+    assert "force correction failed" in by_mode[3].reason
+    assert "Singular" in by_mode[3].reason
+    assert by_mode[2].mif >= 0.95 and not grp.any_tripped

@@ -444,9 +444,15 @@ class _Runner:
                         f"{len(d.points)} point(s) measured before" if o else
                         "a trip stopped the group")
             self.say(f"mode {r + 1}: {d.reason}")
-        except InputError as exc:
-            d.status, d.reason = "refused", str(exc)
-            self.say(f"mode {r + 1}: refused: {exc}")
+        except (InputError, np.linalg.LinAlgError, ZeroDivisionError) as exc:
+            # a refusal of the group, or a commands-to-forces matrix that cannot be
+            # inverted (an exciter that does not move the forces): this mode is not
+            # dwelled, the ones before and after it are, nothing is lost
+            d.status = "refused"
+            d.reason = (str(exc) if isinstance(exc, InputError) else
+                        f"the force correction failed ({type(exc).__name__}: {exc}): an "
+                        "exciter's command does not move the measured forces")
+            self.say(f"mode {r + 1}: refused: {d.reason}")
             if g.running and not g.any_tripped:
                 g.stop_signals()
                 g.run_until(lambda gg: not gg.running, 60.0)
