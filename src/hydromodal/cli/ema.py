@@ -176,6 +176,23 @@ def cmd_ema_run(args: argparse.Namespace) -> int:
         rig.close()  # every way out: AO 0 V, DO low, every task closed (DAQmx)
 
 
+def _stderr_progress(args, line):
+    """``progress(stage, i, n, f)`` for a run: ``line(stage, i, n, f)`` on stderr after the
+    wall time, at most twice a second and at each stage's end; silent with ``--quiet``."""
+    t0 = time.perf_counter()
+    last = [0.0]
+
+    def progress(stage, i, n, f):
+        if args.quiet:
+            return
+        now = time.perf_counter()
+        if now - last[0] > 0.5 or i == n:
+            last[0] = now
+            print(f"{now - t0:7.1f}s {line(stage, i, n, f)}", file=sys.stderr, flush=True)
+
+    return progress
+
+
 def _ema_run_mimo(args, cfg, st, spath, lo: float, hi: float) -> int:
     """``ema run`` of a structure with several exciter points: the multi-input test
     (:func:`hydromodal.ema.mimo_run.run_mimo_ema`), every argument validated and the rig
@@ -229,17 +246,8 @@ def _ema_run_mimo_locked(args, cfg, st, spath, lo, hi, ms, rig, out: Path) -> in
         (out / "ema.h5").unlink()
     store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
                         settings=ms, f_range=(lo, hi), exciters=st.exciter_points)
-    t0 = time.perf_counter()
-    last = [0.0]
-
-    def progress(stage, i, n, f):
-        if args.quiet:
-            return
-        now = time.perf_counter()
-        if now - last[0] > 0.5 or i == n:
-            last[0] = now
-            print(f"{now - t0:7.1f}s {stage:16s} period {i:3d}/{n:<3d}", file=sys.stderr,
-                  flush=True)
+    progress = _stderr_progress(args, lambda stage, i, n, f:
+                                f"{stage:16s} period {i:3d}/{n:<3d}")
 
     tripped = None
     try:
@@ -334,17 +342,8 @@ def _ema_run_locked(args, cfg, st, spath, lo, hi, settings, rig, out: Path) -> i
                                                     "structure": st.name}, extra_fields=extra)
     store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
                         settings=settings, f_range=(lo, hi))
-    t0 = time.perf_counter()
-    last = [0.0]
-
-    def progress(stage, i, n, f):
-        if args.quiet:
-            return
-        now = time.perf_counter()
-        if now - last[0] > 0.5 or i == n:
-            last[0] = now
-            print(f"{now - t0:7.1f}s {stage:12s} {i:4d}/{n:<4d} {f:7.3f} Hz", file=sys.stderr,
-                  flush=True)
+    progress = _stderr_progress(args, lambda stage, i, n, f:
+                                f"{stage:12s} {i:4d}/{n:<4d} {f:7.3f} Hz")
 
     try:
         result = run_ema(cfg, st, lo, hi, settings, recorder=rec, survey_recorder=store,

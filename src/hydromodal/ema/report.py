@@ -34,16 +34,19 @@ def mode_rows(result, truth: list[dict] | None) -> list[dict]:
                "refined_frequency_hz": d.get("refined_frequency_hz"),
                "lscf_frequency_hz": json_safe(lf), "lscf_damping_pct": json_safe(lz * 100)}
         if truth:
-            t = truth[i]
-            row.update({"true_mode": t["true_mode"], "frequency_error_pct":
-                        t["frequency_error_pct"], "damping_error_pct": t["damping_error_pct"],
-                        "mac_vs_truth": t["mac"]})
+            row.update(_truth_columns(truth[i]))
         rows.append(row)
     return rows
 
 
 def _fmt(v, spec: str) -> str:
     return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def _truth_columns(t: dict) -> dict:
+    """A mode row's comparison with its true mode (the twin's truth), one- or multi-input."""
+    return {"true_mode": t["true_mode"], "frequency_error_pct": t["frequency_error_pct"],
+            "damping_error_pct": t["damping_error_pct"], "mac_vs_truth": t["mac"]}
 
 
 def unexplained_text(result) -> list[str]:
@@ -405,10 +408,7 @@ def mimo_mode_rows(result, truth: list[dict] | None) -> list[dict]:
                "stable_orders": pm.stable_orders, "repeated_root": pm.repeated_root,
                "cmif_ratio": m.cmif_ratio}
         if truth:
-            t = truth[i]
-            row.update({"true_mode": t["true_mode"], "frequency_error_pct":
-                        t["frequency_error_pct"], "damping_error_pct": t["damping_error_pct"],
-                        "mac_vs_truth": t["mac"]})
+            row.update(_truth_columns(truth[i]))
         rows.append(row)
     return rows
 
