@@ -247,7 +247,8 @@ def _ema_run_mimo_locked(args, cfg, st, spath, lo, hi, ms, rig, out: Path) -> in
     store = SurveyStore(out / "ema.h5", cfg, st, read_text_file(spath, "structure file"),
                         settings=ms, f_range=(lo, hi), exciters=st.exciter_points)
     progress = _stderr_progress(args, lambda stage, i, n, f:
-                                f"{stage:16s} period {i:3d}/{n:<3d}")
+                                f"{stage:18s} {'mode' if 'dwell' in stage else 'period'} "
+                                f"{i:3d}/{n:<3d}")
 
     tripped = None
     try:
